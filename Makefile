@@ -1,0 +1,68 @@
+# Two commands on a fresh machine (see README.md):
+#   make demo   set up, start a server with a built-in dataset, a simulated scanner and a viewer
+#   make test   set up, build, and run every test (C++ ctest + pytest)
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+GOBIN := $(CURDIR)/build/gobin
+export GOBIN
+export PATH := $(GOBIN):$(CURDIR)/$(VENV)/bin:$(PATH)
+JOBS ?= $(shell nproc)
+
+.PHONY: setup system venv tools build cpp-test py-test test demo dev clean lint
+
+system:
+	bash scripts/setup_system.sh
+
+$(VENV)/.deps: pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q "scikit-build-core>=0.10" "pybind11>=2.13" "grpcio-tools>=1.66" \
+	  $$($(PY) scripts/deps.py)
+	touch $@
+
+venv: $(VENV)/.deps
+
+tools: $(GOBIN)/grpcurl $(GOBIN)/grpc_health_probe
+$(GOBIN)/grpcurl:
+	go install github.com/fullstorydev/grpcurl/cmd/grpcurl@v1.9.3
+$(GOBIN)/grpc_health_probe:
+	go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.57
+	ln -sf grpc-health-probe $(GOBIN)/grpc_health_probe
+
+setup: system venv tools
+
+# Installs the project into the venv exactly as `pip install .` does (no source-tree imports).
+build: venv
+	$(PIP) install -q --no-build-isolation .
+
+cpp-test:
+	cmake -S core_cpp -B build/ctest -G Ninja -DCUBE3_BUILD_TESTS=ON -DCMAKE_BUILD_TYPE=Release > /dev/null
+	cmake --build build/ctest -j $(JOBS)
+	cd build/ctest && ctest --output-on-failure -j $(JOBS)
+
+py-test:
+	cd tests && ../$(PY) -m pytest -q -p no:cacheprovider
+
+test: setup build cpp-test py-test
+
+demo: setup build
+	$(PY) -m cube3_client.demo
+
+# Developer build: _core and the gRPC code in the source tree; run pytest with PYTHONPATH=build/devpath.
+dev: venv
+	cmake -S . -B build/dev -G Ninja -DCUBE3_INPLACE=ON -DPython_EXECUTABLE=$(CURDIR)/$(PY) \
+	  -Dpybind11_DIR=$$($(PY) -c 'import pybind11; print(pybind11.get_cmake_dir())') > /dev/null
+	cmake --build build/dev -j $(JOBS)
+	mkdir -p build/devpath
+	ln -sfn $(CURDIR)/core_cpp/python/cube3 build/devpath/cube3
+	ln -sfn $(CURDIR)/server/cube3_server build/devpath/cube3_server
+	ln -sfn $(CURDIR)/client/cube3_client build/devpath/cube3_client
+	ln -sfn $(CURDIR)/bench build/devpath/cube3_bench
+
+lint:
+	$(VENV)/bin/hadolint docker/Dockerfile
+
+clean:
+	rm -rf build core_cpp/python/cube3/_core*.so core_cpp/python/cube3/v1

@@ -1,0 +1,1 @@
+"""Cube-3 client library, simulated scanner and viewer."""

@@ -1,0 +1,57 @@
+# The device: the Cube-3 pipeline and the mesh renderer as one static library.
+# Sources are found by folder (src/<unit>/*.cpp); files ending in _test.cpp are
+# GoogleTest units, and files ending in _avx2.cpp / _avx512.cpp are compiled for
+# that instruction set only and reached through runtime dispatch.
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+
+find_package(Threads REQUIRED)
+
+set(CUBE3_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter PARENT_SCOPE)
+set(CUBE3_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
+
+option(CUBE3_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+if(CUBE3_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+file(GLOB_RECURSE CUBE3_ALL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+set(CUBE3_SOURCES "")
+set(CUBE3_TESTS "")
+foreach(f ${CUBE3_ALL_SOURCES})
+  if(f MATCHES "_test\\.cpp$")
+    list(APPEND CUBE3_TESTS ${f})
+  else()
+    list(APPEND CUBE3_SOURCES ${f})
+  endif()
+  if(f MATCHES "_avx2\\.cpp$")
+    set_source_files_properties(${f} PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma;-mf16c")
+  elseif(f MATCHES "_avx512\\.cpp$")
+    set_source_files_properties(${f} PROPERTIES COMPILE_OPTIONS "-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;-mfma;-mf16c")
+  endif()
+endforeach()
+
+add_library(cube3core STATIC ${CUBE3_SOURCES})
+target_include_directories(cube3core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_compile_options(cube3core PRIVATE ${CUBE3_WARNINGS})
+target_link_libraries(cube3core PUBLIC Threads::Threads)
+
+if(CUBE3_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  foreach(t ${CUBE3_TESTS})
+    get_filename_component(name ${t} NAME_WE)
+    add_executable(${name} ${t})
+    target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+    target_compile_options(${name} PRIVATE ${CUBE3_WARNINGS})
+    target_link_libraries(${name} PRIVATE cube3core GTest::gtest GTest::gtest_main)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  endforeach()
+endif()

@@ -1,0 +1,101 @@
+// Plain types shared by the host (Python) and every device unit: vectors,
+// the VTK camera model, transfer functions, render parameters and counters.
+// Conventions are those of ../shared/DESIGN.md §4 and docs/conventions.md.
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace cube3 {
+
+struct Vec3 {
+  double x = 0, y = 0, z = 0;
+  constexpr double operator[](int i) const { return i == 0 ? x : (i == 1 ? y : z); }
+  double& operator[](int i) { return i == 0 ? x : (i == 1 ? y : z); }
+};
+inline Vec3 operator+(Vec3 a, Vec3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+inline Vec3 operator-(Vec3 a, Vec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+inline Vec3 operator*(double s, Vec3 a) { return {s * a.x, s * a.y, s * a.z}; }
+inline Vec3 operator*(Vec3 a, double s) { return s * a; }
+inline double dot(Vec3 a, Vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+inline Vec3 cross(Vec3 a, Vec3 b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+inline double norm(Vec3 a) { return std::sqrt(dot(a, a)); }
+inline Vec3 normalize(Vec3 a) { return (1.0 / norm(a)) * a; }
+inline bool finite(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z); }
+
+enum class DType : uint8_t { U8 = 0, U16 = 1, F32 = 2 };
+inline size_t dtype_size(DType t) { return t == DType::U8 ? 1 : (t == DType::U16 ? 2 : 4); }
+const char* dtype_name(DType t);
+
+// VTK's camera (vtkCamera): the same values frame the same picture in pyvista.
+struct Camera {
+  Vec3 position{0, 0, 1};
+  Vec3 focal_point{0, 0, 0};
+  Vec3 view_up{0, 1, 0};
+  double view_angle = 30.0;  // degrees, vertical, perspective only
+  bool parallel_projection = false;
+  double parallel_scale = 1.0;  // half the viewport height in world units
+  // Throws std::invalid_argument naming the bad field.
+  void validate() const;
+};
+
+// The VCU operations of the Ray Projection Cone [Cube-3 §3.6].
+enum class Mode : uint8_t { Composite = 0, Mip = 1, Minip = 2, Xray = 3, DepthCue = 4, FirstOpaque = 5 };
+const char* mode_name(Mode m);
+Mode mode_from_name(const std::string& name);  // throws std::invalid_argument
+
+// ABC-shader gradient estimators [Cube-3 §3.5].
+enum class Gradient : uint8_t { N6 = 0, N10 = 1, N26 = 2 };
+
+struct Shading {
+  bool enabled = false;
+  double ambient = 0.1, diffuse = 0.7, specular = 0.2, specular_power = 10.0;
+};
+
+// Keeps the half space n . (p - origin) >= 0 (the side the normal points to).
+struct ClipPlane {
+  Vec3 origin;
+  Vec3 normal{0, 0, 1};
+};
+
+// vtkColorTransferFunction + vtkPiecewiseFunction over the normalised scalar
+// u = (v - range_lo) / (range_hi - range_lo), clamped to [0, 1]. Opacity is per
+// unit world distance; samples correct it for their step length dt as
+// alpha = 1 - (1 - a)^dt.  An optional 2D table over (u, |grad u|) replaces the
+// 1D functions when table2d is non-empty (nv * ng RGBA, u fastest).
+struct TransferFunction {
+  std::vector<std::array<double, 4>> color{{0, 0, 0, 0}, {1, 1, 1, 1}};  // (x, r, g, b)
+  std::vector<std::array<double, 2>> opacity{{0, 0}, {1, 1}};            // (x, a)
+  double range_lo = 0.0, range_hi = 1.0;
+  std::vector<float> table2d;  // RGBA, index (g * nv + v) * 4
+  int table2d_nv = 0, table2d_ng = 0;
+  double gradient_max = 1.0;  // |grad u| (per world unit) mapped to the last table2d row
+  void validate() const;
+  // Exact piecewise-linear evaluation (clamped at the end points).
+  std::array<double, 3> eval_color(double u) const;
+  double eval_opacity(double u) const;
+  double normalize(double v) const;
+};
+
+struct RenderParams {
+  Mode mode = Mode::Composite;
+  TransferFunction tf;
+  Shading shading;
+  Gradient gradient = Gradient::N6;
+  std::vector<ClipPlane> clip_planes;
+  double sample_distance = 0.0;  // world units; <= 0 means min(spacing)
+  double depth_cue_weight = 0.99;  // W per unit world distance (mode DepthCue)
+  double opaque_threshold = 0.5;   // first_opaque: first sample with a(u) >= this
+  void validate() const;
+};
+
+// Counters read after a frame (bus transfers, samples, ...). Engines add what they count.
+using Counters = std::map<std::string, double>;
+
+}  // namespace cube3

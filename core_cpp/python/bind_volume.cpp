@@ -1,0 +1,107 @@
+#include <sstream>
+
+#include "bindings.hpp"
+#include "cube3/volume.hpp"
+
+namespace cube3::py {
+namespace {
+
+DType dtype_of(const pyb::array& a, const char* arg) {
+  const auto dt = a.dtype();
+  if (dt.is(pyb::dtype::of<uint8_t>())) return DType::U8;
+  if (dt.is(pyb::dtype::of<uint16_t>())) return DType::U16;
+  if (dt.is(pyb::dtype::of<float>())) return DType::F32;
+  throw pyb::type_error(std::string(arg) + ": dtype " + std::string(pyb::str(dt)) +
+                        " is not supported (expected uint8, uint16 or float32)");
+}
+
+// A C-contiguous 3D array of the volume's dtype.
+pyb::array checked(const Volume& v, const pyb::array& a, const char* arg) {
+  if (a.ndim() != 3) throw pyb::value_error(std::string(arg) + ": expected a 3D array (z, y, x), got ndim = " + std::to_string(a.ndim()));
+  if (dtype_of(a, arg) != v.desc().dtype)
+    throw pyb::type_error(std::string(arg) + ": dtype " + std::string(pyb::str(a.dtype())) +
+                          " differs from the volume's " + dtype_name(v.desc().dtype));
+  return pyb::array::ensure(a, pyb::array::c_style);
+}
+
+}  // namespace
+
+void bind_volume(pyb::module_& m) {
+  pyb::class_<Box>(m, "Box")
+      .def_readonly("x0", &Box::x0).def_readonly("y0", &Box::y0).def_readonly("z0", &Box::z0)
+      .def_readonly("x1", &Box::x1).def_readonly("y1", &Box::y1).def_readonly("z1", &Box::z1);
+
+  pyb::class_<Volume, std::shared_ptr<Volume>>(m, "Volume")
+      .def(pyb::init([](pyb::array data, Vec3 spacing, Vec3 origin) {
+             if (data.ndim() != 3) throw pyb::value_error("volume: expected a 3D array (z, y, x), got ndim = " + std::to_string(data.ndim()));
+             VolumeDesc d;
+             d.dtype = dtype_of(data, "volume");
+             d.nz = int(data.shape(0));
+             d.ny = int(data.shape(1));
+             d.nx = int(data.shape(2));
+             d.spacing = spacing;
+             d.origin = origin;
+             auto v = std::make_shared<Volume>(d);
+             auto c = pyb::array::ensure(data, pyb::array::c_style);
+             {
+               pyb::gil_scoped_release release;
+               v->write(c.data(), d.bytes());
+               v->commit();
+             }
+             return v;
+           }),
+           pyb::arg("data"), pyb::arg("spacing"), pyb::arg("origin"))
+      .def_property_readonly("shape", [](const Volume& v) {
+        return pyb::make_tuple(v.desc().nz, v.desc().ny, v.desc().nx);
+      })
+      .def_property_readonly("dtype", [](const Volume& v) { return std::string(dtype_name(v.desc().dtype)); })
+      .def_property_readonly("spacing", [](const Volume& v) { return v.desc().spacing; })
+      .def_property_readonly("origin", [](const Volume& v) { return v.desc().origin; })
+      .def_property_readonly("version", [](const Volume& v) { return v.snapshot()->version; })
+      .def_property_readonly("dirty", [](const Volume& v) { return v.snapshot()->dirty; })
+      .def("write", [](Volume& v, pyb::array a) {
+             auto c = checked(v, a, "data");
+             const auto& d = v.desc();
+             if (c.shape(0) != d.nz || c.shape(1) != d.ny || c.shape(2) != d.nx) {
+               std::ostringstream s;
+               s << "data: shape (" << c.shape(0) << ", " << c.shape(1) << ", " << c.shape(2)
+                 << ") differs from the volume's (" << d.nz << ", " << d.ny << ", " << d.nx << ")";
+               throw pyb::value_error(s.str());
+             }
+             pyb::gil_scoped_release release;
+             v.write(c.data(), c.nbytes());
+           })
+      .def("write_slab", [](Volume& v, int z0, pyb::array a) {
+             auto c = checked(v, a, "slab");
+             const auto& d = v.desc();
+             if (c.shape(1) != d.ny || c.shape(2) != d.nx) {
+               std::ostringstream s;
+               s << "slab: cross-sections are (" << c.shape(1) << ", " << c.shape(2)
+                 << "), the volume's are (" << d.ny << ", " << d.nx << ")";
+               throw pyb::value_error(s.str());
+             }
+             pyb::gil_scoped_release release;
+             v.write_slab(z0, int(c.shape(0)), c.data(), c.nbytes());
+           })
+      .def("write_brick", [](Volume& v, int x0, int y0, int z0, pyb::array a) {
+             auto c = checked(v, a, "brick");
+             Box b{x0, y0, z0, x0 + int(c.shape(2)), y0 + int(c.shape(1)), z0 + int(c.shape(0))};
+             pyb::gil_scoped_release release;
+             v.write_brick(b, c.data(), c.nbytes());
+           })
+      .def("commit", &Volume::commit, pyb::call_guard<pyb::gil_scoped_release>())
+      .def("has_pending_writes", &Volume::has_pending_writes)
+      .def("to_numpy", [](const Volume& v) {
+        auto snap = v.snapshot();
+        const auto& d = snap->desc;
+        std::vector<ssize_t> shape{d.nz, d.ny, d.nx};
+        pyb::array out(d.dtype == DType::U8 ? pyb::dtype::of<uint8_t>()
+                       : d.dtype == DType::U16 ? pyb::dtype::of<uint16_t>()
+                                               : pyb::dtype::of<float>(),
+                       shape);
+        std::memcpy(out.mutable_data(), snap->data(), d.bytes());
+        return out;
+      });
+}
+
+}  // namespace cube3::py

@@ -1,0 +1,97 @@
+"""The camera, in VTK's model (vtkCamera), so that any frame can be compared with a VTK render."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _validate as V
+
+
+@dataclass(frozen=True)
+class Camera:
+    """position / focal_point / view_up / view_angle / parallel_projection / parallel_scale, as in VTK.
+
+    >>> Camera(position=(0, 0, 5), focal_point=(0, 0, 0), view_up=(0, 1, 0))
+    """
+
+    position: tuple = (0.0, 0.0, 1.0)
+    focal_point: tuple = (0.0, 0.0, 0.0)
+    view_up: tuple = (0.0, 1.0, 0.0)
+    view_angle: float = 30.0
+    parallel_projection: bool = False
+    parallel_scale: float = 1.0
+
+    def __post_init__(self):
+        pos = V.vec3("camera.position", self.position)
+        foc = V.vec3("camera.focal_point", self.focal_point)
+        up = V.vec3("camera.view_up", self.view_up)
+        ang = V.finite_number("camera.view_angle", self.view_angle, lo=0, hi=180, lo_open=True, hi_open=True)
+        scale = V.finite_number("camera.parallel_scale", self.parallel_scale, lo=0, lo_open=True)
+        d = np.subtract(foc, pos)
+        if not np.any(d):
+            raise ValueError(f"camera.position equals camera.focal_point {pos}")
+        if not np.any(up):
+            raise ValueError("camera.view_up is the zero vector")
+        s = np.linalg.norm(np.cross(d / np.linalg.norm(d), np.asarray(up) / np.linalg.norm(up)))
+        if s < 1e-6:
+            raise ValueError(f"camera.view_up {up} is parallel to the view direction {tuple(d.tolist())}")
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "focal_point", foc)
+        object.__setattr__(self, "view_up", up)
+        object.__setattr__(self, "view_angle", ang)
+        object.__setattr__(self, "parallel_projection", bool(self.parallel_projection))
+        object.__setattr__(self, "parallel_scale", scale)
+
+    @property
+    def direction(self) -> np.ndarray:
+        d = np.subtract(self.focal_point, self.position)
+        return d / np.linalg.norm(d)
+
+    @classmethod
+    def framing(cls, bounds, *, azimuth: float = 0.0, elevation: float = 0.0, zoom: float = 1.0,
+                parallel: bool = False, view_angle: float = 30.0) -> "Camera":
+        """Frame a box as ParaView's reset-camera does, looking down -z, then orbit.
+
+        bounds = (xmin, xmax, ymin, ymax, zmin, zmax). azimuth rotates about view_up,
+        elevation about the right axis (degrees), as vtkCamera.Azimuth/Elevation.
+        """
+        b = np.asarray(bounds, dtype=np.float64).reshape(6)
+        if not np.all(np.isfinite(b)):
+            raise ValueError(f"bounds = {tuple(b.tolist())} is not finite")
+        center = np.array([(b[0] + b[1]) / 2, (b[2] + b[3]) / 2, (b[4] + b[5]) / 2])
+        radius = 0.5 * float(np.linalg.norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]])) or 0.5
+        zoom = V.finite_number("zoom", zoom, lo=0, lo_open=True)
+        dist = radius / math.sin(math.radians(view_angle) / 2)
+        back = np.array([0.0, 0.0, 1.0])
+        up = np.array([0.0, 1.0, 0.0])
+        back, up = _orbit(back, up, azimuth, elevation)
+        return cls(position=tuple(center + dist * back), focal_point=tuple(center), view_up=tuple(up),
+                   view_angle=view_angle, parallel_projection=parallel, parallel_scale=radius / zoom)
+
+    def orbit(self, azimuth: float = 0.0, elevation: float = 0.0) -> "Camera":
+        """A copy rotated about the focal point (vtkCamera.Azimuth then Elevation)."""
+        foc = np.asarray(self.focal_point)
+        off = np.asarray(self.position) - foc
+        dist = float(np.linalg.norm(off))
+        back, up = _orbit(off / dist, np.asarray(self.view_up, dtype=np.float64), azimuth, elevation)
+        return Camera(position=tuple(foc + dist * back), focal_point=self.focal_point, view_up=tuple(up),
+                      view_angle=self.view_angle, parallel_projection=self.parallel_projection,
+                      parallel_scale=self.parallel_scale)
+
+
+def _rotate(v: np.ndarray, axis: np.ndarray, deg: float) -> np.ndarray:
+    axis = axis / np.linalg.norm(axis)
+    t = math.radians(deg)
+    return v * math.cos(t) + np.cross(axis, v) * math.sin(t) + axis * np.dot(axis, v) * (1 - math.cos(t))
+
+
+def _orbit(back: np.ndarray, up: np.ndarray, azimuth: float, elevation: float):
+    up = up - np.dot(up, back) * back
+    up = up / np.linalg.norm(up)
+    back = _rotate(back, up, azimuth)
+    right = np.cross(up, back)
+    back = _rotate(back, right, elevation)
+    up = np.cross(back, right)
+    return back / np.linalg.norm(back), up / np.linalg.norm(up)

@@ -1,0 +1,205 @@
+"""The device: volumes in, frames out. A thin layer over the C++ core (cube3._core)."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from . import _core
+from . import _validate as V
+from .camera import Camera
+from .transfer_function import TransferFunction
+
+MODES = ("composite", "mip", "minip", "xray", "depth_cue", "first_opaque")
+GRADIENTS = {"6": _core.Gradient.n6, "10": _core.Gradient.n10, "26": _core.Gradient.n26}
+ENGINES = ("fast", "sim")
+DTYPES = (np.uint8, np.uint16, np.float32)
+
+
+@dataclass(frozen=True)
+class Shading:
+    """Phong coefficients (VTK's defaults); the light is a headlight at the camera."""
+
+    ambient: float = 0.1
+    diffuse: float = 0.7
+    specular: float = 0.2
+    specular_power: float = 10.0
+
+    def __post_init__(self):
+        for name in ("ambient", "diffuse", "specular", "specular_power"):
+            V.finite_number(f"shading.{name}", getattr(self, name), lo=0)
+
+
+def check_volume_array(data, name: str = "data") -> np.ndarray:
+    if not isinstance(data, np.ndarray):
+        raise TypeError(f"{name} must be a numpy array, got {type(data).__name__}")
+    if data.ndim != 3:
+        raise ValueError(f"{name} must be 3D (nz, ny, nx), got ndim = {data.ndim} with shape {data.shape}")
+    if data.dtype not in DTYPES:
+        raise TypeError(f"{name} dtype {data.dtype} is not supported (expected uint8, uint16 or float32)")
+    if min(data.shape) <= 0:
+        raise ValueError(f"{name} shape {data.shape} has a zero-sized axis")
+    if data.dtype == np.float32 and not np.all(np.isfinite(data)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return np.ascontiguousarray(data)
+
+
+class Volume:
+    """A volume on the device: double-buffered, so writes show only at commit()."""
+
+    def __init__(self, core: "_core.Volume", scalar_range: tuple[float, float]):
+        self._core = core
+        self.scalar_range = scalar_range
+
+    shape = property(lambda self: self._core.shape)
+    dtype = property(lambda self: np.dtype(self._core.dtype))
+    spacing = property(lambda self: tuple(self._core.spacing))
+    origin = property(lambda self: tuple(self._core.origin))
+    version = property(lambda self: self._core.version)
+
+    @property
+    def bounds(self) -> tuple[float, ...]:
+        nz, ny, nx = self.shape
+        o, s = self.origin, self.spacing
+        return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))
+
+    def _check(self, data, name):
+        data = check_volume_array(data, name)
+        if data.dtype != self.dtype:
+            raise TypeError(f"{name} dtype {data.dtype} differs from the volume's {self.dtype}")
+        return data
+
+    def write(self, data: np.ndarray) -> None:
+        """Replace the whole volume (visible at the next commit)."""
+        self._core.write(self._check(data, "data"))
+
+    def write_slab(self, z0: int, data: np.ndarray) -> None:
+        """Write cross-sections z0 .. z0 + data.shape[0] (visible at the next commit)."""
+        self._core.write_slab(int(z0), self._check(data, "slab"))
+
+    def write_brick(self, offset: Sequence[int], data: np.ndarray) -> None:
+        """Write a brick at voxel offset (x0, y0, z0) (visible at the next commit)."""
+        x0, y0, z0 = (int(v) for v in offset)
+        self._core.write_brick(x0, y0, z0, self._check(data, "brick"))
+
+    def commit(self) -> None:
+        self._core.commit()
+
+    def to_numpy(self) -> np.ndarray:
+        return self._core.to_numpy()
+
+
+class Device:
+    """The Cube-3 device. engine="fast" (optimised) or "sim" (faithful architectural simulation)."""
+
+    def __init__(self, engine: str = "fast", threads: int | None = None):
+        V.one_of("engine", engine, ENGINES)
+        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+            raise ValueError(f"threads = {threads!r} must be a positive integer or None")
+        self._core = _core.Device(engine, threads or 0)
+        self.engine = engine
+
+    @property
+    def threads(self) -> int:
+        return self._core.threads
+
+    def load_volume(self, array_or_path, spacing=None, origin=None, scalar_range=None) -> Volume:
+        """Put a volume on the device: a (nz, ny, nx) uint8/uint16/float32 array, or a file path."""
+        if isinstance(array_or_path, (str, os.PathLike)):
+            from .io import read_volume
+
+            data, file_spacing, file_origin = read_volume(array_or_path)
+            spacing = file_spacing if spacing is None else spacing
+            origin = file_origin if origin is None else origin
+        else:
+            data = array_or_path
+        data = check_volume_array(data)
+        spacing = V.positive_vec3("spacing", (1.0, 1.0, 1.0) if spacing is None else spacing)
+        origin = V.vec3("origin", (0.0, 0.0, 0.0) if origin is None else origin)
+        if scalar_range is None:
+            scalar_range = (float(data.min()), float(data.max()))
+        core = _core.Volume(data, spacing, origin)
+        return Volume(core, (float(scalar_range[0]), float(scalar_range[1])))
+
+    def render(self, volume: Volume, camera: Camera, width: int, height: int, *, mode: str = "composite",
+               transfer_function: TransferFunction | None = None, shading: bool | Shading = False,
+               gradient: str = "6", clip_planes=(), sample_distance: float | None = None,
+               depth_cue_weight: float = 0.99, opaque_threshold: float = 0.5) -> np.ndarray:
+        """One frame: (height, width, 4) float32 premultiplied RGBA, row 0 at the top."""
+        req = build_request(volume, camera, width, height, mode=mode, transfer_function=transfer_function,
+                            shading=shading, gradient=gradient, clip_planes=clip_planes,
+                            sample_distance=sample_distance, depth_cue_weight=depth_cue_weight,
+                            opaque_threshold=opaque_threshold)
+        return self._core.render(volume._core, req)
+
+    def stats(self) -> dict:
+        """Counters of the last frame (samples, rays, bus transfers, ...)."""
+        return dict(self._core.stats())
+
+
+def parse_clip_planes(clip_planes) -> list[tuple[tuple, tuple]]:
+    """Clip planes as (origin, normal) pairs or (a, b, c, d) with a x + b y + c z + d >= 0 kept."""
+    out = []
+    for i, p in enumerate(clip_planes or ()):
+        name = f"clip_planes[{i}]"
+        if len(p) == 4 and np.ndim(p[0]) == 0:
+            a, b, c, d = (V.finite_number(name, float(x)) for x in p)
+            n = np.array([a, b, c])
+            nn = float(np.dot(n, n))
+            if nn == 0:
+                raise ValueError(f"{name} = {tuple(p)} has a zero normal")
+            out.append((tuple(-d * n / nn), (a, b, c)))
+        elif len(p) == 2:
+            o = V.vec3(f"{name}.origin", p[0])
+            n = V.vec3(f"{name}.normal", p[1])
+            if not any(n):
+                raise ValueError(f"{name} has a zero normal")
+            out.append((o, n))
+        else:
+            raise ValueError(f"{name} must be (origin, normal) or (a, b, c, d), got {p!r}")
+    return out
+
+
+def build_request(volume: Volume, camera: Camera, width: int, height: int, *, mode="composite",
+                  transfer_function=None, shading=False, gradient="6", clip_planes=(),
+                  sample_distance=None, depth_cue_weight=0.99, opaque_threshold=0.5) -> "_core.RenderRequest":
+    """Validate render arguments and pack them into the device's register block."""
+    if not isinstance(volume, Volume):
+        raise TypeError(f"volume must be a cube3 Volume (from Device.load_volume), got {type(volume).__name__}")
+    if not isinstance(camera, Camera):
+        raise TypeError(f"camera must be a cube3.Camera, got {type(camera).__name__}")
+    width = V.image_side("width", width)
+    height = V.image_side("height", height)
+    V.one_of("mode", mode, MODES)
+    V.one_of("gradient", str(gradient), tuple(GRADIENTS))
+    tf = transfer_function if transfer_function is not None else TransferFunction()
+    if not isinstance(tf, TransferFunction):
+        raise TypeError(f"transfer_function must be a cube3.TransferFunction, got {type(tf).__name__}")
+    if isinstance(shading, Shading):
+        sh, enabled = shading, True
+    elif isinstance(shading, bool):
+        sh, enabled = Shading(), shading
+    else:
+        raise TypeError(f"shading must be a bool or cube3.Shading, got {shading!r}")
+    params = _core.RenderParams()
+    params.mode = getattr(_core.Mode, mode)
+    params.tf = tf.to_core(volume.scalar_range)
+    cs = _core.Shading()
+    cs.enabled = enabled
+    cs.ambient, cs.diffuse, cs.specular, cs.specular_power = sh.ambient, sh.diffuse, sh.specular, sh.specular_power
+    params.shading = cs
+    params.gradient = GRADIENTS[str(gradient)]
+    params.clip_planes = [_core.ClipPlane(o, n) for o, n in parse_clip_planes(clip_planes)]
+    if sample_distance is not None:
+        params.sample_distance = V.finite_number("sample_distance", sample_distance, lo=0, lo_open=True)
+    params.depth_cue_weight = V.finite_number("depth_cue_weight", depth_cue_weight, lo=0, hi=1, lo_open=True)
+    params.opaque_threshold = V.finite_number("opaque_threshold", opaque_threshold, lo=0, hi=1, lo_open=True)
+    cam = _core.Camera()
+    cam.position, cam.focal_point, cam.view_up = camera.position, camera.focal_point, camera.view_up
+    cam.view_angle, cam.parallel_projection, cam.parallel_scale = (
+        camera.view_angle, camera.parallel_projection, camera.parallel_scale)
+    req = _core.RenderRequest()
+    req.camera, req.width, req.height, req.params = cam, width, height, params
+    return req

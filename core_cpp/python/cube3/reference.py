@@ -1,0 +1,207 @@
+"""The float64 reference ray caster: docs/conventions.md as obvious numpy code.
+
+It is the oracle every engine is tested against, so it favours clarity over speed:
+all rays advance together one sample at a time. Fine for test-sized volumes and images.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .camera import Camera
+from .device import MODES, Shading, check_volume_array, parse_clip_planes
+from .transfer_function import TransferFunction
+
+
+def pixel_rays(camera: Camera, width: int, height: int):
+    """Origins and unit directions, each (height, width, 3), of VTK's camera."""
+    d = camera.direction
+    right = np.cross(d, camera.view_up)
+    right /= np.linalg.norm(right)
+    up = np.cross(right, d)
+    j = np.arange(width) + 0.5
+    i = np.arange(height) + 0.5
+    sx = (2.0 * j / width - 1.0) * (width / height)
+    sy = 1.0 - 2.0 * i / height
+    SX, SY = np.meshgrid(sx, sy)
+    offs = SX[..., None] * right + SY[..., None] * up
+    if camera.parallel_projection:
+        origins = np.asarray(camera.position) + camera.parallel_scale * offs
+        dirs = np.broadcast_to(d, origins.shape).copy()
+    else:
+        t = np.tan(np.radians(camera.view_angle) / 2.0)
+        dirs = d + t * offs
+        dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
+        origins = np.broadcast_to(np.asarray(camera.position, dtype=np.float64), dirs.shape).copy()
+    return origins, dirs
+
+
+def box_interval(origins, dirs, lo, hi, tol=0.0):
+    """Entry and exit t of each ray through the closed box [lo, hi] (t0 > t1 where missed).
+
+    A ray parallel to a face is inside when within tol of it (pixel centres exactly on a face)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / dirs
+        ta = (lo - origins) * inv
+        tb = (hi - origins) * inv
+    tmin = np.minimum(ta, tb)
+    tmax = np.maximum(ta, tb)
+    # Axis-parallel rays: inside the slab means unbounded, outside means missed.
+    par = dirs == 0
+    inside = (origins >= lo - tol) & (origins <= hi + tol)
+    tmin = np.where(par, np.where(inside, -np.inf, np.inf), tmin)
+    tmax = np.where(par, np.where(inside, np.inf, -np.inf), tmax)
+    return tmin.max(axis=-1), tmax.min(axis=-1)
+
+
+class Field:
+    """Tri-linear field of (v - lo) / (hi - lo) over a (nz, ny, nx) array, clamped to the box."""
+
+    def __init__(self, data: np.ndarray, spacing, origin, lo: float, hi: float):
+        self.u = (data.astype(np.float64) - lo) / (hi - lo)
+        self.spacing = np.asarray(spacing, dtype=np.float64)
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.n = np.array(data.shape[::-1])  # (nx, ny, nz)
+
+    def __call__(self, p: np.ndarray) -> np.ndarray:
+        g = (p - self.origin) / self.spacing
+        g = np.clip(g, 0.0, self.n - 1)
+        i0 = np.minimum(np.floor(g).astype(np.int64), np.maximum(self.n - 2, 0))
+        f = g - i0
+        i1 = np.minimum(i0 + 1, self.n - 1)
+        out = 0.0
+        for dx in (0, 1):
+            wx = f[..., 0] if dx else 1.0 - f[..., 0]
+            ix = i1[..., 0] if dx else i0[..., 0]
+            for dy in (0, 1):
+                wy = f[..., 1] if dy else 1.0 - f[..., 1]
+                iy = i1[..., 1] if dy else i0[..., 1]
+                for dz in (0, 1):
+                    wz = f[..., 2] if dz else 1.0 - f[..., 2]
+                    iz = i1[..., 2] if dz else i0[..., 2]
+                    out = out + wx * wy * wz * self.u[iz, iy, ix]
+        return out
+
+    def gradient(self, p: np.ndarray) -> np.ndarray:
+        g = np.empty(p.shape)
+        for a in range(3):
+            e = np.zeros(3)
+            e[a] = self.spacing[a]
+            g[..., a] = (self(p + e) - self(p - e)) / (2.0 * self.spacing[a])
+        return g
+
+
+def _table2d(tf: TransferFunction, u, gn):
+    t = tf.table2d
+    ng, nv = t.shape[:2]
+    fv = np.clip(u, 0, 1) * (nv - 1)
+    fg = np.clip(gn, 0, 1) * (ng - 1)
+    v0 = np.minimum(fv.astype(np.int64), nv - 2)
+    g0 = np.minimum(fg.astype(np.int64), ng - 2)
+    wv = (fv - v0)[..., None]
+    wg = (fg - g0)[..., None]
+    a0 = t[g0, v0] * (1 - wv) + t[g0, v0 + 1] * wv
+    a1 = t[g0 + 1, v0] * (1 - wv) + t[g0 + 1, v0 + 1] * wv
+    out = a0 * (1 - wg) + a1 * wg
+    return out[..., :3], out[..., 3]
+
+
+def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, *, spacing=(1, 1, 1),
+                     origin=(0, 0, 0), mode: str = "composite", transfer_function: TransferFunction | None = None,
+                     scalar_range=None, shading: bool | Shading = False, clip_planes=(),
+                     sample_distance: float | None = None, depth_cue_weight: float = 0.99,
+                     opaque_threshold: float = 0.5) -> np.ndarray:
+    """Render (height, width, 4) float64 premultiplied RGBA exactly as docs/conventions.md says."""
+    data = check_volume_array(data)
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r} is not one of {MODES}")
+    tf = transfer_function or TransferFunction()
+    if scalar_range is None:
+        scalar_range = (float(data.min()), float(data.max()))
+    lo, hi = tf.resolved_range(scalar_range)
+    sh = shading if isinstance(shading, Shading) else (Shading() if shading else None)
+    spacing = np.asarray(spacing, dtype=np.float64)
+    origin = np.asarray(origin, dtype=np.float64)
+    field = Field(data, spacing, origin, lo, hi)
+    dt = float(sample_distance) if sample_distance else float(spacing.min())
+    planes = parse_clip_planes(clip_planes)
+
+    o, d = pixel_rays(camera, width, height)
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    box_hi = origin + spacing * (np.array(data.shape[::-1]) - 1)
+    t0, t1 = box_interval(o, d, origin, box_hi, tol=1e-6 * spacing)
+    t0 = np.maximum(t0, 0.0)
+    hit = t1 >= t0
+    nsamp = np.zeros(len(t0), dtype=np.int64)
+    nsamp[hit] = np.floor((t1[hit] - t0[hit]) / dt + 1e-9).astype(np.int64) + 1
+    L = -camera.direction
+
+    n = o.shape[0]
+    C = np.zeros((n, 3))
+    A = np.zeros(n)
+    best = np.full(n, np.nan)
+    done = np.zeros(n, dtype=bool)
+    for k in range(int(nsamp.max()) if n else 0):
+        active = (k < nsamp) & ~done
+        if not active.any():
+            break
+        idx = np.nonzero(active)[0]
+        p = o[idx] + (t0[idx] + k * dt)[:, None] * d[idx]
+        keep = np.ones(len(idx), dtype=bool)
+        for po, pn in planes:
+            keep &= (p - po) @ np.asarray(pn) >= 0
+        idx, p = idx[keep], p[keep]
+        if not len(idx):
+            continue
+        u = np.clip(field(p), 0.0, 1.0)
+        if mode in ("mip", "minip"):
+            cur = best[idx]
+            better = np.isnan(cur) | ((u > cur) if mode == "mip" else (u < cur))
+            best[idx] = np.where(better, u, cur)
+            continue
+        if tf.table2d is not None:
+            rgb, a = _table2d(tf, u, np.linalg.norm(field.gradient(p), axis=-1) / tf.gradient_max)
+        else:
+            rgb, a = tf.eval(u)
+        if mode == "first_opaque":
+            sel = a >= opaque_threshold
+            idx, p, rgb = idx[sel], p[sel], rgb[sel]
+            if sh is not None and len(idx):
+                rgb = _shade(field, p, rgb, L, sh)
+            C[idx] = rgb
+            A[idx] = 1.0
+            done[idx] = True
+            continue
+        alpha = 1.0 - (1.0 - a) ** dt
+        if mode == "composite":
+            if sh is not None:
+                rgb = _shade(field, p, rgb, L, sh)
+            w = (1.0 - A[idx]) * alpha
+            C[idx] += w[:, None] * rgb
+            A[idx] += w
+        else:
+            w = np.ones(len(idx)) if mode == "xray" else depth_cue_weight ** (k * dt)
+            C[idx] += (w * alpha)[:, None] * rgb
+            A[idx] += w * alpha
+    if mode in ("mip", "minip"):
+        ok = ~np.isnan(best)
+        rgb, a = tf.eval(best[ok])
+        C[ok] = rgb * a[:, None]
+        A[ok] = a
+    out = np.concatenate([np.minimum(C, 1.0), np.minimum(A, 1.0)[:, None]], axis=1)
+    return out.reshape(height, width, 4)
+
+
+def _shade(field: Field, p, rgb, L, sh: Shading):
+    g = field.gradient(p)
+    gm = np.linalg.norm(g, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nl = np.abs((g @ L) / gm)
+    nl = np.where(gm > 0, nl, 0.0)
+    spec = np.where(gm > 0, nl ** sh.specular_power, 0.0)
+    return np.clip(rgb * (sh.ambient + sh.diffuse * nl)[:, None] + (sh.specular * spec)[:, None], 0.0, 1.0)
+
+
+def psnr(a: np.ndarray, b: np.ndarray, peak: float = 1.0) -> float:
+    """PSNR in dB between two images (inf when equal)."""
+    mse = float(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2))
+    return float("inf") if mse == 0 else 10.0 * np.log10(peak * peak / mse)

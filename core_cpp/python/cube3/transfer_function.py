@@ -1,0 +1,73 @@
+"""Transfer functions, mirroring vtkColorTransferFunction + vtkPiecewiseFunction."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate as V
+
+
+@dataclass(frozen=True, eq=False)
+class TransferFunction:
+    """Piecewise-linear colour points (x, r, g, b) and opacity points (x, a) over x in [0, 1].
+
+    x is the normalised scalar u = (v - lo) / (hi - lo) for range = (lo, hi); range=None uses
+    the volume's scalar range. Opacity is per unit world distance (VTK's scalar opacity unit
+    distance 1). An optional 2D table over (u, |grad u| / gradient_max), shaped
+    (n_gradient, n_value, 4) RGBA in [0, 1], replaces both functions.
+    """
+
+    color: object = ((0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0))
+    opacity: object = ((0.0, 0.0), (1.0, 1.0))
+    range: object = None
+    table2d: object = None
+    gradient_max: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "color", V.points("transfer_function.color", self.color, 4))
+        object.__setattr__(self, "opacity", V.points("transfer_function.opacity", self.opacity, 2))
+        if self.range is not None:
+            lo, hi = (V.finite_number("transfer_function.range", r) for r in self.range)
+            if not hi > lo:
+                raise ValueError(f"transfer_function.range = ({lo}, {hi}) must be increasing")
+            object.__setattr__(self, "range", (lo, hi))
+        if self.table2d is not None:
+            t = np.asarray(self.table2d, dtype=np.float32)
+            if t.ndim != 3 or t.shape[2] != 4 or t.shape[0] < 2 or t.shape[1] < 2:
+                raise ValueError(f"transfer_function.table2d must be (n_gradient, n_value, 4), got {t.shape}")
+            if not np.all(np.isfinite(t)) or t.min() < 0 or t.max() > 1:
+                raise ValueError("transfer_function.table2d values must be in [0, 1]")
+            object.__setattr__(self, "table2d", np.ascontiguousarray(t))
+            V.finite_number("transfer_function.gradient_max", self.gradient_max, lo=0, lo_open=True)
+
+    @classmethod
+    def grey_ramp(cls, opacity: float = 1.0, range=None) -> "TransferFunction":
+        """Linear grey colour, constant opacity: MIP of it is the normalised max."""
+        return cls(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, opacity), (1, opacity)], range=range)
+
+    def eval(self, u):
+        """Exact (r, g, b, a) at normalised scalars u (float64), clamped at the end points."""
+        u = np.asarray(u, dtype=np.float64)
+        c, o = self.color, self.opacity
+        rgb = np.stack([np.interp(u, c[:, 0], c[:, k]) for k in (1, 2, 3)], axis=-1)
+        return rgb, np.interp(u, o[:, 0], o[:, 1])
+
+    def resolved_range(self, scalar_range) -> tuple[float, float]:
+        lo, hi = self.range if self.range is not None else scalar_range
+        if not hi > lo:
+            hi = lo + 1.0
+        return float(lo), float(hi)
+
+    def to_core(self, scalar_range):
+        from . import _core
+
+        tf = _core.TransferFunction()
+        tf.color = [tuple(r) for r in self.color.tolist()]
+        tf.opacity = [tuple(r) for r in self.opacity.tolist()]
+        tf.range_lo, tf.range_hi = self.resolved_range(scalar_range)
+        if self.table2d is not None:
+            tf.table2d = self.table2d.reshape(-1).tolist()
+            tf.table2d_ng, tf.table2d_nv = int(self.table2d.shape[0]), int(self.table2d.shape[1])
+            tf.gradient_max = float(self.gradient_max)
+        return tf

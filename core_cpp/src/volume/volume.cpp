@@ -1,0 +1,153 @@
+// Double-buffered volume memory (cube3/volume.hpp).
+#include "cube3/volume.hpp"
+
+#include <cstring>
+#include <new>
+#include <sstream>
+#include <stdexcept>
+
+namespace cube3 {
+namespace {
+
+std::shared_ptr<std::byte[]> allocate(size_t bytes) {
+  void* p = ::operator new[](bytes ? bytes : 1, std::align_val_t(64));
+  return std::shared_ptr<std::byte[]>(static_cast<std::byte*>(p), [](std::byte* q) {
+    ::operator delete[](q, std::align_val_t(64));
+  });
+}
+
+// Copies box `b` from src to dst (both full volumes of desc).
+void copy_box(const VolumeDesc& d, const std::byte* src, std::byte* dst, const Box& b) {
+  const size_t es = dtype_size(d.dtype);
+  const size_t row = size_t(b.x1 - b.x0) * es;
+  for (int z = b.z0; z < b.z1; ++z)
+    for (int y = b.y0; y < b.y1; ++y) {
+      const size_t off = ((size_t(z) * d.ny + y) * d.nx + b.x0) * es;
+      std::memcpy(dst + off, src + off, row);
+    }
+}
+
+}  // namespace
+
+void VolumeDesc::validate() const {
+  if (nx <= 0 || ny <= 0 || nz <= 0) {
+    std::ostringstream m;
+    m << "volume dims (nz, ny, nx) = (" << nz << ", " << ny << ", " << nx << ") must all be positive";
+    throw std::invalid_argument(m.str());
+  }
+  if (double(nx) * ny * nz * dtype_size(dtype) > double(kMaxVolumeBytes)) {
+    std::ostringstream m;
+    m << "volume of " << nz << " x " << ny << " x " << nx << " " << dtype_name(dtype)
+      << " exceeds the device limit of " << (kMaxVolumeBytes >> 30) << " GiB";
+    throw std::invalid_argument(m.str());
+  }
+  for (int i = 0; i < 3; ++i)
+    if (!std::isfinite(spacing[i]) || spacing[i] <= 0.0)
+      throw std::invalid_argument("volume spacing must be finite and positive");
+  if (!finite(origin)) throw std::invalid_argument("volume origin must be finite");
+}
+
+double VolumeData::at(int x, int y, int z) const {
+  const size_t i = (size_t(z) * desc.ny + y) * desc.nx + x;
+  switch (desc.dtype) {
+    case DType::U8: return as<uint8_t>()[i];
+    case DType::U16: return as<uint16_t>()[i];
+    case DType::F32: return as<float>()[i];
+  }
+  return 0.0;
+}
+
+Volume::Volume(const VolumeDesc& desc) : desc_(desc) {
+  desc_.validate();
+  front_ = std::make_shared<VolumeData>();
+  front_->desc = desc_;
+  front_->version = 1;
+  front_->storage = allocate(desc_.bytes());
+  std::memset(front_->storage.get(), 0, desc_.bytes());
+  front_->dirty = {Box{0, 0, 0, desc_.nx, desc_.ny, desc_.nz}};
+}
+
+void Volume::prepare_back_locked(std::unique_lock<std::mutex>&) {
+  if (back_) return;
+  // Reuse the previous front once no render holds it; otherwise take fresh memory.
+  if (spare_ && spare_.use_count() == 1) {
+    back_ = std::move(spare_);
+    for (const Box& b : spare_stale_) copy_box(desc_, front_->storage.get(), back_->storage.get(), b);
+  } else {
+    back_ = std::make_shared<VolumeData>();
+    back_->desc = desc_;
+    back_->storage = allocate(desc_.bytes());
+    std::memcpy(back_->storage.get(), front_->storage.get(), desc_.bytes());
+  }
+  spare_.reset();
+  spare_stale_.clear();
+}
+
+void Volume::write(const void* data, size_t bytes) {
+  write_brick(Box{0, 0, 0, desc_.nx, desc_.ny, desc_.nz}, data, bytes);
+}
+
+void Volume::write_slab(int z0, int nz, const void* data, size_t bytes) {
+  if (z0 < 0 || nz <= 0 || z0 + nz > desc_.nz) {
+    std::ostringstream m;
+    m << "slab z0 = " << z0 << ", nz = " << nz << " is outside the volume's " << desc_.nz
+      << " cross-sections";
+    throw std::invalid_argument(m.str());
+  }
+  write_brick(Box{0, 0, z0, desc_.nx, desc_.ny, z0 + nz}, data, bytes);
+}
+
+void Volume::write_brick(const Box& b, const void* data, size_t bytes) {
+  if (b.x0 < 0 || b.y0 < 0 || b.z0 < 0 || b.x1 > desc_.nx || b.y1 > desc_.ny || b.z1 > desc_.nz ||
+      b.empty()) {
+    std::ostringstream m;
+    m << "brick [" << b.x0 << ":" << b.x1 << ", " << b.y0 << ":" << b.y1 << ", " << b.z0 << ":"
+      << b.z1 << "] is empty or outside the volume (" << desc_.nx << ", " << desc_.ny << ", "
+      << desc_.nz << ")";
+    throw std::invalid_argument(m.str());
+  }
+  const size_t es = dtype_size(desc_.dtype);
+  const size_t bw = size_t(b.x1 - b.x0), bh = size_t(b.y1 - b.y0), bd = size_t(b.z1 - b.z0);
+  if (bytes != bw * bh * bd * es) {
+    std::ostringstream m;
+    m << "brick of " << bd << " x " << bh << " x " << bw << " " << dtype_name(desc_.dtype)
+      << " needs " << bw * bh * bd * es << " bytes, got " << bytes;
+    throw std::invalid_argument(m.str());
+  }
+  std::unique_lock<std::mutex> lock(mu_);
+  prepare_back_locked(lock);
+  auto* dst = back_->storage.get();
+  const auto* src = static_cast<const std::byte*>(data);
+  for (size_t z = 0; z < bd; ++z)
+    for (size_t y = 0; y < bh; ++y) {
+      const size_t off = (((b.z0 + z) * desc_.ny + (b.y0 + y)) * desc_.nx + b.x0) * es;
+      std::memcpy(dst + off, src + (z * bh + y) * bw * es, bw * es);
+    }
+  pending_.push_back(b);
+}
+
+void Volume::commit() {
+  std::unique_lock<std::mutex> lock(mu_);
+  if (!back_) return;
+  back_->desc = desc_;
+  back_->parent_version = front_->version;
+  back_->version = front_->version + 1;
+  back_->dirty = pending_;
+  spare_ = std::move(front_);
+  spare_stale_ = std::move(pending_);
+  pending_.clear();
+  front_ = std::move(back_);
+  back_.reset();
+}
+
+std::shared_ptr<const VolumeData> Volume::snapshot() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return front_;
+}
+
+bool Volume::has_pending_writes() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return !pending_.empty();
+}
+
+}  // namespace cube3

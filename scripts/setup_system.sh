@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# System packages the build and tests need (Debian). Installs only what is missing.
+set -euo pipefail
+need=()
+command -v cmake >/dev/null || need+=(cmake)
+command -v ninja >/dev/null || need+=(ninja-build)
+command -v g++ >/dev/null || need+=(g++)
+command -v go >/dev/null || need+=(golang-go)
+python3 -c "import venv, ensurepip" 2>/dev/null || need+=(python3-venv)
+[ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
+[ -n "$(ls /usr/lib/x86_64-linux-gnu/libgtest.a /usr/lib/*/libgtest.a 2>/dev/null)" ] || need+=(libgtest-dev)
+if [ ${#need[@]} -gt 0 ]; then
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO=sudo
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${need[@]}"
+fi

@@ -1,0 +1,79 @@
+"""Server assembly: create_server() builds a grpc.aio server; serve() runs it until a signal."""
+from __future__ import annotations
+
+import asyncio
+import logging
+import signal
+
+import grpc
+from grpc_health.v1 import health, health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha import reflection
+
+from cube3.v1 import acquisition_pb2, acquisition_pb2_grpc, render_pb2, render_pb2_grpc
+
+from .servicers import AcquisitionServicer, RenderServicer
+
+log = logging.getLogger("cube3.server")
+
+SERVICE_NAMES = (
+    render_pb2.DESCRIPTOR.services_by_name["RenderService"].full_name,
+    acquisition_pb2.DESCRIPTOR.services_by_name["AcquisitionService"].full_name,
+)
+
+
+class Server:
+    """A running server: the grpc.aio server, its health servicer and bound port."""
+
+    def __init__(self, server: grpc.aio.Server, health_servicer: health.HealthServicer, port: int):
+        self.grpc = server
+        self.health = health_servicer
+        self.port = port
+
+    async def start(self) -> None:
+        await self.grpc.start()
+        for name in ("",) + SERVICE_NAMES:
+            await self._set(name, health_pb2.HealthCheckResponse.SERVING)
+
+    async def stop(self, grace: float = 5.0, drain: float = 0.0) -> None:
+        """Graceful stop: report NOT_SERVING, keep accepting for `drain` seconds so health
+        checkers and load balancers notice, then give in-flight calls `grace` seconds."""
+        for name in ("",) + SERVICE_NAMES:
+            await self._set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
+        if drain > 0:
+            await asyncio.sleep(drain)
+        await self.grpc.stop(grace)
+
+    async def _set(self, name, status):
+        res = self.health.set(name, status)
+        if asyncio.iscoroutine(res):
+            await res
+
+
+def create_server(address: str = "127.0.0.1:50051") -> Server:
+    """Build (not start) a server bound to address; port 0 picks a free port."""
+    server = grpc.aio.server()
+    render_pb2_grpc.add_RenderServiceServicer_to_server(RenderServicer(), server)
+    acquisition_pb2_grpc.add_AcquisitionServiceServicer_to_server(AcquisitionServicer(), server)
+    health_servicer = health.aio.HealthServicer() if hasattr(health, "aio") else health.HealthServicer()
+    health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
+    names = SERVICE_NAMES + (health_pb2.DESCRIPTOR.services_by_name["Health"].full_name, reflection.SERVICE_NAME)
+    reflection.enable_server_reflection(names, server)
+    port = server.add_insecure_port(address)
+    if port == 0:
+        raise OSError(f"cannot bind {address}")
+    return Server(server, health_servicer, port)
+
+
+async def serve(host: str = "127.0.0.1", port: int = 50051, grace: float = 5.0, drain: float = 1.0) -> None:
+    """Run until SIGINT/SIGTERM, then stop gracefully."""
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    srv = create_server(f"{host}:{port}")
+    await srv.start()
+    print(f"cube3 server listening on {host}:{srv.port}", flush=True)
+    await stop.wait()
+    log.info("shutting down: NOT_SERVING, %.1f s drain, %.1f s grace", drain, grace)
+    print("cube3 server shutting down", flush=True)
+    await srv.stop(grace, drain)

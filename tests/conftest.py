@@ -1,0 +1,79 @@
+"""Shared fixtures: a real `cube3 serve` on a free localhost port, and tool lookup."""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import grpc
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def find_tool(*names: str) -> str | None:
+    """A Go-installed tool on PATH, in $GOBIN or in ~/go/bin."""
+    dirs = [os.environ.get("GOBIN", ""), os.path.expanduser("~/go/bin"), str(REPO / "build" / "gobin")]
+    for name in names:
+        found = shutil.which(name)
+        if found:
+            return found
+        for d in dirs:
+            p = os.path.join(d, name) if d else ""
+            if p and os.access(p, os.X_OK):
+                return p
+    return None
+
+
+class ServerProcess:
+    """`cube3 serve --port 0` in a subprocess; the port is read from its first line."""
+
+    def __init__(self, *extra: str):
+        cmd = [sys.executable, "-m", "cube3.cli", "serve", "--port", "0", "--grace", "2", "--drain", "0", *extra]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        deadline = time.monotonic() + 60
+        self.port = None
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                break
+            self.lines.append(line)
+            m = re.search(r"listening on [\d.]+:(\d+)", line)
+            if m:
+                self.port = int(m.group(1))
+                break
+        if self.port is None:
+            self.proc.kill()
+            raise RuntimeError("server did not start:\n" + "".join(self.lines) + self.proc.stdout.read())
+        self.address = f"127.0.0.1:{self.port}"
+
+    def stop(self, sig=signal.SIGTERM, timeout: float = 20.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            rc = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait()
+        self.proc.stdout.close()
+        return rc
+
+
+@pytest.fixture
+def server():
+    srv = ServerProcess()
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture
+def channel(server):
+    with grpc.insecure_channel(server.address) as ch:
+        grpc.channel_ready_future(ch).result(timeout=20)
+        yield ch

@@ -1,0 +1,83 @@
+"""Engines against the float64 reference (cube3.reference) on fresh random inputs.
+
+Bounds per mode are stated here. The sim engine joins these tests once it exists.
+"""
+import numpy as np
+import pytest
+
+from cube3 import Camera, Device, TransferFunction
+from cube3.reference import psnr, render_reference
+
+MODES = ["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"]
+# PSNR bound (dB) per engine: the first fast engine computes in double, as the reference.
+BOUND_DB = {"fast": 80.0}
+
+
+def random_case(rng, dtype):
+    shape = tuple(int(v) for v in rng.integers(6, 20, size=3))
+    hi = {np.uint8: 255, np.uint16: 65535, np.float32: 1.0}[dtype]
+    data = (rng.random(shape) * hi).astype(dtype)
+    spacing = tuple(float(v) for v in rng.uniform(0.5, 2.0, size=3))
+    origin = tuple(float(v) for v in rng.uniform(-5, 5, size=3))
+    return data, spacing, origin
+
+
+def random_camera(rng, bounds, parallel):
+    return Camera.framing(bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-80, 80)),
+                          parallel=parallel, zoom=float(rng.uniform(0.8, 1.5)))
+
+
+def random_tf(rng):
+    xs = np.sort(rng.choice(np.linspace(0.05, 0.95, 19), size=3, replace=False))
+    color = [(0, *rng.random(3))] + [(x, *rng.random(3)) for x in xs] + [(1, *rng.random(3))]
+    opacity = [(0, 0.0), (float(xs[1]), float(rng.uniform(0.2, 0.9))), (1, float(rng.uniform(0.5, 1.0)))]
+    return TransferFunction(color=color, opacity=opacity)
+
+
+@pytest.mark.parametrize("engine", ["fast"])
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+@pytest.mark.parametrize("parallel", [True, False])
+def test_engine_matches_reference(engine, mode, dtype, parallel):
+    rng = np.random.default_rng()
+    data, spacing, origin = random_case(rng, dtype)
+    dev = Device(engine=engine)
+    vol = dev.load_volume(data, spacing=spacing, origin=origin)
+    cam = random_camera(rng, vol.bounds, parallel)
+    tf = random_tf(rng)
+    shading = mode in ("composite", "first_opaque") and bool(rng.integers(2))
+    kw = dict(mode=mode, transfer_function=tf, shading=shading, sample_distance=float(min(spacing) * 0.7))
+    img = dev.render(vol, cam, 40, 32, **kw)
+    ref = render_reference(data, cam, 40, 32, spacing=spacing, origin=origin, **kw)
+    assert img.shape == (32, 40, 4) and img.dtype == np.float32
+    assert psnr(img, ref) >= BOUND_DB[engine], f"{engine} {mode}: PSNR {psnr(img, ref):.1f} dB"
+
+
+def test_clip_plane_halves_the_image():
+    rng = np.random.default_rng()
+    data = (rng.random((10, 10, 10)) * 255).astype(np.uint8)
+    dev = Device()
+    vol = dev.load_volume(data)
+    cam = Camera(position=(4.5, 4.5, 40), focal_point=(4.5, 4.5, 4.5), parallel_projection=True, parallel_scale=5)
+    tf = TransferFunction.grey_ramp(range=(0, 255))
+    clip = [((4.5, 0, 0), (1, 0, 0))]  # keep x >= 4.5
+    img = dev.render(vol, cam, 10, 10, mode="mip", transfer_function=tf, clip_planes=clip)
+    ref = render_reference(data, cam, 10, 10, mode="mip", transfer_function=tf, clip_planes=clip)
+    assert np.all(img[:, :5, 3] == 0) and np.all(img[:, 5:, 3] > 0)
+    np.testing.assert_allclose(img, ref, atol=1e-6)
+
+
+def test_partial_update_equals_full_reload():
+    rng = np.random.default_rng()
+    a = (rng.random((16, 12, 10)) * 65535).astype(np.uint16)
+    b = a.copy()
+    b[4:8] = (rng.random((4, 12, 10)) * 65535).astype(np.uint16)
+    dev = Device()
+    vol = dev.load_volume(a, scalar_range=(0, 65535))
+    cam = Camera.framing(vol.bounds, azimuth=40, elevation=25)
+    before = dev.render(vol, cam, 24, 24)
+    vol.write_slab(4, b[4:8])
+    np.testing.assert_array_equal(dev.render(vol, cam, 24, 24), before)  # not committed yet
+    vol.commit()
+    fresh = dev.load_volume(b, scalar_range=(0, 65535))
+    np.testing.assert_array_equal(dev.render(vol, cam, 24, 24), dev.render(fresh, cam, 24, 24))
