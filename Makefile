@@ -3,11 +3,12 @@
 #   make test   set up, build, and run every test (C++ ctest + pytest)
 SHELL := /bin/bash
 VENV ?= .venv
-PY := $(VENV)/bin/python
+VENV_ABS := $(abspath $(VENV))
+PY := $(VENV_ABS)/bin/python
 PIP := $(PY) -m pip
 GOBIN := $(CURDIR)/build/gobin
 export GOBIN
-export PATH := $(GOBIN):$(CURDIR)/$(VENV)/bin:$(PATH)
+export PATH := $(GOBIN):$(VENV_ABS)/bin:$(PATH)
 JOBS ?= $(shell nproc)
 
 .PHONY: setup system venv tools build cpp-test py-test test demo dev clean lint
@@ -15,14 +16,14 @@ JOBS ?= $(shell nproc)
 system:
 	bash scripts/setup_system.sh
 
-$(VENV)/.deps: pyproject.toml
+$(VENV_ABS)/.deps: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q "scikit-build-core>=0.10" "pybind11>=2.13" "grpcio-tools>=1.66" \
 	  $$($(PY) scripts/deps.py)
 	touch $@
 
-venv: $(VENV)/.deps
+venv: $(VENV_ABS)/.deps
 
 tools: $(GOBIN)/grpcurl $(GOBIN)/grpc_health_probe
 $(GOBIN)/grpcurl:
@@ -43,7 +44,7 @@ cpp-test:
 	cd build/ctest && ctest --output-on-failure -j $(JOBS)
 
 py-test:
-	cd tests && ../$(PY) -m pytest -q -p no:cacheprovider
+	cd tests && $(PY) -m pytest -q -p no:cacheprovider
 
 test: setup build cpp-test py-test
 
@@ -52,7 +53,7 @@ demo: setup build
 
 # Developer build: _core and the gRPC code in the source tree; run pytest with PYTHONPATH=build/devpath.
 dev: venv
-	cmake -S . -B build/dev -G Ninja -DCUBE3_INPLACE=ON -DPython_EXECUTABLE=$(CURDIR)/$(PY) \
+	cmake -S . -B build/dev -G Ninja -DCUBE3_INPLACE=ON -DPython_EXECUTABLE=$(PY) \
 	  -Dpybind11_DIR=$$($(PY) -c 'import pybind11; print(pybind11.get_cmake_dir())') > /dev/null
 	cmake --build build/dev -j $(JOBS)
 	mkdir -p build/devpath
@@ -62,7 +63,7 @@ dev: venv
 	ln -sfn $(CURDIR)/bench build/devpath/cube3_bench
 
 lint:
-	$(VENV)/bin/hadolint docker/Dockerfile
+	$(VENV_ABS)/bin/hadolint docker/Dockerfile
 
 clean:
 	rm -rf build core_cpp/python/cube3/_core*.so core_cpp/python/cube3/v1
