@@ -6,6 +6,9 @@ project(cube3 VERSION 0.1.0 LANGUAGES CXX)
 
 option(CUBE3_BUILD_TESTS "Build the GoogleTest unit tests (ctest)" OFF)
 option(CUBE3_BUILD_PYTHON "Build the pybind11 module and generated gRPC code" ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
 option(CUBE3_INPLACE "Put _core and the generated gRPC code into the source tree (developer build)" OFF)
 
 add_subdirectory(core_cpp)

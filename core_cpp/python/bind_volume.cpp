@@ -43,9 +43,10 @@ void bind_volume(pyb::module_& m) {
              d.origin = origin;
              auto v = std::make_shared<Volume>(d);
              auto c = pyb::array::ensure(data, pyb::array::c_style);
+             const void* p = c.data();
              {
                pyb::gil_scoped_release release;
-               v->write(c.data(), d.bytes());
+               v->write(p, d.bytes());
                v->commit();
              }
              return v;
@@ -68,8 +69,10 @@ void bind_volume(pyb::module_& m) {
                  << ") differs from the volume's (" << d.nz << ", " << d.ny << ", " << d.nx << ")";
                throw pyb::value_error(s.str());
              }
+             const void* p = c.data();
+             const size_t n = size_t(c.nbytes());
              pyb::gil_scoped_release release;
-             v.write(c.data(), c.nbytes());
+             v.write(p, n);
            })
       .def("write_slab", [](Volume& v, int z0, pyb::array a) {
              auto c = checked(v, a, "slab");
@@ -80,14 +83,19 @@ void bind_volume(pyb::module_& m) {
                  << "), the volume's are (" << d.ny << ", " << d.nx << ")";
                throw pyb::value_error(s.str());
              }
+             const void* p = c.data();
+             const size_t n = size_t(c.nbytes());
+             const int nz = int(c.shape(0));
              pyb::gil_scoped_release release;
-             v.write_slab(z0, int(c.shape(0)), c.data(), c.nbytes());
+             v.write_slab(z0, nz, p, n);
            })
       .def("write_brick", [](Volume& v, int x0, int y0, int z0, pyb::array a) {
              auto c = checked(v, a, "brick");
              Box b{x0, y0, z0, x0 + int(c.shape(2)), y0 + int(c.shape(1)), z0 + int(c.shape(0))};
+             const void* p = c.data();
+             const size_t n = size_t(c.nbytes());
              pyb::gil_scoped_release release;
-             v.write_brick(b, c.data(), c.nbytes());
+             v.write_brick(b, p, n);
            })
       .def("commit", &Volume::commit, pyb::call_guard<pyb::gil_scoped_release>())
       .def("has_pending_writes", &Volume::has_pending_writes)
