@@ -11,7 +11,7 @@ export GOBIN
 export PATH := $(GOBIN):$(VENV_ABS)/bin:$(PATH)
 JOBS ?= $(shell nproc)
 
-.PHONY: setup system venv tools build cpp-test py-test test demo dev clean lint
+.PHONY: setup system venv tools build cpp-test cpp-sanitize py-test test demo dev clean lint
 
 system:
 	bash scripts/setup_system.sh
@@ -43,10 +43,17 @@ cpp-test:
 	cmake --build build/ctest -j $(JOBS)
 	cd build/ctest && ctest --output-on-failure -j $(JOBS)
 
+# The C++ units again under AddressSanitizer + UndefinedBehaviorSanitizer.
+cpp-sanitize:
+	cmake -S core_cpp -B build/asan -G Ninja -DCUBE3_BUILD_TESTS=ON -DCUBE3_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo > /dev/null
+	cmake --build build/asan -j $(JOBS)
+	cd build/asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+	  ctest --output-on-failure -j $(JOBS)
+
 py-test:
 	cd tests && $(PY) -m pytest -q -p no:cacheprovider
 
-test: setup build cpp-test py-test
+test: setup build cpp-test cpp-sanitize py-test
 
 demo: setup build
 	$(PY) -m cube3_client.demo
