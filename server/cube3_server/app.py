@@ -4,6 +4,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import signal
+from pathlib import Path
 
 import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
@@ -11,6 +12,9 @@ from grpc_reflection.v1alpha import reflection
 
 from cube3.v1 import acquisition_pb2, acquisition_pb2_grpc, render_pb2, render_pb2_grpc
 
+from .auth import BearerTokenInterceptor
+from .config import SERVER_KEEPALIVE_OPTIONS, ServerConfig
+from .host import Host
 from .servicers import AcquisitionServicer, RenderServicer
 
 log = logging.getLogger("cube3.server")
@@ -24,12 +28,14 @@ SERVICE_NAMES = (
 class Server:
     """A running server: the grpc.aio server, its health servicer and bound port."""
 
-    def __init__(self, server: grpc.aio.Server, health_servicer: health.HealthServicer, port: int):
+    def __init__(self, server: grpc.aio.Server, health_servicer: health.HealthServicer, port: int, host: Host):
         self.grpc = server
         self.health = health_servicer
         self.port = port
+        self.host = host
 
     async def start(self) -> None:
+        await self.host.start()
         await self.grpc.start()
         for name in ("",) + SERVICE_NAMES:
             await self._set(name, health_pb2.HealthCheckResponse.SERVING)
@@ -42,6 +48,7 @@ class Server:
         if drain > 0:
             await asyncio.sleep(drain)
         await self.grpc.stop(grace)
+        await self.host.stop()
 
     async def _set(self, name, status):
         res = self.health.set(name, status)
@@ -49,28 +56,46 @@ class Server:
             await res
 
 
-def create_server(address: str = "127.0.0.1:50051") -> Server:
+def create_server(address: str = "127.0.0.1:50051", config: ServerConfig | None = None) -> Server:
     """Build (not start) a server bound to address; port 0 picks a free port."""
-    server = grpc.aio.server()
-    render_pb2_grpc.add_RenderServiceServicer_to_server(RenderServicer(), server)
-    acquisition_pb2_grpc.add_AcquisitionServiceServicer_to_server(AcquisitionServicer(), server)
+    config = config or ServerConfig.default()
+    lim = config.limits
+    options = [
+        # Receive: one data chunk plus its message fields, no more (the default is 4 MiB).
+        ("grpc.max_receive_message_length", lim.max_receive_bytes),
+        # Send: the largest frame (max_image_side^2 RGBA float EXR) fits.
+        ("grpc.max_send_message_length", lim.max_image_side ** 2 * 16 + (1 << 20)),
+        *SERVER_KEEPALIVE_OPTIONS,
+    ]
+    interceptors = [BearerTokenInterceptor(config.token)] if config.token else []
+    server = grpc.aio.server(options=options, interceptors=interceptors)
+    host = Host(config)
+    render_pb2_grpc.add_RenderServiceServicer_to_server(RenderServicer(host), server)
+    acquisition_pb2_grpc.add_AcquisitionServiceServicer_to_server(AcquisitionServicer(host), server)
     health_servicer = health.aio.HealthServicer() if hasattr(health, "aio") else health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
     names = SERVICE_NAMES + (health_pb2.DESCRIPTOR.services_by_name["Health"].full_name, reflection.SERVICE_NAME)
     reflection.enable_server_reflection(names, server)
-    port = server.add_insecure_port(address)
+    if config.tls_cert or config.tls_key:
+        if not (config.tls_cert and config.tls_key):
+            raise ValueError("TLS needs both --tls-cert and --tls-key")
+        creds = grpc.ssl_server_credentials([(Path(config.tls_key).read_bytes(), Path(config.tls_cert).read_bytes())])
+        port = server.add_secure_port(address, creds)
+    else:
+        port = server.add_insecure_port(address)
     if port == 0:
         raise OSError(f"cannot bind {address}")
-    return Server(server, health_servicer, port)
+    return Server(server, health_servicer, port, host)
 
 
-async def serve(host: str = "127.0.0.1", port: int = 50051, grace: float = 5.0, drain: float = 1.0) -> None:
+async def serve(host: str = "127.0.0.1", port: int = 50051, grace: float = 5.0, drain: float = 1.0,
+                config: ServerConfig | None = None) -> None:
     """Run until SIGINT/SIGTERM, then stop gracefully."""
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
-    srv = create_server(f"{host}:{port}")
+    srv = create_server(f"{host}:{port}", config)
     await srv.start()
     print(f"cube3 server listening on {host}:{srv.port}", flush=True)
     await stop.wait()

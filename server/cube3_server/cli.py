@@ -19,6 +19,18 @@ def register(sub) -> None:
     p.add_argument("--grace", type=float, default=5.0, help="seconds in-flight calls get at shutdown")
     p.add_argument("--drain", type=float, default=1.0,
                    help="seconds health reports NOT_SERVING before the listener closes (default 1)")
+    p.add_argument("--record-dir", default=None,
+                   help="folder for time-series recordings (OME-Zarr); reopened at start (default: a temporary folder)")
+    p.add_argument("--data-root", default=None, help="LoadVolume paths are confined to this folder")
+    p.add_argument("--token", default=None, help="require 'authorization: Bearer TOKEN' on every rpc but health "
+                   "(or set CUBE3_TOKEN)")
+    p.add_argument("--tls-cert", default=None, help="PEM certificate chain (with --tls-key: serve TLS)")
+    p.add_argument("--tls-key", default=None, help="PEM private key")
+    p.add_argument("--max-sessions", type=int, default=64)
+    p.add_argument("--max-session-mb", type=float, default=2048, help="voxel MiB one session may load")
+    p.add_argument("--idle-timeout", type=float, default=600, help="seconds before an unused session closes")
+    p.add_argument("--chunk-mb", type=float, default=4, help="largest data chunk per message, MiB (1..16)")
+    p.add_argument("--render-workers", type=int, default=1, help="frames rendered at once (each on cores/N threads)")
     p.set_defaults(run=run)
 
 
@@ -26,10 +38,28 @@ def run(args) -> int:
     import asyncio
     import logging
 
+    import os
+    from pathlib import Path
+
     from .app import serve
+    from .config import Limits, MiB, ServerConfig
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port {args.port} must be in 0..65535")
-    asyncio.run(serve(args.host, args.port, args.grace, args.drain))
+    if not 1 <= args.chunk_mb <= 16:
+        raise ValueError(f"--chunk-mb {args.chunk_mb} must be in 1..16")
+    for name in ("max_sessions", "render_workers"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} {getattr(args, name)} must be >= 1")
+    for name in ("max_session_mb", "idle_timeout"):
+        if not getattr(args, name) > 0:
+            raise ValueError(f"--{name.replace('_', '-')} {getattr(args, name)} must be > 0")
+    limits = Limits(max_sessions=args.max_sessions, max_session_bytes=int(args.max_session_mb * MiB),
+                    idle_timeout_s=args.idle_timeout, max_chunk_bytes=int(args.chunk_mb * MiB))
+    config = ServerConfig(limits=limits, record_dir=Path(args.record_dir) if args.record_dir else None,
+                          data_root=Path(args.data_root) if args.data_root else None,
+                          token=args.token or os.environ.get("CUBE3_TOKEN") or None,
+                          tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers)
+    asyncio.run(serve(args.host, args.port, args.grace, args.drain, config))
     return 0

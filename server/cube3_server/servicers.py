@@ -1,14 +1,139 @@
-"""gRPC servicers: thin adapters from messages to the host's plain functions."""
+"""gRPC servicers: thin adapters from messages to the host's plain methods (host.py).
+
+Each method translates a request, calls the host, and turns the host's errors into
+status codes (errors.status_of); anything unexpected is logged and answers INTERNAL.
+"""
 from __future__ import annotations
+
+import functools
+import inspect
+import logging
 
 import grpc
 
-from cube3.v1 import acquisition_pb2_grpc, render_pb2_grpc
+from cube3.v1 import acquisition_pb2 as apb
+from cube3.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
+
+from . import params as P
+from .errors import InvalidArgument, status_of
+
+log = logging.getLogger("cube3.rpc")
+
+
+async def _abort(context, exc: BaseException):
+    st = status_of(exc)
+    if st is None:
+        log.exception("internal error", exc_info=exc)
+        st = (grpc.StatusCode.INTERNAL, f"internal error: {type(exc).__name__}")
+    await context.abort(*st)
+
+
+def adapt(fn):
+    """Map host exceptions to status codes for unary and streaming handlers alike."""
+    if inspect.isasyncgenfunction(fn):
+        @functools.wraps(fn)
+        async def gen(self, request, context):
+            try:
+                async for item in fn(self, request, context):
+                    yield item
+            except (grpc.aio.AbortError, GeneratorExit):
+                raise
+            except Exception as exc:
+                await _abort(context, exc)
+        return gen
+
+    @functools.wraps(fn)
+    async def unary(self, request, context):
+        try:
+            return await fn(self, request, context)
+        except grpc.aio.AbortError:
+            raise
+        except Exception as exc:
+            await _abort(context, exc)
+    return unary
+
+
+def frame_message(r, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0) -> pb.Frame:
+    return pb.Frame(sequence=sequence, time_step=step, width=r.width, height=r.height,
+                    format=P.FORMAT_ENUM[r.format], data=r.data, render_ms=r.render_ms, encode_ms=r.encode_ms,
+                    interactive=interactive, quality=r.quality, params_generation=generation)
 
 
 class RenderServicer(render_pb2_grpc.RenderServiceServicer):
-    """RenderService; each method still answers UNIMPLEMENTED until the host is built."""
+    def __init__(self, host):
+        self.host = host
+
+    @adapt
+    async def OpenSession(self, request, context):
+        s = self.host.open_session(request.client_name)
+        lim = self.host.limits
+        return pb.OpenSessionResponse(session_id=s.id, limits=pb.SessionLimits(
+            max_sessions=lim.max_sessions, max_bytes=lim.max_session_bytes, idle_timeout_s=lim.idle_timeout_s,
+            max_chunk_bytes=lim.max_chunk_bytes))
+
+    @adapt
+    async def CloseSession(self, request, context):
+        self.host.close_session(request.session_id)
+        return pb.CloseSessionResponse()
+
+    @adapt
+    async def UploadVolume(self, request_iterator, context):
+        it = request_iterator.__aiter__()
+        try:
+            first = await it.__anext__()
+        except StopAsyncIteration:
+            raise InvalidArgument("UploadVolume stream is empty; the first message must be a header") from None
+        if first.WhichOneof("part") != "header":
+            raise InvalidArgument("the first UploadVolume message must be a header")
+
+        async def chunks():
+            async for msg in it:
+                if msg.WhichOneof("part") != "chunk":
+                    raise InvalidArgument("only the first UploadVolume message may be a header")
+                yield msg.chunk
+
+        ds = await self.host.upload(first.header, chunks())
+        return ds.info()
+
+    @adapt
+    async def LoadVolume(self, request, context):
+        return (await self.host.load_path(request.session_id, request.name, request.path)).info()
+
+    @adapt
+    async def GetDataset(self, request, context):
+        if not request.wait_s >= 0:
+            raise InvalidArgument(f"wait_s = {request.wait_s} must be >= 0")
+        return (await self.host.get_dataset(request.session_id, request.name, request.wait_s)).info()
+
+    @adapt
+    async def ListDatasets(self, request, context):
+        self.host.session(request.session_id)
+        return pb.ListDatasetsResponse(datasets=[d.info() for d in self.host.datasets])
+
+    @adapt
+    async def Render(self, request, context):
+        view = P.view(request.params, self.host.limits.max_image_side)
+        step = request.time_step if request.HasField("time_step") else None
+        r, shown = await self.host.render(request.session_id, request.dataset, view, step)
+        return frame_message(r, shown)
+
+    @adapt
+    async def StreamFrames(self, request_iterator, context):
+        from .streaming import FrameStream
+
+        stream = FrameStream(self.host, request_iterator)
+        async for frame in stream.run():
+            yield frame
 
 
 class AcquisitionServicer(acquisition_pb2_grpc.AcquisitionServiceServicer):
-    """AcquisitionService; answers UNIMPLEMENTED until the host is built."""
+    def __init__(self, host):
+        self.host = host
+
+    @adapt
+    async def Acquire(self, request_iterator, context):
+        from .acquisition import Ingest
+
+        ingest = Ingest(self.host, request_iterator)
+        async for msg in ingest.run():
+            yield msg

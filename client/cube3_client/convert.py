@@ -1,0 +1,64 @@
+"""cube3 objects and keyword arguments -> wire messages (the inverse of cube3_server.params)."""
+from __future__ import annotations
+
+import numpy as np
+
+import cube3
+from cube3.v1 import render_pb2 as pb
+
+MODE_ENUM = {"composite": pb.MODE_COMPOSITE, "mip": pb.MODE_MIP, "minip": pb.MODE_MINIP, "xray": pb.MODE_XRAY,
+             "depth_cue": pb.MODE_DEPTH_CUE, "first_opaque": pb.MODE_FIRST_OPAQUE}
+GRADIENT_ENUM = {"6": pb.GRADIENT_6, "10": pb.GRADIENT_10, "26": pb.GRADIENT_26}
+FORMAT_ENUM = {"rgba8": pb.FORMAT_RGBA8, "png": pb.FORMAT_PNG, "jpeg": pb.FORMAT_JPEG,
+               "exr_float": pb.FORMAT_EXR_FLOAT, "exr_half": pb.FORMAT_EXR_HALF}
+FORMAT_NAMES = {v: k for k, v in FORMAT_ENUM.items()} | {pb.FORMAT_UNSPECIFIED: "png"}
+DTYPE_ENUM = {np.dtype("<u1"): pb.DTYPE_UINT8, np.dtype("<u2"): pb.DTYPE_UINT16, np.dtype("<f4"): pb.DTYPE_FLOAT32}
+
+
+def camera_message(cam) -> pb.Camera:
+    """A cube3.Camera (or anything with its attributes) as a Camera message."""
+    return pb.Camera(position=list(cam.position), focal_point=list(cam.focal_point), view_up=list(cam.view_up),
+                     view_angle=cam.view_angle, parallel_projection=cam.parallel_projection,
+                     parallel_scale=cam.parallel_scale)
+
+
+def transfer_function_message(tf) -> pb.TransferFunction:
+    if tf is None:
+        return pb.TransferFunction()
+    if isinstance(tf, str):
+        return pb.TransferFunction(preset=tf)
+    if not isinstance(tf, cube3.TransferFunction):
+        raise TypeError(f"transfer_function must be a cube3.TransferFunction or a preset name, got {tf!r}")
+    if tf.table2d is not None:
+        raise ValueError("transfer_function.table2d is not supported over the wire yet")
+    msg = pb.TransferFunction(color=[pb.ColorPoint(x=x, r=r, g=g, b=b) for x, r, g, b in tf.color.tolist()],
+                              opacity=[pb.OpacityPoint(x=x, a=a) for x, a in tf.opacity.tolist()])
+    if tf.range is not None:
+        msg.range_lo, msg.range_hi = tf.range
+    return msg
+
+
+def render_params(camera, width: int, height: int, *, mode: str = "composite", transfer_function=None,
+                  shading=False, gradient: str = "6", clip_planes=(), sample_distance: float | None = None,
+                  depth_cue_weight: float | None = None, opaque_threshold: float | None = None,
+                  encoding: str = "png", quality: int = 90) -> pb.RenderParams:
+    """The RenderParams for cube3.Device.render's arguments plus the frame encoding."""
+    if mode not in MODE_ENUM:
+        raise ValueError(f"mode = {mode!r} is not one of {', '.join(MODE_ENUM)}")
+    if encoding not in FORMAT_ENUM:
+        raise ValueError(f"encoding = {encoding!r} is not one of {', '.join(FORMAT_ENUM)}")
+    if str(gradient) not in GRADIENT_ENUM:
+        raise ValueError(f"gradient = {gradient!r} is not one of {', '.join(GRADIENT_ENUM)}")
+    msg = pb.RenderParams(camera=camera_message(camera), width=width, height=height, mode=MODE_ENUM[mode],
+                          transfer_function=transfer_function_message(transfer_function),
+                          gradient=GRADIENT_ENUM[str(gradient)],
+                          encoding=pb.Encoding(format=FORMAT_ENUM[encoding], quality=quality),
+                          sample_distance=sample_distance or 0.0, depth_cue_weight=depth_cue_weight or 0.0,
+                          opaque_threshold=opaque_threshold or 0.0)
+    if shading:
+        sh = shading if isinstance(shading, cube3.Shading) else cube3.Shading()
+        msg.shading.CopyFrom(pb.Shading(enabled=True, ambient=sh.ambient, diffuse=sh.diffuse, specular=sh.specular,
+                                        specular_power=sh.specular_power))
+    for o, n in clip_planes or ():
+        msg.clip_planes.add(origin=list(o), normal=list(n))
+    return msg

@@ -1,0 +1,207 @@
+"""Datasets: static volumes (uploaded or loaded from the data root) and live time series.
+
+A dataset's device volume is double-buffered: a new step is written to the back buffer
+and becomes visible at commit(), and the commit's version number maps to the step it
+holds, so every frame knows which step it shows.
+"""
+from __future__ import annotations
+
+import asyncio
+import collections
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import google_crc32c
+import numpy as np
+
+import cube3
+from cube3.v1 import render_pb2 as pb
+
+from . import params as P
+from .errors import AlreadyExists, FailedPrecondition, InvalidArgument, NotFound, PermissionDenied
+
+
+class Dataset:
+    """One dataset: its device volume, the step it shows, and who watches it."""
+
+    def __init__(self, name: str, volume: cube3.Volume, *, time_series: bool = False, owner: str | None = None,
+                 step: int = -1, recorder=None):
+        self.name = name
+        self.volume = volume
+        self.time_series = time_series
+        self.owner = owner            # session id that uploaded it (None: server-owned)
+        self.recorder = recorder      # the OME-Zarr recording of a time series
+        self.nbytes = int(np.prod(volume.shape)) * volume.dtype.itemsize
+        self._lock = threading.Lock()
+        self._steps: collections.OrderedDict[int, int] = collections.OrderedDict({volume.version: step})
+        self.live_step = step
+        self._listeners: set = set()  # callables(version), called on the event loop
+        self.version = volume.version
+
+    def step_of(self, version: int) -> int:
+        with self._lock:
+            return self._steps.get(version, self.live_step)
+
+    def commit_step(self, step: int, data: np.ndarray) -> int:
+        """Write a whole step and make it visible (runs on a worker thread). Returns the version."""
+        with self._lock:
+            self.volume.write(data)
+            self.volume.commit()
+            v = self.volume.version
+            self._steps[v] = step
+            while len(self._steps) > 256:
+                self._steps.popitem(last=False)
+            self.live_step = step
+            self.version = v
+        return v
+
+    def listen(self, fn) -> None:
+        self._listeners.add(fn)
+
+    def unlisten(self, fn) -> None:
+        self._listeners.discard(fn)
+
+    def notify(self) -> None:
+        for fn in list(self._listeners):
+            fn()
+
+    @property
+    def viewers(self) -> int:
+        return len(self._listeners)
+
+    def info(self) -> pb.DatasetInfo:
+        nz, ny, nx = self.volume.shape
+        lo, hi = self.volume.scalar_range
+        steps = self.recorder.steps() if self.recorder is not None else []
+        return pb.DatasetInfo(name=self.name, dims=[nx, ny, nz], dtype=P.DTYPE_ENUM[self.volume.dtype],
+                              spacing=list(self.volume.spacing), origin=list(self.volume.origin),
+                              scalar_min=lo, scalar_max=hi, time_series=self.time_series,
+                              recorded_steps=steps, live_step=self.live_step)
+
+
+class DatasetRegistry:
+    """Server-wide dataset names; waiters can wait for a name to appear."""
+
+    def __init__(self):
+        self._datasets: dict[str, Dataset] = {}
+        self._appeared = asyncio.Event()
+
+    def check_free(self, name: str) -> None:
+        if name in self._datasets:
+            raise AlreadyExists(f"dataset {name!r} already exists")
+
+    def add(self, ds: Dataset) -> Dataset:
+        self.check_free(ds.name)
+        self._datasets[ds.name] = ds
+        self._appeared.set()
+        self._appeared = asyncio.Event()
+        return ds
+
+    def remove(self, name: str) -> Dataset | None:
+        return self._datasets.pop(name, None)
+
+    def get(self, name: str) -> Dataset:
+        ds = self._datasets.get(name)
+        if ds is None:
+            raise NotFound(f"dataset {name!r} does not exist (known: {', '.join(sorted(self._datasets)) or 'none'})")
+        return ds
+
+    def find(self, name: str) -> Dataset | None:
+        return self._datasets.get(name)
+
+    async def wait_for(self, name: str, timeout: float) -> Dataset:
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + max(0.0, timeout)
+        while name not in self._datasets:
+            left = deadline - loop.time()
+            if left <= 0:
+                break
+            try:
+                await asyncio.wait_for(self._appeared.wait(), left)
+            except asyncio.TimeoutError:
+                break
+        return self.get(name)
+
+    def __iter__(self):
+        return iter(list(self._datasets.values()))
+
+
+@dataclass
+class Upload:
+    """The voxel bytes of an UploadVolume stream, checked as they arrive."""
+
+    header: pb.UploadHeader
+    max_chunk: int
+    shape: tuple = ()
+    dtype: np.dtype = None
+    total: int = 0
+    buf: bytearray = field(default=None, repr=False)
+    received: int = 0
+    crc: int = 0
+
+    def __post_init__(self):
+        h = self.header
+        P.dataset_name("header.name", h.name)
+        self.shape, self.dtype, self.total = P.shape_of("header.dims", h.dims, h.dtype, "header.dtype")
+        if h.total_bytes != self.total:
+            nx, ny, nz = h.dims
+            raise InvalidArgument(f"header.total_bytes = {h.total_bytes} does not match dims ({nx}, {ny}, {nz}) "
+                                  f"x {self.dtype.itemsize} bytes = {self.total}")
+        P.vec3("header.spacing", h.spacing, (1.0, 1.0, 1.0))
+        P.vec3("header.origin", h.origin, (0.0, 0.0, 0.0))
+        self.buf = bytearray(self.total)
+
+    def add(self, chunk: bytes) -> None:
+        if len(chunk) > self.max_chunk:
+            raise InvalidArgument(f"chunk of {len(chunk)} bytes exceeds max_chunk_bytes = {self.max_chunk}")
+        end = self.received + len(chunk)
+        if end > self.total:
+            raise InvalidArgument(f"upload sends more than header.total_bytes = {self.total} bytes")
+        self.buf[self.received:end] = chunk
+        self.crc = google_crc32c.extend(self.crc, chunk)
+        self.received = end
+
+    def finish(self) -> np.ndarray:
+        if self.received != self.total:
+            raise InvalidArgument(f"upload ended after {self.received} of header.total_bytes = {self.total} bytes")
+        if self.crc != self.header.crc32c:
+            raise InvalidArgument(f"header.crc32c = {self.header.crc32c:#010x} but the bytes have CRC-32C "
+                                  f"{self.crc:#010x}; nothing was kept")
+        return np.frombuffer(self.buf, dtype=self.dtype).reshape(self.shape)
+
+
+def scalar_range_of(msg, data: np.ndarray, prefix: str) -> tuple[float, float]:
+    if msg.HasField("scalar_min") != msg.HasField("scalar_max"):
+        raise InvalidArgument(f"{prefix}: set both scalar_min and scalar_max, or neither")
+    if msg.HasField("scalar_min"):
+        lo, hi = P.finite(f"{prefix}.scalar_min/max", [msg.scalar_min, msg.scalar_max])
+        if not hi > lo:
+            raise InvalidArgument(f"{prefix}: scalar_max = {hi} must be > scalar_min = {lo}")
+        return lo, hi
+    return float(data.min()), float(data.max())
+
+
+def confine(root: Path | None, rel: str) -> Path:
+    """A path under the data root, or PERMISSION_DENIED / FAILED_PRECONDITION."""
+    if root is None:
+        raise FailedPrecondition("this server has no data root (start it with --data-root DIR)")
+    if not rel:
+        raise InvalidArgument("path is empty")
+    p = Path(rel)
+    if p.is_absolute():
+        raise PermissionDenied(f"path {rel!r} is absolute; give a path relative to the data root")
+    root = root.resolve()
+    full = (root / p).resolve()
+    if full != root and root not in full.parents:
+        raise PermissionDenied(f"path {rel!r} leads outside the data root")
+    if not full.is_file():
+        raise NotFound(f"path {rel!r} is not a file under the data root")
+    return full
+
+
+def builtin_shell(n: int = 64) -> np.ndarray:
+    """The built-in dataset 'shell': a spherical shell with a brighter inner ball (float32, 0..1)."""
+    z, y, x = np.mgrid[:n, :n, :n].astype(np.float32) / (n - 1) - 0.5
+    r = np.sqrt(x * x + y * y + z * z)
+    return (np.exp(-((r - 0.35) ** 2) / 0.002) + 0.6 * np.exp(-(r ** 2) / 0.01)).astype(np.float32)

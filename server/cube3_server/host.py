@@ -1,0 +1,164 @@
+"""The host: sessions, datasets, time series and rendering as plain async methods.
+
+The gRPC servicers (servicers.py) only translate messages to these calls and errors
+to status codes; tests and benchmarks can drive a Host directly.
+"""
+from __future__ import annotations
+
+import asyncio
+import collections
+import logging
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import cube3
+from cube3.v1 import render_pb2 as pb
+
+from . import params as P
+from .config import ServerConfig
+from .datasets import Dataset, DatasetRegistry, Upload, builtin_shell, confine, scalar_range_of
+from .errors import InvalidArgument, NotFound
+from .rendering import Rendered, Renderer
+from .sessions import Session, SessionManager
+
+log = logging.getLogger("cube3.host")
+BUILTIN = "shell"
+
+
+class Host:
+    def __init__(self, config: ServerConfig):
+        self.config = config
+        self.limits = config.limits
+        self.sessions = SessionManager(config.limits)
+        self.datasets = DatasetRegistry()
+        self.renderer = Renderer(config.render_workers, config.engine)
+        if config.record_dir is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="cube3-recordings-")
+            config.record_dir = Path(self._tmp.name)
+        self.record_dir = Path(config.record_dir)
+        self.record_dir.mkdir(parents=True, exist_ok=True)
+        self._step_cache: collections.OrderedDict[tuple[str, int], tuple[cube3.Volume, Dataset]] = \
+            collections.OrderedDict()
+        self._reaper: asyncio.Task | None = None
+
+    # ------------------------------------------------------------ lifecycle
+    async def start(self) -> None:
+        vol = self.renderer.loader.load_volume(builtin_shell(), scalar_range=(0.0, 1.0))
+        self.datasets.add(Dataset(BUILTIN, vol))
+        from .acquisition import reopen_recordings
+
+        for ds in await asyncio.to_thread(reopen_recordings, self.record_dir, self.renderer.loader):
+            self.datasets.add(ds)
+            log.info("reopened recording %s: %d steps", ds.name, len(ds.recorder.steps()))
+        self._reaper = asyncio.get_running_loop().create_task(self._reap())
+
+    async def stop(self) -> None:
+        if self._reaper:
+            self._reaper.cancel()
+        self.renderer.close()
+
+    async def _reap(self) -> None:
+        """Close idle sessions and free what they uploaded."""
+        while True:
+            await asyncio.sleep(min(5.0, max(0.05, self.limits.idle_timeout_s / 4)))
+            try:
+                for s in self.sessions.expire_idle():
+                    self._free(s)
+            except Exception:  # the reaper must never die
+                log.exception("session reaper")
+
+    def _free(self, s: Session) -> None:
+        for name in list(s.datasets):
+            ds = self.datasets.find(name)
+            if ds is not None and ds.owner == s.id and not ds.time_series:
+                self.datasets.remove(name)
+        s.datasets.clear()
+        log.info("session %s closed (%s)", s.id[:8], s.client_name)
+
+    # ------------------------------------------------------------ sessions
+    def open_session(self, client_name: str) -> Session:
+        return self.sessions.open(client_name)
+
+    def close_session(self, session_id: str) -> None:
+        s = self.sessions.close(session_id)
+        self._free(s)
+
+    def session(self, session_id: str) -> Session:
+        return self.sessions.get(session_id)
+
+    # ------------------------------------------------------------ datasets
+    async def upload(self, header: pb.UploadHeader, chunks) -> Dataset:
+        """Device.load_volume(array) over the wire; nothing is kept unless every check passes."""
+        session = self.session(header.session_id)
+        up = Upload(header, self.limits.max_chunk_bytes)
+        self.datasets.check_free(header.name)
+        self.sessions.reserve(session, up.total, f"upload {header.name!r}")
+        try:
+            async for chunk in chunks:
+                up.add(chunk)
+            data = up.finish()
+            lo_hi = scalar_range_of(header, data, "header")
+            spacing = P.vec3("header.spacing", header.spacing, (1.0, 1.0, 1.0))
+            origin = P.vec3("header.origin", header.origin, (0.0, 0.0, 0.0))
+            vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, spacing, origin, lo_hi)
+            ds = self.datasets.add(Dataset(header.name, vol, owner=session.id))
+        except BaseException:
+            self.sessions.release(session, up.total)
+            raise
+        session.datasets.add(ds.name)
+        return ds
+
+    async def load_path(self, session_id: str, name: str, path: str) -> Dataset:
+        session = self.session(session_id)
+        P.dataset_name("name", name)
+        full = confine(self.config.data_root, path)
+        self.datasets.check_free(name)
+        try:
+            vol = await asyncio.to_thread(self.renderer.loader.load_volume, str(full))
+        except (ValueError, TypeError, OSError) as exc:
+            raise InvalidArgument(f"path {path!r}: {exc}") from None
+        nbytes = int(np.prod(vol.shape)) * vol.dtype.itemsize
+        self.sessions.reserve(session, nbytes, f"volume {path!r}")
+        ds = self.datasets.add(Dataset(name, vol, owner=session.id))
+        session.datasets.add(name)
+        return ds
+
+    async def get_dataset(self, session_id: str, name: str, wait_s: float = 0.0) -> Dataset:
+        self.session(session_id)
+        if not wait_s > 0:
+            return self.datasets.get(name)
+        return await self.datasets.wait_for(name, min(float(wait_s), self.limits.unary_deadline_s))
+
+    # ------------------------------------------------------------ frames
+    async def volume_for(self, ds: Dataset, step: int | None) -> tuple[cube3.Volume, Dataset | None]:
+        """The live volume, or a recorded step loaded from disk (kept in a small LRU cache)."""
+        if step is None or (step == ds.live_step and ds.time_series):
+            return ds.volume, ds
+        if ds.recorder is None:
+            raise InvalidArgument(f"time_step = {step}: dataset {ds.name!r} is not a time series")
+        key = (ds.name, int(step))
+        hit = self._step_cache.get(key)
+        if hit is not None:
+            self._step_cache.move_to_end(key)
+            return hit
+        if not ds.recorder.has(step):
+            raise NotFound(f"time_step = {step} is not recorded for dataset {ds.name!r} "
+                           f"(recorded: {ds.recorder.describe_steps()})")
+        data = await asyncio.to_thread(ds.recorder.read, step)
+        vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, ds.volume.spacing,
+                                      ds.volume.origin, ds.volume.scalar_range)
+        holder = Dataset(f"{ds.name}@{step}", vol, time_series=True, step=int(step))
+        self._step_cache[key] = (vol, holder)
+        while len(self._step_cache) > 4:
+            self._step_cache.popitem(last=False)
+        return vol, holder
+
+    async def render(self, session_id: str, name: str, view: P.View, step: int | None = None
+                     ) -> tuple[Rendered, int]:
+        self.session(session_id)
+        ds = self.datasets.get(name)
+        vol, holder = await self.volume_for(ds, step)
+        out = await self.renderer.render(vol, view)
+        return out, holder.step_of(out.version)

@@ -1,0 +1,65 @@
+"""The render worker pool: device renders (which release the GIL) and encoding, off the event loop."""
+from __future__ import annotations
+
+import asyncio
+import os
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import cube3
+
+from .encoders import encode
+from .params import View
+
+
+@dataclass
+class Rendered:
+    data: bytes
+    width: int
+    height: int
+    format: str
+    quality: int
+    version: int       # the volume version the device rendered (its snapshot at render time)
+    render_ms: float
+    encode_ms: float
+
+
+class Renderer:
+    """`workers` threads, each with its own cube3.Device using cores / workers threads.
+
+    One device renders one frame at a time, so reading its volume_version counter right
+    after the render in the same thread tells exactly which committed step the frame shows.
+    """
+
+    def __init__(self, workers: int = 1, engine: str = "fast"):
+        self.workers = max(1, int(workers))
+        self.engine = engine
+        self._threads = max(1, (os.cpu_count() or 1) // self.workers)
+        self._local = threading.local()
+        self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="cube3-render")
+        self.loader = cube3.Device(engine=engine, threads=1)  # makes volumes; never renders
+
+    def _device(self) -> cube3.Device:
+        dev = getattr(self._local, "device", None)
+        if dev is None:
+            dev = self._local.device = cube3.Device(engine=self.engine, threads=self._threads)
+        return dev
+
+    def render_sync(self, volume: cube3.Volume, view: View) -> Rendered:
+        dev = self._device()
+        t0 = time.perf_counter()
+        img = dev.render(volume, view.camera, view.width, view.height, **view.kwargs)
+        version = int(dev.stats().get("volume_version", volume.version))
+        t1 = time.perf_counter()
+        data = encode(img, view.format, view.quality)
+        t2 = time.perf_counter()
+        return Rendered(data, view.width, view.height, view.format, view.quality, version,
+                        (t1 - t0) * 1e3, (t2 - t1) * 1e3)
+
+    async def render(self, volume: cube3.Volume, view: View) -> Rendered:
+        return await asyncio.get_running_loop().run_in_executor(self._pool, self.render_sync, volume, view)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
