@@ -86,6 +86,15 @@ class Frame:
         write_image(path, img)
 
 
+async def _drain(queue: asyncio.Queue):
+    """A request iterator fed by a queue; None ends it."""
+    while True:
+        msg = await queue.get()
+        if msg is None:
+            return
+        yield msg
+
+
 class AsyncClient:
     """asyncio client; one session per client, opened on first use."""
 
@@ -227,14 +236,7 @@ class FrameStream:
             session_id=sid, dataset=self._dataset, params=self._params, interaction=self._interaction,
             wait_s=self._wait)))
 
-        async def requests():
-            while True:
-                msg = await self._queue.get()
-                if msg is None:
-                    return
-                yield msg
-
-        self._call = self._client.render_stub.StreamFrames(requests(), metadata=self._client._metadata)
+        self._call = self._client.render_stub.StreamFrames(_drain(self._queue), metadata=self._client._metadata)
 
     async def _send(self, msg: pb.StreamRequest) -> int:
         self.generation += 1
@@ -316,14 +318,7 @@ class Acquisition:
         self._start.session_id = await self._client.session()
         await self._queue.put(apb.AcquireRequest(start=self._start))
 
-        async def requests():
-            while True:
-                msg = await self._queue.get()
-                if msg is None:
-                    return
-                yield msg
-
-        self._call = self._client.acq_stub.Acquire(requests(), metadata=self._client._metadata)
+        self._call = self._client.acq_stub.Acquire(_drain(self._queue), metadata=self._client._metadata)
         first = await self._call.read()
         if first is grpc.aio.EOF:
             await self._call  # raises the status
