@@ -9,8 +9,9 @@ from cube3 import Camera, Device, TransferFunction
 from cube3.reference import psnr, render_reference
 
 MODES = ["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"]
-# PSNR bound (dB) per engine: the first fast engine computes in double, as the reference.
-BOUND_DB = {"fast": 80.0}
+# PSNR bound (dB) per engine: the fast engine computes in float with LUT classification and
+# early ray termination at opacity 0.998 (alone worth >= 54 dB); 45 dB is what it guarantees.
+BOUND_DB = {"fast": 45.0}
 
 
 def random_case(rng, dtype):

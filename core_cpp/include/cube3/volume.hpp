@@ -39,6 +39,7 @@ constexpr size_t kMaxVolumeBytes = size_t(8) << 30;
 // One committed, immutable state of the volume memory.
 struct VolumeData {
   VolumeDesc desc;
+  uint64_t volume_id = 0;       // which Volume this is a state of (unique in the process)
   uint64_t version = 0;         // increases with every commit
   uint64_t parent_version = 0;  // the version `dirty` is relative to
   std::vector<Box> dirty;       // boxes changed since parent_version (all of it for a full write)
@@ -68,6 +69,7 @@ class Volume {
  private:
   void prepare_back_locked(std::unique_lock<std::mutex>& lock);
   VolumeDesc desc_;
+  uint64_t id_;
   mutable std::mutex mu_;
   std::shared_ptr<VolumeData> front_;
   std::shared_ptr<VolumeData> back_;  // null until the first write after a commit

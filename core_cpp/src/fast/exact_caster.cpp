@@ -1,6 +1,9 @@
-// The `fast` engine. This first version is a direct multi-threaded ray caster
-// that follows docs/conventions.md sample for sample (it is the C++ twin of
-// cube3/reference.py); the optimised Cube-3-order engine replaces its inner loops.
+// The exact caster: a direct multi-threaded double-precision ray caster that
+// follows docs/conventions.md sample for sample (the C++ twin of cube3/reference.py).
+// It was the first `fast` engine; the optimised engine (fast_engine.cpp) keeps it as
+// the path for what its float kernels do not cover (2D transfer functions).
+#include "fast/exact_caster.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -51,12 +54,11 @@ struct Field {
   }
 };
 
-class BaselineFastEngine final : public Engine {
+class ExactCaster {
  public:
-  explicit BaselineFastEngine(ThreadPool& pool) : pool_(pool) {}
-  const char* name() const override { return "fast"; }
+  explicit ExactCaster(ThreadPool& pool) : pool_(pool) {}
 
-  void render(const VolumeData& vol, const RenderRequest& req, float* rgba, Counters& counters) override {
+  void render(const VolumeData& vol, const RenderRequest& req, float* rgba, Counters& counters) {
     const auto& d = vol.desc;
     const auto& P = req.params;
     const auto& tf = P.tf;
@@ -185,6 +187,9 @@ class BaselineFastEngine final : public Engine {
 
 }  // namespace
 
-std::unique_ptr<Engine> make_fast_engine(ThreadPool& pool) { return std::make_unique<BaselineFastEngine>(pool); }
+void render_exact(ThreadPool& pool, const VolumeData& volume, const RenderRequest& request, float* rgba,
+                  Counters& counters) {
+  ExactCaster(pool).render(volume, request, rgba, counters);
+}
 
 }  // namespace cube3

@@ -1,6 +1,7 @@
 // Double-buffered volume memory (cube3/volume.hpp).
 #include "cube3/volume.hpp"
 
+#include <atomic>
 #include <cstring>
 #include <new>
 #include <sstream>
@@ -57,9 +58,14 @@ double VolumeData::at(int x, int y, int z) const {
   return 0.0;
 }
 
-Volume::Volume(const VolumeDesc& desc) : desc_(desc) {
+namespace {
+std::atomic<uint64_t> next_volume_id{1};
+}
+
+Volume::Volume(const VolumeDesc& desc) : desc_(desc), id_(next_volume_id++) {
   desc_.validate();
   front_ = std::make_shared<VolumeData>();
+  front_->volume_id = id_;
   front_->desc = desc_;
   front_->version = 1;
   front_->storage = allocate(desc_.bytes());
@@ -130,6 +136,7 @@ void Volume::commit() {
   std::unique_lock<std::mutex> lock(mu_);
   if (!back_) return;
   back_->desc = desc_;
+  back_->volume_id = id_;
   back_->parent_version = front_->version;
   back_->version = front_->version + 1;
   back_->dirty = pending_;

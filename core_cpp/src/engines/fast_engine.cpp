@@ -1,0 +1,65 @@
+// The `fast` engine (issue 4): an optimised CPU ray caster behind the device API.
+//
+// Per frame: the view-independent min-max brick grid comes from a per-volume cache
+// (rebuilt only where a 4D update dirtied it, fast/brick_grid.hpp); the transfer
+// function is turned into LUTs and a per-brick skip table (fast/frame.hpp); then both
+// cores cast the rays of 16 x 16 image tiles (dynamic scheduling, so cheap empty tiles
+// do not unbalance the threads). Each ray samples at t0 + k dt exactly as
+// docs/conventions.md, in float, with early termination and empty-space skipping.
+// 2D transfer functions go to the exact double-precision caster.
+#include <algorithm>
+#include <vector>
+
+#include "cube3/camera.hpp"
+#include "cube3/engine.hpp"
+#include "cube3/thread_pool.hpp"
+#include "fast/brick_grid.hpp"
+#include "fast/exact_caster.hpp"
+#include "fast/frame.hpp"
+
+namespace cube3 {
+namespace {
+
+constexpr int kTile = 16;
+
+class FastEngine final : public Engine {
+ public:
+  explicit FastEngine(ThreadPool& pool) : pool_(pool) {}
+  const char* name() const override { return "fast"; }
+
+  void render(const VolumeData& vol, const RenderRequest& req, float* rgba, Counters& counters) override {
+    if (!req.params.tf.table2d.empty()) {
+      render_exact(pool_, vol, req, rgba, counters);
+      counters["exact_path"] = 1;
+      return;
+    }
+    const fast::BrickGrid& bricks = cache_.get(vol, pool_, counters);
+    CameraRays rays(req.camera, req.width, req.height);
+    fast::setup_frame(frame_, vol, req, rays, bricks);
+    const int tw = (req.width + kTile - 1) / kTile, th = (req.height + kTile - 1) / kTile;
+    std::vector<double> samples(size_t(tw) * th, 0.0);
+    pool_.parallel_for(samples.size(), 1, [&](size_t a, size_t b, int) {
+      for (size_t t = a; t < b; ++t) {
+        const int r0 = int(t / tw) * kTile, c0 = int(t % tw) * kTile;
+        samples[t] = fast::render_tile_scalar(frame_, r0, std::min(r0 + kTile, req.height), c0,
+                                              std::min(c0 + kTile, req.width), rgba);
+      }
+    });
+    double total = 0;
+    for (double s : samples) total += s;
+    counters["samples"] = total;
+    counters["rays"] = double(req.width) * req.height;
+    counters["bricks"] = double(bricks.size());
+  }
+
+ private:
+  ThreadPool& pool_;
+  fast::BrickCache cache_;
+  fast::Frame frame_;  // reused between frames to keep its tables' memory
+};
+
+}  // namespace
+
+std::unique_ptr<Engine> make_fast_engine(ThreadPool& pool) { return std::make_unique<FastEngine>(pool); }
+
+}  // namespace cube3

@@ -1,0 +1,98 @@
+// Per-frame setup of the fast engine: grid-space volume description, LUTs and the
+// brick classification for this transfer function (fast/frame.hpp).
+#include <algorithm>
+#include <cmath>
+
+#include "fast/frame.hpp"
+
+namespace cube3::fast {
+namespace {
+
+// Exact max of the piecewise-linear opacity over [u0, u1] (end points and break points).
+double max_opacity(const TransferFunction& tf, double u0, double u1) {
+  double m = std::max(tf.eval_opacity(u0), tf.eval_opacity(u1));
+  for (const auto& p : tf.opacity)
+    if (p[0] > u0 && p[0] < u1) m = std::max(m, p[1]);
+  return m;
+}
+
+}  // namespace
+
+void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const CameraRays& rays,
+                 const BrickGrid& bricks) {
+  const auto& d = v.desc;
+  const auto& P = req.params;
+  const auto& tf = P.tf;
+  f.data = v.data();
+  f.dtype = d.dtype;
+  f.n[0] = d.nx, f.n[1] = d.ny, f.n[2] = d.nz;
+  f.pitch[0] = 1, f.pitch[1] = d.nx, f.pitch[2] = int64_t(d.nx) * d.ny;
+  for (int a = 0; a < 3; ++a) {
+    f.gmax[a] = float(f.n[a] - 1);
+    f.cmax[a] = std::max(f.n[a] - 2, 0);
+    f.stride[a] = f.n[a] > 1 ? f.pitch[a] : 0;
+  }
+  f.lo = float(tf.range_lo);
+  f.inv = float(1.0 / (tf.range_hi - tf.range_lo));
+  f.origin = d.origin, f.spacing = d.spacing;
+  f.inv_spacing = {1.0 / d.spacing.x, 1.0 / d.spacing.y, 1.0 / d.spacing.z};
+
+  f.rays = &rays;
+  f.width = req.width, f.height = req.height;
+  f.box_lo = d.origin;
+  f.box_hi = {d.origin.x + d.spacing.x * (d.nx - 1), d.origin.y + d.spacing.y * (d.ny - 1),
+              d.origin.z + d.spacing.z * (d.nz - 1)};
+  f.tol = 1e-6 * d.spacing;
+  f.dt = P.sample_distance > 0 ? P.sample_distance : std::min({d.spacing.x, d.spacing.y, d.spacing.z});
+  f.mode = P.mode;
+  f.shade = P.shading.enabled && (P.mode == Mode::Composite || P.mode == Mode::FirstOpaque);
+  // Clip planes in grid space: n . (origin + s g - o) = (n s) . g + n . (origin - o).
+  f.clip.clear();
+  for (const auto& cp : P.clip_planes) {
+    ClipPlane g;
+    g.normal = {cp.normal.x * d.spacing.x, cp.normal.y * d.spacing.y, cp.normal.z * d.spacing.z};
+    g.origin = {dot(cp.normal, d.origin - cp.origin), 0, 0};  // origin.x holds the offset
+    f.clip.push_back(g);
+  }
+  f.tf = &tf;
+  f.opaque_threshold = float(P.opaque_threshold);
+  f.depth_log2 = float(std::log2(P.depth_cue_weight) * f.dt);
+
+  f.lut.assign(size_t(kLut + 1) * 4, 0.f);
+  for (int i = 0; i <= kLut; ++i) {
+    const double u = double(i) / kLut;
+    const auto c = tf.eval_color(u);
+    const double a = tf.eval_opacity(u);
+    float* e = &f.lut[size_t(i) * 4];
+    e[0] = float(c[0]), e[1] = float(c[1]), e[2] = float(c[2]);
+    e[3] = float(1.0 - std::pow(1.0 - a, f.dt));
+  }
+
+  f.ka = float(P.shading.ambient), f.kd = float(P.shading.diffuse), f.ks = float(P.shading.specular);
+  f.spec.assign(kSpecLut + 1, 0.f);
+  for (int i = 0; i <= kSpecLut; ++i) f.spec[i] = float(std::pow(double(i) / kSpecLut, P.shading.specular_power));
+  const Vec3 dir = rays.direction();
+  f.view_dir[0] = float(dir.x), f.view_dir[1] = float(dir.y), f.view_dir[2] = float(dir.z);
+
+  // Brick classification for this transfer function and mode.
+  for (int a = 0; a < 3; ++a) f.nb[a] = bricks.nb[a];
+  const size_t nbk = bricks.size();
+  const bool extrema = P.mode == Mode::Mip || P.mode == Mode::Minip;
+  f.skip.assign(nbk, 0);
+  f.umax.assign(extrema ? nbk : 0, 0.f);
+  f.umin.assign(extrema ? nbk : 0, 0.f);
+  const double lo = tf.range_lo, inv = 1.0 / (tf.range_hi - tf.range_lo);
+  for (size_t b = 0; b < nbk; ++b) {
+    const double u0 = std::clamp((double(bricks.vmin[b]) - lo) * inv, 0.0, 1.0);
+    const double u1 = std::clamp((double(bricks.vmax[b]) - lo) * inv, 0.0, 1.0);
+    if (extrema) {
+      f.umin[b] = float(u0), f.umax[b] = float(u1);
+      continue;
+    }
+    // The LUT interpolates between the entries around u, so look one cell further each way.
+    const double amax = max_opacity(tf, std::max(0.0, u0 - 1.0 / kLut), std::min(1.0, u1 + 1.0 / kLut));
+    f.skip[b] = P.mode == Mode::FirstOpaque ? amax < P.opaque_threshold : amax <= 0.0;
+  }
+}
+
+}  // namespace cube3::fast

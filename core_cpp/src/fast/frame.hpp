@@ -1,0 +1,73 @@
+// What the fast engine's kernels need for one frame: the volume in grid (voxel
+// index) space, the camera, classification look-up tables and the per-frame view of
+// the min-max bricks. Built once per frame by fast_engine.cpp (frame.cpp), read by the
+// kernels of every thread.
+//
+// Classification by LUT (Cube-3 §3.5 maps each sample to intensity/opacity through
+// tables): u in [0, 1] is looked up in kLut + 1 entries, linearly interpolated. The
+// composite table already holds the step-corrected opacity 1 - (1 - a)^dt, since dt
+// is fixed for the frame.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "cube3/camera.hpp"
+#include "cube3/engine.hpp"
+#include "fast/brick_grid.hpp"
+
+namespace cube3::fast {
+
+constexpr int kLut = 4096;      // classification table cells over u in [0, 1]
+constexpr int kSpecLut = 2048;  // cells of the |N.L|^p table
+// Composite stops once the accumulated opacity reaches this; the skipped remainder
+// changes any channel by at most 1 - kOpaque (the PSNR budget of early termination).
+constexpr float kOpaque = 0.998f;
+
+struct Frame {
+  // Volume, grid space: voxel (i, j, k) at grid point (i, j, k).
+  const void* data = nullptr;
+  DType dtype = DType::U8;
+  int n[3] = {0, 0, 0};
+  float gmax[3] = {0, 0, 0};  // n - 1: samples are clamped to [0, gmax]
+  int cmax[3] = {0, 0, 0};    // last cell index max(n - 2, 0)
+  int64_t stride[3] = {0, 0, 0};  // element offset to the +1 neighbour (0 on an axis with one voxel)
+  int64_t pitch[3] = {0, 0, 0};   // element offset per index step (1, nx, nx ny)
+  float lo = 0, inv = 1;          // u = (v - lo) * inv
+  Vec3 origin, spacing, inv_spacing;
+
+  // Camera and samples.
+  const CameraRays* rays = nullptr;
+  int width = 0, height = 0;
+  Vec3 box_lo, box_hi, tol;
+  double dt = 1;
+  Mode mode = Mode::Composite;
+  bool shade = false;
+  std::vector<ClipPlane> clip;  // in grid space (origin and normal transformed)
+  const TransferFunction* tf = nullptr;
+  float opaque_threshold = 0.5f;
+  float depth_log2 = 0;  // log2(W) * dt: weight of sample k is exp2(k * depth_log2)
+
+  // Classification: (r, g, b, alpha) per entry; alpha is step-corrected.
+  std::vector<float> lut;
+
+  // Shading (Phong headlight), view direction in grid space scaled for the gradient.
+  float ka = 0, kd = 0, ks = 0;
+  std::vector<float> spec;  // |N.L|^p at kSpecLut + 1 points
+  float view_dir[3] = {0, 0, 0};  // ray direction d (world)
+
+  // Bricks: skip[b] = 1 when no sample in the brick can change the pixel
+  // (composite, weighted sums, first opaque); umax / umin for MIP / MinIP.
+  int nb[3] = {0, 0, 0};
+  std::vector<uint8_t> skip;
+  std::vector<float> umax, umin;
+};
+
+// Fills `f` for this volume, request and brick grid.
+void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const CameraRays& rays,
+                 const BrickGrid& bricks);
+
+// Renders rows/columns [r0, r1) x [c0, c1) into rgba; returns the number of samples taken.
+double render_tile_scalar(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
+
+}  // namespace cube3::fast

@@ -1,0 +1,246 @@
+// The fast engine's portable kernels: one ray at a time in float, in grid space,
+// with LUT classification, early ray termination and min-max brick skipping.
+// Samples stay exactly at t0 + k dt (docs/conventions.md): a skip jumps k to the
+// first sample past the brick, so skipped samples are ones that cannot change the pixel.
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "fast/frame.hpp"
+
+namespace cube3::fast {
+namespace {
+
+template <class T, Mode M, bool SHADE>
+struct Caster {
+  const Frame& f;
+  const T* data;
+
+  explicit Caster(const Frame& fr) : f(fr), data(static_cast<const T*>(fr.data)) {}
+
+  // Tri-linear raw value at clamped grid point g; i / fr are its cell and fractions.
+  float trilinear(const float g[3], int i[3], float fr[3]) const {
+    for (int a = 0; a < 3; ++a) {
+      i[a] = std::min(int(g[a]), f.cmax[a]);
+      fr[a] = g[a] - float(i[a]);
+    }
+    const T* p = data + i[0] * f.pitch[0] + i[1] * f.pitch[1] + i[2] * f.pitch[2];
+    const int64_t sx = f.stride[0], sy = f.stride[1], sz = f.stride[2];
+    const float c000 = float(p[0]), c100 = float(p[sx]), c010 = float(p[sy]), c110 = float(p[sx + sy]);
+    const float c001 = float(p[sz]), c101 = float(p[sx + sz]), c011 = float(p[sy + sz]),
+                c111 = float(p[sx + sy + sz]);
+    const float c00 = c000 + fr[0] * (c100 - c000), c10 = c010 + fr[0] * (c110 - c010);
+    const float c01 = c001 + fr[0] * (c101 - c001), c11 = c011 + fr[0] * (c111 - c011);
+    const float c0 = c00 + fr[1] * (c10 - c00), c1 = c01 + fr[1] * (c11 - c01);
+    return c0 + fr[2] * (c1 - c0);
+  }
+  float value_at(float gx, float gy, float gz) const {
+    float g[3] = {std::clamp(gx, 0.f, f.gmax[0]), std::clamp(gy, 0.f, f.gmax[1]), std::clamp(gz, 0.f, f.gmax[2])};
+    int i[3];
+    float fr[3];
+    return trilinear(g, i, fr);
+  }
+
+  // Central differences of the tri-linear field at +-1 voxel (conventions.md, Shading),
+  // in grid units. Away from the faces this is the tri-linear interpolation of the
+  // voxels' central differences, read from the 32 voxels around the cell.
+  void gradient(const float g[3], const int i[3], const float fr[3], float G[3]) const {
+    const bool interior = i[0] >= 1 && i[0] + 3 <= f.n[0] && i[1] >= 1 && i[1] + 3 <= f.n[1] &&
+                          i[2] >= 1 && i[2] + 3 <= f.n[2];
+    if (!interior) {
+      G[0] = value_at(g[0] + 1, g[1], g[2]) - value_at(g[0] - 1, g[1], g[2]);
+      G[1] = value_at(g[0], g[1] + 1, g[2]) - value_at(g[0], g[1] - 1, g[2]);
+      G[2] = value_at(g[0], g[1], g[2] + 1) - value_at(g[0], g[1], g[2] - 1);
+      return;
+    }
+    const T* p = data + i[0] * f.pitch[0] + i[1] * f.pitch[1] + i[2] * f.pitch[2];
+    const int64_t px = f.pitch[0], py = f.pitch[1], pz = f.pitch[2];
+    auto V = [&](int dx, int dy, int dz) { return float(p[dx * px + dy * py + dz * pz]); };
+    auto diff = [](float m1, float v0, float v1, float v2, float t) {
+      return (v1 + t * (v2 - v1)) - (m1 + t * (v0 - m1));
+    };
+    const float wx[2] = {1 - fr[0], fr[0]}, wy[2] = {1 - fr[1], fr[1]}, wz[2] = {1 - fr[2], fr[2]};
+    float gx = 0, gy = 0, gz = 0;
+    for (int b = 0; b < 2; ++b)
+      for (int c = 0; c < 2; ++c) {
+        gx += wy[b] * wz[c] * diff(V(-1, b, c), V(0, b, c), V(1, b, c), V(2, b, c), fr[0]);
+        gy += wx[b] * wz[c] * diff(V(b, -1, c), V(b, 0, c), V(b, 1, c), V(b, 2, c), fr[1]);
+        gz += wx[b] * wy[c] * diff(V(b, c, -1), V(b, c, 0), V(b, c, 1), V(b, c, 2), fr[2]);
+      }
+    G[0] = gx, G[1] = gy, G[2] = gz;
+  }
+
+  void shade(const float g[3], const int i[3], const float fr[3], float rgb[3]) const {
+    float G[3];
+    gradient(g, i, fr, G);
+    const float wx = G[0] * float(f.inv_spacing.x), wy = G[1] * float(f.inv_spacing.y),
+                wz = G[2] * float(f.inv_spacing.z);
+    const float m2 = wx * wx + wy * wy + wz * wz;
+    float diff = 0, spec = 0;
+    if (m2 > 0) {
+      const float nl = std::min(1.f, std::abs(wx * f.view_dir[0] + wy * f.view_dir[1] + wz * f.view_dir[2]) /
+                                         std::sqrt(m2));
+      diff = nl;
+      const float x = nl * kSpecLut;
+      const int s = std::min(int(x), kSpecLut - 1);
+      spec = f.spec[s] + (x - float(s)) * (f.spec[s + 1] - f.spec[s]);
+    }
+    const float k = f.ka + f.kd * diff, sp = f.ks * spec;
+    for (int c = 0; c < 3; ++c) rgb[c] = std::clamp(rgb[c] * k + sp, 0.f, 1.f);
+  }
+
+  bool clipped(const float g[3]) const {
+    for (const auto& cp : f.clip)
+      if (float(cp.normal.x) * g[0] + float(cp.normal.y) * g[1] + float(cp.normal.z) * g[2] +
+              float(cp.origin.x) < 0.f)
+        return true;
+    return false;
+  }
+
+  // Steps from sample position g (cell i) to the first sample outside its brick.
+  static long exit_steps(const float g[3], const int i[3], const float dg[3], const float idg[3]) {
+    float s = std::numeric_limits<float>::infinity();
+    for (int a = 0; a < 3; ++a) {
+      const float b0 = float((i[a] >> kBrickShift) << kBrickShift);
+      if (dg[a] > 0)
+        s = std::min(s, (b0 + float(kBrick) - g[a]) * idg[a]);
+      else if (dg[a] < 0)
+        s = std::min(s, (g[a] - b0) * idg[a]);
+    }
+    // Rounding may leave us one step short (the brick is then tested again), never past.
+    return std::max(1L, long(std::floor(std::min(s, 1e9f) - 1e-3f)) + 1);
+  }
+
+  // One ray; writes premultiplied RGBA; returns the samples taken.
+  long ray(const Ray& ray, float* out) const {
+    out[0] = out[1] = out[2] = out[3] = 0.f;
+    double t0, t1;
+    if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) return 0;
+    t0 = std::max(t0, 0.0);
+    if (t1 < t0) return 0;
+    const long K = long(std::floor((t1 - t0) / f.dt + 1e-9));
+    float g0[3], dg[3], idg[3];
+    for (int a = 0; a < 3; ++a) {
+      g0[a] = float((ray.origin[a] + t0 * ray.dir[a] - f.origin[a]) * f.inv_spacing[a]);
+      dg[a] = float(ray.dir[a] * f.dt * f.inv_spacing[a]);
+      idg[a] = dg[a] != 0 ? 1.f / std::abs(dg[a]) : 0.f;
+    }
+    const bool has_clip = !f.clip.empty();
+    float C[3] = {0, 0, 0}, A = 0;
+    float best = M == Mode::Mip ? -1.f : 2.f;
+    bool any = false;
+    long ns = 0;
+    for (long k = 0; k <= K;) {
+      const float kf = float(k);
+      float gu[3], g[3], fr[3];
+      int i[3];
+      for (int a = 0; a < 3; ++a) {
+        gu[a] = g0[a] + kf * dg[a];
+        g[a] = std::clamp(gu[a], 0.f, f.gmax[a]);
+        i[a] = std::min(int(g[a]), f.cmax[a]);
+      }
+      const size_t b = (size_t(i[2] >> kBrickShift) * size_t(f.nb[1]) + size_t(i[1] >> kBrickShift)) *
+                           size_t(f.nb[0]) + size_t(i[0] >> kBrickShift);
+      bool skip;
+      if constexpr (M == Mode::Mip)
+        skip = f.umax[b] <= best;
+      else if constexpr (M == Mode::Minip)
+        skip = f.umin[b] >= best;
+      else
+        skip = f.skip[b];
+      if (skip) {
+        k += exit_steps(g, i, dg, idg);
+        continue;
+      }
+      const long kk = k++;
+      if (has_clip && clipped(gu)) continue;
+      ++ns;
+      const float v = trilinear(g, i, fr);
+      const float u = std::clamp((v - f.lo) * f.inv, 0.f, 1.f);
+      if constexpr (M == Mode::Mip || M == Mode::Minip) {
+        any = true;
+        if (M == Mode::Mip ? u > best : u < best) best = u;
+        if (M == Mode::Mip ? best >= 1.f : best <= 0.f) break;
+        continue;
+      } else if constexpr (M == Mode::FirstOpaque) {
+        const double a = f.tf->eval_opacity(u);
+        if (a >= f.opaque_threshold) {
+          const auto c = f.tf->eval_color(u);
+          float rgb[3] = {float(c[0]), float(c[1]), float(c[2])};
+          if constexpr (SHADE) shade(g, i, fr, rgb);
+          C[0] = rgb[0], C[1] = rgb[1], C[2] = rgb[2], A = 1.f;
+          break;
+        }
+      } else {
+        const float x = u * kLut;
+        const int li = std::min(int(x), kLut - 1);
+        const float w = x - float(li);
+        const float* e = &f.lut[size_t(li) * 4];
+        const float alpha = e[3] + w * (e[7] - e[3]);
+        if (alpha <= 0.f) continue;
+        float rgb[3] = {e[0] + w * (e[4] - e[0]), e[1] + w * (e[5] - e[1]), e[2] + w * (e[6] - e[2])};
+        if constexpr (M == Mode::Composite) {
+          if constexpr (SHADE) shade(g, i, fr, rgb);
+          const float wt = (1.f - A) * alpha;
+          C[0] += wt * rgb[0], C[1] += wt * rgb[1], C[2] += wt * rgb[2];
+          A += wt;
+          if (A >= kOpaque) break;
+        } else {
+          const float wt = M == Mode::Xray ? alpha : alpha * std::exp2(float(kk) * f.depth_log2);
+          C[0] += wt * rgb[0], C[1] += wt * rgb[1], C[2] += wt * rgb[2];
+          A += wt;
+          if (A >= 1.f && C[0] >= 1.f && C[1] >= 1.f && C[2] >= 1.f) break;  // all clamp to 1
+        }
+      }
+    }
+    if constexpr (M == Mode::Mip || M == Mode::Minip) {
+      if (!any) return ns;
+      const auto c = f.tf->eval_color(best);
+      const double a = f.tf->eval_opacity(best);
+      C[0] = float(c[0] * a), C[1] = float(c[1] * a), C[2] = float(c[2] * a), A = float(a);
+    }
+    for (int c = 0; c < 3; ++c) out[c] = std::min(C[c], 1.f);
+    out[3] = std::min(A, 1.f);
+    return ns;
+  }
+};
+
+template <class T, Mode M, bool SHADE>
+double tile(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
+  Caster<T, M, SHADE> caster(f);
+  double ns = 0;
+  for (int r = r0; r < r1; ++r)
+    for (int c = c0; c < c1; ++c)
+      ns += double(caster.ray(f.rays->ray(double(r), double(c)), rgba + (size_t(r) * f.width + c) * 4));
+  return ns;
+}
+
+template <class T>
+double tile_dtype(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
+  switch (f.mode) {
+    case Mode::Composite:
+      return f.shade ? tile<T, Mode::Composite, true>(f, r0, r1, c0, c1, rgba)
+                     : tile<T, Mode::Composite, false>(f, r0, r1, c0, c1, rgba);
+    case Mode::Mip: return tile<T, Mode::Mip, false>(f, r0, r1, c0, c1, rgba);
+    case Mode::Minip: return tile<T, Mode::Minip, false>(f, r0, r1, c0, c1, rgba);
+    case Mode::Xray: return tile<T, Mode::Xray, false>(f, r0, r1, c0, c1, rgba);
+    case Mode::DepthCue: return tile<T, Mode::DepthCue, false>(f, r0, r1, c0, c1, rgba);
+    case Mode::FirstOpaque:
+      return f.shade ? tile<T, Mode::FirstOpaque, true>(f, r0, r1, c0, c1, rgba)
+                     : tile<T, Mode::FirstOpaque, false>(f, r0, r1, c0, c1, rgba);
+  }
+  return 0;
+}
+
+}  // namespace
+
+double render_tile_scalar(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
+  switch (f.dtype) {
+    case DType::U8: return tile_dtype<uint8_t>(f, r0, r1, c0, c1, rgba);
+    case DType::U16: return tile_dtype<uint16_t>(f, r0, r1, c0, c1, rgba);
+    case DType::F32: return tile_dtype<float>(f, r0, r1, c0, c1, rgba);
+  }
+  return 0;
+}
+
+}  // namespace cube3::fast
