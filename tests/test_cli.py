@@ -39,4 +39,4 @@ def test_render_a_vti_file(tmp_path):
 
 def test_render_missing_file_is_a_clear_error(tmp_path):
     r = cube3("render", str(tmp_path / "nope.vti"), "-o", str(tmp_path / "x.png"))
-    assert r.returncode == 2 and "nope.vti" in r.stderr
+    assert r.returncode == 3 and "nope.vti" in r.stderr  # 3: the input cannot be read

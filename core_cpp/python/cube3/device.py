@@ -43,7 +43,8 @@ def check_volume_array(data, name: str = "data") -> np.ndarray:
         raise ValueError(f"{name} shape {data.shape} has a zero-sized axis")
     if data.dtype == np.float32 and not np.all(np.isfinite(data)):
         raise ValueError(f"{name} contains NaN or infinite values")
-    return np.ascontiguousarray(data)
+    # The binding matches the canonical dtype object: '<u2' from a file reader is uint16 too.
+    return np.ascontiguousarray(data, dtype=np.dtype(data.dtype.name))
 
 
 class Volume:

@@ -1,27 +1,87 @@
-"""`cube3 render FILE -o out.png`: one picture of a file, on the embedded device."""
+"""`cube3 render FILE -o out.png`: pictures of a file on the embedded device (no server).
+
+One image, a numbered sequence, or a movie of an orbit or of a 4D playback. Exit codes:
+0 done, 2 bad command line or argument value, 3 the input cannot be read, 4 the output cannot
+be written, 130 interrupted.
+"""
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import sys
+
+EXIT_OK, EXIT_USAGE, EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
 EXAMPLE = """examples:
-  cube3 render head.vti -o head.png
-  cube3 render head.vti -o head.png --mode mip --azimuth 30 --elevation 10 --size 800x600
+  cube3 render head.nii.gz -o out.png --preset mr-brain --azimuth 30 --elevation 10 --mode composite
+  cube3 render frog_tissues.vti -o frog.png --preset labels --colorbar --elevation -60
+  cube3 render ct_folder/ -o bone.png --preset ct-bone          # a DICOM series folder
+  cube3 render scan.raw --dims 256x256x128 --dtype uint16 --spacing 0.5,0.5,1 -o scan.png
+  cube3 render 'slices/z_%04d.tif' -o stack.exr --preset mip-grey   # numbered TIFF/PNG/EXR slices
+  cube3 render head.vti -o orbit.mp4 --orbit 72 --fps 24        # a 360-degree orbit movie
+  cube3 render beating.nii.gz -o beat.gif --time all            # 4D playback (also a folder of steps)
+  cube3 render head.vti -o 'frames/f_####.png' --orbit 36       # a numbered image sequence
+  cube3 render head.vti -o v.png --camera "position=0,-400,0 focal_point=0,0,0 view_up=0,0,1"
+
+inputs: .vti .vtk .vtr .nrrd .nhdr .mha .mhd .nii .nii.gz, DICOM folders, multi-page TIFF,
+  numbered PNG/TIFF/EXR slices, raw (--dims/--dtype), folders of steps (4D).
+outputs: .png .tif .exr .jpg, patterns with %%04d or ####, .mp4 .gif.
+exit codes: 0 done, 2 bad arguments, 3 input unreadable, 4 output not writable, 130 interrupted.
 """
 
 
 def register(sub) -> None:
-    p = sub.add_parser("render", help="render a volume file to an image (embedded device)",
-                       description="Render a volume file to an image with the embedded device.",
+    from ..presets import PRESETS
+
+    p = sub.add_parser("render", help="render a volume file to an image or movie (embedded device)",
+                       description="Render a volume file to an image, a numbered sequence or a movie with "
+                                   "the embedded device. The camera frames the data's bounds (ParaView's "
+                                   "reset camera), then orbits by --azimuth/--elevation.",
                        epilog=EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("input", help="volume file (.vti, .vtk, .nrrd, .mha, ...)")
-    p.add_argument("-o", "--output", required=True, help="output image (.png, .exr, .tif)")
-    p.add_argument("--mode", default="composite",
-                   choices=["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"])
-    p.add_argument("--engine", default="fast", choices=["fast", "sim"])
-    p.add_argument("--size", default="512x512", help="WIDTHxHEIGHT (default 512x512)")
-    p.add_argument("--azimuth", type=float, default=0.0, help="degrees about the view-up axis")
-    p.add_argument("--elevation", type=float, default=0.0, help="degrees about the right axis")
-    p.add_argument("--shading", action="store_true", help="Phong gradient shading")
+    p.add_argument("input", help="volume file, folder (DICOM series, slices, 4D steps) or pattern")
+    p.add_argument("-o", "--output", required=True, help="image (.png .exr .tif .jpg), pattern (f_%%04d.png) "
+                                                         "or movie (.mp4 .gif)")
+    look = p.add_argument_group("look")
+    look.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                      help="transfer function preset (default: labels for label volumes, mip-grey for "
+                           "--mode mip/minip/xray, else mr-brain); "
+                      + "; ".join(f"{k}: {v.description}" for k, v in PRESETS.items()))
+    look.add_argument("--mode", default=None,
+                      choices=["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"],
+                      help="VCU operation (default: the preset's)")
+    look.add_argument("--shading", dest="shading", action="store_true", default=None, help="Phong shading on")
+    look.add_argument("--no-shading", dest="shading", action="store_false", help="shading off")
+    look.add_argument("--range", nargs=2, type=float, metavar=("LO", "HI"),
+                      help="scalar range the transfer function spans (overrides the preset's)")
+    look.add_argument("--label-colors", metavar="FILE", help="label colours: lines 'value r g b [a]' or JSON")
+    look.add_argument("--colorbar", action="store_true", help="draw a colour bar at the right")
+    look.add_argument("--background", metavar="COLOUR",
+                      help="composite over a colour (black, white, slate, #rrggbb, r,g,b); default: "
+                           "transparent (PNG/TIFF alpha, EXR premultiplied)")
+    look.add_argument("--engine", default="fast", choices=["fast", "sim"])
+    look.add_argument("--size", default="512x512", help="WIDTHxHEIGHT (default 512x512)")
+    cam = p.add_argument_group("camera")
+    cam.add_argument("--azimuth", type=float, default=0.0, help="degrees about the view-up axis")
+    cam.add_argument("--elevation", type=float, default=0.0, help="degrees about the right axis")
+    cam.add_argument("--zoom", type=float, default=1.0, help="> 1 moves closer (default 1)")
+    cam.add_argument("--parallel", action="store_true", help="parallel projection")
+    cam.add_argument("--camera", metavar="SPEC",
+                     help="VTK camera values overriding the framing: 'position=x,y,z focal_point=x,y,z "
+                          "view_up=x,y,z view_angle=30 parallel_scale=S' or JSON, or a .json file")
+    data = p.add_argument_group("data")
+    data.add_argument("--dims", help="raw files: NXxNYxNZ")
+    data.add_argument("--dtype", help="raw files: uint8 int8 uint16 int16 uint32 int32 float32 float64")
+    data.add_argument("--endian", choices=["little", "big"], default="little", help="raw files (default little)")
+    data.add_argument("--offset", type=int, default=0, help="raw files: header bytes to skip")
+    data.add_argument("--spacing", help="SX,SY,SZ (raw files and slices; overrides the file's)")
+    data.add_argument("--origin", help="OX,OY,OZ (overrides the file's)")
+    data.add_argument("--scalars", help="point array to render (VTK files with several)")
+    data.add_argument("--time", default="0", help="time step of a 4D dataset, or 'all' for a playback")
+    anim = p.add_argument_group("animation")
+    anim.add_argument("--orbit", type=int, default=0, metavar="N", help="N frames of a 360-degree orbit")
+    anim.add_argument("--fps", type=float, default=24.0, help="movie frame rate (default 24)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and summary")
     p.set_defaults(run=run)
 
 
@@ -30,20 +90,265 @@ def parse_size(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise ValueError(f"--size {text!r} must be WIDTHxHEIGHT, e.g. 512x512") from None
+    if not (0 < w <= 16384 and 0 < h <= 16384):
+        raise ValueError(f"--size {text!r}: each side must be in 1..16384")
     return w, h
 
 
-def run(args) -> int:
-    from .. import Camera, Device, TransferFunction
-    from ..image_io import write_image
+CAMERA_KEYS = ("position", "focal_point", "view_up", "view_angle", "parallel_projection", "parallel_scale")
 
-    width, height = parse_size(args.size)
+
+def parse_camera(spec: str) -> dict:
+    """'position=0,0,5 focal_point=0,0,0 view_up=0,1,0 view_angle=30', JSON, or a .json file."""
+    text = spec.strip()
+    if text.lower().endswith(".json") and os.path.isfile(text):
+        with open(text, encoding="utf-8") as f:
+            text = f.read()
+    if text.startswith("{"):
+        try:
+            values = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--camera: not valid JSON ({exc})") from None
+    else:
+        values = {}
+        for item in text.replace(";", " ").split():
+            if "=" not in item:
+                raise ValueError(f"--camera item {item!r} must be key=value (keys: {', '.join(CAMERA_KEYS)})")
+            key, val = item.split("=", 1)
+            nums = [v for v in val.split(",") if v]
+            try:
+                values[key] = [float(v) for v in nums] if len(nums) > 1 else (
+                    val.lower() in ("1", "true", "yes", "on") if key == "parallel_projection" else float(nums[0]))
+            except (ValueError, IndexError):
+                raise ValueError(f"--camera {key}={val!r} is not a number or a list of numbers") from None
+    bad = [k for k in values if k not in CAMERA_KEYS]
+    if bad:
+        raise ValueError(f"--camera: unknown key {bad[0]!r} (keys: {', '.join(CAMERA_KEYS)})")
+    return values
+
+
+def make_camera(bounds, args):
+    """Auto framing from the bounds (ParaView's reset camera), --camera overrides, then orbit."""
+    from dataclasses import asdict
+
+    import numpy as np
+
+    from ..camera import Camera
+
+    if not args.zoom > 0:
+        raise ValueError(f"--zoom {args.zoom} must be positive")
+    fields = asdict(Camera.framing(bounds, zoom=args.zoom, parallel=args.parallel))
+    if not args.parallel:  # perspective zoom: move towards the focal point (vtkCamera.Dolly)
+        foc = np.asarray(fields["focal_point"])
+        fields["position"] = tuple(foc + (np.asarray(fields["position"]) - foc) / args.zoom)
+    if args.camera:
+        fields.update(parse_camera(args.camera))
+    cam = Camera(**fields)
+    return cam.orbit(args.azimuth, args.elevation) if (args.azimuth or args.elevation) else cam
+
+
+def load_input(args):
+    from .. import io
+
+    raw = None
+    if args.dims or args.dtype:
+        if not (args.dims and args.dtype):
+            raise ValueError("raw files need both --dims NXxNYxNZ and --dtype")
+        raw = io.RawLayout(io.parse_dims(args.dims), args.dtype, args.endian, args.offset)
+    spacing = io.parse_vec3("--spacing", args.spacing) if args.spacing else None
+    origin = io.parse_vec3("--origin", args.origin) if args.origin else None
+    return io.load(args.input, raw=raw, spacing=spacing, origin=origin, scalars=args.scalars)
+
+
+def choose_look(vf, data, args):
+    """(transfer function, mode, shading, label values or None, label colours or None)."""
+    from .. import presets
+    from ..transfer_function import TransferFunction
+
+    preset = presets.get(args.preset) if args.preset else presets.default_for(data, vf.labels, args.mode)
+    colours = presets.read_label_colours(args.label_colors) if args.label_colors else None
+    labels = None
+    if preset.name == "labels":
+        from ..io import label_values
+
+        labels = label_values(data)
+        if labels is None:
+            raise ValueError(f"{vf.path}: --preset labels needs a label volume (integer values, "
+                             "at most 256 distinct); this one is not")
+        tf = presets.label_transfer_function(labels, colours, spacing=vf.spacing)
+        mode, shading = preset.mode, preset.shading
+    else:
+        tf, mode, shading = preset.apply(data)
+    if args.range:
+        lo, hi = args.range
+        if not hi > lo:
+            raise ValueError(f"--range {lo:g} {hi:g} must be increasing")
+        tf = TransferFunction(color=tf.color, opacity=tf.opacity, range=(lo, hi))
+    mode = args.mode or mode
+    shading = shading if args.shading is None else args.shading
+    return tf, mode, shading, labels, colours, preset.name
+
+
+def plan_frames(vf, args):
+    """[(time step, azimuth offset)] for the output: one frame, an orbit, or a playback."""
+    if args.time == "all":
+        steps = list(range(vf.n_steps))
+    else:
+        try:
+            t = int(args.time)
+        except ValueError:
+            raise ValueError(f"--time {args.time!r} must be a step number or 'all'") from None
+        if not 0 <= t < vf.n_steps:
+            raise ValueError(f"--time {t}: {vf.path} has {vf.n_steps} time step(s), 0..{vf.n_steps - 1}")
+        steps = [t]
+    if args.orbit < 0:
+        raise ValueError(f"--orbit {args.orbit} must be >= 0")
+    n = max(args.orbit, 1)
+    if len(steps) > 1 and args.orbit:
+        return [(steps[k % len(steps)], 360.0 * k / n) for k in range(max(n, len(steps)))]
+    if args.orbit:
+        return [(steps[0], 360.0 * k / n) for k in range(n)]
+    return [(t, 0.0) for t in steps]
+
+
+def progress(quiet: bool, total: int, what: str):
+    """A rich progress bar on stderr when it is a terminal (and more than one frame)."""
+    import contextlib
+
+    if quiet or total < 2 or not sys.stderr.isatty():
+        class Null:
+            def advance(self, *_):
+                pass
+        return contextlib.nullcontext(Null())
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.console import Console
+
+    class Bar:
+        def __enter__(self):
+            self.p = Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                              console=Console(stderr=True), transient=True)
+            self.p.__enter__()
+            self.task = self.p.add_task(what, total=total)
+            return self
+
+        def advance(self, n=1):
+            self.p.advance(self.task, n)
+
+        def __exit__(self, *exc):
+            return self.p.__exit__(*exc)
+    return Bar()
+
+
+def check_output(path: str, n_frames: int) -> str:
+    from ..image_io import is_movie, is_sequence_pattern
+
+    ext = os.path.splitext(path)[1].lower()
+    if is_movie(path):
+        return "movie"
+    if ext not in (".png", ".exr", ".tif", ".tiff", ".jpg", ".jpeg"):
+        raise ValueError(f"-o {path}: unknown output type {ext or '(none)'}; use .png .exr .tif .jpg, "
+                         "a pattern like f_%04d.png, or .mp4 .gif")
+    if is_sequence_pattern(path):
+        return "sequence"
+    if n_frames > 1:
+        raise ValueError(f"-o {path}: {n_frames} frames need a movie (.mp4, .gif) or a numbered pattern "
+                         "(f_%04d.png)")
+    return "image"
+
+
+def run(args) -> int:
+    from .. import io
+
+    def fail(code, msg):
+        print(f"cube3 render: error: {msg}", file=sys.stderr)
+        return code
+
+    try:
+        width, height = parse_size(args.size)
+        try:
+            vf = load_input(args)
+        except io.VolumeFileError as exc:
+            return fail(EXIT_INPUT, exc)
+        if isinstance(vf, io.MeshFile):
+            return render_mesh(vf, args)
+        frames_plan = plan_frames(vf, args)
+        kind = check_output(args.output, len(frames_plan))
+        return render_volume(vf, args, width, height, frames_plan, kind, fail)
+    except io.VolumeFileError as exc:
+        return fail(EXIT_INPUT, exc)
+    except (ValueError, TypeError) as exc:
+        return fail(EXIT_USAGE, exc)
+    except OSError as exc:
+        return fail(EXIT_OUTPUT, f"{args.output}: {exc}")
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
+    import time
+
+    from .. import Device
+    from ..image_io import MovieWriter, over_background, parse_color, sequence_path, write_image
+    from ..presets import colorbar
+
+    background = parse_color(args.background) if args.background else None
+    data0 = vf.step(frames_plan[0][0])
+    tf, mode, shading, labels, colours, preset_name = choose_look(vf, data0, args)
     dev = Device(engine=args.engine)
-    vol = dev.load_volume(args.input)
-    cam = Camera.framing(vol.bounds, azimuth=args.azimuth, elevation=args.elevation)
-    tf = (TransferFunction.grey_ramp() if args.mode in ("mip", "minip")
-          else TransferFunction(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 0), (1, 0.2)]))
-    img = dev.render(vol, cam, width, height, mode=args.mode, transfer_function=tf, shading=args.shading)
-    write_image(args.output, img)
-    print(f"wrote {args.output} ({width}x{height}, {args.mode}, engine {args.engine})")
-    return 0
+    vol = dev.load_volume(data0, spacing=vf.spacing, origin=vf.origin)
+    base = make_camera(vf.bounds, args)
+    shown_step = frames_plan[0][0]
+    movie = MovieWriter(args.output, fps=args.fps) if kind == "movie" else None
+    t0 = time.perf_counter()
+    written = []
+    closed = False
+    try:
+        with progress(args.quiet, len(frames_plan), f"rendering {len(frames_plan)} frames") as bar:
+            for k, (step, az) in enumerate(frames_plan):
+                if step != shown_step:
+                    vol.write(vf.step(step))
+                    vol.commit()
+                    shown_step = step
+                cam = base.orbit(az, 0.0) if az else base
+                img = dev.render(vol, cam, width, height, mode=mode, transfer_function=tf, shading=shading)
+                if background is not None:
+                    img = over_background(img, background)
+                if args.colorbar:
+                    img = colorbar(img, tf, vol.scalar_range, label_values=labels, colours=colours)
+                try:
+                    if movie is not None:
+                        movie.append(img)
+                    else:
+                        path = sequence_path(args.output, k) if kind == "sequence" else args.output
+                        if kind == "sequence":
+                            os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+                        write_image(path, img)
+                        written.append(path)
+                except (ValueError, OSError) as exc:
+                    return fail(EXIT_OUTPUT, exc)
+                bar.advance(1)
+        if movie is not None:
+            closed = True
+            try:
+                movie.close()
+            except (ValueError, OSError) as exc:
+                return fail(EXIT_OUTPUT, exc)
+    finally:
+        if movie is not None and not closed:
+            movie.__exit__(RuntimeError, None, None)  # stop ffmpeg, keep the error
+    if not args.quiet:
+        dt = time.perf_counter() - t0
+        what = f"{len(frames_plan)} frames" if len(frames_plan) > 1 else "1 frame"
+        steps = f", {vf.n_steps} time steps" if vf.n_steps > 1 else ""
+        print(f"wrote {args.output if kind != 'sequence' else written[0] + ' ...'} ({what}, {width}x{height}, "
+              f"{mode}, preset {preset_name}, "
+              f"engine {args.engine}, {vf.format} {vf.shape[2]}x{vf.shape[1]}x{vf.shape[0]}{steps}, "
+              f"{dt:.2f} s)")
+    return EXIT_OK
+
+
+def render_mesh(mf, args) -> int:
+    """Unstructured grids go to the mesh renderer (cube3.mesh) when this build has it."""
+    print(f"cube3 render: error: {mf.path}: holds an unstructured mesh ({mf.grid.n_cells} cells); "
+          "mesh rendering is not available in this build", file=sys.stderr)
+    return EXIT_INPUT

@@ -1,0 +1,264 @@
+"""Transfer-function presets: CT bone, CT skin, MR brain, MIP grey, label colours; a colour bar.
+
+A preset turns the data it is applied to (its scalar range, percentiles, label values) into a
+TransferFunction plus the mode and shading it is meant for:
+
+    tf, mode, shading = cube3.presets.get("ct-bone").apply(volume_array)
+
+CT presets are in Hounsfield units (DICOM rescale applied, as cube3.io does): their points
+are the ones of 3D Slicer's "CT-Bone" and a skin ramp at the air/skin boundary (-500 HU).
+MR and MIP presets work on any scale: their points sit at fractions of the robust range
+(1st .. 99.5th percentile). Label colours give each distinct label its own colour (label 0
+is transparent); the transfer function is a step per label, so a label's voxels show its
+colour, and a 2D table over gradient magnitude hides the labels that tri-linear interpolation
+passes through at the border of two non-adjacent labels.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .transfer_function import TransferFunction
+
+# 20 distinguishable colours (Tableau 20 order), cycled for more labels.
+PALETTE = np.array([
+    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
+    (174, 199, 232), (255, 187, 120), (152, 223, 138), (255, 152, 150), (197, 176, 213),
+    (196, 156, 148), (247, 182, 210), (199, 199, 199), (219, 219, 141), (158, 218, 229),
+], dtype=np.float64) / 255.0
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    description: str
+    mode: str
+    shading: bool
+    build: Callable[[np.ndarray], TransferFunction]
+
+    def apply(self, data: np.ndarray, spacing=(1.0, 1.0, 1.0)) -> tuple[TransferFunction, str, bool]:
+        """(transfer function for these data, the preset's mode, whether it wants shading)."""
+        if self.name == "labels":
+            return labels(data, spacing=spacing), self.mode, self.shading
+        return self.build(np.asarray(data)), self.mode, self.shading
+
+
+def _absolute(color, opacity) -> TransferFunction:
+    """Points in data units (e.g. HU) -> a TransferFunction over their own range."""
+    xs = [p[0] for p in color] + [p[0] for p in opacity]
+    lo, hi = min(xs), max(xs)
+    norm = lambda x: (x - lo) / (hi - lo)  # noqa: E731
+    return TransferFunction(color=[(norm(x), r, g, b) for x, r, g, b in color],
+                            opacity=[(norm(x), a) for x, a in opacity], range=(lo, hi))
+
+
+def _relative(color, opacity, data) -> TransferFunction:
+    """Points at fractions of the robust range [p1, p99.5] of the data."""
+    lo, hi = robust_range(data)
+    return TransferFunction(color=color, opacity=opacity, range=(lo, hi))
+
+
+def robust_range(data: np.ndarray) -> tuple[float, float]:
+    """(1st, 99.5th) percentile of a subsample of the voxels; (min, min + 1) if flat."""
+    flat = np.asarray(data).reshape(-1)
+    sample = flat[:: max(1, flat.size // 2_000_000)]
+    lo, hi = (float(v) for v in np.percentile(sample, [1.0, 99.5]))
+    if not hi > lo:
+        lo, hi = float(flat.min()), float(flat.max())
+    return (lo, hi) if hi > lo else (lo, lo + 1.0)
+
+
+def ct_bone(data):
+    # 3D Slicer's CT-Bone points (HU), opacity per mm.
+    return _absolute([(-3024, 0, 0, 0), (-16.4458, 0.729412, 0.254902, 0.301961),
+                      (641.385, 0.905882, 0.815686, 0.552941), (3071, 1, 1, 1)],
+                     [(-3024, 0), (-16.4458, 0), (641.385, 0.715686), (3071, 0.705882)])
+
+
+def ct_skin(data):
+    # Air (-1000 HU) clear, skin/fat (-500 .. 0 HU) an opaque skin tone, bone white.
+    return _absolute([(-1000, 0, 0, 0), (-500, 0.80, 0.55, 0.45), (0, 0.95, 0.80, 0.70), (500, 1, 0.95, 0.9),
+                      (3071, 1, 1, 1)],
+                     [(-1000, 0), (-600, 0), (-400, 0.6), (3071, 0.8)])
+
+
+def mr_brain(data):
+    return _relative([(0, 0, 0, 0), (0.3, 0.55, 0.25, 0.15), (0.6, 0.9, 0.6, 0.45), (1, 1, 0.95, 0.9)],
+                     [(0, 0), (0.2, 0), (0.5, 0.08), (1, 0.4)], data)
+
+
+def mip_grey(data):
+    lo, hi = float(np.min(data)), float(np.max(data))
+    return TransferFunction.grey_ramp(range=(lo, hi if hi > lo else lo + 1.0))
+
+
+def labels(data, colours: dict | None = None, opacity: float = 1.0, spacing=(1.0, 1.0, 1.0)):
+    """One colour per distinct value; value 0 transparent. colours: {value: (r, g, b[, a])} in [0, 1]."""
+    from .io import label_values
+
+    vals = label_values(np.asarray(data))
+    if vals is None:
+        raise ValueError("preset 'labels' needs a label volume: integer values, at most 256 distinct ones")
+    return label_transfer_function(vals, colours, opacity, spacing)
+
+
+def label_colour(value, colours: dict | None = None) -> tuple[float, float, float, float]:
+    """The colour (r, g, b, a) of a label: from `colours`, else the palette; label 0 is clear."""
+    if colours and value in colours:
+        c = tuple(float(x) for x in colours[value])
+        return c if len(c) == 4 else c + (1.0,)
+    if value == 0:
+        return (0.0, 0.0, 0.0, 0.0)
+    r, g, b = PALETTE[(int(value) - 1) % len(PALETTE)]
+    return (float(r), float(g), float(b), 1.0)
+
+
+def label_transfer_function(values, colours: dict | None = None, opacity: float = 1.0,
+                            spacing=(1.0, 1.0, 1.0)) -> TransferFunction:
+    """Colour segmentation of a label volume as a 2D table over (value, gradient magnitude).
+
+    Label v owns the values within 0.3 of the gap to its nearest neighbour label; samples
+    there get its colour and opacity (label 0: clear). Tri-linear interpolation between two
+    labels a and b passes through every label value in between; such a border has a gradient
+    of |b - a| / spacing, so the table fades opacity out above 0.75 of the smallest label gap
+    per voxel: borders between non-adjacent labels do not show the labels in between.
+    """
+    vals = np.unique(np.asarray(values, dtype=np.float64))
+    lo, hi = float(vals[0]), float(vals[-1])
+    if hi == lo:
+        hi = lo + 1.0
+    gaps = np.diff(vals) if vals.size > 1 else np.array([1.0])
+    min_gap = float(gaps.min())
+    nv = int(min(4096, max(16, round((hi - lo) / min_gap * 8) + 1)))
+    x = lo + np.linspace(0.0, 1.0, nv) * (hi - lo)
+    k = np.clip(np.searchsorted(vals, x), 1, max(1, vals.size - 1)) if vals.size > 1 else np.zeros(nv, int)
+    if vals.size > 1:
+        k = np.where(np.abs(x - vals[k - 1]) <= np.abs(x - vals[k]), k - 1, k)
+    left = np.concatenate([[np.inf], gaps])[k]
+    right = np.concatenate([gaps, [np.inf]])[k]
+    band = np.maximum(0.3 * np.minimum(left, right), 1.5 * (hi - lo) / (nv - 1))
+    row = np.zeros((nv, 4), np.float32)
+    for i in np.nonzero(np.abs(x - vals[k]) <= band)[0]:
+        v = vals[k[i]]
+        r, g, b, a = label_colour(int(v) if float(v).is_integer() else v, colours)
+        row[i] = (r, g, b, a * opacity)
+    sp = min(float(s) for s in spacing)
+    gradient_max = 2 * 0.75 * (min_gap / (hi - lo)) / sp
+    table = np.stack([row, row, np.zeros_like(row)])  # g = 0, g = threshold, g = 2 threshold
+    return TransferFunction(range=(lo, hi), table2d=table, gradient_max=gradient_max)
+
+
+def read_label_colours(path) -> dict:
+    """Label colours from a file: JSON {"3": [r, g, b(, a)], ...} or lines "value r g b [a]",
+    colour components in [0, 1] or 0..255 (if any is > 1)."""
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read label colours ({exc.strerror})") from exc
+    rows = []
+    try:
+        if text.lstrip().startswith("{"):
+            rows = [(float(k), *map(float, v)) for k, v in json.loads(text).items()]
+        else:
+            for n, line in enumerate(text.splitlines(), 1):
+                line = line.split("#")[0].strip()
+                if line:
+                    rows.append(tuple(float(x) for x in line.replace(",", " ").split()))
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{path}: label colours must be 'value r g b [a]' lines or JSON ({exc})") from None
+    out = {}
+    for row in rows:
+        if len(row) not in (4, 5):
+            raise ValueError(f"{path}: label colour row {row} must be value r g b [a]")
+        c = np.asarray(row[1:], dtype=np.float64)
+        if c[:3].max() > 1:
+            c[:3] /= 255.0
+        if c.min() < 0 or c.max() > 1:
+            raise ValueError(f"{path}: label {row[0]:g} colour {row[1:]} is outside [0, 1] / 0..255")
+        out[int(row[0]) if row[0].is_integer() else row[0]] = tuple(c.tolist())
+    return out
+
+
+PRESETS: dict[str, Preset] = {p.name: p for p in (
+    Preset("ct-bone", "CT in HU: bone opaque ivory, soft tissue faint (3D Slicer CT-Bone)", "composite", True, ct_bone),
+    Preset("ct-skin", "CT in HU: the skin surface (air/skin at -500 HU), shaded", "composite", True, ct_skin),
+    Preset("mr-brain", "MR (any scale): tissue by brightness, percentile-relative", "composite", True, mr_brain),
+    Preset("mip-grey", "maximum intensity projection, linear grey over the data range", "mip", False, mip_grey),
+    Preset("labels", "label volume: one colour per label, label 0 clear (colour segmentation)", "composite",
+           True, labels),
+)}
+
+
+def get(name: str) -> Preset:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"preset {name!r} is not one of {', '.join(PRESETS)}") from None
+
+
+def default_for(data: np.ndarray, is_labels: bool = False, mode: str | None = None) -> Preset:
+    """labels for label volumes; mip-grey for projection modes (mip, minip, xray); else
+    mr-brain, a composite relative to the data's own range (works on any scale)."""
+    if is_labels:
+        return PRESETS["labels"]
+    return PRESETS["mip-grey"] if mode in ("mip", "minip", "xray") else PRESETS["mr-brain"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Colour bar
+
+
+def colorbar(frame: np.ndarray, tf: TransferFunction, scalar_range, *, label_values=None,
+             colours: dict | None = None, title: str | None = None) -> np.ndarray:
+    """A copy of the frame with a vertical colour bar on the right (opaque, with value labels).
+
+    For a label transfer function pass label_values: one swatch per label instead of a ramp.
+    frame: (h, w, 4) float premultiplied RGBA; the result has the same shape.
+    """
+    from PIL import Image, ImageDraw, ImageFont
+
+    h, w = frame.shape[:2]
+    lo, hi = tf.resolved_range(scalar_range)
+    bar_w = max(8, w // 32)
+    margin = max(4, h // 24)
+    x1 = w - margin - max(40, w // 8)
+    x0 = x1 - bar_w
+    y0, y1 = margin + (14 if title else 0), h - margin
+    if x0 < 0 or y1 - y0 < 16:
+        raise ValueError(f"colorbar: the image ({w}x{h}) is too small for a colour bar")
+    out = np.array(frame, dtype=np.float32, copy=True)
+    font = ImageFont.load_default()
+    text = Image.new("L", (w, h), 0)
+    draw = ImageDraw.Draw(text)
+    if label_values is not None:
+        vals = [v for v in np.unique(label_values) if v != 0][:24]
+        n = max(1, len(vals))
+        cell = (y1 - y0) / n
+        for k, v in enumerate(vals):
+            r, g, b, _ = label_colour(int(v), colours)
+            ya, yb = int(y0 + k * cell), int(y0 + (k + 1) * cell) - 1
+            out[ya:yb, x0:x1] = (r, g, b, 1.0)
+            draw.text((x1 + 3, (ya + yb) // 2 - 5), f"{int(v)}", fill=255, font=font)
+    else:
+        ys = np.arange(y0, y1)
+        u = 1.0 - (ys - y0) / max(1, (y1 - y0 - 1))  # top = hi
+        rgb, a = tf.eval(u)
+        shown = rgb * (0.25 + 0.75 * np.clip(a / max(float(tf.opacity[:, 1].max()), 1e-6), 0, 1))[:, None]
+        out[y0:y1, x0:x1, :3] = shown[:, None, :]
+        out[y0:y1, x0:x1, 3] = 1.0
+        for frac in (0.0, 0.5, 1.0):
+            y = int(y0 + (1 - frac) * (y1 - y0 - 1))
+            draw.text((x1 + 3, min(max(y - 5, 0), h - 11)), f"{lo + frac * (hi - lo):.4g}", fill=255, font=font)
+    if title:
+        draw.text((max(0, x0 - 10), margin - 2), title, fill=255, font=font)
+    t = np.asarray(text, dtype=np.float32)[..., None] / 255.0
+    out[..., :3] = out[..., :3] * (1 - t) + t
+    out[..., 3:] = np.maximum(out[..., 3:], t)
+    return out

@@ -1,0 +1,120 @@
+"""Transfer-function presets, the colour bar, and pictures out (PNG/EXR/TIFF frames, numbered
+sequences, MP4 and GIF movies) read back with OIIO and imageio/ffmpeg."""
+import numpy as np
+import pytest
+
+import cube3
+from cube3 import image_io, presets
+
+
+def ct_phantom():
+    """A CT-like phantom in HU: air -1000, a soft-tissue cylinder 40 HU, a bone core 1200 HU."""
+    z, y, x = np.mgrid[:32, :32, :32].astype(np.float32)
+    r = np.hypot(x - 15.5, y - 15.5)
+    hu = np.full((32, 32, 32), -1000, np.float32)
+    hu[r < 12] = 40
+    hu[(r < 4) & (z > 4) & (z < 27)] = 1200
+    return hu
+
+
+@pytest.mark.parametrize("name", sorted(presets.PRESETS))
+def test_every_preset_renders(name):
+    data = ct_phantom()
+    if name == "labels":
+        data = np.digitize(data, [-500, 500]).astype(np.uint8)  # 0 air, 1 tissue, 2 bone
+    tf, mode, shading = presets.get(name).apply(data)
+    dev = cube3.Device()
+    vol = dev.load_volume(data)
+    img = dev.render(vol, cube3.Camera.framing(vol.bounds, azimuth=30, elevation=20), 48, 48,
+                     mode=mode, transfer_function=tf, shading=shading)
+    assert img[..., 3].max() > 0.3, f"{name}: blank"
+    assert img[0, 0, 3] < 0.01, f"{name}: the corner (outside the data) is not empty"
+
+
+def test_ct_bone_hides_soft_tissue_and_ct_skin_shows_it():
+    bone, _, _ = presets.get("ct-bone").apply(None)
+    skin, _, _ = presets.get("ct-skin").apply(None)
+    u = lambda tf, hu: (hu - tf.range[0]) / (tf.range[1] - tf.range[0])  # noqa: E731
+    assert bone.eval(u(bone, -1000))[1] == 0 and bone.eval(u(bone, 40))[1] < 0.1 and bone.eval(u(bone, 1200))[1] > 0.7
+    assert skin.eval(u(skin, -1000))[1] == 0 and skin.eval(u(skin, 40))[1] > 0.5
+
+
+def test_mr_and_mip_presets_follow_the_data_scale():
+    rng = np.random.default_rng()
+    data = (rng.random((16, 16, 16)) * 3000).astype(np.float32)
+    tf, mode, _ = presets.get("mr-brain").apply(data)
+    assert mode == "composite" and 0 <= tf.range[0] < 100 and 2900 < tf.range[1] <= 3000
+    tf, mode, shading = presets.get("mip-grey").apply(data)
+    assert mode == "mip" and not shading and tf.range == (float(data.min()), float(data.max()))
+    with pytest.raises(ValueError, match="preset 'nope' is not one of"):
+        presets.get("nope")
+
+
+def test_colorbar_adds_an_opaque_ramp_and_labels():
+    frame = np.zeros((120, 160, 4), np.float32)
+    tf = cube3.TransferFunction(color=[(0, 0, 0, 1), (1, 1, 0, 0)], opacity=[(0, 1), (1, 1)], range=(0, 10))
+    out = presets.colorbar(frame, tf, (0, 10), title="HU")
+    assert out.shape == frame.shape and frame.max() == 0
+    bar = out[:, :, 3] == 1
+    cols = np.nonzero(bar.sum(axis=0) > 50)[0]  # the bar's columns (text is a few rows)
+    assert cols.size >= 5
+    x = int(cols[0]) + 1
+    column = out[bar[:, x], x]
+    assert column[0, 0] > 0.9 and column[-1, 2] > 0.9  # top red (hi), bottom blue (lo)
+    text = out[..., :3].min(axis=2) > 0.5
+    assert text[:, int(cols[-1]) + 1:].sum() > 20, "value labels are drawn"
+    lab = presets.colorbar(frame, presets.label_transfer_function([0, 1, 2]), (0, 2), label_values=[0, 1, 2])
+    assert (lab[..., 3] == 1).sum() > 50
+
+
+def frame_gradient(h=48, w=64, t=0.0):
+    y, x = np.mgrid[:h, :w].astype(np.float32)
+    f = np.zeros((h, w, 4), np.float32)
+    f[..., 0] = x / (w - 1)
+    f[..., 1] = y / (h - 1)
+    f[..., 2] = t
+    f[..., 3] = 1.0
+    return f
+
+
+@pytest.mark.parametrize("ext,tol", [("png", 1 / 255), ("tif", 1 / 255), ("exr", 0.0)])
+def test_frames_round_trip(tmp_path, ext, tol):
+    f = frame_gradient()
+    f[:10, :10] *= 0.5  # premultiplied, half transparent
+    image_io.write_image(tmp_path / f"f.{ext}", f)
+    back = image_io.read_image(tmp_path / f"f.{ext}")
+    np.testing.assert_allclose(back, f, atol=tol + 1e-6)
+
+
+def test_numbered_sequence(tmp_path):
+    frames = [frame_gradient(t=k / 4) for k in range(4)]
+    paths = image_io.write_sequence(tmp_path / "seq" / "f_####.png", frames)
+    assert [p.rsplit("/", 1)[1] for p in paths] == ["f_0000.png", "f_0001.png", "f_0002.png", "f_0003.png"]
+    assert image_io.sequence_path("a_%03d.exr", 7) == "a_007.exr"
+    np.testing.assert_allclose(image_io.read_image(paths[3])[..., 2], 0.75, atol=1 / 255)
+
+
+@pytest.mark.parametrize("ext", ["mp4", "gif"])
+def test_movies(tmp_path, ext):
+    frames = [frame_gradient(t=k / 9) for k in range(10)]
+    n = image_io.write_movie(tmp_path / f"m.{ext}", frames, fps=10)
+    assert n == 10
+    back = image_io.read_movie(tmp_path / f"m.{ext}")
+    assert len(back) == 10 and back[0].shape == (48, 64, 3)
+    # blue grows frame by frame (lossy: H.264 / GIF palette), red grows along x
+    blues = [float(b[..., 2].mean()) for b in back]
+    assert blues[-1] - blues[0] > 150 and np.all(np.diff(blues) > -10)
+    assert back[5][24, 60, 0] > 200 and back[5][24, 2, 0] < 40
+    with pytest.raises(ValueError, match=r"frame 1 is 32x48; the movie is 64x48"):
+        image_io.write_movie(tmp_path / f"bad.{ext}", [frames[0], frames[1][:, :32]])
+
+
+def test_background_and_colour_names():
+    f = np.zeros((2, 2, 4), np.float32)
+    f[0, 0] = (0.5, 0, 0, 0.5)
+    out = image_io.over_background(f, image_io.parse_color("#ffffff"))
+    np.testing.assert_allclose(out[0, 0], (1.0, 0.5, 0.5, 1.0))
+    np.testing.assert_allclose(out[1, 1], (1, 1, 1, 1))
+    assert image_io.parse_color("26,26,51") == pytest.approx((26 / 255, 26 / 255, 0.2))
+    with pytest.raises(ValueError, match="colour 'nope'"):
+        image_io.parse_color("nope")
