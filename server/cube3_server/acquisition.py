@@ -1,6 +1,218 @@
-"""Acquisition: time steps streamed in, recorded, committed and acknowledged."""
+"""Acquisition: time steps streamed in, assembled, recorded, committed and acknowledged.
+
+Three stages joined by bounded queues, so memory stays at a few steps whatever the
+producer and the viewers do:
+  receive  slabs -> a step buffer; a step is complete when its slabs cover 0..nz;
+           a partial step is discarded when the next step starts or the stream ends
+  store    record the step durably (recorder.py) and, at the same time, write it to the
+           device volume's back buffer and commit it (double-buffered CFB): it becomes
+           visible at once and whole; with BLOCK, wait for the reading viewers' frames
+  ack      a StepAck per stored step, in order
+When the store stage falls behind, the receive stage stops reading and gRPC flow control
+holds the producer back.
+"""
 from __future__ import annotations
 
+import asyncio
+import logging
+import math
+import time
 
-def reopen_recordings(record_dir, loader) -> list:
-    return []
+import google_crc32c
+import numpy as np
+
+from cube3.v1 import acquisition_pb2 as apb
+
+from . import params as P
+from .datasets import Dataset
+from .errors import FailedPrecondition, InvalidArgument
+from .recorder import Recorder, find_recordings, recording_path
+
+log = logging.getLogger("cube3.acquisition")
+_END = object()
+
+
+def reopen_recordings(record_dir, loader) -> list[Dataset]:
+    """The recorded series of a previous run, each showing its last step."""
+    out = []
+    for path in find_recordings(record_dir):
+        try:
+            rec = Recorder.open(path)
+            steps = rec.steps()
+            data = rec.read(steps[-1]) if steps else np.zeros(rec.shape, rec.dtype)
+            vol = loader.load_volume(data, rec.spacing, rec.origin, rec.scalar_range)
+            out.append(Dataset(rec.name, vol, time_series=True, step=steps[-1] if steps else -1, recorder=rec))
+        except Exception as exc:  # one damaged recording must not stop the server
+            log.error("cannot reopen recording %s: %s", path, exc)
+    return out
+
+
+class Ingest:
+    def __init__(self, host, request_iterator):
+        self.host = host
+        self._requests = request_iterator
+        self.discarded = 0
+        self.ds: Dataset | None = None
+
+    async def run(self):
+        it = self._requests.__aiter__()
+        try:
+            first = await it.__anext__()
+        except StopAsyncIteration:
+            raise InvalidArgument("Acquire: the first message must be a start") from None
+        if first.WhichOneof("msg") != "start":
+            raise InvalidArgument("Acquire: the first message must be a start")
+        self._configure(first.start)
+        self.ds = self.host.datasets.find(self.name)
+        if self.ds is not None:
+            self._check_append(self.ds)
+        next_step = self.ds.recorder.next_step() if self.ds is not None else 0
+        self.next_step = next_step
+        self.host.sessions.stream_started(self.session)
+        self._producing(True)
+        store_q: asyncio.Queue = asyncio.Queue(maxsize=1)
+        out_q: asyncio.Queue = asyncio.Queue()
+        loop = asyncio.get_running_loop()
+        recv = loop.create_task(self._receive(it, store_q))
+        store = loop.create_task(self._store(store_q, out_q))
+        try:
+            info = self.ds.info() if self.ds is not None else None
+            yield apb.AcquireResponse(ready=apb.AcquireReady(dataset=info, next_step=next_step))
+            while True:
+                item = await out_q.get()
+                if item is _END:
+                    break
+                if isinstance(item, BaseException):
+                    raise item
+                yield apb.AcquireResponse(ack=item)
+        finally:
+            recv.cancel()
+            store.cancel()
+            self._producing(False)
+            self.host.sessions.stream_ended(self.session)
+
+    # ------------------------------------------------------------ setup
+    def _configure(self, st: apb.AcquireStart) -> None:
+        self.session = self.host.session(st.session_id)
+        self.name = P.dataset_name("start.dataset", st.dataset)
+        self.shape, self.dtype, self.nbytes = P.shape_of("start.dims", st.dims, st.dtype, "start.dtype")
+        self.spacing = P.vec3("start.spacing", st.spacing, (1.0, 1.0, 1.0))
+        if min(self.spacing) <= 0:
+            raise InvalidArgument(f"start.spacing = {self.spacing} must be positive")
+        self.origin = P.vec3("start.origin", st.origin, (0.0, 0.0, 0.0))
+        self.policy = P.enum_value("start.back_pressure", st.back_pressure,
+                                   {apb.BACK_PRESSURE_UNSPECIFIED: "drop_oldest", apb.DROP_OLDEST: "drop_oldest",
+                                    apb.BLOCK: "block"}, apb.BackPressure)
+        self.block_timeout = st.block_timeout_s or 2.0
+        if not (math.isfinite(self.block_timeout) and 0 < self.block_timeout <= 600):
+            raise InvalidArgument(f"start.block_timeout_s = {st.block_timeout_s} must be in [0, 600]")
+        self.scalar_range = None
+        if st.HasField("scalar_min") or st.HasField("scalar_max"):
+            from .datasets import scalar_range_of
+
+            self.scalar_range = scalar_range_of(st, None, "start")
+        self.section_bytes = self.shape[1] * self.shape[2] * self.dtype.itemsize
+
+    def _check_append(self, ds: Dataset) -> None:
+        if not ds.time_series or ds.recorder is None:
+            raise FailedPrecondition(f"dataset {ds.name!r} exists and is not a time series")
+        if ds.volume.shape != self.shape or ds.volume.dtype != self.dtype:
+            raise FailedPrecondition(f"dataset {ds.name!r} is {ds.volume.shape} {ds.volume.dtype}; this series is "
+                                     f"{self.shape} {self.dtype}")
+        if getattr(ds, "producer", False):
+            raise FailedPrecondition(f"dataset {ds.name!r} already has a producer streaming to it")
+
+    def _producing(self, on: bool) -> None:
+        if self.ds is not None:
+            self.ds.producer = on
+
+    # ------------------------------------------------------------ stages
+    async def _receive(self, it, store_q: asyncio.Queue) -> None:
+        nz = self.shape[0]
+        step = None
+        buf = covered = None
+        t_first = 0.0
+        try:
+            async for msg in it:
+                if msg.WhichOneof("msg") != "slab":
+                    raise InvalidArgument("Acquire: only the first message may be a start")
+                s = msg.slab
+                if step is None or s.step != step:
+                    if s.step < self.next_step:
+                        raise InvalidArgument(f"slab.step = {s.step} is below the next acceptable step "
+                                              f"{self.next_step} (steps increase; recorded steps are final)")
+                    if step is not None:
+                        self.discarded += 1
+                        log.warning("%s: step %d incomplete (%d of %d cross-sections); discarded",
+                                    self.name, step, int(covered.sum()), nz)
+                    step, covered, t_first = s.step, np.zeros(nz, bool), time.perf_counter()
+                    buf = np.empty(self.shape, self.dtype)
+                if not s.z0 < s.z1 <= nz:
+                    raise InvalidArgument(f"slab z0 = {s.z0}, z1 = {s.z1} must satisfy 0 <= z0 < z1 <= nz = {nz}")
+                expect = (s.z1 - s.z0) * self.section_bytes
+                if len(s.data) != expect:
+                    raise InvalidArgument(f"slab of step {s.step}, z {s.z0}..{s.z1}: {len(s.data)} bytes, expected "
+                                          f"(z1 - z0) x ny x nx x {self.dtype.itemsize} = {expect}")
+                if s.HasField("crc32c") and google_crc32c.value(s.data) != s.crc32c:
+                    raise InvalidArgument(f"slab of step {s.step}, z {s.z0}..{s.z1}: crc32c mismatch")
+                buf[s.z0:s.z1] = np.frombuffer(s.data, self.dtype).reshape(s.z1 - s.z0, *self.shape[1:])
+                covered[s.z0:s.z1] = True
+                if covered.all():
+                    if self.dtype == np.float32 and not np.isfinite(buf).all():
+                        raise InvalidArgument(f"step {step} contains NaN or infinite values")
+                    self.next_step = step + 1
+                    await store_q.put((step, buf, (time.perf_counter() - t_first) * 1e3))
+                    step = buf = covered = None
+            if step is not None:
+                self.discarded += 1
+                log.warning("%s: stream ended inside step %d; discarded", self.name, step)
+            await store_q.put(_END)
+        except asyncio.CancelledError:
+            raise
+        except BaseException as exc:
+            await store_q.put(exc)
+
+    async def _store(self, store_q: asyncio.Queue, out_q: asyncio.Queue) -> None:
+        seq = 0
+        try:
+            while True:
+                item = await store_q.get()
+                if item is _END or isinstance(item, BaseException):
+                    await out_q.put(item)
+                    return
+                step, buf, receive_ms = item
+                t0 = time.perf_counter()
+                waited = await self._commit(step, buf)
+                record_ms = (time.perf_counter() - t0) * 1e3
+                if self.policy == "block":
+                    waited = await self.ds.wait_rendered(self.ds.version, self.block_timeout)
+                seq += 1
+                await out_q.put(apb.StepAck(step=step, sequence=seq, record_ms=record_ms, receive_ms=receive_ms,
+                                            discarded=self.discarded, viewers_waited=waited))
+        except asyncio.CancelledError:
+            raise
+        except BaseException as exc:
+            await out_q.put(exc)
+
+    async def _commit(self, step: int, buf: np.ndarray) -> int:
+        """Record durably and make visible; both before the ack."""
+        if self.ds is None:
+            # The first step of a new series: it fixes the scalar range and creates the dataset.
+            rng = self.scalar_range or (float(buf.min()), float(buf.max()))
+            if not rng[1] > rng[0]:
+                rng = (rng[0], rng[0] + 1.0)
+            self.host.datasets.check_free(self.name)
+            self.host.sessions.reserve(self.session, self.nbytes, f"time series {self.name!r}")
+            path = recording_path(self.host.record_dir, self.name)
+            rec = await asyncio.to_thread(Recorder.create, path, self.shape, self.dtype, self.spacing, self.origin, rng)
+            await asyncio.to_thread(rec.write, step, buf)
+            vol = await asyncio.to_thread(self.host.renderer.loader.load_volume, buf, self.spacing, self.origin, rng)
+            ds = Dataset(self.name, vol, time_series=True, owner=self.session.id, step=step, recorder=rec)
+            ds.producer = True
+            self.ds = self.host.datasets.add(ds)
+            return 0
+        ds = self.ds
+        await asyncio.gather(asyncio.to_thread(ds.recorder.write, step, buf),
+                             asyncio.to_thread(ds.commit_step, step, buf))
+        ds.notify()
+        return 0

@@ -36,7 +36,8 @@ class Dataset:
         self._lock = threading.Lock()
         self._steps: collections.OrderedDict[int, int] = collections.OrderedDict({volume.version: step})
         self.live_step = step
-        self._listeners: set = set()  # callables(version), called on the event loop
+        self._listeners: set = set()  # FrameStreams showing it (woken on the event loop)
+        self._rendered = asyncio.Event()
         self.version = volume.version
 
     def step_of(self, version: int) -> int:
@@ -56,15 +57,40 @@ class Dataset:
             self.version = v
         return v
 
-    def listen(self, fn) -> None:
-        self._listeners.add(fn)
+    def listen(self, stream) -> None:
+        self._listeners.add(stream)
 
-    def unlisten(self, fn) -> None:
-        self._listeners.discard(fn)
+    def unlisten(self, stream) -> None:
+        self._listeners.discard(stream)
+        self.rendered()
 
     def notify(self) -> None:
-        for fn in list(self._listeners):
-            fn()
+        """A new step is visible: wake every viewer (call on the event loop)."""
+        for s in list(self._listeners):
+            s.wake.set()
+
+    def rendered(self) -> None:
+        """A viewer handed out a frame (wakes wait_rendered)."""
+        self._rendered.set()
+
+    async def wait_rendered(self, version: int, timeout: float) -> int:
+        """Wait until every viewer that follows the live step and is reading has rendered
+        `version` (BLOCK back-pressure). A viewer whose last frame still waits for the
+        transport for over half a second has stopped reading and is not waited for. Returns how many were waited for."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout
+        waited = {s for s in self._listeners if s.following_live}
+        while True:
+            pending = [s for s in self._listeners if s.following_live and not s.stalled()
+                       and s.rendered_version < version]
+            left = deadline - loop.time()
+            if not pending or left <= 0:
+                return len([s for s in waited if s.rendered_version >= version])
+            self._rendered.clear()
+            try:
+                await asyncio.wait_for(self._rendered.wait(), min(left, 0.05))
+            except asyncio.TimeoutError:
+                pass
 
     @property
     def viewers(self) -> int:

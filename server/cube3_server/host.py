@@ -134,7 +134,7 @@ class Host:
     # ------------------------------------------------------------ frames
     async def volume_for(self, ds: Dataset, step: int | None) -> tuple[cube3.Volume, Dataset | None]:
         """The live volume, or a recorded step loaded from disk (kept in a small LRU cache)."""
-        if step is None or (step == ds.live_step and ds.time_series):
+        if step is None:
             return ds.volume, ds
         if ds.recorder is None:
             raise InvalidArgument(f"time_step = {step}: dataset {ds.name!r} is not a time series")

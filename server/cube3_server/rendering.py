@@ -11,7 +11,9 @@ from dataclasses import dataclass
 import cube3
 
 from .encoders import encode
-from .params import View
+from cube3.v1 import render_pb2 as pb
+
+from .params import FORMAT_ENUM, View
 
 
 @dataclass
@@ -24,6 +26,12 @@ class Rendered:
     version: int       # the volume version the device rendered (its snapshot at render time)
     render_ms: float
     encode_ms: float
+
+    def to_frame(self, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0) -> pb.Frame:
+        return pb.Frame(sequence=sequence, time_step=step, width=self.width, height=self.height,
+                        format=FORMAT_ENUM[self.format], data=self.data, render_ms=self.render_ms,
+                        encode_ms=self.encode_ms, interactive=interactive, quality=self.quality,
+                        params_generation=generation)
 
 
 class Renderer:

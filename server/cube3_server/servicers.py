@@ -53,12 +53,6 @@ def adapt(fn):
     return unary
 
 
-def frame_message(r, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0) -> pb.Frame:
-    return pb.Frame(sequence=sequence, time_step=step, width=r.width, height=r.height,
-                    format=P.FORMAT_ENUM[r.format], data=r.data, render_ms=r.render_ms, encode_ms=r.encode_ms,
-                    interactive=interactive, quality=r.quality, params_generation=generation)
-
-
 class RenderServicer(render_pb2_grpc.RenderServiceServicer):
     def __init__(self, host):
         self.host = host
@@ -115,7 +109,7 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
         view = P.view(request.params, self.host.limits.max_image_side)
         step = request.time_step if request.HasField("time_step") else None
         r, shown = await self.host.render(request.session_id, request.dataset, view, step)
-        return frame_message(r, shown)
+        return r.to_frame(shown)
 
     @adapt
     async def StreamFrames(self, request_iterator, context):

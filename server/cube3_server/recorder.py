@@ -1,0 +1,149 @@
+"""Recording of time series as OME-Zarr (NGFF 0.5 on zarr v3), one chunk per time step.
+
+Layout of <record_dir>/<dataset>.ome.zarr:
+  zarr.json          group; attributes "ome" (multiscales with axes t, c, z, y, x and the
+                     voxel spacing/origin as scale/translation) and "cube3" (scalar range)
+  0/                 array (T, 1, nz, ny, nx), chunks (1, 1, nz, ny, nx), no compression
+                     (so a 512^3 uint16 step is stored at disk speed)
+  cube3_steps.json   the manifest: the steps that are complete and durable
+
+A step is acknowledged only after its chunk file is fsynced and the manifest that lists
+it has replaced the previous one atomically (write, fsync, rename, fsync the folder). A
+step cut short by a crash is never in the manifest, so a reopened recording holds exactly
+the acknowledged steps. OME-Zarr is written with the `zarr` package directly: the
+`ome-zarr` package would add dask and friends for the metadata we write here in 20 lines.
+"""
+from __future__ import annotations
+
+import json
+import os
+import threading
+from pathlib import Path
+
+import numpy as np
+
+MANIFEST = "cube3_steps.json"
+SUFFIX = ".ome.zarr"
+
+
+def _fsync_path(path: Path, directory: bool = False) -> None:
+    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class Recorder:
+    def __init__(self, path: Path, group, array, steps: list[int]):
+        self.path = Path(path)
+        self._group = group
+        self._array = array
+        self._steps = sorted(steps)
+        self._set = set(self._steps)
+        self._lock = threading.Lock()
+        attrs = dict(group.attrs)["cube3"]
+        self.scalar_range = tuple(attrs["scalar_range"])
+        self.spacing = tuple(attrs["spacing"])
+        self.origin = tuple(attrs["origin"])
+
+    @property
+    def name(self) -> str:
+        return self.path.name[: -len(SUFFIX)]
+
+    @property
+    def shape(self) -> tuple:
+        return tuple(self._array.shape[2:])
+
+    @property
+    def dtype(self) -> np.dtype:
+        return np.dtype(self._array.dtype)
+
+    @classmethod
+    def create(cls, path: Path, shape, dtype, spacing, origin, scalar_range) -> "Recorder":
+        import zarr
+
+        nz, ny, nx = shape
+        sx, sy, sz = spacing
+        ox, oy, oz = origin
+        ome = {"version": "0.5", "multiscales": [{
+            "name": Path(path).name[: -len(SUFFIX)],
+            "axes": [{"name": "t", "type": "time"}, {"name": "c", "type": "channel"},
+                     {"name": "z", "type": "space"}, {"name": "y", "type": "space"}, {"name": "x", "type": "space"}],
+            "datasets": [{"path": "0", "coordinateTransformations": [
+                {"type": "scale", "scale": [1.0, 1.0, sz, sy, sx]},
+                {"type": "translation", "translation": [0.0, 0.0, oz, oy, ox]}]}]}]}
+        cube3 = {"scalar_range": list(scalar_range), "spacing": list(spacing), "origin": list(origin)}
+        group = zarr.create_group(store=str(path), zarr_format=3, overwrite=True,
+                                  attributes={"ome": ome, "cube3": cube3})
+        array = group.create_array("0", shape=(0, 1, nz, ny, nx), chunks=(1, 1, nz, ny, nx),
+                                   dtype=np.dtype(dtype).newbyteorder("<"), compressors=None, fill_value=0,
+                                   dimension_names=["t", "c", "z", "y", "x"])
+        rec = cls(path, group, array, [])
+        rec._write_manifest()
+        return rec
+
+    @classmethod
+    def open(cls, path: Path) -> "Recorder":
+        import zarr
+
+        group = zarr.open_group(str(path), mode="r+")
+        manifest = json.loads((Path(path) / MANIFEST).read_text())
+        return cls(path, group, group["0"], [int(s) for s in manifest["steps"]])
+
+    def steps(self) -> list[int]:
+        with self._lock:
+            return list(self._steps)
+
+    def has(self, step: int) -> bool:
+        return int(step) in self._set
+
+    def next_step(self) -> int:
+        with self._lock:
+            return self._steps[-1] + 1 if self._steps else 0
+
+    def describe_steps(self) -> str:
+        s = self.steps()
+        if not s:
+            return "none"
+        return f"{len(s)} steps, {s[0]}..{s[-1]}"
+
+    def write(self, step: int, data: np.ndarray) -> None:
+        """Store a complete step durably (blocking; call from a worker thread)."""
+        step = int(step)
+        with self._lock:
+            if step in self._set:
+                raise ValueError(f"step {step} is already recorded in {self.path}")
+            if self._array.shape[0] <= step:
+                self._array.resize((step + 1,) + tuple(self._array.shape[1:]))
+                _fsync_path(self.path / "0" / "zarr.json")
+            self._array[step, 0] = data
+            _fsync_path(self._chunk_path(step))
+            self._steps = sorted(self._steps + [step])
+            self._set.add(step)
+            self._write_manifest()
+
+    def _chunk_path(self, step: int) -> Path:
+        return self.path / "0" / "c" / str(step) / "0" / "0" / "0" / "0"
+
+    def _write_manifest(self) -> None:
+        tmp = self.path / (MANIFEST + ".tmp")
+        with open(tmp, "w") as f:
+            json.dump({"steps": self._steps}, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path / MANIFEST)
+        _fsync_path(self.path, directory=True)
+
+    def read(self, step: int) -> np.ndarray:
+        if not self.has(step):
+            raise KeyError(f"step {step} is not recorded in {self.path}")
+        return np.ascontiguousarray(self._array[int(step), 0])
+
+
+def recording_path(record_dir: Path, dataset: str) -> Path:
+    return Path(record_dir) / f"{dataset}{SUFFIX}"
+
+
+def find_recordings(record_dir: Path) -> list[Path]:
+    return sorted(p for p in Path(record_dir).glob(f"*{SUFFIX}") if (p / MANIFEST).is_file())

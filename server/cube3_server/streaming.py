@@ -1,0 +1,194 @@
+"""StreamFrames: frames for one viewer while it steers, latest wins.
+
+The loop renders a frame only after the previous one was handed to the transport, and
+always from the newest state (camera, parameters, time step), so a slow viewer gets
+fresh frames instead of a growing queue and a viewer that stops reading costs nothing
+but the one frame in flight: memory stays bounded. While the view keeps changing,
+frames are reduced (Interaction.scale, JPEG quality); `still_ms` after the last change a
+full-quality frame follows, as ParaView and trame do.
+"""
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+
+from cube3.v1 import render_pb2 as pb
+
+from . import params as P
+from .errors import InvalidArgument, NotFound
+
+
+class FrameStream:
+    def __init__(self, host, request_iterator):
+        self.host = host
+        self._requests = request_iterator
+        self.wake = asyncio.Event()
+        self.rendered_version = -1   # the live-volume version of the last frame handed out
+        self.writing_since = None    # when the frame in flight was handed to the transport
+        self.following_live = True
+        self.generation = 0
+        self._error: BaseException | None = None
+        self._last_change = -math.inf
+        # Time control: ("live",) | ("fixed", step) | ("play", first_pos, t0, rate, loop)
+        self._time: tuple = ("live",)
+
+    async def _read_start(self):
+        it = self._requests.__aiter__()
+        try:
+            first = await it.__anext__()
+        except StopAsyncIteration:
+            raise InvalidArgument("StreamFrames: the first message must be a start") from None
+        if first.WhichOneof("msg") != "start":
+            raise InvalidArgument(f"StreamFrames: the first message must be a start, got {first.WhichOneof('msg')}")
+        return it, first.start
+
+    async def run(self):
+        it, start = await self._read_start()
+        session = self.host.session(start.session_id)
+        self.view = P.view(start.params, self.host.limits.max_image_side, "start.params")
+        ia = start.interaction
+        self.scale = ia.scale or 0.5
+        self.inter_quality = ia.quality or 50
+        self.still_s = (ia.still_ms or 150.0) / 1e3
+        if not (0 < self.scale <= 1 and 1 <= self.inter_quality <= 100 and math.isfinite(self.still_s)
+                and self.still_s >= 0):
+            raise InvalidArgument(f"start.interaction = ({ia.scale}, {ia.quality}, {ia.still_ms}) must have "
+                                  "scale in (0, 1], quality in 1..100 and still_ms >= 0")
+        wait = min(max(0.0, start.wait_s if math.isfinite(start.wait_s) else 0.0), 3600.0)
+        self.ds = await self.host.datasets.wait_for(start.dataset, wait) if wait else \
+            self.host.datasets.get(start.dataset)
+        self.host.sessions.stream_started(session)
+        self.ds.listen(self)
+        reader = asyncio.get_running_loop().create_task(self._read(it))
+        try:
+            async for frame in self._frames():
+                self.writing_since = time.monotonic()
+                yield frame
+                self.writing_since = None
+        finally:
+            self.writing_since = None
+            reader.cancel()
+            self.ds.unlisten(self)
+            self.host.sessions.stream_ended(session)
+
+    def stalled(self, after_s: float = 0.5) -> bool:
+        """The viewer stopped reading: its last frame has waited for the transport this long."""
+        t = self.writing_since
+        return t is not None and time.monotonic() - t > after_s
+
+    # ------------------------------------------------------------ input
+    async def _read(self, it) -> None:
+        try:
+            async for msg in it:
+                self._apply(msg)
+                self.wake.set()
+        except asyncio.CancelledError:
+            raise
+        except BaseException as exc:  # a bad update ends the stream with its status
+            self._error = exc
+            self.wake.set()
+
+    def _apply(self, msg: pb.StreamRequest) -> None:
+        kind = msg.WhichOneof("msg")
+        if kind == "camera":
+            cam = P.camera(msg.camera, "camera")
+            self.view = P.View(cam, self.view.width, self.view.height, self.view.kwargs, self.view.format,
+                               self.view.quality)
+        elif kind == "params":
+            self.view = P.view(msg.params, self.host.limits.max_image_side)
+        elif kind == "time":
+            self._set_time(msg.time)
+        else:
+            raise InvalidArgument(f"StreamFrames: unexpected message {kind!r} after the start")
+        self.generation += 1
+        if kind != "time":
+            self._last_change = time.monotonic()
+
+    def _set_time(self, t: pb.TimeControl) -> None:
+        A = pb.TimeControl
+        if t.action == A.FOLLOW_LIVE:
+            self._time = ("live",)
+        elif t.action == A.SEEK:
+            self._recorded(t.step)
+            self._time = ("fixed", int(t.step))
+        elif t.action == A.PLAY:
+            steps = self._recorded(None)
+            rate = t.steps_per_second or 10.0
+            if not (math.isfinite(rate) and 0 < rate <= 1000):
+                raise InvalidArgument(f"time.steps_per_second = {t.steps_per_second} must be in (0, 1000]")
+            first = next((i for i, s in enumerate(steps) if s >= t.step), len(steps) - 1)
+            self._time = ("play", first, time.monotonic(), rate, bool(t.loop))
+        elif t.action == A.PAUSE:
+            self._time = ("fixed", self._step_now())
+        else:
+            raise InvalidArgument(f"time.action = {t.action} is not one of FOLLOW_LIVE, SEEK, PLAY, PAUSE")
+        self.following_live = self._time[0] == "live"
+
+    def _recorded(self, step):
+        rec = self.ds.recorder
+        if rec is None:
+            raise InvalidArgument(f"dataset {self.ds.name!r} is not a recorded time series")
+        steps = rec.steps()
+        if not steps:
+            raise NotFound(f"dataset {self.ds.name!r} has no recorded steps yet")
+        if step is not None and not rec.has(step):
+            raise NotFound(f"time.step = {step} is not recorded for {self.ds.name!r} ({rec.describe_steps()})")
+        return steps
+
+    def _step_now(self) -> int | None:
+        """The step to show now: None for the live volume."""
+        kind = self._time[0]
+        if kind == "live":
+            return None
+        if kind == "fixed":
+            return self._time[1]
+        _, first, t0, rate, loop = self._time
+        steps = self.ds.recorder.steps()
+        pos = first + int((time.monotonic() - t0) * rate)
+        pos = pos % len(steps) if loop else min(pos, len(steps) - 1)
+        return steps[pos]
+
+    def _next_tick(self) -> float | None:
+        """Seconds until the played step changes (None when not playing)."""
+        if self._time[0] != "play":
+            return None
+        _, first, t0, rate, loop = self._time
+        el = (time.monotonic() - t0) * rate
+        if not loop and first + int(el) >= len(self.ds.recorder.steps()) - 1:
+            return None
+        return (math.floor(el) + 1 - el) / rate + 1e-3
+
+    # ------------------------------------------------------------ output
+    async def _frames(self):
+        seq = 0
+        last_key = None
+        while True:
+            if self._error is not None:
+                raise self._error
+            step = self._step_now()
+            since = time.monotonic() - self._last_change
+            interactive = since < self.still_s
+            version = self.ds.version if step is None else step
+            key = (self.generation, step is None, version, interactive)
+            if key == last_key:
+                timeouts = [t for t in (self.still_s - since if interactive else None, self._next_tick())
+                            if t is not None]
+                self.wake.clear()
+                try:
+                    await asyncio.wait_for(self.wake.wait(), min(timeouts) if timeouts else None)
+                except asyncio.TimeoutError:
+                    pass
+                continue
+            view = self.view.scaled(self.scale, self.inter_quality) if interactive else self.view
+            generation = self.generation
+            vol, holder = await self.host.volume_for(self.ds, step)
+            r = await self.host.renderer.render(vol, view)
+            shown = holder.step_of(r.version)
+            if step is None:
+                self.rendered_version = r.version
+                self.ds.rendered()
+                version = r.version
+            last_key = (generation, step is None, version, interactive)
+            seq += 1
+            yield r.to_frame(shown, seq, interactive, generation)

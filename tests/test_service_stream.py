@@ -1,0 +1,58 @@
+"""StreamFrames: reduced frames while the view changes, then a full-quality one; latest wins."""
+import asyncio
+
+import grpc
+import pytest
+
+import cube3
+from cube3_client.client import AsyncClient
+
+BOUNDS = (0, 63, 0, 63, 0, 63)
+
+
+def test_interactive_frames_then_a_full_quality_frame(server):
+    async def main():
+        async with AsyncClient(server.address) as c:
+            cam = cube3.Camera.framing(BOUNDS, elevation=10)
+            async with c.stream("shell", cam, 64, 48, encoding="jpeg", quality=90, transfer_function="ramp",
+                                interaction={"scale": 0.5, "quality": 40, "still_ms": 300}) as s:
+                first = await s.__anext__()
+                assert (first.width, first.height, first.interactive, first.quality) == (64, 48, False, 90)
+                for k in range(1, 6):
+                    await s.set_camera(cam.orbit(azimuth=10 * k))
+                frames = []
+                async for f in s:
+                    frames.append(f)
+                    if not f.interactive and f.params_generation == s.generation:
+                        break
+                inter = [f for f in frames if f.interactive]
+                assert inter, "no reduced frame while the view changed"
+                assert all((f.width, f.height, f.quality) == (32, 24, 40) for f in inter)
+                last = frames[-1]
+                assert (last.width, last.height, last.quality, last.interactive) == (64, 48, 90, False)
+                gens = [f.params_generation for f in frames]
+                assert gens == sorted(gens), gens
+                assert [f.sequence for f in [first] + frames] == list(range(1, len(frames) + 2))
+                assert all(f.time_step == -1 for f in frames)  # a static volume
+
+    asyncio.run(main())
+
+
+def test_bad_stream_update_ends_the_stream_with_its_status(server):
+    async def main():
+        async with AsyncClient(server.address) as c:
+            cam = cube3.Camera.framing(BOUNDS)
+            s = c.stream("shell", cam, 16, 16)
+            await s.start()
+            await s.__anext__()
+            await s.seek(3)  # 'shell' is not a time series
+            with pytest.raises(grpc.RpcError) as err:
+                async for _ in s:
+                    pass
+            assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+            with pytest.raises(grpc.RpcError) as err:
+                async for _ in c.stream("no-such", cam, 16, 16):
+                    pass
+            assert err.value.code() == grpc.StatusCode.NOT_FOUND
+
+    asyncio.run(main())
