@@ -20,7 +20,6 @@ import asyncio
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import AsyncIterator
 
 import google_crc32c
 import grpc

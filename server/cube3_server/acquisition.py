@@ -55,14 +55,8 @@ class Ingest:
         self.ds: Dataset | None = None
 
     async def run(self):
-        it = self._requests.__aiter__()
-        try:
-            first = await it.__anext__()
-        except StopAsyncIteration:
-            raise InvalidArgument("Acquire: the first message must be a start") from None
-        if first.WhichOneof("msg") != "start":
-            raise InvalidArgument("Acquire: the first message must be a start")
-        self._configure(first.start)
+        it, start = await P.first_message(self._requests, "msg", "start", "Acquire")
+        self._configure(start)
         self.ds = self.host.datasets.find(self.name)
         if self.ds is not None:
             self._check_append(self.ds)

@@ -177,3 +177,16 @@ def shape_of(field: str, dims, dtype_enum: int, dtype_field: str):
     dt = enum_value(dtype_field, dtype_enum, DTYPES, pb.DType)
     nx, ny, nz = dims
     return (nz, ny, nx), dt, nx * ny * nz * dt.itemsize
+
+
+async def first_message(requests, oneof: str, kind: str, rpc: str):
+    """(iterator, first message's `kind` part) of a client stream whose first message must be `kind`."""
+    it = requests.__aiter__()
+    try:
+        first = await it.__anext__()
+    except StopAsyncIteration:
+        raise InvalidArgument(f"{rpc}: the stream is empty; the first message must be a {kind}") from None
+    got = first.WhichOneof(oneof)
+    if got != kind:
+        raise InvalidArgument(f"{rpc}: the first message must be a {kind}, got {got}")
+    return it, getattr(first, kind)

@@ -11,7 +11,6 @@ import logging
 
 import grpc
 
-from cube3.v1 import acquisition_pb2 as apb
 from cube3.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
 
 from . import params as P
@@ -72,13 +71,7 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
 
     @adapt
     async def UploadVolume(self, request_iterator, context):
-        it = request_iterator.__aiter__()
-        try:
-            first = await it.__anext__()
-        except StopAsyncIteration:
-            raise InvalidArgument("UploadVolume stream is empty; the first message must be a header") from None
-        if first.WhichOneof("part") != "header":
-            raise InvalidArgument("the first UploadVolume message must be a header")
+        it, header = await P.first_message(request_iterator, "part", "header", "UploadVolume")
 
         async def chunks():
             async for msg in it:
@@ -86,7 +79,7 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
                     raise InvalidArgument("only the first UploadVolume message may be a header")
                 yield msg.chunk
 
-        ds = await self.host.upload(first.header, chunks())
+        ds = await self.host.upload(header, chunks())
         return ds.info()
 
     @adapt

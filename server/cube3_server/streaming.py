@@ -33,18 +33,8 @@ class FrameStream:
         # Time control: ("live",) | ("fixed", step) | ("play", first_pos, t0, rate, loop)
         self._time: tuple = ("live",)
 
-    async def _read_start(self):
-        it = self._requests.__aiter__()
-        try:
-            first = await it.__anext__()
-        except StopAsyncIteration:
-            raise InvalidArgument("StreamFrames: the first message must be a start") from None
-        if first.WhichOneof("msg") != "start":
-            raise InvalidArgument(f"StreamFrames: the first message must be a start, got {first.WhichOneof('msg')}")
-        return it, first.start
-
     async def run(self):
-        it, start = await self._read_start()
+        it, start = await P.first_message(self._requests, "msg", "start", "StreamFrames")
         session = self.host.session(start.session_id)
         self.view = P.view(start.params, self.host.limits.max_image_side, "start.params")
         ia = start.interaction
