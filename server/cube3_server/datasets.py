@@ -38,6 +38,7 @@ class Dataset:
         self.live_step = step
         self._listeners: set = set()  # FrameStreams showing it (woken on the event loop)
         self._rendered = asyncio.Event()
+        self._seen: dict[int, int] = {}  # live version -> viewers that rendered it
         self.version = volume.version
 
     def step_of(self, version: int) -> int:
@@ -69,23 +70,27 @@ class Dataset:
         for s in list(self._listeners):
             s.wake.set()
 
-    def rendered(self) -> None:
-        """A viewer handed out a frame (wakes wait_rendered)."""
+    def rendered(self, version: int | None = None) -> None:
+        """A viewer handed out a frame of `version` (wakes wait_rendered)."""
+        if version is not None:
+            self._seen[version] = self._seen.get(version, 0) + 1
+            while len(self._seen) > 64:
+                del self._seen[next(iter(self._seen))]
         self._rendered.set()
 
     async def wait_rendered(self, version: int, timeout: float) -> int:
         """Wait until every viewer that follows the live step and is reading has rendered
         `version` (BLOCK back-pressure). A viewer whose last frame still waits for the
-        transport for over half a second has stopped reading and is not waited for. Returns how many were waited for."""
+        transport for over half a second has stopped reading and is not waited for.
+        Returns how many viewers rendered it by then."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout
-        waited = {s for s in self._listeners if s.following_live}
         while True:
             pending = [s for s in self._listeners if s.following_live and not s.stalled()
                        and s.rendered_version < version]
             left = deadline - loop.time()
             if not pending or left <= 0:
-                return len([s for s in waited if s.rendered_version >= version])
+                return self._seen.get(version, 0)
             self._rendered.clear()
             try:
                 await asyncio.wait_for(self._rendered.wait(), min(left, 0.05))

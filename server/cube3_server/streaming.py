@@ -176,8 +176,9 @@ class FrameStream:
             r = await self.host.renderer.render(vol, view)
             shown = holder.step_of(r.version)
             if step is None:
+                first_of_version = r.version != self.rendered_version
                 self.rendered_version = r.version
-                self.ds.rendered()
+                self.ds.rendered(r.version if first_of_version else None)
                 version = r.version
             last_key = (generation, step is None, version, interactive)
             seq += 1
