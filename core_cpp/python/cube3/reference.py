@@ -109,8 +109,18 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
                      origin=(0, 0, 0), mode: str = "composite", transfer_function: TransferFunction | None = None,
                      scalar_range=None, shading: bool | Shading = False, clip_planes=(),
                      sample_distance: float | None = None, depth_cue_weight: float = 0.99,
-                     opaque_threshold: float = 0.5) -> np.ndarray:
-    """Render (height, width, 4) float64 premultiplied RGBA exactly as docs/conventions.md says."""
+                     opaque_threshold: float = 0.5, sample_box=None, region=None,
+                     output: str = "rgba") -> np.ndarray:
+    """Render (height, width, 4) float64 premultiplied RGBA exactly as docs/conventions.md says.
+
+    sample_box = (lo, hi) places the samples as for a volume filling that box (default: this
+    data's box), and region = (lo, hi) keeps only samples with lo <= p < hi: together they
+    render one brick of a larger volume on the whole volume's sample lattice (sort-last).
+    output="extremum" (mip/minip only) returns (u*, u*, u*, 1) where a ray has samples, so
+    partial images of bricks can be combined by max/min before the transfer function.
+    """
+    if output not in ("rgba", "extremum") or (output == "extremum" and mode not in ("mip", "minip")):
+        raise ValueError(f"output = {output!r} must be 'rgba', or 'extremum' with mode mip/minip")
     data = check_volume_array(data)
     if mode not in MODES:
         raise ValueError(f"mode = {mode!r} is not one of {MODES}")
@@ -127,8 +137,10 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
 
     o, d = pixel_rays(camera, width, height)
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)
-    box_hi = origin + spacing * (np.array(data.shape[::-1]) - 1)
-    t0, t1 = box_interval(o, d, origin, box_hi, tol=1e-6 * spacing)
+    box_lo, box_hi = origin, origin + spacing * (np.array(data.shape[::-1]) - 1)
+    if sample_box is not None:
+        box_lo, box_hi = (np.asarray(b, dtype=np.float64) for b in sample_box)
+    t0, t1 = box_interval(o, d, box_lo, box_hi, tol=1e-6 * spacing)
     t0 = np.maximum(t0, 0.0)
     hit = t1 >= t0
     nsamp = np.zeros(len(t0), dtype=np.int64)
@@ -149,6 +161,8 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
         keep = np.ones(len(idx), dtype=bool)
         for po, pn in planes:
             keep &= (p - po) @ np.asarray(pn) >= 0
+        if region is not None:
+            keep &= np.all((p >= region[0]) & (p < region[1]), axis=1)
         idx, p = idx[keep], p[keep]
         if not len(idx):
             continue
@@ -182,7 +196,11 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
             w = np.ones(len(idx)) if mode == "xray" else depth_cue_weight ** (k * dt)
             C[idx] += (w * alpha)[:, None] * rgb
             A[idx] += w * alpha
-    if mode in ("mip", "minip"):
+    if output == "extremum":
+        ok = ~np.isnan(best)
+        C[ok] = best[ok, None]
+        A[ok] = 1.0
+    elif mode in ("mip", "minip"):
         ok = ~np.isnan(best)
         rgb, a = tf.eval(best[ok])
         C[ok] = rgb * a[:, None]

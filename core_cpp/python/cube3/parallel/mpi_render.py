@@ -1,0 +1,185 @@
+"""Rendering a volume over bricks: in one process (render_local) or one brick per MPI rank.
+
+Every brick is rendered on the whole volume's sample lattice (sample_box = the full box)
+and keeps only the samples it owns (region), so the composited image equals the
+single-process image: exactly for mip/minip, to float rounding for composite.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .bricking import BrickTree, decompose
+from .compositing import combine, direct_send
+
+
+def full_box(shape, origin, spacing):
+    o = np.asarray(origin, dtype=np.float64)
+    return o, o + np.asarray(spacing, dtype=np.float64) * (np.array(shape[::-1]) - 1)
+
+
+def reference_renderer(data, spacing, origin, camera, width, height, **kw):
+    from ..reference import render_reference
+
+    return render_reference(data, camera, width, height, spacing=spacing, origin=origin, **kw).astype(np.float32)
+
+
+def device_renderer(device):
+    """A renderer that puts each brick on `device` (a cube3.Device)."""
+
+    def render(data, spacing, origin, camera, width, height, scalar_range=None, **kw):
+        vol = device.load_volume(data, spacing=spacing, origin=origin, scalar_range=scalar_range)
+        return device.render(vol, camera, width, height, **kw)
+
+    return render
+
+
+def render_brick(renderer, data, brick, tree: BrickTree, shape, camera, width, height, *, mode="composite",
+                 scalar_range, **kw):
+    """One brick's partial image (and, for mip/minip, its extremum image)."""
+    origin, spacing = tree.origin, tree.spacing
+    box = full_box(shape, origin, spacing)
+    region = brick.world_region(origin, spacing)
+    args = dict(mode=mode, scalar_range=scalar_range, sample_box=box, region=region, **kw)
+    b_origin = brick.world_origin(origin, spacing)
+    img = renderer(data, tuple(spacing), b_origin, camera, width, height, **args)
+    ext = None
+    if mode in ("mip", "minip"):
+        ext = renderer(data, tuple(spacing), b_origin, camera, width, height, output="extremum", **args)
+    return img, ext
+
+
+def render_local(data: np.ndarray, nranks: int, camera, width: int, height: int, *, spacing=(1, 1, 1),
+                 origin=(0, 0, 0), renderer=reference_renderer, mode="composite", scalar_range=None, **kw):
+    """All bricks in this process, composited as the MPI path does (for tests and --mpi 1)."""
+    tree = decompose(data.shape, nranks, origin, spacing)
+    if scalar_range is None:
+        scalar_range = (float(data.min()), float(data.max()))
+    parts = {}
+    for b in tree.bricks:
+        parts[b.rank] = render_brick(renderer, np.ascontiguousarray(data[b.slices()]), b, tree, data.shape, camera,
+                                     width, height, mode=mode, scalar_range=scalar_range, **kw)
+    order = tree.front_to_back(camera)
+    frags = [parts[r][0] for r in order]
+    ext = [parts[r][1] for r in order] if mode in ("mip", "minip") else None
+    return combine(frags, mode, ext)
+
+
+def render_mpi(comm, load_brick, shape, camera, width, height, *, spacing=(1, 1, 1), origin=(0, 0, 0),
+               renderer=None, mode="composite", scalar_range=None, **kw):
+    """Collective: each rank loads only its brick (load_brick(slices) -> array) and renders it;
+    returns the final image on rank 0 (None elsewhere) and this rank's timings."""
+    import time
+
+    from mpi4py import MPI
+
+    if renderer is None:
+        from ..device import Device
+
+        renderer = device_renderer(Device(threads=1))
+    tree = decompose(shape, comm.Get_size(), origin, spacing)
+    brick = tree.bricks[comm.Get_rank()]
+    t = time.perf_counter()
+    data = np.ascontiguousarray(load_brick(brick.slices()))
+    t_load = time.perf_counter() - t
+    if scalar_range is None:  # the whole volume's range, from every rank's piece
+        lo = comm.allreduce(float(data.min()), op=MPI.MIN)
+        hi = comm.allreduce(float(data.max()), op=MPI.MAX)
+        scalar_range = (lo, hi)
+    t = time.perf_counter()
+    img, ext = render_brick(renderer, data, brick, tree, shape, camera, width, height, mode=mode,
+                            scalar_range=scalar_range, **kw)
+    t_render = time.perf_counter() - t
+    comm.Barrier()
+    t = time.perf_counter()
+    out = direct_send(comm, img, tree.front_to_back(camera), mode, ext)
+    t_comp = time.perf_counter() - t
+    return out, {"load_s": t_load, "render_s": t_render, "composite_s": t_comp, "held_voxels": brick.held_voxels}
+
+
+def brick_loader(path: str, *, dims=None, dtype=None, offset: int = 0):
+    """(shape, load(slices)) for a file, reading only the brick where the format allows it:
+    .npy and raw files are memory-mapped, zarr / OME-Zarr arrays are sliced chunk-wise; any
+    other format is read whole (cube3.io) on each rank."""
+    import os
+
+    p = os.fspath(path)
+    if p.endswith(".npy"):
+        arr = np.load(p, mmap_mode="r")
+        return arr.shape, lambda s: np.array(arr[s])
+    if dims is not None:
+        nx, ny, nz = (int(v) for v in dims)
+        arr = np.memmap(p, dtype=np.dtype(dtype or "uint16"), mode="r", offset=offset, shape=(nz, ny, nx))
+        return arr.shape, lambda s: np.array(arr[s])
+    if p.rstrip("/").endswith(".zarr") or os.path.isdir(p) and os.path.exists(os.path.join(p, "zarr.json")):
+        import zarr
+
+        root = zarr.open(p, mode="r")
+        arr = root if hasattr(root, "shape") else root["0"]
+        while arr.ndim > 3:  # OME-Zarr (t, c, z, y, x): the first time point and channel
+            arr = arr[0]
+        return tuple(arr.shape), lambda s: np.asarray(arr[s])
+    from ..io import read_volume
+
+    data, _, _ = read_volume(p)
+    return data.shape, lambda s: data[s]
+
+
+def main(argv=None) -> int:
+    """Entry point run by mpirun on every rank (see `cube3 render FILE --mpi N`)."""
+    import argparse
+    import json
+
+    from mpi4py import MPI
+
+    from ..camera import Camera
+    from ..transfer_function import TransferFunction
+
+    ap = argparse.ArgumentParser(prog="python -m cube3.parallel.mpi_render")
+    ap.add_argument("input")
+    ap.add_argument("-o", "--output", required=True, help=".npy (float RGBA) or an image file")
+    ap.add_argument("--dims", type=int, nargs=3, metavar=("NX", "NY", "NZ"))
+    ap.add_argument("--dtype", default=None)
+    ap.add_argument("--spacing", type=float, nargs=3, default=(1.0, 1.0, 1.0))
+    ap.add_argument("--mode", default="composite")
+    ap.add_argument("--size", default="256x256")
+    ap.add_argument("--azimuth", type=float, default=30.0)
+    ap.add_argument("--elevation", type=float, default=20.0)
+    ap.add_argument("--shading", action="store_true")
+    ap.add_argument("--opacity", type=float, default=0.3, help="opacity per unit distance at the top of the range")
+    ap.add_argument("--renderer", choices=["device", "reference"], default="device")
+    ap.add_argument("--timings", help="write per-rank timings (JSON) here")
+    args = ap.parse_args(argv)
+    comm = MPI.COMM_WORLD
+    shape, load = brick_loader(args.input, dims=args.dims, dtype=args.dtype)
+    w, h = (int(v) for v in args.size.lower().split("x"))
+    spacing = tuple(args.spacing)
+    nz, ny, nx = shape
+    bounds = (0, spacing[0] * (nx - 1), 0, spacing[1] * (ny - 1), 0, spacing[2] * (nz - 1))
+    cam = Camera.framing(bounds, azimuth=args.azimuth, elevation=args.elevation)
+    if args.mode in ("mip", "minip"):
+        tf = TransferFunction.grey_ramp()
+    else:
+        tf = TransferFunction(color=[(0, 0.1, 0.2, 0.8), (0.5, 0.9, 0.5, 0.1), (1, 1, 1, 1)],
+                              opacity=[(0, 0), (1, args.opacity)])
+    renderer = reference_renderer if args.renderer == "reference" else None
+    out, timing = render_mpi(comm, load, shape, cam, w, h, spacing=spacing, renderer=renderer, mode=args.mode,
+                             transfer_function=tf, shading=args.shading)
+    timings = comm.gather(timing, root=0)
+    if comm.Get_rank() == 0:
+        if args.output.endswith(".npy"):
+            np.save(args.output, out)
+        else:
+            from ..image_io import write_image
+
+            write_image(args.output, out)
+        if args.timings:
+            with open(args.timings, "w") as f:
+                json.dump({"ranks": comm.Get_size(), "per_rank": timings}, f, indent=1)
+        print(f"mpi: {comm.Get_size()} ranks wrote {args.output}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
