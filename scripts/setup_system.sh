@@ -2,6 +2,7 @@
 # System packages the build and tests need (Debian). Installs only what is missing.
 set -euo pipefail
 need=()
+command -v mpirun >/dev/null || need+=(openmpi-bin libopenmpi-dev)
 command -v cmake >/dev/null || need+=(cmake)
 command -v ninja >/dev/null || need+=(ninja-build)
 command -v g++ >/dev/null || need+=(g++)

@@ -65,6 +65,12 @@ void bind_types(pyb::module_& m) {
       .def_readwrite("sample_distance", &RenderParams::sample_distance)
       .def_readwrite("depth_cue_weight", &RenderParams::depth_cue_weight)
       .def_readwrite("opaque_threshold", &RenderParams::opaque_threshold)
+      .def_readwrite("lattice", &RenderParams::lattice)
+      .def_readwrite("lattice_lo", &RenderParams::lattice_lo)
+      .def_readwrite("lattice_hi", &RenderParams::lattice_hi)
+      .def_readwrite("region_lo", &RenderParams::region_lo)
+      .def_readwrite("region_hi", &RenderParams::region_hi)
+      .def_readwrite("output_extremum", &RenderParams::output_extremum)
       .def("validate", &RenderParams::validate);
 }
 

@@ -92,6 +92,18 @@ struct RenderParams {
   double sample_distance = 0.0;  // world units; <= 0 means min(spacing)
   double depth_cue_weight = 0.99;  // W per unit world distance (mode DepthCue)
   double opaque_threshold = 0.5;   // first_opaque: first sample with a(u) >= this
+  // Sort-last bricks (cube3.parallel): with `lattice` set, samples are placed as for a volume
+  // filling [lattice_lo, lattice_hi] (the whole volume's box) and only samples p with
+  // region_lo <= p < region_hi are kept, so bricks of one volume share its sample lattice.
+  bool lattice = false;
+  Vec3 lattice_lo, lattice_hi;
+  Vec3 region_lo{-HUGE_VAL, -HUGE_VAL, -HUGE_VAL}, region_hi{HUGE_VAL, HUGE_VAL, HUGE_VAL};
+  // mip/minip only: output (u*, u*, u*, 1) where the ray has samples, for max/min compositing.
+  bool output_extremum = false;
+  bool is_brick_request() const {
+    return lattice || output_extremum || region_lo.x > -HUGE_VAL || region_lo.y > -HUGE_VAL ||
+           region_lo.z > -HUGE_VAL || region_hi.x < HUGE_VAL || region_hi.y < HUGE_VAL || region_hi.z < HUGE_VAL;
+  }
   void validate() const;
 };
 

@@ -127,12 +127,14 @@ class Device:
     def render(self, volume: Volume, camera: Camera, width: int, height: int, *, mode: str = "composite",
                transfer_function: TransferFunction | None = None, shading: bool | Shading = False,
                gradient: str = "6", clip_planes=(), sample_distance: float | None = None,
-               depth_cue_weight: float = 0.99, opaque_threshold: float = 0.5) -> np.ndarray:
+               depth_cue_weight: float = 0.99, opaque_threshold: float = 0.5, sample_box=None, region=None,
+               output: str = "rgba") -> np.ndarray:
         """One frame: (height, width, 4) float32 premultiplied RGBA, row 0 at the top."""
         req = build_request(volume, camera, width, height, mode=mode, transfer_function=transfer_function,
                             shading=shading, gradient=gradient, clip_planes=clip_planes,
                             sample_distance=sample_distance, depth_cue_weight=depth_cue_weight,
-                            opaque_threshold=opaque_threshold)
+                            opaque_threshold=opaque_threshold, sample_box=sample_box, region=region,
+                            output=output)
         return self._core.render(volume._core, req)
 
     def stats(self) -> dict:
@@ -165,7 +167,8 @@ def parse_clip_planes(clip_planes) -> list[tuple[tuple, tuple]]:
 
 def build_request(volume: Volume, camera: Camera, width: int, height: int, *, mode="composite",
                   transfer_function=None, shading=False, gradient="6", clip_planes=(),
-                  sample_distance=None, depth_cue_weight=0.99, opaque_threshold=0.5) -> "_core.RenderRequest":
+                  sample_distance=None, depth_cue_weight=0.99, opaque_threshold=0.5, sample_box=None,
+                  region=None, output="rgba") -> "_core.RenderRequest":
     """Validate render arguments and pack them into the device's register block."""
     if not isinstance(volume, Volume):
         raise TypeError(f"volume must be a cube3 Volume (from Device.load_volume), got {type(volume).__name__}")
@@ -197,6 +200,7 @@ def build_request(volume: Volume, camera: Camera, width: int, height: int, *, mo
         params.sample_distance = V.finite_number("sample_distance", sample_distance, lo=0, lo_open=True)
     params.depth_cue_weight = V.finite_number("depth_cue_weight", depth_cue_weight, lo=0, hi=1, lo_open=True)
     params.opaque_threshold = V.finite_number("opaque_threshold", opaque_threshold, lo=0, hi=1, lo_open=True)
+    _brick_params(params, mode, sample_box, region, output)
     cam = _core.Camera()
     cam.position, cam.focal_point, cam.view_up = camera.position, camera.focal_point, camera.view_up
     cam.view_angle, cam.parallel_projection, cam.parallel_scale = (
@@ -204,3 +208,23 @@ def build_request(volume: Volume, camera: Camera, width: int, height: int, *, mo
     req = _core.RenderRequest()
     req.camera, req.width, req.height, req.params = cam, width, height, params
     return req
+
+
+def _brick_params(params, mode: str, sample_box, region, output: str) -> None:
+    """Sort-last brick registers (cube3.parallel): the whole volume's sample box, the owned
+    half-open region [lo, hi) (infinite ends allowed) and the mip/minip extremum output."""
+    V.one_of("output", output, ("rgba", "extremum"))
+    if output == "extremum" and mode not in ("mip", "minip"):
+        raise ValueError(f"output = 'extremum' needs mode 'mip' or 'minip', not {mode!r}")
+    params.output_extremum = output == "extremum"
+    if sample_box is not None:
+        lo = V.vec3("sample_box[0]", sample_box[0])
+        hi = V.vec3("sample_box[1]", sample_box[1])
+        if any(h < l for l, h in zip(lo, hi)):
+            raise ValueError(f"sample_box = ({lo}, {hi}) must have lo <= hi")
+        params.lattice, params.lattice_lo, params.lattice_hi = True, lo, hi
+    if region is not None:
+        lo, hi = (tuple(float(v) for v in np.asarray(b, dtype=np.float64).reshape(3)) for b in region)
+        if any(np.isnan(lo + hi)) or any(not l < h for l, h in zip(lo, hi)):
+            raise ValueError(f"region = ({lo}, {hi}) must have lo < hi on every axis")
+        params.region_lo, params.region_hi = lo, hi

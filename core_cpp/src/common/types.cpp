@@ -145,6 +145,14 @@ void RenderParams::validate() const {
   const double sh[] = {shading.ambient, shading.diffuse, shading.specular, shading.specular_power};
   for (double v : sh)
     if (!std::isfinite(v) || v < 0.0) bad("shading coefficients must be finite and non-negative");
+  if (lattice && (!finite(lattice_lo) || !finite(lattice_hi) || lattice_hi.x < lattice_lo.x ||
+                  lattice_hi.y < lattice_lo.y || lattice_hi.z < lattice_lo.z))
+    bad("sample_box must be finite with lo <= hi on every axis");
+  for (int a = 0; a < 3; ++a)
+    if (std::isnan(region_lo[a]) || std::isnan(region_hi[a]) || !(region_lo[a] < region_hi[a]))
+      bad("region must have lo < hi on every axis (infinite ends allowed)");
+  if (output_extremum && mode != Mode::Mip && mode != Mode::Minip)
+    bad("output 'extremum' needs mode mip or minip");
   for (size_t i = 0; i < clip_planes.size(); ++i) {
     const auto& p = clip_planes[i];
     if (!finite(p.origin) || !finite(p.normal))

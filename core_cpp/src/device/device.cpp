@@ -1,6 +1,8 @@
 // The device driver (cube3/device.hpp): engine selection and frame dispatch.
 #include "cube3/device.hpp"
 
+#include "fast/exact_caster.hpp"
+
 #include <stdexcept>
 #include <string>
 
@@ -33,7 +35,14 @@ void Device::render(const Volume& volume, const RenderRequest& request, float* r
   auto snap = volume.snapshot();
   std::lock_guard<std::mutex> lock(mu_);
   Counters counters;
-  engine_->render(*snap, request, rgba, counters);
+  if (request.params.is_brick_request()) {
+    // Sort-last bricks go through the exact (double-precision) caster of any engine, so
+    // every rank places and owns samples identically.
+    render_exact(*pool_, *snap, request, rgba, counters);
+    counters["brick_path"] = 1;
+  } else {
+    engine_->render(*snap, request, rgba, counters);
+  }
   counters["volume_version"] = double(snap->version);
   last_ = std::move(counters);
 }

@@ -66,9 +66,17 @@ class ExactCaster {
                                             : std::min({d.spacing.x, d.spacing.y, d.spacing.z});
     Field field{vol, tf.range_lo, 1.0 / (tf.range_hi - tf.range_lo), d.origin,
                 {1.0 / d.spacing.x, 1.0 / d.spacing.y, 1.0 / d.spacing.z}, {d.nx, d.ny, d.nz}};
-    const Vec3 lo = d.origin;
-    const Vec3 hi{d.origin.x + d.spacing.x * (d.nx - 1), d.origin.y + d.spacing.y * (d.ny - 1),
-                  d.origin.z + d.spacing.z * (d.nz - 1)};
+    // The box that places the samples: this volume's, or for a brick the whole volume's.
+    const Vec3 lo = P.lattice ? P.lattice_lo : d.origin;
+    const Vec3 hi = P.lattice ? P.lattice_hi
+                              : Vec3{d.origin.x + d.spacing.x * (d.nx - 1), d.origin.y + d.spacing.y * (d.ny - 1),
+                                     d.origin.z + d.spacing.z * (d.nz - 1)};
+    const bool bounded = P.is_brick_request();
+    auto owned = [&](const Vec3& p) {
+      for (int a = 0; a < 3; ++a)
+        if (!(p[a] >= P.region_lo[a] && p[a] < P.region_hi[a])) return false;
+      return true;
+    };
     CameraRays rays(req.camera, req.width, req.height);
     const Vec3 L = -1.0 * rays.direction();
     const bool use2d = !tf.table2d.empty();
@@ -117,7 +125,7 @@ class ExactCaster {
             bool clipped = false;
             for (const auto& cp : P.clip_planes)
               if (dot(cp.normal, p - cp.origin) < 0) { clipped = true; break; }
-            if (clipped) continue;
+            if (clipped || (bounded && !owned(p))) continue;
             ++nsamples;
             const double u = std::clamp(field.sample(p), 0.0, 1.0);
             if (P.mode == Mode::Mip || P.mode == Mode::Minip) {
@@ -150,6 +158,11 @@ class ExactCaster {
           }
           if (P.mode == Mode::Mip || P.mode == Mode::Minip) {
             if (!any) continue;
+            if (P.output_extremum) {
+              out[0] = out[1] = out[2] = float(best);
+              out[3] = 1.f;
+              continue;
+            }
             auto c = tf.eval_color(best);
             const double a = tf.eval_opacity(best);
             C[0] = c[0] * a, C[1] = c[1] * a, C[2] = c[2] * a, A = a;

@@ -147,23 +147,40 @@ def main(argv=None) -> int:
     ap.add_argument("--shading", action="store_true")
     ap.add_argument("--opacity", type=float, default=0.3, help="opacity per unit distance at the top of the range")
     ap.add_argument("--renderer", choices=["device", "reference"], default="device")
+    ap.add_argument("--spec", help="JSON file with the resolved render (camera, transfer_function, mode, "
+                                   "width, height, shading, sample_distance), as `cube3 render --mpi` writes it")
     ap.add_argument("--timings", help="write per-rank timings (JSON) here")
     args = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
     shape, load = brick_loader(args.input, dims=args.dims, dtype=args.dtype)
-    w, h = (int(v) for v in args.size.lower().split("x"))
-    spacing = tuple(args.spacing)
-    nz, ny, nx = shape
-    bounds = (0, spacing[0] * (nx - 1), 0, spacing[1] * (ny - 1), 0, spacing[2] * (nz - 1))
-    cam = Camera.framing(bounds, azimuth=args.azimuth, elevation=args.elevation)
-    if args.mode in ("mip", "minip"):
-        tf = TransferFunction.grey_ramp()
-    else:
-        tf = TransferFunction(color=[(0, 0.1, 0.2, 0.8), (0.5, 0.9, 0.5, 0.1), (1, 1, 1, 1)],
-                              opacity=[(0, 0), (1, args.opacity)])
     renderer = reference_renderer if args.renderer == "reference" else None
-    out, timing = render_mpi(comm, load, shape, cam, w, h, spacing=spacing, renderer=renderer, mode=args.mode,
-                             transfer_function=tf, shading=args.shading)
+    if args.spec:
+        with open(args.spec) as f:
+            spec = json.load(f)
+        cam = Camera(**spec["camera"])
+        t = spec.get("transfer_function", {})
+        tf = TransferFunction(color=t.get("color", TransferFunction().color), opacity=t.get("opacity", ((0, 0), (1, 1))),
+                              range=t.get("range"))
+        w, h = int(spec["width"]), int(spec["height"])
+        spacing, origin = tuple(spec.get("spacing", args.spacing)), tuple(spec.get("origin", (0, 0, 0)))
+        kw = {k: spec[k] for k in ("shading", "sample_distance", "gradient", "depth_cue_weight",
+                                   "opaque_threshold") if k in spec}
+        out, timing = render_mpi(comm, load, shape, cam, w, h, spacing=spacing, origin=origin, renderer=renderer,
+                                 mode=spec.get("mode", "composite"), scalar_range=spec.get("scalar_range"),
+                                 transfer_function=tf, **kw)
+    else:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        spacing = tuple(args.spacing)
+        nz, ny, nx = shape
+        bounds = (0, spacing[0] * (nx - 1), 0, spacing[1] * (ny - 1), 0, spacing[2] * (nz - 1))
+        cam = Camera.framing(bounds, azimuth=args.azimuth, elevation=args.elevation)
+        if args.mode in ("mip", "minip"):
+            tf = TransferFunction.grey_ramp()
+        else:
+            tf = TransferFunction(color=[(0, 0.1, 0.2, 0.8), (0.5, 0.9, 0.5, 0.1), (1, 1, 1, 1)],
+                                  opacity=[(0, 0), (1, args.opacity)])
+        out, timing = render_mpi(comm, load, shape, cam, w, h, spacing=spacing, renderer=renderer, mode=args.mode,
+                                 transfer_function=tf, shading=args.shading)
     timings = comm.gather(timing, root=0)
     if comm.Get_rank() == 0:
         if args.output.endswith(".npy"):
@@ -183,3 +200,31 @@ if __name__ == "__main__":
     import sys
 
     sys.exit(main())
+
+
+def run_mpirun(nranks: int, input_path: str, output: str, spec: dict, *, extra_args=(), timeout=None) -> None:
+    """Run the render above on `nranks` local MPI ranks (mpirun), writing `output`."""
+    import json
+    import os
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+
+    mpirun = shutil.which("mpirun")
+    if mpirun is None:
+        raise RuntimeError("--mpi needs OpenMPI's mpirun (Debian: apt-get install openmpi-bin libopenmpi-dev)")
+    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+        json.dump(spec, f)
+        spec_path = f.name
+    try:
+        cmd = [mpirun, "-n", str(int(nranks)), "--oversubscribe"]
+        if hasattr(os, "geteuid") and os.geteuid() == 0:
+            cmd.append("--allow-run-as-root")
+        cmd += [sys.executable, "-m", "cube3.parallel.mpi_render", os.fspath(input_path), "-o", os.fspath(output),
+                "--spec", spec_path, *extra_args]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        if r.returncode != 0:
+            raise RuntimeError(f"mpirun -n {nranks} failed ({r.returncode}):\n{r.stdout}{r.stderr}")
+    finally:
+        os.unlink(spec_path)

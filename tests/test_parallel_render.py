@@ -1,0 +1,99 @@
+"""Sort-last rendering: bricks composited in visibility order equal the single-process image.
+
+Bounds: mip and minip are bit-exact; composite within 1e-6 (float rounding of the over
+operator), i.e. far above the PSNR >= 50 dB the issue asks.
+"""
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cube3 import Camera, Device, TransferFunction
+from cube3.parallel.mpi_render import device_renderer, render_local
+from cube3.reference import psnr, render_reference
+
+MPIRUN = shutil.which("mpirun")
+
+
+def case(rng):
+    shape = tuple(int(v) for v in rng.integers(10, 22, size=3))
+    data = (rng.random(shape) * 65535).astype(np.uint16)
+    spacing = tuple(float(v) for v in rng.uniform(0.6, 1.6, 3))
+    origin = tuple(float(v) for v in rng.uniform(-3, 3, 3))
+    tf = TransferFunction(color=[(0, 0.9, 0.1, 0.1), (0.5, 0.1, 0.9, 0.2), (1, 0.2, 0.3, 1)],
+                          opacity=[(0, 0.0), (0.4, 0.5), (1, 0.9)])
+    return data, spacing, origin, tf
+
+
+@pytest.mark.parametrize("mode", ["composite", "mip", "minip"])
+@pytest.mark.parametrize("parallel", [True, False])
+@pytest.mark.parametrize("nranks", [2, 3, 4])
+def test_bricks_equal_one_brick_on_the_device(mode, parallel, nranks):
+    rng = np.random.default_rng()
+    data, spacing, origin, tf = case(rng)
+    dev = Device()
+    vol = dev.load_volume(data, spacing=spacing, origin=origin)
+    cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-70, 70)),
+                         parallel=parallel)
+    kw = dict(spacing=spacing, origin=origin, mode=mode, transfer_function=tf, renderer=device_renderer(dev),
+              shading=mode == "composite")
+    one = render_local(data, 1, cam, 40, 32, **kw)
+    many = render_local(data, nranks, cam, 40, 32, **kw)
+    if mode == "composite":
+        np.testing.assert_allclose(many, one, atol=1e-6)
+        assert psnr(many, one) >= 50
+    else:
+        np.testing.assert_array_equal(many, one)
+
+
+def test_bricks_of_the_reference_equal_the_reference():
+    rng = np.random.default_rng()
+    data, spacing, origin, tf = case(rng)
+    cam = Camera.framing((origin[0], origin[0] + 10, origin[1], origin[1] + 10, origin[2], origin[2] + 10),
+                         azimuth=float(rng.uniform(0, 360)), elevation=20)
+    full = render_reference(data, cam, 32, 24, spacing=spacing, origin=origin, transfer_function=tf, shading=True)
+    many = render_local(data, 4, cam, 32, 24, spacing=spacing, origin=origin, transfer_function=tf, shading=True)
+    np.testing.assert_allclose(many, full, atol=1e-6)
+
+
+def test_brick_registers_are_validated():
+    dev = Device()
+    vol = dev.load_volume(np.zeros((4, 4, 4), np.uint8))
+    cam = Camera(position=(1.5, 1.5, 10), focal_point=(1.5, 1.5, 1.5))
+    with pytest.raises(ValueError, match="extremum"):
+        dev.render(vol, cam, 8, 8, mode="composite", output="extremum")
+    with pytest.raises(ValueError, match="region"):
+        dev.render(vol, cam, 8, 8, region=((0, 0, 0), (0, 1, 1)))
+    with pytest.raises(ValueError, match="sample_box"):
+        dev.render(vol, cam, 8, 8, sample_box=((0, 0, 0), (1, float("nan"), 1)))
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="OpenMPI (mpirun) not installed: apt-get install openmpi-bin")
+@pytest.mark.parametrize("mode", ["composite", "mip", "minip"])
+def test_mpirun_four_ranks_equal_single_process(tmp_path, mode):
+    pytest.importorskip("mpi4py")
+    rng = np.random.default_rng()
+    data = (rng.random((18, 21, 24)) * 65535).astype(np.uint16)
+    src = tmp_path / "vol.npy"
+    np.save(src, data)
+    outs = {}
+    for n in (1, 4):
+        out = tmp_path / f"out{n}.npy"
+        cmd = [MPIRUN, "-n", str(n), "--oversubscribe", "--allow-run-as-root", sys.executable, "-m",
+               "cube3.parallel.mpi_render", str(src), "-o", str(out), "--mode", mode, "--size", "48x40",
+               "--azimuth", str(float(rng.uniform(0, 360))) if n == 1 else outs["az"], "--elevation", "25"]
+        if n == 1:
+            outs["az"] = cmd[cmd.index("--azimuth") + 1]
+        if mode == "composite":
+            cmd.append("--shading")
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stdout + r.stderr
+        outs[n] = np.load(out)
+    assert outs[4].shape == (40, 48, 4) and outs[4][..., 3].max() > 0
+    if mode == "composite":
+        assert psnr(outs[4], outs[1]) >= 50
+        np.testing.assert_allclose(outs[4], outs[1], atol=1e-6)
+    else:
+        np.testing.assert_array_equal(outs[4], outs[1])
