@@ -47,18 +47,14 @@ def check_volume_array(data, name: str = "data") -> np.ndarray:
     return np.ascontiguousarray(data, dtype=np.dtype(data.dtype.name))
 
 
-class Volume:
-    """A volume on the device: double-buffered, so writes show only at commit()."""
+class VolumeGeometry:
+    """What every volume handle shares: shape, dtype, spacing and origin give the bounds and
+    the checks of written data (cube3.Volume, and the MPI group's cube3.parallel.MPIVolume)."""
 
-    def __init__(self, core: "_core.Volume", scalar_range: tuple[float, float]):
-        self._core = core
-        self.scalar_range = scalar_range
-
-    shape = property(lambda self: self._core.shape)
-    dtype = property(lambda self: np.dtype(self._core.dtype))
-    spacing = property(lambda self: tuple(self._core.spacing))
-    origin = property(lambda self: tuple(self._core.origin))
-    version = property(lambda self: self._core.version)
+    shape: tuple
+    dtype: np.dtype
+    spacing: tuple
+    origin: tuple
 
     @property
     def bounds(self) -> tuple[float, ...]:
@@ -71,6 +67,20 @@ class Volume:
         if data.dtype != self.dtype:
             raise TypeError(f"{name} dtype {data.dtype} differs from the volume's {self.dtype}")
         return data
+
+
+class Volume(VolumeGeometry):
+    """A volume on the device: double-buffered, so writes show only at commit()."""
+
+    def __init__(self, core: "_core.Volume", scalar_range: tuple[float, float]):
+        self._core = core
+        self.scalar_range = scalar_range
+
+    shape = property(lambda self: self._core.shape)
+    dtype = property(lambda self: np.dtype(self._core.dtype))
+    spacing = property(lambda self: tuple(self._core.spacing))
+    origin = property(lambda self: tuple(self._core.origin))
+    version = property(lambda self: self._core.version)
 
     def write(self, data: np.ndarray) -> None:
         """Replace the whole volume (visible at the next commit)."""

@@ -23,7 +23,7 @@ import threading
 import numpy as np
 
 from ..camera import Camera
-from ..device import check_volume_array
+from ..device import VolumeGeometry, check_volume_array
 from ..transfer_function import TransferFunction
 
 
@@ -61,7 +61,7 @@ def _tf_spec(tf: TransferFunction | None) -> dict | None:
     return {"color": tf.color.tolist(), "opacity": tf.opacity.tolist(), "range": tf.range}
 
 
-class MPIVolume:
+class MPIVolume(VolumeGeometry):
     """A volume held by the render group, brick by brick (the cube3.Volume interface)."""
 
     def __init__(self, group: "MPIDevice", vid: int, shape, dtype, spacing, origin, scalar_range):
@@ -70,18 +70,6 @@ class MPIVolume:
         self.spacing, self.origin = tuple(spacing), tuple(origin)
         self.scalar_range = tuple(scalar_range)
         self.version = 1
-
-    @property
-    def bounds(self):
-        nz, ny, nx = self.shape
-        o, s = self.origin, self.spacing
-        return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))
-
-    def _check(self, data, name):
-        data = check_volume_array(data, name)
-        if data.dtype != self.dtype:
-            raise TypeError(f"{name} dtype {data.dtype} differs from the volume's {self.dtype}")
-        return data
 
     def write(self, data) -> None:
         data = self._check(data, "data")
