@@ -1,8 +1,155 @@
+// Bindings of the mesh units: Mesh, the NNS visibility sort, projected tetrahedra.
+#include <cstring>
+#include <optional>
+
 #include "bindings.hpp"
+#include "cube3/device.hpp"
+#include "cube3/mesh.hpp"
+#include "cube3/mesh_render.hpp"
+#include "cube3/mesh_sort.hpp"
 
 namespace cube3::py {
+namespace {
 
-// Unstructured meshes: filled in by core_cpp/src/mesh.
-void bind_mesh(pyb::module_& m) { (void)m.def_submodule("mesh", "Unstructured meshes, visibility sort, projected tetrahedra"); }
+using namespace cube3::mesh;
+
+template <typename T>
+View<T> span_of(const pyb::array_t<T, pyb::array::c_style | pyb::array::forcecast>& a) {
+  return {a.data(), size_t(a.size())};  // the array outlives the call
+}
+
+pyb::dict sort_stats_dict(const SortStats& s) {
+  pyb::dict d;
+  d["cells"] = s.cells;
+  d["behind_camera"] = s.behind_camera;
+  d["candidate_pairs"] = s.candidate_pairs;
+  d["decided_x"] = s.decided[0];
+  d["decided_y"] = s.decided[1];
+  d["decided_back_plane"] = s.decided[2];
+  d["decided_front_plane"] = s.decided[3];
+  d["decided_edges"] = s.decided[4];
+  d["failed"] = s.failed;
+  d["moved"] = s.moved;
+  d["cycles"] = s.cycles;
+  d["bins"] = s.bins;
+  d["ms_transform"] = s.ms_transform;
+  d["ms_presort"] = s.ms_presort;
+  d["ms_bins"] = s.ms_bins;
+  d["ms_tests"] = s.ms_tests;
+  d["ms_walk"] = s.ms_walk;
+  d["ms_total"] = s.ms_total;
+  return d;
+}
+
+pyb::dict render_stats_dict(const MeshRenderStats& s) {
+  pyb::dict d;
+  d["tets"] = s.tets;
+  d["tet_tile_draws"] = s.tets_drawn;
+  d["tets_behind_camera"] = s.tets_behind_camera;
+  d["class1"] = s.class1;
+  d["class2"] = s.class2;
+  d["fragments"] = s.fragments;
+  d["constant_tau"] = s.constant_tau;
+  d["ms_transform"] = s.ms_transform;
+  d["ms_bin"] = s.ms_bin;
+  d["ms_raster"] = s.ms_raster;
+  d["ms_total"] = s.ms_total;
+  return d;
+}
+
+}  // namespace
+
+void bind_mesh(pyb::module_& m) {
+  auto sm = m.def_submodule("mesh", "Unstructured meshes, visibility sort, projected tetrahedra");
+  using F64 = pyb::array_t<double, pyb::array::c_style | pyb::array::forcecast>;
+  using U8 = pyb::array_t<uint8_t, pyb::array::c_style | pyb::array::forcecast>;
+  using I64 = pyb::array_t<int64_t, pyb::array::c_style | pyb::array::forcecast>;
+  pyb::class_<Mesh, std::shared_ptr<Mesh>>(sm, "Mesh")
+      .def(pyb::init([](const F64& points, const F64& scalars, const U8& types, const I64& offsets, const I64& conn) {
+             if (points.ndim() != 2 || points.shape(1) != 3) throw std::invalid_argument("points must be (n, 3)");
+             auto sp = span_of(points);
+             auto ss = span_of(scalars);
+             auto st = span_of(types);
+             auto so = span_of(offsets);
+             auto sc = span_of(conn);
+             pyb::gil_scoped_release release;
+             return std::make_shared<Mesh>(sp, ss, st, so, sc);
+           }),
+           pyb::arg("points"), pyb::arg("scalars"), pyb::arg("types"), pyb::arg("offsets"), pyb::arg("connectivity"))
+      .def_property_readonly("n_points", &Mesh::n_points)
+      .def_property_readonly("n_cells", &Mesh::n_cells)
+      .def_property_readonly("n_tets", [](const Mesh& me) { return me.tets().size(); })
+      .def_property_readonly("scalar_range", &Mesh::scalar_range)
+      .def_property_readonly("bounds", &Mesh::bounds)
+      .def_property_readonly("n_degenerate", &Mesh::n_degenerate)
+      .def_property_readonly("n_inverted", &Mesh::n_inverted)
+      .def("tets",
+           [](const Mesh& me) {
+             const auto& t = me.tets();
+             pyb::array_t<int32_t> a({ssize_t(t.size()), ssize_t(4)});
+             std::memcpy(a.mutable_data(), t.data(), t.size() * sizeof(t[0]));
+             return a;
+           },
+           "The split: (n_tets, 4) point ids into all_points()")
+      .def("tet_offsets",
+           [](const Mesh& me) {
+             pyb::array_t<int64_t> a(ssize_t(me.n_cells() + 1));
+             for (size_t c = 0; c <= me.n_cells(); ++c) a.mutable_data()[c] = me.tet_begin(c);
+             return a;
+           })
+      .def("all_points",
+           [](const Mesh& me) {
+             const auto& p = me.all_points();
+             pyb::array_t<double> a({ssize_t(p.size()), ssize_t(3)});
+             std::memcpy(a.mutable_data(), p.data(), p.size() * sizeof(Vec3));
+             return a;
+           })
+      .def("all_scalars", [](const Mesh& me) {
+        const auto& s = me.all_scalars();
+        return pyb::array_t<double>(ssize_t(s.size()), s.data());
+      });
+
+  sm.def(
+      "visibility_sort",
+      [](Device& dev, const Mesh& me, const Camera& cam) {
+        cam.validate();
+        SortStats st;
+        std::vector<int64_t> ids;
+        {
+          pyb::gil_scoped_release release;
+          ids = visibility_sort(me, cam, dev.pool(), st);
+        }
+        return pyb::make_tuple(pyb::array_t<int64_t>(ssize_t(ids.size()), ids.data()), sort_stats_dict(st));
+      },
+      pyb::arg("device"), pyb::arg("mesh"), pyb::arg("camera"), "Cell ids back to front and the sort's statistics");
+
+  sm.def(
+      "render",
+      [](Device& dev, const Mesh& me, const Camera& cam, int width, int height, const TransferFunction& tf,
+         std::optional<I64> order) {
+        cam.validate();
+        tf.validate();
+        if (width <= 0 || height <= 0) throw std::invalid_argument("width and height must be positive");
+        std::vector<int64_t> ids;
+        if (order) {
+          auto s = span_of(*order);
+          ids.assign(s.begin(), s.end());
+        }
+        pyb::array_t<float> out({ssize_t(height), ssize_t(width), ssize_t(4)});
+        float* p = out.mutable_data();
+        SortStats sst;
+        MeshRenderStats rst;
+        {
+          pyb::gil_scoped_release release;
+          if (!order) ids = visibility_sort(me, cam, dev.pool(), sst);
+          render_mesh(me, cam, width, height, tf, ids, dev.pool(), p, rst);
+        }
+        pyb::dict d = render_stats_dict(rst);
+        if (!order) d["sort"] = sort_stats_dict(sst);
+        return pyb::make_tuple(out, d);
+      },
+      pyb::arg("device"), pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("width"), pyb::arg("height"), pyb::arg("tf"),
+      pyb::arg("order") = pyb::none(), "Image (h, w, 4) premultiplied RGBA and statistics");
+}
 
 }  // namespace cube3::py

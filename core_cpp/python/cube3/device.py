@@ -151,6 +151,71 @@ class Device:
         """Counters of the last frame (samples, rays, bus transfers, ...)."""
         return dict(self._core.stats())
 
+    # --- Unstructured meshes (cube3/mesh.py; the C++ is core_cpp/src/mesh) ---------------
+
+    def load_mesh(self, grid_or_path, scalars: str | None = None) -> "Mesh":
+        """A mesh from a pyvista UnstructuredGrid or a .vtu/.vtk path; point scalars by name."""
+        from .mesh import load_mesh
+
+        return load_mesh(grid_or_path, scalars=scalars)
+
+    def sort_cells(self, mesh: "Mesh", camera: Camera) -> np.ndarray:
+        """Cell ids back to front (int64, each id once): the exact NNS visibility sort.
+
+        Its statistics (pairs decided by each test, cycles, timings) are then in mesh_stats().
+        """
+        _check_mesh_args(mesh, camera)
+        ids, st = _core.mesh.visibility_sort(self._core, mesh._core, _core_camera(camera))
+        self._mesh_stats = {"sort": dict(st)}
+        return ids
+
+    def render_mesh(self, mesh: "Mesh", camera: Camera, width: int, height: int, *,
+                    transfer_function: TransferFunction | None = None, order=None) -> np.ndarray:
+        """Projected tetrahedra in visibility order: (height, width, 4) float32 premultiplied RGBA.
+
+        order: cell ids back to front to draw instead of the exact sort (e.g. to compare
+        orders); every id at most once.
+        """
+        _check_mesh_args(mesh, camera)
+        width = V.image_side("width", width)
+        height = V.image_side("height", height)
+        tf = transfer_function if transfer_function is not None else TransferFunction()
+        if not isinstance(tf, TransferFunction):
+            raise TypeError(f"transfer_function must be a cube3.TransferFunction, got {type(tf).__name__}")
+        if tf.table2d is not None:
+            raise ValueError("transfer_function.table2d is not supported for meshes (no gradients)")
+        if order is not None:
+            order = np.asarray(order)
+            if order.ndim != 1 or not np.issubdtype(order.dtype, np.integer):
+                raise ValueError(f"order must be a 1D array of cell ids, got {order.dtype} shape {order.shape}")
+        img, st = _core.mesh.render(self._core, mesh._core, _core_camera(camera), width, height,
+                                    tf.to_core(mesh.scalar_range), order)
+        st = dict(st)
+        self._mesh_stats = {"sort": dict(st.pop("sort"))} if "sort" in st else {}
+        self._mesh_stats["render"] = st
+        return img
+
+    def mesh_stats(self) -> dict:
+        """Statistics of the last sort_cells / render_mesh: {"sort": {...}, "render": {...}}."""
+        return dict(getattr(self, "_mesh_stats", {}))
+
+
+def _check_mesh_args(mesh, camera) -> None:
+    from .mesh import Mesh
+
+    if not isinstance(mesh, Mesh):
+        raise TypeError(f"mesh must be a cube3 Mesh (from Device.load_mesh), got {type(mesh).__name__}")
+    if not isinstance(camera, Camera):
+        raise TypeError(f"camera must be a cube3.Camera, got {type(camera).__name__}")
+
+
+def _core_camera(camera: Camera) -> "_core.Camera":
+    cam = _core.Camera()
+    cam.position, cam.focal_point, cam.view_up = camera.position, camera.focal_point, camera.view_up
+    cam.view_angle, cam.parallel_projection, cam.parallel_scale = (
+        camera.view_angle, camera.parallel_projection, camera.parallel_scale)
+    return cam
+
 
 def parse_clip_planes(clip_planes) -> list[tuple[tuple, tuple]]:
     """Clip planes as (origin, normal) pairs or (a, b, c, d) with a x + b y + c z + d >= 0 kept."""

@@ -1,0 +1,96 @@
+// Unstructured meshes of convex polyhedra (Stein, Becker and Max, "Sorting and
+// hardware assisted rendering for volume visualization"): tetrahedra, pyramids,
+// wedges (prisms) and hexahedra (bricks), with VTK's cell types and point order,
+// and one scalar per point.
+//
+// The scalar field is piecewise linear over a consistent split of every cell into
+// tetrahedra (split_cells below); the renderer and the float64 reference
+// (cube3/mesh_reference.py) integrate that same field.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "cube3/types.hpp"
+
+namespace cube3::mesh {
+
+// A read-only view of caller memory (the bindings are built as C++17, so no std::span).
+template <typename T>
+struct View {
+  const T* ptr = nullptr;
+  size_t n = 0;
+  size_t size() const { return n; }
+  const T& operator[](size_t i) const { return ptr[i]; }
+  const T* begin() const { return ptr; }
+  const T* end() const { return ptr + n; }
+  const T& front() const { return ptr[0]; }
+  const T& back() const { return ptr[n - 1]; }
+};
+
+// VTK cell type ids.
+enum class CellType : uint8_t { Tetra = 10, Hexahedron = 12, Wedge = 13, Pyramid = 14 };
+
+// Faces and edges of each cell type, in VTK's point order. A face is up to four
+// local point ids (-1 pads triangles).
+struct CellShape {
+  int n_points;
+  int n_faces;
+  int n_edges;
+  std::array<std::array<int8_t, 4>, 6> faces;
+  std::array<std::array<int8_t, 2>, 12> edges;
+};
+const CellShape& cell_shape(CellType t);  // throws std::invalid_argument on other types
+bool supported_cell_type(int vtk_type);
+
+class Mesh {
+ public:
+  // points: n*3 world coordinates; scalars: one per point; types: one VTK type per
+  // cell; offsets: n_cells+1 indices into connectivity. Throws std::invalid_argument
+  // naming the first bad value (unsupported type, wrong point count, id out of range,
+  // non-finite point or scalar).
+  Mesh(View<double> points, View<double> scalars, View<uint8_t> types, View<int64_t> offsets,
+       View<int64_t> connectivity);
+
+  size_t n_points() const { return points_.size(); }
+  size_t n_cells() const { return types_.size(); }
+  const std::vector<Vec3>& points() const { return points_; }
+  const std::vector<double>& scalars() const { return scalars_; }
+  CellType type(size_t c) const { return CellType(types_[c]); }
+  const int32_t* cell_points(size_t c) const { return conn_.data() + offsets_[c]; }
+  int cell_size(size_t c) const { return int(offsets_[c + 1] - offsets_[c]); }
+  std::array<double, 2> scalar_range() const { return {smin_, smax_}; }
+  std::array<double, 6> bounds() const { return bounds_; }
+
+  // The tetrahedra of the split: tets()[tet_begin(c) .. tet_begin(c+1)) belong to
+  // cell c. Ids index points_ followed by split_points() (hexahedron centroids).
+  const std::vector<std::array<int32_t, 4>>& tets() const { return tets_; }
+  int32_t tet_begin(size_t c) const { return tet_offsets_[c]; }
+  // All points the tets refer to (mesh points then added centroids) and their scalars.
+  const std::vector<Vec3>& all_points() const { return all_points_; }
+  const std::vector<double>& all_scalars() const { return all_scalars_; }
+  size_t n_degenerate() const { return n_degenerate_; }  // cells of (near) zero volume
+  size_t n_inverted() const { return n_inverted_; }      // cells given with inside-out orientation
+  double max_tet_edge() const { return max_tet_edge_; }
+
+ private:
+  void split_cells();
+
+  std::vector<Vec3> points_;
+  std::vector<double> scalars_;
+  std::vector<uint8_t> types_;
+  std::vector<int64_t> offsets_;
+  std::vector<int32_t> conn_;
+  double smin_ = 0, smax_ = 0;
+  std::array<double, 6> bounds_{};
+  std::vector<std::array<int32_t, 4>> tets_;
+  std::vector<int32_t> tet_offsets_;
+  std::vector<Vec3> all_points_;
+  std::vector<double> all_scalars_;
+  size_t n_degenerate_ = 0, n_inverted_ = 0;
+  double max_tet_edge_ = 0;
+};
+
+}  // namespace cube3::mesh

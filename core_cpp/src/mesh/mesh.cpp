@@ -1,0 +1,196 @@
+// Mesh storage, validation and the consistent split of cells into tetrahedra.
+#include "cube3/mesh.hpp"
+
+#include <algorithm>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace cube3::mesh {
+namespace {
+
+// Faces in VTK's order (outward for a positively oriented cell) and the unique edges.
+const CellShape kTetra{4, 4, 6,
+                       {{{0, 1, 3, -1}, {1, 2, 3, -1}, {2, 0, 3, -1}, {0, 2, 1, -1}}},
+                       {{{0, 1}, {1, 2}, {2, 0}, {0, 3}, {1, 3}, {2, 3}}}};
+const CellShape kPyramid{5, 5, 8,
+                         {{{0, 3, 2, 1}, {0, 1, 4, -1}, {1, 2, 4, -1}, {2, 3, 4, -1}, {3, 0, 4, -1}}},
+                         {{{0, 1}, {1, 2}, {2, 3}, {3, 0}, {0, 4}, {1, 4}, {2, 4}, {3, 4}}}};
+const CellShape kWedge{6, 5, 9,
+                       {{{0, 1, 2, -1}, {3, 5, 4, -1}, {0, 3, 4, 1}, {1, 4, 5, 2}, {2, 5, 3, 0}}},
+                       {{{0, 1}, {1, 2}, {2, 0}, {3, 4}, {4, 5}, {5, 3}, {0, 3}, {1, 4}, {2, 5}}}};
+const CellShape kHexahedron{
+    8, 6, 12,
+    {{{0, 4, 7, 3}, {1, 2, 6, 5}, {0, 1, 5, 4}, {3, 7, 6, 2}, {0, 3, 2, 1}, {4, 5, 6, 7}}},
+    {{{0, 1}, {1, 2}, {2, 3}, {3, 0}, {4, 5}, {5, 6}, {6, 7}, {7, 4}, {0, 4}, {1, 5}, {2, 6}, {3, 7}}}};
+
+double signed_tet_volume(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
+  return dot(cross(b - a, c - a), d - a) / 6.0;
+}
+
+}  // namespace
+
+bool supported_cell_type(int t) { return t == 10 || t == 12 || t == 13 || t == 14; }
+
+const CellShape& cell_shape(CellType t) {
+  switch (t) {
+    case CellType::Tetra: return kTetra;
+    case CellType::Pyramid: return kPyramid;
+    case CellType::Wedge: return kWedge;
+    case CellType::Hexahedron: return kHexahedron;
+  }
+  throw std::invalid_argument("cell type " + std::to_string(int(t)) + " is not supported");
+}
+
+Mesh::Mesh(View<double> points, View<double> scalars, View<uint8_t> types, View<int64_t> offsets,
+           View<int64_t> connectivity) {
+  if (points.size() % 3 != 0) throw std::invalid_argument("points must be (n, 3)");
+  const size_t np = points.size() / 3;
+  if (scalars.size() != np)
+    throw std::invalid_argument("scalars has " + std::to_string(scalars.size()) + " values; expected one per point (" +
+                                std::to_string(np) + ")");
+  if (offsets.size() != types.size() + 1)
+    throw std::invalid_argument("offsets must have n_cells + 1 entries");
+  if (np >= size_t(std::numeric_limits<int32_t>::max()))
+    throw std::invalid_argument("too many points (" + std::to_string(np) + ")");
+  points_.resize(np);
+  for (size_t i = 0; i < np; ++i) {
+    points_[i] = {points[3 * i], points[3 * i + 1], points[3 * i + 2]};
+    if (!finite(points_[i]))
+      throw std::invalid_argument("point " + std::to_string(i) + " is not finite (NaN or infinite coordinate)");
+    if (!std::isfinite(scalars[i]))
+      throw std::invalid_argument("scalar of point " + std::to_string(i) + " is not finite");
+  }
+  scalars_.assign(scalars.begin(), scalars.end());
+  types_.assign(types.begin(), types.end());
+  offsets_.assign(offsets.begin(), offsets.end());
+  if (offsets_.front() != 0 || offsets_.back() != int64_t(connectivity.size()))
+    throw std::invalid_argument("offsets must start at 0 and end at len(connectivity)");
+  for (size_t c = 0; c < types_.size(); ++c) {
+    if (!supported_cell_type(types_[c]))
+      throw std::invalid_argument("cell " + std::to_string(c) + " has unsupported VTK cell type " +
+                                  std::to_string(int(types_[c])) +
+                                  " (supported: tetra 10, hexahedron 12, wedge 13, pyramid 14)");
+    const int want = cell_shape(CellType(types_[c])).n_points;
+    if (offsets_[c + 1] - offsets_[c] != want)
+      throw std::invalid_argument("cell " + std::to_string(c) + " has " + std::to_string(offsets_[c + 1] - offsets_[c]) +
+                                  " points; its type needs " + std::to_string(want));
+  }
+  conn_.resize(connectivity.size());
+  for (size_t i = 0; i < connectivity.size(); ++i) {
+    const int64_t id = connectivity[i];
+    if (id < 0 || size_t(id) >= np)
+      throw std::invalid_argument("connectivity[" + std::to_string(i) + "] = " + std::to_string(id) +
+                                  " is not a point id (0.." + std::to_string(np - 1) + ")");
+    conn_[i] = int32_t(id);
+  }
+  if (np) {
+    smin_ = *std::min_element(scalars_.begin(), scalars_.end());
+    smax_ = *std::max_element(scalars_.begin(), scalars_.end());
+    bounds_ = {points_[0].x, points_[0].x, points_[0].y, points_[0].y, points_[0].z, points_[0].z};
+    for (const Vec3& p : points_)
+      for (int a = 0; a < 3; ++a) {
+        bounds_[2 * a] = std::min(bounds_[2 * a], p[a]);
+        bounds_[2 * a + 1] = std::max(bounds_[2 * a + 1], p[a]);
+      }
+  }
+  split_cells();
+}
+
+// Consistent split: every quadrilateral face is cut by the diagonal through its
+// vertex of smallest point id, so two cells sharing a face cut it the same way and
+// the piecewise-linear field is continuous. Pyramids give 2 tetrahedra, wedges 3
+// (Dompierre et al.'s rule, always possible with this diagonal choice), hexahedra
+// 12 around an added centroid (some diagonal patterns of a hexahedron admit no
+// split without an extra point, so every hexahedron gets one).
+void Mesh::split_cells() {
+  all_points_ = points_;
+  all_scalars_ = scalars_;
+  tet_offsets_.assign(n_cells() + 1, 0);
+  tets_.reserve(n_cells());
+  for (size_t c = 0; c < n_cells(); ++c) {
+    tet_offsets_[c] = int32_t(tets_.size());
+    const int32_t* g = cell_points(c);
+    const CellShape& sh = cell_shape(type(c));
+    switch (type(c)) {
+      case CellType::Tetra: tets_.push_back({g[0], g[1], g[2], g[3]}); break;
+      case CellType::Pyramid: {
+        const int32_t m = std::min({g[0], g[1], g[2], g[3]});
+        if (m == g[0] || m == g[2]) {
+          tets_.push_back({g[0], g[1], g[2], g[4]});
+          tets_.push_back({g[0], g[2], g[3], g[4]});
+        } else {
+          tets_.push_back({g[0], g[1], g[3], g[4]});
+          tets_.push_back({g[1], g[2], g[3], g[4]});
+        }
+        break;
+      }
+      case CellType::Wedge: {
+        int m = int(std::min_element(g, g + 6) - g);
+        int v[6];
+        const int j = m % 3, base = m < 3 ? 0 : 3, other = 3 - base;
+        for (int k = 0; k < 3; ++k) {
+          v[k] = g[base + (j + k) % 3];
+          v[3 + k] = g[other + (j + k) % 3];
+        }
+        if (std::min(v[1], v[5]) < std::min(v[2], v[4])) {
+          tets_.push_back({v[0], v[1], v[2], v[5]});
+          tets_.push_back({v[0], v[1], v[5], v[4]});
+        } else {
+          tets_.push_back({v[0], v[1], v[2], v[4]});
+          tets_.push_back({v[0], v[4], v[2], v[5]});
+        }
+        tets_.push_back({v[0], v[4], v[5], v[3]});
+        break;
+      }
+      case CellType::Hexahedron: {
+        Vec3 ctr{0, 0, 0};
+        double s = 0;
+        for (int k = 0; k < 8; ++k) {
+          ctr = ctr + points_[g[k]];
+          s += scalars_[g[k]];
+        }
+        const int32_t ci = int32_t(all_points_.size());
+        all_points_.push_back((1.0 / 8.0) * ctr);
+        all_scalars_.push_back(s / 8.0);
+        for (int f = 0; f < sh.n_faces; ++f) {
+          const int32_t a = g[sh.faces[f][0]], b = g[sh.faces[f][1]], cc = g[sh.faces[f][2]], d = g[sh.faces[f][3]];
+          const int32_t m = std::min({a, b, cc, d});
+          if (m == a || m == cc) {
+            tets_.push_back({a, b, cc, ci});
+            tets_.push_back({a, cc, d, ci});
+          } else {
+            tets_.push_back({a, b, d, ci});
+            tets_.push_back({b, cc, d, ci});
+          }
+        }
+        break;
+      }
+    }
+    // Orientation and degeneracy, for the record (sort and renderer do not depend on
+    // the orientation; a zero-volume cell renders nothing).
+    double vol = 0, edge = 0;
+    for (int32_t t = tet_offsets_[c]; t < int32_t(tets_.size()); ++t) {
+      const auto& q = tets_[t];
+      double v = signed_tet_volume(all_points_[q[0]], all_points_[q[1]], all_points_[q[2]], all_points_[q[3]]);
+      vol += std::abs(v);
+      for (int i = 0; i < 4; ++i)
+        for (int k = i + 1; k < 4; ++k) edge = std::max(edge, norm(all_points_[q[i]] - all_points_[q[k]]));
+    }
+    max_tet_edge_ = std::max(max_tet_edge_, edge);
+    if (vol <= 1e-12 * edge * edge * edge) ++n_degenerate_;
+    // Signed volume by the divergence theorem over VTK's outward faces.
+    Vec3 o = points_[g[0]];
+    double sv = 0;
+    for (int f = 0; f < sh.n_faces; ++f) {
+      const int nv = sh.faces[f][3] < 0 ? 3 : 4;
+      for (int k = 1; k + 1 < nv; ++k)
+        sv += signed_tet_volume(o, points_[g[sh.faces[f][0]]], points_[g[sh.faces[f][k]]],
+                                points_[g[sh.faces[f][k + 1]]]);
+    }
+    if (sv < 0 && vol > 1e-12 * edge * edge * edge) ++n_inverted_;
+  }
+  tet_offsets_[n_cells()] = int32_t(tets_.size());
+}
+
+}  // namespace cube3::mesh
