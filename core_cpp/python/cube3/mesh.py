@@ -33,7 +33,6 @@ from . import _core
 
 SUPPORTED = {10: "tetra", 12: "hexahedron", 13: "wedge", 14: "pyramid"}
 VTK_VOXEL = 11
-MESH_SUFFIXES = (".vtu", ".vtk")
 
 
 class MeshError(ValueError):
@@ -81,18 +80,6 @@ def read_grid(path):
     if not isinstance(ds, pv.UnstructuredGrid):
         raise MeshError(f"{path}: holds a {type(ds).__name__}, not an unstructured grid")
     return ds
-
-
-def is_mesh_file(path) -> bool:
-    """True for a .vtu, or a .vtk file that holds an unstructured grid."""
-    p = os.fspath(path).lower()
-    if p.endswith(".vtu"):
-        return True
-    if p.endswith(".vtk") and os.path.exists(p):
-        with open(path, "rb") as f:
-            head = f.read(512)
-        return b"UNSTRUCTURED_GRID" in head.upper() or b"UnstructuredGrid" in head
-    return False
 
 
 def _pick_scalars(grid, scalars, where: str) -> tuple[str, np.ndarray]:
@@ -176,8 +163,9 @@ def load_mesh(grid_or_path, scalars=None) -> Mesh:
     return Mesh(core, name, types, where)
 
 
-def render_file(path, output, *, size=(512, 512), azimuth=0.0, elevation=0.0, scalars=None) -> str:
-    """`cube3 render mesh.vtu -o out.png`: one picture of a mesh file with a default view."""
+def render_grid(grid_or_path, output, *, size=(512, 512), scalars=None, camera=None) -> str:
+    """One picture of a mesh (`cube3 render mesh.vtu -o out.png`): camera is a Camera, a
+    function of the mesh bounds giving one, or None for the default framing."""
     from .camera import Camera
     from .device import Device
     from .image_io import write_image
@@ -185,13 +173,16 @@ def render_file(path, output, *, size=(512, 512), azimuth=0.0, elevation=0.0, sc
 
     width, height = size
     dev = Device(engine="fast")
-    mesh = dev.load_mesh(path, scalars=scalars)
+    mesh = dev.load_mesh(grid_or_path, scalars=scalars)
     b = mesh.bounds
+    if camera is None:
+        camera = Camera.framing(b)
+    elif callable(camera):
+        camera = camera(b)
     diag = float(np.linalg.norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]])) or 1.0
-    cam = Camera.framing(b, azimuth=azimuth, elevation=elevation)
-    # About 2.5 optical depths across the mesh's diagonal at full opacity.
+    # About 2.5 optical depths across the mesh's diagonal at the top of the scalar range.
     tf = TransferFunction(color=[(0, 0.1, 0.2, 0.9), (0.5, 0.9, 0.9, 0.2), (1, 0.9, 0.1, 0.1)],
                           opacity=[(0, 0.0), (1, float(1 - np.exp(-2.5 / diag)))])
-    img = dev.render_mesh(mesh, cam, width, height, transfer_function=tf)
+    img = dev.render_mesh(mesh, camera, width, height, transfer_function=tf)
     write_image(output, img)
     return f"wrote {output} ({width}x{height}, mesh of {mesh.n_cells} cells, scalars {mesh.scalars_name!r})"

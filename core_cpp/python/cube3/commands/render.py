@@ -348,7 +348,9 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
 
 
 def render_mesh(mf, args) -> int:
-    """Unstructured grids go to the mesh renderer (cube3.mesh) when this build has it."""
-    print(f"cube3 render: error: {mf.path}: holds an unstructured mesh ({mf.grid.n_cells} cells); "
-          "mesh rendering is not available in this build", file=sys.stderr)
-    return EXIT_INPUT
+    """Unstructured grids go to the mesh renderer (cube3.mesh: sort + projected tetrahedra)."""
+    from ..mesh import render_grid
+
+    print(render_grid(mf.grid, args.output, size=parse_size(args.size), scalars=args.scalars,
+                      camera=lambda bounds: make_camera(bounds, args)))
+    return 0
