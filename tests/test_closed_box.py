@@ -28,9 +28,15 @@ def expected(vol, axis):
     return m[::-1, ::-1].T  # (z, y) -> rows y from the top, columns: right is -z
 
 
+# sim keeps 16-bit words: float32 data are quantised over the volume's [min, max] (200 here),
+# half a step is 200 / 65535 / 2 in data units, / 255 in the grey ramp.
+ATOL = {"fast": 1e-6, "sim": 1e-6 + 200.0 / 65535 / 2 / 255}
+
+
+@pytest.mark.parametrize("engine", ["fast", "sim"])
 @pytest.mark.parametrize("axis", [0, 1, 2])
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
-def test_axis_aligned_mip_is_numpy_max(axis, dtype):
+def test_axis_aligned_mip_is_numpy_max(axis, dtype, engine):
     rng = np.random.default_rng()
     shape = (5, 6, 7)
     vol = (rng.random(shape) * 200).astype(dtype)
@@ -39,7 +45,7 @@ def test_axis_aligned_mip_is_numpy_max(axis, dtype):
     want = expected(vol, axis) / 255.0
     ref = render_reference(vol, cam, w, h, mode="mip", transfer_function=tf)
     np.testing.assert_allclose(ref[..., 0], want, atol=1e-9)
-    dev = Device(engine="fast")
+    dev = Device(engine=engine)
     img = dev.render(dev.load_volume(vol), cam, w, h, mode="mip", transfer_function=tf)
-    np.testing.assert_allclose(img[..., 0], want, atol=1e-6)
+    np.testing.assert_allclose(img[..., 0], want, atol=ATOL[engine] if dtype == np.float32 else 1e-6)
     np.testing.assert_allclose(img[..., 3], 1.0)

@@ -1,6 +1,10 @@
 """Engines against the float64 reference (cube3.reference) on fresh random inputs.
 
-Bounds per mode are stated here. The sim engine joins these tests once it exists.
+Bounds per mode are stated here.
+The sim engine renders through the Cube-3 pipeline (16-bit words, 7-bit TRILIN weights,
+PRP lattice rays and the 2D transformation onto the image, ABC-shader gradients from
+neighbouring rays), so on these white-noise volumes -- the worst case for a resampled
+image -- its bounds are lower; tests/test_sim_agreement.py states the bounds on smooth data.
 """
 import numpy as np
 import pytest
@@ -9,9 +13,17 @@ from cube3 import Camera, Device, TransferFunction
 from cube3.reference import psnr, render_reference
 
 MODES = ["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"]
-# PSNR bound (dB) per engine: the fast engine computes in float with LUT classification and
-# early ray termination at opacity 0.998 (alone worth >= 54 dB); 45 dB is what it guarantees.
-BOUND_DB = {"fast": 45.0}
+# PSNR bound (dB) per engine and mode: (without shading, with shading).
+BOUND_DB = {
+    # The fast engine computes in float with LUT classification and early ray termination
+    # at opacity 0.998 (alone worth >= 54 dB); 45 dB is what it guarantees.
+    "fast": {m: (45.0, 45.0) for m in MODES},
+    # Measured minima over 120 random cases per mode (40 x 32 images) were about 4 dB
+    # above these; shading differs most because the ABC gradient stencil is not the
+    # reference's axis-aligned central difference.
+    "sim": {"composite": (26.0, 17.0), "mip": (27.0, 27.0), "minip": (26.0, 26.0), "xray": (26.0, 26.0),
+            "depth_cue": (24.0, 24.0), "first_opaque": (15.0, 15.0)},
+}
 
 
 def random_case(rng, dtype):
@@ -35,7 +47,7 @@ def random_tf(rng):
     return TransferFunction(color=color, opacity=opacity)
 
 
-@pytest.mark.parametrize("engine", ["fast"])
+@pytest.mark.parametrize("engine", ["fast", "sim"])
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
 @pytest.mark.parametrize("parallel", [True, False])
@@ -51,13 +63,16 @@ def test_engine_matches_reference(engine, mode, dtype, parallel):
     img = dev.render(vol, cam, 40, 32, **kw)
     ref = render_reference(data, cam, 40, 32, spacing=spacing, origin=origin, **kw)
     assert img.shape == (32, 40, 4) and img.dtype == np.float32
-    assert psnr(img, ref) >= BOUND_DB[engine], f"{engine} {mode}: PSNR {psnr(img, ref):.1f} dB"
+    bound = BOUND_DB[engine][mode][int(shading)]
+    assert psnr(img, ref) >= bound, (f"{engine} {mode} shading={shading}: PSNR {psnr(img, ref):.1f} dB < {bound}; "
+                                     f"shape {data.shape} spacing {spacing} camera {cam}")
 
 
-def test_clip_plane_halves_the_image():
+@pytest.mark.parametrize("engine", ["fast", "sim"])
+def test_clip_plane_halves_the_image(engine):
     rng = np.random.default_rng()
     data = (rng.random((10, 10, 10)) * 255).astype(np.uint8)
-    dev = Device()
+    dev = Device(engine=engine)
     vol = dev.load_volume(data)
     cam = Camera(position=(4.5, 4.5, 40), focal_point=(4.5, 4.5, 4.5), parallel_projection=True, parallel_scale=5)
     tf = TransferFunction.grey_ramp(range=(0, 255))
@@ -65,15 +80,17 @@ def test_clip_plane_halves_the_image():
     img = dev.render(vol, cam, 10, 10, mode="mip", transfer_function=tf, clip_planes=clip)
     ref = render_reference(data, cam, 10, 10, mode="mip", transfer_function=tf, clip_planes=clip)
     assert np.all(img[:, :5, 3] == 0) and np.all(img[:, 5:, 3] > 0)
+    # sim: pixel centres on voxel centres, so only the 16-bit words differ (uint8 * 257 is exact).
     np.testing.assert_allclose(img, ref, atol=1e-6)
 
 
-def test_partial_update_equals_full_reload():
+@pytest.mark.parametrize("engine", ["fast", "sim"])
+def test_partial_update_equals_full_reload(engine):
     rng = np.random.default_rng()
     a = (rng.random((16, 12, 10)) * 65535).astype(np.uint16)
     b = a.copy()
     b[4:8] = (rng.random((4, 12, 10)) * 65535).astype(np.uint16)
-    dev = Device()
+    dev = Device(engine=engine)
     vol = dev.load_volume(a, scalar_range=(0, 65535))
     cam = Camera.framing(vol.bounds, azimuth=40, elevation=25)
     before = dev.render(vol, cam, 24, 24)

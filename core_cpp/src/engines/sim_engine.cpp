@@ -1,23 +1,38 @@
 // The `sim` engine: the faithful architectural simulation of Cube-3
-// (CFB -> PRP beams -> Fast Bus -> 2DSB -> TRILIN -> ABC shader -> RPC cone).
-// Until its units are wired in, asking for it is a clear error.
-#include <stdexcept>
+// (CFB -> PRP beams -> Fast Bus -> 2DSB -> TRILIN -> ABC shader -> RPC cone -> 2D warp),
+// with a 16-bit data path and counted transfers. See pipeline/frame.hpp.
+#include <memory>
+#include <mutex>
 
 #include "cube3/engine.hpp"
+#include "pipeline/frame.hpp"
+#include "volume/cfb.hpp"
 
 namespace cube3 {
 namespace {
 
-class PendingSimEngine final : public Engine {
+class SimEngine final : public Engine {
  public:
   const char* name() const override { return "sim"; }
-  void render(const VolumeData&, const RenderRequest&, float*, Counters&) override {
-    throw std::runtime_error("engine 'sim' is not built yet in this version; use engine='fast'");
+  void render(const VolumeData& vol, const RenderRequest& req, float* rgba, Counters& counters) override {
+    // The CFB is loaded once per committed volume state (the host's volume download).
+    if (!cfb_ || version_ != vol.version || storage_ != vol.storage.get()) {
+      cfb_ = std::make_unique<sim::CFB>(vol, 16);
+      version_ = vol.version;
+      storage_ = vol.storage.get();
+    }
+    sim::render_frame(*cfb_, vol.desc, req, rgba, counters);
+    counters["cfb_modules"] = double(cfb_->modules());
   }
+
+ private:
+  std::unique_ptr<sim::CFB> cfb_;
+  uint64_t version_ = 0;
+  const void* storage_ = nullptr;
 };
 
 }  // namespace
 
-std::unique_ptr<Engine> make_sim_engine(ThreadPool&) { return std::make_unique<PendingSimEngine>(); }
+std::unique_ptr<Engine> make_sim_engine(ThreadPool&) { return std::make_unique<SimEngine>(); }
 
 }  // namespace cube3

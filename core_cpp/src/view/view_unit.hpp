@@ -1,0 +1,123 @@
+// View unit [Cube-3 §3.2-3.3]: what the host computes once per view and downloads
+// to the device (the "view registers"): the axis roles, the discrete rays and their
+// slope templates, the per-PRP beam lists and the Fast Bus channel maps, and the
+// ray sets with the 2D transformation that maps them onto the final image.
+//
+// Terms (from the paper):
+//  - major axis c: the axis along which every ray of a ray set advances fastest
+//    (|D_c| >= |D_a|, |D_b| for the direction D in voxel-index space);
+//  - fetch axis a: the direction of the beams read from the CFB. Every PRP
+//    (Projection Ray Plane) contains the a direction and the rays of one scan line
+//    of the (rotated) image, so a PRP is a set of whole beams, one per slice c at
+//    the b position where the PRP's trace (its projection along a onto the b-c
+//    plane) crosses that slice;
+//  - discrete ray: the 26-connected voxel path of a ray, one voxel per slice c,
+//    made by a 3D Bresenham for non-integer end points. We use the corner voxel
+//    (floor), which is the TRILIN cube's corner "closest to the origin" [§3.4];
+//  - slope template: in a parallel view all rays share the slope, so the
+//    Bresenham steps (da, db) per slice are computed once and hold for every ray
+//    that starts on the unit lattice of the base plane [§3.2, cf. Yagel];
+//  - ray set: the rays processed with one (a, b, c) role assignment. A parallel
+//    view has one; a perspective view has one per (major axis, direction sign)
+//    that its pixel rays need (the paper's separate x-, y- and z-major rays);
+//  - 2D transformation: each ray of a set is named by the point (alpha, beta) where
+//    it crosses the base plane c = c_ref, on a lattice of spacing h (index units).
+//    A pixel ray maps to its crossing point, and its value is the bilinear blend of
+//    the four lattice rays around it [§3.2 "up to a 2D transformation", §3.6 warp].
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "cube3/camera.hpp"
+#include "cube3/types.hpp"
+#include "cube3/volume.hpp"
+
+namespace cube3::sim {
+
+using Voxel = std::array<int, 3>;
+
+struct Axes {
+  int a = 0, b = 1, c = 2;  // fetch (beam) axis, across-PRP axis, major axis
+};
+
+// Major axis and roles for a direction in index space: c = argmax |D|, a = the
+// remaining axis with the smaller |D| (least shear inside the PRP), b = the other.
+Axes choose_axes(const Vec3& dir_index);
+
+// 26-connected discrete ray from p0 to p1 (index space, any real end points): one
+// voxel per integer value of the major coordinate between them, each the floor of
+// the line's point at that slice; computed incrementally with Bresenham error terms.
+std::vector<Voxel> discrete_ray(const Vec3& p0, const Vec3& p1);
+
+// Slope template of a parallel view: for slices k = 0 .. count-1 from the base, the
+// floor offsets (da, db) of a ray leaving an integer lattice point with per-slice
+// slopes (sa, sb) = (D_a / |D_c|, D_b / |D_c|).
+struct SlopeTemplate {
+  std::vector<int> da, db;
+};
+SlopeTemplate slope_template(double sa, double sb, int count);
+
+// Beams of the PRP that leaves base-plane row beta of a parallel view whose rays step
+// through slices c = 0 .. n_c - 1 (towards +c; the template from slice 0): one beam per
+// slice, (b, c) = (beta + db[c], c), kept if inside the volume. Beams run along axis a.
+struct Beam {
+  int b, c;
+};
+std::vector<Beam> prp_beams(int beta, const SlopeTemplate& t, int nb, int nc);
+
+// Fast Bus channel map of one beam transfer [§3.3, Table 1]. n modules (a multiple
+// of m) in groups of m share one channel each (channels = n / m) and take turns in m
+// time slices. Voxel t of the beam sits in CFB module (t + k0) mod n; it goes to
+// 2DSB module (t + dest_offset) mod n. src/dst are indexed [slice * channels + channel],
+// -1 where the module holds no voxel of this beam (beams shorter than n).
+struct BusMap {
+  int n = 0, m = 0, channels = 0;
+  std::vector<int> src, dst;
+};
+BusMap bus_channel_map(int n, int m, int beam_length, int k0, int dest_offset);
+// True if in every time slice no two voxels are bound for one 2DSB group (of m modules).
+bool bus_map_conflict_free(const BusMap& map);
+
+// Fast Bus load of one parallel frame counted from the view maps, without rendering:
+// the PRPs of the unit base-plane lattice that meet an n_x x n_y x n_z volume, their
+// beams, and m time slices per beam transfer (Table 2 / §4).
+struct FrameTransfers {
+  uint64_t prps = 0, beams = 0, voxels = 0, time_slices = 0;
+  double bus_clock_hz(double frame_rate) const { return double(time_slices) * frame_rate; }
+};
+FrameTransfers count_parallel_frame(int nx, int ny, int nz, const Vec3& dir_index, int m);
+
+// One ray set of a view (see the header comment). Index space: voxel (i, j, k) at
+// integer coordinates, world = origin + spacing * index.
+struct RaySet {
+  Axes ax;
+  int sign = 1;            // rays travel towards +c (1) or -c (-1)
+  bool parallel = true;
+  double c_ref = 0;        // base plane (index units along c)
+  double h = 1;            // lattice spacing on the base plane (index units)
+  double a0 = 0, b0 = 0;   // lattice origin: ray (alpha, beta) crosses (a0 + alpha h, b0 + beta h)
+  int na = 0, nb = 0;      // lattice size
+  double dt = 1;           // sample step along rays (world units)
+  Vec3 cam_pos, cam_dir;   // world
+  Vec3 origin, spacing;    // volume geometry
+  std::vector<int> pixels; // pixel indices (row * width + col) this set renders
+
+  // Base-plane crossing of lattice ray (alpha, beta), index space.
+  Vec3 base_index(double alpha, double beta) const;
+  // World ray of a lattice ray: origin on the camera plane (parallel) or at the eye,
+  // unit direction, and the t of its base-plane crossing (samples sit at t_base + k dt).
+  Ray world_ray(int alpha, int beta, double& t_base) const;
+  // Lattice coordinates of a world ray's base-plane crossing.
+  void lattice_coords(const Ray& r, double& alpha, double& beta) const;
+};
+
+// Splits a camera's pixel rays into ray sets and sizes their lattices: h is the
+// largest power of two <= 1 that puts at least two lattice rays per pixel footprint
+// (never below 1/8), and each lattice covers its pixels' crossings plus `margin`
+// index units. Pixels whose rays miss the volume box belong to no set.
+std::vector<RaySet> make_ray_sets(const VolumeDesc& vol, const Camera& cam, int width, int height, double dt,
+                                  double margin);
+
+}  // namespace cube3::sim

@@ -1,0 +1,61 @@
+// CFB: the Cubic Frame Buffer of Cube-3 [§3.1], the skewed volume memory.
+//
+// The CFB is n memory modules. Voxel (x, y, z) lives in module
+//   k = (x + y + z) mod n      at internal address (i, j) = (x, y).
+// Along any beam (a row of voxels parallel to a main axis) two coordinates are
+// fixed and the third runs over distinct values, so a beam of up to n voxels touches
+// every module at most once: all its voxels are read in one parallel access.
+//
+// Generalisation to non-cubic volumes (nx, ny, nz not equal, as the paper assumes
+// n^3): take n = max(nx, ny, nz) rounded up to a multiple of the bus multiplexing
+// rate m (Fast Bus groups, §3.3), keep k = (x + y + z) mod n and the address (x, y).
+// A beam along axis a has n_a <= n voxels with consecutive values of one coordinate,
+// so their modules are n_a distinct residues mod n (conflict-free), and (x, y) is
+// unique inside a module because z <= nz - 1 < n is then determined by k. Each module
+// holds nx * ny words, of which about nx ny nz / n are used.
+//
+// Words are 16 bits (the paper's data path): uint8 voxels are scaled by 257 (exact),
+// uint16 are stored as is, float32 are quantised linearly over the volume's [min, max].
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "cube3/volume.hpp"
+
+namespace cube3::sim {
+
+class CFB {
+ public:
+  // m: the Fast Bus multiplexing rate the module count is rounded up to.
+  explicit CFB(const VolumeData& volume, int m = 16);
+
+  int modules() const { return n_; }
+  int dim(int axis) const { return dims_[axis]; }
+  static int module_of(int x, int y, int z, int n) { return (x + y + z) % n; }
+
+  // The 16-bit word of voxel (x, y, z), read from its module (no counting).
+  uint16_t word(int x, int y, int z) const { return mem_[module_of(x, y, z, n_)][size_t(y) * dims_[0] + x]; }
+  // Raw voxel value of a 16-bit word (undoes the quantisation of the load).
+  double raw(double word) const { return offset_ + scale_ * word; }
+
+  // Fetches the beam along `axis` at the two other coordinates (p, q) (in x, y, z
+  // order with `axis` left out) into out[0 .. dim(axis)). Returns the module of each
+  // voxel in modules_out (if not null). Counts one beam access; throws if two voxels
+  // of the beam would come from one module (cannot happen for the skewing above).
+  void fetch_beam(int axis, int p, int q, uint16_t* out, int* modules_out = nullptr);
+
+  uint64_t beams_fetched() const { return beams_; }
+  uint64_t voxels_fetched() const { return voxels_; }
+  void reset_counters() { beams_ = voxels_ = 0; }
+
+ private:
+  int n_;
+  int dims_[3];
+  double offset_ = 0, scale_ = 1;
+  std::vector<std::vector<uint16_t>> mem_;  // mem_[module][y * nx + x]
+  std::vector<uint32_t> stamp_;             // per module: last beam that used it (conflict check)
+  uint64_t beams_ = 0, voxels_ = 0;
+};
+
+}  // namespace cube3::sim
