@@ -8,6 +8,10 @@
 // docs/conventions.md, in float, with early termination and empty-space skipping.
 // 2D transfer functions go to the exact double-precision caster.
 #include <algorithm>
+#include <cstdlib>
+#include <cstring>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "cube3/camera.hpp"
@@ -20,7 +24,23 @@
 namespace cube3 {
 namespace {
 
-constexpr int kTile = 16;
+constexpr int kTile = 16;  // a multiple of the AVX-512 kernel's 4 x 4 blocks
+
+// Which kernel renders: CUBE3_FAST_KERNEL = auto (default: the widest the CPU and the
+// frame allow), avx512 or scalar (the portable kernel; tests run both).
+enum class Kernel { Auto, Avx512, Scalar };
+Kernel kernel_choice() {
+  const char* e = std::getenv("CUBE3_FAST_KERNEL");
+  if (!e || !*e || !std::strcmp(e, "auto")) return Kernel::Auto;
+  if (!std::strcmp(e, "avx512")) return Kernel::Avx512;
+  if (!std::strcmp(e, "scalar")) return Kernel::Scalar;
+  throw std::invalid_argument(std::string("CUBE3_FAST_KERNEL = '") + e + "' (expected auto, avx512 or scalar)");
+}
+bool cpu_has_avx512() {
+  static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
+  return ok;
+}
 
 class FastEngine final : public Engine {
  public:
@@ -36,12 +56,15 @@ class FastEngine final : public Engine {
     const fast::BrickGrid& bricks = cache_.get(vol, pool_, counters);
     CameraRays rays(req.camera, req.width, req.height);
     fast::setup_frame(frame_, vol, req, rays, bricks);
+    const Kernel choice = kernel_choice();
+    const bool simd = choice != Kernel::Scalar && cpu_has_avx512() && fast::avx512_covers(frame_);
+    auto kernel = simd ? fast::render_tile_avx512 : fast::render_tile_scalar;
     const int tw = (req.width + kTile - 1) / kTile, th = (req.height + kTile - 1) / kTile;
     std::vector<double> samples(size_t(tw) * th, 0.0);
     pool_.parallel_for(samples.size(), 1, [&](size_t a, size_t b, int) {
       for (size_t t = a; t < b; ++t) {
         const int r0 = int(t / tw) * kTile, c0 = int(t % tw) * kTile;
-        samples[t] = fast::render_tile_scalar(frame_, r0, std::min(r0 + kTile, req.height), c0,
+        samples[t] = kernel(frame_, r0, std::min(r0 + kTile, req.height), c0,
                                               std::min(c0 + kTile, req.width), rgba);
       }
     });
@@ -50,6 +73,7 @@ class FastEngine final : public Engine {
     counters["samples"] = total;
     counters["rays"] = double(req.width) * req.height;
     counters["bricks"] = double(bricks.size());
+    counters["simd_lanes"] = simd ? 16 : 1;
   }
 
  private:

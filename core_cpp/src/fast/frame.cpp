@@ -68,6 +68,17 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     e[3] = float(1.0 - std::pow(1.0 - a, f.dt));
   }
 
+  f.lut_alpha.assign(kLut + 2, 0.f);
+  f.lut_rgb10.assign(kLut + 1, 0u);
+  for (int i = 0; i <= kLut; ++i) {
+    const float* e = &f.lut[size_t(i) * 4];
+    f.lut_alpha[i] = e[3];
+    uint32_t q[3];
+    for (int c = 0; c < 3; ++c) q[c] = uint32_t(std::lround(std::clamp(e[c], 0.f, 1.f) * 1023.f));
+    f.lut_rgb10[i] = q[0] | q[1] << 10 | q[2] << 20;
+  }
+  f.lut_alpha[kLut + 1] = f.lut_alpha[kLut];
+
   f.ka = float(P.shading.ambient), f.kd = float(P.shading.diffuse), f.ks = float(P.shading.specular);
   f.spec.assign(kSpecLut + 1, 0.f);
   for (int i = 0; i <= kSpecLut; ++i) f.spec[i] = float(std::pow(double(i) / kSpecLut, P.shading.specular_power));
@@ -78,7 +89,7 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   for (int a = 0; a < 3; ++a) f.nb[a] = bricks.nb[a];
   const size_t nbk = bricks.size();
   const bool extrema = P.mode == Mode::Mip || P.mode == Mode::Minip;
-  f.skip.assign(nbk, 0);
+  f.skip.assign(nbk + 4, 0);
   f.umax.assign(extrema ? nbk : 0, 0.f);
   f.umin.assign(extrema ? nbk : 0, 0.f);
   const double lo = tf.range_lo, inv = 1.0 / (tf.range_hi - tf.range_lo);

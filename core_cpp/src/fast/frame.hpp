@@ -50,6 +50,11 @@ struct Frame {
 
   // Classification: (r, g, b, alpha) per entry; alpha is step-corrected.
   std::vector<float> lut;
+  // The same for the SIMD kernels, split so that one gather reads one channel:
+  // lut_alpha is interpolated (opacity errors accumulate along the ray, colour errors
+  // do not: the weights sum to at most 1), lut_rgb10 is the nearest entry, 10 bits per channel.
+  std::vector<float> lut_alpha;     // kLut + 2 (one pad entry)
+  std::vector<uint32_t> lut_rgb10;  // kLut + 1: r | g << 10 | b << 20
 
   // Shading (Phong headlight), view direction in grid space scaled for the gradient.
   float ka = 0, kd = 0, ks = 0;
@@ -59,7 +64,7 @@ struct Frame {
   // Bricks: skip[b] = 1 when no sample in the brick can change the pixel
   // (composite, weighted sums, first opaque); umax / umin for MIP / MinIP.
   int nb[3] = {0, 0, 0};
-  std::vector<uint8_t> skip;
+  std::vector<uint8_t> skip;  // padded by 4 bytes so a 32-bit gather may read any entry
   std::vector<float> umax, umin;
 };
 
@@ -68,6 +73,12 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
                  const BrickGrid& bricks);
 
 // Renders rows/columns [r0, r1) x [c0, c1) into rgba; returns the number of samples taken.
+// The portable kernel covers every mode and dtype.
 double render_tile_scalar(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
+
+// The AVX-512 kernel (raycast_avx512.cpp): 16 rays (a 4 x 4 pixel block) per packet.
+// `avx512_covers` says whether it handles this frame (CPU, mode, dtype, size).
+bool avx512_covers(const Frame& f);
+double render_tile_avx512(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
 }  // namespace cube3::fast

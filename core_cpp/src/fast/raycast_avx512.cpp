@@ -1,0 +1,385 @@
+// The fast engine's AVX-512 kernel: 16 rays of a 4 x 4 pixel block march together,
+// one lane each, every lane with its own sample index k (so lanes skip bricks and
+// terminate independently; a lane's samples are exactly those of the scalar kernel,
+// t0 + k dt). Voxels come by 32-bit gathers: for uint16 one gather reads the x pair
+// (x0, x0 + 1) of a cell row, so a tri-linear sample costs 4 gathers. Compiled with
+// AVX-512 flags only; reached after the engine checked the CPU (runtime dispatch).
+// GCC 12 warns about the _mm512_undefined_* placeholders inside its own intrinsic
+// headers (a false positive, GCC PR 105593); nothing here reads an undefined value.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#include <immintrin.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "fast/frame.hpp"
+
+namespace cube3::fast {
+namespace {
+
+using V = __m512;
+using I = __m512i;
+using M = __mmask16;
+
+inline V splat(float x) { return _mm512_set1_ps(x); }
+inline I splati(int x) { return _mm512_set1_epi32(x); }
+
+// Voxel reads: `pair` gives the values at index p and p + 1 (same row, x), `one` at p.
+template <class T>
+struct Loader;
+
+template <>
+struct Loader<uint16_t> {
+  const uint16_t* d;
+  explicit Loader(const Frame& f) : d(static_cast<const uint16_t*>(f.data)) {}
+  void pair(M m, I p, V& lo, V& hi) const {
+    const I w = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, p, d, 2);
+    lo = _mm512_cvtepi32_ps(_mm512_and_si512(w, splati(0xffff)));
+    hi = _mm512_cvtepi32_ps(_mm512_srli_epi32(w, 16));
+  }
+  // p >= 1 is guaranteed by the callers that read the high half.
+  V one_lo(M m, I p) const {
+    const I w = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, p, d, 2);
+    return _mm512_cvtepi32_ps(_mm512_and_si512(w, splati(0xffff)));
+  }
+  V one_hi(M m, I p) const {
+    const I w = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, _mm512_sub_epi32(p, splati(1)), d, 2);
+    return _mm512_cvtepi32_ps(_mm512_srli_epi32(w, 16));
+  }
+};
+
+template <>
+struct Loader<uint8_t> {
+  const uint8_t* d;
+  I last;  // last byte offset a 32-bit read may start at
+  explicit Loader(const Frame& f)
+      : d(static_cast<const uint8_t*>(f.data)), last(splati(int(int64_t(f.n[0]) * f.n[1] * f.n[2] - 4))) {}
+  // A 32-bit read at p could pass the end of the volume: read at min(p, last) and shift.
+  I read(M m, I p) const {
+    const I a = _mm512_min_epi32(p, last);
+    const I w = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), m, a, d, 1);
+    return _mm512_srlv_epi32(w, _mm512_slli_epi32(_mm512_sub_epi32(p, a), 3));
+  }
+  void pair(M m, I p, V& lo, V& hi) const {
+    const I w = read(m, p);
+    lo = _mm512_cvtepi32_ps(_mm512_and_si512(w, splati(0xff)));
+    hi = _mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32(w, 8), splati(0xff)));
+  }
+  V one_lo(M m, I p) const { return _mm512_cvtepi32_ps(_mm512_and_si512(read(m, p), splati(0xff))); }
+  V one_hi(M m, I p) const { return one_lo(m, p); }
+};
+
+template <>
+struct Loader<float> {
+  const float* d;
+  explicit Loader(const Frame& f) : d(static_cast<const float*>(f.data)) {}
+  void pair(M m, I p, V& lo, V& hi) const {
+    lo = _mm512_mask_i32gather_ps(_mm512_setzero_ps(), m, p, d, 4);
+    hi = _mm512_mask_i32gather_ps(_mm512_setzero_ps(), m, p, d + 1, 4);
+  }
+  V one_lo(M m, I p) const { return _mm512_mask_i32gather_ps(_mm512_setzero_ps(), m, p, d, 4); }
+  V one_hi(M m, I p) const { return one_lo(m, p); }
+};
+
+inline V lerp(V a, V b, V t) { return _mm512_fmadd_ps(t, _mm512_sub_ps(b, a), a); }
+
+template <class T, Mode MODE, bool SHADE>
+struct Packet {
+  const Frame& f;
+  Loader<T> ld;
+  explicit Packet(const Frame& fr) : f(fr), ld(fr) {}
+
+  // Central differences of the tri-linear field at +-1 voxel with positions clamped to
+  // the box (conventions.md). Clamping a position by one voxel is the same as clamping
+  // the neighbour's index, so one formula serves the interior and the faces:
+  // G_x = sum over the cell's 4 x-rows of w_y w_z [lerp(v1, v2, fx) - lerp(v-1, v0, fx)].
+  void gradient(M m, const I ix, const I iy, const I iz, V fx, V fy, V fz, const V c[2][2][2], V G[3]) const {
+    const I nx1 = splati(f.n[0] - 1), ny1 = splati(f.n[1] - 1), nz1 = splati(f.n[2] - 1);
+    const I py = splati(int(f.pitch[1])), pz = splati(int(f.pitch[2]));
+    const I zero = _mm512_setzero_si512(), one = splati(1), two = splati(2);
+    const I xm = _mm512_max_epi32(_mm512_sub_epi32(ix, one), zero);
+    const I xp = _mm512_min_epi32(_mm512_add_epi32(ix, two), nx1);
+    const I y[4] = {_mm512_max_epi32(_mm512_sub_epi32(iy, one), zero), iy,
+                    _mm512_min_epi32(_mm512_add_epi32(iy, one), ny1),
+                    _mm512_min_epi32(_mm512_add_epi32(iy, two), ny1)};
+    const I z[4] = {_mm512_max_epi32(_mm512_sub_epi32(iz, one), zero), iz,
+                    _mm512_min_epi32(_mm512_add_epi32(iz, one), nz1),
+                    _mm512_min_epi32(_mm512_add_epi32(iz, two), nz1)};
+    I yo[4], zo[4];
+    for (int j = 0; j < 4; ++j) yo[j] = _mm512_mullo_epi32(y[j], py), zo[j] = _mm512_mullo_epi32(z[j], pz);
+    const V one_f = splat(1.f);
+    const V wx[2] = {_mm512_sub_ps(one_f, fx), fx}, wy[2] = {_mm512_sub_ps(one_f, fy), fy},
+            wz[2] = {_mm512_sub_ps(one_f, fz), fz};
+    V gx = _mm512_setzero_ps(), gy = gx, gz = gx;
+    for (int b = 0; b < 2; ++b)
+      for (int cc = 0; cc < 2; ++cc) {
+        // x-row at (y_b, z_cc): c[cc][b][0..1] are v0, v1.
+        const I row = _mm512_add_epi32(yo[1 + b], zo[1 + cc]);
+        const V vm = ld.one_lo(m, _mm512_add_epi32(row, xm));
+        const V vp = ld.one_hi(m, _mm512_add_epi32(row, xp));
+        const V d = _mm512_sub_ps(lerp(c[cc][b][1], vp, fx), lerp(vm, c[cc][b][0], fx));
+        gx = _mm512_fmadd_ps(_mm512_mul_ps(wy[b], wz[cc]), d, gx);
+      }
+    for (int cc = 0; cc < 2; ++cc) {
+      // y-columns at z_cc for x0 and x1 (one pair read each at y-1 and y+2).
+      V m0, m1, p0, p1;
+      ld.pair(m, _mm512_add_epi32(_mm512_add_epi32(yo[0], zo[1 + cc]), ix), m0, m1);
+      ld.pair(m, _mm512_add_epi32(_mm512_add_epi32(yo[3], zo[1 + cc]), ix), p0, p1);
+      const V vm[2] = {m0, m1}, vp[2] = {p0, p1};
+      for (int a = 0; a < 2; ++a) {
+        const V d = _mm512_sub_ps(lerp(c[cc][1][a], vp[a], fy), lerp(vm[a], c[cc][0][a], fy));
+        gy = _mm512_fmadd_ps(_mm512_mul_ps(wx[a], wz[cc]), d, gy);
+      }
+    }
+    for (int b = 0; b < 2; ++b) {
+      V m0, m1, p0, p1;
+      ld.pair(m, _mm512_add_epi32(_mm512_add_epi32(yo[1 + b], zo[0]), ix), m0, m1);
+      ld.pair(m, _mm512_add_epi32(_mm512_add_epi32(yo[1 + b], zo[3]), ix), p0, p1);
+      const V vm[2] = {m0, m1}, vp[2] = {p0, p1};
+      for (int a = 0; a < 2; ++a) {
+        const V d = _mm512_sub_ps(lerp(c[1][b][a], vp[a], fz), lerp(vm[a], c[0][b][a], fz));
+        gz = _mm512_fmadd_ps(_mm512_mul_ps(wx[a], wy[b]), d, gz);
+      }
+    }
+    G[0] = gx, G[1] = gy, G[2] = gz;
+  }
+
+  void shade(M m, const I ix, const I iy, const I iz, V fx, V fy, V fz, const V c[2][2][2], V rgb[3]) const {
+    V G[3];
+    gradient(m, ix, iy, iz, fx, fy, fz, c, G);
+    const V wx = _mm512_mul_ps(G[0], splat(float(f.inv_spacing.x)));
+    const V wy = _mm512_mul_ps(G[1], splat(float(f.inv_spacing.y)));
+    const V wz = _mm512_mul_ps(G[2], splat(float(f.inv_spacing.z)));
+    const V m2 = _mm512_fmadd_ps(wx, wx, _mm512_fmadd_ps(wy, wy, _mm512_mul_ps(wz, wz)));
+    const M nz = _mm512_mask_cmp_ps_mask(m, m2, _mm512_setzero_ps(), _CMP_GT_OQ);
+    const V dotv = _mm512_fmadd_ps(wx, splat(f.view_dir[0]),
+                                   _mm512_fmadd_ps(wy, splat(f.view_dir[1]), _mm512_mul_ps(wz, splat(f.view_dir[2]))));
+    V nl = _mm512_maskz_div_ps(nz, _mm512_abs_ps(dotv), _mm512_sqrt_ps(m2));
+    nl = _mm512_min_ps(nl, splat(1.f));
+    const V x = _mm512_mul_ps(nl, splat(float(kSpecLut)));
+    const I s = _mm512_min_epi32(_mm512_cvttps_epi32(x), splati(kSpecLut - 1));
+    const V s0 = _mm512_mask_i32gather_ps(_mm512_setzero_ps(), nz, s, f.spec.data(), 4);
+    const V s1 = _mm512_mask_i32gather_ps(_mm512_setzero_ps(), nz, s, f.spec.data() + 1, 4);
+    const V spec = _mm512_maskz_mov_ps(nz, lerp(s0, s1, _mm512_sub_ps(x, _mm512_cvtepi32_ps(s))));
+    const V k = _mm512_fmadd_ps(splat(f.kd), nl, splat(f.ka)), sp = _mm512_mul_ps(splat(f.ks), spec);
+    for (int ch = 0; ch < 3; ++ch)
+      rgb[ch] = _mm512_min_ps(_mm512_max_ps(_mm512_fmadd_ps(rgb[ch], k, sp), _mm512_setzero_ps()), splat(1.f));
+  }
+
+  // One 4 x 4 block with its top-left pixel at (r0, c0); returns the samples taken.
+  double block(int r0, int c0, float* rgba) const {
+    alignas(64) float g0[3][16], dg[3][16];
+    alignas(64) int kmax[16];
+    for (int l = 0; l < 16; ++l) {
+      const int r = r0 + l / 4, c = c0 + l % 4;
+      kmax[l] = -1;
+      for (int a = 0; a < 3; ++a) g0[a][l] = 0.f, dg[a][l] = 0.f;
+      if (r >= f.height || c >= f.width) continue;
+      const Ray ray = f.rays->ray(double(r), double(c));
+      double t0, t1;
+      if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) continue;
+      t0 = std::max(t0, 0.0);
+      if (t1 < t0) continue;
+      kmax[l] = int(std::min(std::floor((t1 - t0) / f.dt + 1e-9), 1e9));
+      for (int a = 0; a < 3; ++a) {
+        g0[a][l] = float((ray.origin[a] + t0 * ray.dir[a] - f.origin[a]) * f.inv_spacing[a]);
+        dg[a][l] = float(ray.dir[a] * f.dt * f.inv_spacing[a]);
+      }
+    }
+    V G0[3], DG[3], IDG[3], GMAX[3];
+    I CMAX[3];
+    M pos[3], neg[3];
+    const V inf = splat(std::numeric_limits<float>::infinity());
+    for (int a = 0; a < 3; ++a) {
+      G0[a] = _mm512_load_ps(g0[a]);
+      DG[a] = _mm512_load_ps(dg[a]);
+      pos[a] = _mm512_cmp_ps_mask(DG[a], _mm512_setzero_ps(), _CMP_GT_OQ);
+      neg[a] = _mm512_cmp_ps_mask(DG[a], _mm512_setzero_ps(), _CMP_LT_OQ);
+      IDG[a] = _mm512_div_ps(splat(1.f), _mm512_abs_ps(DG[a]));
+      GMAX[a] = splat(f.gmax[a]);
+      CMAX[a] = splati(f.cmax[a]);
+    }
+    const I K = _mm512_load_si512(kmax);
+    I k = _mm512_setzero_si512();
+    const I nbx = splati(f.nb[0]), nby = splati(f.nb[1]);
+    const I py = splati(int(f.pitch[1])), pz = splati(int(f.pitch[2]));
+    const I sy = splati(int(f.stride[1])), sz = splati(int(f.stride[2]));
+    const V lo = splat(f.lo), inv = splat(f.inv), zero = _mm512_setzero_ps(), onef = splat(1.f);
+    V C[3] = {zero, zero, zero}, A = zero;
+    V best = splat(MODE == Mode::Mip ? -1.f : 2.f);
+    M any = 0, done = 0;
+    double ns = 0;
+    const bool has_clip = !f.clip.empty();
+    M live = _mm512_cmple_epi32_mask(k, K);
+    while (live) {
+      const V kf = _mm512_cvtepi32_ps(k);
+      V gu[3], g[3], fr[3];
+      I ii[3];
+      for (int a = 0; a < 3; ++a) {
+        gu[a] = _mm512_fmadd_ps(kf, DG[a], G0[a]);
+        g[a] = _mm512_min_ps(_mm512_max_ps(gu[a], zero), GMAX[a]);
+        ii[a] = _mm512_min_epi32(_mm512_cvttps_epi32(g[a]), CMAX[a]);
+        fr[a] = _mm512_sub_ps(g[a], _mm512_cvtepi32_ps(ii[a]));
+      }
+      const I bx = _mm512_srai_epi32(ii[0], kBrickShift), by = _mm512_srai_epi32(ii[1], kBrickShift),
+              bz = _mm512_srai_epi32(ii[2], kBrickShift);
+      const I b = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_add_epi32(_mm512_mullo_epi32(bz, nby), by), nbx), bx);
+      M sk;
+      if constexpr (MODE == Mode::Mip) {
+        const V um = _mm512_mask_i32gather_ps(zero, live, b, f.umax.data(), 4);
+        sk = _mm512_mask_cmp_ps_mask(live, um, best, _CMP_LE_OQ);
+      } else if constexpr (MODE == Mode::Minip) {
+        const V um = _mm512_mask_i32gather_ps(zero, live, b, f.umin.data(), 4);
+        sk = _mm512_mask_cmp_ps_mask(live, um, best, _CMP_GE_OQ);
+      } else {
+        const I s = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), live, b, f.skip.data(), 1);
+        sk = _mm512_mask_test_epi32_mask(live, s, splati(0xff));
+      }
+      const M sm = live & ~sk;
+      I step = splati(1);
+      if (sk) {
+        // Steps to the first sample outside the brick (as the scalar kernel's exit_steps).
+        V s = inf;
+        const I bi[3] = {bx, by, bz};
+        for (int a = 0; a < 3; ++a) {
+          const V b0 = _mm512_cvtepi32_ps(_mm512_slli_epi32(bi[a], kBrickShift));
+          const V up = _mm512_mul_ps(_mm512_sub_ps(_mm512_add_ps(b0, splat(float(kBrick))), g[a]), IDG[a]);
+          const V dn = _mm512_mul_ps(_mm512_sub_ps(g[a], b0), IDG[a]);
+          s = _mm512_mask_min_ps(s, pos[a], s, up);
+          s = _mm512_mask_min_ps(s, neg[a], s, dn);
+        }
+        s = _mm512_sub_ps(_mm512_min_ps(s, splat(1e9f)), splat(1e-3f));
+        const I st = _mm512_add_epi32(_mm512_cvttps_epi32(_mm512_roundscale_ps(s, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)), splati(1));
+        step = _mm512_mask_max_epi32(step, sk, st, splati(1));
+      }
+      k = _mm512_mask_add_epi32(k, live, k, step);
+      M sample = sm;
+      if (has_clip) {
+        for (const auto& cp : f.clip) {
+          const V dv = _mm512_fmadd_ps(gu[0], splat(float(cp.normal.x)),
+                                       _mm512_fmadd_ps(gu[1], splat(float(cp.normal.y)),
+                                                       _mm512_fmadd_ps(gu[2], splat(float(cp.normal.z)),
+                                                                       splat(float(cp.origin.x)))));
+          sample &= _mm512_cmp_ps_mask(dv, zero, _CMP_GE_OQ);
+        }
+      }
+      if (sample) {
+        ns += __builtin_popcount(unsigned(sample));
+        const I base = _mm512_add_epi32(_mm512_add_epi32(ii[0], _mm512_mullo_epi32(ii[1], py)), _mm512_mullo_epi32(ii[2], pz));
+        V c[2][2][2];  // [z][y][x]
+        ld.pair(sample, base, c[0][0][0], c[0][0][1]);
+        ld.pair(sample, _mm512_add_epi32(base, sy), c[0][1][0], c[0][1][1]);
+        ld.pair(sample, _mm512_add_epi32(base, sz), c[1][0][0], c[1][0][1]);
+        ld.pair(sample, _mm512_add_epi32(base, _mm512_add_epi32(sy, sz)), c[1][1][0], c[1][1][1]);
+        const V c00 = lerp(c[0][0][0], c[0][0][1], fr[0]), c10 = lerp(c[0][1][0], c[0][1][1], fr[0]);
+        const V c01 = lerp(c[1][0][0], c[1][0][1], fr[0]), c11 = lerp(c[1][1][0], c[1][1][1], fr[0]);
+        const V v = lerp(lerp(c00, c10, fr[1]), lerp(c01, c11, fr[1]), fr[2]);
+        const V u = _mm512_min_ps(_mm512_max_ps(_mm512_mul_ps(_mm512_sub_ps(v, lo), inv), zero), onef);
+        if constexpr (MODE == Mode::Mip) {
+          any |= sample;
+          best = _mm512_mask_max_ps(best, sample, best, u);
+          done |= _mm512_mask_cmp_ps_mask(sample, best, onef, _CMP_GE_OQ);
+        } else if constexpr (MODE == Mode::Minip) {
+          any |= sample;
+          best = _mm512_mask_min_ps(best, sample, best, u);
+          done |= _mm512_mask_cmp_ps_mask(sample, best, zero, _CMP_LE_OQ);
+        } else {
+          const V x = _mm512_mul_ps(u, splat(float(kLut)));
+          const I li = _mm512_min_epi32(_mm512_cvttps_epi32(x), splati(kLut - 1));
+          const V a0 = _mm512_mask_i32gather_ps(zero, sample, li, f.lut_alpha.data(), 4);
+          const V a1 = _mm512_mask_i32gather_ps(zero, sample, li, f.lut_alpha.data() + 1, 4);
+          const V alpha = lerp(a0, a1, _mm512_sub_ps(x, _mm512_cvtepi32_ps(li)));
+          const M am = _mm512_mask_cmp_ps_mask(sample, alpha, zero, _CMP_GT_OQ);
+          if (am) {
+            const I ni = _mm512_cvtps_epi32(x);  // nearest entry (round to nearest even)
+            const I q = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), am, ni, f.lut_rgb10.data(), 4);
+            const I m10 = splati(1023);
+            const V sc = splat(1.f / 1023.f);
+            V rgb[3] = {_mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_and_si512(q, m10)), sc),
+                        _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32(q, 10), m10)), sc),
+                        _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32(q, 20), m10)), sc)};
+            if constexpr (SHADE) shade(am, ii[0], ii[1], ii[2], fr[0], fr[1], fr[2], c, rgb);
+            if constexpr (MODE == Mode::Composite) {
+              const V wt = _mm512_mul_ps(_mm512_sub_ps(onef, A), alpha);
+              for (int ch = 0; ch < 3; ++ch) C[ch] = _mm512_mask3_fmadd_ps(wt, rgb[ch], C[ch], am);
+              A = _mm512_mask_add_ps(A, am, A, wt);
+              done |= _mm512_mask_cmp_ps_mask(am, A, splat(kOpaque), _CMP_GE_OQ);
+            } else {  // x-ray
+              for (int ch = 0; ch < 3; ++ch) C[ch] = _mm512_mask3_fmadd_ps(alpha, rgb[ch], C[ch], am);
+              A = _mm512_mask_add_ps(A, am, A, alpha);
+              done |= _mm512_mask_cmp_ps_mask(am, A, onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[0], onef, _CMP_GE_OQ) &
+                      _mm512_cmp_ps_mask(C[1], onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[2], onef, _CMP_GE_OQ);
+            }
+          }
+        }
+      }
+      live = _mm512_cmple_epi32_mask(k, K) & ~done;
+    }
+    alignas(64) float out[4][16], bl[16];
+    for (int ch = 0; ch < 3; ++ch) _mm512_store_ps(out[ch], _mm512_min_ps(C[ch], onef));
+    _mm512_store_ps(out[3], _mm512_min_ps(A, onef));
+    _mm512_store_ps(bl, best);
+    for (int l = 0; l < 16; ++l) {
+      const int r = r0 + l / 4, c = c0 + l % 4;
+      if (r >= f.height || c >= f.width) continue;
+      float* o = rgba + (size_t(r) * f.width + c) * 4;
+      if constexpr (MODE == Mode::Mip || MODE == Mode::Minip) {
+        o[0] = o[1] = o[2] = o[3] = 0.f;
+        if (!(any >> l & 1)) continue;
+        const auto col = f.tf->eval_color(bl[l]);
+        const double a = f.tf->eval_opacity(bl[l]);
+        o[0] = float(col[0] * a), o[1] = float(col[1] * a), o[2] = float(col[2] * a), o[3] = float(a);
+      } else {
+        for (int ch = 0; ch < 4; ++ch) o[ch] = out[ch][l];
+      }
+    }
+    return ns;
+  }
+};
+
+template <class T, Mode MODE, bool SHADE>
+double tile(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
+  Packet<T, MODE, SHADE> p(f);
+  double ns = 0;
+  for (int r = r0; r < r1; r += 4)
+    for (int c = c0; c < c1; c += 4) ns += p.block(r, c, rgba);
+  return ns;
+}
+
+template <class T>
+double tile_dtype(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
+  switch (f.mode) {
+    case Mode::Composite:
+      return f.shade ? tile<T, Mode::Composite, true>(f, r0, r1, c0, c1, rgba)
+                     : tile<T, Mode::Composite, false>(f, r0, r1, c0, c1, rgba);
+    case Mode::Mip: return tile<T, Mode::Mip, false>(f, r0, r1, c0, c1, rgba);
+    case Mode::Minip: return tile<T, Mode::Minip, false>(f, r0, r1, c0, c1, rgba);
+    case Mode::Xray: return tile<T, Mode::Xray, false>(f, r0, r1, c0, c1, rgba);
+    default: return 0;
+  }
+}
+
+}  // namespace
+
+bool avx512_covers(const Frame& f) {
+  const int64_t voxels = int64_t(f.n[0]) * f.n[1] * f.n[2];
+  const bool mode_ok = f.mode == Mode::Composite || f.mode == Mode::Mip || f.mode == Mode::Minip ||
+                       f.mode == Mode::Xray;
+  // 32-bit gather indices (in elements), x pairs need nx >= 2, uint8 reads 4 bytes.
+  return mode_ok && f.n[0] >= 2 && voxels >= 4 && voxels < (int64_t(1) << 31) - 8;
+}
+
+double render_tile_avx512(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
+  // Blocks of 4 x 4 may reach past r1 / c1 only at the image's right and bottom edges,
+  // where the tile grid already stops (tiles are multiples of 4 inside the image).
+  switch (f.dtype) {
+    case DType::U8: return tile_dtype<uint8_t>(f, r0, r1, c0, c1, rgba);
+    case DType::U16: return tile_dtype<uint16_t>(f, r0, r1, c0, c1, rgba);
+    case DType::F32: return tile_dtype<float>(f, r0, r1, c0, c1, rgba);
+  }
+  return 0;
+}
+
+}  // namespace cube3::fast

@@ -1,0 +1,95 @@
+"""The fast engine's kernels (portable scalar and AVX-512) against the float64 reference.
+
+CUBE3_FAST_KERNEL picks the kernel per render. Fresh random inputs each run; the bound is
+the one the engine states (BOUND_DB["fast"] in test_reference_agreement.py, 45 dB).
+"""
+import numpy as np
+import pytest
+
+from cube3 import Camera, Device, TransferFunction
+from cube3.reference import psnr, render_reference
+from test_reference_agreement import BOUND_DB, MODES, random_camera, random_case, random_tf
+
+KERNELS = ["scalar", "avx512"]
+
+
+def use_kernel(monkeypatch, kernel):
+    monkeypatch.setenv("CUBE3_FAST_KERNEL", kernel)
+
+
+def kernel_used(dev):
+    return "avx512" if dev.stats().get("simd_lanes") == 16 else "scalar"
+
+
+def blobs(rng, n):
+    """Sparse uint16 volume: a few spheres in zeros (so bricks are skipped)."""
+    data = np.zeros((n, n + 3, n + 5), np.uint16)
+    zz, yy, xx = np.indices(data.shape)
+    for _ in range(4):
+        c = rng.uniform(0.2, 0.8, 3) * np.array(data.shape)
+        r = rng.uniform(0.08, 0.2) * n
+        d = np.sqrt((zz - c[0]) ** 2 + (yy - c[1]) ** 2 + (xx - c[2]) ** 2) / r
+        data = np.maximum(data, np.where(d < 1, (1 - d) * rng.uniform(20000, 65535), 0).astype(np.uint16))
+    return data
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+def test_kernel_matches_reference(monkeypatch, kernel, mode, dtype):
+    use_kernel(monkeypatch, kernel)
+    rng = np.random.default_rng()
+    data, spacing, origin = random_case(rng, dtype)
+    dev = Device(engine="fast")
+    vol = dev.load_volume(data, spacing=spacing, origin=origin)
+    cam = random_camera(rng, vol.bounds, bool(rng.integers(2)))
+    tf = random_tf(rng)
+    shading = mode in ("composite", "first_opaque") and bool(rng.integers(2))
+    kw = dict(mode=mode, transfer_function=tf, shading=shading, sample_distance=float(min(spacing) * rng.uniform(0.4, 1.2)))
+    img = dev.render(vol, cam, 36, 28, **kw)
+    ref = render_reference(data, cam, 36, 28, spacing=spacing, origin=origin, **kw)
+    p = psnr(img, ref)
+    assert p >= BOUND_DB["fast"], f"{kernel_used(dev)} {mode} {dtype.__name__} shape {data.shape}: PSNR {p:.1f} dB"
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("mode", ["composite", "shaded", "mip", "minip", "xray", "first_opaque"])
+def test_empty_space_skipping_matches_reference(monkeypatch, kernel, mode):
+    use_kernel(monkeypatch, kernel)
+    rng = np.random.default_rng()
+    data = blobs(rng, 28)
+    dev = Device(engine="fast")
+    vol = dev.load_volume(data, scalar_range=(0, 65535))
+    cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-60, 60)),
+                         parallel=bool(rng.integers(2)))
+    tf = TransferFunction(color=[(0, 0, 0, 0), (0.4, 0.9, 0.4, 0.1), (1, 1, 1, 0.6)],
+                          opacity=[(0, 0), (0.05, 0), (0.5, 0.3), (1, 0.9)], range=(0, 65535))
+    kw = dict(mode="composite" if mode == "shaded" else mode, transfer_function=tf, shading=mode == "shaded")
+    img = dev.render(vol, cam, 40, 36, **kw)
+    ref = render_reference(data, cam, 40, 36, **kw)
+    p = psnr(img, ref)
+    assert p >= BOUND_DB["fast"], f"{kernel_used(dev)} {mode}: PSNR {p:.1f} dB"
+    # The reference takes every sample; the engine must have skipped some.
+    assert dev.stats()["samples"] < dev.stats()["rays"] * 28, dev.stats()
+
+
+def test_axis_aligned_mip_is_exact_on_both_kernels(monkeypatch):
+    rng = np.random.default_rng()
+    data = (rng.random((9, 10, 11)) * 60000).astype(np.uint16)
+    c = np.array([5.0, 4.5, 4.0])
+    cam = Camera(position=tuple(c + [0, 0, 40]), focal_point=tuple(c), parallel_projection=True, parallel_scale=5)
+    tf = TransferFunction.grey_ramp(range=(0, 65535))
+    want = data.max(axis=0)[::-1, :] / 65535.0
+    for kernel in KERNELS:
+        use_kernel(monkeypatch, kernel)
+        dev = Device()
+        img = dev.render(dev.load_volume(data), cam, 11, 10, mode="mip", transfer_function=tf)
+        np.testing.assert_allclose(img[..., 0], want, atol=1e-6, err_msg=kernel_used(dev))
+
+
+def test_bad_kernel_name_is_a_clear_error(monkeypatch):
+    monkeypatch.setenv("CUBE3_FAST_KERNEL", "gpu")
+    dev = Device()
+    vol = dev.load_volume(np.zeros((4, 4, 4), np.uint8))
+    with pytest.raises(ValueError, match="CUBE3_FAST_KERNEL"):
+        dev.render(vol, Camera.framing(vol.bounds), 8, 8)
