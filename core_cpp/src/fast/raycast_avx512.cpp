@@ -4,16 +4,15 @@
 // t0 + k dt). Voxels come by 32-bit gathers: for uint16 one gather reads the x pair
 // (x0, x0 + 1) of a cell row, so a tri-linear sample costs 4 gathers. Compiled with
 // AVX-512 flags only; reached after the engine checked the CPU (runtime dispatch).
+// Everything here has internal linkage and no std:: inline function is called, so
+// the linker cannot pick an AVX-512 copy of shared inline code for the other units.
 // GCC 12 warns about the _mm512_undefined_* placeholders inside its own intrinsic
 // headers (a false positive, GCC PR 105593); nothing here reads an undefined value.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include <immintrin.h>
 
-#include <algorithm>
-#include <cmath>
-#include <limits>
-
+#include "fast/dispatch.hpp"
 #include "fast/frame.hpp"
 
 namespace cube3::fast {
@@ -180,9 +179,10 @@ struct Packet {
       const Ray ray = f.rays->ray(double(r), double(c));
       double t0, t1;
       if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) continue;
-      t0 = std::max(t0, 0.0);
+      t0 = t0 > 0.0 ? t0 : 0.0;
       if (t1 < t0) continue;
-      kmax[l] = int(std::min(std::floor((t1 - t0) / f.dt + 1e-9), 1e9));
+      const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
+      kmax[l] = int(kf < 1e9 ? kf : 1e9);
       for (int a = 0; a < 3; ++a) {
         g0[a][l] = float((ray.origin[a] + t0 * ray.dir[a] - f.origin[a]) * f.inv_spacing[a]);
         dg[a][l] = float(ray.dir[a] * f.dt * f.inv_spacing[a]);
@@ -191,7 +191,7 @@ struct Packet {
     V G0[3], DG[3], IDG[3], GMAX[3];
     I CMAX[3];
     M pos[3], neg[3];
-    const V inf = splat(std::numeric_limits<float>::infinity());
+    const V inf = splat(__builtin_inff());
     for (int a = 0; a < 3; ++a) {
       G0[a] = _mm512_load_ps(g0[a]);
       DG[a] = _mm512_load_ps(dg[a]);
@@ -340,26 +340,21 @@ struct Packet {
 };
 
 template <class T, Mode MODE, bool SHADE>
-double tile(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-  Packet<T, MODE, SHADE> p(f);
-  double ns = 0;
-  for (int r = r0; r < r1; r += 4)
-    for (int c = c0; c < c1; c += 4) ns += p.block(r, c, rgba);
-  return ns;
-}
-
-template <class T>
-double tile_dtype(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-  switch (f.mode) {
-    case Mode::Composite:
-      return f.shade ? tile<T, Mode::Composite, true>(f, r0, r1, c0, c1, rgba)
-                     : tile<T, Mode::Composite, false>(f, r0, r1, c0, c1, rgba);
-    case Mode::Mip: return tile<T, Mode::Mip, false>(f, r0, r1, c0, c1, rgba);
-    case Mode::Minip: return tile<T, Mode::Minip, false>(f, r0, r1, c0, c1, rgba);
-    case Mode::Xray: return tile<T, Mode::Xray, false>(f, r0, r1, c0, c1, rgba);
-    default: return 0;
+struct Avx512Tile {
+  static double run(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
+    if constexpr (MODE == Mode::DepthCue || MODE == Mode::FirstOpaque) {
+      return 0;  // not covered (avx512_covers); the scalar kernel renders these
+    } else {
+      // Blocks of 4 x 4 may reach past r1 / c1 only at the image's right and bottom
+      // edges (tiles are multiples of 4 inside the image); block() skips those pixels.
+      Packet<T, MODE, SHADE> p(f);
+      double ns = 0;
+      for (int r = r0; r < r1; r += 4)
+        for (int c = c0; c < c1; c += 4) ns += p.block(r, c, rgba);
+      return ns;
+    }
   }
-}
+};
 
 }  // namespace
 
@@ -372,14 +367,7 @@ bool avx512_covers(const Frame& f) {
 }
 
 double render_tile_avx512(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-  // Blocks of 4 x 4 may reach past r1 / c1 only at the image's right and bottom edges,
-  // where the tile grid already stops (tiles are multiples of 4 inside the image).
-  switch (f.dtype) {
-    case DType::U8: return tile_dtype<uint8_t>(f, r0, r1, c0, c1, rgba);
-    case DType::U16: return tile_dtype<uint16_t>(f, r0, r1, c0, c1, rgba);
-    case DType::F32: return tile_dtype<float>(f, r0, r1, c0, c1, rgba);
-  }
-  return 0;
+  return dispatch<Avx512Tile>(f, r0, r1, c0, c1, rgba);
 }
 
 }  // namespace cube3::fast

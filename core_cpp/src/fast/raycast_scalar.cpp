@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 
+#include "fast/dispatch.hpp"
 #include "fast/frame.hpp"
 
 namespace cube3::fast {
@@ -206,41 +207,21 @@ struct Caster {
 };
 
 template <class T, Mode M, bool SHADE>
-double tile(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-  Caster<T, M, SHADE> caster(f);
-  double ns = 0;
-  for (int r = r0; r < r1; ++r)
-    for (int c = c0; c < c1; ++c)
-      ns += double(caster.ray(f.rays->ray(double(r), double(c)), rgba + (size_t(r) * f.width + c) * 4));
-  return ns;
-}
-
-template <class T>
-double tile_dtype(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-  switch (f.mode) {
-    case Mode::Composite:
-      return f.shade ? tile<T, Mode::Composite, true>(f, r0, r1, c0, c1, rgba)
-                     : tile<T, Mode::Composite, false>(f, r0, r1, c0, c1, rgba);
-    case Mode::Mip: return tile<T, Mode::Mip, false>(f, r0, r1, c0, c1, rgba);
-    case Mode::Minip: return tile<T, Mode::Minip, false>(f, r0, r1, c0, c1, rgba);
-    case Mode::Xray: return tile<T, Mode::Xray, false>(f, r0, r1, c0, c1, rgba);
-    case Mode::DepthCue: return tile<T, Mode::DepthCue, false>(f, r0, r1, c0, c1, rgba);
-    case Mode::FirstOpaque:
-      return f.shade ? tile<T, Mode::FirstOpaque, true>(f, r0, r1, c0, c1, rgba)
-                     : tile<T, Mode::FirstOpaque, false>(f, r0, r1, c0, c1, rgba);
+struct ScalarTile {
+  static double run(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
+    Caster<T, M, SHADE> caster(f);
+    double ns = 0;
+    for (int r = r0; r < r1; ++r)
+      for (int c = c0; c < c1; ++c)
+        ns += double(caster.ray(f.rays->ray(double(r), double(c)), rgba + (size_t(r) * f.width + c) * 4));
+    return ns;
   }
-  return 0;
-}
+};
 
 }  // namespace
 
 double render_tile_scalar(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-  switch (f.dtype) {
-    case DType::U8: return tile_dtype<uint8_t>(f, r0, r1, c0, c1, rgba);
-    case DType::U16: return tile_dtype<uint16_t>(f, r0, r1, c0, c1, rgba);
-    case DType::F32: return tile_dtype<float>(f, r0, r1, c0, c1, rgba);
-  }
-  return 0;
+  return dispatch<ScalarTile>(f, r0, r1, c0, c1, rgba);
 }
 
 }  // namespace cube3::fast
