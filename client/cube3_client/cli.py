@@ -2,47 +2,273 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import time
 
 SCAN_EXAMPLE = """examples:
   cube3 scan --server 127.0.0.1:50051 --dataset live --simulate heart --size 128 --steps 20 --rate 5
+  cube3 scan --server 127.0.0.1:50051 --dataset flow --simulate blobs --slabs 8 --rate 0   # as fast as possible
   cube3 scan --server 127.0.0.1:50051 --dataset ct4d --file series.nii.gz --slabs 8
+  cube3 scan --server 127.0.0.1:50051 --dataset steps --file steps_folder/      # a folder of VTK images
 """
 VIEW_EXAMPLE = """examples:
   cube3 view --server 127.0.0.1:50051 --dataset live --frames 30 --output frames/
+  cube3 view --server 127.0.0.1:50051 --dataset live --frames 100 --orbit 3 --encoding jpeg
+  cube3 view --server 127.0.0.1:50051 --dataset live --replay --output replay/ --format exr
 """
+
+
+def _connection_args(p) -> None:
+    p.add_argument("--server", default="127.0.0.1:50051", help="HOST:PORT")
+    p.add_argument("--token", default=None, help="bearer token (or set CUBE3_TOKEN)")
+    p.add_argument("--tls-ca", default=None, help="PEM root certificate: connect with TLS")
+    p.add_argument("--connect-timeout", type=float, default=30.0, help="seconds to wait for the server (default 30)")
 
 
 def register(sub) -> None:
     p = sub.add_parser("scan", help="simulated acquisition device feeding time steps",
-                       description="Stream time steps of a 4D dataset to a server, like a scanner.",
+                       description="Stream time steps of a 4D dataset to a server, like a scanner; prints the "
+                                   "achieved volumes/s and MB/s.",
                        epilog=SCAN_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--server", default="127.0.0.1:50051", help="HOST:PORT")
+    _connection_args(p)
     p.add_argument("--dataset", required=True, help="dataset name on the server")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--simulate", choices=["heart", "blobs", "crack"], help="procedural time series")
-    src.add_argument("--file", help="4D file to replay")
-    p.add_argument("--size", type=int, default=128)
-    p.add_argument("--steps", type=int, default=20)
-    p.add_argument("--rate", type=float, default=5.0, help="steps per second")
-    p.add_argument("--slabs", type=int, default=1, help="send each step as K slabs")
+    src.add_argument("--file", help="4D file to replay (4D NIfTI, a folder of VTK images, ...)")
+    p.add_argument("--size", type=int, default=128, help="voxels per side of a simulated series (default 128)")
+    p.add_argument("--steps", type=int, default=None, help="steps to send (default 20; files: all their steps)")
+    p.add_argument("--rate", type=float, default=5.0, help="steps per second (0: as fast as the server takes them)")
+    p.add_argument("--slabs", type=int, default=1, help="send each step as K slabs of cross-sections")
+    p.add_argument("--policy", choices=["drop_oldest", "block"], default="drop_oldest",
+                   help="back-pressure when viewers fall behind (default drop_oldest)")
+    p.add_argument("--quiet", action="store_true", help="no line per acknowledged step")
     p.set_defaults(run=run_scan)
 
     v = sub.add_parser("view", help="stream frames from a server and save them",
-                       description="Stream frames of a dataset from a server; print fps and latency.",
+                       description="Stream frames of a dataset from a server; print fps and latency; save "
+                                   "PNG or EXR sequences. Waits for the dataset to appear.",
                        epilog=VIEW_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    v.add_argument("--server", default="127.0.0.1:50051", help="HOST:PORT")
+    _connection_args(v)
     v.add_argument("--dataset", required=True)
-    v.add_argument("--frames", type=int, default=30)
-    v.add_argument("--output", default=None, help="folder for PNG/EXR frames")
+    v.add_argument("--frames", type=int, default=30, help="frames to receive (default 30)")
+    v.add_argument("--output", default=None, help="folder for the frames (frame_000001.png, ...)")
+    v.add_argument("--format", choices=["png", "exr"], default="png", help="files written to --output")
+    v.add_argument("--encoding", choices=["png", "jpeg", "rgba8", "exr_float", "exr_half"], default=None,
+                   help="wire encoding (default: png, or exr_half for --format exr)")
+    v.add_argument("--size", default="512x512", help="WIDTHxHEIGHT")
+    v.add_argument("--mode", default="composite",
+                   choices=["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"])
+    v.add_argument("--preset", default="ramp", choices=["grey", "ramp", "hot"], help="transfer function preset")
+    v.add_argument("--orbit", type=float, default=0.0, help="degrees of azimuth to turn after each frame")
+    v.add_argument("--replay", action="store_true", help="play the recorded steps from the first")
+    v.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the dataset (default 60)")
+    v.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
     v.set_defaults(run=run_view)
 
 
+def rpc_errors(fn):
+    """A failed call is a one-line error naming the status, never a traceback."""
+    import functools
+
+    @functools.wraps(fn)
+    def run(args) -> int:
+        import grpc
+
+        try:
+            return fn(args)
+        except grpc.RpcError as exc:
+            code = exc.code().name if hasattr(exc, "code") and exc.code() else "ERROR"
+            details = exc.details() if hasattr(exc, "details") else str(exc)
+            print(f"cube3 {args.command}: error from {args.server}: {code}: {details}", file=sys.stderr)
+            return 3
+        except TimeoutError:
+            print(f"cube3 {args.command}: error: {args.server} did not answer in time", file=sys.stderr)
+            return 3
+    return run
+
+
+def connect(args):
+    from .client import Client
+
+    ca_path = getattr(args, "tls_ca", None)
+    ca = open(ca_path, "rb").read() if ca_path else None
+    token = getattr(args, "token", None) or os.environ.get("CUBE3_TOKEN") or None
+    return Client(args.server, token=token, root_certificates=ca)
+
+
+def scan_source(args):
+    """(shape, dtype, scalar_range, spacing, origin, n_steps, step(i) -> volume)."""
+    import numpy as np
+
+    if args.simulate:
+        from .simulate import VMAX, series
+
+        gen = series(args.simulate, args.size)
+        n = args.size
+        return (n, n, n), np.uint16, (0.0, float(VMAX)), None, None, args.steps or 20, gen
+    from cube3.io import MeshFile, load
+
+    vf = load(args.file)
+    if isinstance(vf, MeshFile):
+        raise ValueError(f"--file {args.file}: is a mesh, not a volume series")
+    first = vf.data
+    lo, hi = float(first.min()), float(first.max())
+    n = args.steps or vf.n_steps  # more steps than the file has cycle through it
+    return vf.shape, first.dtype, (lo, hi if hi > lo else lo + 1), vf.spacing, vf.origin, n, \
+        (lambda t: vf.step(t % vf.n_steps))
+
+
+@rpc_errors
 def run_scan(args) -> int:
-    print("cube3 scan: the acquisition client is not built yet in this version", file=sys.stderr)
-    return 3
+    for name in ("steps", "slabs"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            raise ValueError(f"--{name} {getattr(args, name)} must be >= 1")
+    if not args.rate >= 0:
+        raise ValueError(f"--rate {args.rate} must be >= 0")
+    shape, dtype, rng, spacing, origin, n_steps, gen = scan_source(args)
+    import numpy as np
+
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    with connect(args) as c:
+        c.wait_ready(args.connect_timeout)
+        with c.acquire(args.dataset, shape, dtype, spacing=spacing, origin=origin, scalar_range=rng,
+                       back_pressure=args.policy) as acq:
+            first = acq.ready.next_step
+            print(f"cube3 scan: {args.dataset} {shape[2]}x{shape[1]}x{shape[0]} {np.dtype(dtype).name}, "
+                  f"{n_steps} steps from step {first}, {args.slabs} slab(s) each, "
+                  f"rate {args.rate or 'max'}/s", flush=True)
+            t0 = time.perf_counter()
+            acked = 0
+            for i in range(n_steps):
+                if args.rate > 0:
+                    delay = t0 + i / args.rate - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                acq.send_step(first + i, gen(i), slabs=args.slabs)
+                while (ack := _poll(acq)) is not None:
+                    acked += 1
+                    if not args.quiet:
+                        print(f"  step {ack.step} acknowledged (recorded in {ack.record_ms:.1f} ms)", flush=True)
+            for ack in acq.finish():
+                acked += 1
+                if not args.quiet:
+                    print(f"  step {ack.step} acknowledged (recorded in {ack.record_ms:.1f} ms)", flush=True)
+            dt = time.perf_counter() - t0
+    print(f"cube3 scan: {acked} of {n_steps} steps acknowledged in {dt:.2f} s: {n_steps / dt:.2f} volumes/s, "
+          f"{n_steps * nbytes / dt / 1e6:.1f} MB/s", flush=True)
+    return 0 if acked == n_steps else 1
 
 
+def _poll(acq):
+    """An acknowledgement if one has arrived (never waits)."""
+    q = acq._inner.acks
+    if q.empty():
+        return None
+    return acq.next_ack(5)
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size {text!r} must be WIDTHxHEIGHT, e.g. 512x512") from None
+    return w, h
+
+
+@rpc_errors
 def run_view(args) -> int:
-    print("cube3 view: the streaming viewer is not built yet in this version", file=sys.stderr)
-    return 3
+    import numpy as np
+
+    import cube3
+
+    width, height = parse_size(args.size)
+    if args.frames < 1:
+        raise ValueError(f"--frames {args.frames} must be >= 1")
+    encoding = args.encoding or ("exr_half" if args.format == "exr" else "png")
+    if args.output:
+        os.makedirs(args.output, exist_ok=True)
+    with connect(args) as c:
+        c.wait_ready(args.connect_timeout)
+        print(f"cube3 view: waiting up to {args.wait:g} s for dataset {args.dataset!r} on {args.server}", flush=True)
+        info = c.get_dataset(args.dataset, wait=args.wait)
+        nx, ny, nz = info.dims
+        sp, o = info.spacing, info.origin
+        bounds = (o[0], o[0] + sp[0] * (nx - 1), o[1], o[1] + sp[1] * (ny - 1), o[2], o[2] + sp[2] * (nz - 1))
+        cam = cube3.Camera.framing(bounds, azimuth=30, elevation=20)
+        stats = []
+        pending = {}  # generation -> time the camera was sent
+        latencies = []
+        t_end = time.monotonic() + args.timeout
+        with c.stream(args.dataset, cam, width, height, mode=args.mode, transfer_function=args.preset,
+                      encoding=encoding, wait=args.wait) as s:
+            if args.replay:
+                s.play(0, steps_per_second=10)
+            t0 = None
+            while len(stats) < args.frames and time.monotonic() < t_end:
+                f = s.next(max(1.0, t_end - time.monotonic()))
+                t0 = t0 or f.received
+                stats.append(f)
+                if f.params_generation in pending:
+                    latencies.append((f.received - pending.pop(f.params_generation)) * 1e3)
+                    pending = {g: t for g, t in pending.items() if g > f.params_generation}
+                kind = "interactive" if f.interactive else "full"
+                print(f"frame {f.sequence:5d}  step {f.time_step:5d}  {f.width}x{f.height} {f.format} {kind:11s} "
+                      f"render {f.render_ms:6.1f} ms  encode {f.encode_ms:5.1f} ms", flush=True)
+                if args.output:
+                    ext = ".exr" if args.format == "exr" else ".png"
+                    f.save(os.path.join(args.output, f"frame_{f.sequence:06d}{ext}"))
+                if args.orbit:
+                    cam = cam.orbit(azimuth=args.orbit)
+                    gen = s.set_camera(cam)
+                    pending[gen] = time.perf_counter()
+        if len(stats) > 1:
+            span = stats[-1].received - stats[0].received
+            fps = (len(stats) - 1) / span if span > 0 else float("inf")
+            steps = sorted({f.time_step for f in stats})
+            msg = f"cube3 view: {len(stats)} frames, {fps:.1f} frames/s, steps {steps[0]}..{steps[-1]} " \
+                  f"({len(steps)} distinct)"
+            if latencies:
+                lat = np.array(latencies)
+                msg += f", camera->frame latency p50 {np.percentile(lat, 50):.1f} ms p95 {np.percentile(lat, 95):.1f} ms"
+            print(msg, flush=True)
+    if len(stats) < args.frames:
+        print(f"cube3 view: only {len(stats)} of {args.frames} frames before --timeout {args.timeout:g} s",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+@rpc_errors
+def render_remote(args) -> int:
+    """`cube3 render --server HOST:PORT DATASET -o out.png`: one frame of a server's dataset.
+
+    Uses the render command's --size, --mode, --azimuth/--elevation/--zoom/--parallel, --range
+    and --time; the transfer function is the server's 'grey' preset for MIP-like modes, else 'ramp'.
+    """
+    import cube3
+
+    from cube3.commands.render import parse_size
+
+    width, height = parse_size(args.size)
+    mode = args.mode or "composite"
+    preset = "grey" if mode in ("mip", "minip", "xray") else "ramp"
+    tf = cube3.TransferFunction(**{"grey": dict(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 1), (1, 1)]),
+                                   "ramp": dict(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 0), (1, 0.5)])}[preset],
+                                range=tuple(args.range) if args.range else None)
+    step = None if str(args.time) in ("", "0", "live") else int(args.time)
+    ext = os.path.splitext(args.output)[1].lower()
+    with connect(args) as c:
+        c.wait_ready(30)
+        info = c.get_dataset(args.input)
+        nx, ny, nz = info.dims
+        sp, o = info.spacing, info.origin
+        bounds = (o[0], o[0] + sp[0] * (nx - 1), o[1], o[1] + sp[1] * (ny - 1), o[2], o[2] + sp[2] * (nz - 1))
+        cam = cube3.Camera.framing(bounds, azimuth=args.azimuth, elevation=args.elevation, zoom=args.zoom,
+                                   parallel=args.parallel)
+        f = c.render(args.input, cam, width, height, mode=mode, transfer_function=tf, time_step=step,
+                     encoding="exr_float" if ext == ".exr" else "png")
+        f.save(args.output)
+    print(f"wrote {args.output} ({width}x{height}, {mode}, step {f.time_step}, from {args.server}: "
+          f"render {f.render_ms:.1f} ms, encode {f.encode_ms:.1f} ms)")
+    return 0

@@ -77,6 +77,9 @@ def register(sub) -> None:
     data.add_argument("--spacing", help="SX,SY,SZ (raw files and slices; overrides the file's)")
     data.add_argument("--origin", help="OX,OY,OZ (overrides the file's)")
     data.add_argument("--scalars", help="point array to render (VTK files with several)")
+    remote = p.add_argument_group("server (cube3_client): INPUT is then a dataset name on the server")
+    remote.add_argument("--server", metavar="HOST:PORT", help="render one frame on a cube3 server")
+    remote.add_argument("--token", help="bearer token for --server (or set CUBE3_TOKEN)")
     data.add_argument("--time", default="0", help="time step of a 4D dataset, or 'all' for a playback")
     anim = p.add_argument_group("animation")
     anim.add_argument("--orbit", type=int, default=0, metavar="N", help="N frames of a 360-degree orbit")
@@ -264,6 +267,10 @@ def run(args) -> int:
         return code
 
     try:
+        if args.server:
+            from cube3_client.cli import render_remote
+
+            return render_remote(args)
         width, height = parse_size(args.size)
         try:
             vf = load_input(args)

@@ -1,0 +1,84 @@
+"""`cube3 scan`, `cube3 view` and `cube3 render --server` as a user runs them, against a real server."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ServerProcess
+
+
+def cube3(*args, timeout=120):
+    return subprocess.Popen([sys.executable, "-m", "cube3.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+@pytest.fixture(scope="module")
+def srv(tmp_path_factory):
+    s = ServerProcess("--record-dir", str(tmp_path_factory.mktemp("rec")))
+    yield s
+    s.stop()
+
+
+@pytest.mark.parametrize("kind", ["heart", "blobs", "crack"])
+def test_viewer_waits_for_the_scanner_and_saves_frames(srv, tmp_path, kind):
+    out = tmp_path / "frames"
+    view = cube3("view", "--server", srv.address, "--dataset", f"sim-{kind}", "--frames", "4", "--size", "64x48",
+                 "--output", str(out), "--mode", "mip", "--preset", "grey", "--wait", "60")
+    scan = cube3("scan", "--server", srv.address, "--dataset", f"sim-{kind}", "--simulate", kind, "--size", "32",
+                 "--steps", "12", "--rate", "20", "--slabs", "3")
+    s_out, s_err = scan.communicate(timeout=120)
+    v_out, v_err = view.communicate(timeout=120)
+    assert scan.returncode == 0, s_out + s_err
+    assert "12 of 12 steps acknowledged" in s_out and "volumes/s" in s_out and "MB/s" in s_out
+    assert view.returncode == 0, v_out + v_err
+    assert "frames/s" in v_out
+    files = sorted(out.glob("frame_*.png"))
+    assert len(files) == 4
+    from cube3.image_io import read_image
+
+    img = read_image(files[-1])
+    assert img.shape[:2] == (48, 64) and img.max() > 0  # the series is visible
+
+
+def test_scan_replays_a_folder_of_vtk_images_and_view_writes_exr(srv, tmp_path):
+    import pyvista as pv
+
+    folder = tmp_path / "steps"
+    folder.mkdir()
+    for t in range(3):
+        grid = pv.ImageData(dimensions=(16, 12, 8))
+        grid.point_data["v"] = np.full(16 * 12 * 8, 10.0 * (t + 1), np.float32)
+        grid.save(folder / f"step_{t:02d}.vti")
+    scan = cube3("scan", "--server", srv.address, "--dataset", "vtkseries", "--file", str(folder), "--rate", "0")
+    s_out, s_err = scan.communicate(timeout=120)
+    assert scan.returncode == 0, s_out + s_err
+    assert "3 of 3 steps acknowledged" in s_out
+    view = cube3("view", "--server", srv.address, "--dataset", "vtkseries", "--frames", "2", "--size", "32x32",
+                 "--output", str(tmp_path / "exr"), "--format", "exr", "--orbit", "10")
+    v_out, v_err = view.communicate(timeout=120)
+    assert view.returncode == 0, v_out + v_err
+    assert len(list((tmp_path / "exr").glob("*.exr"))) == 2
+    assert "latency p50" in v_out
+
+
+def test_render_one_frame_from_the_server(srv, tmp_path):
+    out = tmp_path / "shell.png"
+    r = subprocess.run([sys.executable, "-m", "cube3.cli", "render", "--server", srv.address, "shell", "-o", str(out),
+                        "--size", "40x30", "--mode", "mip", "--azimuth", "20"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    from cube3.image_io import read_image
+
+    img = read_image(out)
+    assert img.shape[:2] == (30, 40) and img.max() > 0.5
+    r = subprocess.run([sys.executable, "-m", "cube3.cli", "render", "--server", srv.address, "no-such", "-o",
+                        str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 3 and "NOT_FOUND" in r.stderr
+
+
+def test_scan_to_a_dead_server_is_a_clear_error():
+    r = subprocess.run([sys.executable, "-m", "cube3.cli", "scan", "--server", "127.0.0.1:1", "--dataset", "x",
+                        "--simulate", "heart", "--size", "8", "--steps", "1", "--connect-timeout", "2"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 3 and "did not answer" in r.stderr and "Traceback" not in r.stderr, r.stderr
