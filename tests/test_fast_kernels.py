@@ -13,6 +13,10 @@ from test_reference_agreement import BOUND_DB, MODES, random_camera, random_case
 KERNELS = ["scalar", "avx512"]
 
 
+def bound(mode, shading):
+    return BOUND_DB["fast"][mode][int(shading)]
+
+
 def use_kernel(monkeypatch, kernel):
     monkeypatch.setenv("CUBE3_FAST_KERNEL", kernel)
 
@@ -49,7 +53,7 @@ def test_kernel_matches_reference(monkeypatch, kernel, mode, dtype):
     img = dev.render(vol, cam, 36, 28, **kw)
     ref = render_reference(data, cam, 36, 28, spacing=spacing, origin=origin, **kw)
     p = psnr(img, ref)
-    assert p >= BOUND_DB["fast"], f"{kernel_used(dev)} {mode} {dtype.__name__} shape {data.shape}: PSNR {p:.1f} dB"
+    assert p >= bound(mode, shading), f"{kernel_used(dev)} {mode} {dtype.__name__} shape {data.shape}: PSNR {p:.1f} dB"
 
 
 @pytest.mark.parametrize("kernel", KERNELS)
@@ -68,7 +72,7 @@ def test_empty_space_skipping_matches_reference(monkeypatch, kernel, mode):
     img = dev.render(vol, cam, 40, 36, **kw)
     ref = render_reference(data, cam, 40, 36, **kw)
     p = psnr(img, ref)
-    assert p >= BOUND_DB["fast"], f"{kernel_used(dev)} {mode}: PSNR {p:.1f} dB"
+    assert p >= bound(kw["mode"], kw["shading"]), f"{kernel_used(dev)} {mode}: PSNR {p:.1f} dB"
     # The reference takes every sample; the engine must have skipped some.
     assert dev.stats()["samples"] < dev.stats()["rays"] * 28, dev.stats()
 
