@@ -25,7 +25,7 @@ RUN pip install --no-cache-dir /wheels/*.whl \
  && rm -rf /wheels
 USER 10001
 WORKDIR /home/cube3
-EXPOSE 50051
+EXPOSE 50051 8080
 HEALTHCHECK --interval=10s --timeout=3s --start-period=20s --retries=3 \
   CMD ["grpc_health_probe", "-addr=127.0.0.1:50051"]
 ENTRYPOINT ["cube3"]

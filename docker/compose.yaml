@@ -1,4 +1,5 @@
-# Server + simulated scanner + viewer:  docker compose -f docker/compose.yaml up
+# Server + simulated scanner + frame viewer + browser viewer:  docker compose -f docker/compose.yaml up
+# then open http://127.0.0.1:8080/ (the browser viewer of the scanner's live dataset).
 services:
   server:
     build:
@@ -19,6 +20,15 @@ services:
     image: cube3:latest
     command: ["view", "--server", "server:50051", "--dataset", "live", "--frames", "100000",
               "--output", "/home/cube3/frames"]
+    depends_on:
+      server:
+        condition: service_healthy
+  web:
+    image: cube3:latest
+    entrypoint: ["python", "-m", "cube3_server.web"]
+    command: ["--server", "server:50051", "--host", "0.0.0.0", "--port", "8080", "--dataset", "live"]
+    ports:
+      - "127.0.0.1:8080:8080"
     depends_on:
       server:
         condition: service_healthy

@@ -8,6 +8,8 @@ command -v ninja >/dev/null || need+=(ninja-build)
 command -v g++ >/dev/null || need+=(g++)
 command -v go >/dev/null || need+=(golang-go)
 python3 -c "import venv, ensurepip" 2>/dev/null || need+=(python3-venv)
+# Debian's Chromium: the browser viewer's end-to-end test drives it (playwright, never a downloaded browser).
+command -v chromium >/dev/null || need+=(chromium)
 [ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
 [ -n "$(ls /usr/lib/x86_64-linux-gnu/libgtest.a /usr/lib/*/libgtest.a 2>/dev/null)" ] || need+=(libgtest-dev)
 if [ ${#need[@]} -gt 0 ]; then

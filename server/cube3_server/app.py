@@ -89,16 +89,27 @@ def create_server(address: str = "127.0.0.1:50051", config: ServerConfig | None 
 
 
 async def serve(host: str = "127.0.0.1", port: int = 50051, grace: float = 5.0, drain: float = 1.0,
-                config: ServerConfig | None = None) -> None:
-    """Run until SIGINT/SIGTERM, then stop gracefully."""
+                config: ServerConfig | None = None, web: tuple[str, int] | None = None) -> None:
+    """Run until SIGINT/SIGTERM, then stop gracefully. web=(host, port) also serves the
+    browser viewer (cube3_server.web), bridged to this server."""
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
     srv = create_server(f"{host}:{port}", config)
     await srv.start()
+    web_runner = None
+    if web is not None:
+        from .web import start_web_viewer
+
+        local = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
+        web_runner, web_port = await start_web_viewer(f"{local}:{srv.port}", web[0], web[1],
+                                                      (config.token if config else None))
+        print(f"cube3 web viewer on http://{web[0]}:{web_port}/", flush=True)
     print(f"cube3 server listening on {host}:{srv.port}", flush=True)
     await stop.wait()
+    if web_runner is not None:
+        await web_runner.cleanup()
     log.info("shutting down: NOT_SERVING, %.1f s drain, %.1f s grace", drain, grace)
     print("cube3 server shutting down", flush=True)
     await srv.stop(grace, drain)

@@ -7,6 +7,8 @@ EXAMPLE = """examples:
   cube3 serve                         listen on 127.0.0.1:50051
   cube3 serve --port 0                pick a free port and print it
   cube3 serve --host 0.0.0.0 --port 6000 --grace 10
+  cube3 serve --web                   also serve the browser viewer on http://127.0.0.1:8080/
+  cube3 serve --web --web-port 9000   the viewer on another port (0 picks a free one)
 """
 
 
@@ -31,6 +33,9 @@ def register(sub) -> None:
     p.add_argument("--idle-timeout", type=float, default=600, help="seconds before an unused session closes")
     p.add_argument("--chunk-mb", type=float, default=4, help="largest data chunk per message, MiB (1..16)")
     p.add_argument("--render-workers", type=int, default=1, help="frames rendered at once (each on cores/N threads)")
+    p.add_argument("--web", action="store_true", help="also serve the browser viewer (HTTP + WebSocket)")
+    p.add_argument("--web-port", type=int, default=8080, help="viewer port (default 8080; 0 picks a free port)")
+    p.add_argument("--web-host", default=None, help="viewer address (default: the same as --host)")
     p.set_defaults(run=run)
 
 
@@ -61,5 +66,8 @@ def run(args) -> int:
                           data_root=Path(args.data_root) if args.data_root else None,
                           token=args.token or os.environ.get("CUBE3_TOKEN") or None,
                           tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers)
-    asyncio.run(serve(args.host, args.port, args.grace, args.drain, config))
+    if not 0 <= args.web_port <= 65535:
+        raise ValueError(f"--web-port {args.web_port} must be in 0..65535")
+    web = (args.web_host or args.host, args.web_port) if args.web else None
+    asyncio.run(serve(args.host, args.port, args.grace, args.drain, config, web=web))
     return 0

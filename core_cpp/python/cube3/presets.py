@@ -153,6 +153,30 @@ def label_transfer_function(values, colours: dict | None = None, opacity: float 
     return TransferFunction(range=(lo, hi), table2d=table, gradient_max=gradient_max)
 
 
+def label_steps(values, colours: dict | None = None, opacity: float = 1.0, band: float = 0.3) -> TransferFunction:
+    """The 1D form of label colours (for clients that carry no 2D table): label v has its
+    colour and opacity only within `band` of the gap around v, so most values that tri-linear
+    interpolation passes through between two labels stay clear."""
+    vals = np.unique(np.asarray(values, dtype=np.float64))
+    lo, hi = float(vals[0]), float(vals[-1])
+    if hi == lo:
+        hi = lo + 1.0
+    u = (vals - lo) / (hi - lo)
+    gap = float(np.diff(u).min()) if u.size > 1 else 1.0
+    eps = 1e-6
+    color, alpha = [(0.0, 0.0, 0.0, 0.0)], [(0.0, 0.0)]
+    for k, v in enumerate(vals):
+        r, g, b, a = label_colour(int(v) if float(v).is_integer() else v, colours)
+        for x, aa in ((u[k] - band * gap, 0.0), (u[k] - band * gap / 2, a * opacity),
+                      (u[k] + band * gap / 2, a * opacity), (u[k] + band * gap, 0.0)):
+            if color[-1][0] + eps < x < 1.0 - eps:
+                color.append((x, r, g, b))
+                alpha.append((x, aa))
+    color.append((1.0, *color[-1][1:]))
+    alpha.append((1.0, alpha[-1][1]))
+    return TransferFunction(color=color, opacity=alpha, range=(lo, hi))
+
+
 def read_label_colours(path) -> dict:
     """Label colours from a file: JSON {"3": [r, g, b(, a)], ...} or lines "value r g b [a]",
     colour components in [0, 1] or 0..255 (if any is > 1)."""

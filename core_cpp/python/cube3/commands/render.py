@@ -130,24 +130,31 @@ def parse_camera(spec: str) -> dict:
     return values
 
 
-def make_camera(bounds, args):
-    """Auto framing from the bounds (ParaView's reset camera), --camera overrides, then orbit."""
+def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, overrides: dict | None = None):
+    """The data's framing (ParaView's reset camera), zoomed (perspective: vtkCamera.Dolly;
+    parallel: a smaller parallel_scale), VTK-style overrides applied, then orbited."""
     from dataclasses import asdict
 
     import numpy as np
 
     from ..camera import Camera
 
-    if not args.zoom > 0:
-        raise ValueError(f"--zoom {args.zoom} must be positive")
-    fields = asdict(Camera.framing(bounds, zoom=args.zoom, parallel=args.parallel))
-    if not args.parallel:  # perspective zoom: move towards the focal point (vtkCamera.Dolly)
+    if not zoom > 0:
+        raise ValueError(f"--zoom {zoom} must be positive")
+    fields = asdict(Camera.framing(bounds, zoom=zoom, parallel=parallel))
+    if not parallel:
         foc = np.asarray(fields["focal_point"])
-        fields["position"] = tuple(foc + (np.asarray(fields["position"]) - foc) / args.zoom)
-    if args.camera:
-        fields.update(parse_camera(args.camera))
+        fields["position"] = tuple(foc + (np.asarray(fields["position"]) - foc) / zoom)
+    if overrides:
+        fields.update(overrides)
     cam = Camera(**fields)
-    return cam.orbit(args.azimuth, args.elevation) if (args.azimuth or args.elevation) else cam
+    return cam.orbit(azimuth, elevation) if (azimuth or elevation) else cam
+
+
+def make_camera(bounds, args):
+    """Auto framing from the bounds, --camera overrides, then --azimuth/--elevation."""
+    return orbit_camera(bounds, args.azimuth, args.elevation, args.zoom, args.parallel,
+                        parse_camera(args.camera) if args.camera else None)
 
 
 def load_input(args):

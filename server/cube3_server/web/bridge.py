@@ -1,0 +1,261 @@
+"""aiohttp app: the page, and a WebSocket per page bridged to one StreamFrames call."""
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import grpc
+from aiohttp import WSMsgType, web
+
+log = logging.getLogger("cube3.web")
+STATIC = Path(__file__).resolve().parent / "static"
+MODES = ("composite", "mip", "minip", "xray", "depth_cue", "first_opaque")
+WEB_PRESETS = ("mr-brain", "ct-bone", "ct-skin", "mip-grey", "labels")
+MAX_SIDE = 2048
+
+
+@dataclass
+class View:
+    """What a page asks for; the camera is the data's framing orbited by azimuth/elevation."""
+
+    azimuth: float = 30.0
+    elevation: float = 20.0
+    zoom: float = 1.0
+    width: int = 512
+    height: int = 512
+    mode: str = "composite"
+    preset: str = "mr-brain"
+
+    def update(self, msg: dict) -> set[str]:
+        """Apply a page message; return which fields changed. Bad values raise ValueError."""
+        changed = set()
+        for key, kind in (("azimuth", float), ("elevation", float), ("zoom", float), ("width", int),
+                          ("height", int), ("mode", str), ("preset", str)):
+            if key in msg:
+                try:
+                    value = kind(msg[key])
+                except (TypeError, ValueError):
+                    raise ValueError(f"{key} = {msg[key]!r} is not a {kind.__name__}") from None
+                if kind is float and not math.isfinite(value):
+                    raise ValueError(f"{key} = {value} is not finite")
+                if value != getattr(self, key):
+                    setattr(self, key, value)
+                    changed.add(key)
+        self.elevation = max(-89.0, min(89.0, self.elevation))  # view_up never parallel to the view
+        self.zoom = max(0.05, min(50.0, self.zoom))
+        self.width = max(16, min(MAX_SIDE, self.width))
+        self.height = max(16, min(MAX_SIDE, self.height))
+        if self.mode not in MODES:
+            raise ValueError(f"mode = {self.mode!r} is not one of {', '.join(MODES)}")
+        if self.preset not in WEB_PRESETS:
+            raise ValueError(f"preset = {self.preset!r} is not one of {', '.join(WEB_PRESETS)}")
+        return changed
+
+
+def dataset_bounds(info) -> tuple[float, ...]:
+    nx, ny, nz = info.dims
+    o = list(info.origin) or [0.0, 0.0, 0.0]
+    s = list(info.spacing) or [1.0, 1.0, 1.0]
+    return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))
+
+
+def camera_for(info, view: View):
+    from cube3.commands.render import orbit_camera
+
+    return orbit_camera(dataset_bounds(info), view.azimuth, view.elevation, view.zoom)
+
+
+def look_for(info, view: View) -> dict:
+    """Render keyword arguments (mode, transfer function, shading) of the page's preset over the
+    dataset's scalar range (the wire carries 1D transfer functions: labels use narrow steps)."""
+    import numpy as np
+
+    from cube3 import presets
+
+    lo, hi = float(info.scalar_min), float(info.scalar_max)
+    if not hi > lo:
+        hi = lo + 1.0
+    if view.preset == "labels":
+        lo_i, hi_i = math.floor(lo), math.ceil(hi)
+        tf, shading = presets.label_steps(np.arange(lo_i, min(hi_i, lo_i + 255) + 1)), True
+    else:
+        tf, _, shading = presets.get(view.preset).apply(np.linspace(lo, hi, 201, dtype=np.float32))
+    return {"mode": view.mode, "transfer_function": tf, "shading": shading}
+
+
+def info_message(info) -> dict:
+    return {"type": "info", "dataset": info.name, "dims": list(info.dims), "time_series": info.time_series,
+            "steps": list(info.recorded_steps), "live_step": info.live_step,
+            "range": [info.scalar_min, info.scalar_max], "modes": list(MODES), "presets": list(WEB_PRESETS)}
+
+
+class Bridge:
+    """One page: its session, its StreamFrames call, the pump of frames to the socket."""
+
+    def __init__(self, viewer: "WebViewer", ws: web.WebSocketResponse, dataset: str):
+        from cube3_client.client import AsyncClient
+
+        self.ws = ws
+        self.dataset = dataset
+        self.client = AsyncClient(viewer.grpc_address, token=viewer.token, client_name="web viewer")
+        self.viewer = viewer
+        self.view = View()
+        self.info = None
+        self.stream = None
+        self.steps: set[int] = set()
+
+    async def run(self) -> None:
+        try:
+            await self.ws.send_json({"type": "status", "text": f"waiting for dataset {self.dataset!r}"})
+            self.info = await self._wait_for_dataset()
+            if self.info is None:
+                return
+            self.steps = set(self.info.recorded_steps)
+            await self.ws.send_json(info_message(self.info))
+            self.stream = self.client.stream(self.dataset, camera_for(self.info, self.view), self.view.width,
+                                             self.view.height, encoding="jpeg", quality=90,
+                                             interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
+                                             wait=5.0, **look_for(self.info, self.view))
+            await self.stream.start()
+            pump = asyncio.get_running_loop().create_task(self._pump())
+            try:
+                await self._receive()
+            finally:
+                pump.cancel()
+                await asyncio.gather(pump, return_exceptions=True)
+        except grpc.RpcError as exc:
+            await self._error(f"server: {exc.code().name}: {exc.details()}")
+        finally:
+            if self.stream is not None:
+                await self.stream.close()
+            await self.client.close()
+
+    async def _wait_for_dataset(self):
+        while not self.ws.closed:
+            try:
+                return await self.client.get_dataset(self.dataset, wait=2.0)
+            except grpc.RpcError as exc:
+                if exc.code() not in (grpc.StatusCode.NOT_FOUND, grpc.StatusCode.DEADLINE_EXCEEDED,
+                                      grpc.StatusCode.UNAVAILABLE):
+                    raise
+                await asyncio.sleep(0.5)
+        return None
+
+    async def _pump(self) -> None:
+        try:
+            async for frame in self.stream:
+                if frame.time_step >= 0 and frame.time_step not in self.steps:
+                    self.info = await self.client.get_dataset(self.dataset)
+                    self.steps = set(self.info.recorded_steps) | {frame.time_step}
+                    await self.ws.send_json(info_message(self.info))
+                await self.ws.send_json({
+                    "type": "frame", "sequence": frame.sequence, "time_step": frame.time_step,
+                    "width": frame.width, "height": frame.height, "format": frame.format,
+                    "render_ms": frame.render_ms, "encode_ms": frame.encode_ms, "interactive": frame.interactive,
+                    "generation": frame.params_generation, "sent": time.time() * 1000.0})
+                await self.ws.send_bytes(frame.data)
+        except grpc.RpcError as exc:
+            if exc.code() != grpc.StatusCode.CANCELLED:
+                await self._error(f"server: {exc.code().name}: {exc.details()}")
+        except (ConnectionResetError, RuntimeError):  # the page went away mid-send
+            pass
+
+    async def _receive(self) -> None:
+        async for msg in self.ws:
+            if msg.type != WSMsgType.TEXT:
+                continue
+            try:
+                data = json.loads(msg.data)
+                if not isinstance(data, dict):
+                    raise ValueError("a message must be a JSON object")
+                await self._handle(data)
+            except ValueError as exc:
+                await self._error(str(exc))
+
+    async def _handle(self, data: dict) -> None:
+        kind = data.get("type")
+        if kind == "view":
+            changed = self.view.update(data)
+            if changed & {"mode", "preset", "width", "height"}:
+                gen = await self.stream.set_params(camera_for(self.info, self.view), self.view.width,
+                                                   self.view.height, encoding="jpeg", quality=90,
+                                                   **look_for(self.info, self.view))
+            elif changed:
+                gen = await self.stream.set_camera(camera_for(self.info, self.view))
+            else:
+                return
+            await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen})
+        elif kind == "time":
+            if data.get("live"):
+                gen = await self.stream.follow_live()
+            else:
+                gen = await self.stream.seek(int(data["step"]))
+            await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen})
+        else:
+            raise ValueError(f"unknown message type {kind!r} (expected 'view' or 'time')")
+
+    async def _error(self, text: str) -> None:
+        log.info("web viewer: %s", text)
+        if not self.ws.closed:
+            try:
+                await self.ws.send_json({"type": "error", "text": text})
+            except (ConnectionResetError, RuntimeError):
+                pass
+
+
+class WebViewer:
+    """The aiohttp application of the viewer, bridged to the gRPC server at grpc_address."""
+
+    def __init__(self, grpc_address: str, token: str | None = None, default_dataset: str = "live"):
+        self.grpc_address = grpc_address
+        self.token = token
+        self.default_dataset = default_dataset
+        self.app = web.Application()
+        self.app.router.add_get("/", self.index)
+        self.app.router.add_get("/healthz", self.health)
+        self.app.router.add_get("/ws", self.websocket)
+        self.app.router.add_static("/static/", STATIC)
+        self.sockets: set[web.WebSocketResponse] = set()
+        self.app.on_shutdown.append(self._close_sockets)
+
+    async def index(self, request: web.Request) -> web.Response:
+        return web.FileResponse(STATIC / "index.html")
+
+    async def health(self, request: web.Request) -> web.Response:
+        return web.Response(text="ok")
+
+    async def websocket(self, request: web.Request) -> web.WebSocketResponse:
+        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 16)
+        await ws.prepare(request)
+        dataset = request.query.get("dataset", self.default_dataset)
+        self.sockets.add(ws)
+        try:
+            await Bridge(self, ws, dataset).run()
+        finally:
+            self.sockets.discard(ws)
+            await ws.close()
+        return ws
+
+    async def _close_sockets(self, app) -> None:
+        for ws in list(self.sockets):
+            await ws.close(code=1001, message=b"server shutting down")
+
+
+def create_app(grpc_address: str, token: str | None = None, default_dataset: str = "live") -> web.Application:
+    return WebViewer(grpc_address, token, default_dataset).app
+
+
+async def start_web_viewer(grpc_address: str, host: str = "127.0.0.1", port: int = 8080,
+                           token: str | None = None, default_dataset: str = "live"):
+    """Start the viewer on host:port (0 picks a free port); returns (runner, bound port)."""
+    runner = web.AppRunner(create_app(grpc_address, token, default_dataset), access_log=None)
+    await runner.setup()
+    site = web.TCPSite(runner, host, port)
+    await site.start()
+    bound = site._server.sockets[0].getsockname()[1] if site._server and site._server.sockets else port
+    return runner, bound

@@ -1,0 +1,122 @@
+// Cube-3 browser viewer: one WebSocket to the bridge (/ws), frames in, view updates out.
+// Drag orbits (azimuth / elevation), the wheel zooms; mode, preset and time step are menus.
+// window.cube3 exposes the state for tests and curious people.
+"use strict";
+(function () {
+  const $ = (id) => document.getElementById(id);
+  const img = $("view");
+  const params = new URLSearchParams(location.search);
+  const dataset = params.get("dataset") || "live";
+  const size = parseInt(params.get("size") || "512", 10);
+  img.width = size; img.height = size;
+  const state = window.cube3 = {
+    dataset, frames: 0, lastFrame: null, fps: 0, latencyMs: null, steps: [], timeStep: null,
+    view: { azimuth: 30, elevation: 20, zoom: 1, mode: "composite", preset: "mr-brain", width: size, height: size },
+    errors: [], status: "connecting",
+  };
+  const sentAt = new Map();   // update id -> time sent; its ack gives the generation
+  const genSent = new Map();  // generation -> time sent
+  let nextId = 1, pendingHeader = null, frameTimes = [], lastUrl = null, dirty = false;
+
+  const proto = location.protocol === "https:" ? "wss:" : "ws:";
+  const ws = new WebSocket(`${proto}//${location.host}/ws?dataset=${encodeURIComponent(dataset)}`);
+  ws.binaryType = "blob";
+  $("dataset").textContent = dataset;
+
+  function send(msg) {
+    if (ws.readyState !== WebSocket.OPEN) return;
+    msg.id = nextId++;
+    sentAt.set(msg.id, performance.now());
+    ws.send(JSON.stringify(msg));
+  }
+  function sendView() { dirty = true; }
+  function flush() {   // at most one camera update per animation frame
+    if (dirty) { dirty = false; send(Object.assign({ type: "view" }, state.view)); }
+    requestAnimationFrame(flush);
+  }
+  requestAnimationFrame(flush);
+
+  function fillSelect(sel, values, current) {
+    sel.innerHTML = "";
+    for (const v of values) {
+      const o = document.createElement("option");
+      o.value = o.textContent = v; if (v === current) o.selected = true; sel.appendChild(o);
+    }
+  }
+
+  ws.onopen = () => { state.status = "waiting for data"; $("status").textContent = state.status; };
+  ws.onclose = () => { state.status = "disconnected"; $("status").textContent = "disconnected"; };
+  ws.onmessage = (ev) => {
+    if (typeof ev.data !== "string") { showFrame(ev.data); return; }
+    const msg = JSON.parse(ev.data);
+    if (msg.type === "info") {
+      state.steps = msg.steps;
+      fillSelect($("mode"), msg.modes, state.view.mode);
+      fillSelect($("preset"), msg.presets, state.view.preset);
+      const t = $("time");
+      t.max = Math.max(0, msg.steps.length - 1);
+      t.disabled = msg.steps.length < 2;
+      if ($("live").checked) t.value = t.max;
+      $("dataset").textContent = `${msg.dataset} ${msg.dims.join("×")}` + (msg.time_series ? ` · ${msg.steps.length} steps` : "");
+    } else if (msg.type === "frame") {
+      pendingHeader = msg;
+    } else if (msg.type === "ack") {
+      if (sentAt.has(msg.id)) { genSent.set(msg.generation, sentAt.get(msg.id)); sentAt.delete(msg.id); }
+    } else if (msg.type === "status") {
+      $("status").textContent = msg.text;
+    } else if (msg.type === "error") {
+      state.errors.push(msg.text); $("status").textContent = msg.text;
+    }
+  };
+
+  function showFrame(blob) {
+    const h = pendingHeader; pendingHeader = null;
+    if (!h) return;
+    const now = performance.now();
+    if (lastUrl) URL.revokeObjectURL(lastUrl);
+    lastUrl = URL.createObjectURL(blob);
+    img.src = lastUrl;
+    state.frames += 1; state.lastFrame = h; state.timeStep = h.time_step;
+    state.status = "streaming"; $("status").textContent = "";
+    frameTimes.push(now);
+    while (frameTimes.length && now - frameTimes[0] > 2000) frameTimes.shift();
+    state.fps = frameTimes.length > 1 ? (frameTimes.length - 1) * 1000 / (now - frameTimes[0]) : 0;
+    if (genSent.has(h.generation)) {            // latency: update sent -> its first frame shown
+      state.latencyMs = now - genSent.get(h.generation);
+      for (const g of genSent.keys()) if (g <= h.generation) genSent.delete(g);
+    }
+    $("stats").textContent = `fps ${state.fps.toFixed(1)} · latency ${state.latencyMs === null ? "-" : state.latencyMs.toFixed(0)} ms` +
+      ` · render ${h.render_ms.toFixed(0)} ms · ${h.width}×${h.height}${h.interactive ? " (interactive)" : ""}`;
+    $("step").textContent = h.time_step >= 0 ? `step ${h.time_step}` : "static";
+    if ($("live").checked && state.steps.length) $("time").value = Math.max(0, state.steps.indexOf(h.time_step));
+  }
+
+  // drag to orbit
+  let drag = null;
+  img.addEventListener("pointerdown", (e) => { drag = { x: e.clientX, y: e.clientY }; img.setPointerCapture(e.pointerId); e.preventDefault(); });
+  img.addEventListener("pointermove", (e) => {
+    if (!drag) return;
+    const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
+    drag = { x: e.clientX, y: e.clientY };
+    state.view.azimuth -= dx * 0.5;
+    state.view.elevation = Math.max(-89, Math.min(89, state.view.elevation + dy * 0.5));
+    sendView();
+  });
+  const endDrag = () => { drag = null; };
+  img.addEventListener("pointerup", endDrag);
+  img.addEventListener("pointercancel", endDrag);
+  // scroll to zoom
+  img.addEventListener("wheel", (e) => {
+    e.preventDefault();
+    state.view.zoom = Math.max(0.05, Math.min(50, state.view.zoom * Math.exp(-e.deltaY * 0.001)));
+    sendView();
+  }, { passive: false });
+  $("mode").addEventListener("change", (e) => { state.view.mode = e.target.value; sendView(); });
+  $("preset").addEventListener("change", (e) => { state.view.preset = e.target.value; sendView(); });
+  $("time").addEventListener("input", (e) => {
+    $("live").checked = false;
+    const step = state.steps[parseInt(e.target.value, 10)];
+    if (step !== undefined) send({ type: "time", step });
+  });
+  $("live").addEventListener("change", (e) => { if (e.target.checked) send({ type: "time", live: true }); });
+})();

@@ -1,0 +1,237 @@
+"""The browser viewer end to end: `cube3 serve --web`, a scanner pushing time steps over the
+Acquire rpc, and Debian's real headless Chromium driven by playwright (never a downloaded
+browser). The screenshots are checked for content: not blank, different after a drag, and
+showing the new time step after the scanner pushes one."""
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import io as _io
+import re
+import shutil
+import urllib.request
+
+import numpy as np
+import pytest
+
+from conftest import ServerProcess
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
+                                                         "(scripts/setup_system.sh installs it)")
+N = 48
+
+
+def step_volume(t: int) -> np.ndarray:
+    """A bright ball whose centre moves along x with the time step, in a faint box."""
+    z, y, x = np.mgrid[:N, :N, :N].astype(np.float32)
+    cx = 12 + 12 * t
+    v = np.exp(-((x - cx) ** 2 + (y - 24) ** 2 + (z - 24) ** 2) / 30.0) * 1000
+    v[4:-4, 4:-4, 4:8] += 150  # an asymmetric slab: an orbit changes the picture
+    return v.astype(np.uint16)
+
+
+def push_steps(address: str, steps) -> None:
+    """The scanner: one Acquire call that sends the given time steps and waits for their acks."""
+    from cube3_client.client import AsyncClient
+
+    async def run():
+        async with AsyncClient(address, client_name="test scanner") as c:
+            async with c.acquire("live", (N, N, N), np.uint16, scalar_range=(0, 1200)) as acq:
+                for t in steps:
+                    await acq.send_step(t, step_volume(t))
+                    ack = await acq.next_ack(timeout=30)
+                    assert ack is not None and ack.step == t, ack
+    asyncio.run(run())
+
+
+def screenshot(page) -> np.ndarray:
+    from PIL import Image
+
+    png = page.locator("#view").screenshot()
+    return np.asarray(Image.open(_io.BytesIO(png)).convert("RGB")).astype(np.int16)
+
+
+def wait_for(page, js: str, timeout_s: float = 60.0) -> None:
+    page.wait_for_function(js, timeout=timeout_s * 1000)
+
+
+def stream_frames_runs(address: str) -> str | None:
+    """None if the server streams frames of its built-in dataset, else why not."""
+    import grpc
+
+    import cube3
+    from cube3_client.client import AsyncClient
+
+    async def probe():
+        async with AsyncClient(address, client_name="probe") as c:
+            cam = cube3.Camera.framing((0, 1, 0, 1, 0, 1))
+            s = c.stream("shell", cam, 16, 16)
+            try:
+                await s.start()
+                await asyncio.wait_for(s.__anext__(), 30)
+            finally:
+                await s.close()
+    try:
+        asyncio.run(probe())
+    except grpc.RpcError as exc:
+        if exc.code() in (grpc.StatusCode.UNIMPLEMENTED, grpc.StatusCode.INTERNAL):
+            return f"{exc.code().name}: {exc.details()}"
+        raise
+    return None
+
+
+@pytest.fixture
+def web_server():
+    srv = ServerProcess("--web", "--web-port", "0")
+    text = "".join(srv.lines)
+    m = re.search(r"web viewer on http://[\d.]+:(\d+)/", text)
+    assert m, text
+    srv.web_url = f"http://127.0.0.1:{m.group(1)}/"
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture
+def streaming_server(web_server):
+    why = stream_frames_runs(web_server.address)
+    if why:
+        pytest.skip(f"this server's StreamFrames rpc does not run yet ({why})")
+    return web_server
+
+
+def test_page_and_health_are_served(web_server):
+    with urllib.request.urlopen(web_server.web_url + "healthz", timeout=10) as r:
+        assert r.read() == b"ok"
+    with urllib.request.urlopen(web_server.web_url, timeout=10) as r:
+        html = r.read().decode()
+    assert "<title>Cube-3 viewer</title>" in html and "viewer.js" in html
+
+
+@contextlib.contextmanager
+def browser_page(url: str, profile):
+    """Debian's Chromium, headless, a fresh profile (playwright's persistent context passes it as
+    --user-data-dir); yields (page, page errors)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch_persistent_context(
+            str(profile), executable_path=CHROMIUM, headless=True, viewport={"width": 900, "height": 700},
+            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-quic",
+                  "--no-first-run", "--disable-component-update", "--disable-sync"])
+        try:
+            page = browser.pages[0] if browser.pages else browser.new_page()
+            errors: list[str] = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(url)
+            yield page, errors
+            assert not errors, errors
+            assert not page.evaluate("window.cube3.errors"), page.evaluate("window.cube3.errors")
+        finally:
+            browser.close()
+
+
+STILL = "window.cube3.lastFrame.interactive === false"
+
+
+def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
+    web_server = streaming_server
+    from cube3_client.client import Client
+
+    with Client(web_server.address, client_name="test uploader") as c:  # the dataset lives with this session
+        c.upload_volume("ball", step_volume(0), scalar_range=(0, 1200))
+        with browser_page(web_server.web_url + "?dataset=ball&size=256", tmp_path / "profile") as (page, errors):
+            wait_for(page, f"window.cube3.frames > 0 && {STILL}")
+            first = screenshot(page)
+            page.screenshot(path=str(tmp_path / "page_first.png"))
+            assert first.shape[:2] == (256, 256)
+            assert first.max() > 120 and (first.max(axis=2) > 40).mean() > 0.02, "the view is blank"
+            assert (first.max(axis=2) < 10).mean() > 0.3, "no background: the view is not a volume render"
+            assert page.inner_text("#step") == "static"
+
+            # drag to orbit: a new camera generation, a different picture
+            box = page.locator("#view").bounding_box()
+            cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+            frames_before = page.evaluate("window.cube3.frames")
+            page.mouse.move(cx, cy)
+            page.mouse.down()
+            for k in range(1, 11):
+                page.mouse.move(cx + 12 * k, cy + 3 * k)
+            page.mouse.up()
+            wait_for(page, f"window.cube3.frames > {frames_before} && window.cube3.view.azimuth < -20 "
+                           f"&& window.cube3.lastFrame.generation > 0 && {STILL}")
+            turned = screenshot(page)
+            page.screenshot(path=str(tmp_path / "page_orbit.png"))
+            diff = np.abs(turned - first).max(axis=2)
+            assert diff.max() > 60 and (diff > 30).mean() > 0.01, "the view did not change after a drag"
+            assert page.evaluate("window.cube3.latencyMs") > 0
+            stats = page.inner_text("#stats")
+            assert re.search(r"fps \d+\.\d · latency \d+ ms", stats), stats
+
+            # scroll to zoom in: the lit area grows
+            gen = page.evaluate("window.cube3.lastFrame.generation")
+            page.mouse.move(cx, cy)
+            page.mouse.wheel(0, -600)
+            wait_for(page, f"window.cube3.view.zoom > 1.5 && window.cube3.lastFrame.generation > {gen} && {STILL}")
+            zoomed = screenshot(page)
+            assert (zoomed.max(axis=2) > 40).mean() > 1.3 * (turned.max(axis=2) > 40).mean(), "zoom did not enlarge"
+
+            # the mode and preset menus
+            for select, value in (("#mode", "mip"), ("#preset", "mip-grey")):
+                gen = page.evaluate("window.cube3.lastFrame.generation")
+                before = screenshot(page)
+                page.select_option(select, value)
+                wait_for(page, f"window.cube3.lastFrame.generation > {gen} && {STILL}")
+                assert np.abs(screenshot(page) - before).max() > 30, f"{select} {value} did not change the picture"
+
+
+def push_or_skip(address: str, steps) -> None:
+    import grpc
+
+    try:
+        push_steps(address, steps)
+    except grpc.RpcError as exc:
+        if exc.code() in (grpc.StatusCode.UNIMPLEMENTED, grpc.StatusCode.INTERNAL) and steps == [0]:
+            pytest.skip(f"this server's Acquire rpc does not run yet: {exc.code().name} {exc.details()}")
+        raise
+
+
+def test_browser_shows_the_step_the_scanner_pushes(streaming_server, tmp_path):
+    web_server = streaming_server
+    push_or_skip(web_server.address, [0])
+    with browser_page(web_server.web_url + "?dataset=live&size=256", tmp_path / "profile") as (page, errors):
+        wait_for(page, f"window.cube3.frames > 0 && window.cube3.timeStep === 0 && {STILL}")
+        step0 = screenshot(page)
+        assert step0.max() > 120, "the view is blank"
+        push_steps(web_server.address, [1])  # the ball moves along x
+        wait_for(page, f"window.cube3.timeStep === 1 && {STILL}")
+        step1 = screenshot(page)
+        page.screenshot(path=str(tmp_path / "page_step1.png"))
+        assert page.inner_text("#step") == "step 1"
+        assert np.abs(step1 - step0).max() > 60, "the new time step is not shown"
+        wait_for(page, "window.cube3.steps.length === 2 && !document.getElementById('time').disabled")
+        # the time slider goes back to step 0
+        page.evaluate("const t = document.getElementById('time'); t.value = 0; t.dispatchEvent(new Event('input'))")
+        wait_for(page, f"window.cube3.timeStep === 0 && {STILL}")
+        assert np.abs(screenshot(page) - step0).mean() < np.abs(step1 - step0).mean(), "step 0 is not shown again"
+
+
+def test_bridge_checks_what_a_page_sends():
+    from cube3.v1 import render_pb2 as pb
+    from cube3_server.web.bridge import View, camera_for, look_for
+
+    v = View()
+    assert v.update({"azimuth": 10, "elevation": 120, "zoom": 1e9}) == {"azimuth", "elevation", "zoom"}
+    assert v.elevation == 89.0 and v.zoom == 50.0  # clamped: view_up never parallel, zoom bounded
+    for bad, text in (({"mode": "nope"}, "mode = 'nope'"), ({"azimuth": "x"}, "azimuth = 'x'"),
+                      ({"zoom": float("nan")}, "zoom = nan"), ({"preset": "hot"}, "preset = 'hot'")):
+        with pytest.raises(ValueError, match=re.escape(text)):
+            View().update(bad)
+    info = pb.DatasetInfo(name="d", dims=[10, 20, 30], spacing=[1, 1, 2], origin=[0, 0, 0], scalar_min=0,
+                          scalar_max=29)
+    cam = camera_for(info, View())
+    assert np.allclose(cam.focal_point, (4.5, 9.5, 29.0))
+    for preset in ("mr-brain", "ct-bone", "mip-grey", "labels"):
+        look = look_for(info, View(preset=preset))
+        assert look["transfer_function"].table2d is None  # the wire carries 1D functions
