@@ -5,6 +5,7 @@ showing the new time step after the scanner pushes one."""
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import contextlib
 import io as _io
 import re
@@ -26,9 +27,9 @@ N = 48
 def step_volume(t: int) -> np.ndarray:
     """A bright ball whose centre moves along x with the time step, in a faint box."""
     z, y, x = np.mgrid[:N, :N, :N].astype(np.float32)
-    cx = 12 + 12 * t
-    v = np.exp(-((x - cx) ** 2 + (y - 24) ** 2 + (z - 24) ** 2) / 30.0) * 1000
-    v[4:-4, 4:-4, 4:8] += 150  # an asymmetric slab: an orbit changes the picture
+    cx = 14 + 16 * t
+    v = np.exp(-((x - cx) ** 2 + (y - 24) ** 2 + (z - 24) ** 2) / 120.0) * 1100
+    v[4:-4, 4:-4, 2:6] += 800  # an asymmetric slab at one side: an orbit changes the picture
     return v.astype(np.uint16)
 
 
@@ -43,7 +44,9 @@ def push_steps(address: str, steps) -> None:
                     await acq.send_step(t, step_volume(t))
                     ack = await acq.next_ack(timeout=30)
                     assert ack is not None and ack.step == t, ack
-    asyncio.run(run())
+    # a thread of its own: playwright's sync API keeps an event loop running in this one
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        pool.submit(asyncio.run, run()).result(timeout=120)
 
 
 def screenshot(page) -> np.ndarray:

@@ -235,7 +235,13 @@ class WebViewer:
         dataset = request.query.get("dataset", self.default_dataset)
         self.sockets.add(ws)
         try:
-            await Bridge(self, ws, dataset).run()
+            bridge = Bridge(self, ws, dataset)
+            try:
+                side = int(request.query.get("size", "512"))
+                bridge.view.update({"width": side, "height": side})
+            except ValueError:
+                pass  # a bad size in the URL: the default
+            await bridge.run()
         finally:
             self.sockets.discard(ws)
             await ws.close()

@@ -19,7 +19,7 @@
   let nextId = 1, pendingHeader = null, frameTimes = [], lastUrl = null, dirty = false;
 
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const ws = new WebSocket(`${proto}//${location.host}/ws?dataset=${encodeURIComponent(dataset)}`);
+  const ws = new WebSocket(`${proto}//${location.host}/ws?dataset=${encodeURIComponent(dataset)}&size=${size}`);
   ws.binaryType = "blob";
   $("dataset").textContent = dataset;
 
