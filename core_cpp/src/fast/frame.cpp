@@ -90,6 +90,7 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   const size_t nbk = bricks.size();
   const bool extrema = P.mode == Mode::Mip || P.mode == Mode::Minip;
   f.skip.assign(nbk + 4, 0);
+  f.any_skip = false;
   f.umax.assign(extrema ? nbk : 0, 0.f);
   f.umin.assign(extrema ? nbk : 0, 0.f);
   const double lo = tf.range_lo, inv = 1.0 / (tf.range_hi - tf.range_lo);
@@ -103,6 +104,7 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     // The LUT interpolates between the entries around u, so look one cell further each way.
     const double amax = max_opacity(tf, std::max(0.0, u0 - 1.0 / kLut), std::min(1.0, u1 + 1.0 / kLut));
     f.skip[b] = P.mode == Mode::FirstOpaque ? amax < P.opaque_threshold : amax <= 0.0;
+    f.any_skip |= f.skip[b] != 0;
   }
 }
 

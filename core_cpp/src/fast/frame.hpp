@@ -64,6 +64,7 @@ struct Frame {
   // Bricks: skip[b] = 1 when no sample in the brick can change the pixel
   // (composite, weighted sums, first opaque); umax / umin for MIP / MinIP.
   int nb[3] = {0, 0, 0};
+  bool any_skip = false;      // some brick is skipped (else the kernels need not look)
   std::vector<uint8_t> skip;  // padded by 4 bytes so a 32-bit gather may read any entry
   std::vector<float> umax, umin;
 };
@@ -76,7 +77,7 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
 // The portable kernel covers every mode and dtype.
 double render_tile_scalar(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
-// The AVX-512 kernel (raycast_avx512.cpp): 16 rays (a 4 x 4 pixel block) per packet.
+// The AVX-512 kernel (raycast_avx512.cpp): 16 rays per packet, refilled from the tile.
 // `avx512_covers` says whether it handles this frame (CPU, mode, dtype, size).
 bool avx512_covers(const Frame& f);
 double render_tile_avx512(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);

@@ -1,4 +1,4 @@
-// The fast engine's AVX-512 kernel: 16 rays of a 4 x 4 pixel block march together,
+// The fast engine's AVX-512 kernel: 16 rays of an image tile march together,
 // one lane each, every lane with its own sample index k (so lanes skip bricks and
 // terminate independently; a lane's samples are exactly those of the scalar kernel,
 // t0 + k dt). Voxels come by 32-bit gathers: for uint16 one gather reads the x pair
@@ -167,53 +167,73 @@ struct Packet {
       rgb[ch] = _mm512_min_ps(_mm512_max_ps(_mm512_fmadd_ps(rgb[ch], k, sp), _mm512_setzero_ps()), splat(1.f));
   }
 
-  // One 4 x 4 block with its top-left pixel at (r0, c0); returns the samples taken.
-  double block(int r0, int c0, float* rgba) const {
-    alignas(64) float g0[3][16], dg[3][16];
-    alignas(64) int kmax[16];
-    for (int l = 0; l < 16; ++l) {
-      const int r = r0 + l / 4, c = c0 + l % 4;
-      kmax[l] = -1;
-      for (int a = 0; a < 3; ++a) g0[a][l] = 0.f, dg[a][l] = 0.f;
-      if (r >= f.height || c >= f.width) continue;
-      const Ray ray = f.rays->ray(double(r), double(c));
-      double t0, t1;
-      if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) continue;
-      t0 = t0 > 0.0 ? t0 : 0.0;
-      if (t1 < t0) continue;
-      const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
-      kmax[l] = int(kf < 1e9 ? kf : 1e9);
-      for (int a = 0; a < 3; ++a) {
-        g0[a][l] = float((ray.origin[a] + t0 * ray.dir[a] - f.origin[a]) * f.inv_spacing[a]);
-        dg[a][l] = float(ray.dir[a] * f.dt * f.inv_spacing[a]);
+  // Rays of one tile, as a stream: only rays that meet the box are queued, and a lane
+  // whose ray ends (exit, early termination) takes the next queued ray at once, so the
+  // 16 lanes stay busy however unequal the rays are. Returns the samples taken.
+  static constexpr int kMaxRays = 16 * 16;
+  double tile(int r0, int r1, int c0, int c1, float* rgba) const {
+    alignas(64) float q_g0[3][kMaxRays + 16], q_dg[3][kMaxRays + 16];
+    alignas(64) int q_k[kMaxRays + 16], q_pix[kMaxRays + 16];
+    int n = 0;
+    for (int r = r0; r < r1; ++r)
+      for (int c = c0; c < c1; ++c) {
+        float* o = rgba + (size_t(r) * f.width + c) * 4;
+        o[0] = o[1] = o[2] = o[3] = 0.f;
+        const Ray ray = f.rays->ray(double(r), double(c));
+        double t0, t1;
+        if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) continue;
+        t0 = t0 > 0.0 ? t0 : 0.0;
+        if (t1 < t0) continue;
+        const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
+        q_k[n] = int(kf < 1e9 ? kf : 1e9);
+        q_pix[n] = r * f.width + c;
+        for (int a = 0; a < 3; ++a) {
+          q_g0[a][n] = float((ray.origin[a] + t0 * ray.dir[a] - f.origin[a]) * f.inv_spacing[a]);
+          q_dg[a][n] = float(ray.dir[a] * f.dt * f.inv_spacing[a]);
+        }
+        ++n;
       }
+    for (int l = n; l < n + 16; ++l) {  // padding read by the last refill: dead rays
+      q_k[l] = -1, q_pix[l] = 0;
+      for (int a = 0; a < 3; ++a) q_g0[a][l] = 0.f, q_dg[a][l] = 1.f;
     }
-    V G0[3], DG[3], IDG[3], GMAX[3];
-    I CMAX[3];
-    M pos[3], neg[3];
+
+    const V zero = _mm512_setzero_ps(), onef = splat(1.f);
     const V inf = splat(__builtin_inff());
-    for (int a = 0; a < 3; ++a) {
-      G0[a] = _mm512_load_ps(g0[a]);
-      DG[a] = _mm512_load_ps(dg[a]);
-      pos[a] = _mm512_cmp_ps_mask(DG[a], _mm512_setzero_ps(), _CMP_GT_OQ);
-      neg[a] = _mm512_cmp_ps_mask(DG[a], _mm512_setzero_ps(), _CMP_LT_OQ);
-      IDG[a] = _mm512_div_ps(splat(1.f), _mm512_abs_ps(DG[a]));
-      GMAX[a] = splat(f.gmax[a]);
-      CMAX[a] = splati(f.cmax[a]);
-    }
-    const I K = _mm512_load_si512(kmax);
-    I k = _mm512_setzero_si512();
+    const float best0 = MODE == Mode::Mip ? -1.f : 2.f;
+    V G0[3] = {zero, zero, zero}, DG[3] = {onef, onef, onef}, IDG[3] = {onef, onef, onef}, GMAX[3];
+    I CMAX[3];
+    for (int a = 0; a < 3; ++a) GMAX[a] = splat(f.gmax[a]), CMAX[a] = splati(f.cmax[a]);
+    I K = splati(-1), k = _mm512_setzero_si512(), pix = _mm512_setzero_si512();
     const I nbx = splati(f.nb[0]), nby = splati(f.nb[1]);
     const I py = splati(int(f.pitch[1])), pz = splati(int(f.pitch[2]));
     const I sy = splati(int(f.stride[1])), sz = splati(int(f.stride[2]));
-    const V lo = splat(f.lo), inv = splat(f.inv), zero = _mm512_setzero_ps(), onef = splat(1.f);
-    V C[3] = {zero, zero, zero}, A = zero;
-    V best = splat(MODE == Mode::Mip ? -1.f : 2.f);
-    M any = 0, done = 0;
-    double ns = 0;
+    const V lo = splat(f.lo), inv = splat(f.inv);
+    V C[3] = {zero, zero, zero}, A = zero, best = splat(best0);
+    M any = 0, live = 0;
     const bool has_clip = !f.clip.empty();
-    M live = _mm512_cmple_epi32_mask(k, K);
-    while (live) {
+    const bool check_bricks = f.any_skip || MODE == Mode::Mip || MODE == Mode::Minip;
+    int next = 0;
+    double ns = 0;
+    for (;;) {
+      const M free = M(~live);
+      if (free && next < n) {
+        for (int a = 0; a < 3; ++a) {
+          G0[a] = _mm512_mask_expandloadu_ps(G0[a], free, &q_g0[a][next]);
+          DG[a] = _mm512_mask_expandloadu_ps(DG[a], free, &q_dg[a][next]);
+          IDG[a] = _mm512_mask_div_ps(IDG[a], free, onef, _mm512_abs_ps(DG[a]));
+        }
+        K = _mm512_mask_expandloadu_epi32(K, free, &q_k[next]);
+        pix = _mm512_mask_expandloadu_epi32(pix, free, &q_pix[next]);
+        k = _mm512_mask_mov_epi32(k, free, _mm512_setzero_si512());
+        for (int ch = 0; ch < 3; ++ch) C[ch] = _mm512_mask_mov_ps(C[ch], free, zero);
+        A = _mm512_mask_mov_ps(A, free, zero);
+        best = _mm512_mask_mov_ps(best, free, splat(best0));
+        any &= M(~free);
+        next += __builtin_popcount(unsigned(free));
+        live = _mm512_cmple_epi32_mask(k, K);
+      }
+      if (!live) break;
       const V kf = _mm512_cvtepi32_ps(k);
       V gu[3], g[3], fr[3];
       I ii[3];
@@ -223,39 +243,41 @@ struct Packet {
         ii[a] = _mm512_min_epi32(_mm512_cvttps_epi32(g[a]), CMAX[a]);
         fr[a] = _mm512_sub_ps(g[a], _mm512_cvtepi32_ps(ii[a]));
       }
-      const I bx = _mm512_srai_epi32(ii[0], kBrickShift), by = _mm512_srai_epi32(ii[1], kBrickShift),
-              bz = _mm512_srai_epi32(ii[2], kBrickShift);
-      const I b = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_add_epi32(_mm512_mullo_epi32(bz, nby), by), nbx), bx);
-      M sk;
-      if constexpr (MODE == Mode::Mip) {
-        const V um = _mm512_mask_i32gather_ps(zero, live, b, f.umax.data(), 4);
-        sk = _mm512_mask_cmp_ps_mask(live, um, best, _CMP_LE_OQ);
-      } else if constexpr (MODE == Mode::Minip) {
-        const V um = _mm512_mask_i32gather_ps(zero, live, b, f.umin.data(), 4);
-        sk = _mm512_mask_cmp_ps_mask(live, um, best, _CMP_GE_OQ);
-      } else {
-        const I s = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), live, b, f.skip.data(), 1);
-        sk = _mm512_mask_test_epi32_mask(live, s, splati(0xff));
-      }
-      const M sm = live & ~sk;
+      M sk = 0;
       I step = splati(1);
-      if (sk) {
-        // Steps to the first sample outside the brick (as the scalar kernel's exit_steps).
-        V s = inf;
-        const I bi[3] = {bx, by, bz};
-        for (int a = 0; a < 3; ++a) {
-          const V b0 = _mm512_cvtepi32_ps(_mm512_slli_epi32(bi[a], kBrickShift));
-          const V up = _mm512_mul_ps(_mm512_sub_ps(_mm512_add_ps(b0, splat(float(kBrick))), g[a]), IDG[a]);
-          const V dn = _mm512_mul_ps(_mm512_sub_ps(g[a], b0), IDG[a]);
-          s = _mm512_mask_min_ps(s, pos[a], s, up);
-          s = _mm512_mask_min_ps(s, neg[a], s, dn);
+      if (check_bricks) {
+        const I bx = _mm512_srai_epi32(ii[0], kBrickShift), by = _mm512_srai_epi32(ii[1], kBrickShift),
+                bz = _mm512_srai_epi32(ii[2], kBrickShift);
+        const I b = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_add_epi32(_mm512_mullo_epi32(bz, nby), by), nbx), bx);
+        if constexpr (MODE == Mode::Mip) {
+          const V um = _mm512_mask_i32gather_ps(zero, live, b, f.umax.data(), 4);
+          sk = _mm512_mask_cmp_ps_mask(live, um, best, _CMP_LE_OQ);
+        } else if constexpr (MODE == Mode::Minip) {
+          const V um = _mm512_mask_i32gather_ps(zero, live, b, f.umin.data(), 4);
+          sk = _mm512_mask_cmp_ps_mask(live, um, best, _CMP_GE_OQ);
+        } else {
+          const I s = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), live, b, f.skip.data(), 1);
+          sk = _mm512_mask_test_epi32_mask(live, s, splati(0xff));
         }
-        s = _mm512_sub_ps(_mm512_min_ps(s, splat(1e9f)), splat(1e-3f));
-        const I st = _mm512_add_epi32(_mm512_cvttps_epi32(_mm512_roundscale_ps(s, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)), splati(1));
-        step = _mm512_mask_max_epi32(step, sk, st, splati(1));
+        if (sk) {
+          // Steps to the first sample outside the brick (as the scalar kernel's exit_steps).
+          V s = inf;
+          const I bi[3] = {bx, by, bz};
+          for (int a = 0; a < 3; ++a) {
+            const V b0 = _mm512_cvtepi32_ps(_mm512_slli_epi32(bi[a], kBrickShift));
+            const V up = _mm512_mul_ps(_mm512_sub_ps(_mm512_add_ps(b0, splat(float(kBrick))), g[a]), IDG[a]);
+            const V dn = _mm512_mul_ps(_mm512_sub_ps(g[a], b0), IDG[a]);
+            s = _mm512_mask_min_ps(s, _mm512_cmp_ps_mask(DG[a], zero, _CMP_GT_OQ), s, up);
+            s = _mm512_mask_min_ps(s, _mm512_cmp_ps_mask(DG[a], zero, _CMP_LT_OQ), s, dn);
+          }
+          s = _mm512_sub_ps(_mm512_min_ps(s, splat(1e9f)), splat(1e-3f));
+          const I st = _mm512_add_epi32(
+              _mm512_cvttps_epi32(_mm512_roundscale_ps(s, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)), splati(1));
+          step = _mm512_mask_max_epi32(step, sk, st, splati(1));
+        }
       }
       k = _mm512_mask_add_epi32(k, live, k, step);
-      M sample = sm;
+      M sample = live & M(~sk), done = 0;
       if (has_clip) {
         for (const auto& cp : f.clip) {
           const V dv = _mm512_fmadd_ps(gu[0], splat(float(cp.normal.x)),
@@ -280,11 +302,11 @@ struct Packet {
         if constexpr (MODE == Mode::Mip) {
           any |= sample;
           best = _mm512_mask_max_ps(best, sample, best, u);
-          done |= _mm512_mask_cmp_ps_mask(sample, best, onef, _CMP_GE_OQ);
+          done = _mm512_mask_cmp_ps_mask(sample, best, onef, _CMP_GE_OQ);
         } else if constexpr (MODE == Mode::Minip) {
           any |= sample;
           best = _mm512_mask_min_ps(best, sample, best, u);
-          done |= _mm512_mask_cmp_ps_mask(sample, best, zero, _CMP_LE_OQ);
+          done = _mm512_mask_cmp_ps_mask(sample, best, zero, _CMP_LE_OQ);
         } else {
           const V x = _mm512_mul_ps(u, splat(float(kLut)));
           const I li = _mm512_min_epi32(_mm512_cvttps_epi32(x), splati(kLut - 1));
@@ -305,28 +327,36 @@ struct Packet {
               const V wt = _mm512_mul_ps(_mm512_sub_ps(onef, A), alpha);
               for (int ch = 0; ch < 3; ++ch) C[ch] = _mm512_mask3_fmadd_ps(wt, rgb[ch], C[ch], am);
               A = _mm512_mask_add_ps(A, am, A, wt);
-              done |= _mm512_mask_cmp_ps_mask(am, A, splat(kOpaque), _CMP_GE_OQ);
+              done = _mm512_mask_cmp_ps_mask(am, A, splat(kOpaque), _CMP_GE_OQ);
             } else {  // x-ray
               for (int ch = 0; ch < 3; ++ch) C[ch] = _mm512_mask3_fmadd_ps(alpha, rgb[ch], C[ch], am);
               A = _mm512_mask_add_ps(A, am, A, alpha);
-              done |= _mm512_mask_cmp_ps_mask(am, A, onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[0], onef, _CMP_GE_OQ) &
-                      _mm512_cmp_ps_mask(C[1], onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[2], onef, _CMP_GE_OQ);
+              done = _mm512_mask_cmp_ps_mask(am, A, onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[0], onef, _CMP_GE_OQ) &
+                     _mm512_cmp_ps_mask(C[1], onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[2], onef, _CMP_GE_OQ);
             }
           }
         }
       }
-      live = _mm512_cmple_epi32_mask(k, K) & ~done;
+      const M still = _mm512_mask_cmple_epi32_mask(live, k, K) & M(~done);
+      const M finished = live & M(~still);
+      if (finished) write(finished, pix, C, A, best, any, rgba);
+      live = still;
     }
+    return ns;
+  }
+
+  void write(M finished, I pix, const V C[3], V A, V best, M any, float* rgba) const {
     alignas(64) float out[4][16], bl[16];
+    alignas(64) int px[16];
+    const V onef = splat(1.f);
     for (int ch = 0; ch < 3; ++ch) _mm512_store_ps(out[ch], _mm512_min_ps(C[ch], onef));
     _mm512_store_ps(out[3], _mm512_min_ps(A, onef));
     _mm512_store_ps(bl, best);
-    for (int l = 0; l < 16; ++l) {
-      const int r = r0 + l / 4, c = c0 + l % 4;
-      if (r >= f.height || c >= f.width) continue;
-      float* o = rgba + (size_t(r) * f.width + c) * 4;
+    _mm512_store_si512(px, pix);
+    for (unsigned m = finished; m; m &= m - 1) {
+      const int l = __builtin_ctz(m);
+      float* o = rgba + size_t(px[l]) * 4;
       if constexpr (MODE == Mode::Mip || MODE == Mode::Minip) {
-        o[0] = o[1] = o[2] = o[3] = 0.f;
         if (!(any >> l & 1)) continue;
         const auto col = f.tf->eval_color(bl[l]);
         const double a = f.tf->eval_opacity(bl[l]);
@@ -335,7 +365,6 @@ struct Packet {
         for (int ch = 0; ch < 4; ++ch) o[ch] = out[ch][l];
       }
     }
-    return ns;
   }
 };
 
@@ -345,13 +374,7 @@ struct Avx512Tile {
     if constexpr (MODE == Mode::DepthCue || MODE == Mode::FirstOpaque) {
       return 0;  // not covered (avx512_covers); the scalar kernel renders these
     } else {
-      // Blocks of 4 x 4 may reach past r1 / c1 only at the image's right and bottom
-      // edges (tiles are multiples of 4 inside the image); block() skips those pixels.
-      Packet<T, MODE, SHADE> p(f);
-      double ns = 0;
-      for (int r = r0; r < r1; r += 4)
-        for (int c = c0; c < c1; c += 4) ns += p.block(r, c, rgba);
-      return ns;
+      return Packet<T, MODE, SHADE>(f).tile(r0, r1, c0, c1, rgba);
     }
   }
 };
