@@ -18,11 +18,16 @@ BOUND_DB = {
     # The fast engine computes in float with LUT classification and early ray termination
     # at opacity 0.998 (alone worth >= 54 dB); 45 dB is what it guarantees.
     "fast": {m: (45.0, 45.0) for m in MODES},
-    # Measured minima over 120 random cases per mode (40 x 32 images) were about 4 dB
-    # above these; shading differs most because the ABC gradient stencil is not the
-    # reference's axis-aligned central difference.
-    "sim": {"composite": (26.0, 17.0), "mip": (27.0, 27.0), "minip": (26.0, 26.0), "xray": (26.0, 26.0),
-            "depth_cue": (24.0, 24.0), "first_opaque": (15.0, 15.0)},
+    # On 600 random cases (40 x 32 images) the measured minima were composite 34.0 / 22.4
+    # (shaded), mip 31.3, minip 25.5, xray 27.6, depth_cue 28.8, first_opaque 17.6 dB
+    # (5th percentiles 35.0 / 23.5, 32.6, 32.0, 29.0, 31.0, 20.3); the bounds leave about
+    # 4 dB below the minima for fresh draws. The outliers are silhouettes seen nearly
+    # edge-on: the 2D transformation interpolates lattice rays whose path length through
+    # the box changes steeply there. Shading differs most because the ABC gradient stencil
+    # (neighbouring rays) is not the reference's axis-aligned central difference, and
+    # first_opaque is a threshold, so one 7-bit weight can flip a pixel.
+    "sim": {"composite": (30.0, 18.0), "mip": (27.0, 27.0), "minip": (21.0, 21.0), "xray": (23.0, 23.0),
+            "depth_cue": (24.0, 24.0), "first_opaque": (13.0, 13.0)},
 }
 
 

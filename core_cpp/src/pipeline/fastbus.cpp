@@ -16,7 +16,8 @@ FastBus::FastBus(int n, int m) : n_(n), m_(m) {
 
 void FastBus::transfer(const uint16_t* beam, int len, int k0, SkewedBuffer& dst, int row, int shift) {
   if (dst.modules() != n_) throw std::invalid_argument("FastBus::transfer: 2DSB has a different module count");
-  const BusMap map = bus_channel_map(n_, m_, len, k0, shift + row);
+  bus_channel_map_into(map_, n_, m_, len, k0, shift + row);
+  const BusMap& map = map_;
   if (!bus_map_conflict_free(map)) throw std::logic_error("Fast Bus: two voxels for one 2DSB group in one time slice");
   // The bus moves the words slice by slice; the receivers place them by the map. The
   // net effect on the 2DSB is the sheared row write.

@@ -9,6 +9,7 @@
 #include <cstdint>
 
 #include "pipeline/skewed_buffer.hpp"
+#include "view/view_unit.hpp"
 
 namespace cube3::sim {
 
@@ -30,6 +31,7 @@ class FastBus {
 
  private:
   int n_, m_;
+  BusMap map_;  // the channel map of the current transfer (host-computed per beam)
   uint64_t beams_ = 0, transfers_ = 0, time_slices_ = 0;
 };
 

@@ -87,25 +87,32 @@ std::vector<Beam> prp_beams(int beta, const SlopeTemplate& t, int nb, int nc) {
 }
 
 BusMap bus_channel_map(int n, int m, int beam_length, int k0, int dest_offset) {
-  if (m < 1 || n < 1 || n % m) throw std::invalid_argument("bus_channel_map: n = " + std::to_string(n) +
-                                                           " must be a positive multiple of m = " + std::to_string(m));
-  if (beam_length < 0 || beam_length > n) throw std::invalid_argument("bus_channel_map: beam_length out of range");
   BusMap map;
-  map.n = n, map.m = m, map.channels = n / m;
-  map.src.assign(size_t(n), -1);
-  map.dst.assign(size_t(n), -1);
-  const auto mod = [n](long v) { return int(((v % n) + n) % n); };
-  for (int t = 0; t < beam_length; ++t) {
-    const int k = mod(long(t) + k0);  // CFB module holding voxel t
-    const int slot = (k % m) * map.channels + k / m;  // Table 1: channel k / m, time slice k % m
-    map.src[slot] = k;
-    map.dst[slot] = mod(long(t) + dest_offset);
-  }
+  bus_channel_map_into(map, n, m, beam_length, k0, dest_offset);
   return map;
 }
 
+void bus_channel_map_into(BusMap& map, int n, int m, int beam_length, int k0, int dest_offset) {
+  if (m < 1 || n < 1 || n % m) throw std::invalid_argument("bus_channel_map: n = " + std::to_string(n) +
+                                                           " must be a positive multiple of m = " + std::to_string(m));
+  if (beam_length < 0 || beam_length > n) throw std::invalid_argument("bus_channel_map: beam_length out of range");
+  map.n = n, map.m = m, map.channels = n / m;
+  map.src.assign(size_t(n), -1);
+  map.dst.assign(size_t(n), -1);
+  const int k00 = ((k0 % n) + n) % n, d00 = ((dest_offset % n) + n) % n;
+  for (int t = 0; t < beam_length; ++t) {
+    int k = k00 + t, d = d00 + t;  // CFB module holding voxel t, and its 2DSB module
+    if (k >= n) k -= n;
+    if (d >= n) d -= n;
+    const int slot = (k % m) * map.channels + k / m;  // Table 1: channel k / m, time slice k % m
+    map.src[slot] = k;
+    map.dst[slot] = d;
+  }
+}
+
 bool bus_map_conflict_free(const BusMap& map) {
-  std::vector<int> seen(size_t(map.channels), -1);
+  thread_local std::vector<int> seen;
+  seen.assign(size_t(map.channels), -1);
   for (int s = 0; s < map.m; ++s)
     for (int g = 0; g < map.channels; ++g) {
       const int d = map.dst[size_t(s) * map.channels + g];
@@ -128,6 +135,7 @@ FrameTransfers count_parallel_frame(int nx, int ny, int nz, const Vec3& D, int m
   const int lo = *std::min_element(t.db.begin(), t.db.end()), hi = *std::max_element(t.db.begin(), t.db.end());
   const int smax = *std::max_element(t.da.begin(), t.da.end());
   FrameTransfers f;
+  BusMap map;
   for (int beta = -hi; beta <= nb - 1 - lo; ++beta) {
     const auto beams = prp_beams(beta, t, nb, nc);
     if (beams.empty()) continue;
@@ -136,7 +144,8 @@ FrameTransfers count_parallel_frame(int nx, int ny, int nz, const Vec3& D, int m
       // Slice index k along the rays; the slice the beam lies in depends on the direction sign.
       const int c = D[ax.c] >= 0 ? bm.c : nc - 1 - bm.c;
       const int shift = smax - t.da[bm.c];  // slope template shear into the 2DSB row
-      const BusMap map = bus_channel_map(n, m, na, bm.b + c, shift + bm.c);
+      bus_channel_map_into(map, n, m, na, bm.b + c, shift + bm.c);
+      if (!bus_map_conflict_free(map)) throw std::logic_error("count_parallel_frame: bus map conflict");
       ++f.beams;
       for (int s = 0; s < m; ++s) {
         bool busy = false;
@@ -243,7 +252,7 @@ std::vector<RaySet> make_ray_sets(const VolumeDesc& vol, const Camera& cam, int 
       }
     }
     if (!std::isfinite(fp)) fp = 1.0;
-    while (rs.h > fp / 2 && rs.h > 1.0 / 64) rs.h /= 2;
+    while (rs.h > fp / 4 && rs.h > 1.0 / 64) rs.h /= 2;
     rs.a0 = std::floor(amin - margin);
     rs.b0 = std::floor(bmin - margin);
     const size_t limit = 16 * rs.pixels.size() + 65536;

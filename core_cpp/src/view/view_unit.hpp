@@ -77,6 +77,8 @@ struct BusMap {
   std::vector<int> src, dst;
 };
 BusMap bus_channel_map(int n, int m, int beam_length, int k0, int dest_offset);
+// The same into an existing map (no allocation once sized; for per-beam use).
+void bus_channel_map_into(BusMap& map, int n, int m, int beam_length, int k0, int dest_offset);
 // True if in every time slice no two voxels are bound for one 2DSB group (of m modules).
 bool bus_map_conflict_free(const BusMap& map);
 
