@@ -29,6 +29,7 @@ pyb::dict sort_stats_dict(const SortStats& s) {
   d["decided_front_plane"] = s.decided[3];
   d["decided_edges"] = s.decided[4];
   d["failed"] = s.failed;
+  d["reverse_tests"] = s.reverse_tests;
   d["moved"] = s.moved;
   d["cycles"] = s.cycles;
   d["bins"] = s.bins;

@@ -17,10 +17,15 @@
 //
 // Scaling: the candidate Qs of each P are found through a screen-space grid of
 // bins whose lists are in H order, so the scan of a bin stops at the first cell
-// whose rear-most Z reaches P's front-most Z. The tests of P against the Qs that
-// follow it in H are pure functions of the pair, so they run in parallel before the
-// (sequential) list walk, which only looks up their results; Qs that precede a
-// moved P in H are tested during the walk, as in the paper.
+// whose rear-most Z reaches P's front-most Z. Test_Polyhedra is a pure function of
+// the pair, so the tests of every P against the Qs after it in H within its Z window
+// run in parallel before the (sequential) list walk. They give, per P, the Qs that
+// must go before it (its test failed) and the Qs that must wait for it (P was found
+// behind Q by a separating plane or a depth, so Test_Polyhedra(Q, P) fails: the paper
+// would move P to the head when Q is there). The walk only looks these up, counting
+// for each cell the predecessors not yet rendered; the few cells wholly behind a moved
+// P in Z are tested during the walk, as in the paper. Face planes are computed once
+// per cell.
 #pragma once
 
 #include <cstdint>
@@ -59,6 +64,7 @@ struct SortStats {
   int64_t candidate_pairs = 0;  // (P, Q) pairs with Q in P's bins and rear(Q) < front(P)
   int64_t decided[5] = {0, 0, 0, 0, 0};  // pairs decided by test 1..5 (true returned)
   int64_t failed = 0;           // pairs for which all five tests failed (Q must go first)
+  int64_t reverse_tests = 0;    // Test_Polyhedra(Q, P) run after Test_Polyhedra(P, Q) failed
   int64_t moved = 0;            // Qs tagged and moved to the head of H
   int64_t cycles = 0;           // cycles found (tagged Q met again)
   int64_t bins = 0;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <atomic>
 #include <mutex>
 #include <stdexcept>
 
@@ -16,14 +17,23 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
-// A polyhedron in screen space with its face planes (outward unit normals).
+// A face plane a x + b y + c z + d (> 0 outside) with its tolerance delta. The unit
+// normal is kept in float and d in double, d and delta computed from the float
+// normal, so delta also covers the normal's rounding.
+struct Face {
+  double a, b, c, delta;
+  double d;
+};
+inline double eval(const Face& F, const Vec3& p) { return double(F.a) * p.x + double(F.b) * p.y + double(F.c) * p.z + F.d; }
+// +1 front-facing (normal towards the eye), -1 back-facing, 0 edge-on or degenerate.
+inline int facing(const Face& F) { return F.c > 1e-6f ? 1 : (F.c < -1e-6f ? -1 : 0); }
+
+// A polyhedron in screen space: its vertices and a view of its faces.
 struct Poly {
   int nv = 0, nf = 0, ne = 0;
   const CellShape* sh = nullptr;
   Vec3 v[8];
-  double pl[6][4];     // a, b, c, d of a x + b y + c z + d (> 0 outside)
-  double delta[6];     // per-face tolerance
-  int8_t facing[6];    // +1 front (normal towards the eye, c > 0), -1 back, 0 edge-on or degenerate
+  const Face* f = nullptr;
 };
 
 struct Tol {
@@ -32,75 +42,74 @@ struct Tol {
   double plane;  // floor of the per-face delta (round-off of shared vertices)
 };
 
-void build_poly(const Mesh& m, size_t c, const std::vector<Vec3>& sp, const Tol& tol, Poly& P) {
+void gather(const Mesh& m, size_t c, const std::vector<Vec3>& sp, const Face* faces, Poly& P) {
   const CellShape& sh = cell_shape(m.type(c));
   P.sh = &sh;
   P.nv = sh.n_points;
   P.nf = sh.n_faces;
   P.ne = sh.n_edges;
+  P.f = faces;
   const int32_t* g = m.cell_points(c);
-  Vec3 ctr{0, 0, 0};
-  for (int i = 0; i < P.nv; ++i) {
-    P.v[i] = sp[g[i]];
-    ctr = ctr + P.v[i];
-  }
-  ctr = (1.0 / P.nv) * ctr;
-  for (int f = 0; f < P.nf; ++f) {
-    const auto& fv = sh.faces[f];
+  for (int i = 0; i < P.nv; ++i) P.v[i] = sp[size_t(g[i])];
+}
+
+// The face planes of cell c ("Non-planar Faces"): Newell's average normal through the
+// face's centre of gravity, oriented outward (away from the cell's centre), with
+// delta the largest deviation of the face's vertices from that plane.
+void make_faces(const Mesh& m, size_t c, const std::vector<Vec3>& sp, const Tol& tol, Face* out) {
+  const CellShape& sh = cell_shape(m.type(c));
+  const int32_t* g = m.cell_points(c);
+  Vec3 v[8], ctr{0, 0, 0};
+  for (int i = 0; i < sh.n_points; ++i) v[i] = sp[size_t(g[i])], ctr = ctr + v[i];
+  ctr = (1.0 / sh.n_points) * ctr;
+  for (int f = 0; f < sh.n_faces; ++f) {
+    const auto& fv = sh.faces[size_t(f)];
     const int n = fv[3] < 0 ? 3 : 4;
-    // Newell's method: the average normal of a possibly non-planar face.
     double a = 0, b = 0, cc = 0;
     Vec3 fc{0, 0, 0};
     for (int i = 0; i < n; ++i) {
-      const Vec3& p = P.v[fv[i]];
-      const Vec3& q = P.v[fv[(i + 1) % n]];
+      const Vec3& p = v[fv[size_t(i)]];
+      const Vec3& q = v[fv[size_t((i + 1) % n)]];
       a += (p.y - q.y) * (p.z + q.z);
       b += (p.z - q.z) * (p.x + q.x);
       cc += (p.x - q.x) * (p.y + q.y);
       fc = fc + p;
     }
-    fc = (1.0 / n) * fc;  // the face's centre of gravity lies on the average plane
+    fc = (1.0 / n) * fc;
     const double len = std::sqrt(a * a + b * b + cc * cc);
-    if (!(len > 0)) {
-      P.facing[f] = 0;
-      P.pl[f][0] = P.pl[f][1] = P.pl[f][2] = P.pl[f][3] = 0;
-      P.delta[f] = 0;
+    Face& F = out[f];
+    if (!(len > 1e-300)) {
+      F = Face{0, 0, 0, 0, 0};
       continue;
     }
-    a /= len, b /= len, cc /= len;
-    double d = -(a * fc.x + b * fc.y + cc * fc.z);
-    if (a * ctr.x + b * ctr.y + cc * ctr.z + d > 0) a = -a, b = -b, cc = -cc, d = -d;  // outward
+    F.a = a / len, F.b = b / len, F.c = cc / len;
+    F.d = -(double(F.a) * fc.x + double(F.b) * fc.y + double(F.c) * fc.z);
+    if (eval(F, ctr) > 0) F.a = -F.a, F.b = -F.b, F.c = -F.c, F.d = -F.d;
     double dev = 0;
-    for (int i = 0; i < n; ++i) {
-      const Vec3& p = P.v[fv[i]];
-      dev = std::max(dev, std::abs(a * p.x + b * p.y + cc * p.z + d));
-    }
-    P.pl[f][0] = a, P.pl[f][1] = b, P.pl[f][2] = cc, P.pl[f][3] = d;
-    P.delta[f] = std::max(dev, tol.plane);
-    P.facing[f] = cc > 1e-12 ? 1 : (cc < -1e-12 ? -1 : 0);
+    for (int i = 0; i < n; ++i) dev = std::max(dev, std::abs(eval(F, v[fv[size_t(i)]])));
+    F.delta = std::max(dev, tol.plane);
   }
 }
 
-// All vertices of `A` on the outer side of face f of `B` (within B's delta).
-bool outside_face(const Poly& B, int f, const Poly& A) {
-  const double* p = B.pl[f];
-  const double lim = -B.delta[f];
+// All vertices of A on the outer side of face F (within its delta).
+inline bool outside_face(const Face& F, const Poly& A) {
+  const double lim = -double(F.delta);
   for (int i = 0; i < A.nv; ++i)
-    if (p[0] * A.v[i].x + p[1] * A.v[i].y + p[2] * A.v[i].z + p[3] < lim) return false;
+    if (eval(F, A.v[i]) < lim) return false;
   return true;
 }
 
 // Test 3: P behind a back-facing plane of Q.
 bool test_behind_back_plane(const Poly& P, const Poly& Q) {
   for (int f = 0; f < Q.nf; ++f)
-    if (Q.facing[f] < 0 && outside_face(Q, f, P)) return true;
+    if (facing(Q.f[f]) < 0 && outside_face(Q.f[f], P)) return true;
   return false;
 }
 
 // Test 4: Q in front of a front-facing plane of P.
 bool test_front_plane(const Poly& P, const Poly& Q) {
   for (int f = 0; f < P.nf; ++f)
-    if (P.facing[f] > 0 && outside_face(P, f, Q)) return true;
+    if (facing(P.f[f]) > 0 && outside_face(P.f[f], Q)) return true;
   return false;
 }
 
@@ -110,17 +119,16 @@ bool interval_at(const Poly& A, double x, double y, const Tol& tol, double& zb, 
   zb = -std::numeric_limits<double>::infinity();
   zf = std::numeric_limits<double>::infinity();
   for (int f = 0; f < A.nf; ++f) {
-    const double* p = A.pl[f];
-    const double h = p[0] * x + p[1] * y + p[3];
-    if (A.facing[f] == 0) {
-      if (p[2] == 0 && p[0] == 0 && p[1] == 0) continue;  // degenerate face
-      if (std::abs(p[2]) <= 1e-12) {
-        if (h > tol.xy) return false;
-        continue;
-      }
+    const Face& F = A.f[f];
+    const double h = double(F.a) * x + double(F.b) * y + F.d;
+    const int fc = facing(F);
+    if (fc == 0) {
+      if (F.a == 0 && F.b == 0 && F.c == 0) continue;  // degenerate face
+      if (h > tol.xy + double(F.delta)) return false;
+      continue;
     }
-    const double z = -h / p[2];
-    if (p[2] > 0) zf = std::min(zf, z);
+    const double z = -h / double(F.c);
+    if (fc > 0) zf = std::min(zf, z);
     else zb = std::max(zb, z);
   }
   return zb <= zf + tol.z;
@@ -132,15 +140,15 @@ bool interval_at(const Poly& A, double x, double y, const Tol& tol, double& zb, 
 // disjoint: for nested ones a vertex of the inner one gives the order along its screen
 // line (exact for disjoint convex cells); disjoint ones may go in either order (the
 // paper moves Q to the head there, which only costs a spurious cycle).
-// Returns true when P may be drawn before Q.
-bool test_edges(const Poly& P, const Poly& Q, const Tol& tol) {
+// Returns 1 when P is behind Q, 2 when the projections do not overlap, 0 when Q is behind.
+int test_edges(const Poly& P, const Poly& Q, const Tol& tol) {
   for (int i = 0; i < P.ne; ++i) {
-    const Vec3& a = P.v[P.sh->edges[i][0]];
-    const Vec3& b = P.v[P.sh->edges[i][1]];
+    const Vec3& a = P.v[P.sh->edges[size_t(i)][0]];
+    const Vec3& b = P.v[P.sh->edges[size_t(i)][1]];
     const double ex = b.x - a.x, ey = b.y - a.y;
     for (int j = 0; j < Q.ne; ++j) {
-      const Vec3& c = Q.v[Q.sh->edges[j][0]];
-      const Vec3& d = Q.v[Q.sh->edges[j][1]];
+      const Vec3& c = Q.v[Q.sh->edges[size_t(j)][0]];
+      const Vec3& d = Q.v[Q.sh->edges[size_t(j)][1]];
       const double fx = d.x - c.x, fy = d.y - c.y;
       const double den = ex * fy - ey * fx;
       if (std::abs(den) <= 1e-300) continue;
@@ -150,22 +158,22 @@ bool test_edges(const Poly& P, const Poly& Q, const Tol& tol) {
       constexpr double m = 1e-9;
       if (!(s > m && s < 1 - m && t > m && t < 1 - m)) continue;
       const double zp = a.z + s * (b.z - a.z), zq = c.z + t * (d.z - c.z);
-      if (zp < zq - tol.z) return true;
-      if (zp > zq + tol.z) return false;
+      if (zp < zq - tol.z) return 1;
+      if (zp > zq + tol.z) return 0;
     }
   }
   double zb, zf;
   for (int i = 0; i < Q.nv; ++i)
     if (interval_at(P, Q.v[i].x, Q.v[i].y, tol, zb, zf)) {
-      if (Q.v[i].z > zf + tol.z) return true;
-      if (Q.v[i].z < zb - tol.z) return false;
+      if (Q.v[i].z > zf + tol.z) return 1;
+      if (Q.v[i].z < zb - tol.z) return 0;
     }
   for (int i = 0; i < P.nv; ++i)
     if (interval_at(Q, P.v[i].x, P.v[i].y, tol, zb, zf)) {
-      if (P.v[i].z > zf + tol.z) return false;
-      if (P.v[i].z < zb - tol.z) return true;
+      if (P.v[i].z > zf + tol.z) return 0;
+      if (P.v[i].z < zb - tol.z) return 1;
     }
-  return true;
+  return 2;
 }
 
 // Per-rank data of the list H.
@@ -183,21 +191,30 @@ struct Bins {
   int by(double y) const { return std::clamp(int(std::floor((y - oy) * inv)), 0, ny - 1); }
 };
 
-// Test_Polyhedra(P, Q) of the paper, tests in order of cost. Returns true when P
-// may be rendered before Q; `which` gets the deciding test (1..5) or 0.
+// Test_Polyhedra(P, Q) of the paper, tests in order of cost: may P be rendered
+// before Q? `which` gets the deciding test (1..5) or 0 when all failed.
+enum Verdict : int8_t {
+  kFail = 0,      // no test passed: Q must be rendered before P
+  kSeparate = 1,  // X or Y extents (or projections) apart: either order
+  kBehind = 2,    // a separating plane or a depth says P is behind Q: P first
+};
 struct PairTester {
   const Mesh& m;
   const std::vector<Vec3>& sp;
   const ListH& H;
+  const std::vector<Face>& faces;
+  const std::vector<int64_t>& fbeg;  // faces of rank r: faces[fbeg[r] ..]
   Tol tol;
-  bool run(int32_t p, const Poly& P, int32_t q, Poly& Q, int& which) const {
-    if (H.x1[p] <= H.x0[q] + tol.xy || H.x1[q] <= H.x0[p] + tol.xy) return which = 1, true;
-    if (H.y1[p] <= H.y0[q] + tol.xy || H.y1[q] <= H.y0[p] + tol.xy) return which = 2, true;
-    build_poly(m, size_t(H.id[q]), sp, tol, Q);
-    if (test_behind_back_plane(P, Q)) return which = 3, true;
-    if (test_front_plane(P, Q)) return which = 4, true;
-    if (test_edges(P, Q, tol)) return which = 5, true;
-    return which = 0, false;
+  void load(int32_t r, Poly& P) const { gather(m, size_t(H.id[size_t(r)]), sp, faces.data() + fbeg[size_t(r)], P); }
+  Verdict run(int32_t p, const Poly& P, int32_t q, Poly& Q, bool& q_loaded, int& which) const {
+    if (H.x1[p] <= H.x0[q] + tol.xy || H.x1[q] <= H.x0[p] + tol.xy) return which = 1, kSeparate;
+    if (H.y1[p] <= H.y0[q] + tol.xy || H.y1[q] <= H.y0[p] + tol.xy) return which = 2, kSeparate;
+    if (!q_loaded) load(q, Q), q_loaded = true;
+    if (test_behind_back_plane(P, Q)) return which = 3, kBehind;
+    if (test_front_plane(P, Q)) return which = 4, kBehind;
+    which = 5;
+    const int e = test_edges(P, Q, tol);
+    return e == 1 ? kBehind : (e == 2 ? kSeparate : (which = 0, kFail));
   }
 };
 
@@ -353,15 +370,25 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
     return out;
   }
   const double scale = std::max({double(width), double(height), gx1 - gx0, gy1 - gy0, zhi - zlo});
-  PairTester tester{m, sp, H, Tol{1e-9 * scale, 1e-9 * scale, 1e-8 * scale}};
+  const Tol tol{1e-9 * scale, 1e-9 * scale, 1e-8 * scale};
 
-  // Screen-space bins: about one mean cell extent wide, at most ~4 per cell.
+  // Face planes of every cell, in H order.
+  std::vector<int64_t> fbeg(n + 1, 0);
+  for (size_t r = 0; r < n; ++r) fbeg[r + 1] = fbeg[r] + cell_shape(m.type(size_t(H.id[r]))).n_faces;
+  std::vector<Face> faces(static_cast<size_t>(fbeg[n]));
+  pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
+    for (size_t r = b; r < e; ++r)
+      if (r >= first_valid) make_faces(m, size_t(H.id[r]), sp, tol, faces.data() + fbeg[r]);
+  });
+  PairTester tester{m, sp, H, faces, fbeg, tol};
+
+  // Screen-space bins, about half a mean cell extent wide, at most ~8 per cell.
   t = Clock::now();
   Bins B;
   {
-    double s = std::max(ext / double(nv), 1e-12 * scale);
+    double s = std::max(0.5 * ext / double(nv), 1e-12 * scale);
     const double W = std::max(gx1 - gx0, s), Hh = std::max(gy1 - gy0, s);
-    while ((W / s + 1) * (Hh / s + 1) > 4.0 * double(nv) + 16) s *= 1.25;
+    while ((W / s + 1) * (Hh / s + 1) > 8.0 * double(nv) + 16) s *= 1.25;
     B.ox = gx0, B.oy = gy0, B.inv = 1.0 / s;
     B.nx = int(W / s) + 1, B.ny = int(Hh / s) + 1;
   }
@@ -385,22 +412,31 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
   }
   st.ms_bins = ms_since(t);
 
-  // 3a. Test_Polyhedra(P, Q) for every P and the Qs after it in H with rear(Q) <
-  // front(P), in parallel; only the failing pairs are kept (CSR by P's rank).
+  // 3a. For every P and every Q after it in H with rear(Q) < front(P), in parallel:
+  // fails[P] = the Qs for which Test_Polyhedra(P, Q) fails (they must go before P);
+  // succ[P] = the Qs that must wait for P (P found behind Q), counted in indeg[Q].
   t = Clock::now();
-  const size_t grain = 2048;
+  const size_t grain = 1024;
   const size_t nchunks = (nv + grain - 1) / grain;
-  std::vector<std::vector<std::pair<int32_t, int32_t>>> fails(nchunks);
+  struct Lists {
+    std::vector<int32_t> succ, fail;
+    std::vector<int32_t> soff, foff;  // per P of the chunk, grain + 1 entries
+  };
+  std::vector<Lists> lists(nchunks);
+  std::vector<std::atomic<int32_t>> indeg(n);
+  for (auto& d : indeg) d.store(0, std::memory_order_relaxed);
   std::vector<SortStats> tstats(size_t(pool.size()));
   pool.parallel_for(nv, grain, [&](size_t b, size_t e, int w) {
-    auto& fl = fails[b / grain];
+    Lists& L = lists[b / grain];
+    L.soff.assign(1, 0);
+    L.foff.assign(1, 0);
     SortStats& s = tstats[size_t(w)];
     Poly P, Q;
     for (size_t i = b; i < e; ++i) {
       const int32_t p = int32_t(first_valid + i);
-      bool built = false;
+      tester.load(p, P);
       const int xa = B.bx(H.x0[p]), xb = B.bx(H.x1[p]), ya = B.by(H.y0[p]), yb = B.by(H.y1[p]);
-      const size_t f0 = fl.size();
+      const size_t f0 = L.fail.size();
       for (int y = ya; y <= yb; ++y)
         for (int x = xa; x <= xb; ++x) {
           const size_t bin = size_t(y) * B.nx + x;
@@ -408,48 +444,119 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
           const int32_t* hi = B.rank.data() + B.start[bin + 1];
           for (const int32_t* it = std::upper_bound(lo, hi, p); it < hi; ++it) {
             const int32_t q = *it;
-            if (!(H.rear[q] < H.front[p] - tester.tol.z)) break;
+            if (!(H.rear[q] < H.front[p] - tol.z)) break;
             // Count the pair once: in the first bin that P and Q share.
             if (std::max(xa, B.bx(H.x0[q])) != x || std::max(ya, B.by(H.y0[q])) != y) continue;
             ++s.candidate_pairs;
-            if (!built) build_poly(m, size_t(H.id[p]), sp, tester.tol, P), built = true;
+            bool ql = false;
             int which;
-            if (tester.run(p, P, q, Q, which)) ++s.decided[which - 1];
-            else ++s.failed, fl.emplace_back(p, q);
+            const Verdict v = tester.run(p, P, q, Q, ql, which);
+            if (v != kFail) {
+              ++s.decided[which - 1];
+              if (v == kBehind) L.succ.push_back(q), indeg[size_t(q)].fetch_add(1, std::memory_order_relaxed);
+              continue;
+            }
+            ++s.failed;
+            L.fail.push_back(q);
+            bool pl = true;
+            ++s.reverse_tests;
+            if (tester.run(q, Q, p, P, pl, which) == kFail)  // neither may go first: a cycle
+              L.succ.push_back(q), indeg[size_t(q)].fetch_add(1, std::memory_order_relaxed);
           }
         }
-      std::sort(fl.begin() + f0, fl.end());
+      std::sort(L.fail.begin() + long(f0), L.fail.end());
+      L.soff.push_back(int32_t(L.succ.size()));
+      L.foff.push_back(int32_t(L.fail.size()));
     }
   });
   for (const auto& s : tstats) {
     st.candidate_pairs += s.candidate_pairs;
     st.failed += s.failed;
+    st.reverse_tests += s.reverse_tests;
     for (int k = 0; k < 5; ++k) st.decided[k] += s.decided[k];
   }
-  std::vector<int64_t> foff(n + 1, 0);
-  for (const auto& fl : fails)
-    for (const auto& pq : fl) ++foff[size_t(pq.first) + 1];
-  for (size_t k = 0; k < n; ++k) foff[k + 1] += foff[k];
-  std::vector<int32_t> fq(static_cast<size_t>(foff[n]));
+  auto list_of = [&](int32_t r, bool fail) -> std::pair<const int32_t*, const int32_t*> {
+    const size_t i = size_t(r) - first_valid;
+    const Lists& L = lists[i / grain];
+    const size_t k = i % grain;
+    const auto& off = fail ? L.foff : L.soff;
+    const int32_t* base = fail ? L.fail.data() : L.succ.data();
+    return {base + off[k], base + off[k + 1]};
+  };
+  // Predecessors (transpose of succ): for each Q, the Ps before it found behind it.
+  std::vector<int64_t> pbeg(n + 1, 0);
+  for (size_t r = 0; r < n; ++r) pbeg[r + 1] = pbeg[r] + indeg[r].load(std::memory_order_relaxed);
+  std::vector<int32_t> pred(static_cast<size_t>(pbeg[n]));
   {
-    size_t at = 0;
-    for (const auto& fl : fails)  // chunks in rank order, each sorted by (p, q)
-      for (const auto& pq : fl) fq[at++] = pq.second;
+    std::vector<std::atomic<int64_t>> fillp(n);
+    for (size_t r = 0; r < n; ++r) fillp[r].store(pbeg[r], std::memory_order_relaxed);
+    pool.parallel_for(nv, grain, [&](size_t b, size_t e, int) {
+      for (size_t i = b; i < e; ++i) {
+        const int32_t p = int32_t(first_valid + i);
+        auto [x, y] = list_of(p, false);
+        for (; x < y; ++x) pred[size_t(fillp[size_t(*x)].fetch_add(1, std::memory_order_relaxed))] = p;
+      }
+    });
+    pool.parallel_for(n, 4096, [&](size_t b, size_t e, int) {
+      for (size_t r = b; r < e; ++r) std::sort(pred.begin() + pbeg[r], pred.begin() + pbeg[r + 1]);
+    });
   }
-  fails.clear();
   st.ms_tests = ms_since(t);
 
-  // 3b. The list walk with tagging (sequential).
+  // 3b. The list walk with tagging (sequential). The head P is emitted when no Q still
+  // in H blocks it: for P at the front of H those are its failing Qs; a moved P is also
+  // blocked by cells before it in H that must go first (indeg > 0, found again in the
+  // bins) and, as in the paper, by cells wholly behind it that Test_Polyhedra rejects.
   t = Clock::now();
   std::vector<uint8_t> emitted(n, 0), tagged(n, 0);
   for (size_t r = 0; r < first_valid; ++r) emitted[r] = 1;
-  std::vector<int64_t> resume(foff.begin(), foff.end() - 1);
+  std::vector<int32_t> resume(n, 0);
   std::vector<int64_t> cursor(B.start.begin(), B.start.end() - 1);
   std::vector<int32_t> stack;
   Poly P, Q;
+  SortStats& ws = st;
   auto emit = [&](int32_t r) {
     emitted[size_t(r)] = 1;
     out.push_back(H.id[size_t(r)]);
+  };
+  std::vector<int64_t> presume(pbeg.begin(), pbeg.end() - 1);
+  auto blocker_before = [&](int32_t p) -> int32_t {
+    tester.load(p, P);
+    // Cells before p in H, within their window, found behind p: Test_Polyhedra(p, q) is
+    // run on those still in H (a q whose projection misses p's passes it). A result is
+    // final, so the list is walked once.
+    int64_t& k = presume[size_t(p)];
+    for (; k < pbeg[size_t(p) + 1]; ++k) {
+      const int32_t q = pred[size_t(k)];
+      if (emitted[size_t(q)]) continue;
+      bool ql = false;
+      int which;
+      ++ws.candidate_pairs;
+      const Verdict v = tester.run(p, P, q, Q, ql, which);
+      if (v == kFail) return ++ws.failed, q;
+      ++ws.decided[which - 1];
+    }
+    // Cells before p in H and wholly behind it in Z, as in the paper.
+    const int xa = B.bx(H.x0[p]), xb = B.bx(H.x1[p]), ya = B.by(H.y0[p]), yb = B.by(H.y1[p]);
+    for (int y = ya; y <= yb; ++y)
+      for (int x = xa; x <= xb; ++x) {
+        const size_t bin = size_t(y) * B.nx + x;
+        int64_t& c = cursor[bin];
+        while (c < B.start[bin + 1] && emitted[size_t(B.rank[size_t(c)])]) ++c;
+        for (int64_t j = c; j < B.start[bin + 1]; ++j) {
+          const int32_t q = B.rank[size_t(j)];
+          if (q >= p) break;
+          if (emitted[size_t(q)] || H.rear[p] < H.front[q] - tol.z) continue;
+          if (std::max(xa, B.bx(H.x0[q])) != x || std::max(ya, B.by(H.y0[q])) != y) continue;
+          bool ql = false;
+          int which;
+          ++ws.candidate_pairs;
+          const Verdict v = tester.run(p, P, q, Q, ql, which);
+          if (v == kFail) return ++ws.failed, q;
+          ++ws.decided[which - 1];
+        }
+      }
+    return -1;
   };
   for (size_t pos = first_valid; pos < n; ++pos) {
     if (emitted[pos]) continue;
@@ -461,32 +568,12 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
         continue;
       }
       int32_t blocker = -1;
-      if (size_t(p) != pos || stack.size() > 1) {
-        // A moved P: Qs before it in H that are still in the list are tested now.
-        const int xa = B.bx(H.x0[p]), xb = B.bx(H.x1[p]), ya = B.by(H.y0[p]), yb = B.by(H.y1[p]);
-        bool built = false;
-        for (int y = ya; y <= yb; ++y)
-          for (int x = xa; x <= xb; ++x) {
-            const size_t bin = size_t(y) * B.nx + x;
-            int64_t& c = cursor[bin];
-            while (c < B.start[bin + 1] && emitted[size_t(B.rank[size_t(c)])]) ++c;
-            for (int64_t k = c; k < B.start[bin + 1]; ++k) {
-              const int32_t q = B.rank[size_t(k)];
-              if (q >= p) break;
-              if (emitted[size_t(q)] || (blocker >= 0 && q >= blocker)) continue;
-              if (std::max(xa, B.bx(H.x0[q])) != x || std::max(ya, B.by(H.y0[q])) != y) continue;
-              if (!built) build_poly(m, size_t(H.id[p]), sp, tester.tol, P), built = true;
-              int which;
-              ++st.candidate_pairs;
-              if (tester.run(p, P, q, Q, which)) ++st.decided[which - 1];
-              else ++st.failed, blocker = q;
-            }
-          }
-      }
+      if (size_t(p) != pos || stack.size() > 1) blocker = blocker_before(p);
       if (blocker < 0) {
-        int64_t& k = resume[size_t(p)];
-        while (k < foff[size_t(p) + 1] && emitted[size_t(fq[size_t(k)])]) ++k;
-        if (k < foff[size_t(p) + 1]) blocker = fq[size_t(k)];
+        auto [a, e] = list_of(p, true);
+        int32_t& k = resume[size_t(p)];
+        while (a + k < e && emitted[size_t(a[k])]) ++k;
+        if (a + k < e) blocker = a[k];
       }
       if (blocker < 0) {
         emit(p);
@@ -494,8 +581,7 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
       } else if (tagged[size_t(blocker)]) {
         // A cycle: render first the one whose front-most Z is farther from the eye.
         ++st.cycles;
-        const int32_t first = H.front[size_t(blocker)] < H.front[size_t(p)] ? blocker : p;
-        emit(first);
+        emit(H.front[size_t(blocker)] < H.front[size_t(p)] ? blocker : p);
       } else {
         tagged[size_t(blocker)] = 1;
         ++st.moved;
