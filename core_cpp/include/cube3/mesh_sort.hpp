@@ -56,6 +56,8 @@ struct ScreenSpace {
   // World length of the ray through pixel centre (x, y) between screen depths
   // z_front >= z_back.
   double ray_length(double x, double y, double z_front, double z_back) const;
+  // World length per unit of depth along the ray through (x, y) (1 for parallel).
+  double ray_factor(double x, double y) const;
 };
 
 struct SortStats {

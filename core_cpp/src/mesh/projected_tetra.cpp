@@ -28,6 +28,7 @@ struct Tables {
   std::vector<float> alpha, beta;  // 1 - e^-x, (1 - e^-x)/x - e^-x
   std::vector<float> tab2;         // 1 - exp(-tau l) over (tau, l)
   double tau_max = 0, l_max = 1;
+  float inv_tau_max = 0, inv_l_max = 1;
   bool constant_tau = false;
   float tau0 = 0;
 
@@ -53,6 +54,8 @@ struct Tables {
       beta[i] = x < 1e-3 ? float(x / 2 - x * x / 3 + x * x * x / 8) : float(-std::expm1(-x) / x - e);
     }
     l_max = std::max(l_max_in, 1e-30);
+    inv_l_max = float(1.0 / l_max);
+    inv_tau_max = float(1.0 / std::max(tau_max, 1e-30));
     if (!constant_tau) {
       tab2.resize(size_t(kTab2) * kTab2);
       for (int i = 0; i < kTab2; ++i)
@@ -62,30 +65,30 @@ struct Tables {
     }
   }
 
-  LutEntry at(double u) const {
-    u = std::clamp(u, 0.0, 1.0) * kLut;
-    int i = std::min(int(u), kLut - 1);
-    const float f = float(u - i);
+  LutEntry at(float u) const {
+    u = std::clamp(u, 0.0f, 1.0f) * float(kLut);
+    const int i = std::min(int(u), kLut - 1);
+    const float f = u - float(i);
     const LutEntry& a = lut[i];
     const LutEntry& b = lut[i + 1];
     return {a.r + f * (b.r - a.r), a.g + f * (b.g - a.g), a.b + f * (b.b - a.b), a.tau + f * (b.tau - a.tau)};
   }
-  void exp_tables(double x, float& al, float& be) const {
-    if (x >= kExpMax) {
-      al = 1.0f, be = float(1.0 / x);
+  void exp_tables(float x, float& al, float& be) const {
+    if (!(x < float(kExpMax))) {
+      al = 1.0f, be = 1.0f / x;
       return;
     }
-    const double s = x * (kExp / kExpMax);
+    const float s = x * float(kExp / kExpMax);
     const int i = int(s);
-    const float f = float(s - i);
+    const float f = s - float(i);
     al = alpha[i] + f * (alpha[i + 1] - alpha[i]);
     be = beta[i] + f * (beta[i + 1] - beta[i]);
   }
-  float opacity2d(double tau, double l) const {
-    const double s = std::clamp(tau / std::max(tau_max, 1e-30), 0.0, 1.0) * (kTab2 - 1);
-    const double t = std::clamp(l / l_max, 0.0, 1.0) * (kTab2 - 1);
+  float opacity2d(float tau, float l) const {
+    const float s = std::clamp(tau * inv_tau_max, 0.0f, 1.0f) * float(kTab2 - 1);
+    const float t = std::clamp(l * inv_l_max, 0.0f, 1.0f) * float(kTab2 - 1);
     const int i = std::min(int(s), kTab2 - 2), j = std::min(int(t), kTab2 - 2);
-    const float fs = float(s - i), ft = float(t - j);
+    const float fs = s - float(i), ft = t - float(j);
     const float* r0 = &tab2[size_t(i) * kTab2 + j];
     const float* r1 = r0 + kTab2;
     return (1 - fs) * ((1 - ft) * r0[0] + ft * r0[1]) + fs * ((1 - ft) * r1[0] + ft * r1[1]);
@@ -103,22 +106,30 @@ struct TileCtx {
   const Tables& T;
   int x0, y0, x1, y1;  // tile pixel range [x0, x1) x [y0, y1)
   float* buf;          // kTile * kTile * 4
+  const float* ray_k;  // perspective: world length per unit depth of each pixel's ray
   int64_t fragments = 0;
 };
 
-// Canonical edge function: the same expression for an edge whichever triangle uses
-// it, so that a pixel centre on a shared edge goes to exactly one side.
-inline double edge_fn(const TVert& a, const TVert& b, double px, double py) {
-  const bool swap = (b.y < a.y) || (b.y == a.y && b.x < a.x);
-  const TVert& p = swap ? b : a;
-  const TVert& q = swap ? a : b;
-  const double e = (q.x - p.x) * (py - p.y) - (q.y - p.y) * (px - p.x);
-  return swap ? -e : e;
-}
-// Tie rule for a pixel centre exactly on an edge: of the two directions of an edge,
-// exactly one owns it.
-inline bool owns_zero(const TVert& a, const TVert& b) { return (a.y == b.y) ? (b.x < a.x) : (b.y > a.y); }
+// An edge function E(p) = A px + B py + C computed from the edge's end points in a
+// canonical order, so that two triangles sharing an edge evaluate it identically
+// (up to sign) and a pixel centre on it goes to exactly one of them.
+struct EdgeFn {
+  double A, B, C;
+  bool own_zero;  // tie rule: of the two directions of an edge, exactly one owns E == 0
+  EdgeFn(const TVert& a, const TVert& b) {
+    const bool swap = (b.y < a.y) || (b.y == a.y && b.x < a.x);
+    const TVert& p = swap ? b : a;
+    const TVert& q = swap ? a : b;
+    A = -(q.y - p.y), B = q.x - p.x, C = -(A * p.x + B * p.y);
+    if (swap) A = -A, B = -B, C = -C;
+    own_zero = (a.y == b.y) ? (b.x < a.x) : (b.y > a.y);
+  }
+  double at(double px, double py) const { return A * px + B * py + C; }
+};
 
+// Scan conversion of one Shirley-Tuchman triangle. Per pixel the front depth zf, the
+// thickness dz = zf - zb (screen units) and the front/back scalar(-times-depth) are
+// linear over the triangle, so they are evaluated as planes.
 template <bool Persp, bool ConstTau>
 void raster_triangle(TileCtx& C, TVert v0, TVert v1, TVert v2) {
   double area = (v1.x - v0.x) * (v2.y - v0.y) - (v1.y - v0.y) * (v2.x - v0.x);
@@ -129,42 +140,59 @@ void raster_triangle(TileCtx& C, TVert v0, TVert v1, TVert v2) {
   const int ya = std::max(C.y0, int(std::ceil(std::min({v0.y, v1.y, v2.y}) - 0.5)));
   const int yb = std::min(C.y1 - 1, int(std::floor(std::max({v0.y, v1.y, v2.y}) - 0.5)));
   if (xa > xb || ya > yb) return;
+  const EdgeFn e0(v1, v2), e1(v2, v0), e2(v0, v1);
+  // Attribute planes f(px, py) = f0 + fx px + fy py from the barycentric weights,
+  // re-centred on the tile's corner so that float keeps the precision.
   const double inv = 1.0 / area;
-  const bool t0 = owns_zero(v1, v2), t1 = owns_zero(v2, v0), t2 = owns_zero(v0, v1);
+  auto plane = [&](double a0, double a1, double a2, float& f0, float& fx, float& fy) {
+    const double gx = (a0 * e0.A + a1 * e1.A + a2 * e2.A) * inv;
+    const double gy = (a0 * e0.B + a1 * e1.B + a2 * e2.B) * inv;
+    const double g0 = (a0 * e0.C + a1 * e1.C + a2 * e2.C) * inv;
+    f0 = float(g0 + gx * C.x0 + gy * C.y0), fx = float(gx), fy = float(gy);
+  };
+  float zf0, zfx, zfy, dz0, dzx, dzy, sf0, sfx, sfy, sb0, sbx, sby;
+  plane(v0.zf, v1.zf, v2.zf, zf0, zfx, zfy);
+  plane(v0.zf - v0.zb, v1.zf - v1.zb, v2.zf - v2.zb, dz0, dzx, dzy);
+  plane(v0.sf, v1.sf, v2.sf, sf0, sfx, sfy);
+  plane(v0.sb, v1.sb, v2.sb, sb0, sbx, sby);
   const Tables& T = C.T;
+  const float k = float(C.ss.k), inv_k = float(1.0 / C.ss.k);
   for (int y = ya; y <= yb; ++y) {
     const double py = y + 0.5;
-    float* row = C.buf + (size_t(y - C.y0) * kTile - C.x0) * 4;
+    const float ly = float(y - C.y0) + 0.5f;
+    float* row = C.buf + size_t(y - C.y0) * kTile * 4;
+    const float* rk = C.ray_k + size_t(y - C.y0) * kTile;
     for (int x = xa; x <= xb; ++x) {
       const double px = x + 0.5;
-      const double e0 = edge_fn(v1, v2, px, py), e1 = edge_fn(v2, v0, px, py), e2 = edge_fn(v0, v1, px, py);
-      if (e0 < 0 || e1 < 0 || e2 < 0) continue;
-      if ((e0 == 0 && !t0) || (e1 == 0 && !t1) || (e2 == 0 && !t2)) continue;
-      const double l0 = e0 * inv, l1 = e1 * inv, l2 = 1.0 - l0 - l1;
-      const double zf = l0 * v0.zf + l1 * v1.zf + l2 * v2.zf;
-      const double zb = l0 * v0.zb + l1 * v1.zb + l2 * v2.zb;
-      const double sf = l0 * v0.sf + l1 * v1.sf + l2 * v2.sf;
-      const double sb = l0 * v0.sb + l1 * v1.sb + l2 * v2.sb;
-      double len, uf, ub;
+      const double a0 = e0.at(px, py), a1 = e1.at(px, py), a2 = e2.at(px, py);
+      if (a0 < 0 || a1 < 0 || a2 < 0) continue;
+      if ((a0 == 0 && !e0.own_zero) || (a1 == 0 && !e1.own_zero) || (a2 == 0 && !e2.own_zero)) continue;
+      const float lx = float(x - C.x0) + 0.5f;
+      const float dz = dz0 + dzx * lx + dzy * ly;
+      if (!(dz > 0)) continue;
+      const float zf = zf0 + zfx * lx + zfy * ly;
+      const float sf = sf0 + sfx * lx + sfy * ly, sb = sb0 + sbx * lx + sby * ly;
+      float len, uf, ub;
       if constexpr (Persp) {
-        len = C.ss.ray_length(px, py, zf, zb);
-        uf = sf / zf, ub = sb / zb;
+        const float zb = zf - dz;
+        const float r = 1.0f / (zf * zb);  // one division for 1/zf, 1/zb and the length
+        len = k * dz * r * rk[x - C.x0];
+        uf = sf * zb * r, ub = sb * zf * r;
       } else {
-        len = (zf - zb) / C.ss.k;
+        len = dz * inv_k;
         uf = sf, ub = sb;
       }
-      if (!(len > 0)) continue;
       const LutEntry F = T.at(uf), Bk = T.at(ub);
       float al, be;
       if constexpr (ConstTau) {
         T.exp_tables(T.tau0 * len, al, be);
       } else {
-        const double tau = 0.5 * (double(F.tau) + double(Bk.tau));
+        const float tau = 0.5f * (F.tau + Bk.tau);
         al = T.opacity2d(tau, len);
-        float a1;
-        T.exp_tables(tau * len, a1, be);
+        float a_unused;
+        T.exp_tables(tau * len, a_unused, be);
       }
-      float* o = row + size_t(x) * 4;
+      float* o = row + size_t(x - C.x0) * 4;
       const float keep = 1.0f - al;
       o[0] = F.r * al + (Bk.r - F.r) * be + keep * o[0];
       o[1] = F.g * al + (Bk.g - F.g) * be + keep * o[1];
@@ -374,12 +402,16 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
   st.constant_tau = T.constant_tau;
   std::vector<int64_t> frag(size_t(pool.size()), 0), c1(size_t(pool.size()), 0), c2(size_t(pool.size()), 0);
   pool.parallel_for(ntiles, 1, [&](size_t b, size_t e, int w) {
-    std::vector<float> buf(size_t(kTile) * kTile * 4);
+    std::vector<float> buf(size_t(kTile) * kTile * 4), rk(size_t(kTile) * kTile, 1.0f);
     for (size_t tile = b; tile < e; ++tile) {
       std::fill(buf.begin(), buf.end(), 0.0f);
       const int tx = int(tile % size_t(ntx)), ty = int(tile / size_t(ntx));
       TileCtx C{ss, T, tx * kTile, ty * kTile, std::min(width, (tx + 1) * kTile), std::min(height, (ty + 1) * kTile),
-                buf.data()};
+                buf.data(), rk.data()};
+      if (ss.perspective)
+        for (int y = C.y0; y < C.y1; ++y)
+          for (int x = C.x0; x < C.x1; ++x)
+            rk[size_t(y - C.y0) * kTile + size_t(x - C.x0)] = float(ss.ray_factor(x + 0.5, y + 0.5));
       for (int64_t k = tstart[tile]; k < tstart[tile + 1]; ++k) {
         const auto& q = tets[size_t(tlist[size_t(k)])];
         const Vec3 p[4] = {sp[size_t(q[0])], sp[size_t(q[1])], sp[size_t(q[2])], sp[size_t(q[3])]};

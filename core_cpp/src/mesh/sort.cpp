@@ -282,10 +282,15 @@ bool ScreenSpace::project(const Vec3& p, Vec3& s) const {
   return true;
 }
 
+double ScreenSpace::ray_factor(double x, double y) const {
+  if (!perspective) return 1.0;
+  const double a = (x - 0.5 * width) / focal, b = (y - 0.5 * height) / focal;
+  return std::sqrt(1.0 + a * a + b * b);
+}
+
 double ScreenSpace::ray_length(double x, double y, double zf, double zb) const {
   if (!perspective) return (zf - zb) / k;
-  const double a = (x - 0.5 * width) / focal, b = (y - 0.5 * height) / focal;
-  return (k / zb - k / zf) * std::sqrt(1.0 + a * a + b * b);
+  return (k / zb - k / zf) * ray_factor(x, y);
 }
 
 void transform_points(const Mesh& mesh, const ScreenSpace& ss, ThreadPool& pool, std::vector<Vec3>& out,
