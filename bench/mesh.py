@@ -1,0 +1,216 @@
+"""`cube3 bench mesh`: the mesh sort and projected tetrahedra against VTK.
+
+Meshes of 100k to 1.5M tetrahedra (a jittered grid of cubes, 5 tetrahedra each, with a
+smooth point scalar), one perspective view, one transfer function (linear colour,
+constant opacity per unit distance), 512^2 images, all in this process:
+
+- sort: our exact NNS sort (Device.sort_cells) against vtkCellCenterDepthSort (a full
+  traversal of its back-to-front batches), and their ratio (target <= 1.5);
+- render: our projected tetrahedra with a given order, and sort + render, against
+  vtkProjectedTetrahedraMapper and vtkUnstructuredGridVolumeRayCastMapper (offscreen,
+  same camera, same colours and extinction: those mappers read the opacity value as
+  extinction per unit distance, so they get tau = -ln(1 - a)), the speed-up
+  over the projected-tetrahedra mapper (target >= 10), and the PSNR of our image
+  against the VTK ray caster's (RGB over black);
+- the sort's statistics (pairs decided by each test, cycles).
+
+Times are medians over --repeat runs (VTK's mappers: their second render, the first
+one builds their data). The machine's load average is printed and stored: on a shared
+machine wall times grow with it, so compare the ratios of one run.
+
+    cube3 bench mesh            100k, 250k, 500k, 1M, 1.5M tetrahedra
+    cube3 bench mesh --quick    100k and 1M, fewer repeats, ray caster on 100k only
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cube3 import Camera, Device, TransferFunction
+from cube3.reference import psnr
+
+RESULTS = Path(__file__).resolve().parent / "results"
+COLOR = ((0.0, 0.95, 0.6, 0.1), (1.0, 0.1, 0.3, 0.95))
+
+
+def tet_grid(n_tets: int, seed: int = 0):
+    """About n_tets tetrahedra: m^3 jittered cubes of 5 tetrahedra, and a scalar 's'."""
+    import pyvista as pv
+
+    m = max(2, round((n_tets / 5) ** (1 / 3)))
+    grid = pv.ImageData(dimensions=(m + 1,) * 3, spacing=(1.0 / m,) * 3).cast_to_unstructured_grid().triangulate()
+    rng = np.random.default_rng(seed)
+    pts = np.asarray(grid.points).copy()
+    inner = np.all((pts > 1e-9) & (pts < 1 - 1e-9), axis=1)
+    pts[inner] += rng.uniform(-0.2 / m, 0.2 / m, (int(inner.sum()), 3))
+    grid.points = pts
+    grid.point_data["s"] = np.sin(6 * pts[:, 0]) * np.cos(5 * pts[:, 1]) + pts[:, 2]
+    return grid
+
+
+def opacity_per_unit() -> float:
+    return float(1 - np.exp(-2.0))  # optical depth about 2 across the unit cube
+
+
+def vtk_sort_ms(grid, cam: Camera, repeat: int) -> float:
+    import vtk
+
+    sorter = vtk.vtkCellCenterDepthSort()
+    sorter.SetInput(grid)
+    c = vtk.vtkCamera()
+    c.SetPosition(cam.position), c.SetFocalPoint(cam.focal_point), c.SetViewUp(cam.view_up)
+    c.SetViewAngle(cam.view_angle)
+    sorter.SetCamera(c)
+    sorter.SetDirectionToBackToFront()
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        sorter.InitTraversal()
+        n = 0
+        while (batch := sorter.GetNextCells()) is not None:
+            n += batch.GetNumberOfTuples()
+        times.append(1e3 * (time.perf_counter() - t))
+        assert n == grid.n_cells
+    return statistics.median(times)
+
+
+def vtk_render(grid, cam: Camera, size: int, mapper_name: str, lo: float, hi: float):
+    """(ms of the second render, RGB image float in [0, 1], row 0 at the top)."""
+    import vtk
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    rw = vtk.vtkRenderWindow()
+    rw.SetOffScreenRendering(1)
+    rw.SetSize(size, size)
+    ren = vtk.vtkRenderer()
+    ren.SetBackground(0, 0, 0)
+    rw.AddRenderer(ren)
+    mapper = getattr(vtk, mapper_name)()
+    mapper.SetInputData(grid)
+    ctf = vtk.vtkColorTransferFunction()
+    for x, r, g, b in COLOR:
+        ctf.AddRGBPoint(lo + x * (hi - lo), r, g, b)
+    # VTK's unstructured-grid mappers take the opacity value as the extinction per unit
+    # distance (alpha = 1 - exp(-a l)); ours is per unit distance as for volumes
+    # (alpha = 1 - (1 - a)^l, tau = -ln(1 - a)). Give VTK our tau so both render one field.
+    otf = vtk.vtkPiecewiseFunction()
+    tau = -np.log1p(-opacity_per_unit())
+    otf.AddPoint(lo, tau)
+    otf.AddPoint(hi, tau)
+    prop = vtk.vtkVolumeProperty()
+    prop.SetColor(ctf)
+    prop.SetScalarOpacity(otf)
+    prop.SetScalarOpacityUnitDistance(1.0)
+    prop.SetInterpolationTypeToLinear()
+    vol = vtk.vtkVolume()
+    vol.SetMapper(mapper)
+    vol.SetProperty(prop)
+    ren.AddVolume(vol)
+    c = ren.GetActiveCamera()
+    c.SetPosition(cam.position), c.SetFocalPoint(cam.focal_point), c.SetViewUp(cam.view_up)
+    c.SetViewAngle(cam.view_angle)
+    ren.ResetCameraClippingRange()
+    rw.Render()
+    t = time.perf_counter()
+    rw.Render()
+    ms = 1e3 * (time.perf_counter() - t)
+    w2i = vtk.vtkWindowToImageFilter()
+    w2i.SetInput(rw)
+    w2i.SetInputBufferTypeToRGB()
+    w2i.ReadFrontBufferOff()
+    w2i.Update()
+    img = vtk_to_numpy(w2i.GetOutput().GetPointData().GetScalars()).reshape(size, size, 3)[::-1] / 255.0
+    rw.Finalize()
+    return ms, img
+
+
+def run_size(dev: Device, n_tets: int, args) -> dict:
+    grid = tet_grid(n_tets)
+    mesh = dev.load_mesh(grid, "s")
+    cam = Camera.framing(mesh.bounds, azimuth=35, elevation=25, zoom=1.0)
+    lo, hi = mesh.scalar_range
+    tf = TransferFunction(color=COLOR, opacity=[(0, opacity_per_unit()), (1, opacity_per_unit())])
+    row = {"cells": mesh.n_cells, "tets": mesh.n_tets}
+    sort_ms, ids = [], None
+    for _ in range(args.repeat):
+        t = time.perf_counter()
+        ids = dev.sort_cells(mesh, cam)
+        sort_ms.append(1e3 * (time.perf_counter() - t))
+    row["sort_stats"] = dev.mesh_stats()["sort"]
+    row["sort_ms"] = statistics.median(sort_ms)
+    row["vtk_sort_ms"] = vtk_sort_ms(grid, cam, args.repeat)
+    render_ms, both_ms, cpu_ms = [], [], []
+    for _ in range(args.repeat):
+        t, c = time.perf_counter(), time.process_time()
+        img = dev.render_mesh(mesh, cam, args.size, args.size, transfer_function=tf, order=ids)
+        render_ms.append(1e3 * (time.perf_counter() - t))
+        cpu_ms.append(1e3 * (time.process_time() - c))
+        t = time.perf_counter()
+        dev.render_mesh(mesh, cam, args.size, args.size, transfer_function=tf)
+        both_ms.append(1e3 * (time.perf_counter() - t))
+    row["render_stats"] = dev.mesh_stats()["render"]
+    row["render_ms"], row["render_cpu_ms"] = statistics.median(render_ms), statistics.median(cpu_ms)
+    row["sort_render_ms"] = statistics.median(both_ms)
+    row["vtk_pt_ms"], _ = vtk_render(grid, cam, args.size, "vtkProjectedTetrahedraMapper", lo, hi)
+    if mesh.n_cells <= args.raycast_max:
+        row["vtk_rc_ms"], rc = vtk_render(grid, cam, args.size, "vtkUnstructuredGridVolumeRayCastMapper", lo, hi)
+        row["psnr_vs_vtk_rc"] = psnr(img[..., :3], rc)
+    return row
+
+
+def fmt(v, spec=".0f"):
+    return "-" if v is None else format(v, spec)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="cube3 bench mesh", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="100k and 1M tetrahedra, 2 repeats")
+    p.add_argument("--sizes", help="comma-separated tetrahedron counts (default 100k..1.5M)")
+    p.add_argument("--size", type=int, default=512, help="image side (default 512)")
+    p.add_argument("--repeat", type=int, default=None, help="runs per measurement (default 3, quick 2)")
+    p.add_argument("--raycast-max", type=int, default=None,
+                   help="largest mesh for the (slow) VTK ray caster (default 250k, quick 100k)")
+    p.add_argument("--threads", type=int, default=None, help="device threads (default: all cores)")
+    p.add_argument("--out", help="JSON path (default bench/results/mesh-<time>.json)")
+    args = p.parse_args(argv)
+    sizes = ([int(float(s)) for s in args.sizes.split(",")] if args.sizes else
+             [100_000, 1_000_000] if args.quick else [100_000, 250_000, 500_000, 1_000_000, 1_500_000])
+    args.repeat = args.repeat or (2 if args.quick else 3)
+    args.raycast_max = args.raycast_max or (120_000 if args.quick else 260_000)
+    dev = Device(threads=args.threads)
+    load = os.getloadavg()
+    print(f"cube3 bench mesh: {args.size}^2 images, {dev.threads} threads, load average "
+          f"{' '.join(f'{x:.2f}' for x in load)}")
+    rows = []
+    head = (f"{'tets':>9} {'sort':>7} {'vtkSort':>7} {'ratio':>5} {'render':>7} {'cpu':>7} {'sort+r':>7} "
+            f"{'vtkPT':>7} {'x PT':>5} {'vtkRC':>7} {'PSNR':>5}  cycles  moved")
+    print(head)
+    for n in sizes:
+        r = run_size(dev, n, args)
+        rows.append(r)
+        print(f"{r['tets']:>9} {fmt(r['sort_ms']):>7} {fmt(r['vtk_sort_ms']):>7} "
+              f"{r['sort_ms'] / r['vtk_sort_ms']:>5.2f} {fmt(r['render_ms']):>7} {fmt(r['render_cpu_ms']):>7} "
+              f"{fmt(r['sort_render_ms']):>7} {fmt(r['vtk_pt_ms']):>7} {r['vtk_pt_ms'] / r['sort_render_ms']:>5.1f} "
+              f"{fmt(r.get('vtk_rc_ms')):>7} {fmt(r.get('psnr_vs_vtk_rc'), '.1f'):>5}  "
+              f"{r['sort_stats']['cycles']:>6} {r['sort_stats']['moved']:>6}", flush=True)
+    print("ms, wall clock (cpu: process CPU time of our render, both threads); ratio = sort / vtkSort "
+          "(target <= 1.5); x PT = vtkPT / (sort + render) (target >= 10); PSNR of our image against "
+          f"the VTK ray caster (RGB over black). Load average now {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    result = {"args": vars(args), "threads": dev.threads, "load_before": load, "load_after": os.getloadavg(),
+              "rows": rows}
+    out = Path(args.out) if args.out else RESULTS / f"mesh-{time.strftime('%Y%m%d-%H%M%S')}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1, default=float))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
