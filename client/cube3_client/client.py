@@ -168,6 +168,44 @@ class AsyncClient:
         return await self.render_stub.UploadVolume(messages(), timeout=max(self.timeout, raw.nbytes / 50e6),
                                                    metadata=self._metadata)
 
+    async def upload_mesh(self, name: str, grid_or_path, scalars: str | None = None,
+                          chunk_bytes: int | None = None) -> pb.DatasetInfo:
+        """Device.load_mesh on the server: a .vtu/.vtk file or a pyvista UnstructuredGrid (sent as .vtu)."""
+        import os
+        import tempfile
+
+        sid = await self.session()
+        if isinstance(grid_or_path, (str, os.PathLike)):
+            path = os.fspath(grid_or_path)
+            with open(path, "rb") as f:
+                data = f.read()
+            fmt = pb.MESH_FORMAT_VTK if path.lower().endswith(".vtk") else pb.MESH_FORMAT_VTU
+        else:
+            with tempfile.TemporaryDirectory() as d:
+                p = os.path.join(d, "mesh.vtu")
+                grid_or_path.save(p)
+                with open(p, "rb") as f:
+                    data = f.read()
+            fmt = pb.MESH_FORMAT_VTU
+        hdr = pb.MeshHeader(session_id=sid, name=name, format=fmt, total_bytes=len(data),
+                            crc32c=google_crc32c.value(data), scalars=scalars or "")
+        step = chunk_bytes or (self.limits.max_chunk_bytes if self.limits else DEFAULT_CHUNK)
+
+        def messages():
+            yield pb.UploadMeshRequest(header=hdr)
+            for i in range(0, len(data), step):
+                yield pb.UploadMeshRequest(chunk=data[i:i + step])
+
+        return await self.render_stub.UploadMesh(messages(), timeout=self.timeout, metadata=self._metadata)
+
+    async def sort_cells(self, dataset: str, camera) -> np.ndarray:
+        """Device.sort_cells on the server: cell ids back to front."""
+        sid = await self.session()
+        r = await self.render_stub.SortCells(pb.SortCellsRequest(session_id=sid, dataset=dataset,
+                                                                 camera=camera_message(camera)),
+                                             timeout=self.timeout, metadata=self._metadata)
+        return np.asarray(r.cell_ids, np.int64)
+
     async def load_volume(self, name: str, path: str) -> pb.DatasetInfo:
         """Device.load_volume(path) for a file under the server's data root."""
         sid = await self.session()
@@ -438,6 +476,12 @@ class Client:
 
     def upload_volume(self, name, array, **kwargs) -> pb.DatasetInfo:
         return self._lt.run(self._async.upload_volume(name, array, **kwargs))
+
+    def upload_mesh(self, name, grid_or_path, **kwargs) -> pb.DatasetInfo:
+        return self._lt.run(self._async.upload_mesh(name, grid_or_path, **kwargs))
+
+    def sort_cells(self, dataset, camera) -> np.ndarray:
+        return self._lt.run(self._async.sort_cells(dataset, camera))
 
     def load_volume(self, name, path) -> pb.DatasetInfo:
         return self._lt.run(self._async.load_volume(name, path))

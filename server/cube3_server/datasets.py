@@ -19,7 +19,7 @@ import cube3
 from cube3.v1 import render_pb2 as pb
 
 from . import params as P
-from .errors import AlreadyExists, FailedPrecondition, InvalidArgument, NotFound, PermissionDenied
+from .errors import AlreadyExists, FailedPrecondition, InvalidArgument, NotFound, PermissionDenied, ResourceExhausted
 
 
 class Dataset:
@@ -111,6 +111,34 @@ class Dataset:
                               recorded_steps=steps, live_step=self.live_step)
 
 
+class MeshDataset(Dataset):
+    """An unstructured grid (cube3 Mesh): rendered with projected tetrahedra, sorted with NNS."""
+
+    def __init__(self, name: str, mesh, *, owner: str | None = None, nbytes: int = 0):
+        self.name = name
+        self.mesh = mesh
+        self.volume = None
+        self.time_series = False
+        self.owner = owner
+        self.recorder = None
+        self.nbytes = nbytes
+        self.live_step = -1
+        self.version = 0
+        self._lock = threading.Lock()
+        self._steps = {0: -1}
+        self._listeners = set()
+        self._rendered = asyncio.Event()
+        self._seen = {}
+
+    def commit_step(self, step, data):
+        raise InvalidArgument(f"dataset {self.name!r} is a mesh; it takes no time steps")
+
+    def info(self) -> pb.DatasetInfo:
+        return pb.DatasetInfo(name=self.name, mesh=True, n_cells=self.mesh.n_cells, n_points=self.mesh.n_points,
+                              bounds=list(self.mesh.bounds), scalar_min=self.mesh.scalar_range[0],
+                              scalar_max=self.mesh.scalar_range[1], live_step=-1)
+
+
 class DatasetRegistry:
     """Server-wide dataset names; waiters can wait for a name to appear."""
 
@@ -200,6 +228,66 @@ class Upload:
             raise InvalidArgument(f"header.crc32c = {self.header.crc32c:#010x} but the bytes have CRC-32C "
                                   f"{self.crc:#010x}; nothing was kept")
         return np.frombuffer(self.buf, dtype=self.dtype).reshape(self.shape)
+
+
+@dataclass
+class MeshUpload:
+    """The file bytes of an UploadMesh stream (VTU / legacy VTK), checked as they arrive."""
+
+    header: pb.MeshHeader
+    max_chunk: int
+    max_bytes: int
+    buf: bytearray = field(default_factory=bytearray, repr=False)
+    crc: int = 0
+
+    def __post_init__(self):
+        P.dataset_name("header.name", self.header.name)
+        if self.header.total_bytes > self.max_bytes:
+            raise ResourceExhausted(f"header.total_bytes = {self.header.total_bytes} exceeds the session's "
+                                    f"remaining {self.max_bytes} bytes")
+
+    def add(self, chunk: bytes) -> None:
+        if len(chunk) > self.max_chunk:
+            raise InvalidArgument(f"chunk of {len(chunk)} bytes exceeds max_chunk_bytes = {self.max_chunk}")
+        if len(self.buf) + len(chunk) > self.header.total_bytes:
+            raise InvalidArgument(f"upload sends more than header.total_bytes = {self.header.total_bytes} bytes")
+        self.buf += chunk
+        self.crc = google_crc32c.extend(self.crc, chunk)
+
+    def finish(self) -> bytes:
+        if len(self.buf) != self.header.total_bytes:
+            raise InvalidArgument(f"upload ended after {len(self.buf)} of header.total_bytes = "
+                                  f"{self.header.total_bytes} bytes")
+        if self.crc != self.header.crc32c:
+            raise InvalidArgument(f"header.crc32c = {self.header.crc32c:#010x} but the bytes have CRC-32C "
+                                  f"{self.crc:#010x}; nothing was kept")
+        return bytes(self.buf)
+
+
+def grid_from_arrays(a: pb.MeshArrays):
+    """A pyvista UnstructuredGrid from MeshArrays, with the sizes checked."""
+    import pyvista as pv
+
+    pts = np.asarray(a.points, np.float64)
+    if pts.size == 0 or pts.size % 3:
+        raise InvalidArgument(f"arrays.points has {pts.size} values; expected 3 per point")
+    pts = pts.reshape(-1, 3)
+    types = np.asarray(a.cell_types, np.uint8)
+    offsets = np.asarray(a.offsets, np.int64)
+    conn = np.asarray(a.connectivity, np.int64)
+    if offsets.size != types.size + 1 or types.size == 0:
+        raise InvalidArgument(f"arrays.offsets has {offsets.size} values; expected len(cell_types) + 1 = "
+                              f"{types.size + 1} (and at least one cell)")
+    if offsets[0] != 0 or offsets[-1] != conn.size or np.any(np.diff(offsets) <= 0):
+        raise InvalidArgument("arrays.offsets must start at 0, increase, and end at len(connectivity)")
+    if conn.size and (conn.min() < 0 or conn.max() >= len(pts)):
+        raise InvalidArgument(f"arrays.connectivity has point ids outside 0..{len(pts) - 1}")
+    if len(a.scalars) != len(pts):
+        raise InvalidArgument(f"arrays.scalars has {len(a.scalars)} values; expected one per point ({len(pts)})")
+    cells = np.concatenate([np.concatenate([[e - b], conn[b:e]]) for b, e in zip(offsets[:-1], offsets[1:])])
+    grid = pv.UnstructuredGrid(cells.astype(np.int64), types, pts)
+    grid.point_data["scalars"] = np.asarray(a.scalars, np.float64)
+    return grid
 
 
 def scalar_range_of(msg, data: np.ndarray, prefix: str) -> tuple[float, float]:

@@ -18,7 +18,8 @@ from cube3.v1 import render_pb2 as pb
 
 from . import params as P
 from .config import ServerConfig
-from .datasets import Dataset, DatasetRegistry, Upload, builtin_shell, confine, scalar_range_of
+from .datasets import (Dataset, DatasetRegistry, MeshDataset, MeshUpload, Upload, builtin_shell, confine,
+                       grid_from_arrays, scalar_range_of)
 from .errors import InvalidArgument, NotFound
 from .rendering import Rendered, Renderer
 from .sessions import Session, SessionManager
@@ -110,6 +111,49 @@ class Host:
         session.datasets.add(ds.name)
         return ds
 
+    async def upload_mesh(self, header: pb.MeshHeader, chunks) -> Dataset:
+        """Device.load_mesh over the wire: .vtu/.vtk bytes (checked like volumes) or arrays."""
+        import os
+
+        session = self.session(header.session_id)
+        self.datasets.check_free(header.name)
+        fmt = P.enum_value("header.format", header.format,
+                           {pb.MESH_FORMAT_VTU: ".vtu", pb.MESH_FORMAT_VTK: ".vtk", pb.MESH_FORMAT_ARRAYS: None},
+                           pb.MeshFormat)
+        scalars = header.scalars or None
+        if fmt is None:
+            P.dataset_name("header.name", header.name)
+            async for _ in chunks:
+                raise InvalidArgument("MESH_FORMAT_ARRAYS takes no chunks")
+            grid = grid_from_arrays(header.arrays)
+            nbytes = header.arrays.ByteSize()
+            mesh = await asyncio.to_thread(self.renderer.loader.load_mesh, grid, scalars)
+        else:
+            up = MeshUpload(header, self.limits.max_chunk_bytes,
+                            self.limits.max_session_bytes - session.bytes_held)
+            async for chunk in chunks:
+                up.add(chunk)
+            data = up.finish()
+            nbytes = len(data)
+            fd, path = tempfile.mkstemp(suffix=fmt, prefix="cube3-mesh-")
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(data)
+                mesh = await asyncio.to_thread(self.renderer.loader.load_mesh, path, scalars)
+            finally:
+                os.unlink(path)
+        self.sessions.reserve(session, nbytes, f"mesh {header.name!r}")
+        ds = self.datasets.add(MeshDataset(header.name, mesh, owner=session.id, nbytes=nbytes))
+        session.datasets.add(ds.name)
+        return ds
+
+    async def sort_cells(self, session_id: str, name: str, camera) -> tuple[np.ndarray, float]:
+        self.session(session_id)
+        ds = self.datasets.get(name)
+        if ds.volume is not None:
+            raise InvalidArgument(f"dataset {name!r} is a volume; SortCells takes a mesh")
+        return await self.renderer.sort_cells(ds.mesh, camera)
+
     async def load_path(self, session_id: str, name: str, path: str) -> Dataset:
         session = self.session(session_id)
         P.dataset_name("name", name)
@@ -134,6 +178,10 @@ class Host:
     # ------------------------------------------------------------ frames
     async def volume_for(self, ds: Dataset, step: int | None) -> tuple[cube3.Volume, Dataset | None]:
         """The live volume, or a recorded step loaded from disk (kept in a small LRU cache)."""
+        if ds.volume is None:  # a mesh
+            if step is not None:
+                raise InvalidArgument(f"time_step = {step}: dataset {ds.name!r} is a mesh, not a time series")
+            return ds.mesh, ds
         if step is None:
             return ds.volume, ds
         if ds.recorder is None:

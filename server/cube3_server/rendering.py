@@ -9,6 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cube3
+import numpy as np
 
 from .encoders import encode
 from cube3.v1 import render_pb2 as pb
@@ -55,19 +56,32 @@ class Renderer:
             dev = self._local.device = cube3.Device(engine=self.engine, threads=self._threads)
         return dev
 
-    def render_sync(self, volume: cube3.Volume, view: View) -> Rendered:
+    def render_sync(self, target, view: View) -> Rendered:
+        """target: a cube3 Volume (ray casting) or a cube3 Mesh (projected tetrahedra)."""
         dev = self._device()
         t0 = time.perf_counter()
-        img = dev.render(volume, view.camera, view.width, view.height, **view.kwargs)
-        version = int(dev.stats().get("volume_version", volume.version))
+        if isinstance(target, cube3.Volume):
+            img = dev.render(target, view.camera, view.width, view.height, **view.kwargs)
+            version = int(dev.stats().get("volume_version", target.version))
+        else:
+            img = dev.render_mesh(target, view.camera, view.width, view.height,
+                                  transfer_function=view.kwargs["transfer_function"])
+            version = 0
         t1 = time.perf_counter()
         data = encode(img, view.format, view.quality)
         t2 = time.perf_counter()
         return Rendered(data, view.width, view.height, view.format, view.quality, version,
                         (t1 - t0) * 1e3, (t2 - t1) * 1e3)
 
-    async def render(self, volume: cube3.Volume, view: View) -> Rendered:
-        return await asyncio.get_running_loop().run_in_executor(self._pool, self.render_sync, volume, view)
+    async def render(self, target, view: View) -> Rendered:
+        return await asyncio.get_running_loop().run_in_executor(self._pool, self.render_sync, target, view)
+
+    async def sort_cells(self, mesh, camera) -> tuple[np.ndarray, float]:
+        def sort():
+            t0 = time.perf_counter()
+            ids = self._device().sort_cells(mesh, camera)
+            return ids, (time.perf_counter() - t0) * 1e3
+        return await asyncio.get_running_loop().run_in_executor(self._pool, sort)
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)

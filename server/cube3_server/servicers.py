@@ -52,6 +52,14 @@ def adapt(fn):
     return unary
 
 
+async def _chunks(it, rpc: str):
+    """The data chunks after an upload's header."""
+    async for msg in it:
+        if msg.WhichOneof("part") != "chunk":
+            raise InvalidArgument(f"only the first {rpc} message may be a header")
+        yield msg.chunk
+
+
 class RenderServicer(render_pb2_grpc.RenderServiceServicer):
     def __init__(self, host):
         self.host = host
@@ -72,15 +80,19 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
     @adapt
     async def UploadVolume(self, request_iterator, context):
         it, header = await P.first_message(request_iterator, "part", "header", "UploadVolume")
-
-        async def chunks():
-            async for msg in it:
-                if msg.WhichOneof("part") != "chunk":
-                    raise InvalidArgument("only the first UploadVolume message may be a header")
-                yield msg.chunk
-
-        ds = await self.host.upload(header, chunks())
+        ds = await self.host.upload(header, _chunks(it, "UploadVolume"))
         return ds.info()
+
+    @adapt
+    async def UploadMesh(self, request_iterator, context):
+        it, header = await P.first_message(request_iterator, "part", "header", "UploadMesh")
+        return (await self.host.upload_mesh(header, _chunks(it, "UploadMesh"))).info()
+
+    @adapt
+    async def SortCells(self, request, context):
+        cam = P.camera(request.camera, "camera")
+        ids, ms = await self.host.sort_cells(request.session_id, request.dataset, cam)
+        return pb.SortCellsResponse(cell_ids=ids.tolist(), sort_ms=ms)
 
     @adapt
     async def LoadVolume(self, request, context):

@@ -1,0 +1,77 @@
+"""Meshes over gRPC: UploadMesh (.vtu bytes and arrays), Render with projected tetrahedra, SortCells."""
+import grpc
+import numpy as np
+import pytest
+
+import cube3
+from cube3.v1 import render_pb2 as pb, render_pb2_grpc
+from cube3_client.client import Client
+from mesh_cases import delaunay, mixed_cells, new_rng, random_camera
+
+
+@pytest.fixture(scope="module")
+def client(request):
+    from conftest import ServerProcess
+
+    srv = ServerProcess()
+    request.addfinalizer(srv.stop)
+    c = Client(srv.address)
+    request.addfinalizer(c.close)
+    c.wait_ready()
+    return c
+
+
+def test_uploaded_mesh_renders_like_the_device_and_sorts_every_cell_once(client, tmp_path):
+    rng, seed = new_rng()
+    print("seed", seed)
+    grid = delaunay(rng, n=200)
+    info = client.upload_mesh("tets", grid)
+    assert info.mesh and info.n_cells == grid.n_cells
+    cam = random_camera(rng, grid.bounds)
+    ids = client.sort_cells("tets", cam)
+    assert sorted(ids.tolist()) == list(range(grid.n_cells)), "SortCells must return every cell id once"
+    dev = cube3.Device()
+    mesh = dev.load_mesh(grid)
+    assert np.array_equal(ids, dev.sort_cells(mesh, cam))
+    tf = cube3.TransferFunction(color=[(0, 0.2, 0.4, 1), (1, 1, 0.5, 0)], opacity=[(0, 0.5), (1, 2 / 3)])
+    f = client.render("tets", cam, 48, 40, transfer_function=tf, encoding="exr_float")
+    local = dev.render_mesh(mesh, cam, 48, 40, transfer_function=tf)
+    err = np.abs(f.image() - local).max()
+    assert err < 1e-6, f"served frame differs from the device's by {err} (bound 1e-6: the same renderer)"
+    assert local[..., 3].max() > 0
+
+
+def test_mesh_as_arrays_and_in_a_stream(client):
+    rng, seed = new_rng()
+    print("seed", seed)
+    grid = mixed_cells(rng)
+    conn, offsets = grid.cell_connectivity, grid.cell_offsets
+    arrays = pb.MeshArrays(points=grid.points.ravel().tolist(), cell_types=grid.celltypes.tolist(),
+                           offsets=offsets.tolist(), connectivity=conn.tolist(),
+                           scalars=grid.point_data[grid.point_data.keys()[0]].tolist())
+    with grpc.insecure_channel(client.aio.address) as ch:
+        stub = render_pb2_grpc.RenderServiceStub(ch)
+        hdr = pb.MeshHeader(session_id=client.session_id, name="mixed", format=pb.MESH_FORMAT_ARRAYS, arrays=arrays)
+        info = stub.UploadMesh(iter([pb.UploadMeshRequest(header=hdr)]), timeout=30)
+        assert info.n_cells == grid.n_cells
+        bad = pb.MeshHeader(session_id=client.session_id, name="bad", format=pb.MESH_FORMAT_ARRAYS,
+                            arrays=pb.MeshArrays(points=[0, 0, 0, 1], cell_types=[10], offsets=[0, 4],
+                                                 connectivity=[0, 1, 2, 3]))
+        with pytest.raises(grpc.RpcError) as err:
+            stub.UploadMesh(iter([pb.UploadMeshRequest(header=bad)]), timeout=30)
+        assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT and "points" in err.value.details()
+        hdr = pb.MeshHeader(session_id=client.session_id, name="vtu-bad", format=pb.MESH_FORMAT_VTU,
+                            total_bytes=10, crc32c=1)
+        with pytest.raises(grpc.RpcError) as err:
+            stub.UploadMesh(iter([pb.UploadMeshRequest(header=hdr), pb.UploadMeshRequest(chunk=bytes(10))]),
+                            timeout=30)
+        assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT and "crc32c" in err.value.details()
+    ids = client.sort_cells("mixed", random_camera(rng, grid.bounds))
+    assert sorted(ids.tolist()) == list(range(grid.n_cells))
+    cam = random_camera(rng, grid.bounds)
+    with client.stream("mixed", cam, 32, 32, encoding="rgba8") as s:
+        f = s.next(30)
+        assert (f.width, f.time_step) == (32, -1)
+    with pytest.raises(grpc.RpcError) as err:
+        client.sort_cells("shell", cam)
+    assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT
