@@ -97,3 +97,28 @@ def test_mpirun_four_ranks_equal_single_process(tmp_path, mode):
         np.testing.assert_allclose(outs[4], outs[1], atol=1e-6)
     else:
         np.testing.assert_array_equal(outs[4], outs[1])
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="OpenMPI (mpirun) not installed")
+def test_cli_render_mpi_gives_the_same_picture(tmp_path):
+    """`cube3 render FILE --mpi 4`: the ranks read their bricks straight from the raw file."""
+    pytest.importorskip("mpi4py")
+    from cube3.image_io import read_image
+
+    n = 36
+    z, y, x = np.mgrid[:n, :n, :n] / (n - 1) - 0.5
+    vol = (np.exp(-((np.sqrt(x * x + y * y + z * z) - 0.3) ** 2) / 0.005) * 60000).astype(np.uint16)
+    raw = tmp_path / "shell.raw"
+    vol.tofile(raw)
+    imgs = {}
+    for ranks in (0, 4):
+        out = tmp_path / f"o{ranks}.exr"
+        r = subprocess.run([sys.executable, "-m", "cube3.cli", "render", str(raw), "--dims", f"{n}x{n}x{n}",
+                            "--dtype", "uint16", "-o", str(out), "--size", "64x48", "--azimuth", "30",
+                            "--elevation", "20", "--shading", "--mpi", str(ranks)],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stdout + r.stderr
+        imgs[ranks] = read_image(out)
+    assert imgs[4][..., 3].max() > 0.5
+    # against the fast engine (float, LUT classification) in one process
+    assert psnr(imgs[4], imgs[0]) >= 50

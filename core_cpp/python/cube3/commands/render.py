@@ -23,6 +23,7 @@ EXAMPLE = """examples:
   cube3 render beating.nii.gz -o beat.gif --time all            # 4D playback (also a folder of steps)
   cube3 render head.vti -o 'frames/f_####.png' --orbit 36       # a numbered image sequence
   cube3 render head.vti -o v.png --camera "position=0,-400,0 focal_point=0,0,0 view_up=0,0,1"
+  cube3 render scan.raw --dims 512x512x512 --dtype uint16 -o scan.png --mpi 4   # 4 MPI ranks
 
 inputs: .vti .vtk .vtr .nrrd .nhdr .mha .mhd .nii .nii.gz, DICOM folders, multi-page TIFF,
   numbered PNG/TIFF/EXR slices, raw (--dims/--dtype), folders of steps (4D).
@@ -81,6 +82,8 @@ def register(sub) -> None:
     remote.add_argument("--server", metavar="HOST:PORT", help="render one frame on a cube3 server")
     remote.add_argument("--token", help="bearer token for --server (or set CUBE3_TOKEN)")
     data.add_argument("--time", default="0", help="time step of a 4D dataset, or 'all' for a playback")
+    p.add_argument("--mpi", type=int, default=0, metavar="N",
+                   help="render on N local MPI ranks (sort-last, cube3.parallel); the same picture")
     anim = p.add_argument_group("animation")
     anim.add_argument("--orbit", type=int, default=0, metavar="N", help="N frames of a 360-degree orbit")
     anim.add_argument("--fps", type=float, default=24.0, help="movie frame rate (default 24)")
@@ -157,14 +160,22 @@ def make_camera(bounds, args):
                         parse_camera(args.camera) if args.camera else None)
 
 
+def raw_layout(args):
+    from .. import io
+
+    if not (args.dims or args.dtype):
+        return None
+    if not (args.dims and args.dtype):
+        raise ValueError("raw files need both --dims NXxNYxNZ and --dtype")
+    return io.RawLayout(io.parse_dims(args.dims), args.dtype, args.endian, args.offset)
+
+
 def load_input(args):
     from .. import io
 
-    raw = None
-    if args.dims or args.dtype:
-        if not (args.dims and args.dtype):
-            raise ValueError("raw files need both --dims NXxNYxNZ and --dtype")
-        raw = io.RawLayout(io.parse_dims(args.dims), args.dtype, args.endian, args.offset)
+    if args.mpi < 0:
+        raise ValueError(f"--mpi {args.mpi} must be a positive number of ranks")
+    raw = raw_layout(args)
     spacing = io.parse_vec3("--spacing", args.spacing) if args.spacing else None
     origin = io.parse_vec3("--origin", args.origin) if args.origin else None
     return io.load(args.input, raw=raw, spacing=spacing, origin=origin, scalars=args.scalars)
@@ -324,7 +335,13 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
                     vol.commit()
                     shown_step = step
                 cam = base.orbit(az, 0.0) if az else base
-                img = dev.render(vol, cam, width, height, mode=mode, transfer_function=tf, shading=shading)
+                if args.mpi:
+                    from ..parallel.launch import render_file_mpi
+
+                    img = render_file_mpi(args.mpi, vf, step, vol, cam, width, height, mode=mode,
+                                          transfer_function=tf, shading=shading, raw=raw_layout(args))
+                else:
+                    img = dev.render(vol, cam, width, height, mode=mode, transfer_function=tf, shading=shading)
                 if background is not None:
                     img = over_background(img, background)
                 if args.colorbar:

@@ -138,7 +138,8 @@ def main(argv=None) -> int:
     ap.add_argument("input")
     ap.add_argument("-o", "--output", required=True, help=".npy (float RGBA) or an image file")
     ap.add_argument("--dims", type=int, nargs=3, metavar=("NX", "NY", "NZ"))
-    ap.add_argument("--dtype", default=None)
+    ap.add_argument("--dtype", default=None, help="raw files: numpy dtype (e.g. '<u2')")
+    ap.add_argument("--offset", type=int, default=0, help="raw files: header bytes")
     ap.add_argument("--spacing", type=float, nargs=3, default=(1.0, 1.0, 1.0))
     ap.add_argument("--mode", default="composite")
     ap.add_argument("--size", default="256x256")
@@ -152,7 +153,7 @@ def main(argv=None) -> int:
     ap.add_argument("--timings", help="write per-rank timings (JSON) here")
     args = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
-    shape, load = brick_loader(args.input, dims=args.dims, dtype=args.dtype)
+    shape, load = brick_loader(args.input, dims=args.dims, dtype=args.dtype, offset=args.offset)
     renderer = reference_renderer if args.renderer == "reference" else None
     if args.spec:
         with open(args.spec) as f:
@@ -165,6 +166,10 @@ def main(argv=None) -> int:
         spacing, origin = tuple(spec.get("spacing", args.spacing)), tuple(spec.get("origin", (0, 0, 0)))
         kw = {k: spec[k] for k in ("shading", "sample_distance", "gradient", "depth_cue_weight",
                                    "opaque_threshold") if k in spec}
+        if isinstance(kw.get("shading"), dict):
+            from ..device import Shading
+
+            kw["shading"] = Shading(**kw["shading"])
         out, timing = render_mpi(comm, load, shape, cam, w, h, spacing=spacing, origin=origin, renderer=renderer,
                                  mode=spec.get("mode", "composite"), scalar_range=spec.get("scalar_range"),
                                  transfer_function=tf, **kw)
