@@ -2,6 +2,10 @@
 # Sources are found by folder (src/<unit>/*.cpp); files ending in _test.cpp are
 # GoogleTest units, and files ending in _avx2.cpp / _avx512.cpp are compiled for
 # that instruction set only and reached through runtime dispatch.
+cmake_minimum_required(VERSION 3.20)
+if(CMAKE_SOURCE_DIR STREQUAL CMAKE_CURRENT_SOURCE_DIR)
+  project(cube3core LANGUAGES CXX)  # built on its own for ctest
+endif()
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
@@ -12,8 +16,10 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 find_package(Threads REQUIRED)
 
-set(CUBE3_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter PARENT_SCOPE)
 set(CUBE3_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
+if(NOT CMAKE_SOURCE_DIR STREQUAL CMAKE_CURRENT_SOURCE_DIR)
+  set(CUBE3_WARNINGS ${CUBE3_WARNINGS} PARENT_SCOPE)  # for the pybind11 module in the root build
+endif()
 
 option(CUBE3_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 if(CUBE3_SANITIZE)
