@@ -238,3 +238,22 @@ def test_bridge_checks_what_a_page_sends():
     for preset in ("mr-brain", "ct-bone", "mip-grey", "labels"):
         look = look_for(info, View(preset=preset))
         assert look["transfer_function"].table2d is None  # the wire carries 1D functions
+
+
+def test_standalone_viewer_beside_a_server(server):
+    """python -m cube3_server.web --server HOST:PORT (the compose 'web' service) serves the page."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "cube3_server.web", "--server", server.address, "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = proc.stdout.readline()
+        m = re.search(r"web viewer on http://[\d.]+:(\d+)/ \(server ", line)
+        assert m, line + (proc.stdout.read() if proc.poll() is not None else "")
+        with urllib.request.urlopen(f"http://127.0.0.1:{m.group(1)}/healthz", timeout=10) as r:
+            assert r.read() == b"ok"
+    finally:
+        proc.terminate()
+        assert proc.wait(20) == 0
+        proc.stdout.close()

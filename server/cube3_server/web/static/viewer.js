@@ -51,6 +51,7 @@
     const msg = JSON.parse(ev.data);
     if (msg.type === "info") {
       state.steps = msg.steps;
+      if (state.frames === 0) $("status").textContent = msg.time_series && !msg.steps.length ? "waiting for the first step" : "";
       fillSelect($("mode"), msg.modes, state.view.mode);
       fillSelect($("preset"), msg.presets, state.view.preset);
       const t = $("time");
