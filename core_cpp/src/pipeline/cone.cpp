@@ -20,14 +20,17 @@ ConeSample vcu(VcuOp op, const ConeSample& L, const ConeSample& R, double w) {
       if (!L.valid) return R;
       if (!R.valid) return L;
       return L.value > R.value ? R : L;
-    case VcuOp::WeightedSum: {
+    case VcuOp::WeightedSum: {  // an empty input contributes nothing (but keeps its place)
       ConeSample o;
-      for (int k = 0; k < 3; ++k) o.c[k] = float(L.c[k] + w * R.c[k]);
-      o.a = float(L.a + w * R.a);
+      const float l = L.valid ? 1.f : 0.f, r = R.valid ? 1.f : 0.f;
+      for (int k = 0; k < 3; ++k) o.c[k] = float(l * L.c[k] + w * r * R.c[k]);
+      o.a = float(l * L.a + w * r * R.a);
       o.valid = L.valid || R.valid;
       return o;
     }
     case VcuOp::Composite: {
+      if (!L.valid) return R;
+      if (!R.valid) return L;
       ConeSample o;
       const float t = 1.0f - L.a;
       for (int k = 0; k < 3; ++k) o.c[k] = L.c[k] + t * R.c[k];

@@ -1,0 +1,63 @@
+"""The sim engine against the float64 reference on smooth volumes, every mode.
+
+White noise (tests/test_reference_agreement.py) is the worst case for the Cube-3 picture,
+which is resampled twice (TRILIN's 7-bit weights, and the 2D transformation of the PRP
+lattice rays onto the image). On band-limited data -- what scanners deliver -- the
+agreement is much closer; the bounds here are stated per mode and shading, with about
+4 dB of headroom below the minima measured on fresh draws.
+"""
+import numpy as np
+import pytest
+
+from cube3 import Camera, Device, TransferFunction
+from cube3.reference import psnr, render_reference
+
+MODES = ["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"]
+# (without shading, with shading), dB. Minima measured on 180 fresh cases: composite 49.8 /
+# 37.2 (6-neighbourhood; 42.3 with 26, 44.0 with 10), mip 50.6, minip 52.9, xray 35.7,
+# depth_cue 34.7, first_opaque 30.5 / 34.7; medians 52-70 dB except first_opaque (35-46).
+# The xray / depth_cue minima are views where the box faces are seen edge-on; first_opaque
+# is 0 or 1 per pixel in the reference, and the 2D transformation blends lattice rays across
+# the iso-surface's silhouette (one failure at ~25 dB seen in 400 draws).
+BOUND_DB = {"composite": (45.0, 32.0), "mip": (45.0, 45.0), "minip": (45.0, 45.0), "xray": (31.0, 31.0),
+            "depth_cue": (30.0, 30.0), "first_opaque": (20.0, 22.0)}
+
+
+def smooth_case(rng, dtype):
+    shape = tuple(int(v) for v in rng.integers(10, 24, size=3))
+    nz, ny, nx = shape
+    z, y, x = np.meshgrid(np.linspace(0, 1, nz), np.linspace(0, 1, ny), np.linspace(0, 1, nx), indexing="ij")
+    f = np.zeros(shape)
+    for _ in range(4):
+        c = rng.uniform(0.2, 0.8, 3)
+        s = rng.uniform(0.12, 0.3)
+        f += rng.uniform(0.3, 1) * np.exp(-((z - c[0]) ** 2 + (y - c[1]) ** 2 + (x - c[2]) ** 2) / (2 * s * s))
+    f /= f.max()
+    hi = {np.uint8: 255, np.uint16: 65535, np.float32: 1.0}[dtype]
+    data = (f * hi).astype(dtype)
+    spacing = tuple(float(v) for v in rng.uniform(0.6, 1.6, size=3))
+    origin = tuple(float(v) for v in rng.uniform(-5, 5, size=3))
+    return data, spacing, origin
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+@pytest.mark.parametrize("parallel", [True, False])
+def test_sim_matches_reference_on_smooth_volumes(mode, dtype, parallel):
+    rng = np.random.default_rng()
+    data, spacing, origin = smooth_case(rng, dtype)
+    dev = Device(engine="sim")
+    vol = dev.load_volume(data, spacing=spacing, origin=origin)
+    cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-80, 80)),
+                         parallel=parallel, zoom=float(rng.uniform(0.8, 1.5)))
+    tf = TransferFunction(color=[(0, 0.1, 0.2, 0.9), (0.4, 0.9, 0.4, 0.1), (1, 1, 1, 0.8)],
+                          opacity=[(0, 0), (0.3, float(rng.uniform(0.05, 0.3))), (1, float(rng.uniform(0.4, 0.9)))])
+    shading = mode in ("composite", "first_opaque") and bool(rng.integers(2))
+    gradient = str(rng.choice(["6", "10", "26"]))
+    kw = dict(mode=mode, transfer_function=tf, shading=shading, sample_distance=float(min(spacing) * 0.6))
+    img = dev.render(vol, cam, 40, 32, gradient=gradient, **kw)
+    ref = render_reference(data, cam, 40, 32, spacing=spacing, origin=origin, **kw)
+    bound = BOUND_DB[mode][int(shading)]
+    p = psnr(img, ref)
+    assert p >= bound, (f"sim {mode} shading={shading} gradient={gradient}: PSNR {p:.1f} dB < {bound}; "
+                        f"shape {data.shape} spacing {spacing} camera {cam}")

@@ -1,0 +1,126 @@
+"""Cube-3 units of the sim engine through cube3._core.units, against float64 oracles:
+TRILIN with its derived error bound, the RPC cone against sequential front-to-back
+compositing, the Fast Bus channel maps (Table 1 layout, conflict-free), the discrete
+rays; and the sim engine's counters and bad-input errors."""
+import numpy as np
+import pytest
+
+from cube3 import Camera, Device, TransferFunction
+from cube3._core import units
+
+
+def test_trilin_is_within_the_derived_bound_of_float64():
+    rng = np.random.default_rng()
+    n = 20000
+    spread = rng.integers(0, 65536, size=n)
+    base = (rng.random(n) * (65535 - spread)).astype(np.int64)
+    cubes = (base[:, None] + (rng.random((n, 8)) * (spread[:, None] + 1)).astype(np.int64)).clip(0, 65535)
+    cubes = cubes.reshape(n, 2, 2, 2).astype(np.uint16)  # [c][b][a]
+    pos = rng.random((n, 3)) * (127 / 128)
+    frac = np.floor(pos * 128 + 0.5).astype(np.int32)
+    keep = (frac < 128).all(axis=1)
+    cubes, pos, frac = cubes[keep], pos[keep], frac[keep]
+    got = units.trilin(cubes, frac).astype(np.float64)
+    a, b, c = pos[:, 0, None, None, None], pos[:, 1, None, None, None], pos[:, 2, None, None, None]
+    wa = np.stack([1 - a, a], axis=3)[..., 0]  # (n, 1, 1, 2) over da
+    wb = np.stack([1 - b, b], axis=2)[..., 0, :]  # (n, 1, 2, 1)
+    wc = np.stack([1 - c, c], axis=1)[:, :, 0]  # (n, 2, 1, 1)
+    exact = (cubes * wa * wb * wc).sum(axis=(1, 2, 3))
+    R = cubes.reshape(len(cubes), 8).max(1).astype(np.float64) - cubes.reshape(len(cubes), 8).min(1)
+    bound = R * 7 / 256 + 2  # derived in core_cpp/src/pipeline/trilin.hpp
+    err = np.abs(got - exact)
+    assert np.all(err <= bound), f"worst excess {np.max(err - bound)} at {np.argmax(err - bound)}"
+    assert units.TRILIN_LUT_BYTES == 64 * 1024
+
+
+@pytest.mark.parametrize("leaves", [1, 7, 16, 33])
+def test_cone_equals_sequential_front_to_back(leaves):
+    rng = np.random.default_rng()
+    k = int(rng.integers(1, 90))
+    a = rng.random(k).astype(np.float32) * 0.4
+    rgb = rng.random((k, 3)).astype(np.float32) * a[:, None]
+    rgba = np.concatenate([rgb, a[:, None]], axis=1)
+    valid = rng.random(k) > 0.2
+    start = int(rng.integers(leaves))
+    C, A = np.zeros(3), 0.0
+    for i in range(k):
+        if valid[i]:
+            C += (1 - A) * rgb[i]
+            A += (1 - A) * a[i]
+    (r, g, b, alpha), _, _, _ = units.cone_project("composite", rgba, np.zeros(k, np.int32), valid,
+                                                   np.zeros(k, bool), leaves, start)
+    np.testing.assert_allclose([r, g, b, alpha], [*C, A], atol=1e-5)
+    w = 0.97
+    wk = w ** np.arange(k) * valid
+    (r, g, b, alpha), *_ = units.cone_project("weighted_sum", rgba, np.zeros(k, np.int32), valid,
+                                              np.zeros(k, bool), leaves, start, w)
+    np.testing.assert_allclose([r, g, b, alpha], [*(wk[:, None] * rgb).sum(0), (wk * a).sum()], rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="op"):
+        units.cone_project("blend", rgba, np.zeros(k, np.int32), valid, np.zeros(k, bool), leaves, start)
+
+
+def test_bus_channel_map_is_table_1_and_conflict_free():
+    src, dst, ok = units.bus_channel_map(512, 16, 512, 0, 0)
+    assert src.shape == (16, 32) and ok
+    assert src[0, 0] == 0 and src[15, 0] == 15 and src[0, 31] == 496 and src[15, 31] == 511  # Table 1
+    rng = np.random.default_rng()
+    for _ in range(50):
+        _, _, ok = units.bus_channel_map(256, 16, int(rng.integers(1, 257)), int(rng.integers(0, 999)),
+                                         int(rng.integers(0, 999)))
+        assert ok
+    with pytest.raises(ValueError, match="multiple of m"):
+        units.bus_channel_map(100, 16, 10, 0, 0)
+
+
+def test_discrete_ray_is_26_connected():
+    rng = np.random.default_rng()
+    p0, p1 = tuple(rng.uniform(-3, 12, 3)), tuple(rng.uniform(-3, 12, 3))
+    r = np.array(units.discrete_ray(p0, p1))
+    if len(r) > 1:
+        assert np.abs(np.diff(r, axis=0)).max() <= 1
+        c = int(np.argmax(np.abs(np.subtract(p1, p0))))
+        assert np.all(np.abs(np.diff(r[:, c])) == 1)
+
+
+def test_sim_counters_in_stats():
+    rng = np.random.default_rng()
+    data = (rng.random((12, 10, 14)) * 255).astype(np.uint8)
+    dev = Device(engine="sim")
+    vol = dev.load_volume(data)
+    cam = Camera.framing(vol.bounds, azimuth=30, elevation=20)
+    dev.render(vol, cam, 24, 20, transfer_function=TransferFunction(opacity=[(0, 0), (1, 0.5)]))
+    s = dev.stats()
+    for key in ("voxels_fetched", "beams_fetched", "bus_transfers", "bus_time_slices", "samples", "rays", "prps",
+                "trilin_samples", "vcu_operations", "bus_clock_hz_for_30fps"):
+        assert s[key] > 0, key
+    assert s["bus_transfers"] == s["voxels_fetched"]  # every fetched voxel crosses the Fast Bus once
+    # n = 16 modules, m = 16: one channel, so a beam of L voxels takes L time slices
+    assert s["bus_channels"] == 1 and s["bus_time_slices"] == s["bus_transfers"]
+    assert s["bus_clock_hz_for_30fps"] == 30 * s["bus_time_slices"]
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(mode="blend"), "mode"),
+    (dict(clip_planes=[((0, 0, 0), (0, 0, 0))]), "zero normal"),
+    (dict(gradient="8"), "gradient"),
+    (dict(transfer_function="grey"), "transfer_function"),
+])
+def test_sim_bad_input_names_the_argument(kw, match):
+    dev = Device(engine="sim")
+    vol = dev.load_volume(np.zeros((4, 4, 4), np.uint8))
+    cam = Camera.framing(vol.bounds)
+    with pytest.raises((ValueError, TypeError), match=match):
+        dev.render(vol, cam, 8, 8, **kw)
+
+
+@pytest.mark.parametrize("w,h", [(0, 8), (8, 0), (16385, 8)])
+def test_sim_bad_image_size(w, h):
+    dev = Device(engine="sim")
+    vol = dev.load_volume(np.zeros((4, 4, 4), np.uint8))
+    with pytest.raises(ValueError, match="width|height"):
+        dev.render(vol, Camera.framing(vol.bounds), w, h)
+
+
+def test_tf_points_out_of_order():
+    with pytest.raises(ValueError, match="transfer_function"):
+        TransferFunction(opacity=[(0.5, 0), (0.2, 1)])
