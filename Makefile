@@ -25,9 +25,11 @@ $(VENV_ABS)/.deps: pyproject.toml
 
 venv: $(VENV_ABS)/.deps
 
-tools: $(GOBIN)/grpcurl $(GOBIN)/grpc_health_probe
+tools: $(GOBIN)/grpcurl $(GOBIN)/grpc_health_probe $(GOBIN)/ghz
 $(GOBIN)/grpcurl:
 	go install github.com/fullstorydev/grpcurl/cmd/grpcurl@v1.9.3
+$(GOBIN)/ghz:
+	go install github.com/bojand/ghz/cmd/ghz@v0.120.0
 $(GOBIN)/grpc_health_probe:
 	go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.57
 	ln -sf grpc-health-probe $(GOBIN)/grpc_health_probe

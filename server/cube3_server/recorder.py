@@ -4,7 +4,7 @@ Layout of <record_dir>/<dataset>.ome.zarr:
   zarr.json          group; attributes "ome" (multiscales with axes t, c, z, y, x and the
                      voxel spacing/origin as scale/translation) and "cube3" (scalar range)
   0/                 array (T, 1, nz, ny, nx), chunks (1, 1, nz, ny, nx), no compression
-                     (so a 512^3 uint16 step is stored at disk speed)
+                     (so a 512^3 uint16 step is stored at disk speed; see _write_chunk)
   cube3_steps.json   the manifest: the steps that are complete and durable
 
 A step is acknowledged only after its chunk file is fsynced and the manifest that lists
@@ -117,14 +117,32 @@ class Recorder:
             if self._array.shape[0] <= step:
                 self._array.resize((step + 1,) + tuple(self._array.shape[1:]))
                 _fsync_path(self.path / "0" / "zarr.json")
-            self._array[step, 0] = data
-            _fsync_path(self._chunk_path(step))
+            self._write_chunk(step, data)
             self._steps = sorted(self._steps + [step])
             self._set.add(step)
             self._write_manifest()
 
     def _chunk_path(self, step: int) -> Path:
         return self.path / "0" / "c" / str(step) / "0" / "0" / "0" / "0"
+
+    def _write_chunk(self, step: int, data: np.ndarray) -> None:
+        """The step's chunk, as zarr's 'bytes' codec stores it (little-endian C order, no
+        compression), written straight to a file: zarr-python's write path costs ~8x the
+        disk time for a 32 MB chunk. Written to a temporary name, fsynced, then renamed, so a
+        crash leaves either no chunk or a whole one. tests/test_acquisition_recording.py
+        reads it back through zarr."""
+        arr = np.ascontiguousarray(data, dtype=self.dtype)
+        if arr.shape != self.shape:
+            raise ValueError(f"step {step}: shape {arr.shape} differs from the recording's {self.shape}")
+        path = self._chunk_path(step)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".partial")
+        with open(tmp, "wb") as f:
+            f.write(memoryview(arr).cast("B"))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        _fsync_path(path.parent, directory=True)
 
     def _write_manifest(self) -> None:
         tmp = self.path / (MANIFEST + ".tmp")

@@ -1,0 +1,317 @@
+"""`cube3 bench service`: the render service over loopback, against a real `cube3 serve` subprocess.
+
+Measures (issue 6 targets in brackets):
+  ingest      Acquire of 512^3 and 256^3 uint16 steps, from the first slab to the last
+              acknowledgement (every step recorded to OME-Zarr and fsynced, then committed)
+              [>= 2 and >= 20 volumes/s]; once with the recording on disk, once on tmpfs
+  latency     camera update -> frame received through StreamFrames, 256^3 volume, 512^2 JPEG,
+              full resolution (Interaction.scale = 1) [p95 <= 50 ms]; the same frame rendered
+              in-process by cube3.Device and by VTK's vtkFixedPointVolumeRayCastMapper (the
+              anchor) gives the ratios
+  viewers     frames/s delivered to 1, 4 and 16 concurrent orbiting viewers (same volume, 512^2 JPEG)
+  ghz         github.com/bojand/ghz load run against Render (64^3 'shell', 256^2 JPEG)
+Prints a table; writes JSON to bench/results/service-<time>.json. --quick: fewer steps/frames.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+class Server:
+    def __init__(self, record_dir: str, extra=()):
+        cmd = [sys.executable, "-m", "cube3.cli", "serve", "--port", "0", "--drain", "0", "--grace", "1",
+               "--record-dir", record_dir, "--max-session-mb", "8192", *extra]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for line in self.proc.stdout:
+            m = re.search(r"listening on [\d.]+:(\d+)", line)
+            if m:
+                self.address = f"127.0.0.1:{m.group(1)}"
+                break
+        else:
+            raise RuntimeError("server did not start")
+
+    def stop(self):
+        self.proc.terminate()
+        try:
+            self.proc.wait(20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def pct(values, q) -> float:
+    return float(np.percentile(np.asarray(values), q)) if len(values) else float("nan")
+
+
+# ----------------------------------------------------------------------------- ingest
+async def ingest(address: str, n: int, steps: int, name: str) -> dict:
+    from cube3_client.client import AsyncClient
+    from cube3_client.simulate import Heart
+
+    gen = Heart(n)
+    vols = [gen(t) for t in (0, 5)]  # generated up front: the scanner's own cost is not measured
+    async with AsyncClient(address, timeout=120) as c:
+        acq = c.acquire(name, vols[0].shape, np.uint16, scalar_range=(0, 65535))
+        await acq.start()
+        t0 = time.perf_counter()
+        for s in range(steps):
+            await acq.send_step(s, vols[s % 2])
+        acks = await acq.finish()
+        dt = time.perf_counter() - t0
+    assert [a.step for a in acks] == list(range(steps)), [a.step for a in acks]
+    nbytes = vols[0].nbytes
+    return {"n": n, "steps": steps, "seconds": dt, "volumes_per_s": steps / dt, "MB_per_s": steps * nbytes / dt / 1e6,
+            "record_ms_median": statistics.median(a.record_ms for a in acks),
+            "receive_ms_median": statistics.median(a.receive_ms for a in acks)}
+
+
+# ----------------------------------------------------------------------------- latency and viewers
+def look():
+    import cube3
+
+    return cube3.TransferFunction(color=[(0, 0, 0, 0), (0.5, 1, 0.5, 0.2), (1, 1, 1, 1)],
+                                  opacity=[(0, 0), (0.3, 0.02), (1, 0.3)])
+
+
+async def latency(address: str, dataset: str, bounds, size: int, updates: int) -> dict:
+    import cube3
+    from cube3_client.client import AsyncClient
+
+    cam = cube3.Camera.framing(bounds, azimuth=30, elevation=20)
+    lat, render, encode, nbytes = [], [], [], []
+    async with AsyncClient(address) as c:
+        async with c.stream(dataset, cam, size, size, encoding="jpeg", quality=85, transfer_function=look(),
+                            interaction={"scale": 1.0, "quality": 85, "still_ms": 1}) as s:
+            await s.__anext__()
+            for k in range(updates):
+                cam = cam.orbit(azimuth=3)
+                t0 = time.perf_counter()
+                gen = await s.set_camera(cam)
+                async for f in s:
+                    if f.params_generation >= gen:
+                        break
+                lat.append((f.received - t0) * 1e3)
+                render.append(f.render_ms)
+                encode.append(f.encode_ms)
+                nbytes.append(len(f.data))
+    return {"size": size, "updates": updates, "p50_ms": pct(lat, 50), "p95_ms": pct(lat, 95),
+            "render_ms_median": statistics.median(render), "encode_ms_median": statistics.median(encode),
+            "frame_kB_median": statistics.median(nbytes) / 1e3}
+
+
+async def viewers(address: str, dataset: str, bounds, size: int, count: int, seconds: float) -> dict:
+    import cube3
+    from cube3_client.client import AsyncClient
+
+    async def one(k: int, counts: list, stop: float):
+        cam = cube3.Camera.framing(bounds, azimuth=10 * k, elevation=20)
+        async with AsyncClient(address) as c:
+            async with c.stream(dataset, cam, size, size, encoding="jpeg", quality=85, transfer_function=look(),
+                                interaction={"scale": 1.0, "quality": 85, "still_ms": 1}) as s:
+                async for f in s:
+                    if f.received >= stop:
+                        break
+                    if f.received >= stop - seconds:
+                        counts[k] += 1
+                    cam = cam.orbit(azimuth=2)
+                    await s.set_camera(cam)
+
+    counts = [0] * count
+    stop = time.perf_counter() + seconds + 1.0  # 1 s warm-up not counted
+    await asyncio.gather(*(one(k, counts, stop) for k in range(count)))
+    return {"viewers": count, "seconds": seconds, "frames_per_s_total": sum(counts) / seconds,
+            "frames_per_s_min_viewer": min(counts) / seconds, "frames_per_s_mean_viewer": sum(counts) / count / seconds}
+
+
+def local_render(data, bounds, size: int, views: int, vtk_ok: bool) -> dict:
+    """The same frames in-process (cube3.Device) and with VTK (the anchor)."""
+    import cube3
+
+    dev = cube3.Device()
+    vol = dev.load_volume(data, scalar_range=(0, 65535))
+    cams = [cube3.Camera.framing(bounds, azimuth=30 + 3 * k, elevation=20) for k in range(views)]
+    tf = look()
+    dev.render(vol, cams[0], size, size, transfer_function=tf)
+    t = []
+    for cam in cams:
+        t0 = time.perf_counter()
+        dev.render(vol, cam, size, size, transfer_function=tf)
+        t.append((time.perf_counter() - t0) * 1e3)
+    out = {"device_ms_median": statistics.median(t)}
+    if vtk_ok:
+        try:
+            from cube3_bench.volume import VtkRenderer
+
+            vr = VtkRenderer(data, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), size, os.cpu_count() or 1)
+            vr.configure(tf, 0, 65535, "composite", 1.0)
+            vr.render(cams[0])
+            out["vtk_ms_median"] = 1e3 * statistics.median(vr.render(c) for c in cams)
+            vr.close()
+        except Exception as exc:  # the anchor is optional on machines without offscreen GL
+            out["vtk_error"] = str(exc)
+    return out
+
+
+# ----------------------------------------------------------------------------- ghz
+def find_ghz() -> str | None:
+    repo = Path(__file__).resolve().parents[1]
+    for cand in (shutil.which("ghz"), os.path.join(os.environ.get("GOBIN", ""), "ghz"),
+                 str(repo / "build" / "gobin" / "ghz"), os.path.expanduser("~/go/bin/ghz"), "/work/gobin/ghz"):
+        if cand and os.access(cand, os.X_OK):
+            return cand
+    return None
+
+
+def ghz_run(address: str, total: int, concurrency: int) -> dict:
+    import grpc
+
+    from cube3.v1 import render_pb2 as pb, render_pb2_grpc
+
+    exe = find_ghz()
+    if exe is None:
+        return {"error": "ghz not installed (make tools: go install github.com/bojand/ghz/cmd/ghz@v0.120.0)"}
+    with grpc.insecure_channel(address) as ch:
+        sid = render_pb2_grpc.RenderServiceStub(ch).OpenSession(pb.OpenSessionRequest(client_name="ghz"),
+                                                                timeout=10).session_id
+    body = {"session_id": sid, "dataset": "shell", "params": {
+        "camera": {"position": [140, 90, 200], "focal_point": [31.5, 31.5, 31.5], "view_up": [0, 1, 0]},
+        "width": 256, "height": 256, "transfer_function": {"preset": "ramp"},
+        "encoding": {"format": "FORMAT_JPEG", "quality": 85}}}
+    # A protoset from the compiled descriptors, not reflection: Python's reflection service does
+    # not resolve method symbols ("Symbol not found: cube3.v1.RenderService.Render"), which ghz asks for.
+    from google.protobuf import descriptor_pb2
+
+    fds = descriptor_pb2.FileDescriptorSet()
+    pb.DESCRIPTOR.CopyToProto(fds.file.add())
+    with tempfile.TemporaryDirectory(prefix="cube3-ghz-") as tmp:
+        protoset = Path(tmp) / "render.protoset"
+        protoset.write_bytes(fds.SerializeToString())
+        r = subprocess.run([exe, "--insecure", "--protoset", str(protoset),
+                            "--call", "cube3.v1.RenderService.Render", "-d", json.dumps(body),
+                            "-n", str(total), "-c", str(concurrency), "--timeout", "30s", "-O", "json", address],
+                           capture_output=True, text=True, timeout=600)
+    if r.returncode != 0 and not r.stdout.strip():
+        return {"error": r.stderr.strip()[-500:]}
+    rep = json.loads(r.stdout)
+    dist = {d["percentage"]: d["latency"] / 1e6 for d in rep.get("latencyDistribution") or []}
+    return {"requests": total, "concurrency": concurrency, "rps": rep["rps"], "average_ms": rep["average"] / 1e6,
+            "p50_ms": dist.get(50), "p99_ms": dist.get(99), "status": rep.get("statusCodeDistribution"),
+            "errors": rep.get("errorDistribution") or {}}
+
+
+# ----------------------------------------------------------------------------- main
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="cube3 bench service", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="fewer steps, updates and seconds")
+    p.add_argument("--no-vtk", action="store_true", help="skip the VTK anchor")
+    p.add_argument("--no-ghz", action="store_true", help="skip the ghz load run")
+    p.add_argument("--disk-dir", default=None, help="folder for the on-disk recording (default: a temporary folder)")
+    p.add_argument("--out", help="JSON path (default bench/results/service-<time>.json)")
+    args = p.parse_args(argv)
+    q = args.quick
+    import cube3
+
+    from cube3_client.simulate import Heart
+
+    load = os.getloadavg()
+    print(f"cube3 bench service: {os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, "
+          f"cube3 {cube3.__version__}, fast engine", flush=True)
+    rows = []
+    res = {"args": vars(args), "load_before": load, "time": time.time()}
+
+    def row(measure, value, target, ok):
+        rows.append((measure, value, target, "yes" if ok is True else "no" if ok is False else "-"))
+        print(f"  {measure:<56} {value:<34} {target:<16} {rows[-1][3]}", flush=True)
+
+    print(f"  {'measure':<56} {'measured':<34} {'target':<16} met")
+    ingest_res = []
+    tmpfs = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None
+    for where, base in (("disk", args.disk_dir), ("tmpfs", tmpfs)):
+        if where == "tmpfs" and base is None:
+            continue
+        with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-", dir=base) as rec:
+            srv = Server(rec)
+            try:
+                for n, steps, target in ((512, 3 if q else 6, 2.0), (256, 10 if q else 30, 20.0)):
+                    r = asyncio.run(ingest(srv.address, n, steps, f"ingest{n}"))
+                    r["recording"] = where
+                    ingest_res.append(r)
+                    row(f"ingest {n}^3 uint16, recording on {where}",
+                        f"{r['volumes_per_s']:.2f} vol/s, {r['MB_per_s']:.0f} MB/s", f">= {target:g} vol/s",
+                        r["volumes_per_s"] >= target)
+            finally:
+                srv.stop()
+    res["ingest"] = ingest_res
+
+    n, size = 256, 512
+    data = Heart(n)(3)
+    bounds = (0, n - 1, 0, n - 1, 0, n - 1)
+    with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-") as rec:
+        srv = Server(rec)
+        try:
+            from cube3_client.client import Client
+
+            owner = Client(srv.address, timeout=120)  # its session keeps the upload alive
+            owner.upload_volume("vol256", data, scalar_range=(0, 65535))
+            lat = asyncio.run(latency(srv.address, "vol256", bounds, size, 15 if q else 60))
+            loc = local_render(data, bounds, size, 3 if q else 8, not args.no_vtk)
+            lat.update(loc)
+            res["latency"] = lat
+            row("camera -> frame, 256^3, 512^2 JPEG q85: p50 / p95",
+                f"{lat['p50_ms']:.1f} / {lat['p95_ms']:.1f} ms", "p95 <= 50 ms", lat["p95_ms"] <= 50)
+            row("  of which server render / encode (median)",
+                f"{lat['render_ms_median']:.1f} / {lat['encode_ms_median']:.1f} ms", "", None)
+            row("  same frame in-process cube3.Device (median)", f"{loc['device_ms_median']:.1f} ms", "", None)
+            if "vtk_ms_median" in loc:
+                row("  same frame VTK FixedPointVolumeRayCast (median)",
+                    f"{loc['vtk_ms_median']:.1f} ms (p50 ratio {lat['p50_ms'] / loc['vtk_ms_median']:.2f})", "",
+                    None)
+            elif "vtk_error" in loc:
+                row("  VTK anchor", "failed: " + loc["vtk_error"][:30], "", None)
+            vres = []
+            for count in (1, 4, 16):
+                v = asyncio.run(viewers(srv.address, "vol256", bounds, size, count, 3.0 if q else 8.0))
+                vres.append(v)
+                row(f"frames/s to {count} orbiting viewer(s), 512^2 JPEG",
+                    f"{v['frames_per_s_total']:.1f} total, {v['frames_per_s_min_viewer']:.2f} min/viewer", "report",
+                    None)
+            res["viewers"] = vres
+            if not args.no_ghz:
+                g = ghz_run(srv.address, 100 if q else 400, 4)
+                res["ghz"] = g
+                if "error" in g:
+                    row("ghz Render (64^3 shell, 256^2 JPEG)", "not run: " + g["error"][:60], "report", None)
+                else:
+                    row(f"ghz Render 64^3 shell 256^2 JPEG, n={g['requests']} c={g['concurrency']}",
+                        f"{g['rps']:.1f} req/s, p50 {g['p50_ms']:.1f} p99 {g['p99_ms']:.1f} ms", "report", None)
+                    row("  ghz status codes", json.dumps(g["status"]), "", None)
+            owner.close()
+        finally:
+            srv.stop()
+    res["rows"] = rows
+    res["load_after"] = os.getloadavg()
+    out = Path(args.out) if args.out else RESULTS / f"service-{time.strftime('%Y%m%d-%H%M%S')}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=1, default=str))
+    print(f"load average after {' '.join(f'{x:.2f}' for x in os.getloadavg())}; wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
