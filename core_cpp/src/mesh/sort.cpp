@@ -32,7 +32,7 @@ inline int facing(const Face& F) { return F.c > 1e-6f ? 1 : (F.c < -1e-6f ? -1 :
 struct Poly {
   int nv = 0, nf = 0, ne = 0;
   const CellShape* sh = nullptr;
-  Vec3 v[8];
+  const Vec3* v = nullptr;  // screen-space vertices, in the cell's point order
   const Face* f = nullptr;
 };
 
@@ -41,17 +41,6 @@ struct Tol {
   double z;      // depth comparisons
   double plane;  // floor of the per-face delta (round-off of shared vertices)
 };
-
-void gather(const Mesh& m, size_t c, const std::vector<Vec3>& sp, const Face* faces, Poly& P) {
-  const CellShape& sh = cell_shape(m.type(c));
-  P.sh = &sh;
-  P.nv = sh.n_points;
-  P.nf = sh.n_faces;
-  P.ne = sh.n_edges;
-  P.f = faces;
-  const int32_t* g = m.cell_points(c);
-  for (int i = 0; i < P.nv; ++i) P.v[i] = sp[size_t(g[i])];
-}
 
 // The face planes of cell c ("Non-planar Faces"): Newell's average normal through the
 // face's centre of gravity, oriented outward (away from the cell's centre), with
@@ -150,13 +139,15 @@ int test_edges(const Poly& P, const Poly& Q, const Tol& tol) {
       const Vec3& c = Q.v[Q.sh->edges[size_t(j)][0]];
       const Vec3& d = Q.v[Q.sh->edges[size_t(j)][1]];
       const double fx = d.x - c.x, fy = d.y - c.y;
-      const double den = ex * fy - ey * fx;
-      if (std::abs(den) <= 1e-300) continue;
+      double den = ex * fy - ey * fx;
       const double gx = c.x - a.x, gy = c.y - a.y;
-      const double s = (gx * fy - gy * fx) / den;
-      const double t = (gx * ey - gy * ex) / den;
-      constexpr double m = 1e-9;
-      if (!(s > m && s < 1 - m && t > m && t < 1 - m)) continue;
+      double ns = gx * fy - gy * fx, nt = gx * ey - gy * ex;
+      if (den < 0) den = -den, ns = -ns, nt = -nt;
+      // A proper crossing: both parameters ns / den and nt / den strictly inside (0, 1);
+      // tested before dividing, since most edge pairs do not cross.
+      const double m = 1e-9 * den;
+      if (!(den > 1e-300 && ns > m && ns < den - m && nt > m && nt < den - m)) continue;
+      const double s = ns / den, t = nt / den;
       const double zp = a.z + s * (b.z - a.z), zq = c.z + t * (d.z - c.z);
       if (zp < zq - tol.z) return 1;
       if (zp > zq + tol.z) return 0;
@@ -177,9 +168,13 @@ int test_edges(const Poly& P, const Poly& Q, const Tol& tol) {
 }
 
 // Per-rank data of the list H.
+struct Box {
+  double x0, x1, y0, y1, rear, front;  // screen extents and Z range
+  int32_t bx0, by0;                     // first bin column and row
+};
 struct ListH {
   std::vector<int64_t> id;
-  std::vector<double> rear, front, x0, x1, y0, y1;
+  std::vector<Box> b;  // one cache line per cell
 };
 
 struct Bins {
@@ -204,11 +199,18 @@ struct PairTester {
   const ListH& H;
   const std::vector<Face>& faces;
   const std::vector<int64_t>& fbeg;  // faces of rank r: faces[fbeg[r] ..]
+  const std::vector<Vec3>& rv;       // vertices of rank r: rv[vbeg[r] ..]
+  const std::vector<int64_t>& vbeg;
   Tol tol;
-  void load(int32_t r, Poly& P) const { gather(m, size_t(H.id[size_t(r)]), sp, faces.data() + fbeg[size_t(r)], P); }
+  void load(int32_t r, Poly& P) const {
+    P.sh = &cell_shape(m.type(size_t(H.id[size_t(r)])));
+    P.nv = P.sh->n_points, P.nf = P.sh->n_faces, P.ne = P.sh->n_edges;
+    P.v = rv.data() + vbeg[size_t(r)];
+    P.f = faces.data() + fbeg[size_t(r)];
+  }
   Verdict run(int32_t p, const Poly& P, int32_t q, Poly& Q, bool& q_loaded, int& which) const {
-    if (H.x1[p] <= H.x0[q] + tol.xy || H.x1[q] <= H.x0[p] + tol.xy) return which = 1, kSeparate;
-    if (H.y1[p] <= H.y0[q] + tol.xy || H.y1[q] <= H.y0[p] + tol.xy) return which = 2, kSeparate;
+    if (H.b[p].x1 <= H.b[q].x0 + tol.xy || H.b[q].x1 <= H.b[p].x0 + tol.xy) return which = 1, kSeparate;
+    if (H.b[p].y1 <= H.b[q].y0 + tol.xy || H.b[q].y1 <= H.b[p].y0 + tol.xy) return which = 2, kSeparate;
     if (!q_loaded) load(q, Q), q_loaded = true;
     if (test_behind_back_plane(P, Q)) return which = 3, kBehind;
     if (test_front_plane(P, Q)) return which = 4, kBehind;
@@ -348,15 +350,15 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
   const std::vector<int32_t> order = radix_order(keys);
   ListH H;
   H.id.resize(n);
-  H.rear.resize(n), H.front.resize(n), H.x0.resize(n), H.x1.resize(n), H.y0.resize(n), H.y1.resize(n);
+  H.b.resize(n);
   size_t first_valid = 0;
   double zlo = std::numeric_limits<double>::infinity(), zhi = -zlo;
   double gx0 = zlo, gx1 = -zlo, gy0 = zlo, gy1 = -zlo, ext = 0;
   for (size_t r = 0; r < n; ++r) {
     const int32_t c = order[r];
     H.id[r] = c;
-    H.rear[r] = rear[c], H.front[r] = front[c];
-    H.x0[r] = bx0[c], H.x1[r] = bx1[c], H.y0[r] = by0[c], H.y1[r] = by1[c];
+    H.b[r].rear = rear[c], H.b[r].front = front[c];
+    H.b[r].x0 = bx0[c], H.b[r].x1 = bx1[c], H.b[r].y0 = by0[c], H.b[r].y1 = by1[c];
     if (!valid[c]) {
       first_valid = r + 1;
       continue;
@@ -377,15 +379,25 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
   const double scale = std::max({double(width), double(height), gx1 - gx0, gy1 - gy0, zhi - zlo});
   const Tol tol{1e-9 * scale, 1e-9 * scale, 1e-8 * scale};
 
-  // Face planes of every cell, in H order.
-  std::vector<int64_t> fbeg(n + 1, 0);
-  for (size_t r = 0; r < n; ++r) fbeg[r + 1] = fbeg[r] + cell_shape(m.type(size_t(H.id[r]))).n_faces;
+  // Face planes and vertices of every cell, in H order (the tests read them in about
+  // that order).
+  std::vector<int64_t> fbeg(n + 1, 0), vbeg(n + 1, 0);
+  for (size_t r = 0; r < n; ++r) {
+    const CellShape& sh = cell_shape(m.type(size_t(H.id[r])));
+    fbeg[r + 1] = fbeg[r] + sh.n_faces;
+    vbeg[r + 1] = vbeg[r] + sh.n_points;
+  }
   std::vector<Face> faces(static_cast<size_t>(fbeg[n]));
+  std::vector<Vec3> rv(static_cast<size_t>(vbeg[n]));
   pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
-    for (size_t r = b; r < e; ++r)
-      if (r >= first_valid) make_faces(m, size_t(H.id[r]), sp, tol, faces.data() + fbeg[r]);
+    for (size_t r = b; r < e; ++r) {
+      const size_t c = size_t(H.id[r]);
+      const int32_t* g = m.cell_points(c);
+      for (int i = 0; i < m.cell_size(c); ++i) rv[size_t(vbeg[r]) + size_t(i)] = sp[size_t(g[i])];
+      if (r >= first_valid) make_faces(m, c, sp, tol, faces.data() + fbeg[r]);
+    }
   });
-  PairTester tester{m, sp, H, faces, fbeg, tol};
+  PairTester tester{m, sp, H, faces, fbeg, rv, vbeg, tol};
 
   // Screen-space bins, about half a mean cell extent wide, at most ~8 per cell.
   t = Clock::now();
@@ -400,8 +412,9 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
   const size_t nb = size_t(B.nx) * size_t(B.ny);
   st.bins = int64_t(nb);
   B.start.assign(nb + 1, 0);
+  for (size_t r = first_valid; r < n; ++r) H.b[r].bx0 = B.bx(H.b[r].x0), H.b[r].by0 = B.by(H.b[r].y0);
   for (size_t r = first_valid; r < n; ++r) {
-    const int xa = B.bx(H.x0[r]), xb = B.bx(H.x1[r]), ya = B.by(H.y0[r]), yb = B.by(H.y1[r]);
+    const int xa = B.bx(H.b[r].x0), xb = B.bx(H.b[r].x1), ya = B.by(H.b[r].y0), yb = B.by(H.b[r].y1);
     for (int y = ya; y <= yb; ++y)
       for (int x = xa; x <= xb; ++x) ++B.start[size_t(y) * B.nx + x + 1];
   }
@@ -410,7 +423,7 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
   {
     std::vector<int64_t> fill(B.start.begin(), B.start.end() - 1);
     for (size_t r = first_valid; r < n; ++r) {
-      const int xa = B.bx(H.x0[r]), xb = B.bx(H.x1[r]), ya = B.by(H.y0[r]), yb = B.by(H.y1[r]);
+      const int xa = B.bx(H.b[r].x0), xb = B.bx(H.b[r].x1), ya = B.by(H.b[r].y0), yb = B.by(H.b[r].y1);
       for (int y = ya; y <= yb; ++y)
         for (int x = xa; x <= xb; ++x) B.rank[size_t(fill[size_t(y) * B.nx + x]++)] = int32_t(r);
     }
@@ -440,7 +453,7 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
     for (size_t i = b; i < e; ++i) {
       const int32_t p = int32_t(first_valid + i);
       tester.load(p, P);
-      const int xa = B.bx(H.x0[p]), xb = B.bx(H.x1[p]), ya = B.by(H.y0[p]), yb = B.by(H.y1[p]);
+      const int xa = B.bx(H.b[p].x0), xb = B.bx(H.b[p].x1), ya = B.by(H.b[p].y0), yb = B.by(H.b[p].y1);
       const size_t f0 = L.fail.size();
       for (int y = ya; y <= yb; ++y)
         for (int x = xa; x <= xb; ++x) {
@@ -449,9 +462,9 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
           const int32_t* hi = B.rank.data() + B.start[bin + 1];
           for (const int32_t* it = std::upper_bound(lo, hi, p); it < hi; ++it) {
             const int32_t q = *it;
-            if (!(H.rear[q] < H.front[p] - tol.z)) break;
+            if (!(H.b[q].rear < H.b[p].front - tol.z)) break;
             // Count the pair once: in the first bin that P and Q share.
-            if (std::max(xa, B.bx(H.x0[q])) != x || std::max(ya, B.by(H.y0[q])) != y) continue;
+            if (std::max(xa, H.b[q].bx0) != x || std::max(ya, H.b[q].by0) != y) continue;
             ++s.candidate_pairs;
             bool ql = false;
             int which;
@@ -542,7 +555,7 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
       ++ws.decided[which - 1];
     }
     // Cells before p in H and wholly behind it in Z, as in the paper.
-    const int xa = B.bx(H.x0[p]), xb = B.bx(H.x1[p]), ya = B.by(H.y0[p]), yb = B.by(H.y1[p]);
+    const int xa = B.bx(H.b[p].x0), xb = B.bx(H.b[p].x1), ya = B.by(H.b[p].y0), yb = B.by(H.b[p].y1);
     for (int y = ya; y <= yb; ++y)
       for (int x = xa; x <= xb; ++x) {
         const size_t bin = size_t(y) * B.nx + x;
@@ -551,8 +564,8 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
         for (int64_t j = c; j < B.start[bin + 1]; ++j) {
           const int32_t q = B.rank[size_t(j)];
           if (q >= p) break;
-          if (emitted[size_t(q)] || H.rear[p] < H.front[q] - tol.z) continue;
-          if (std::max(xa, B.bx(H.x0[q])) != x || std::max(ya, B.by(H.y0[q])) != y) continue;
+          if (emitted[size_t(q)] || H.b[p].rear < H.b[q].front - tol.z) continue;
+          if (std::max(xa, H.b[q].bx0) != x || std::max(ya, H.b[q].by0) != y) continue;
           bool ql = false;
           int which;
           ++ws.candidate_pairs;
@@ -586,7 +599,7 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
       } else if (tagged[size_t(blocker)]) {
         // A cycle: render first the one whose front-most Z is farther from the eye.
         ++st.cycles;
-        emit(H.front[size_t(blocker)] < H.front[size_t(p)] ? blocker : p);
+        emit(H.b[size_t(blocker)].front < H.b[size_t(p)].front ? blocker : p);
       } else {
         tagged[size_t(blocker)] = 1;
         ++st.moved;
