@@ -1,0 +1,144 @@
+// Unit tests of the mesh units: the split into tetrahedra, validation, the screen
+// space and the sort on cases worked by hand.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <stdexcept>
+#include <vector>
+
+#include "cube3/mesh.hpp"
+#include "cube3/mesh_render.hpp"
+#include "cube3/mesh_sort.hpp"
+
+namespace cube3::mesh {
+namespace {
+
+struct Built {
+  std::vector<double> pts, sc;
+  std::vector<uint8_t> types;
+  std::vector<int64_t> offs{0}, conn;
+  void point(double x, double y, double z) {
+    pts.insert(pts.end(), {x, y, z});
+    sc.push_back(x + 2 * y + 3 * z);
+  }
+  void cell(uint8_t t, std::vector<int64_t> ids) {
+    types.push_back(t);
+    conn.insert(conn.end(), ids.begin(), ids.end());
+    offs.push_back(int64_t(conn.size()));
+  }
+  Mesh make() const {
+    return Mesh({pts.data(), pts.size()}, {sc.data(), sc.size()}, {types.data(), types.size()},
+                {offs.data(), offs.size()}, {conn.data(), conn.size()});
+  }
+};
+
+double split_volume(const Mesh& m, size_t c) {
+  double v = 0;
+  const auto& P = m.all_points();
+  for (int32_t t = m.tet_begin(c); t < m.tet_begin(c + 1); ++t) {
+    const auto& q = m.tets()[size_t(t)];
+    v += std::abs(dot(cross(P[q[1]] - P[q[0]], P[q[2]] - P[q[0]]), P[q[3]] - P[q[0]])) / 6.0;
+  }
+  return v;
+}
+
+Built unit_cube(uint8_t type) {
+  Built b;
+  for (auto [x, y, z] : std::vector<std::array<double, 3>>{
+           {0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}})
+    b.point(x, y, z);
+  if (type == 12) b.cell(12, {0, 1, 2, 3, 4, 5, 6, 7});
+  if (type == 13) b.cell(13, {0, 1, 2, 4, 5, 6});  // half the cube: volume 1/2
+  if (type == 14) {
+    b.point(0.5, 0.5, 1.0);
+    b.cell(14, {0, 1, 2, 3, 8});  // volume 1/3
+  }
+  return b;
+}
+
+TEST(MeshSplit, VolumesOfEachCellType) {
+  EXPECT_NEAR(split_volume(unit_cube(12).make(), 0), 1.0, 1e-12);
+  EXPECT_NEAR(split_volume(unit_cube(13).make(), 0), 0.5, 1e-12);
+  EXPECT_NEAR(split_volume(unit_cube(14).make(), 0), 1.0 / 3.0, 1e-12);
+  EXPECT_EQ(unit_cube(12).make().tets().size(), 12u);
+  EXPECT_EQ(unit_cube(13).make().tets().size(), 3u);
+  EXPECT_EQ(unit_cube(14).make().tets().size(), 2u);
+}
+
+TEST(MeshSplit, HexahedronCentroidGetsTheMeanScalar) {
+  const Mesh m = unit_cube(12).make();
+  ASSERT_EQ(m.all_scalars().size(), 9u);
+  EXPECT_NEAR(m.all_scalars()[8], 0.5 + 1.0 + 1.5, 1e-12);  // linear field at the centre
+}
+
+TEST(MeshValidation, ClearErrors) {
+  Built b = unit_cube(12);
+  b.types[0] = 5;  // a triangle
+  EXPECT_THROW(b.make(), std::invalid_argument);
+  Built c = unit_cube(12);
+  c.pts[4] = std::nan("");
+  EXPECT_THROW(c.make(), std::invalid_argument);
+  Built d = unit_cube(12);
+  d.conn[3] = 99;
+  EXPECT_THROW(d.make(), std::invalid_argument);
+}
+
+TEST(ScreenSpace, FocalPointAtTheImageCentreAndZTowardsTheEye) {
+  Camera cam;
+  cam.position = {0, 0, 5};
+  cam.focal_point = {0, 0, 0};
+  const ScreenSpace ss(cam, 64, 32);
+  Vec3 a, b;
+  ASSERT_TRUE(ss.project({0, 0, 0}, a));
+  ASSERT_TRUE(ss.project({0, 0, 1}, b));
+  EXPECT_NEAR(a.x, 32, 1e-12);
+  EXPECT_NEAR(a.y, 16, 1e-12);
+  EXPECT_GT(b.z, a.z);  // nearer the eye
+  EXPECT_FALSE(ss.project({0, 0, 6}, a));  // behind the camera
+}
+
+TEST(VisibilitySort, TwoBoxesOneBehindTheOther) {
+  Built b;
+  for (double z0 : {0.0, 2.0})
+    for (auto [x, y, z] : std::vector<std::array<double, 3>>{
+             {0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}})
+      b.point(x, y, z + z0);
+  b.cell(12, {8, 9, 10, 11, 12, 13, 14, 15});  // the near box first in the input
+  b.cell(12, {0, 1, 2, 3, 4, 5, 6, 7});
+  const Mesh m = b.make();
+  Camera cam;
+  cam.position = {0.5, 0.5, 10};
+  cam.focal_point = {0.5, 0.5, 0};
+  ThreadPool pool(1);
+  SortStats st;
+  const auto ids = visibility_sort(m, cam, pool, st);
+  ASSERT_EQ(ids.size(), 2u);
+  EXPECT_EQ(ids[0], 1);  // the far box first
+  EXPECT_EQ(ids[1], 0);
+  EXPECT_EQ(st.cycles, 0);
+}
+
+TEST(ProjectedTetrahedra, ConstantSlabOpacity) {
+  // A unit cube of opacity a per unit distance seen face on: alpha = a, colour = white * a.
+  const Mesh m = unit_cube(12).make();
+  Camera cam;
+  cam.position = {0.5, 0.5, 5};
+  cam.focal_point = {0.5, 0.5, 0};
+  cam.parallel_projection = true;
+  cam.parallel_scale = 1.0;
+  TransferFunction tf;
+  tf.color = {{0, 1, 1, 1}, {1, 1, 1, 1}};
+  tf.opacity = {{0, 0.6}, {1, 0.6}};
+  tf.range_lo = 0, tf.range_hi = 6;
+  ThreadPool pool(2);
+  std::vector<float> img(16 * 16 * 4);
+  MeshRenderStats st;
+  render_mesh(m, cam, 16, 16, tf, {0}, pool, img.data(), st);
+  const float* px = &img[(8 * 16 + 8) * 4];
+  EXPECT_NEAR(px[3], 0.6, 1e-4);
+  EXPECT_NEAR(px[0], 0.6, 1e-4);
+  EXPECT_TRUE(st.constant_tau);
+}
+
+}  // namespace
+}  // namespace cube3::mesh
