@@ -276,18 +276,27 @@ struct Packet {
           step = _mm512_mask_max_epi32(step, sk, st, splati(1));
         }
       }
+      // Two samples per lane per pass (k and k + 1, the second one only if the first did
+      // not end the ray): twice the independent gathers in flight. A sample in an empty
+      // brick changes nothing, so the brick test at k serves both.
+      const M s0 = live & M(~sk);
+      const M two = _mm512_mask_cmple_epi32_mask(s0, _mm512_add_epi32(k, splati(1)), K);
+      step = _mm512_mask_mov_epi32(step, two, splati(2));
       k = _mm512_mask_add_epi32(k, live, k, step);
-      M sample = live & M(~sk), done = 0;
-      if (has_clip) {
+      auto clipped_out = [&](const V (&p)[3], M m) {
         for (const auto& cp : f.clip) {
-          const V dv = _mm512_fmadd_ps(gu[0], splat(float(cp.normal.x)),
-                                       _mm512_fmadd_ps(gu[1], splat(float(cp.normal.y)),
-                                                       _mm512_fmadd_ps(gu[2], splat(float(cp.normal.z)),
+          const V dv = _mm512_fmadd_ps(p[0], splat(float(cp.normal.x)),
+                                       _mm512_fmadd_ps(p[1], splat(float(cp.normal.y)),
+                                                       _mm512_fmadd_ps(p[2], splat(float(cp.normal.z)),
                                                                        splat(float(cp.origin.x)))));
-          sample &= _mm512_cmp_ps_mask(dv, zero, _CMP_GE_OQ);
+          m &= _mm512_cmp_ps_mask(dv, zero, _CMP_GE_OQ);
         }
-      }
-      if (sample) {
+        return m;
+      };
+      // One sample at (g, cell ii, fractions fr) for the lanes in `sample`; returns the lanes it ended.
+      auto process = [&](const V (&g)[3], const I (&ii)[3], const V (&fr)[3], M sample) -> M {
+        (void)g;
+        M d = 0;
         ns += __builtin_popcount(unsigned(sample));
         const I base = _mm512_add_epi32(_mm512_add_epi32(ii[0], _mm512_mullo_epi32(ii[1], py)), _mm512_mullo_epi32(ii[2], pz));
         V c[2][2][2];  // [z][y][x]
@@ -302,11 +311,11 @@ struct Packet {
         if constexpr (MODE == Mode::Mip) {
           any |= sample;
           best = _mm512_mask_max_ps(best, sample, best, u);
-          done = _mm512_mask_cmp_ps_mask(sample, best, onef, _CMP_GE_OQ);
+          d = _mm512_mask_cmp_ps_mask(sample, best, onef, _CMP_GE_OQ);
         } else if constexpr (MODE == Mode::Minip) {
           any |= sample;
           best = _mm512_mask_min_ps(best, sample, best, u);
-          done = _mm512_mask_cmp_ps_mask(sample, best, zero, _CMP_LE_OQ);
+          d = _mm512_mask_cmp_ps_mask(sample, best, zero, _CMP_LE_OQ);
         } else {
           const V x = _mm512_mul_ps(u, splat(float(kLut)));
           const I li = _mm512_min_epi32(_mm512_cvttps_epi32(x), splati(kLut - 1));
@@ -327,15 +336,31 @@ struct Packet {
               const V wt = _mm512_mul_ps(_mm512_sub_ps(onef, A), alpha);
               for (int ch = 0; ch < 3; ++ch) C[ch] = _mm512_mask3_fmadd_ps(wt, rgb[ch], C[ch], am);
               A = _mm512_mask_add_ps(A, am, A, wt);
-              done = _mm512_mask_cmp_ps_mask(am, A, splat(kOpaque), _CMP_GE_OQ);
+              d = _mm512_mask_cmp_ps_mask(am, A, splat(kOpaque), _CMP_GE_OQ);
             } else {  // x-ray
               for (int ch = 0; ch < 3; ++ch) C[ch] = _mm512_mask3_fmadd_ps(alpha, rgb[ch], C[ch], am);
               A = _mm512_mask_add_ps(A, am, A, alpha);
-              done = _mm512_mask_cmp_ps_mask(am, A, onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[0], onef, _CMP_GE_OQ) &
+              d = _mm512_mask_cmp_ps_mask(am, A, onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[0], onef, _CMP_GE_OQ) &
                      _mm512_cmp_ps_mask(C[1], onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[2], onef, _CMP_GE_OQ);
             }
           }
         }
+        return d;
+      };
+      const M sample0 = has_clip ? clipped_out(gu, s0) : s0;
+      M done = sample0 ? process(g, ii, fr, sample0) : M(0);
+      if (const M s1 = two & M(~done)) {
+        const V kf1 = _mm512_add_ps(kf, onef);
+        V gu1[3], g1[3], fr1[3];
+        I ii1[3];
+        for (int a = 0; a < 3; ++a) {
+          gu1[a] = _mm512_fmadd_ps(kf1, DG[a], G0[a]);
+          g1[a] = _mm512_min_ps(_mm512_max_ps(gu1[a], zero), GMAX[a]);
+          ii1[a] = _mm512_min_epi32(_mm512_cvttps_epi32(g1[a]), CMAX[a]);
+          fr1[a] = _mm512_sub_ps(g1[a], _mm512_cvtepi32_ps(ii1[a]));
+        }
+        const M sample1 = has_clip ? clipped_out(gu1, s1) : s1;
+        if (sample1) done |= process(g1, ii1, fr1, sample1);
       }
       const M still = _mm512_mask_cmple_epi32_mask(live, k, K) & M(~done);
       const M finished = live & M(~still);
