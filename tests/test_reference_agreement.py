@@ -16,7 +16,7 @@ MODES = ["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"]
 # PSNR bound (dB) per engine and mode: (without shading, with shading).
 BOUND_DB = {
     # The fast engine computes in float with LUT classification and early ray termination
-    # at opacity 0.998 (alone worth >= 54 dB); 45 dB is what it guarantees.
+    # at opacity 0.995 (it alone changes a channel by <= 0.005: >= 46 dB); 45 dB is what it guarantees.
     "fast": {m: (45.0, 45.0) for m in MODES},
     # On 600 random cases (40 x 32 images) the measured minima were composite 34.0 / 22.4
     # (shaded), mip 31.3, minip 25.5, xray 27.6, depth_cue 28.8, first_opaque 17.6 dB

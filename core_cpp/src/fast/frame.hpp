@@ -22,7 +22,7 @@ constexpr int kLut = 4096;      // classification table cells over u in [0, 1]
 constexpr int kSpecLut = 2048;  // cells of the |N.L|^p table
 // Composite stops once the accumulated opacity reaches this; the skipped remainder
 // changes any channel by at most 1 - kOpaque (the PSNR budget of early termination).
-constexpr float kOpaque = 0.998f;
+constexpr float kOpaque = 0.995f;
 
 struct Frame {
   // Volume, grid space: voxel (i, j, k) at grid point (i, j, k).
@@ -54,6 +54,7 @@ struct Frame {
   // lut_alpha is interpolated (opacity errors accumulate along the ray, colour errors
   // do not: the weights sum to at most 1), lut_rgb10 is the nearest entry, 10 bits per channel.
   std::vector<float> lut_alpha;     // kLut + 2 (one pad entry)
+  std::vector<uint64_t> lut_alpha2; // kLut + 1: the bits of (lut_alpha[i], lut_alpha[i + 1])
   std::vector<uint32_t> lut_rgb10;  // kLut + 1: r | g << 10 | b << 20
 
   // Shading (Phong headlight), view direction in grid space scaled for the gradient.

@@ -209,6 +209,8 @@ struct Packet {
     const I py = splati(int(f.pitch[1])), pz = splati(int(f.pitch[2]));
     const I sy = splati(int(f.stride[1])), sz = splati(int(f.stride[2]));
     const V lo = splat(f.lo), inv = splat(f.inv);
+    const I even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    const I odd = _mm512_add_epi32(even, splati(1));
     V C[3] = {zero, zero, zero}, A = zero, best = splat(best0);
     M any = 0, live = 0;
     const bool has_clip = !f.clip.empty();
@@ -319,8 +321,13 @@ struct Packet {
         } else {
           const V x = _mm512_mul_ps(u, splat(float(kLut)));
           const I li = _mm512_min_epi32(_mm512_cvttps_epi32(x), splati(kLut - 1));
-          const V a0 = _mm512_mask_i32gather_ps(zero, sample, li, f.lut_alpha.data(), 4);
-          const V a1 = _mm512_mask_i32gather_ps(zero, sample, li, f.lut_alpha.data() + 1, 4);
+          // Entry i of lut_alpha2 is the pair (a_i, a_i+1): one 64-bit read per lane.
+          const I plo = _mm512_mask_i32gather_epi64(_mm512_setzero_si512(), __mmask8(sample), _mm512_castsi512_si256(li),
+                                                    f.lut_alpha2.data(), 8);
+          const I phi = _mm512_mask_i32gather_epi64(_mm512_setzero_si512(), __mmask8(sample >> 8),
+                                                    _mm512_extracti64x4_epi64(li, 1), f.lut_alpha2.data(), 8);
+          const V a0 = _mm512_castsi512_ps(_mm512_permutex2var_epi32(plo, even, phi));
+          const V a1 = _mm512_castsi512_ps(_mm512_permutex2var_epi32(plo, odd, phi));
           const V alpha = lerp(a0, a1, _mm512_sub_ps(x, _mm512_cvtepi32_ps(li)));
           const M am = _mm512_mask_cmp_ps_mask(sample, alpha, zero, _CMP_GT_OQ);
           if (am) {
