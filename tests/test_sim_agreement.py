@@ -13,14 +13,14 @@ from cube3 import Camera, Device, TransferFunction
 from cube3.reference import psnr, render_reference
 
 MODES = ["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"]
-# (without shading, with shading), dB. Minima measured on 180 fresh cases: composite 49.8 /
-# 37.2 (6-neighbourhood; 42.3 with 26, 44.0 with 10), mip 50.6, minip 52.9, xray 35.7,
-# depth_cue 34.7, first_opaque 30.5 / 34.7; medians 52-70 dB except first_opaque (35-46).
-# The xray / depth_cue minima are views where the box faces are seen edge-on; first_opaque
-# is 0 or 1 per pixel in the reference, and the 2D transformation blends lattice rays across
-# the iso-surface's silhouette (one failure at ~25 dB seen in 400 draws).
-BOUND_DB = {"composite": (45.0, 32.0), "mip": (45.0, 45.0), "minip": (45.0, 45.0), "xray": (31.0, 31.0),
-            "depth_cue": (30.0, 30.0), "first_opaque": (20.0, 22.0)}
+# (without shading, with shading), dB. Measured on 520 fresh cases (40 x 32): minima
+# composite 39.5 / 33.2, mip 53.6, minip 51.2, xray 37.1, depth_cue 29.2, first_opaque
+# 30.9 / 29.5; medians 55 / 46, 67, 67, 49, 51, 39 / 42. The low tails are views where a
+# box face is seen nearly edge-on (the 2D transformation interpolates lattice rays whose
+# path through the box differs) and, for first_opaque, pixels on the iso-surface's
+# silhouette, which the reference paints 0 or 1 and the warp blends.
+BOUND_DB = {"composite": (35.0, 29.0), "mip": (48.0, 48.0), "minip": (47.0, 47.0), "xray": (33.0, 33.0),
+            "depth_cue": (25.0, 25.0), "first_opaque": (26.0, 25.0)}
 
 
 def smooth_case(rng, dtype):

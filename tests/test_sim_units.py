@@ -124,3 +124,31 @@ def test_sim_bad_image_size(w, h):
 def test_tf_points_out_of_order():
     with pytest.raises(ValueError, match="transfer_function"):
         TransferFunction(opacity=[(0.5, 0), (0.2, 1)])
+
+
+def test_cli_render_through_the_sim_engine(tmp_path):
+    """`cube3 render FILE.vti -o out.png --engine sim` gives the fast engine's picture."""
+    import subprocess
+    import sys
+
+    pv = pytest.importorskip("pyvista")
+    from cube3.image_io import read_image
+    from cube3.reference import psnr
+
+    n = 20
+    z, y, x = np.meshgrid(*[np.linspace(-1, 1, n)] * 3, indexing="ij")
+    f = np.exp(-((x - 0.2) ** 2 + y ** 2 + (z + 0.1) ** 2) * 6)
+    grid = pv.ImageData(dimensions=(n, n, n))
+    grid.point_data["v"] = (f / f.max() * 255).astype(np.uint8).ravel()
+    src = tmp_path / "blob.vti"
+    grid.save(src)
+    imgs = {}
+    for engine in ("sim", "fast"):
+        out = tmp_path / f"{engine}.png"
+        r = subprocess.run([sys.executable, "-m", "cube3.cli", "render", str(src), "-o", str(out), "--engine", engine,
+                            "--size", "48x40", "--azimuth", "30", "--elevation", "20"], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        imgs[engine] = np.asarray(read_image(out), np.float64)
+    assert imgs["sim"].shape[:2] == (40, 48)
+    assert imgs["sim"].std() > 0.01  # a picture, not a blank frame
+    assert psnr(imgs["sim"], imgs["fast"]) >= 40.0

@@ -22,6 +22,7 @@ struct RayGeo {
   Vec3 o, d;
   double tb = 0;
   int klo = 0, khi = -1;
+  double len = 0;  // path length through the box (world units)
   bool hit() const { return klo <= khi; }
 };
 
@@ -253,9 +254,10 @@ struct Pipeline {
     std::vector<ConeSample> leaves;
     for (int a = 0; a < rs.na; ++a) {
       const RayGeo& g = ray(a, beta);
-      float* out = lattice + (size_t(beta) * rs.na + a) * 5;
+      float* out = lattice + (size_t(beta) * rs.na + a) * 6;
       out[0] = out[1] = out[2] = out[3] = 0.f;
       out[4] = g.hit() ? 1.f : 0.f;
+      out[5] = float(g.len);
       if (!g.hit()) continue;
       ++rays;
       leaves.assign(size_t(g.khi - g.klo + 1), ConeSample{});
@@ -358,10 +360,11 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
         if (t1 < t0) continue;
         // Samples from the ray's entry, as docs/conventions.md: t_k = t0 + k dt.
         g.tb = t0;
+        g.len = t1 - t0;
         g.klo = 0;
         g.khi = int(std::floor((t1 - t0) / dt + 1e-9));
       }
-    std::vector<float> lattice(size_t(rs.na) * rs.nb * 5, 0.f);  // rgba + hit flag
+    std::vector<float> lattice(size_t(rs.na) * rs.nb * 6, 0.f);  // rgba, hit flag, path length
     const int lead = pl.sa;
     for (int b = 0; b < std::min(lead, rs.nb); ++b) pl.fetch_prp(b);
     for (int b = 0; b < rs.nb; ++b) {
@@ -372,18 +375,28 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
     lattice_rays += uint64_t(rs.na) * rs.nb;
     hsum += rs.h;
     // 2D transformation: each pixel's ray crossing on the base plane, bilinear over the
-    // four lattice rays around it that meet the volume.
+    // four lattice rays around it that meet the volume. Where the box is seen nearly
+    // edge-on, the path length through it changes by many samples from one lattice ray
+    // to the next; the weights then favour the lattice rays whose path length matches
+    // the pixel ray's own (known to the host from the view geometry), so a grazing pixel
+    // is not filled from deep neighbours. Elsewhere the lengths agree within a fraction
+    // of dt and the weights stay bilinear.
     for (int p : rs.pixels) {
       const int i = p / W, j = p % W;
+      const Ray pr = cam.ray(i, j);
       double al, be;
-      rs.lattice_coords(cam.ray(i, j), al, be);
+      rs.lattice_coords(pr, al, be);
+      double t0 = 0, t1 = 0;
+      intersect_box(pr, lo, hi, t0, t1, 1e-6 * desc.spacing);
+      const double plen = t1 - std::max(t0, 0.0);
       const int a0 = std::clamp(int(std::floor(al)), 0, rs.na - 2), b0 = std::clamp(int(std::floor(be)), 0, rs.nb - 2);
       const double fa = std::clamp(al - a0, 0.0, 1.0), fb = std::clamp(be - b0, 0.0, 1.0);
       double acc[4] = {0, 0, 0, 0}, wsum = 0;
       for (int db = 0; db < 2; ++db)
         for (int da = 0; da < 2; ++da) {
-          const float* v = &lattice[(size_t(b0 + db) * rs.na + a0 + da) * 5];
-          const double w = (da ? fa : 1 - fa) * (db ? fb : 1 - fb);
+          const float* v = &lattice[(size_t(b0 + db) * rs.na + a0 + da) * 6];
+          const double dl = (v[5] - plen) / dt;
+          const double w = (da ? fa : 1 - fa) * (db ? fb : 1 - fb) * std::exp(-dl * dl);
           if (v[4] == 0.f || w <= 0) continue;
           for (int c = 0; c < 4; ++c) acc[c] += w * v[c];
           wsum += w;
