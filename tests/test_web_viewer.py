@@ -257,3 +257,29 @@ def test_standalone_viewer_beside_a_server(server):
         proc.terminate()
         assert proc.wait(20) == 0
         proc.stdout.close()
+
+
+def test_a_token_server_needs_the_token_from_the_page():
+    """The bridge holds the server's bearer token, so a page must present it too."""
+    import aiohttp
+
+    srv = ServerProcess("--web", "--web-port", "0", "--token", "s3cret-token")
+    try:
+        port = re.search(r"web viewer on http://[\d.]+:(\d+)/", "".join(srv.lines)).group(1)
+
+        async def attempt(query):
+            async with aiohttp.ClientSession() as http:
+                try:
+                    async with http.ws_connect(f"http://127.0.0.1:{port}/ws?dataset=shell{query}") as ws:
+                        msg = await ws.receive_json(timeout=30)
+                        while msg["type"] == "status":
+                            msg = await ws.receive_json(timeout=30)
+                        return msg
+                except aiohttp.WSServerHandshakeError as exc:
+                    return exc.status
+        assert asyncio.run(attempt("")) == 401
+        assert asyncio.run(attempt("&token=wrong")) == 401
+        info = asyncio.run(attempt("&token=s3cret-token"))
+        assert info["type"] == "info" and info["dataset"] == "shell", info
+    finally:
+        srv.stop()

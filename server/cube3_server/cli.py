@@ -68,6 +68,9 @@ def run(args) -> int:
                           tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers)
     if not 0 <= args.web_port <= 65535:
         raise ValueError(f"--web-port {args.web_port} must be in 0..65535")
+    if args.web and (args.tls_cert or args.tls_key):
+        raise ValueError("--web with --tls-cert/--tls-key is not supported yet (the viewer bridge speaks plaintext "
+                         "gRPC to the server)")
     web = (args.web_host or args.host, args.web_port) if args.web else None
     asyncio.run(serve(args.host, args.port, args.grace, args.drain, config, web=web))
     return 0

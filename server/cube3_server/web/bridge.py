@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import asyncio
+import hmac
 import json
 import logging
 import math
@@ -230,6 +231,10 @@ class WebViewer:
         return web.Response(text="ok")
 
     async def websocket(self, request: web.Request) -> web.WebSocketResponse:
+        # A server that wants a bearer token gets the same from each page (?token=...): the
+        # bridge holds the token, so it must not hand the server to pages without it.
+        if self.token and not hmac.compare_digest(request.query.get("token", "").encode(), self.token.encode()):
+            raise web.HTTPUnauthorized(text="this viewer needs ?token=TOKEN (the server's bearer token)")
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 16)
         await ws.prepare(request)
         dataset = request.query.get("dataset", self.default_dataset)

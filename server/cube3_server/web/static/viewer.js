@@ -19,7 +19,8 @@
   let nextId = 1, pendingHeader = null, frameTimes = [], lastUrl = null, dirty = false;
 
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const ws = new WebSocket(`${proto}//${location.host}/ws?dataset=${encodeURIComponent(dataset)}&size=${size}`);
+  const ws = new WebSocket(`${proto}//${location.host}/ws?dataset=${encodeURIComponent(dataset)}&size=${size}` +
+    (params.get("token") ? `&token=${encodeURIComponent(params.get("token"))}` : ""));
   ws.binaryType = "blob";
   $("dataset").textContent = dataset;
 
@@ -45,7 +46,10 @@
   }
 
   ws.onopen = () => { state.status = "waiting for data"; $("status").textContent = state.status; };
-  ws.onclose = () => { state.status = "disconnected"; $("status").textContent = "disconnected"; };
+  ws.onclose = (ev) => {
+    state.status = "disconnected";
+    $("status").textContent = state.frames ? "disconnected" : "cannot connect (a server with a token needs ?token=TOKEN in the URL)";
+  };
   ws.onmessage = (ev) => {
     if (typeof ev.data !== "string") { showFrame(ev.data); return; }
     const msg = JSON.parse(ev.data);
