@@ -186,7 +186,6 @@ def run_ours(dev, vol, cams, size, tf, mode):
 
 def bench_dataset(name, data, spacing, origin, tf, args, rows, vtk_ok):
     dev = Device(engine="fast", threads=args.threads)
-    before = rss_mb()
     vol = dev.load_volume(data, spacing=spacing, origin=origin)
     cams = views(vol.bounds, args.views)
     lo, hi = tf.resolved_range(vol.scalar_range)
@@ -205,7 +204,8 @@ def bench_dataset(name, data, spacing, origin, tf, args, rows, vtk_ok):
                "image": args.size, "threads": args.threads, "views": len(cams),
                "ours_ms": 1e3 * statistics.median(times), "ours_first_ms": 1e3 * first,
                "samples": stats.get("samples"), "simd_lanes": stats.get("simd_lanes"),
-               "rss_growth_mb": engine_mb, "volume_mb": data.nbytes / 2**20 + 0 * before}
+               "rss_growth_mb": engine_mb, "engine_mb": stats.get("engine_bytes", 0) / 2**20,
+               "volume_mb": data.nbytes / 2**20}
         if vr is not None:
             vr.configure(tf, lo, hi, mode, dt)
             vr.render(cams[0])  # warm-up (VTK builds its gradient and min-max tables here)
@@ -220,6 +220,9 @@ def bench_dataset(name, data, spacing, origin, tf, args, rows, vtk_ok):
         print_row(row)
     if vr is not None:
         vr.close()
+    eng = max(r["engine_mb"] for r in rows if r["dataset"] == name)
+    print(f"{'':<14}memory beyond the volume: engine tables {eng:.1f} MB = "
+          f"{100 * eng / (data.nbytes / 2**20):.2f}% of the {data.nbytes / 2**20:.0f} MB volume")
     return dev, vol, cams
 
 

@@ -74,6 +74,8 @@ class FastEngine final : public Engine {
     counters["rays"] = double(req.width) * req.height;
     counters["bricks"] = double(bricks.size());
     counters["simd_lanes"] = simd ? 16 : 1;
+    // Memory the engine holds beyond the volume: brick grids and this frame's tables.
+    counters["engine_bytes"] = double(cache_.bytes() + frame_.bytes());
   }
 
  private:

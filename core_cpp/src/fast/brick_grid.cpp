@@ -72,6 +72,12 @@ size_t BrickGrid::update(const VolumeData& v, const std::vector<Box>& dirty, Thr
   return count;
 }
 
+size_t BrickCache::bytes() const {
+  size_t n = 0;
+  for (const auto& e : entries_) n += (e.grid.vmin.capacity() + e.grid.vmax.capacity()) * sizeof(float);
+  return n;
+}
+
 const BrickGrid& BrickCache::get(const VolumeData& v, ThreadPool& pool, Counters& counters) {
   ++clock_;
   auto same_desc = [&](const VolumeDesc& a) {

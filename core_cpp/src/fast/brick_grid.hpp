@@ -40,6 +40,7 @@ struct BrickGrid {
 // for the newest version seen. A device renders one frame at a time, so no locking.
 class BrickCache {
  public:
+  size_t bytes() const;  // memory held by the cached grids
   // The grid for this snapshot; counters get "bricks_rebuilt".
   const BrickGrid& get(const VolumeData& v, ThreadPool& pool, Counters& counters);
 

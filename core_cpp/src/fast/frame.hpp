@@ -68,6 +68,11 @@ struct Frame {
   bool any_skip = false;      // some brick is skipped (else the kernels need not look)
   std::vector<uint8_t> skip;  // padded by 4 bytes so a 32-bit gather may read any entry
   std::vector<float> umax, umin;
+
+  size_t bytes() const {  // memory held by the tables
+    return (lut.capacity() + lut_alpha.capacity() + spec.capacity() + umax.capacity() + umin.capacity()) * 4 +
+           lut_rgb10.capacity() * 4 + lut_alpha2.capacity() * 8 + skip.capacity();
+  }
 };
 
 // Fills `f` for this volume, request and brick grid.

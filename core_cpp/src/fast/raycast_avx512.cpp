@@ -236,15 +236,19 @@ struct Packet {
         live = _mm512_cmple_epi32_mask(k, K);
       }
       if (!live) break;
+      // Sample k of each lane: unclamped grid point gu, clamped g, cell ii, fractions fr.
+      auto position = [&](V kf, V (&gu)[3], V (&g)[3], I (&ii)[3], V (&fr)[3]) {
+        for (int a = 0; a < 3; ++a) {
+          gu[a] = _mm512_fmadd_ps(kf, DG[a], G0[a]);
+          g[a] = _mm512_min_ps(_mm512_max_ps(gu[a], zero), GMAX[a]);
+          ii[a] = _mm512_min_epi32(_mm512_cvttps_epi32(g[a]), CMAX[a]);
+          fr[a] = _mm512_sub_ps(g[a], _mm512_cvtepi32_ps(ii[a]));
+        }
+      };
       const V kf = _mm512_cvtepi32_ps(k);
       V gu[3], g[3], fr[3];
       I ii[3];
-      for (int a = 0; a < 3; ++a) {
-        gu[a] = _mm512_fmadd_ps(kf, DG[a], G0[a]);
-        g[a] = _mm512_min_ps(_mm512_max_ps(gu[a], zero), GMAX[a]);
-        ii[a] = _mm512_min_epi32(_mm512_cvttps_epi32(g[a]), CMAX[a]);
-        fr[a] = _mm512_sub_ps(g[a], _mm512_cvtepi32_ps(ii[a]));
-      }
+      position(kf, gu, g, ii, fr);
       M sk = 0;
       I step = splati(1);
       if (check_bricks) {
@@ -357,15 +361,9 @@ struct Packet {
       const M sample0 = has_clip ? clipped_out(gu, s0) : s0;
       M done = sample0 ? process(g, ii, fr, sample0) : M(0);
       if (const M s1 = two & M(~done)) {
-        const V kf1 = _mm512_add_ps(kf, onef);
         V gu1[3], g1[3], fr1[3];
         I ii1[3];
-        for (int a = 0; a < 3; ++a) {
-          gu1[a] = _mm512_fmadd_ps(kf1, DG[a], G0[a]);
-          g1[a] = _mm512_min_ps(_mm512_max_ps(gu1[a], zero), GMAX[a]);
-          ii1[a] = _mm512_min_epi32(_mm512_cvttps_epi32(g1[a]), CMAX[a]);
-          fr1[a] = _mm512_sub_ps(g1[a], _mm512_cvtepi32_ps(ii1[a]));
-        }
+        position(_mm512_add_ps(kf, onef), gu1, g1, ii1, fr1);
         const M sample1 = has_clip ? clipped_out(gu1, s1) : s1;
         if (sample1) done |= process(g1, ii1, fr1, sample1);
       }
