@@ -33,6 +33,8 @@ def register(sub) -> None:
     p.add_argument("--idle-timeout", type=float, default=600, help="seconds before an unused session closes")
     p.add_argument("--chunk-mb", type=float, default=4, help="largest data chunk per message, MiB (1..16)")
     p.add_argument("--render-workers", type=int, default=1, help="frames rendered at once (each on cores/N threads)")
+    p.add_argument("--mpi", type=int, default=0, metavar="N",
+                   help="render volumes on N local MPI ranks (sort-last; needs OpenMPI + mpi4py)")
     p.add_argument("--web", action="store_true", help="also serve the browser viewer (HTTP + WebSocket)")
     p.add_argument("--web-port", type=int, default=8080, help="viewer port (default 8080; 0 picks a free port)")
     p.add_argument("--web-host", default=None, help="viewer address (default: the same as --host)")
@@ -65,7 +67,10 @@ def run(args) -> int:
     config = ServerConfig(limits=limits, record_dir=Path(args.record_dir) if args.record_dir else None,
                           data_root=Path(args.data_root) if args.data_root else None,
                           token=args.token or os.environ.get("CUBE3_TOKEN") or None,
-                          tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers)
+                          tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers,
+                          mpi=args.mpi)
+    if args.mpi < 0:
+        raise ValueError(f"--mpi {args.mpi} must be >= 0")
     if not 0 <= args.web_port <= 65535:
         raise ValueError(f"--web-port {args.web_port} must be in 0..65535")
     if args.web and (args.tls_cert or args.tls_key):

@@ -34,6 +34,7 @@ class ServerConfig:
     tls_key: Path | None = None
     render_workers: int = 1            # devices rendering at once; each uses cores / workers threads
     engine: str = "fast"
+    mpi: int = 0                       # > 0: volumes render on an MPI group of this many ranks
 
     @classmethod
     def default(cls) -> "ServerConfig":

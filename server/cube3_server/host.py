@@ -34,7 +34,7 @@ class Host:
         self.limits = config.limits
         self.sessions = SessionManager(config.limits)
         self.datasets = DatasetRegistry()
-        self.renderer = Renderer(config.render_workers, config.engine)
+        self.renderer = Renderer(config.render_workers, config.engine, config.mpi)
         if config.record_dir is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="cube3-recordings-")
             config.record_dir = Path(self._tmp.name)

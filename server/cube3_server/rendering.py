@@ -9,6 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cube3
+from cube3.parallel.group import MPIVolume
 import numpy as np
 
 from .encoders import encode
@@ -42,13 +43,19 @@ class Renderer:
     after the render in the same thread tells exactly which committed step the frame shows.
     """
 
-    def __init__(self, workers: int = 1, engine: str = "fast"):
+    def __init__(self, workers: int = 1, engine: str = "fast", mpi: int = 0):
         self.workers = max(1, int(workers))
         self.engine = engine
         self._threads = max(1, (os.cpu_count() or 1) // self.workers)
         self._local = threading.local()
         self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="cube3-render")
         self.loader = cube3.Device(engine=engine, threads=1)  # makes volumes; never renders
+        self.group = None
+        if mpi:  # volumes live on an MPI render group (sort-last); meshes stay on this host
+            from cube3.parallel.group import MPIDevice
+
+            self.group = MPIDevice(int(mpi))
+            self.loader = _GroupLoader(self.group, self.loader)
 
     def _device(self) -> cube3.Device:
         dev = getattr(self._local, "device", None)
@@ -63,6 +70,9 @@ class Renderer:
         if isinstance(target, cube3.Volume):
             img = dev.render(target, view.camera, view.width, view.height, **view.kwargs)
             version = int(dev.stats().get("volume_version", target.version))
+        elif isinstance(target, MPIVolume):
+            img, version = self.group.render_with_version(target, view.camera, view.width, view.height,
+                                                          **view.kwargs)
         else:
             img = dev.render_mesh(target, view.camera, view.width, view.height,
                                   transfer_function=view.kwargs["transfer_function"])
@@ -85,3 +95,18 @@ class Renderer:
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
+        if self.group is not None:
+            self.group.close()
+
+
+class _GroupLoader:
+    """Volumes go to the MPI render group, everything else (meshes) to the local device."""
+
+    def __init__(self, group, local: cube3.Device):
+        self._group, self._local = group, local
+
+    def load_volume(self, *args, **kwargs):
+        return self._group.load_volume(*args, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self._local, name)

@@ -164,8 +164,12 @@ class MPIDevice:
     def free(self, volume: MPIVolume) -> None:
         self._call({"cmd": "free", "id": volume.id})
 
-    def render(self, volume: MPIVolume, camera: Camera, width: int, height: int, *, mode="composite",
-               transfer_function=None, **kw) -> np.ndarray:
+    def render(self, volume: MPIVolume, camera: Camera, width: int, height: int, **kw) -> np.ndarray:
+        return self.render_with_version(volume, camera, width, height, **kw)[0]
+
+    def render_with_version(self, volume: MPIVolume, camera: Camera, width: int, height: int, *,
+                            mode="composite", transfer_function=None, **kw) -> tuple[np.ndarray, int]:
+        """The frame and the volume version (commits the group had applied) that it shows."""
         if not isinstance(volume, MPIVolume):
             raise TypeError(f"volume must come from this MPIDevice, got {type(volume).__name__}")
         if not isinstance(camera, Camera):
@@ -178,13 +182,14 @@ class MPIDevice:
         shading = kw.pop("shading", False)
         if isinstance(shading, Shading):
             shading = {k: getattr(shading, k) for k in ("ambient", "diffuse", "specular", "specular_power")}
-        header = {"cmd": "render", "id": volume.id, "width": int(width), "height": int(height), "mode": mode,
+        header = {"cmd": "render", "id": volume.id, "width": width, "height": height, "mode": mode,
                   "camera": {k: getattr(camera, k) for k in ("position", "focal_point", "view_up", "view_angle",
                                                              "parallel_projection", "parallel_scale")},
                   "tf": _tf_spec(transfer_function), "scalar_range": volume.scalar_range, "shading": shading,
                   "kw": {k: (list(v) if isinstance(v, tuple) else v) for k, v in kw.items()}}
-        _, data = self._call(header)
-        return np.frombuffer(data, dtype=np.float32).reshape(int(height), int(width), 4).copy()
+        reply, data = self._call(header)
+        img = np.frombuffer(data, dtype=np.float32).reshape(height, width, 4).copy()
+        return img, int(reply["version"])
 
     def stats(self) -> dict:
         return {"ranks": float(self.nranks)}
@@ -256,7 +261,8 @@ def _worker(address: str) -> int:
                     mine = np.empty((hi[2] - lo[2], hi[1] - lo[1], hi[0] - lo[0]), dtype=dtype)
                     comm.Recv(mine, source=0, tag=1)
                 vol = dev.load_volume(mine, spacing=header["spacing"], origin=brick.world_origin(tree.origin, tree.spacing))
-                vols[header["id"]] = {"tree": tree, "brick": brick, "volume": vol, "shape": shape, "dtype": dtype}
+                vols[header["id"]] = {"tree": tree, "brick": brick, "volume": vol, "shape": shape, "dtype": dtype,
+                                      "version": 1}
             elif cmd == "free":
                 vols.pop(header["id"], None)
             elif cmd == "write":
@@ -285,6 +291,7 @@ def _worker(address: str) -> int:
                         v["volume"].write_brick((box_lo[0] - lo[0], box_lo[1] - lo[1], box_lo[2] - lo[2]), part)
             elif cmd == "commit":
                 vols[header["id"]]["volume"].commit()
+                vols[header["id"]]["version"] += 1
             elif cmd == "render":
                 v = vols[header["id"]]
                 cam = Camera(**header["camera"])
@@ -298,6 +305,7 @@ def _worker(address: str) -> int:
                                         scalar_range=v["volume"].scalar_range, transfer_function=tf,
                                         shading=shading, **header["kw"])
                 final = direct_send(comm, img, v["tree"].front_to_back(cam), header["mode"], ext)
+                reply["version"] = v["version"]
                 if rank == 0:
                     out = memoryview(np.ascontiguousarray(final, dtype=np.float32)).cast("B")
             else:
