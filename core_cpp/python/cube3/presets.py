@@ -258,6 +258,9 @@ def colorbar(frame: np.ndarray, tf: TransferFunction, scalar_range, *, label_val
     if x0 < 0 or y1 - y0 < 16:
         raise ValueError(f"colorbar: the image ({w}x{h}) is too small for a colour bar")
     out = np.array(frame, dtype=np.float32, copy=True)
+    # a dark backing panel (premultiplied), so the white labels read on any page background
+    px0, py0 = max(0, x0 - 6), max(0, margin - 6)
+    out[py0:min(h, y1 + 6), px0:w - max(0, margin - 6)] = (0.08, 0.08, 0.09, 0.85)
     font = ImageFont.load_default()
     text = Image.new("L", (w, h), 0)
     draw = ImageDraw.Draw(text)
