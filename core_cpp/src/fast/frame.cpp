@@ -39,6 +39,12 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   f.inv_spacing = {1.0 / d.spacing.x, 1.0 / d.spacing.y, 1.0 / d.spacing.z};
 
   f.rays = &rays;
+  f.cam_pos = req.camera.position;
+  f.cam_d = rays.direction(), f.cam_r = rays.right(), f.cam_u = rays.up();
+  f.aspect = double(req.width) / double(req.height);
+  f.tan_half = std::tan(req.camera.view_angle * M_PI / 360.0);
+  f.parallel_scale = req.camera.parallel_scale;
+  f.parallel = req.camera.parallel_projection;
   f.width = req.width, f.height = req.height;
   f.box_lo = d.origin;
   f.box_hi = {d.origin.x + d.spacing.x * (d.nx - 1), d.origin.y + d.spacing.y * (d.ny - 1),

@@ -38,6 +38,10 @@ struct Frame {
 
   // Camera and samples.
   const CameraRays* rays = nullptr;
+  // The same camera for the SIMD ray set-up, with CameraRays' own formulas and values.
+  Vec3 cam_pos, cam_d, cam_r, cam_u;
+  double aspect = 1, tan_half = 0, parallel_scale = 1;
+  bool parallel = false;
   int width = 0, height = 0;
   Vec3 box_lo, box_hi, tol;
   double dt = 1;

@@ -171,28 +171,102 @@ struct Packet {
   // whose ray ends (exit, early termination) takes the next queued ray at once, so the
   // 16 lanes stay busy however unequal the rays are. Returns the samples taken.
   static constexpr int kMaxRays = 16 * 16;
+  // Set-up of 8 rays of row r from column c in double precision, CameraRays' and
+  // intersect_box's arithmetic lane by lane. Rays parallel to a face or grazing the box
+  // go to the scalar set-up, which applies the face tolerance.
+  template <class Scalar>
+  void enqueue8(int r, int c, int c1, int& n, float (*q_g0)[kMaxRays + 16], float (*q_dg)[kMaxRays + 16], int* q_k,
+                int* q_pix, Scalar& scalar) const {
+    using D = __m512d;
+    const __mmask8 valid = __mmask8((1u << (c1 - c < 8 ? c1 - c : 8)) - 1);
+    const D col = _mm512_add_pd(_mm512_set1_pd(double(c)), _mm512_setr_pd(0, 1, 2, 3, 4, 5, 6, 7));
+    const double w = f.width, sy = 1.0 - 2.0 * (double(r) + 0.5) / double(f.height);
+    const D sx = _mm512_mul_pd(
+        _mm512_sub_pd(_mm512_div_pd(_mm512_mul_pd(_mm512_set1_pd(2.0), _mm512_add_pd(col, _mm512_set1_pd(0.5))),
+                                    _mm512_set1_pd(w)),
+                      _mm512_set1_pd(1.0)),
+        _mm512_set1_pd(f.aspect));
+    D o[3], d[3];
+    if (f.parallel) {
+      const D ssx = _mm512_mul_pd(_mm512_set1_pd(f.parallel_scale), sx);
+      const double ssy = f.parallel_scale * sy;
+      for (int a = 0; a < 3; ++a) {
+        o[a] = _mm512_add_pd(_mm512_add_pd(_mm512_set1_pd(f.cam_pos[a]), _mm512_mul_pd(ssx, _mm512_set1_pd(f.cam_r[a]))),
+                             _mm512_set1_pd(ssy * f.cam_u[a]));
+        d[a] = _mm512_set1_pd(f.cam_d[a]);
+      }
+    } else {
+      const D tsx = _mm512_mul_pd(_mm512_set1_pd(f.tan_half), sx);
+      const double tsy = f.tan_half * sy;
+      for (int a = 0; a < 3; ++a) {
+        o[a] = _mm512_set1_pd(f.cam_pos[a]);
+        d[a] = _mm512_add_pd(_mm512_add_pd(_mm512_set1_pd(f.cam_d[a]), _mm512_mul_pd(tsx, _mm512_set1_pd(f.cam_r[a]))),
+                             _mm512_set1_pd(tsy * f.cam_u[a]));
+      }
+      const D nn = _mm512_sqrt_pd(_mm512_fmadd_pd(d[0], d[0], _mm512_fmadd_pd(d[1], d[1], _mm512_mul_pd(d[2], d[2]))));
+      const D inv = _mm512_div_pd(_mm512_set1_pd(1.0), nn);
+      for (int a = 0; a < 3; ++a) d[a] = _mm512_mul_pd(inv, d[a]);
+    }
+    D t0 = _mm512_set1_pd(-__builtin_inf()), t1 = _mm512_set1_pd(__builtin_inf());
+    __mmask8 odd = 0;
+    for (int a = 0; a < 3; ++a) {
+      odd |= _mm512_cmp_pd_mask(d[a], _mm512_setzero_pd(), _CMP_EQ_OQ);
+      const D ta = _mm512_div_pd(_mm512_sub_pd(_mm512_set1_pd(f.box_lo[a]), o[a]), d[a]);
+      const D tb = _mm512_div_pd(_mm512_sub_pd(_mm512_set1_pd(f.box_hi[a]), o[a]), d[a]);
+      t0 = _mm512_max_pd(t0, _mm512_min_pd(ta, tb));
+      t1 = _mm512_min_pd(t1, _mm512_max_pd(ta, tb));
+    }
+    // Near misses (a gap within about the face tolerance) are decided by the scalar test.
+    const D gap = _mm512_sub_pd(t0, t1);
+    const D lim = _mm512_mul_pd(_mm512_set1_pd(1e-5), _mm512_add_pd(_mm512_set1_pd(1.0), _mm512_abs_pd(t0)));
+    odd |= _mm512_cmp_pd_mask(gap, _mm512_setzero_pd(), _CMP_GT_OQ) & _mm512_cmp_pd_mask(gap, lim, _CMP_LE_OQ);
+    odd &= valid;
+    t0 = _mm512_max_pd(t0, _mm512_setzero_pd());
+    const __mmask8 hit = _mm512_cmp_pd_mask(t1, t0, _CMP_GE_OQ) & valid & __mmask8(~odd);
+    if (hit) {
+      D kf = _mm512_roundscale_pd(_mm512_add_pd(_mm512_div_pd(_mm512_sub_pd(t1, t0), _mm512_set1_pd(f.dt)),
+                                                _mm512_set1_pd(1e-9)),
+                                  _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+      kf = _mm512_min_pd(kf, _mm512_set1_pd(1e9));
+      _mm256_mask_compressstoreu_epi32(q_k + n, hit, _mm512_cvttpd_epi32(kf));
+      const __m256i pix = _mm256_add_epi32(_mm256_set1_epi32(r * f.width + c), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+      _mm256_mask_compressstoreu_epi32(q_pix + n, hit, pix);
+      for (int a = 0; a < 3; ++a) {
+        const D is = _mm512_set1_pd(f.inv_spacing[a]);
+        const D g0 = _mm512_mul_pd(_mm512_sub_pd(_mm512_add_pd(o[a], _mm512_mul_pd(t0, d[a])), _mm512_set1_pd(f.origin[a])), is);
+        const D dg = _mm512_mul_pd(_mm512_mul_pd(d[a], _mm512_set1_pd(f.dt)), is);
+        _mm256_mask_compressstoreu_ps(q_g0[a] + n, hit, _mm512_cvtpd_ps(g0));
+        _mm256_mask_compressstoreu_ps(q_dg[a] + n, hit, _mm512_cvtpd_ps(dg));
+      }
+      n += __builtin_popcount(unsigned(hit));
+    }
+    for (unsigned m = odd; m; m &= m - 1) scalar(r, c + __builtin_ctz(m));
+  }
+
   double tile(int r0, int r1, int c0, int c1, float* rgba) const {
     alignas(64) float q_g0[3][kMaxRays + 16], q_dg[3][kMaxRays + 16];
     alignas(64) int q_k[kMaxRays + 16], q_pix[kMaxRays + 16];
     int n = 0;
-    for (int r = r0; r < r1; ++r)
-      for (int c = c0; c < c1; ++c) {
-        float* o = rgba + (size_t(r) * f.width + c) * 4;
-        o[0] = o[1] = o[2] = o[3] = 0.f;
-        const Ray ray = f.rays->ray(double(r), double(c));
-        double t0, t1;
-        if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) continue;
-        t0 = t0 > 0.0 ? t0 : 0.0;
-        if (t1 < t0) continue;
-        const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
-        q_k[n] = int(kf < 1e9 ? kf : 1e9);
-        q_pix[n] = r * f.width + c;
-        for (int a = 0; a < 3; ++a) {
-          q_g0[a][n] = float((ray.origin[a] + t0 * ray.dir[a] - f.origin[a]) * f.inv_spacing[a]);
-          q_dg[a][n] = float(ray.dir[a] * f.dt * f.inv_spacing[a]);
-        }
-        ++n;
+    // The scalar set-up of one ray (conventions' box test with its face tolerance).
+    auto enqueue_scalar = [&](int r, int c) {
+      const Ray ray = f.rays->ray(double(r), double(c));
+      double t0, t1;
+      if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) return;
+      t0 = t0 > 0.0 ? t0 : 0.0;
+      if (t1 < t0) return;
+      const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
+      q_k[n] = int(kf < 1e9 ? kf : 1e9);
+      q_pix[n] = r * f.width + c;
+      for (int a = 0; a < 3; ++a) {
+        q_g0[a][n] = float((ray.origin[a] + t0 * ray.dir[a] - f.origin[a]) * f.inv_spacing[a]);
+        q_dg[a][n] = float(ray.dir[a] * f.dt * f.inv_spacing[a]);
       }
+      ++n;
+    };
+    for (int r = r0; r < r1; ++r) {
+      __builtin_memset(rgba + (size_t(r) * f.width + c0) * 4, 0, sizeof(float) * 4 * size_t(c1 - c0));
+      for (int c = c0; c < c1; c += 8) enqueue8(r, c, c1, n, q_g0, q_dg, q_k, q_pix, enqueue_scalar);
+    }
     for (int l = n; l < n + 16; ++l) {  // padding read by the last refill: dead rays
       q_k[l] = -1, q_pix[l] = 0;
       for (int a = 0; a < 3; ++a) q_g0[a][l] = 0.f, q_dg[a][l] = 1.f;
