@@ -110,21 +110,33 @@ struct TileCtx {
   int64_t fragments = 0;
 };
 
-// An edge function E(p) = A px + B py + C computed from the edge's end points in a
-// canonical order, so that two triangles sharing an edge evaluate it identically
-// (up to sign) and a pixel centre on it goes to exactly one of them.
+// First / last pixel in [lo, hi) whose centre is >= a / <= b (clamped in double first,
+// so that far-off vertices near a perspective camera never overflow an int).
+inline int pixel_lo(double a, int lo, int hi) {
+  return std::max(lo, int(std::ceil(std::clamp(a - 0.5, double(lo) - 1, double(hi) + 1))));
+}
+inline int pixel_hi(double b, int lo, int hi) {
+  return std::min(hi - 1, int(std::floor(std::clamp(b - 0.5, double(lo) - 1, double(hi) + 1))));
+}
+
+// An edge function E = A lx + B ly + C in tile-local pixel coordinates, from the
+// edge's end points in a canonical order, so that two triangles sharing an edge
+// evaluate it bit for bit the same (up to sign) and a pixel centre goes to exactly one
+// of them.
 struct EdgeFn {
-  double A, B, C;
+  float A, B, C;
   bool own_zero;  // tie rule: of the two directions of an edge, exactly one owns E == 0
-  EdgeFn(const TVert& a, const TVert& b) {
+  EdgeFn(const TVert& a, const TVert& b, int x0, int y0) {
     const bool swap = (b.y < a.y) || (b.y == a.y && b.x < a.x);
     const TVert& p = swap ? b : a;
     const TVert& q = swap ? a : b;
-    A = -(q.y - p.y), B = q.x - p.x, C = -(A * p.x + B * p.y);
-    if (swap) A = -A, B = -B, C = -C;
+    const double px = p.x - x0, py = p.y - y0;
+    double A0 = -(q.y - p.y), B0 = q.x - p.x, C0 = -(A0 * px + B0 * py);
+    if (swap) A0 = -A0, B0 = -B0, C0 = -C0;
+    A = float(A0), B = float(B0), C = float(C0);
     own_zero = (a.y == b.y) ? (b.x < a.x) : (b.y > a.y);
   }
-  double at(double px, double py) const { return A * px + B * py + C; }
+  float at(float lx, float ly) const { return A * lx + B * ly + C; }
 };
 
 // Scan conversion of one Shirley-Tuchman triangle. Per pixel the front depth zf, the
@@ -135,20 +147,20 @@ void raster_triangle(TileCtx& C, TVert v0, TVert v1, TVert v2) {
   double area = (v1.x - v0.x) * (v2.y - v0.y) - (v1.y - v0.y) * (v2.x - v0.x);
   if (area < 0) std::swap(v1, v2), area = -area;
   if (!(area > 1e-12)) return;
-  const int xa = std::max(C.x0, int(std::ceil(std::min({v0.x, v1.x, v2.x}) - 0.5)));
-  const int xb = std::min(C.x1 - 1, int(std::floor(std::max({v0.x, v1.x, v2.x}) - 0.5)));
-  const int ya = std::max(C.y0, int(std::ceil(std::min({v0.y, v1.y, v2.y}) - 0.5)));
-  const int yb = std::min(C.y1 - 1, int(std::floor(std::max({v0.y, v1.y, v2.y}) - 0.5)));
+  const int xa = pixel_lo(std::min({v0.x, v1.x, v2.x}), C.x0, C.x1);
+  const int xb = pixel_hi(std::max({v0.x, v1.x, v2.x}), C.x0, C.x1);
+  const int ya = pixel_lo(std::min({v0.y, v1.y, v2.y}), C.y0, C.y1);
+  const int yb = pixel_hi(std::max({v0.y, v1.y, v2.y}), C.y0, C.y1);
   if (xa > xb || ya > yb) return;
-  const EdgeFn e0(v1, v2), e1(v2, v0), e2(v0, v1);
-  // Attribute planes f(px, py) = f0 + fx px + fy py from the barycentric weights,
-  // re-centred on the tile's corner so that float keeps the precision.
+  const EdgeFn e0(v1, v2, C.x0, C.y0), e1(v2, v0, C.x0, C.y0), e2(v0, v1, C.x0, C.y0);
+  // Attribute planes f = f0 + fx lx + fy ly (tile-local) through the three vertices.
   const double inv = 1.0 / area;
+  const double X0 = v0.x - C.x0, Y0 = v0.y - C.y0;
+  const double dx1 = v1.x - v0.x, dy1 = v1.y - v0.y, dx2 = v2.x - v0.x, dy2 = v2.y - v0.y;
   auto plane = [&](double a0, double a1, double a2, float& f0, float& fx, float& fy) {
-    const double gx = (a0 * e0.A + a1 * e1.A + a2 * e2.A) * inv;
-    const double gy = (a0 * e0.B + a1 * e1.B + a2 * e2.B) * inv;
-    const double g0 = (a0 * e0.C + a1 * e1.C + a2 * e2.C) * inv;
-    f0 = float(g0 + gx * C.x0 + gy * C.y0), fx = float(gx), fy = float(gy);
+    const double d1 = a1 - a0, d2 = a2 - a0;
+    const double gx = (d1 * dy2 - d2 * dy1) * inv, gy = (d2 * dx1 - d1 * dx2) * inv;
+    f0 = float(a0 - gx * X0 - gy * Y0), fx = float(gx), fy = float(gy);
   };
   float zf0, zfx, zfy, dz0, dzx, dzy, sf0, sfx, sfy, sb0, sbx, sby;
   plane(v0.zf, v1.zf, v2.zf, zf0, zfx, zfy);
@@ -158,16 +170,14 @@ void raster_triangle(TileCtx& C, TVert v0, TVert v1, TVert v2) {
   const Tables& T = C.T;
   const float k = float(C.ss.k), inv_k = float(1.0 / C.ss.k);
   for (int y = ya; y <= yb; ++y) {
-    const double py = y + 0.5;
     const float ly = float(y - C.y0) + 0.5f;
     float* row = C.buf + size_t(y - C.y0) * kTile * 4;
     const float* rk = C.ray_k + size_t(y - C.y0) * kTile;
     for (int x = xa; x <= xb; ++x) {
-      const double px = x + 0.5;
-      const double a0 = e0.at(px, py), a1 = e1.at(px, py), a2 = e2.at(px, py);
+      const float lx = float(x - C.x0) + 0.5f;
+      const float a0 = e0.at(lx, ly), a1 = e1.at(lx, ly), a2 = e2.at(lx, ly);
       if (a0 < 0 || a1 < 0 || a2 < 0) continue;
       if ((a0 == 0 && !e0.own_zero) || (a1 == 0 && !e1.own_zero) || (a2 == 0 && !e2.own_zero)) continue;
-      const float lx = float(x - C.x0) + 0.5f;
       const float dz = dz0 + dzx * lx + dzy * ly;
       if (!(dz > 0)) continue;
       const float zf = zf0 + zfx * lx + zfy * ly;
@@ -360,8 +370,8 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
         v = v && ok[size_t(q[k])];
         xa = std::min(xa, p.x), xb = std::max(xb, p.x), ya = std::min(ya, p.y), yb = std::max(yb, p.y);
       }
-      const int pxa = std::max(0, int(std::ceil(xa - 0.5))), pxb = std::min(width - 1, int(std::floor(xb - 0.5)));
-      const int pya = std::max(0, int(std::ceil(ya - 0.5))), pyb = std::min(height - 1, int(std::floor(yb - 0.5)));
+      const int pxa = pixel_lo(xa, 0, width), pxb = pixel_hi(xb, 0, width);
+      const int pya = pixel_lo(ya, 0, height), pyb = pixel_hi(yb, 0, height);
       if (!v || pxa > pxb || pya > pyb) {
         tile_of[2 * i] = -1;
         if (!v) tile_of[2 * i + 1] = -2;
