@@ -23,6 +23,10 @@ BOUND_DB = {"composite": (35.0, 29.0), "mip": (48.0, 48.0), "minip": (47.0, 47.0
             "depth_cue": (25.0, 25.0), "first_opaque": (26.0, 25.0)}
 
 
+# Oblique slab slice (below): label bands give colour edges inside the slice.
+SLAB_BOUND_DB = 30.0  # measured 34.8 .. 42.6 dB on 16 draws
+
+
 def smooth_case(rng, dtype):
     shape = tuple(int(v) for v in rng.integers(10, 24, size=3))
     nz, ny, nx = shape
@@ -61,3 +65,33 @@ def test_sim_matches_reference_on_smooth_volumes(mode, dtype, parallel):
     p = psnr(img, ref)
     assert p >= bound, (f"sim {mode} shading={shading} gradient={gradient}: PSNR {p:.1f} dB < {bound}; "
                         f"shape {data.shape} spacing {spacing} camera {cam}")
+
+
+@pytest.mark.parametrize("parallel", [True, False])
+def test_oblique_slice_by_a_thin_slab_of_two_clip_planes(parallel):
+    """Sectioning [§3.6]: two clip planes one voxel apart discard samples at the cone's
+    leaves, leaving an oblique slice; label colours come through the colour LUT."""
+    rng = np.random.default_rng()
+    data, spacing, origin = smooth_case(rng, np.uint16)
+    dev = Device(engine="sim")
+    vol = dev.load_volume(data, spacing=spacing, origin=origin)
+    b = np.array(vol.bounds).reshape(3, 2)
+    centre = b.mean(axis=1)
+    normal = rng.normal(size=3)
+    normal /= np.linalg.norm(normal)
+    half = 0.5 * min(spacing)
+    planes = [(tuple(centre - half * normal), tuple(normal)), (tuple(centre + half * normal), tuple(-normal))]
+    # Three label colours by value band, opaque enough to see the slice.
+    tf = TransferFunction(color=[(0, 1, 0, 0), (0.33, 1, 0, 0), (0.34, 0, 1, 0), (0.66, 0, 1, 0), (0.67, 0, 0, 1),
+                                 (1, 0, 0, 1)], opacity=[(0, 0.8), (1, 0.8)])
+    cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-60, 60)),
+                         parallel=parallel)
+    cam = Camera(position=tuple(centre + 4 * np.ptp(b, axis=1).max() * normal), focal_point=tuple(centre),
+                 view_up=cam.view_up if abs(np.dot(cam.view_up, normal)) < 0.9 else (1, 0, 0), view_angle=30,
+                 parallel_projection=parallel, parallel_scale=0.6 * np.ptp(b, axis=1).max())
+    kw = dict(mode="composite", transfer_function=tf, clip_planes=planes, sample_distance=0.25 * min(spacing))
+    img = dev.render(vol, cam, 40, 32, **kw)
+    ref = render_reference(data, cam, 40, 32, spacing=spacing, origin=origin, **kw)
+    assert ref[..., 3].max() > 0.2  # the slice is there
+    p = psnr(img, ref)
+    assert p >= SLAB_BOUND_DB, f"slab slice: PSNR {p:.1f} dB < {SLAB_BOUND_DB}; normal {normal} camera {cam}"

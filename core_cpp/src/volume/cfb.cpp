@@ -14,6 +14,9 @@ CFB::CFB(const VolumeData& v, int m) {
   dims_[0] = d.nx, dims_[1] = d.ny, dims_[2] = d.nz;
   const int big = std::max({d.nx, d.ny, d.nz});
   n_ = (big + m - 1) / m * m;
+  const int longest = d.nz == big ? 2 : (d.ny == big ? 1 : 0);
+  lo_ = longest == 0 ? 1 : 0;
+  hi_ = longest == 2 ? 1 : 2;
   const size_t voxels = d.voxels();
   // Map raw values to 16-bit words (see header).
   double lo = 0, hi = 65535;
@@ -26,7 +29,7 @@ CFB::CFB(const VolumeData& v, int m) {
     offset_ = lo;
     scale_ = hi > lo ? (hi - lo) / 65535.0 : 1.0;
   }
-  mem_.assign(n_, std::vector<uint16_t>(size_t(d.nx) * d.ny, 0));
+  mem_.assign(n_, std::vector<uint16_t>(size_t(dims_[lo_]) * dims_[hi_], 0));
   stamp_.assign(n_, 0);
   for (int z = 0; z < d.nz; ++z)
     for (int y = 0; y < d.ny; ++y)
@@ -36,7 +39,8 @@ CFB::CFB(const VolumeData& v, int m) {
         if (d.dtype == DType::U8) w = uint16_t(v.as<uint8_t>()[i] * 257u);
         else if (d.dtype == DType::U16) w = v.as<uint16_t>()[i];
         else w = uint16_t(std::lround(std::clamp((double(v.as<float>()[i]) - offset_) / scale_, 0.0, 65535.0)));
-        mem_[module_of(x, y, z, n_)][size_t(y) * d.nx + x] = w;
+        uint16_t& cell = mem_[module_of(x, y, z, n_)][address(x, y, z)];
+        cell = w;
       }
 }
 
@@ -55,7 +59,7 @@ void CFB::fetch_beam(int axis, int p, int q, uint16_t* out, int* modules_out) {
     const int k = module_of(c[0], c[1], c[2], n_);
     if (stamp_[k] == tag) throw std::logic_error("CFB: module conflict in one beam access");
     stamp_[k] = tag;
-    out[t] = mem_[k][size_t(c[1]) * dims_[0] + c[0]];
+    out[t] = mem_[k][address(c[0], c[1], c[2])];
     if (modules_out) modules_out[t] = k;
   }
   voxels_ += uint64_t(dims_[axis]);

@@ -8,11 +8,14 @@
 //
 // Generalisation to non-cubic volumes (nx, ny, nz not equal, as the paper assumes
 // n^3): take n = max(nx, ny, nz) rounded up to a multiple of the bus multiplexing
-// rate m (Fast Bus groups, §3.3), keep k = (x + y + z) mod n and the address (x, y).
-// A beam along axis a has n_a <= n voxels with consecutive values of one coordinate,
-// so their modules are n_a distinct residues mod n (conflict-free), and (x, y) is
-// unique inside a module because z <= nz - 1 < n is then determined by k. Each module
-// holds nx * ny words, of which about nx ny nz / n are used.
+// rate m (Fast Bus groups, §3.3) and keep k = (x + y + z) mod n. A beam along axis a
+// has n_a <= n voxels with consecutive values of one coordinate, so their modules are
+// n_a distinct residues mod n (conflict-free). The internal address is the pair of
+// coordinates other than the longest axis L (the paper's (x, y) when L = z, which we
+// prefer on ties): the omitted coordinate is then fixed by k because n_L <= n, so the
+// address is unique inside a module, and each module holds the product of the two
+// shorter dimensions -- n such modules hold about the volume itself, where (x, y)
+// addressing would waste a factor n / nz on a flat volume.
 //
 // Words are 16 bits (the paper's data path): uint8 voxels are scaled by 257 (exact),
 // uint16 are stored as is, float32 are quantised linearly over the volume's [min, max].
@@ -35,7 +38,12 @@ class CFB {
   static int module_of(int x, int y, int z, int n) { return (x + y + z) % n; }
 
   // The 16-bit word of voxel (x, y, z), read from its module (no counting).
-  uint16_t word(int x, int y, int z) const { return mem_[module_of(x, y, z, n_)][size_t(y) * dims_[0] + x]; }
+  uint16_t word(int x, int y, int z) const { return mem_[module_of(x, y, z, n_)][address(x, y, z)]; }
+  // Internal address inside the module: the two coordinates other than the longest axis.
+  size_t address(int x, int y, int z) const {
+    const int c[3] = {x, y, z};
+    return size_t(c[hi_]) * dims_[lo_] + c[lo_];
+  }
   // Raw voxel value of a 16-bit word (undoes the quantisation of the load).
   double raw(double word) const { return offset_ + scale_ * word; }
 
@@ -52,8 +60,9 @@ class CFB {
  private:
   int n_;
   int dims_[3];
+  int lo_ = 0, hi_ = 1;  // the address axes (the longest axis is left out)
   double offset_ = 0, scale_ = 1;
-  std::vector<std::vector<uint16_t>> mem_;  // mem_[module][y * nx + x]
+  std::vector<std::vector<uint16_t>> mem_;  // mem_[module][address]
   std::vector<uint32_t> stamp_;             // per module: last beam that used it (conflict check)
   uint64_t beams_ = 0, voxels_ = 0;
 };

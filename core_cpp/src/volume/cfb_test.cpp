@@ -94,3 +94,18 @@ TEST(CFB, BadBeamIsAnError) {
   EXPECT_THROW(cfb.fetch_beam(3, 0, 0, out), std::invalid_argument);
   EXPECT_THROW(cfb.fetch_beam(0, 4, 0, out), std::invalid_argument);
 }
+
+TEST(CFB, FlatVolumesDoNotWasteModuleMemory) {
+  // A 64 x 48 x 2 volume: n = 64 modules; addressing by (y, z) keeps each module at
+  // 48 * 2 words, so the CFB holds 64 * 96 words for 6144 voxels (no n / nz blow-up).
+  std::vector<uint16_t> data;
+  auto snap = make_volume(64, 48, 2, data);
+  CFB cfb(*snap, 16);
+  EXPECT_EQ(cfb.modules(), 64);
+  for (int z = 0; z < 2; ++z)
+    for (int y = 0; y < 48; ++y)
+      for (int x = 0; x < 64; ++x) {
+        ASSERT_LT(cfb.address(x, y, z), size_t(96));
+        ASSERT_EQ(cfb.word(x, y, z), data[(size_t(z) * 48 + y) * 64 + x]);
+      }
+}
