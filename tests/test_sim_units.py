@@ -152,3 +152,27 @@ def test_cli_render_through_the_sim_engine(tmp_path):
     assert imgs["sim"].shape[:2] == (40, 48)
     assert imgs["sim"].std() > 0.01  # a picture, not a blank frame
     assert psnr(imgs["sim"], imgs["fast"]) >= 40.0
+
+
+def test_sim_degenerate_volumes_and_eye_inside():
+    """One-voxel-thick and single-voxel volumes, repeated frames on one device (counter
+    resets), an eye inside the volume (several x/y/z-major ray sets) and a view that
+    misses the volume: no errors, and the reference's picture where it is well defined."""
+    from cube3.reference import psnr, render_reference
+
+    rng = np.random.default_rng()
+    dev = Device(engine="sim")
+    for shape in [(1, 6, 7), (5, 1, 6), (6, 5, 1), (1, 1, 4), (1, 1, 1)]:
+        data = (rng.random(shape) * 255).astype(np.uint8)
+        vol = dev.load_volume(data)
+        for mode in ("composite", "mip", "first_opaque"):
+            img = dev.render(vol, Camera.framing(vol.bounds, azimuth=33, elevation=21), 9, 7, mode=mode, shading=True)
+            assert np.all(np.isfinite(img)) and img.shape == (7, 9, 4)
+    data = (rng.random((12, 12, 12)) * 255).astype(np.uint8)
+    vol = dev.load_volume(data)
+    inside = Camera(position=(5.5, 5.5, 5.5), focal_point=(20, 6, 5), view_angle=100)
+    img = dev.render(vol, inside, 20, 16)
+    assert dev.stats()["ray_sets"] >= 3
+    assert psnr(img, render_reference(data, inside, 20, 16)) >= 40.0  # measured about 68 dB
+    away = Camera(position=(40, 40, 40), focal_point=(80, 80, 80))
+    assert not dev.render(vol, away, 8, 8).any() and dev.stats()["rays"] == 0

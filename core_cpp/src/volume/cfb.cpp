@@ -51,7 +51,8 @@ void CFB::fetch_beam(int axis, int p, int q, uint16_t* out, int* modules_out) {
     throw std::invalid_argument("CFB::fetch_beam: beam (" + std::to_string(p) + ", " + std::to_string(q) +
                                 ") outside the volume");
   ++beams_;
-  const uint32_t tag = uint32_t(beams_);
+  if (++access_ == 0) std::fill(stamp_.begin(), stamp_.end(), 0), access_ = 1;
+  const uint32_t tag = access_;
   int c[3];
   c[o1] = p, c[o2] = q;
   for (int t = 0; t < dims_[axis]; ++t) {

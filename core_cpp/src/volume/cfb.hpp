@@ -63,7 +63,8 @@ class CFB {
   int lo_ = 0, hi_ = 1;  // the address axes (the longest axis is left out)
   double offset_ = 0, scale_ = 1;
   std::vector<std::vector<uint16_t>> mem_;  // mem_[module][address]
-  std::vector<uint32_t> stamp_;             // per module: last beam that used it (conflict check)
+  std::vector<uint32_t> stamp_;             // per module: last access that used it (conflict check)
+  uint32_t access_ = 0;                     // access tag, never reset with the counters
   uint64_t beams_ = 0, voxels_ = 0;
 };
 
