@@ -230,3 +230,4 @@ def test_acquire_bad_requests_get_status_codes(rec_server):
         # The server keeps serving.
         f = c.render("shell", cube3.Camera.framing((0, 63, 0, 63, 0, 63)), 16, 16)
         assert f.width == 16
+

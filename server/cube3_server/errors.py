@@ -51,5 +51,11 @@ def status_of(exc: BaseException) -> tuple[grpc.StatusCode, str] | None:
     if isinstance(exc, MemoryError):
         return grpc.StatusCode.RESOURCE_EXHAUSTED, "out of memory"
     if isinstance(exc, OSError):
+        import errno
+
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            return grpc.StatusCode.RESOURCE_EXHAUSTED, f"storage full, nothing more was acknowledged: {exc}"
+        if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+            return grpc.StatusCode.FAILED_PRECONDITION, f"storage not writable, nothing more was acknowledged: {exc}"
         return grpc.StatusCode.UNAVAILABLE, f"storage error: {exc}"
     return None
