@@ -214,6 +214,23 @@ def ghz_run(address: str, total: int, concurrency: int) -> dict:
             "errors": rep.get("errorDistribution") or {}}
 
 
+def engine_version() -> str:
+    """The fast engine measured: the last commit touching core_cpp/src/engines, and its SIMD width."""
+    import cube3
+
+    dev = cube3.Device(threads=1)
+    vol = dev.load_volume(np.zeros((8, 8, 8), np.float32))
+    dev.render(vol, cube3.Camera.framing(vol.bounds), 8, 8)
+    lanes = int(dev.stats().get("simd_lanes", 1))
+    repo = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "-C", str(repo), "log", "-1", "--format=%h", "--", "core_cpp/src/engines"],
+                                capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        commit = ""
+    return f"fast engine {commit or '(installed)'} ({lanes}-ray SIMD packets)"
+
+
 # ----------------------------------------------------------------------------- main
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="cube3 bench service", description=__doc__,
@@ -230,10 +247,11 @@ def main(argv=None) -> int:
     from cube3_client.simulate import Heart
 
     load = os.getloadavg()
+    engine = engine_version()
     print(f"cube3 bench service: {os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, "
-          f"cube3 {cube3.__version__}, fast engine", flush=True)
+          f"cube3 {cube3.__version__}, {engine}", flush=True)
     rows = []
-    res = {"args": vars(args), "load_before": load, "time": time.time()}
+    res = {"args": vars(args), "load_before": load, "time": time.time(), "engine": engine}
 
     def row(measure, value, target, ok):
         rows.append((measure, value, target, "yes" if ok is True else "no" if ok is False else "-"))

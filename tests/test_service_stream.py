@@ -56,3 +56,25 @@ def test_bad_stream_update_ends_the_stream_with_its_status(server):
             assert err.value.code() == grpc.StatusCode.NOT_FOUND
 
     asyncio.run(main())
+
+
+def test_no_repeated_still_frame_when_reducing_changes_nothing(server):
+    """scale 1 and the same JPEG quality: each camera update gets exactly one full frame."""
+    async def main():
+        async with AsyncClient(server.address) as c:
+            cam = cube3.Camera.framing(BOUNDS)
+            async with c.stream("shell", cam, 32, 32, encoding="jpeg", quality=80,
+                                interaction={"scale": 1.0, "quality": 80, "still_ms": 50}) as s:
+                await s.__anext__()
+                for k in range(3):
+                    gen = await s.set_camera(cam.orbit(azimuth=5 * (k + 1)))
+                    f = await s.__anext__()
+                    while f.params_generation < gen:
+                        f = await s.__anext__()
+                    assert not f.interactive and f.params_generation == gen
+                await asyncio.sleep(0.3)  # a still frame would come now; none may
+                await s.set_camera(cam)
+                f = await s.__anext__()
+                assert f.params_generation == 4, "an extra still frame was sent"
+
+    asyncio.run(main())

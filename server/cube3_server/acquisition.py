@@ -176,8 +176,9 @@ class Ingest:
                     return
                 step, buf, receive_ms = item
                 t0 = time.perf_counter()
-                waited = await self._commit(step, buf)
+                await self._commit(step, buf)
                 record_ms = (time.perf_counter() - t0) * 1e3
+                waited = 0
                 if self.policy == "block":
                     waited = await self.ds.wait_rendered(self.ds.version, self.block_timeout)
                 seq += 1
@@ -188,25 +189,32 @@ class Ingest:
         except BaseException as exc:
             await out_q.put(exc)
 
-    async def _commit(self, step: int, buf: np.ndarray) -> int:
+    async def _commit(self, step: int, buf: np.ndarray) -> None:
         """Record durably and make visible; both before the ack."""
         if self.ds is None:
             # The first step of a new series: it fixes the scalar range and creates the dataset.
             rng = self.scalar_range or (float(buf.min()), float(buf.max()))
             if not rng[1] > rng[0]:
                 rng = (rng[0], rng[0] + 1.0)
-            self.host.datasets.check_free(self.name)
-            self.host.sessions.reserve(self.session, self.nbytes, f"time series {self.name!r}")
-            path = recording_path(self.host.record_dir, self.name)
-            rec = await asyncio.to_thread(Recorder.create, path, self.shape, self.dtype, self.spacing, self.origin, rng)
-            await asyncio.to_thread(rec.write, step, buf)
-            vol = await asyncio.to_thread(self.host.renderer.loader.load_volume, buf, self.spacing, self.origin, rng)
-            ds = Dataset(self.name, vol, time_series=True, owner=self.session.id, step=step, recorder=rec)
-            ds.producer = True
+            self.host.datasets.claim(self.name)
+            try:
+                path = recording_path(self.host.record_dir, self.name)
+                if path.exists():
+                    raise FailedPrecondition(f"a recording exists at {path} but could not be reopened; "
+                                             "move it away or pick another dataset name")
+                self.host.sessions.reserve(self.session, self.nbytes, f"time series {self.name!r}")
+                rec = await asyncio.to_thread(Recorder.create, path, self.shape, self.dtype, self.spacing,
+                                              self.origin, rng)
+                await asyncio.to_thread(rec.write, step, buf)
+                vol = await asyncio.to_thread(self.host.renderer.loader.load_volume, buf, self.spacing,
+                                              self.origin, rng)
+                ds = Dataset(self.name, vol, time_series=True, owner=self.session.id, step=step, recorder=rec)
+                ds.producer = True
+            finally:
+                self.host.datasets.unclaim(self.name)
             self.ds = self.host.datasets.add(ds)
-            return 0
+            return
         ds = self.ds
         await asyncio.gather(asyncio.to_thread(ds.recorder.write, step, buf),
                              asyncio.to_thread(ds.commit_step, step, buf))
         ds.notify()
-        return 0

@@ -144,11 +144,20 @@ class DatasetRegistry:
 
     def __init__(self):
         self._datasets: dict[str, Dataset] = {}
+        self._claimed: set[str] = set()
         self._appeared = asyncio.Event()
 
     def check_free(self, name: str) -> None:
-        if name in self._datasets:
+        if name in self._datasets or name in self._claimed:
             raise AlreadyExists(f"dataset {name!r} already exists")
+
+    def claim(self, name: str) -> None:
+        """Reserve a name while its dataset is being created (across awaits)."""
+        self.check_free(name)
+        self._claimed.add(name)
+
+    def unclaim(self, name: str) -> None:
+        self._claimed.discard(name)
 
     def add(self, ds: Dataset) -> Dataset:
         self.check_free(ds.name)

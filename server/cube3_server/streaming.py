@@ -158,7 +158,9 @@ class FrameStream:
                 raise self._error
             step = self._step_now()
             since = time.monotonic() - self._last_change
-            interactive = since < self.still_s
+            # Reduced frames only when reducing changes something (else the still frame would repeat it).
+            reduces = self.scale < 1 or (self.view.format == "jpeg" and self.inter_quality < self.view.quality)
+            interactive = reduces and since < self.still_s
             version = self.ds.version if step is None else step
             key = (self.generation, step is None, version, interactive)
             if key == last_key:
