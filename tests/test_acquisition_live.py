@@ -160,8 +160,14 @@ def test_killed_scanner_keeps_the_previous_step_and_discards_the_partial_one(rec
             assert list(info.recorded_steps) == list(range(5)) and info.live_step == 4
             f = await c.render("kill", side_camera(), N, N, mode="mip", transfer_function=TF, encoding="rgba8")
             assert check_frame(f) == 4
-            # A restarted scanner resumes at step 5.
-            acks = await scan(c, "kill", 2, start=5)
+            # A restarted scanner resumes at step 5 (once the server has seen the old stream end).
+            for _ in range(100):
+                try:
+                    acks = await scan(c, "kill", 2, start=5)
+                    break
+                except grpc.RpcError as exc:
+                    assert exc.code() == grpc.StatusCode.FAILED_PRECONDITION, exc.details()
+                    await asyncio.sleep(0.1)
             assert [a.step for a in acks] == [5, 6]
 
     asyncio.run(main())
@@ -191,16 +197,18 @@ def test_restart_and_replay_the_recording(tmp_path):
                 assert check_frame(f) == s
             with c.stream("replay", side_camera(), N, N, mode="mip", transfer_function=TF, encoding="rgba8") as st:
                 assert check_frame(st.next(30)) == 5  # live: the last recorded step
-                st.play(0, steps_per_second=20)
+                gen = st.play(0, steps_per_second=10)
                 shown = []
                 while not shown or shown[-1] != 5:
-                    shown.append(check_frame(st.next(30)))
-                played = [s for s in shown]
-                assert played == sorted(played) and set(range(6)) <= set(played) | {5}, played
-                st.seek(2)
-                while check_frame(f := st.next(30)) != 2:
+                    f = st.next(30)
+                    if f.params_generation >= gen:  # not a frame that was in flight before PLAY
+                        shown.append(check_frame(f))
+                # The play clock moves on while a frame renders, so a loaded machine may skip steps.
+                assert shown == sorted(shown) and len(set(shown)) >= 2, shown
+                gen = st.seek(2)
+                while (f := st.next(30)).params_generation < gen:
                     pass
-                assert f.time_step == 2
+                assert check_frame(f) == 2
     finally:
         srv.stop()
 

@@ -81,7 +81,7 @@ class Dataset:
     async def wait_rendered(self, version: int, timeout: float) -> int:
         """Wait until every viewer that follows the live step and is reading has rendered
         `version` (BLOCK back-pressure). A viewer whose last frame still waits for the
-        transport for over half a second has stopped reading and is not waited for.
+        transport for over a second has stopped reading and is not waited for.
         Returns how many viewers rendered it by then."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout

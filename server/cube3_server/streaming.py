@@ -62,7 +62,7 @@ class FrameStream:
             self.ds.unlisten(self)
             self.host.sessions.stream_ended(session)
 
-    def stalled(self, after_s: float = 0.5) -> bool:
+    def stalled(self, after_s: float = 1.0) -> bool:
         """The viewer stopped reading: its last frame has waited for the transport this long."""
         t = self.writing_since
         return t is not None and time.monotonic() - t > after_s
