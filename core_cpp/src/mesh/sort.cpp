@@ -432,7 +432,7 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
 
   // 3a. For every P and every Q after it in H with rear(Q) < front(P), in parallel:
   // fails[P] = the Qs for which Test_Polyhedra(P, Q) fails (they must go before P);
-  // succ[P] = the Qs that must wait for P (P found behind Q), counted in indeg[Q].
+  // succ[P] = the Qs that must wait for P (P found behind Q).
   t = Clock::now();
   const size_t grain = 1024;
   const size_t nchunks = (nv + grain - 1) / grain;
@@ -441,8 +441,6 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
     std::vector<int32_t> soff, foff;  // per P of the chunk, grain + 1 entries
   };
   std::vector<Lists> lists(nchunks);
-  std::vector<std::atomic<int32_t>> indeg(n);
-  for (auto& d : indeg) d.store(0, std::memory_order_relaxed);
   std::vector<SortStats> tstats(size_t(pool.size()));
   pool.parallel_for(nv, grain, [&](size_t b, size_t e, int w) {
     Lists& L = lists[b / grain];
@@ -471,7 +469,7 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
             const Verdict v = tester.run(p, P, q, Q, ql, which);
             if (v != kFail) {
               ++s.decided[which - 1];
-              if (v == kBehind) L.succ.push_back(q), indeg[size_t(q)].fetch_add(1, std::memory_order_relaxed);
+              if (v == kBehind) L.succ.push_back(q);
               continue;
             }
             ++s.failed;
@@ -479,7 +477,7 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
             bool pl = true;
             ++s.reverse_tests;
             if (tester.run(q, Q, p, P, pl, which) == kFail)  // neither may go first: a cycle
-              L.succ.push_back(q), indeg[size_t(q)].fetch_add(1, std::memory_order_relaxed);
+              L.succ.push_back(q);
           }
         }
       std::sort(L.fail.begin() + long(f0), L.fail.end());
@@ -501,30 +499,29 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
     const int32_t* base = fail ? L.fail.data() : L.succ.data();
     return {base + off[k], base + off[k + 1]};
   };
-  // Predecessors (transpose of succ): for each Q, the Ps before it found behind it.
+  // Predecessors (transpose of succ): for each Q, the Ps before it found behind it,
+  // in H order. Sequential on purpose: counting with atomics from both threads made
+  // the cache lines of nearby Qs bounce between the cores.
   std::vector<int64_t> pbeg(n + 1, 0);
-  for (size_t r = 0; r < n; ++r) pbeg[r + 1] = pbeg[r] + indeg[r].load(std::memory_order_relaxed);
+  for (const Lists& L : lists)
+    for (int32_t q : L.succ) ++pbeg[size_t(q) + 1];
+  for (size_t r = 0; r < n; ++r) pbeg[r + 1] += pbeg[r];
   std::vector<int32_t> pred(static_cast<size_t>(pbeg[n]));
   {
-    std::vector<std::atomic<int64_t>> fillp(n);
-    for (size_t r = 0; r < n; ++r) fillp[r].store(pbeg[r], std::memory_order_relaxed);
-    pool.parallel_for(nv, grain, [&](size_t b, size_t e, int) {
-      for (size_t i = b; i < e; ++i) {
-        const int32_t p = int32_t(first_valid + i);
-        auto [x, y] = list_of(p, false);
-        for (; x < y; ++x) pred[size_t(fillp[size_t(*x)].fetch_add(1, std::memory_order_relaxed))] = p;
-      }
-    });
-    pool.parallel_for(n, 4096, [&](size_t b, size_t e, int) {
-      for (size_t r = b; r < e; ++r) std::sort(pred.begin() + pbeg[r], pred.begin() + pbeg[r + 1]);
-    });
+    std::vector<int64_t> fillp(pbeg.begin(), pbeg.end() - 1);
+    for (size_t i = 0; i < nv; ++i) {
+      const int32_t p = int32_t(first_valid + i);
+      auto [x, y] = list_of(p, false);
+      for (; x < y; ++x) pred[size_t(fillp[size_t(*x)]++)] = p;
+    }
   }
   st.ms_tests = ms_since(t);
 
   // 3b. The list walk with tagging (sequential). The head P is emitted when no Q still
   // in H blocks it: for P at the front of H those are its failing Qs; a moved P is also
-  // blocked by cells before it in H that must go first (indeg > 0, found again in the
-  // bins) and, as in the paper, by cells wholly behind it that Test_Polyhedra rejects.
+  // blocked by cells before it in H that must go first (its predecessors, tested again
+  // as Test_Polyhedra(P, pred)) and, as in the paper, by cells wholly behind it in Z
+  // (found in the bins) that Test_Polyhedra rejects.
   t = Clock::now();
   std::vector<uint8_t> emitted(n, 0), tagged(n, 0);
   for (size_t r = 0; r < first_valid; ++r) emitted[r] = 1;
