@@ -25,6 +25,9 @@ BOUND_DB = {"composite": (35.0, 29.0), "mip": (48.0, 48.0), "minip": (47.0, 47.0
 
 # Oblique slab slice (below): label bands give colour edges inside the slice.
 SLAB_BOUND_DB = 30.0  # measured 34.8 .. 42.6 dB on 16 draws
+# 2D transfer function over (value, |grad|) (below): the gradient estimators differ from the
+# reference's central differences, and the opacity depends on them.
+TF2D_BOUND_DB = 22.0  # measured 27.4 .. 55.4 dB on 15 draws (median 37)
 
 
 def smooth_case(rng, dtype):
@@ -95,3 +98,21 @@ def test_oblique_slice_by_a_thin_slab_of_two_clip_planes(parallel):
     assert ref[..., 3].max() > 0.2  # the slice is there
     p = psnr(img, ref)
     assert p >= SLAB_BOUND_DB, f"slab slice: PSNR {p:.1f} dB < {SLAB_BOUND_DB}; normal {normal} camera {cam}"
+
+
+@pytest.mark.parametrize("gradient", ["6", "10", "26"])
+def test_2d_transfer_function_over_value_and_gradient(gradient):
+    """The ABC shader's 2D LUT over (value, |grad|): opacity from both, every estimator."""
+    rng = np.random.default_rng()
+    data, spacing, origin = smooth_case(rng, np.uint16)
+    dev = Device(engine="sim")
+    vol = dev.load_volume(data, spacing=spacing, origin=origin)
+    v, g = np.meshgrid(np.linspace(0, 1, 16), np.linspace(0, 1, 8))
+    table = np.stack([v, 1 - v, g, np.clip(0.2 + 0.8 * g, 0, 1) * (v > 0.2)], axis=-1)
+    tf = TransferFunction(table2d=table, gradient_max=float(rng.uniform(0.05, 0.15)))
+    cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-60, 60)))
+    kw = dict(mode="composite", transfer_function=tf, sample_distance=0.6 * min(spacing))
+    img = dev.render(vol, cam, 40, 32, gradient=gradient, **kw)
+    ref = render_reference(data, cam, 40, 32, spacing=spacing, origin=origin, **kw)
+    p = psnr(img, ref)
+    assert p >= TF2D_BOUND_DB, f"2D TF gradient={gradient}: PSNR {p:.1f} dB < {TF2D_BOUND_DB}; camera {cam}"
