@@ -173,7 +173,7 @@ class Host:
         self.session(session_id)
         if not wait_s > 0:
             return self.datasets.get(name)
-        return await self.datasets.wait_for(name, min(float(wait_s), self.limits.unary_deadline_s))
+        return await self.datasets.wait_for(name, min(float(wait_s), self.limits.unary_deadline_s - 1))
 
     # ------------------------------------------------------------ frames
     async def volume_for(self, ds: Dataset, step: int | None) -> tuple[cube3.Volume, Dataset | None]:

@@ -5,6 +5,7 @@ status codes (errors.status_of); anything unexpected is logged and answers INTER
 """
 from __future__ import annotations
 
+import asyncio
 import functools
 import inspect
 import logging
@@ -41,12 +42,21 @@ def adapt(fn):
                 await _abort(context, exc)
         return gen
 
+    # Unary calls answer within the server's deadline (uploads excepted: they last as long as the bytes).
+    bounded = not fn.__name__.startswith("Upload")
+
     @functools.wraps(fn)
     async def unary(self, request, context):
         try:
-            return await fn(self, request, context)
+            coro = fn(self, request, context)
+            if bounded:
+                return await asyncio.wait_for(coro, self.host.limits.unary_deadline_s)
+            return await coro
         except grpc.aio.AbortError:
             raise
+        except asyncio.TimeoutError:
+            await context.abort(grpc.StatusCode.DEADLINE_EXCEEDED,
+                                f"{fn.__name__} took longer than the server's {self.host.limits.unary_deadline_s:g} s")
         except Exception as exc:
             await _abort(context, exc)
     return unary
