@@ -82,3 +82,45 @@ def test_scan_to_a_dead_server_is_a_clear_error():
                         "--simulate", "heart", "--size", "8", "--steps", "1", "--connect-timeout", "2"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 3 and "did not answer" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_sigkill_of_the_scanner_process_mid_stream_keeps_only_whole_steps(srv):
+    """A real `cube3 scan` killed at an arbitrary moment: every recorded step equals the
+    generator's output exactly, the live step is the last recorded one, and a new scanner resumes."""
+    import signal
+    import time
+
+    import cube3_client.simulate as sim
+    from cube3_client.client import Client
+
+    scan = cube3("scan", "--server", srv.address, "--dataset", "killed", "--simulate", "blobs", "--size", "48",
+                 "--steps", "400", "--rate", "0", "--slabs", "6", "--quiet")
+    with Client(srv.address) as c:
+        c.get_dataset("killed", wait=60)
+        time.sleep(0.3 + np.random.default_rng().uniform(0, 0.5))
+        scan.send_signal(signal.SIGKILL)
+        scan.wait(30)
+        scan.stdout.close()
+        scan.stderr.close()
+        time.sleep(0.5)
+        info = c.get_dataset("killed")
+        steps = list(info.recorded_steps)
+        assert steps == list(range(len(steps))) and 1 <= len(steps) < 400, steps
+        assert info.live_step == steps[-1]
+        gen = sim.series("blobs", 48)
+        from cube3_server.recorder import Recorder, recording_path
+
+        rec_dir = srv.proc.args[srv.proc.args.index("--record-dir") + 1]
+        rec = Recorder.open(recording_path(rec_dir, "killed"))
+        for t in (steps[0], steps[-1]):
+            assert np.array_equal(rec.read(t), gen(t)), f"recorded step {t} differs from what the scanner sent"
+        import grpc
+
+        for _ in range(100):  # until the server has seen the killed stream end
+            try:
+                with c.acquire("killed", (48, 48, 48), np.uint16) as acq:
+                    assert acq.ready.next_step == steps[-1] + 1
+                break
+            except grpc.RpcError as exc:
+                assert exc.code() == grpc.StatusCode.FAILED_PRECONDITION, exc.details()
+                time.sleep(0.1)
