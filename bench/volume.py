@@ -237,30 +237,26 @@ def print_row(r):
 
 
 def update_row(dev, vol, data, cams, size, tf):
-    """4D: write 16 cross-sections, commit, render; against the render alone."""
+    """4D: write 16 cross-sections, commit, render; against rendering the same state again."""
     kw = dict(transfer_function=tf)
     dev.render(vol, cams[0], size, size, **kw)
-    render = []
-    for _ in range(3):
-        t = time.perf_counter()
-        dev.render(vol, cams[0], size, size, **kw)
-        render.append(time.perf_counter() - t)
     nz = data.shape[0]
     z0 = nz // 2 - 8
     slab = np.ascontiguousarray(data[z0:z0 + 16][::-1])
-    copy, total, rebuilt = [], [], []
-    for i in range(3):
+    copy, first, again, rebuilt = [], [], [], []
+    for i in range(4):
         t = time.perf_counter()
         vol.write_slab(z0, slab if i % 2 == 0 else data[z0:z0 + 16])
         vol.commit()
         t1 = time.perf_counter()
-        dev.render(vol, cams[0], size, size, **kw)
+        dev.render(vol, cams[0], size, size, **kw)  # rebuilds the dirty bricks
         t2 = time.perf_counter()
-        copy.append(t1 - t)
-        total.append(t2 - t)
         rebuilt.append(dev.stats().get("bricks_rebuilt"))
-    return {"render_ms": 1e3 * statistics.median(render), "write_commit_ms": 1e3 * statistics.median(copy),
-            "update_and_render_ms": 1e3 * statistics.median(total), "bricks_rebuilt": rebuilt[-1],
+        dev.render(vol, cams[0], size, size, **kw)  # same state, nothing to rebuild
+        t3 = time.perf_counter()
+        copy.append(t1 - t), first.append(t2 - t1), again.append(t3 - t2)
+    return {"write_commit_ms": 1e3 * statistics.median(copy), "render_after_update_ms": 1e3 * statistics.median(first),
+            "render_same_state_ms": 1e3 * statistics.median(again), "bricks_rebuilt": rebuilt[-1],
             "bricks": dev.stats().get("bricks")}
 
 
@@ -334,11 +330,11 @@ def main(argv=None) -> int:
         if kind == "dense":
             updates[name] = update_row(dev, vol, data, cams, args.size, transfer_function(kind))
         del dev, vol, data
-    print("\n4D update (write 16 cross-sections + commit + render, composite):")
+    print("\n4D update (write 16 cross-sections + commit, then render; composite, median of 4):")
     for name, u in updates.items():
-        print(f"  {name}: render {u['render_ms']:.1f} ms, write+commit {u['write_commit_ms']:.1f} ms, "
-              f"write+commit+render {u['update_and_render_ms']:.1f} ms, bricks rebuilt "
-              f"{u['bricks_rebuilt']:.0f} of {u['bricks']:.0f}")
+        print(f"  {name}: write+commit {u['write_commit_ms']:.1f} ms, first render after it "
+              f"{u['render_after_update_ms']:.1f} ms, render of the same state again {u['render_same_state_ms']:.1f} ms, "
+              f"bricks rebuilt {u['bricks_rebuilt']:.0f} of {u['bricks']:.0f}")
     scale = [] if args.no_scaling else scaling(args)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(f"\npeak RSS of the process (ours + VTK + numpy copies): {peak:.0f} MB; "
