@@ -94,7 +94,7 @@ def test_sigkill_of_the_scanner_process_mid_stream_keeps_only_whole_steps(srv):
     from cube3_client.client import Client
 
     scan = cube3("scan", "--server", srv.address, "--dataset", "killed", "--simulate", "blobs", "--size", "48",
-                 "--steps", "400", "--rate", "0", "--slabs", "6", "--quiet")
+                 "--steps", "100000", "--rate", "0", "--slabs", "6", "--quiet")
     with Client(srv.address) as c:
         c.get_dataset("killed", wait=60)
         time.sleep(0.3 + np.random.default_rng().uniform(0, 0.5))
@@ -105,7 +105,7 @@ def test_sigkill_of_the_scanner_process_mid_stream_keeps_only_whole_steps(srv):
         time.sleep(0.5)
         info = c.get_dataset("killed")
         steps = list(info.recorded_steps)
-        assert steps == list(range(len(steps))) and 1 <= len(steps) < 400, steps
+        assert steps == list(range(len(steps))) and 1 <= len(steps) < 100000, steps
         assert info.live_step == steps[-1]
         gen = sim.series("blobs", 48)
         from cube3_server.recorder import Recorder, recording_path
