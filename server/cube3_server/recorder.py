@@ -38,7 +38,9 @@ class Recorder:
     def __init__(self, path: Path, group, array, steps: list[int]):
         self.path = Path(path)
         self._group = group
-        self._array = array
+        # Every step gets its chunk file, also one equal to the fill value (an all-zero step):
+        # zarr skips such chunks by default, and write() fsyncs the chunk it wrote.
+        self._array = array.with_config({"write_empty_chunks": True})
         self._steps = sorted(steps)
         self._set = set(self._steps)
         self._lock = threading.Lock()
