@@ -16,6 +16,7 @@ from .auth import BearerTokenInterceptor
 from .config import SERVER_KEEPALIVE_OPTIONS, ServerConfig
 from .host import Host
 from .servicers import AcquisitionServicer, RenderServicer
+from .wire import DecodeErrorInterceptor
 
 log = logging.getLogger("cube3.server")
 
@@ -67,7 +68,7 @@ def create_server(address: str = "127.0.0.1:50051", config: ServerConfig | None 
         ("grpc.max_send_message_length", lim.max_image_side ** 2 * 16 + (1 << 20)),
         *SERVER_KEEPALIVE_OPTIONS,
     ]
-    interceptors = [BearerTokenInterceptor(config.token)] if config.token else []
+    interceptors = ([BearerTokenInterceptor(config.token)] if config.token else []) + [DecodeErrorInterceptor()]
     server = grpc.aio.server(options=options, interceptors=interceptors)
     host = Host(config)
     render_pb2_grpc.add_RenderServiceServicer_to_server(RenderServicer(host), server)
