@@ -15,7 +15,25 @@ import numpy as np
 from .encoders import encode
 from cube3.v1 import render_pb2 as pb
 
+from .errors import InvalidArgument
 from .params import FORMAT_ENUM, View
+
+# Samples along one ray across the volume's diagonal: a bound on the cost of one frame, so
+# that a tiny sample_distance (1e-9) cannot hold a render worker for hours. 65536 samples
+# still oversample a 4096^3 volume's diagonal 9-fold.
+MAX_SAMPLES_PER_RAY = 1 << 16
+
+
+def check_cost(volume: cube3.Volume, view: View) -> None:
+    sd = view.kwargs.get("sample_distance")
+    if not sd:
+        return
+    x0, x1, y0, y1, z0, z1 = volume.bounds
+    diagonal = max(float(np.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2 + (z1 - z0) ** 2)), min(volume.spacing))
+    if diagonal / sd > MAX_SAMPLES_PER_RAY:
+        raise InvalidArgument(f"params.sample_distance = {sd:g} needs {diagonal / sd:.3g} samples per ray across "
+                              f"this volume's diagonal ({diagonal:g}); at most {MAX_SAMPLES_PER_RAY} "
+                              f"(sample_distance >= {diagonal / MAX_SAMPLES_PER_RAY:.3g})")
 
 
 @dataclass
@@ -84,6 +102,8 @@ class Renderer:
                         (t1 - t0) * 1e3, (t2 - t1) * 1e3)
 
     async def render(self, target, view: View) -> Rendered:
+        if isinstance(target, cube3.Volume):
+            check_cost(target, view)
         return await asyncio.get_running_loop().run_in_executor(self._pool, self.render_sync, target, view)
 
     async def sort_cells(self, mesh, camera) -> tuple[np.ndarray, float]:
