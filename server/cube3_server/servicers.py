@@ -20,12 +20,20 @@ from .errors import InvalidArgument, status_of
 log = logging.getLogger("cube3.rpc")
 
 
+# Longest status message: messages quote the bad value, and a quoted 300 KB string would
+# exceed the client's metadata limit (the client then sees RESOURCE_EXHAUSTED "Stream removed").
+MAX_DETAILS = 2000
+
+
 async def _abort(context, exc: BaseException):
     st = status_of(exc)
     if st is None:
         log.exception("internal error", exc_info=exc)
         st = (grpc.StatusCode.INTERNAL, f"internal error: {type(exc).__name__}")
-    await context.abort(*st)
+    code, msg = st
+    if len(msg) > MAX_DETAILS:
+        msg = msg[:MAX_DETAILS - 40] + f"... ({len(msg)} characters, cut)"
+    await context.abort(code, msg)
 
 
 def adapt(fn):
