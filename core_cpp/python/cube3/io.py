@@ -209,6 +209,8 @@ def _dispatch(path: str, raw: RawLayout | None, scalars: str | None):
                               f"({'|'.join(RAW_DTYPES)}) [--spacing SX,SY,SZ]")
     if is_mesh_file(path):
         return _mesh(path)
+    if low.endswith((".nrrd", ".nhdr")):
+        _check_nrrd_header(path)
     return _pyvista(path, scalars)
 
 
@@ -309,6 +311,59 @@ def _pyvista(path: str, scalars: str | None):
     nx, ny, nz = ds.dimensions
     vol = _device_array(path, arr.reshape(nz, ny, nx))
     return _single(path, vol, ds.spacing, ds.origin, name, os.path.splitext(path)[1].lstrip(".").lower())
+
+
+NRRD_TYPES = {"int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "float", "double",
+              "signed char", "uchar", "unsigned char", "short", "short int", "signed short", "signed short int",
+              "ushort", "unsigned short", "unsigned short int", "int", "signed int", "uint", "unsigned int",
+              "longlong", "long long", "long long int", "signed long long", "signed long long int", "ulonglong",
+              "unsigned long long", "unsigned long long int", "int8_t", "uint8_t", "int16_t", "uint16_t",
+              "int32_t", "uint32_t", "int64_t", "uint64_t", "block"}
+NRRD_ENCODINGS = {"raw", "txt", "text", "ascii", "hex", "gz", "gzip", "bz2", "bzip2"}
+
+
+def _check_nrrd_header(path: str) -> None:
+    """The fields vtkNrrdReader trusts, checked first: it aborts the process on a non-numeric
+    `dimension` and loops forever when `dimension`/`sizes` are missing (found by
+    tests/test_fuzz_readers.py), so a damaged header must not reach it."""
+    with open(path, "rb") as f:
+        head = f.read(65536)
+    lines = head.split(b"\n")
+    if not lines[0].startswith(b"NRRD000") or len(lines[0].rstrip(b"\r")) != 8 or not lines[0][7:8].isdigit():
+        raise VolumeFileError(f"{path}: not a NRRD file (the first line must be NRRD000N)")
+    fields = {}
+    for line in lines[1:]:
+        line = line.rstrip(b"\r")
+        if not line:
+            break
+        if line.startswith(b"#"):
+            continue
+        if any(c < 0x20 or c > 0x7E for c in line if c != 0x09):
+            raise VolumeFileError(f"{path}: NRRD header line {line[:60]!r} has non-ASCII bytes")
+        key, sep, value = line.decode("ascii").partition(":")
+        if not sep:
+            raise VolumeFileError(f"{path}: NRRD header line {line[:60]!r} is not 'field: value'")
+        if value.startswith("="):
+            continue  # a key:=value pair (free-form metadata)
+        fields[key.strip().lower()] = value.strip()
+    else:
+        raise VolumeFileError(f"{path}: NRRD header does not end (no blank line in its first 64 KiB)")
+    for key in ("type", "dimension", "sizes", "encoding"):
+        if key not in fields:
+            raise VolumeFileError(f"{path}: NRRD header has no '{key}' field")
+    if fields["type"].lower() not in NRRD_TYPES:
+        raise VolumeFileError(f"{path}: NRRD type {fields['type']!r} is not a known type")
+    if fields["encoding"].lower() not in NRRD_ENCODINGS:
+        raise VolumeFileError(f"{path}: NRRD encoding {fields['encoding']!r} is not a known encoding")
+    try:
+        dim = int(fields["dimension"])
+        sizes = [int(v) for v in fields["sizes"].split()]
+    except ValueError:
+        raise VolumeFileError(f"{path}: NRRD dimension {fields['dimension']!r} / sizes {fields['sizes']!r} "
+                              "must be integers") from None
+    if not 1 <= dim <= 16 or len(sizes) != dim or min(sizes) < 1:
+        raise VolumeFileError(f"{path}: NRRD dimension {dim} with sizes {sizes}: expected that many sizes, "
+                              "each >= 1")
 
 
 def _rectilinear(path, ds, scalars) -> VolumeFile:
