@@ -11,7 +11,7 @@ export GOBIN
 export PATH := $(GOBIN):$(VENV_ABS)/bin:$(PATH)
 JOBS ?= $(shell nproc)
 
-.PHONY: setup system venv tools build cpp-test cpp-sanitize py-test test demo dev clean lint
+.PHONY: setup system venv tools ghz build cpp-test cpp-sanitize py-test test reliability demo dev clean lint
 
 system:
 	bash scripts/setup_system.sh
@@ -33,6 +33,11 @@ $(GOBIN)/ghz:
 $(GOBIN)/grpc_health_probe:
 	go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.57
 	ln -sf grpc-health-probe $(GOBIN)/grpc_health_probe
+
+# ghz (gRPC load generator) is only needed by `make reliability`, so `make test` does not fetch it.
+ghz: $(GOBIN)/ghz
+$(GOBIN)/ghz:
+	go install github.com/bojand/ghz/cmd/ghz@v0.120.0
 
 setup: system venv tools
 
@@ -56,6 +61,19 @@ py-test:
 	cd tests && $(PY) -m pytest -q -p no:cacheprovider
 
 test: setup build cpp-test cpp-sanitize py-test
+
+# The heavier runs, not part of `make test` (README "Reliability"): 1000 fuzzed calls per rpc,
+# 400 corrupted files per reader format, the fault tests, a 5-minute soak and ghz on Render.
+# Figures go to bench/results/ (fuzz_rpc.json, soak.json) and the console.
+FUZZ_EXAMPLES ?= 1000
+FUZZ_FILES ?= 400
+SOAK_SECONDS ?= 300
+reliability: setup build ghz
+	mkdir -p bench/results
+	cd tests && CUBE3_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) CUBE3_FUZZ_FILES=$(FUZZ_FILES) \
+	  CUBE3_FUZZ_REPORT=$(CURDIR)/bench/results/fuzz_rpc.json \
+	  $(PY) -m pytest -q -s -p no:cacheprovider test_fuzz_rpc.py test_fuzz_readers.py test_faults.py
+	$(PY) -m cube3.cli bench soak --duration $(SOAK_SECONDS) --out bench/results/soak.json
 
 demo: setup build
 	$(PY) -m cube3_client.demo
