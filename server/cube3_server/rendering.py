@@ -24,7 +24,7 @@ from .params import FORMAT_ENUM, View
 MAX_SAMPLES_PER_RAY = 1 << 16
 
 
-def check_cost(volume: cube3.Volume, view: View) -> None:
+def check_cost(volume, view: View) -> None:
     sd = view.kwargs.get("sample_distance")
     if not sd:
         return
@@ -102,7 +102,7 @@ class Renderer:
                         (t1 - t0) * 1e3, (t2 - t1) * 1e3)
 
     async def render(self, target, view: View) -> Rendered:
-        if isinstance(target, cube3.Volume):
+        if isinstance(target, (cube3.Volume, MPIVolume)):
             check_cost(target, view)
         return await asyncio.get_running_loop().run_in_executor(self._pool, self.render_sync, target, view)
 
