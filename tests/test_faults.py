@@ -125,19 +125,22 @@ def test_server_sigkilled_during_acquisition_keeps_every_acked_step(tmp_path):
                         if got == kill_after:
                             srv.proc.kill()  # SIGKILL: no goodbye, steps still queued and in flight
 
-                watcher = asyncio.get_running_loop().create_task(watch())
-                try:
+                async def send():
                     for s in range(ready.next_step, 25):  # value(24) = 250 is the last that fits uint8
                         await acq.send_step(s, step_volume(s), slabs=3)
-                        if watcher.done():
-                            break
-                except grpc.RpcError:
-                    pass
-                try:
-                    await asyncio.wait_for(asyncio.shield(watcher), 120)
-                except asyncio.TimeoutError:  # fewer acks than kill_after: kill now
+
+                loop = asyncio.get_running_loop()
+                watcher, sender = loop.create_task(watch()), loop.create_task(send())
+                done, _ = await asyncio.wait({watcher}, timeout=120)
+                if not done:  # fewer acks than kill_after: kill now
                     srv.proc.kill()
-                    await watcher
+                    await asyncio.wait_for(watcher, 120)
+                # After the kill nobody drains the request queue: a send may wait forever, so cancel it.
+                sender.cancel()
+                try:
+                    await sender
+                except (asyncio.CancelledError, grpc.RpcError):
+                    pass
 
         asyncio.run(scan_until_killed())
         assert srv.proc.wait(60) == -signal.SIGKILL
