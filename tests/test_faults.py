@@ -34,7 +34,9 @@ from cube3_client.client import AsyncClient, Client
 from conftest import ServerProcess
 from test_acquisition_live import N, TF, check_frame, side_camera, step_volume, value
 
-STORAGE_ERROR = grpc.StatusCode.UNAVAILABLE  # errors.status_of: an OSError while storing
+# errors.status_of: a recording directory that is read-only / full while storing
+NOT_WRITABLE = grpc.StatusCode.FAILED_PRECONDITION
+FULL = grpc.StatusCode.RESOURCE_EXHAUSTED
 
 
 def check_recording(address: str, dataset: str, acked: list[int]) -> list[int]:
@@ -366,11 +368,11 @@ def test_read_only_recording_directory(tmp_path):
                     return e.value
 
             e = asyncio.run(more())
-            assert e.code() == STORAGE_ERROR and "storage error" in e.details(), (e.code(), e.details())
+            assert e.code() == NOT_WRITABLE and "storage not writable" in e.details(), (e.code(), e.details())
             assert "Read-only" in e.details() or "Permission denied" in e.details(), e.details()
             # 3. a new series in the read-only directory: refused at its first step
             acked2, e2 = asyncio.run(_scan_until_error(srv.address, "ro2", 2))
-            assert acked2 == [] and e2 is not None and e2.code() == STORAGE_ERROR, (acked2, e2)
+            assert acked2 == [] and e2 is not None and e2.code() == NOT_WRITABLE, (acked2, e2)
             with Client(srv.address) as c:
                 info = c.get_dataset("ro")
                 assert list(info.recorded_steps) == [0, 1, 2], info.recorded_steps
@@ -401,7 +403,8 @@ def test_full_recording_disk(tmp_path):
         try:
             acked, err = asyncio.run(_scan_until_error(srv.address, "full", 25))
             assert err is not None, f"a 512 KiB disk took {len(acked)} steps of 32 KiB"
-            assert err.code() == STORAGE_ERROR and "No space left" in err.details(), (err.code(), err.details())
+            assert err.code() == FULL and "storage full" in err.details() and "No space left" in err.details(), \
+                (err.code(), err.details())
             assert acked == list(range(len(acked))) and len(acked) >= 5, acked
             with Client(srv.address) as c:
                 live = list(c.get_dataset("full").recorded_steps)
