@@ -320,11 +320,14 @@ def confine(root: Path | None, rel: str) -> Path:
     if p.is_absolute():
         raise PermissionDenied(f"path {rel!r} is absolute; give a path relative to the data root")
     root = root.resolve()
-    full = (root / p).resolve()
-    if full != root and root not in full.parents:
-        raise PermissionDenied(f"path {rel!r} leads outside the data root")
-    if not full.is_file():
-        raise NotFound(f"path {rel!r} is not a file under the data root")
+    try:  # a path the file system refuses (name too long, a loop) is the client's error
+        full = (root / p).resolve()
+        if full != root and root not in full.parents:
+            raise PermissionDenied(f"path {rel[:200]!r} leads outside the data root")
+        if not full.is_file():
+            raise NotFound(f"path {rel[:200]!r} is not a file under the data root")
+    except OSError as exc:
+        raise InvalidArgument(f"path {rel[:200]!r} ({len(rel)} characters): {exc.strerror}") from None
     return full
 
 
