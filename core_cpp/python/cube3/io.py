@@ -211,6 +211,8 @@ def _dispatch(path: str, raw: RawLayout | None, scalars: str | None):
         return _mesh(path)
     if low.endswith((".nrrd", ".nhdr")):
         _check_nrrd_header(path)
+    if low.endswith(".vti"):
+        _check_vti_extent(path)
     return _pyvista(path, scalars)
 
 
@@ -364,6 +366,28 @@ def _check_nrrd_header(path: str) -> None:
     if not 1 <= dim <= 16 or len(sizes) != dim or min(sizes) < 1:
         raise VolumeFileError(f"{path}: NRRD dimension {dim} with sizes {sizes}: expected that many sizes, "
                               "each >= 1")
+
+
+def _check_vti_extent(path: str) -> None:
+    """vtkXMLImageDataReader allocates WholeExtent's voxels before reading them and aborts the
+    process when that fails (std::bad_alloc; an extent of 10^9 found by
+    tests/test_fuzz_readers.py): refuse an extent larger than this machine's memory first."""
+    with open(path, "rb") as f:
+        head = f.read(65536)
+    m = re.search(rb'WholeExtent\s*=\s*"([^"]*)"', head)
+    if m is None:
+        return  # not an ImageData header VTK will allocate from; its reader reports the problem
+    try:
+        ext = [int(v) for v in m.group(1).split()]
+    except ValueError:
+        raise VolumeFileError(f"{path}: WholeExtent {m.group(1)[:80]!r} is not six integers") from None
+    if len(ext) != 6:
+        raise VolumeFileError(f"{path}: WholeExtent {m.group(1)[:80]!r} is not six integers")
+    dims = [ext[1] - ext[0] + 1, ext[3] - ext[2] + 1, ext[5] - ext[4] + 1]
+    memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if min(dims) < 1 or dims[0] * dims[1] * dims[2] > memory:
+        raise VolumeFileError(f"{path}: WholeExtent {ext} gives {dims[0]} x {dims[1]} x {dims[2]} voxels: "
+                              f"empty, or more than this machine's {memory >> 30} GiB of memory")
 
 
 def _rectilinear(path, ds, scalars) -> VolumeFile:
