@@ -25,16 +25,15 @@ $(VENV_ABS)/.deps: pyproject.toml
 
 venv: $(VENV_ABS)/.deps
 
-tools: $(GOBIN)/grpcurl $(GOBIN)/grpc_health_probe $(GOBIN)/ghz
+tools: $(GOBIN)/grpcurl $(GOBIN)/grpc_health_probe
 $(GOBIN)/grpcurl:
 	go install github.com/fullstorydev/grpcurl/cmd/grpcurl@v1.9.3
-$(GOBIN)/ghz:
-	go install github.com/bojand/ghz/cmd/ghz@v0.120.0
 $(GOBIN)/grpc_health_probe:
 	go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.57
 	ln -sf grpc-health-probe $(GOBIN)/grpc_health_probe
 
-# ghz (gRPC load generator) is only needed by `make reliability`, so `make test` does not fetch it.
+# ghz (gRPC load generator) is only needed by `make reliability` and the service/soak benchmarks,
+# so `make test` does not fetch it.
 ghz: $(GOBIN)/ghz
 $(GOBIN)/ghz:
 	go install github.com/bojand/ghz/cmd/ghz@v0.120.0

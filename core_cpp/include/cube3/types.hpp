@@ -80,6 +80,8 @@ struct TransferFunction {
   // Exact piecewise-linear evaluation (clamped at the end points).
   std::array<double, 3> eval_color(double u) const;
   double eval_opacity(double u) const;
+  // (r, g, b, a) of table2d, bilinear at u and g = |grad u| / gradient_max, both clamped to [0, 1].
+  std::array<double, 4> eval_table2d(double u, double g) const;
   double normalize(double v) const;
 };
 

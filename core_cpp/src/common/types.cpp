@@ -127,6 +127,21 @@ std::array<double, 3> TransferFunction::eval_color(double u) const {
 
 double TransferFunction::eval_opacity(double u) const { return pwl(opacity, u, 1); }
 
+std::array<double, 4> TransferFunction::eval_table2d(double u, double g) const {
+  const double fv = std::clamp(u, 0.0, 1.0) * (table2d_nv - 1);
+  const double fg = std::clamp(g, 0.0, 1.0) * (table2d_ng - 1);
+  const int v0 = std::min(int(fv), table2d_nv - 2), g0 = std::min(int(fg), table2d_ng - 2);
+  const double wv = fv - v0, wg = fg - g0;
+  std::array<double, 4> out;
+  for (int c = 0; c < 4; ++c) {
+    auto at = [&](int gi, int vi) { return double(table2d[(size_t(gi) * table2d_nv + vi) * 4 + c]); };
+    const double a0 = at(g0, v0) + wv * (at(g0, v0 + 1) - at(g0, v0));
+    const double a1 = at(g0 + 1, v0) + wv * (at(g0 + 1, v0 + 1) - at(g0 + 1, v0));
+    out[c] = a0 + wg * (a1 - a0);
+  }
+  return out;
+}
+
 double TransferFunction::normalize(double v) const {
   const double u = (v - range_lo) / (range_hi - range_lo);
   return u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);

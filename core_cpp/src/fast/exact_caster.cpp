@@ -86,7 +86,8 @@ class ExactCaster {
     auto classify = [&](const Vec3& p, double u, double rgb[3], double& a) {
       if (use2d) {
         const Vec3 g = field.gradient(p, d.spacing);
-        lookup2d(tf, u, norm(g) / tf.gradient_max, rgb, a);
+        const auto o = tf.eval_table2d(u, norm(g) / tf.gradient_max);
+        rgb[0] = o[0], rgb[1] = o[1], rgb[2] = o[2], a = o[3];
       } else {
         auto c = tf.eval_color(u);
         rgb[0] = c[0], rgb[1] = c[1], rgb[2] = c[2];
@@ -181,20 +182,6 @@ class ExactCaster {
   }
 
  private:
-  static void lookup2d(const TransferFunction& tf, double u, double g, double rgb[3], double& a) {
-    const double fv = std::clamp(u, 0.0, 1.0) * (tf.table2d_nv - 1);
-    const double fg = std::clamp(g, 0.0, 1.0) * (tf.table2d_ng - 1);
-    const int v0 = std::min(int(fv), tf.table2d_nv - 2), g0 = std::min(int(fg), tf.table2d_ng - 2);
-    const double wv = fv - v0, wg = fg - g0;
-    double out[4];
-    for (int c = 0; c < 4; ++c) {
-      auto at = [&](int gi, int vi) { return double(tf.table2d[(size_t(gi) * tf.table2d_nv + vi) * 4 + c]); };
-      const double a0 = at(g0, v0) + wv * (at(g0, v0 + 1) - at(g0, v0));
-      const double a1 = at(g0 + 1, v0) + wv * (at(g0 + 1, v0 + 1) - at(g0 + 1, v0));
-      out[c] = a0 + wg * (a1 - a0);
-    }
-    rgb[0] = out[0], rgb[1] = out[1], rgb[2] = out[2], a = out[3];
-  }
   ThreadPool& pool_;
 };
 

@@ -62,19 +62,8 @@ ClassifyLUT::ClassifyLUT(const TransferFunction& tf, double offset, double scale
 }
 
 void ClassifyLUT::lookup2d(int word, double g, double rgb[3], double& a) const {
-  const auto& tf = tf_;
-  const double fv = u_[word] * (tf.table2d_nv - 1);
-  const double fg = std::clamp(g, 0.0, 1.0) * (tf.table2d_ng - 1);
-  const int v0 = std::min(int(fv), tf.table2d_nv - 2), g0 = std::min(int(fg), tf.table2d_ng - 2);
-  const double wv = fv - v0, wg = fg - g0;
-  double out[4];
-  for (int c = 0; c < 4; ++c) {
-    auto at = [&](int gi, int vi) { return double(tf.table2d[(size_t(gi) * tf.table2d_nv + vi) * 4 + c]); };
-    const double a0 = at(g0, v0) + wv * (at(g0, v0 + 1) - at(g0, v0));
-    const double a1 = at(g0 + 1, v0) + wv * (at(g0 + 1, v0 + 1) - at(g0 + 1, v0));
-    out[c] = a0 + wg * (a1 - a0);
-  }
-  rgb[0] = out[0], rgb[1] = out[1], rgb[2] = out[2], a = out[3];
+  const auto o = tf_.eval_table2d(u_[word], g);
+  rgb[0] = o[0], rgb[1] = o[1], rgb[2] = o[2], a = o[3];
 }
 
 LightLUT::LightLUT(const Shading& s) : ambient_(s.ambient) {
