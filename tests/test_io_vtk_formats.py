@@ -105,3 +105,19 @@ def test_pick_a_named_array_and_errors_name_the_file(tmp_path):
         io.load(tmp_path / "bad.vti")
     with pytest.raises(io.VolumeFileError, match=r"nothing\.vti: no such file"):
         io.load(tmp_path / "nothing.vti")
+
+
+def test_array_named_with_bytes_that_are_not_utf8(tmp_path):
+    # Found by the reader fuzz (2 bytes overwritten in a legacy .vtk's array name): pyvista hands
+    # such a name back as bytes and refuses it as a key; the volume still loads, the name as text.
+    vol = blob(np.uint16)
+    path = tmp_path / "v.vtk"
+    image_data(vol).save(path, binary=True)
+    raw = bytearray(path.read_bytes())
+    at = raw.index(b"density")
+    raw[at:at + 2] = b"\xff\xfe"
+    path.write_bytes(bytes(raw))
+    vf = io.load(path)
+    assert vf.scalar_name == "\ufffd\ufffdnsity"
+    assert_renders_like(vf, vol, SPACING, ORIGIN)
+    assert io.load(path, scalars=vf.scalar_name).scalar_name == vf.scalar_name

@@ -75,6 +75,18 @@ def test_a_file_round_trip(dev, tmp_path):
         assert m.n_cells == g.n_cells and m.scalars_name == "s"
 
 
+def test_array_named_with_bytes_that_are_not_utf8(dev, tmp_path):
+    path = tmp_path / "m.vtk"
+    one_tet().save(path, binary=True)
+    raw = bytearray(path.read_bytes())
+    at = raw.index(b"SCALARS s ") + len(b"SCALARS ")
+    raw[at] = 0xFF
+    path.write_bytes(bytes(raw))
+    m = dev.load_mesh(path)
+    assert m.n_cells == 1 and m.scalars_name == "\ufffd"
+    assert dev.load_mesh(path, scalars="\ufffd").n_cells == 1
+
+
 def test_voxels_are_read_as_hexahedra(dev):
     img = pv.ImageData(dimensions=(3, 3, 3))
     img.point_data["s"] = np.arange(27, dtype=float)

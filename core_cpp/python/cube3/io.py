@@ -413,16 +413,20 @@ def _rectilinear(path, ds, scalars) -> VolumeFile:
 
 
 def _point_scalars(path, ds, scalars):
-    names = list(ds.point_data.keys())
+    # A damaged file can name an array with bytes that are not UTF-8 (pyvista then hands back a
+    # bytes key that it refuses as an index), so arrays are taken by position and named as text.
+    keys = list(ds.point_data.keys())
+    names = [k if isinstance(k, str) else k.decode("utf-8", "replace") for k in keys]
     if not names:
         raise VolumeFileError(f"{path}: has no point scalars (cell data: {list(ds.cell_data.keys()) or 'none'})")
     if scalars is not None:
         if scalars not in names:
             raise VolumeFileError(f"{path}: has no point array {scalars!r} (it has: {', '.join(names)})")
-        name = scalars
+        index = names.index(scalars)
     else:
-        name = ds.active_scalars_name if ds.active_scalars_name in names else names[0]
-    arr = np.asarray(ds.point_data[name])
+        index = keys.index(ds.active_scalars_name) if ds.active_scalars_name in keys else 0
+    name = names[index]
+    arr = np.asarray(ds.point_data.get_array(index))
     if arr.ndim != 1:
         raise VolumeFileError(f"{path}: point array {name!r} has {arr.shape[1]} components; expected 1 "
                               f"(pick another with scalars=...; it has: {', '.join(names)})")

@@ -83,24 +83,30 @@ def read_grid(path):
 
 
 def _pick_scalars(grid, scalars, where: str) -> tuple[str, np.ndarray]:
-    names = list(grid.point_data.keys())
+    # Arrays are taken by position: a damaged file can name one with bytes that are not UTF-8,
+    # which pyvista hands back as a bytes key it then refuses as an index.
+    keys = list(grid.point_data.keys())
+    names = [k if isinstance(k, str) else k.decode("utf-8", "replace") for k in keys]
     if scalars is None:
-        name = grid.point_data.active_scalars_name
-        if name is None:
-            ones = [n for n in names if np.asarray(grid.point_data[n]).ndim == 1]
+        active = grid.point_data.active_scalars_name
+        if active in keys:
+            index = keys.index(active)
+        else:
+            ones = [i for i in range(len(keys)) if np.asarray(grid.point_data.get_array(i)).ndim == 1]
             if not ones:
                 cells = list(grid.cell_data.keys())
                 raise MeshError(f"{where}: has no point scalars (point arrays: {names or 'none'}; "
                                 f"cell arrays: {cells or 'none'})")
-            name = ones[0]
+            index = ones[0]
     else:
         if not isinstance(scalars, str):
             raise TypeError(f"scalars must be the name of a point array, got {scalars!r}")
-        name = scalars
-        if name not in names:
-            hint = " (it is a cell array; point scalars are needed)" if name in grid.cell_data.keys() else ""
-            raise MeshError(f"{where}: no point array {name!r}{hint}; point arrays: {names or 'none'}")
-    arr = np.asarray(grid.point_data[name])
+        if scalars not in names:
+            hint = " (it is a cell array; point scalars are needed)" if scalars in grid.cell_data.keys() else ""
+            raise MeshError(f"{where}: no point array {scalars!r}{hint}; point arrays: {names or 'none'}")
+        index = names.index(scalars)
+    name = names[index]
+    arr = np.asarray(grid.point_data.get_array(index))
     if arr.ndim != 1:
         raise MeshError(f"{where}: point array {name!r} has {arr.shape[1]} components; one is needed")
     if not np.issubdtype(arr.dtype, np.number):
