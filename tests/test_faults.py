@@ -350,7 +350,8 @@ def test_read_only_recording_directory(tmp_path):
                     if p.is_dir():
                         os.chmod(p, 0o755)
 
-        srv = ServerProcess("--record-dir", str(rec))
+        # A session may hold one series of N^3 bytes, not two (see 4. below).
+        srv = ServerProcess("--record-dir", str(rec), "--max-session-mb", f"{1.5 * N ** 3 / 2 ** 20:.6f}")
         try:
             # 1. writable: three steps recorded
             acked, err = asyncio.run(_scan_until_error(srv.address, "ro", 3))
@@ -373,6 +374,21 @@ def test_read_only_recording_directory(tmp_path):
             # 3. a new series in the read-only directory: refused at its first step
             acked2, e2 = asyncio.run(_scan_until_error(srv.address, "ro2", 2))
             assert acked2 == [] and e2 is not None and e2.code() == NOT_WRITABLE, (acked2, e2)
+            # 4. one session retrying new series: each refusal gives back the bytes it reserved, so
+            #    the second attempt meets the storage error again, not RESOURCE_EXHAUSTED
+            async def retry():
+                codes = []
+                async with AsyncClient(srv.address, timeout=60) as c:
+                    for name in ("ro3", "ro4"):
+                        acq = c.acquire(name, (N, N, N), np.uint8, scalar_range=(0, 255))
+                        await acq.start()
+                        await acq.send_step(0, step_volume(0))
+                        with pytest.raises(grpc.RpcError) as e:
+                            await acq.finish()
+                        codes.append(e.value.code())
+                return codes
+
+            assert asyncio.run(retry()) == [NOT_WRITABLE, NOT_WRITABLE]
             with Client(srv.address) as c:
                 info = c.get_dataset("ro")
                 assert list(info.recorded_steps) == [0, 1, 2], info.recorded_steps

@@ -203,11 +203,17 @@ class Ingest:
                     raise FailedPrecondition(f"a recording exists at {path} but could not be reopened; "
                                              "move it away or pick another dataset name")
                 self.host.sessions.reserve(self.session, self.nbytes, f"time series {self.name!r}")
-                rec = await asyncio.to_thread(Recorder.create, path, self.shape, self.dtype, self.spacing,
-                                              self.origin, rng)
-                await asyncio.to_thread(rec.write, step, buf)
-                vol = await asyncio.to_thread(self.host.renderer.loader.load_volume, buf, self.spacing,
-                                              self.origin, rng)
+                try:
+                    rec = await asyncio.to_thread(Recorder.create, path, self.shape, self.dtype, self.spacing,
+                                                  self.origin, rng)
+                    await asyncio.to_thread(rec.write, step, buf)
+                    vol = await asyncio.to_thread(self.host.renderer.loader.load_volume, buf, self.spacing,
+                                                  self.origin, rng)
+                except BaseException:
+                    # No dataset came of it (read-only or full disk, a bad volume): give the bytes back,
+                    # or the session would stay charged for a series it does not hold.
+                    self.host.sessions.release(self.session, self.nbytes)
+                    raise
                 ds = Dataset(self.name, vol, time_series=True, owner=self.session.id, step=step, recorder=rec)
                 ds.producer = True
             finally:
