@@ -177,6 +177,20 @@ def find_ghz() -> str | None:
     return None
 
 
+def write_render_protoset(path: Path) -> Path:
+    """render.proto's descriptors, compiled into the installed package, as a protoset file for ghz
+    (the .proto files are not installed; and ghz's reflection asks for method symbols that
+    Python's reflection service does not resolve: "Symbol not found: cube3.v1.RenderService.Render")."""
+    from google.protobuf import descriptor_pb2
+
+    from cube3.v1 import render_pb2 as pb
+
+    fds = descriptor_pb2.FileDescriptorSet()
+    pb.DESCRIPTOR.CopyToProto(fds.file.add())
+    path.write_bytes(fds.SerializeToString())
+    return path
+
+
 def ghz_run(address: str, total: int, concurrency: int) -> dict:
     import grpc
 
@@ -192,15 +206,8 @@ def ghz_run(address: str, total: int, concurrency: int) -> dict:
         "camera": {"position": [140, 90, 200], "focal_point": [31.5, 31.5, 31.5], "view_up": [0, 1, 0]},
         "width": 256, "height": 256, "transfer_function": {"preset": "ramp"},
         "encoding": {"format": "FORMAT_JPEG", "quality": 85}}}
-    # A protoset from the compiled descriptors, not reflection: Python's reflection service does
-    # not resolve method symbols ("Symbol not found: cube3.v1.RenderService.Render"), which ghz asks for.
-    from google.protobuf import descriptor_pb2
-
-    fds = descriptor_pb2.FileDescriptorSet()
-    pb.DESCRIPTOR.CopyToProto(fds.file.add())
     with tempfile.TemporaryDirectory(prefix="cube3-ghz-") as tmp:
-        protoset = Path(tmp) / "render.protoset"
-        protoset.write_bytes(fds.SerializeToString())
+        protoset = write_render_protoset(Path(tmp) / "render.protoset")
         r = subprocess.run([exe, "--insecure", "--protoset", str(protoset),
                             "--call", "cube3.v1.RenderService.Render", "-d", json.dumps(body),
                             "-n", str(total), "-c", str(concurrency), "--timeout", "30s", "-O", "json", address],

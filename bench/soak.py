@@ -21,10 +21,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import os
 import pathlib
 import re
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -172,8 +170,9 @@ def run_ghz(address: str, seconds: float, concurrency: int, session: str) -> dic
     from cube3_client.convert import render_params
     from google.protobuf import json_format
 
-    ghz = shutil.which("ghz") or next((p for p in (os.path.join(d, "ghz") for d in (
-        os.environ.get("GOBIN", ""), os.path.expanduser("~/go/bin"), "build/gobin")) if os.access(p, os.X_OK)), None)
+    from .service import find_ghz, write_render_protoset
+
+    ghz = find_ghz()
     if ghz is None:
         return None
     import cube3
@@ -181,11 +180,12 @@ def run_ghz(address: str, seconds: float, concurrency: int, session: str) -> dic
 
     req = pb.RenderRequest(session_id=session, dataset="shell", params=render_params(
         cube3.Camera.framing((0, 63, 0, 63, 0, 63)), 64, 64, mode="mip", encoding="png"))
-    root = pathlib.Path(__file__).resolve().parents[1] / "proto"
-    cmd = [ghz, "--insecure", "--proto", str(root / "cube3/v1/render.proto"), "--import-paths", str(root),
-           "--call", "cube3.v1.RenderService/Render", "-d", json_format.MessageToJson(req), "-z", f"{seconds}s",
-           "-c", str(concurrency), "--connections", "2", "--format", "json", address]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 120)
+    with tempfile.TemporaryDirectory(prefix="cube3-ghz-") as tmp:
+        protoset = write_render_protoset(pathlib.Path(tmp) / "render.protoset")
+        cmd = [ghz, "--insecure", "--protoset", str(protoset),
+               "--call", "cube3.v1.RenderService/Render", "-d", json_format.MessageToJson(req), "-z", f"{seconds}s",
+               "-c", str(concurrency), "--connections", "2", "--format", "json", address]
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 120)
     if p.returncode != 0 and not p.stdout:
         return {"error": p.stderr[-500:]}
     r = json.loads(p.stdout)
