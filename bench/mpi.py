@@ -44,18 +44,27 @@ def composite_worker(argv) -> int:
     comm = MPI.COMM_WORLD
     rng = np.random.default_rng(comm.Get_rank())
     rows = []
+    n, me = comm.Get_size(), comm.Get_rank()
     for s in a.sizes:
-        img = (rng.random((s, s, 4)) * 0.5).astype(np.float32)
-        order = list(range(comm.Get_size()))
-        times = []
-        for _ in range(a.repeats):
-            comm.Barrier()
-            t = time.perf_counter()
-            direct_send(comm, img, order, "composite")
-            times.append(time.perf_counter() - t)
-        worst = comm.reduce(float(np.median(times)), op=MPI.MAX, root=0)  # None off root
-        if comm.Get_rank() == 0:
-            rows.append({"size": s, "composite_ms": worst * 1e3, "bytes_per_rank": s * s * 16})
+        full = (rng.random((s, s, 4)) * 0.5).astype(np.float32)
+        # A brick's footprint: this rank's 1/n of the columns plus 10 % of the image either side
+        # (projected bricks overlap in an oblique view); zero elsewhere.
+        part = np.zeros_like(full)
+        c0, c1 = max(0, me * s // n - s // 10), min(s, (me + 1) * s // n + s // 10)
+        part[:, c0:c1] = full[:, c0:c1]
+        order = list(range(n))
+        row = {"size": s, "bytes_per_rank_full": s * s * 16, "footprint_fraction": (c1 - c0) / s}
+        for name, img in (("composite_ms", full), ("footprint_ms", part)):
+            times = []
+            for _ in range(a.repeats):
+                comm.Barrier()
+                t = time.perf_counter()
+                direct_send(comm, img, order, "composite")
+                times.append(time.perf_counter() - t)
+            worst = comm.reduce(float(np.median(times)), op=MPI.MAX, root=0)  # None off root
+            row[name] = worst * 1e3 if me == 0 else None
+        if me == 0:
+            rows.append(row)
     if comm.Get_rank() == 0:
         with open(a.out, "w") as f:
             json.dump(rows, f)
@@ -110,8 +119,9 @@ def main(argv=None) -> int:
             print(f"{k:>5} {wall:8.2f} {row['load_ms']:8.1f} {row['render_ms']:10.1f} {row['composite_ms']:13.1f} "
                   f"{row['held_mb_per_rank']:13.1f}")
         sizes = [256, 512] if a.quick else [256, 512, 1024]
-        print("\ndirect-send compositing (median, slowest rank)")
-        print(f"{'ranks':>5} " + " ".join(f"{s:>9}^2" for s in sizes))
+        print("\ndirect-send compositing (median, slowest rank): full-frame partials | footprints "
+              "(1/N of the columns + 10 % overlap each side)")
+        print(f"{'ranks':>5} " + " ".join(f"{str(s) + '^2 full':>12} {'footprint':>10}" for s in sizes))
         for k in [q for q in a.ranks if q > 1]:
             out = os.path.join(tmp, f"c{k}.json")
             cmd = _mpirun(k) + [sys.executable, "-m", "cube3_bench.mpi", "--composite-worker", "--sizes",
@@ -122,7 +132,7 @@ def main(argv=None) -> int:
                 return 1
             rows = json.load(open(out))
             result["compositing"].append({"ranks": k, "rows": rows})
-            print(f"{k:>5} " + " ".join(f"{q['composite_ms']:9.2f}ms" for q in rows))
+            print(f"{k:>5} " + " ".join(f"{q['composite_ms']:10.2f}ms {q['footprint_ms']:8.2f}ms" for q in rows))
     os.makedirs(os.path.dirname(a.json) or ".", exist_ok=True)
     with open(a.json, "w") as f:
         json.dump(result, f, indent=1)
