@@ -97,3 +97,30 @@ def test_bad_kernel_name_is_a_clear_error(monkeypatch):
     vol = dev.load_volume(np.zeros((4, 4, 4), np.uint8))
     with pytest.raises(ValueError, match="CUBE3_FAST_KERNEL"):
         dev.render(vol, Camera.framing(vol.bounds), 8, 8)
+
+
+
+@pytest.mark.parametrize("nx", [3, 4, 5, 23])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+def test_shaded_kernels_agree_with_each_other_and_the_reference(monkeypatch, nx, dtype):
+    """Shaded composite on thin and wide x extents: the AVX-512 kernel reads uint16 x-rows
+    whole (x - 1 .. x + 2 in one read, clamped at the faces x = 0 and x = nx - 2; nx < 4 takes
+    the per-neighbour reads), the scalar kernel reads neighbour by neighbour."""
+    rng = np.random.default_rng()
+    hi = {np.uint8: 255, np.uint16: 65535, np.float32: 1.0}[dtype]
+    data = (rng.random((int(rng.integers(5, 15)), int(rng.integers(5, 15)), nx)) * hi).astype(dtype)
+    spacing = tuple(float(v) for v in rng.uniform(0.5, 2.0, size=3))
+    dev = Device(engine="fast")
+    vol = dev.load_volume(data, spacing=spacing)
+    cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-80, 80)),
+                         parallel=bool(rng.integers(2)))
+    kw = dict(mode="composite", transfer_function=random_tf(rng), shading=True)
+    ref = render_reference(data, cam, 40, 34, spacing=spacing, **kw)
+    imgs = {}
+    for kernel in KERNELS:
+        use_kernel(monkeypatch, kernel)
+        imgs[kernel] = dev.render(vol, cam, 40, 34, **kw)
+        p = psnr(imgs[kernel], ref)
+        assert p >= bound("composite", True), f"{kernel_used(dev)} nx={nx} {dtype.__name__}: PSNR {p:.1f} dB"
+    p = psnr(imgs["scalar"], imgs["avx512"])
+    assert p >= bound("composite", True), f"scalar vs avx512 nx={nx} {dtype.__name__}: PSNR {p:.1f} dB"
