@@ -319,6 +319,40 @@ class FrameStream:
 _POLICY = {"drop_oldest": apb.DROP_OLDEST, "block": apb.BLOCK}
 
 
+def _varint(v: int) -> bytes:
+    v &= (1 << 64) - 1  # int64: two's complement, as protobuf encodes negative values
+    out = bytearray()
+    while True:
+        b = v & 0x7F
+        v >>= 7
+        if v:
+            out.append(b | 0x80)
+        else:
+            out.append(b)
+            return bytes(out)
+
+
+def encode_slab_request(step: int, z0: int, z1: int, data, crc32c: int | None) -> bytes:
+    """AcquireRequest{slab: StepSlab{step, z0, z1, data, crc32c}} in protobuf wire format, built
+    with one copy of `data` (a bytes-like object): the message classes would copy it three times
+    (bytes(), the message's own buffer, SerializeToString). Fields are written in field order
+    with proto3's zero-default fields left out, as SerializeToString does."""
+    head = bytearray()
+    for field, v in ((1, step), (2, z0), (3, z1)):
+        if v:
+            head += bytes([field << 3]) + _varint(v)
+    n = memoryview(data).nbytes
+    if n:
+        head += b"\x22" + _varint(n)
+    tail = b"" if crc32c is None else b"\x28" + _varint(crc32c)
+    inner = len(head) + n + len(tail)
+    return b"".join((b"\x12", _varint(inner), head, data, tail))
+
+
+def _serialize_request(msg) -> bytes:
+    return msg if isinstance(msg, bytes) else msg.SerializeToString()
+
+
 class Acquisition:
     """One Acquire call: `ready` tells where the series stands; send_step() each step."""
 
@@ -355,7 +389,11 @@ class Acquisition:
         self._start.session_id = await self._client.session()
         await self._queue.put(apb.AcquireRequest(start=self._start))
 
-        self._call = self._client.acq_stub.Acquire(_drain(self._queue), metadata=self._client._metadata)
+        # The stub's method with a serializer that passes slabs encoded by encode_slab_request through.
+        acquire = self._client.channel.stream_stream("/cube3.v1.AcquisitionService/Acquire",
+                                                     request_serializer=_serialize_request,
+                                                     response_deserializer=apb.AcquireResponse.FromString)
+        self._call = acquire(_drain(self._queue), metadata=self._client._metadata)
         first = await self._call.read()
         if first is grpc.aio.EOF:
             await self._call  # raises the status
@@ -388,11 +426,9 @@ class Acquisition:
         per = max(1, limit // (ny * nx * self.dtype.itemsize))
         for k in range(0, data.shape[0], per):
             part = memoryview(data[k:k + per]).cast("B")
-            msg = apb.StepSlab(step=step, z0=z0 + k, z1=z0 + k + part.nbytes // (ny * nx * self.dtype.itemsize),
-                               data=bytes(part))
-            if checksum:
-                msg.crc32c = google_crc32c.value(part)
-            await self._queue.put(apb.AcquireRequest(slab=msg))
+            z1 = z0 + k + part.nbytes // (ny * nx * self.dtype.itemsize)
+            crc = google_crc32c.value(part) if checksum else None
+            await self._queue.put(encode_slab_request(step, z0 + k, z1, part, crc))
 
     async def send_step(self, step: int, volume: np.ndarray, slabs: int = 1) -> None:
         """A whole step, as `slabs` slabs of cross-sections (returns once queued for the wire)."""

@@ -53,6 +53,7 @@ class Ingest:
         self._requests = request_iterator
         self.discarded = 0
         self.ds: Dataset | None = None
+        self._free: list[np.ndarray] = []  # step buffers to reuse (receive takes, store gives back)
 
     async def run(self):
         it, start = await P.first_message(self._requests, "msg", "start", "Acquire")
@@ -121,6 +122,15 @@ class Ingest:
             self.ds.producer = on
 
     # ------------------------------------------------------------ stages
+    def _take_buffer(self) -> np.ndarray:
+        """A step buffer: a recycled one when there is one. Fresh 32-256 MB arrays cost a page
+        fault per 4 KiB on first touch (and unmapping at free), more than the copy itself."""
+        return self._free.pop() if self._free else np.empty(self.shape, self.dtype)
+
+    def _give_buffer(self, buf: np.ndarray) -> None:
+        if len(self._free) < 2:
+            self._free.append(buf)
+
     async def _receive(self, it, store_q: asyncio.Queue) -> None:
         nz = self.shape[0]
         step = None
@@ -140,16 +150,18 @@ class Ingest:
                         log.warning("%s: step %d incomplete (%d of %d cross-sections); discarded",
                                     self.name, step, int(covered.sum()), nz)
                     step, covered, t_first = s.step, np.zeros(nz, bool), time.perf_counter()
-                    buf = np.empty(self.shape, self.dtype)
+                    if buf is None:
+                        buf = self._take_buffer()
                 if not s.z0 < s.z1 <= nz:
                     raise InvalidArgument(f"slab z0 = {s.z0}, z1 = {s.z1} must satisfy 0 <= z0 < z1 <= nz = {nz}")
+                data = s.data  # once: each access of a protobuf bytes field makes a copy
                 expect = (s.z1 - s.z0) * self.section_bytes
-                if len(s.data) != expect:
-                    raise InvalidArgument(f"slab of step {s.step}, z {s.z0}..{s.z1}: {len(s.data)} bytes, expected "
+                if len(data) != expect:
+                    raise InvalidArgument(f"slab of step {s.step}, z {s.z0}..{s.z1}: {len(data)} bytes, expected "
                                           f"(z1 - z0) x ny x nx x {self.dtype.itemsize} = {expect}")
-                if s.HasField("crc32c") and google_crc32c.value(s.data) != s.crc32c:
+                if s.HasField("crc32c") and google_crc32c.value(data) != s.crc32c:
                     raise InvalidArgument(f"slab of step {s.step}, z {s.z0}..{s.z1}: crc32c mismatch")
-                buf[s.z0:s.z1] = np.frombuffer(s.data, self.dtype).reshape(s.z1 - s.z0, *self.shape[1:])
+                buf[s.z0:s.z1] = np.frombuffer(data, self.dtype).reshape(s.z1 - s.z0, *self.shape[1:])
                 covered[s.z0:s.z1] = True
                 if covered.all():
                     if self.dtype == np.float32 and not np.isfinite(buf).all():
@@ -176,7 +188,10 @@ class Ingest:
                     return
                 step, buf, receive_ms = item
                 t0 = time.perf_counter()
-                await self._commit(step, buf)
+                recycle = await self._commit(step, buf)
+                if recycle:
+                    self._give_buffer(buf)
+                del buf
                 record_ms = (time.perf_counter() - t0) * 1e3
                 waited = 0
                 if self.policy == "block":
@@ -189,8 +204,8 @@ class Ingest:
         except BaseException as exc:
             await out_q.put(exc)
 
-    async def _commit(self, step: int, buf: np.ndarray) -> None:
-        """Record durably and make visible; both before the ack."""
+    async def _commit(self, step: int, buf: np.ndarray) -> bool:
+        """Record durably and make visible; both before the ack. True when buf may be reused."""
         if self.ds is None:
             # The first step of a new series: it fixes the scalar range and creates the dataset.
             rng = self.scalar_range or (float(buf.min()), float(buf.max()))
@@ -219,8 +234,9 @@ class Ingest:
             finally:
                 self.host.datasets.unclaim(self.name)
             self.ds = self.host.datasets.add(ds)
-            return
+            return False
         ds = self.ds
         await asyncio.gather(asyncio.to_thread(ds.recorder.write, step, buf),
                              asyncio.to_thread(ds.commit_step, step, buf))
         ds.notify()
+        return True  # both copied the step out of buf: it may be reused
