@@ -88,15 +88,20 @@ def look():
                                   opacity=[(0, 0), (0.3, 0.02), (1, 0.3)])
 
 
-async def latency(address: str, dataset: str, bounds, size: int, updates: int) -> dict:
+FULL = {"scale": 1.0, "quality": 85, "still_ms": 1, "sample_distance_scale": 1.0}  # every frame at full resolution and quality
+
+
+async def latency(address: str, dataset: str, bounds, size: int, updates: int, interaction=None) -> dict:
+    """Camera update -> the frame answering it. interaction=None: the server's default (frames
+    while the view changes at half resolution, JPEG q50; the full frame follows when it stops)."""
     import cube3
     from cube3_client.client import AsyncClient
 
     cam = cube3.Camera.framing(bounds, azimuth=30, elevation=20)
-    lat, render, encode, nbytes = [], [], [], []
+    lat, render, encode, nbytes, sizes = [], [], [], [], []
     async with AsyncClient(address) as c:
         async with c.stream(dataset, cam, size, size, encoding="jpeg", quality=85, transfer_function=look(),
-                            interaction={"scale": 1.0, "quality": 85, "still_ms": 1}) as s:
+                            interaction=interaction) as s:
             await s.__anext__()
             for k in range(updates):
                 cam = cam.orbit(azimuth=3)
@@ -106,12 +111,13 @@ async def latency(address: str, dataset: str, bounds, size: int, updates: int) -
                     if f.params_generation >= gen:
                         break
                 lat.append((f.received - t0) * 1e3)
+                sizes.append(f.width)
                 render.append(f.render_ms)
                 encode.append(f.encode_ms)
                 nbytes.append(len(f.data))
     return {"size": size, "updates": updates, "p50_ms": pct(lat, 50), "p95_ms": pct(lat, 95),
             "render_ms_median": statistics.median(render), "encode_ms_median": statistics.median(encode),
-            "frame_kB_median": statistics.median(nbytes) / 1e3}
+            "frame_kB_median": statistics.median(nbytes) / 1e3, "frame_width_median": statistics.median(sizes)}
 
 
 async def viewers(address: str, dataset: str, bounds, size: int, count: int, seconds: float) -> dict:
@@ -122,7 +128,7 @@ async def viewers(address: str, dataset: str, bounds, size: int, count: int, sec
         cam = cube3.Camera.framing(bounds, azimuth=10 * k, elevation=20)
         async with AsyncClient(address) as c:
             async with c.stream(dataset, cam, size, size, encoding="jpeg", quality=85, transfer_function=look(),
-                                interaction={"scale": 1.0, "quality": 85, "still_ms": 1}) as s:
+                                interaction=FULL) as s:
                 async for f in s:
                     if f.received >= stop:
                         break
@@ -245,10 +251,17 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="fewer steps, updates and seconds")
     p.add_argument("--no-vtk", action="store_true", help="skip the VTK anchor")
     p.add_argument("--no-ghz", action="store_true", help="skip the ghz load run")
+    p.add_argument("--parts", default="ingest,latency,viewers,ghz",
+                   help="comma-separated subset of ingest,latency,viewers,ghz (default: all)")
     p.add_argument("--disk-dir", default=None, help="folder for the on-disk recording (default: a temporary folder)")
     p.add_argument("--out", help="JSON path (default bench/results/service-<time>.json)")
     args = p.parse_args(argv)
     q = args.quick
+    parts = set(args.parts.split(","))
+    if parts - {"ingest", "latency", "viewers", "ghz"}:
+        p.error(f"--parts {args.parts!r}: unknown part(s) {', '.join(sorted(parts - {'ingest', 'latency', 'viewers', 'ghz'}))}")
+    if "ghz" not in parts:
+        args.no_ghz = True
     import cube3
 
     from cube3_client.simulate import Heart
@@ -268,7 +281,7 @@ def main(argv=None) -> int:
     ingest_res = []
     tmpfs = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None
     for where, base in (("disk", args.disk_dir), ("tmpfs", tmpfs)):
-        if where == "tmpfs" and base is None:
+        if "ingest" not in parts or (where == "tmpfs" and base is None):
             continue
         with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-", dir=base) as rec:
             srv = Server(rec)
@@ -294,29 +307,38 @@ def main(argv=None) -> int:
 
             owner = Client(srv.address, timeout=120)  # its session keeps the upload alive
             owner.upload_volume("vol256", data, scalar_range=(0, 65535))
-            lat = asyncio.run(latency(srv.address, "vol256", bounds, size, 15 if q else 60))
-            loc = local_render(data, bounds, size, 3 if q else 8, not args.no_vtk)
-            lat.update(loc)
-            res["latency"] = lat
-            row("camera -> frame, 256^3, 512^2 JPEG q85: p50 / p95",
-                f"{lat['p50_ms']:.1f} / {lat['p95_ms']:.1f} ms", "p95 <= 50 ms", lat["p95_ms"] <= 50)
-            row("  of which server render / encode (median)",
-                f"{lat['render_ms_median']:.1f} / {lat['encode_ms_median']:.1f} ms", "", None)
-            row("  same frame in-process cube3.Device (median)", f"{loc['device_ms_median']:.1f} ms", "", None)
-            if "vtk_ms_median" in loc:
-                row("  same frame VTK FixedPointVolumeRayCast (median)",
-                    f"{loc['vtk_ms_median']:.1f} ms (p50 ratio {lat['p50_ms'] / loc['vtk_ms_median']:.2f})", "",
-                    None)
-            elif "vtk_error" in loc:
-                row("  VTK anchor", "failed: " + loc["vtk_error"][:30], "", None)
-            vres = []
-            for count in (1, 4, 16):
-                v = asyncio.run(viewers(srv.address, "vol256", bounds, size, count, 3.0 if q else 8.0))
-                vres.append(v)
-                row(f"frames/s to {count} orbiting viewer(s), 512^2 JPEG",
-                    f"{v['frames_per_s_total']:.1f} total, {v['frames_per_s_min_viewer']:.2f} min/viewer", "report",
-                    None)
-            res["viewers"] = vres
+
+            if "latency" in parts:
+                ilat = asyncio.run(latency(srv.address, "vol256", bounds, size, 20 if q else 80))
+                res["latency_interactive"] = ilat
+                row("camera -> frame, 256^3, 512^2 JPEG, interactive: p50 / p95",
+                    f"{ilat['p50_ms']:.1f} / {ilat['p95_ms']:.1f} ms", "p95 <= 50 ms", ilat["p95_ms"] <= 50)
+                row(f"  (frames while steering: {ilat['frame_width_median']:.0f}^2 q50) render / encode",
+                    f"{ilat['render_ms_median']:.1f} / {ilat['encode_ms_median']:.1f} ms", "", None)
+                lat = asyncio.run(latency(srv.address, "vol256", bounds, size, 15 if q else 60, FULL))
+                loc = local_render(data, bounds, size, 3 if q else 8, not args.no_vtk)
+                lat.update(loc)
+                res["latency"] = lat
+                row("camera -> frame, full 512^2 JPEG q85 every frame: p50 / p95",
+                    f"{lat['p50_ms']:.1f} / {lat['p95_ms']:.1f} ms", "", None)
+                row("  of which server render / encode (median)",
+                    f"{lat['render_ms_median']:.1f} / {lat['encode_ms_median']:.1f} ms", "", None)
+                row("  same frame in-process cube3.Device (median)", f"{loc['device_ms_median']:.1f} ms", "", None)
+                if "vtk_ms_median" in loc:
+                    row("  same frame VTK FixedPointVolumeRayCast (median)",
+                        f"{loc['vtk_ms_median']:.1f} ms (p50 ratio {lat['p50_ms'] / loc['vtk_ms_median']:.2f})", "",
+                        None)
+                elif "vtk_error" in loc:
+                    row("  VTK anchor", "failed: " + loc["vtk_error"][:30], "", None)
+            if "viewers" in parts:
+                vres = []
+                for count in (1, 4, 16):
+                    v = asyncio.run(viewers(srv.address, "vol256", bounds, size, count, 3.0 if q else 8.0))
+                    vres.append(v)
+                    row(f"frames/s to {count} orbiting viewer(s), 512^2 JPEG",
+                        f"{v['frames_per_s_total']:.1f} total, {v['frames_per_s_min_viewer']:.2f} min/viewer", "report",
+                        None)
+                res["viewers"] = vres
             if not args.no_ghz:
                 g = ghz_run(srv.address, 100 if q else 400, 4)
                 res["ghz"] = g

@@ -26,7 +26,7 @@ from cube3.v1 import acquisition_pb2 as apb
 from . import params as P
 from .datasets import Dataset
 from .errors import FailedPrecondition, InvalidArgument
-from .recorder import Recorder, find_recordings, recording_path
+from .recorder import Recorder, aligned_empty, find_recordings, recording_path
 
 log = logging.getLogger("cube3.acquisition")
 _END = object()
@@ -124,8 +124,9 @@ class Ingest:
     # ------------------------------------------------------------ stages
     def _take_buffer(self) -> np.ndarray:
         """A step buffer: a recycled one when there is one. Fresh 32-256 MB arrays cost a page
-        fault per 4 KiB on first touch (and unmapping at free), more than the copy itself."""
-        return self._free.pop() if self._free else np.empty(self.shape, self.dtype)
+        fault per 4 KiB on first touch (and unmapping at free), more than the copy itself.
+        Page-aligned, so the recorder can write it with O_DIRECT."""
+        return self._free.pop() if self._free else aligned_empty(self.shape, self.dtype)
 
     def _give_buffer(self, buf: np.ndarray) -> None:
         if len(self._free) < 2:

@@ -15,6 +15,7 @@ the acknowledged steps. OME-Zarr is written with the `zarr` package directly: th
 """
 from __future__ import annotations
 
+import errno
 import json
 import os
 import threading
@@ -30,6 +31,46 @@ def _fsync_path(path: Path, directory: bool = False) -> None:
     fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
     try:
         os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+ALIGN = 4096                 # O_DIRECT alignment of buffer address, file offset and length
+DIRECT_PIECE = 8 << 20       # bytes per O_DIRECT write call
+
+
+def aligned_empty(shape, dtype) -> np.ndarray:
+    """An uninitialised array whose data starts on an ALIGN boundary (O_DIRECT can write it)."""
+    dtype = np.dtype(dtype)
+    n = int(np.prod(shape)) * dtype.itemsize
+    raw = np.empty(n + ALIGN, np.uint8)
+    off = (-raw.ctypes.data) % ALIGN
+    return raw[off:off + n].view(dtype).reshape(shape)
+
+
+def _write_direct(path: Path, arr: np.ndarray, data: memoryview) -> bool:
+    """Write `data` to a new file with O_DIRECT and fsync it; False (nothing written) where
+    O_DIRECT does not apply: an unaligned buffer or length, or a file system without it
+    (tmpfs). O_DIRECT moves the bytes from our buffer to the disk without first copying them
+    into the page cache: that copy was the largest single cost of ingest (perf: 28% of the
+    server's CPU at 256^3). Durability is the same: fsync, then rename."""
+    flag = getattr(os, "O_DIRECT", 0)
+    if not flag or arr.ctypes.data % ALIGN or data.nbytes % ALIGN or data.nbytes == 0:
+        return False
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | flag, 0o644)
+    except OSError:
+        return False
+    try:
+        off = 0
+        while off < data.nbytes:
+            off += os.write(fd, data[off:off + DIRECT_PIECE])
+        os.fsync(fd)
+        return True
+    except OSError as exc:
+        if exc.errno != errno.EINVAL or off:
+            raise  # a real write error (a full disk): the caller reports it
+        return False  # the file system refused O_DIRECT writes
     finally:
         os.close(fd)
 
@@ -139,10 +180,12 @@ class Recorder:
         path = self._chunk_path(step)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".partial")
-        with open(tmp, "wb") as f:
-            f.write(memoryview(arr).cast("B"))
-            f.flush()
-            os.fsync(f.fileno())
+        data = memoryview(arr).cast("B")
+        if not _write_direct(tmp, arr, data):
+            with open(tmp, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
         os.replace(tmp, path)
         _fsync_path(path.parent, directory=True)
 

@@ -1,11 +1,18 @@
-"""The render worker pool: device renders (which release the GIL) and encoding, off the event loop."""
+"""The render worker pool: device renders (which release the GIL) and encoding, off the event loop.
+
+The pool's queue is ordered by priority, then arrival: INTERACTIVE frames (a viewer is
+steering) go before unary renders and full-quality STILL frames, so a camera update does
+not wait behind other viewers' refinement frames. A stream's job reads the newest view
+when a worker takes it (latest wins in the queue too, not only on the wire).
+"""
 from __future__ import annotations
 
 import asyncio
+import heapq
+import itertools
 import os
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cube3
@@ -54,6 +61,77 @@ class Rendered:
                         params_generation=generation)
 
 
+INTERACTIVE, NORMAL, STILL = 0, 1, 2
+
+
+class PriorityPool:
+    """`workers` threads taking jobs by (priority, arrival); results go to asyncio futures."""
+
+    def __init__(self, workers: int, name: str):
+        self._heap: list = []
+        self._seq = itertools.count()
+        self._cv = threading.Condition()
+        self._closed = False
+        self._threads = [threading.Thread(target=self._work, name=f"{name}-{k}", daemon=True) for k in range(workers)]
+        for t in self._threads:
+            t.start()
+
+    def submit(self, priority: int, fn, *args) -> asyncio.Future:
+        loop = asyncio.get_running_loop()
+        fut = loop.create_future()
+        with self._cv:
+            if self._closed:
+                raise RuntimeError("the render pool is shut down")
+            heapq.heappush(self._heap, (priority, next(self._seq), fn, args, fut, loop))
+            self._cv.notify()
+        return fut
+
+    def pending(self) -> list[int]:
+        """Priorities of the queued jobs, in the order they will run (for tests and stats)."""
+        with self._cv:
+            return [item[0] for item in sorted(self._heap)]
+
+    def _work(self) -> None:
+        while True:
+            with self._cv:
+                while not self._heap and not self._closed:
+                    self._cv.wait()
+                if self._closed:
+                    return
+                _, _, fn, args, fut, loop = heapq.heappop(self._heap)
+            if fut.cancelled():
+                continue
+            try:
+                result, exc = fn(*args), None
+            except BaseException as e:  # handed to the awaiting coroutine
+                result, exc = None, e
+            try:
+                loop.call_soon_threadsafe(_resolve, fut, result, exc)
+            except RuntimeError:  # the loop is closed
+                pass
+
+    def shutdown(self) -> None:
+        with self._cv:
+            self._closed = True
+            jobs, self._heap = self._heap, []
+            self._cv.notify_all()
+        for item in jobs:
+            fut, loop = item[4], item[5]
+            try:
+                loop.call_soon_threadsafe(fut.cancel)
+            except RuntimeError:
+                pass
+
+
+def _resolve(fut: asyncio.Future, result, exc) -> None:
+    if fut.cancelled():
+        return
+    if exc is not None:
+        fut.set_exception(exc)
+    else:
+        fut.set_result(result)
+
+
 class Renderer:
     """`workers` threads, each with its own cube3.Device using cores / workers threads.
 
@@ -66,7 +144,7 @@ class Renderer:
         self.engine = engine
         self._threads = max(1, (os.cpu_count() or 1) // self.workers)
         self._local = threading.local()
-        self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="cube3-render")
+        self._pool = PriorityPool(self.workers, "cube3-render")
         self.loader = cube3.Device(engine=engine, threads=1)  # makes volumes; never renders
         self.group = None
         if mpi:  # volumes live on an MPI render group (sort-last); meshes stay on this host
@@ -101,20 +179,30 @@ class Renderer:
         return Rendered(data, view.width, view.height, view.format, view.quality, version,
                         (t1 - t0) * 1e3, (t2 - t1) * 1e3)
 
-    async def render(self, target, view: View) -> Rendered:
+    async def render(self, target, view, priority: int = NORMAL):
+        """One frame. `view` is a View, or a callable returning (View, tag) that the worker calls
+        when it takes the job (so a queued stream frame shows the newest camera); the result is
+        then (Rendered, tag)."""
+        if callable(view):
+            def job():
+                v, tag = view()
+                if isinstance(target, (cube3.Volume, MPIVolume)):
+                    check_cost(target, v)
+                return self.render_sync(target, v), tag
+            return await self._pool.submit(priority, job)
         if isinstance(target, (cube3.Volume, MPIVolume)):
             check_cost(target, view)
-        return await asyncio.get_running_loop().run_in_executor(self._pool, self.render_sync, target, view)
+        return await self._pool.submit(priority, self.render_sync, target, view)
 
     async def sort_cells(self, mesh, camera) -> tuple[np.ndarray, float]:
         def sort():
             t0 = time.perf_counter()
             ids = self._device().sort_cells(mesh, camera)
             return ids, (time.perf_counter() - t0) * 1e3
-        return await asyncio.get_running_loop().run_in_executor(self._pool, sort)
+        return await self._pool.submit(NORMAL, sort)
 
     def close(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool.shutdown()
         if self.group is not None:
             self.group.close()
 

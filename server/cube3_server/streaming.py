@@ -16,6 +16,7 @@ import time
 from cube3.v1 import render_pb2 as pb
 
 from . import params as P
+from . import rendering as R
 from .errors import InvalidArgument, NotFound
 
 
@@ -41,10 +42,13 @@ class FrameStream:
         self.scale = ia.scale or 0.5
         self.inter_quality = ia.quality or 50
         self.still_s = (ia.still_ms or 150.0) / 1e3
+        self.sd_scale = ia.sample_distance_scale or (2.0 if self.scale < 1 else 1.0)
         if not (0 < self.scale <= 1 and 1 <= self.inter_quality <= 100 and math.isfinite(self.still_s)
-                and self.still_s >= 0):
-            raise InvalidArgument(f"start.interaction = ({ia.scale}, {ia.quality}, {ia.still_ms}) must have "
-                                  "scale in (0, 1], quality in 1..100 and still_ms >= 0")
+                and self.still_s >= 0 and 1 <= self.sd_scale <= 8):
+            raise InvalidArgument(f"start.interaction = (scale {ia.scale}, quality {ia.quality}, still_ms "
+                                  f"{ia.still_ms}, sample_distance_scale {ia.sample_distance_scale}) must have "
+                                  "scale in (0, 1], quality in 1..100, still_ms >= 0 and sample_distance_scale "
+                                  "in [1, 8]")
         wait = min(max(0.0, start.wait_s if math.isfinite(start.wait_s) else 0.0), 3600.0)
         self.ds = await self.host.datasets.wait_for(start.dataset, wait) if wait else \
             self.host.datasets.get(start.dataset)
@@ -150,6 +154,25 @@ class FrameStream:
         return (math.floor(el) + 1 - el) / rate + 1e-3
 
     # ------------------------------------------------------------ output
+    def _interactive_now(self) -> bool:
+        # Reduced frames only when reducing changes something (else the still frame would repeat it).
+        reduces = self.scale < 1 or self.sd_scale > 1 or (self.view.format == "jpeg"
+                                                          and self.inter_quality < self.view.quality)
+        return reduces and time.monotonic() - self._last_change < self.still_s
+
+    def _current_view(self):
+        """(View, (generation, interactive)) as of now; called on a render worker thread."""
+        generation, view = self.generation, self.view
+        interactive = self._interactive_now()
+        if interactive:
+            view = view.scaled(self.scale, self.inter_quality)
+            spacing = getattr(self.ds.volume, "spacing", None)  # None for a mesh
+            if self.sd_scale != 1 and spacing is not None:
+                base = view.kwargs.get("sample_distance") or min(spacing)
+                view = P.View(view.camera, view.width, view.height,
+                              {**view.kwargs, "sample_distance": base * self.sd_scale}, view.format, view.quality)
+        return view, (generation, interactive)
+
     async def _frames(self):
         seq = 0
         last_key = None
@@ -158,9 +181,7 @@ class FrameStream:
                 raise self._error
             step = self._step_now()
             since = time.monotonic() - self._last_change
-            # Reduced frames only when reducing changes something (else the still frame would repeat it).
-            reduces = self.scale < 1 or (self.view.format == "jpeg" and self.inter_quality < self.view.quality)
-            interactive = reduces and since < self.still_s
+            interactive = self._interactive_now()
             version = self.ds.version if step is None else step
             key = (self.generation, step is None, version, interactive)
             if key == last_key:
@@ -172,10 +193,11 @@ class FrameStream:
                 except asyncio.TimeoutError:
                     pass
                 continue
-            view = self.view.scaled(self.scale, self.inter_quality) if interactive else self.view
-            generation = self.generation
             vol, holder = await self.host.volume_for(self.ds, step)
-            r = await self.host.renderer.render(vol, view)
+            # The view is read when a render worker takes the job: an update that arrived while
+            # the job waited in the queue is in this frame already (latest wins in the queue too).
+            r, (generation, interactive) = await self.host.renderer.render(
+                vol, self._current_view, R.INTERACTIVE if interactive else R.STILL)
             shown = holder.step_of(r.version)
             if step is None:
                 first_of_version = r.version != self.rendered_version

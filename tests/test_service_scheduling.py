@@ -1,0 +1,92 @@
+"""The render pool's order: interactive frames before unary renders and still frames, first
+come first served within a priority; a stream's queued job renders the newest view."""
+from __future__ import annotations
+
+import asyncio
+import threading
+
+import cube3
+import numpy as np
+
+from cube3_server import rendering as R
+from cube3_server.params import View
+
+
+def test_priority_pool_runs_interactive_first_then_in_arrival_order():
+    async def main():
+        pool = R.PriorityPool(1, "test")
+        gate, started = threading.Event(), threading.Event()
+        ran = []
+        blocker = pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
+        await asyncio.to_thread(started.wait)  # the one worker is busy from here on
+        jobs = [(R.STILL, "still-1"), (R.NORMAL, "unary-1"), (R.INTERACTIVE, "steer-1"), (R.STILL, "still-2"),
+                (R.INTERACTIVE, "steer-2"), (R.NORMAL, "unary-2")]
+        futs = [pool.submit(p, ran.append, name) for p, name in jobs]
+        gate.set()
+        await blocker
+        await asyncio.gather(*futs)
+        assert ran == ["steer-1", "steer-2", "unary-1", "unary-2", "still-1", "still-2"]
+        pool.shutdown()
+
+    asyncio.run(main())
+
+
+def test_priority_pool_passes_exceptions_and_skips_cancelled_jobs():
+    async def main():
+        pool = R.PriorityPool(1, "test")
+        gate, started = threading.Event(), threading.Event()
+        ran = []
+        blocker = pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
+        await asyncio.to_thread(started.wait)
+        dropped = pool.submit(R.STILL, ran.append, "dropped")
+        kept = pool.submit(R.STILL, ran.append, "kept")
+        dropped.cancel()
+        bad = pool.submit(R.INTERACTIVE, lambda: 1 / 0)
+        gate.set()
+        await blocker
+        await kept
+        try:
+            await bad
+            raise AssertionError("the job's ZeroDivisionError was lost")
+        except ZeroDivisionError:
+            pass
+        assert ran == ["kept"]
+        pool.shutdown()
+        try:
+            pool.submit(R.NORMAL, ran.append, "late")
+            raise AssertionError("a closed pool took a job")
+        except RuntimeError:
+            pass
+
+    asyncio.run(main())
+
+
+def test_lazy_view_is_read_when_the_worker_takes_the_job():
+    """A stream's job asks for its view when it starts, so an update made while it was
+    queued is rendered (and reported) instead of the state at submission."""
+    async def main():
+        renderer = R.Renderer(workers=1)
+        data = np.random.default_rng(7).random((16, 16, 16), dtype=np.float32)
+        vol = renderer.loader.load_volume(data, scalar_range=(0.0, 1.0))
+        cams = [cube3.Camera.framing(vol.bounds, azimuth=a) for a in (0, 90)]
+        state = {"gen": 0}
+
+        def current():
+            g = state["gen"]
+            return View(cams[g], 24, 16, {}, "rgba8", 0), g
+
+        gate, started = threading.Event(), threading.Event()
+        blocker = renderer._pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
+        await asyncio.to_thread(started.wait)
+        job = asyncio.ensure_future(renderer.render(vol, current, R.INTERACTIVE))
+        await asyncio.sleep(0.01)
+        state["gen"] = 1  # the update arrives while the job waits
+        gate.set()
+        await blocker
+        rendered, tag = await job
+        assert tag == 1
+        direct = await renderer.render(vol, View(cams[1], 24, 16, {}, "rgba8", 0))
+        assert rendered.data == direct.data
+        renderer.close()
+
+    asyncio.run(main())
