@@ -198,7 +198,12 @@ struct Packet {
     const M nz = _mm512_mask_cmp_ps_mask(m, m2, _mm512_setzero_ps(), _CMP_GT_OQ);
     const V dotv = _mm512_fmadd_ps(wx, splat(f.view_dir[0]),
                                    _mm512_fmadd_ps(wy, splat(f.view_dir[1]), _mm512_mul_ps(wz, splat(f.view_dir[2]))));
-    V nl = _mm512_maskz_div_ps(nz, _mm512_abs_ps(dotv), _mm512_sqrt_ps(m2));
+    // |N.L| = |G.d| / |G| by a reciprocal square root and one Newton step (relative error
+    // about 1e-7, as the division; a zmm division and square root cost 4x as long).
+    const V r0 = _mm512_maskz_rsqrt14_ps(nz, m2);
+    const V r = _mm512_mul_ps(_mm512_mul_ps(splat(0.5f), r0),
+                              _mm512_fnmadd_ps(_mm512_mul_ps(m2, r0), r0, splat(3.f)));
+    V nl = _mm512_maskz_mul_ps(nz, _mm512_abs_ps(dotv), r);
     nl = _mm512_min_ps(nl, splat(1.f));
     const V x = _mm512_mul_ps(nl, splat(float(kSpecLut)));
     const I s = _mm512_min_epi32(_mm512_cvttps_epi32(x), splati(kSpecLut - 1));
