@@ -1,4 +1,4 @@
-"""The fast engine's kernels (portable scalar and AVX-512) against the float64 reference.
+"""The fast engine's kernels (portable scalar, AVX2 and AVX-512) against the float64 reference.
 
 CUBE3_FAST_KERNEL picks the kernel per render. Fresh random inputs each run; the bound is
 the one the engine states (BOUND_DB["fast"] in test_reference_agreement.py, 45 dB).
@@ -10,7 +10,7 @@ from cube3 import Camera, Device, TransferFunction
 from cube3.reference import psnr, render_reference
 from test_reference_agreement import BOUND_DB, MODES, random_camera, random_case, random_tf
 
-KERNELS = ["scalar", "avx512"]
+KERNELS = ["scalar", "avx2", "avx512"]
 
 
 def bound(mode, shading):
@@ -21,8 +21,24 @@ def use_kernel(monkeypatch, kernel):
     monkeypatch.setenv("CUBE3_FAST_KERNEL", kernel)
 
 
+def cpu_has(kernel):
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = f.read()
+    except OSError:
+        return kernel == "scalar"
+    return {"avx512": " avx512f" in flags and " avx512bw" in flags, "avx2": " avx2" in flags and " fma" in flags,
+            "scalar": True}[kernel]
+
+
+def check_used(dev, kernel, mode):
+    """The requested kernel rendered, where the CPU has it and the kernel covers the mode."""
+    if cpu_has(kernel) and (kernel == "scalar" or mode not in ("depth_cue", "first_opaque")):
+        assert kernel_used(dev) == kernel, (kernel, mode, dev.stats().get("simd_lanes"))
+
+
 def kernel_used(dev):
-    return "avx512" if dev.stats().get("simd_lanes") == 16 else "scalar"
+    return {16: "avx512", 8: "avx2"}.get(dev.stats().get("simd_lanes"), "scalar")
 
 
 def blobs(rng, n):
@@ -53,6 +69,7 @@ def test_kernel_matches_reference(monkeypatch, kernel, mode, dtype):
     img = dev.render(vol, cam, 36, 28, **kw)
     ref = render_reference(data, cam, 36, 28, spacing=spacing, origin=origin, **kw)
     p = psnr(img, ref)
+    check_used(dev, kernel, mode)
     assert p >= bound(mode, shading), f"{kernel_used(dev)} {mode} {dtype.__name__} shape {data.shape}: PSNR {p:.1f} dB"
 
 
@@ -120,7 +137,9 @@ def test_shaded_kernels_agree_with_each_other_and_the_reference(monkeypatch, nx,
     for kernel in KERNELS:
         use_kernel(monkeypatch, kernel)
         imgs[kernel] = dev.render(vol, cam, 40, 34, **kw)
+        check_used(dev, kernel, "composite")
         p = psnr(imgs[kernel], ref)
         assert p >= bound("composite", True), f"{kernel_used(dev)} nx={nx} {dtype.__name__}: PSNR {p:.1f} dB"
-    p = psnr(imgs["scalar"], imgs["avx512"])
-    assert p >= bound("composite", True), f"scalar vs avx512 nx={nx} {dtype.__name__}: PSNR {p:.1f} dB"
+    for kernel in KERNELS[1:]:
+        p = psnr(imgs["scalar"], imgs[kernel])
+        assert p >= bound("composite", True), f"scalar vs {kernel} nx={nx} {dtype.__name__}: PSNR {p:.1f} dB"

@@ -27,18 +27,24 @@ namespace {
 constexpr int kTile = 16;  // a multiple of the AVX-512 kernel's 4 x 4 blocks
 
 // Which kernel renders: CUBE3_FAST_KERNEL = auto (default: the widest the CPU and the
-// frame allow), avx512 or scalar (the portable kernel; tests run both).
-enum class Kernel { Auto, Avx512, Scalar };
+// frame allow), avx512, avx2 or scalar (the portable kernel; tests run each). A SIMD
+// kernel the CPU or the frame does not allow falls back to the next narrower one.
+enum class Kernel { Auto, Avx512, Avx2, Scalar };
 Kernel kernel_choice() {
   const char* e = std::getenv("CUBE3_FAST_KERNEL");
   if (!e || !*e || !std::strcmp(e, "auto")) return Kernel::Auto;
   if (!std::strcmp(e, "avx512")) return Kernel::Avx512;
+  if (!std::strcmp(e, "avx2")) return Kernel::Avx2;
   if (!std::strcmp(e, "scalar")) return Kernel::Scalar;
-  throw std::invalid_argument(std::string("CUBE3_FAST_KERNEL = '") + e + "' (expected auto, avx512 or scalar)");
+  throw std::invalid_argument(std::string("CUBE3_FAST_KERNEL = '") + e + "' (expected auto, avx512, avx2 or scalar)");
 }
 bool cpu_has_avx512() {
   static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
                          __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
+  return ok;
+}
+bool cpu_has_avx2() {
+  static const bool ok = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
   return ok;
 }
 
@@ -57,8 +63,10 @@ class FastEngine final : public Engine {
     CameraRays rays(req.camera, req.width, req.height);
     fast::setup_frame(frame_, vol, req, rays, bricks);
     const Kernel choice = kernel_choice();
-    const bool simd = choice != Kernel::Scalar && cpu_has_avx512() && fast::avx512_covers(frame_);
-    auto kernel = simd ? fast::render_tile_avx512 : fast::render_tile_scalar;
+    const bool wide = (choice == Kernel::Auto || choice == Kernel::Avx512) && cpu_has_avx512() &&
+                      fast::avx512_covers(frame_);
+    const bool narrow = !wide && choice != Kernel::Scalar && cpu_has_avx2() && fast::avx2_covers(frame_);
+    auto kernel = wide ? fast::render_tile_avx512 : narrow ? fast::render_tile_avx2 : fast::render_tile_scalar;
     const int tw = (req.width + kTile - 1) / kTile, th = (req.height + kTile - 1) / kTile;
     std::vector<double> samples(size_t(tw) * th, 0.0);
     pool_.parallel_for(samples.size(), 1, [&](size_t a, size_t b, int) {
@@ -73,7 +81,7 @@ class FastEngine final : public Engine {
     counters["samples"] = total;
     counters["rays"] = double(req.width) * req.height;
     counters["bricks"] = double(bricks.size());
-    counters["simd_lanes"] = simd ? 16 : 1;
+    counters["simd_lanes"] = wide ? 16 : narrow ? 8 : 1;
     // Memory the engine holds beyond the volume: brick grids and this frame's tables.
     counters["engine_bytes"] = double(cache_.bytes() + frame_.bytes());
   }

@@ -92,4 +92,8 @@ double render_tile_scalar(const Frame& f, int r0, int r1, int c0, int c1, float*
 bool avx512_covers(const Frame& f);
 double render_tile_avx512(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
+// The AVX2 kernel (raycast_avx2.cpp): 8 rays per packet, for CPUs without AVX-512.
+bool avx2_covers(const Frame& f);
+double render_tile_avx2(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
+
 }  // namespace cube3::fast
