@@ -116,3 +116,61 @@ def test_2d_transfer_function_over_value_and_gradient(gradient):
     ref = render_reference(data, cam, 40, 32, spacing=spacing, origin=origin, **kw)
     p = psnr(img, ref)
     assert p >= TF2D_BOUND_DB, f"2D TF gradient={gradient}: PSNR {p:.1f} dB < {TF2D_BOUND_DB}; camera {cam}"
+
+
+# Perspective fans that diverge beyond two voxels [§3.2]: big pixels and an eye close to
+# the volume, so the fan's front is sampled one unit apart and its back is averaged
+# 2^L beams into one (Device.stats()["max_averaging_factor"] >= 2). Measured on 16 fresh
+# draws (6-8 px images of 36-52 voxel volumes): minima composite 26.0, mip 40.2, minip
+# 48.0, xray 22.0, depth_cue 22.3, first_opaque 23.4 dB; medians 37, 48, 60, 34, 33, 66.
+# The same views with the averaging switched off gave the same figures to 0.1 dB: what
+# costs against the point-sampling reference is the sparser fan (rays up to 2-4 voxels
+# apart at the back, 4 per pixel), which the 2D transformation interpolates.
+FAN_BOUND_DB = {"composite": 22.0, "mip": 35.0, "minip": 43.0, "xray": 18.0, "depth_cue": 18.0,
+                "first_opaque": 19.0}
+
+
+def diverging_fan_case(rng):
+    shape = tuple(int(v) for v in rng.integers(36, 52, size=3))
+    z, y, x = np.meshgrid(*[np.linspace(0, 1, s) for s in shape], indexing="ij")
+    f = np.zeros(shape)
+    for _ in range(4):
+        c = rng.uniform(0.2, 0.8, 3)
+        s = rng.uniform(0.12, 0.3)
+        f += rng.uniform(0.3, 1) * np.exp(-((z - c[0]) ** 2 + (y - c[1]) ** 2 + (x - c[2]) ** 2) / (2 * s * s))
+    data = (f / f.max() * 65535).astype(np.uint16)
+    spacing = tuple(float(v) for v in rng.uniform(0.7, 1.4, size=3))
+    ext = np.array(shape[::-1]) * np.array(spacing)
+    centre = 0.5 * (ext - np.array(spacing))
+    d = rng.normal(size=3)
+    d /= np.linalg.norm(d)
+    cam = Camera(position=tuple(centre + float(rng.uniform(0.6, 0.75)) * np.linalg.norm(ext) * d),
+                 focal_point=tuple(centre), view_up=(0, 0, 1) if abs(d[2]) < 0.9 else (1, 0, 0),
+                 view_angle=float(rng.uniform(70, 80)))
+    return data, spacing, cam
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_diverging_perspective_fan_averages_beams(mode):
+    rng = np.random.default_rng()
+    for _ in range(20):  # a draw whose fan reaches two voxels (15 of 16 do)
+        data, spacing, cam = diverging_fan_case(rng)
+        dev = Device(engine="sim")
+        vol = dev.load_volume(data, spacing=spacing)
+        tf = TransferFunction(color=[(0, 0.1, 0.2, 0.9), (0.4, 0.9, 0.4, 0.1), (1, 1, 1, 0.8)],
+                              opacity=[(0, 0), (0.3, float(rng.uniform(0.05, 0.3))), (1, float(rng.uniform(0.4, 0.9)))])
+        kw = dict(mode=mode, transfer_function=tf, sample_distance=0.7 * min(spacing))
+        W, H = int(rng.integers(6, 9)), int(rng.integers(6, 9))
+        img = dev.render(vol, cam, W, H, **kw)
+        st = dev.stats()
+        if st["max_averaging_factor"] >= 2:
+            break
+    assert st["max_averaging_factor"] >= 2, "no draw diverged beyond two voxels"
+    # Counters: every averaged beam is made of 1 .. k CFB beams, each of which was fetched
+    # and carried by the Fast Bus like any other beam.
+    assert 0 < st["averaged_beams"] <= st["beams_averaged"] <= st["averaged_beams"] * st["max_averaging_factor"]
+    assert st["beams_averaged"] <= st["beams_fetched"]
+    assert st["bus_transfers"] == st["voxels_fetched"]
+    ref = render_reference(data, cam, W, H, spacing=spacing, **kw)
+    p = psnr(img, ref)
+    assert p >= FAN_BOUND_DB[mode], f"fan {mode}: PSNR {p:.1f} dB < {FAN_BOUND_DB[mode]}; shape {data.shape} {cam}"

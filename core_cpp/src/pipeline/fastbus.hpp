@@ -23,6 +23,11 @@ class FastBus {
   // row `row` of `dst`, starting at column `shift` (so voxel t lands in column
   // shift + t, 2DSB module (shift + t + row) mod n).
   void transfer(const uint16_t* beam, int len, int k0, SkewedBuffer& dst, int row, int shift);
+  // Moves a beam to the receivers without writing a 2DSB row: the perspective path,
+  // where the beam averager (beam_averager.hpp) combines received beams and writes the
+  // averaged beam. Voxel t arrives at receiver (t + dest_offset) mod n; counted and
+  // conflict-checked like transfer().
+  void carry(const uint16_t* beam, int len, int k0, int dest_offset);
 
   uint64_t beams() const { return beams_; }
   uint64_t transfers() const { return transfers_; }      // voxels carried

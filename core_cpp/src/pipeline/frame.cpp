@@ -9,6 +9,7 @@
 
 #include "cube3/camera.hpp"
 #include "pipeline/abc_shader.hpp"
+#include "pipeline/beam_averager.hpp"
 #include "pipeline/cone.hpp"
 #include "pipeline/fastbus.hpp"
 #include "pipeline/skewed_buffer.hpp"
@@ -24,6 +25,15 @@ struct RayGeo {
   int klo = 0, khi = -1;
   double len = 0;  // path length through the box (world units)
   bool hit() const { return klo <= khi; }
+};
+
+// Fixed-point position of one sample: slice c0 and its 7-bit fraction, and in each of
+// the two buffer planes (c0, c0 + 1) the corner cell and fractions along a and b.
+struct SamplePos {
+  int ic = 0;
+  uint8_t fc = 0;
+  int ia[2] = {0, 0}, ib[2] = {0, 0};
+  uint8_t fa[2] = {0, 0}, fb[2] = {0, 0};
 };
 
 // Samples of one PRP: words of every lattice ray over k = klo .. klo + K - 1.
@@ -42,6 +52,7 @@ struct Pipeline {
   const LightLUT* light;
   Vec3 L;
   FastBus& bus;
+  BeamAverager& averager;
   RayProjectionCone& cone;
   int dims[3];
   int n;
@@ -51,6 +62,7 @@ struct Pipeline {
   int sa = 1, sk = 1;
   bool need_grad = false;
   uint64_t trilin_samples = 0, leaf_samples = 0, rays = 0, prps = 0;
+  int max_k = 1;  // largest averaging factor used
 
   const RayGeo& ray(int alpha, int beta) const {
     alpha = std::clamp(alpha, 0, rs.na - 1), beta = std::clamp(beta, 0, rs.nb - 1);
@@ -104,28 +116,42 @@ struct Pipeline {
       ++prps;
       const int A = rs.ax.a, B = rs.ax.b, C = rs.ax.c;
       const int nc = dims[C];
-      // Fixed-point positions of every sample and the beams they need (the PRP's beam list).
+      // The fan's averaging per slice [§3.2]: factor k = 2^L, and the slice's size in
+      // cells of k x k voxels (k = 1 for parallel views and where the fan is dense).
+      std::vector<int> kf(nc), la(nc), lb(nc);
+      for (int c = 0; c < nc; ++c) {
+        kf[c] = 1 << rs.averaging_level(c);
+        la[c] = level_length(dims[A], kf[c]), lb[c] = level_length(dims[B], kf[c]);
+        if (kf[c] > 1) max_k = std::max(max_k, kf[c]);
+      }
+      // Fixed-point positions of every sample in each of its two buffer planes (slices
+      // c0, c0 + 1, each in its own cells) and the beams they need (the PRP's beam list).
       const size_t count = size_t(rs.na) * s.K;
-      std::vector<std::array<int, 3>> i0(count);
-      std::vector<std::array<uint8_t, 3>> fr(count);
+      std::vector<SamplePos> sp(count);
       std::vector<int> bmin(nc, 1 << 30), bmax(nc, -1);
       for (int a = 0; a < rs.na; ++a) {
         const auto& g = ray(a, beta);
         for (int k = 0; k < s.K; ++k) {
           const Vec3 q = index_of(position(g, k + s.klo));
-          const size_t id = size_t(a) * s.K + k;
-          for (int ax = 0; ax < 3; ++ax) {
+          SamplePos& P0 = sp[size_t(a) * s.K + k];
+          int fc;
+          fixed_position(q[C], nc, P0.ic, fc);
+          P0.fc = uint8_t(fc);
+          for (int dc = 0; dc < 2; ++dc) {
+            const int c = std::min(P0.ic + dc, nc - 1), kc = kf[c];
             int i, f;
-            fixed_position(q[ax], dims[ax], i, f);
-            i0[id][ax] = i, fr[id][ax] = uint8_t(f);
-          }
-          const int b0 = i0[id][B], b1 = std::min(b0 + 1, dims[B] - 1);
-          for (int c : {i0[id][C], std::min(i0[id][C] + 1, nc - 1)})
+            fixed_position(level_coordinate(q[A], kc, dims[A]), la[c], i, f);
+            P0.ia[dc] = i, P0.fa[dc] = uint8_t(f);
+            fixed_position(level_coordinate(q[B], kc, dims[B]), lb[c], i, f);
+            P0.ib[dc] = i, P0.fb[dc] = uint8_t(f);
+            const int b0 = P0.ib[dc], b1 = std::min(b0 + 1, lb[c] - 1);
             bmin[c] = std::min(bmin[c], b0), bmax[c] = std::max(bmax[c], b1);
+          }
         }
       }
       // Slope template of this PRP: shear each slice's beam by the floor of the central
-      // ray's a-coordinate there, so the discrete rays run down the 2DSB columns.
+      // ray's a-coordinate there (in the slice's cells), so the discrete rays run down
+      // the 2DSB columns.
       const RayGeo& mid = ray(rs.na / 2, beta);
       std::vector<int> shift(nc, 0);
       Vec3 oi, di;
@@ -134,43 +160,61 @@ struct Pipeline {
       int smin = 1 << 30, planes_needed = 0;
       for (int c = 0; c < nc; ++c) {
         const double t = (c - oi[C]) / di[C];
-        shift[c] = -int(std::floor(oi[A] + t * di[A]));
+        const double ac = oi[A] + t * di[A];
+        shift[c] = -int(std::floor(kf[c] > 1 ? (ac - 0.5 * (kf[c] - 1)) / kf[c] : ac));
         smin = std::min(smin, shift[c]);
         if (bmax[c] >= bmin[c]) planes_needed = std::max(planes_needed, bmax[c] - bmin[c] + 1);
       }
       int width = 2 * n;
-      for (int c = 0; c < nc; ++c) shift[c] -= smin, width = std::max(width, shift[c] + dims[A]);
+      for (int c = 0; c < nc; ++c) shift[c] -= smin, width = std::max(width, shift[c] + la[c]);
       if (int(planes.size()) < planes_needed || (!planes.empty() && planes[0]->width() < width)) {
         planes.clear();
         for (int q = 0; q < std::max(planes_needed, 2); ++q) planes.push_back(std::make_unique<SkewedBuffer>(n, width));
       }
-      // Fetch the beams slice by slice and shear them into the buffer planes.
+      // Fetch the beams slice by slice and shear them into the buffer planes; where the
+      // fan is averaged, the k beams of each cell row pass the bus into the averager,
+      // which writes one beam scaled by 1 / k.
       std::vector<uint16_t> beam(dims[A]);
+      const int o1 = A == 0 ? 1 : 0, o2 = A == 2 ? 1 : 2;
       for (int c = 0; c < nc; ++c)
         for (int b = bmin[c]; b <= bmax[c]; ++b) {
           int coord[3];
-          coord[B] = b, coord[C] = c;
-          const int o1 = A == 0 ? 1 : 0, o2 = A == 2 ? 1 : 2;
-          cfb.fetch_beam(A, coord[o1], coord[o2], beam.data());
-          bus.transfer(beam.data(), dims[A], (b + c) % n, *planes[b - bmin[c]], c, shift[c]);
+          coord[C] = c;
+          const int k = kf[c];
+          if (k == 1) {
+            coord[B] = b;
+            cfb.fetch_beam(A, coord[o1], coord[o2], beam.data());
+            bus.transfer(beam.data(), dims[A], (b + c) % n, *planes[b - bmin[c]], c, shift[c]);
+            continue;
+          }
+          averager.begin(k, dims[A]);
+          for (int bb = b * k; bb < std::min(b * k + k, dims[B]); ++bb) {
+            coord[B] = bb;
+            cfb.fetch_beam(A, coord[o1], coord[o2], beam.data());
+            bus.carry(beam.data(), dims[A], (bb + c) % n, c);
+            averager.add(beam.data());
+          }
+          planes[b - bmin[c]]->write_row(c, shift[c], averager.finish(), la[c]);
         }
       // TRILIN: the eight words from four rays (columns a0, a0 + 1) of two consecutive
       // buffer planes (b0, b0 + 1), rows c0 and c0 + 1.
       for (size_t id = 0; id < count; ++id) {
-        const auto& I = i0[id];
+        const SamplePos& I = sp[id];
         uint16_t cube[2][2][2];
+        int fa[2], fb[2];
         for (int dc = 0; dc < 2; ++dc) {
-          const int c = std::min(I[C] + dc, nc - 1);
+          const int c = std::min(I.ic + dc, nc - 1);
+          fa[dc] = I.fa[dc], fb[dc] = I.fb[dc];
           for (int db = 0; db < 2; ++db) {
-            const int b = std::min(I[B] + db, dims[B] - 1);
+            const int b = std::min(I.ib[dc] + db, lb[c] - 1);
             const SkewedBuffer& buf = *planes[b - bmin[c]];
             for (int da = 0; da < 2; ++da) {
-              const int a = std::min(I[A] + da, dims[A] - 1);
+              const int a = std::min(I.ia[dc] + da, la[c] - 1);
               cube[dc][db][da] = buf.at(a + shift[c], c);
             }
           }
         }
-        s.w[id] = trilin.interpolate(cube, fr[id][A], fr[id][B], fr[id][C]);
+        s.w[id] = trilin.interpolate(cube, fa, fb, I.fc);
       }
       trilin_samples += count;
     }
@@ -330,17 +374,21 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
   std::unique_ptr<LightLUT> light;
   if (P.shading.enabled) light = std::make_unique<LightLUT>(P.shading);
   FastBus bus(cfb.modules(), 16);
+  BeamAverager averager;
   RayProjectionCone cone(cfb.modules());
   CameraRays cam(req.camera, W, H);
   cfb.reset_counters();
   uint64_t trilin_samples = 0, leaf_samples = 0, rays = 0, prps = 0, lattice_rays = 0;
+  int max_k = 1;
   double hsum = 0;
   for (const auto& rs : sets) {
-    Pipeline pl{cfb, desc, P, rs, trilin, lut, light.get(), -1.0 * cam.direction(), bus, cone,
+    Pipeline pl{cfb, desc, P, rs, trilin, lut, light.get(), -1.0 * cam.direction(), bus, averager, cone,
                 {desc.nx, desc.ny, desc.nz}, cfb.modules()};
     pl.lut_gradient_max = P.tf.gradient_max;
     pl.need_grad = lut.has2d() || (light && (P.mode == Mode::Composite || P.mode == Mode::FirstOpaque));
-    pl.sa = std::max(1, int(std::lround(1.0 / rs.h)));
+    // Gradient stencil: neighbouring lattice rays about one voxel apart where the rays
+    // are widest (a fan's far face; with averaging there, the next ray).
+    pl.sa = std::max(1, int(std::lround(1.0 / rs.ray_spacing(rs.c_far))));
     pl.sk = std::max(1, int(std::lround(std::min({desc.spacing.x, desc.spacing.y, desc.spacing.z}) / dt)));
     if (!pl.need_grad) pl.sa = 0;
     // View registers of every lattice ray: world ray, base-plane t and sample range.
@@ -371,6 +419,7 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
       if (b + lead < rs.nb) pl.fetch_prp(b + lead);
       pl.project_prp(b, lattice.data());
     }
+    max_k = std::max(max_k, pl.max_k);
     trilin_samples += pl.trilin_samples, leaf_samples += pl.leaf_samples, rays += pl.rays, prps += pl.prps;
     lattice_rays += uint64_t(rs.na) * rs.nb;
     hsum += rs.h;
@@ -415,6 +464,11 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
   counters["bus_transfers"] = double(bus.transfers());
   counters["bus_time_slices"] = double(bus.time_slices());
   counters["bus_channels"] = double(bus.channels());
+  // Perspective fans [§3.2]: beams written by the averager, the CFB beams that went into
+  // them (each also counted in beams_fetched and the bus figures), the largest factor.
+  counters["averaged_beams"] = double(averager.averaged_beams());
+  counters["beams_averaged"] = double(averager.input_beams());
+  counters["max_averaging_factor"] = double(max_k);
   counters["trilin_samples"] = double(trilin_samples);
   counters["samples"] = double(leaf_samples);
   counters["rays"] = double(rays);

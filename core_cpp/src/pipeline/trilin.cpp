@@ -25,9 +25,14 @@ Trilin::Trilin() {
 }
 
 uint16_t Trilin::interpolate(const uint16_t cube[2][2][2], int fa, int fb, int fc) const {
-  const auto& w = weights(fa, fb);
+  const int a[2] = {fa, fa}, b[2] = {fb, fb};
+  return interpolate(cube, a, b, fc);
+}
+
+uint16_t Trilin::interpolate(const uint16_t cube[2][2][2], const int fa[2], const int fb[2], int fc) const {
   uint32_t plane[2];
   for (int c = 0; c < 2; ++c) {  // two bi-linear interpolations, one per buffer plane slice
+    const auto& w = weights(fa[c], fb[c]);
     const uint32_t acc = w[0] * uint32_t(cube[c][0][0]) + w[1] * uint32_t(cube[c][0][1]) +
                          w[2] * uint32_t(cube[c][1][0]) + w[3] * uint32_t(cube[c][1][1]);
     plane[c] = (acc + kFracOne / 2) >> kFracBits;

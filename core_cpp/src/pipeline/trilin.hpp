@@ -36,6 +36,10 @@ class Trilin {
   const std::array<uint8_t, 4>& weights(int fa, int fb) const { return lut_[(fa << kFracBits) | fb]; }
   // cube[dc][db][da]: the eight words; fa, fb, fc: 7-bit fractions (0 .. 127).
   uint16_t interpolate(const uint16_t cube[2][2][2], int fa, int fb, int fc) const;
+  // The same with each buffer plane's own bi-linear fractions (fa[c], fb[c]): a
+  // perspective fan whose two slices c0, c0 + 1 are averaged at different levels
+  // (beam_averager.hpp) holds the sample at different cell positions in each.
+  uint16_t interpolate(const uint16_t cube[2][2][2], const int fa[2], const int fb[2], int fc) const;
   static constexpr size_t lut_bytes() { return sizeof(std::array<uint8_t, 4>) << (2 * kFracBits); }
 
  private:

@@ -63,3 +63,30 @@ TEST(Trilin, ConstantCubesAndCornersAreExact) {
       for (auto& v : r) v = uint16_t(1000 * ++k);
   EXPECT_EQ(t.interpolate(cube, 0, 0, 0), 1000);
 }
+
+TEST(Trilin, PerPlaneFractionsAreTwoBilinearsAndOneLinear) {
+  // A perspective fan's two buffer planes may be averaged at different levels, so each
+  // plane has its own (fa, fb); equal fractions give the one-weight result bit for bit.
+  Trilin t;
+  std::mt19937 rng(std::random_device{}());
+  for (int trial = 0; trial < 20000; ++trial) {
+    uint16_t cube[2][2][2];
+    uint16_t lo = 65535, hi = 0;
+    for (auto& p : cube)
+      for (auto& r : p)
+        for (auto& v : r) v = uint16_t(rng() % 65536), lo = std::min(lo, v), hi = std::max(hi, v);
+    const int fa[2] = {int(rng() % 128), int(rng() % 128)}, fb[2] = {int(rng() % 128), int(rng() % 128)};
+    const int fc = int(rng() % 128);
+    const int same_a[2] = {fa[0], fa[0]}, same_b[2] = {fb[0], fb[0]};
+    ASSERT_EQ(t.interpolate(cube, same_a, same_b, fc), t.interpolate(cube, fa[0], fb[0], fc));
+    double plane[2];
+    for (int c = 0; c < 2; ++c) {
+      const double a = fa[c] / 128.0, b = fb[c] / 128.0;
+      plane[c] = cube[c][0][0] * (1 - a) * (1 - b) + cube[c][0][1] * a * (1 - b) + cube[c][1][0] * (1 - a) * b +
+                 cube[c][1][1] * a * b;
+    }
+    const double exact = plane[0] + (plane[1] - plane[0]) * (fc / 128.0);
+    // The rounded products and integer rounding only (positions are exact here).
+    ASSERT_LE(std::abs(t.interpolate(cube, fa, fb, fc) - exact), double(hi - lo) * 4.0 / 256.0 + 2.0);
+  }
+}

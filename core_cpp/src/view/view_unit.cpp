@@ -180,6 +180,20 @@ Ray RaySet::world_ray(int alpha, int beta, double& t_base) const {
   return {cam_pos, (1.0 / t_base) * v};
 }
 
+double RaySet::ray_spacing(double c) const {
+  if (parallel) return h;
+  const double ec = eye_index[ax.c];
+  return h * std::max(0.0, (c - ec) / (c_ref - ec));
+}
+
+int RaySet::averaging_level(double c) const {
+  if (parallel) return 0;
+  const double s = ray_spacing(c);
+  int L = 0;
+  while (L < kMaxAveragingLevel && s >= double(2 << L)) ++L;
+  return L;
+}
+
 void RaySet::lattice_coords(const Ray& r, double& alpha, double& beta) const {
   Vec3 oi, di;
   for (int i = 0; i < 3; ++i) oi[i] = (r.origin[i] - origin[i]) / spacing[i], di[i] = r.dir[i] / spacing[i];
@@ -229,9 +243,12 @@ std::vector<RaySet> make_ray_sets(const VolumeDesc& vol, const Camera& cam, int 
       rs.ax.a = c == 0 ? 1 : 0;
       rs.ax.b = 3 - c - rs.ax.a;
     }
-    rs.c_ref = rs.sign > 0 ? dims[c] - 1 : 0;
-    if (!rs.parallel) {  // keep the base plane at least one voxel beyond the eye
-      const double ec = (cam.position[c] - vol.origin[c]) / vol.spacing[c];
+    for (int k = 0; k < 3; ++k) rs.eye_index[k] = (cam.position[k] - vol.origin[k]) / vol.spacing[k];
+    if (rs.parallel) {
+      rs.c_ref = rs.sign > 0 ? dims[c] - 1 : 0;
+    } else {  // the fan is named at the front (near face), at least one voxel beyond the eye
+      rs.c_ref = rs.sign > 0 ? 0 : dims[c] - 1;
+      const double ec = rs.eye_index[c];
       if (rs.sign * (rs.c_ref - ec) < 1) rs.c_ref = ec + rs.sign;
     }
     rs.h = 1, rs.a0 = 0, rs.b0 = 0;
@@ -252,13 +269,32 @@ std::vector<RaySet> make_ray_sets(const VolumeDesc& vol, const Camera& cam, int 
       }
     }
     if (!std::isfinite(fp)) fp = 1.0;
-    while (rs.h > fp / 4 && rs.h > 1.0 / 64) rs.h /= 2;
-    rs.a0 = std::floor(amin - margin);
-    rs.b0 = std::floor(bmin - margin);
+    // A fan's rays diverge by rho_far from the base plane (its front) to the far face.
+    // The spacing they reach there, h_back, is the power of two <= 1/4 of the pixel
+    // footprint there (so the 2D transformation has four lattice rays per pixel), and
+    // the front spacing h = h_back / rho_far, but never above one unit [§3.2: "the front
+    // of each PRP is uniformly sampled with n rays one unit apart"]. Where the fan then
+    // diverges beyond two voxels its beams are averaged (averaging_level).
+    rs.c_far = rs.sign > 0 ? dims[c] - 1 : 0;
+    double rho_far = 1;
+    if (!rs.parallel) {
+      const double ec = rs.eye_index[c];
+      rho_far = std::max(1.0, (rs.c_far - ec) / (rs.c_ref - ec));
+    }
+    const double fp_back = fp * rho_far;
+    double h_back = 1;
+    while (h_back > fp_back / 4 && h_back > 1.0 / 64) h_back /= 2;
+    while (2 * h_back <= fp_back / 4 && h_back < 1024) h_back *= 2;
+    rs.h = std::min(1.0, h_back / rho_far);
+    // The margin holds at the far face, where the fan is widest. A parallel lattice is
+    // aligned with the voxels (integer origin); a fan's, at its front, need not be.
+    const double mg = margin / rho_far;
+    rs.a0 = rs.parallel ? std::floor(amin - mg) : amin - mg;
+    rs.b0 = rs.parallel ? std::floor(bmin - mg) : bmin - mg;
     const size_t limit = 16 * rs.pixels.size() + 65536;
     for (;;) {
-      rs.na = int(std::ceil((amax + margin - rs.a0) / rs.h)) + 1;
-      rs.nb = int(std::ceil((bmax + margin - rs.b0) / rs.h)) + 1;
+      rs.na = int(std::ceil((amax + mg - rs.a0) / rs.h)) + 1;
+      rs.nb = int(std::ceil((bmax + mg - rs.b0) / rs.h)) + 1;
       if (size_t(rs.na) * size_t(rs.nb) <= limit || rs.h >= 1) break;
       rs.h *= 2;
     }

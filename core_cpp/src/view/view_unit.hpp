@@ -20,6 +20,15 @@
 //  - ray set: the rays processed with one (a, b, c) role assignment. A parallel
 //    view has one; a perspective view has one per (major axis, direction sign)
 //    that its pixel rays need (the paper's separate x-, y- and z-major rays);
+//  - fan of rays [§3.2, perspective]: the rays of a perspective ray set all leave the
+//    eye; they are named at the front of the volume (the base plane is the near face
+//    along c), where they are h apart, and diverge towards the back: at slice c they
+//    are ray_spacing(c) = h * (c - e_c) / (c_ref - e_c) apart (e the eye, index units,
+//    the same along a and b). Where that spacing reaches 2^L >= 2 voxels, the PRP's
+//    beams of that slice are averaged 2^L to one and each averaged beam is scaled by
+//    1 / 2^L along a (its voxels averaged 2^L to one) between the Fast Bus and the
+//    2DSB (pipeline/beam_averager.hpp), so the fan samples larger portions of the
+//    volume as it diverges;
 //  - 2D transformation: each ray of a set is named by the point (alpha, beta) where
 //    it crosses the base plane c = c_ref, on a lattice of spacing h (index units).
 //    A pixel ray maps to its crossing point, and its value is the bilinear blend of
@@ -37,6 +46,9 @@
 namespace cube3::sim {
 
 using Voxel = std::array<int, 3>;
+
+// Largest averaging level of a fan (2^10 = 1024 beams into one, beyond any n).
+constexpr int kMaxAveragingLevel = 10;
 
 struct Axes {
   int a = 0, b = 1, c = 2;  // fetch (beam) axis, across-PRP axis, major axis
@@ -98,13 +110,25 @@ struct RaySet {
   int sign = 1;            // rays travel towards +c (1) or -c (-1)
   bool parallel = true;
   double c_ref = 0;        // base plane (index units along c)
+  double c_far = 0;        // the volume's far face along c (where a fan is widest)
   double h = 1;            // lattice spacing on the base plane (index units)
   double a0 = 0, b0 = 0;   // lattice origin: ray (alpha, beta) crosses (a0 + alpha h, b0 + beta h)
   int na = 0, nb = 0;      // lattice size
   double dt = 1;           // sample step along rays (world units)
   Vec3 cam_pos, cam_dir;   // world
   Vec3 origin, spacing;    // volume geometry
+  Vec3 eye_index;          // perspective: the eye (cam_pos) in index space
   std::vector<int> pixels; // pixel indices (row * width + col) this set renders
+
+  // Distance between neighbouring lattice rays (index units, along a and along b) where
+  // they cross slice c: h for a parallel set, h * (c - e_c) / (c_ref - e_c) for a fan
+  // (0 behind the eye).
+  double ray_spacing(double c) const;
+  // Averaging level of slice c [§3.2]: 2^L beams, and 2^L voxels along each, are
+  // averaged into one, L = floor(log2(ray_spacing(c))) where the spacing is >= 2 voxels,
+  // else 0 (TRILIN alone then samples every voxel the fan passes). Never more than
+  // kMaxAveragingLevel, and 0 for a parallel set.
+  int averaging_level(double c) const;
 
   // Base-plane crossing of lattice ray (alpha, beta), index space.
   Vec3 base_index(double alpha, double beta) const;
@@ -115,10 +139,17 @@ struct RaySet {
   void lattice_coords(const Ray& r, double& alpha, double& beta) const;
 };
 
-// Splits a camera's pixel rays into ray sets and sizes their lattices: h is the
-// largest power of two <= 1 that puts at least two lattice rays per pixel footprint
-// (never below 1/8), and each lattice covers its pixels' crossings plus `margin`
-// index units. Pixels whose rays miss the volume box belong to no set.
+// Splits a camera's pixel rays into ray sets, by the (major axis, sign) of each pixel
+// ray's index-space direction, so every pixel that sees the box is in exactly one set
+// (a wide perspective fan gets separate z-, x- and y-major sets), and sizes their
+// lattices. The base plane is the far face of a parallel set and the near face of a
+// fan (at least one voxel beyond the eye). Lattice spacing: at the far face the rays
+// are h_back apart, the largest power of two that puts at least four lattice rays per
+// pixel footprint there (never below 1/64); a parallel set has h = min(1, h_back), a
+// fan h = min(1, h_back / rho_far) at its front (rho_far its divergence from the front
+// to the far face), so a fan whose pixels are large diverges beyond one voxel towards
+// the back and is averaged there. Each lattice covers its pixels' crossings plus
+// `margin` index units at the far face (margin / rho_far at a fan's front). Pixels whose rays miss the volume box belong to no set.
 std::vector<RaySet> make_ray_sets(const VolumeDesc& vol, const Camera& cam, int width, int height, double dt,
                                   double margin);
 

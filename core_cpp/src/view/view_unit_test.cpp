@@ -117,3 +117,124 @@ TEST(ViewUnit, AxisAlignedFrameMovesNSquaredBeams) {
     EXPECT_EQ(f.time_slices, uint64_t(n) * n * 16);
   }
 }
+
+namespace {
+// A random volume and a wide perspective camera near or inside it, looking anywhere.
+struct FanCase {
+  VolumeDesc vol;
+  Camera cam;
+};
+FanCase random_fan(bool inside) {
+  FanCase f;
+  f.vol.nx = int(uni(6, 40)), f.vol.ny = int(uni(6, 40)), f.vol.nz = int(uni(6, 40));
+  f.vol.spacing = {uni(0.5, 2), uni(0.5, 2), uni(0.5, 2)};
+  f.vol.origin = {uni(-5, 5), uni(-5, 5), uni(-5, 5)};
+  const Vec3 ext{f.vol.spacing.x * (f.vol.nx - 1), f.vol.spacing.y * (f.vol.ny - 1), f.vol.spacing.z * (f.vol.nz - 1)};
+  const Vec3 centre = f.vol.origin + 0.5 * ext;
+  const Vec3 d = normalize(Vec3{uni(-1, 1), uni(-1, 1), uni(-1, 1)});
+  const double r = norm(ext);
+  f.cam.position = inside ? centre + Vec3{uni(-0.3, 0.3) * ext.x, uni(-0.3, 0.3) * ext.y, uni(-0.3, 0.3) * ext.z}
+                          : centre - uni(0.6, 1.5) * r * d;
+  f.cam.focal_point = f.cam.position + d;
+  f.cam.view_up = std::abs(d.z) < 0.9 ? Vec3{0, 0, 1} : Vec3{1, 0, 0};
+  f.cam.view_angle = uni(30, 120);
+  f.cam.parallel_projection = false;
+  return f;
+}
+Vec3 index_dir(const Ray& r, const VolumeDesc& v) {
+  return {r.dir.x / v.spacing.x, r.dir.y / v.spacing.y, r.dir.z / v.spacing.z};
+}
+}  // namespace
+
+TEST(ViewUnit, EveryPixelRayIsInExactlyOneRaySetOfItsMajorAxis) {
+  int multi = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    const FanCase f = random_fan(trial % 2 == 0);
+    const int W = 24, H = 18;
+    const auto sets = make_ray_sets(f.vol, f.cam, W, H, 0.5, 2.5);
+    CameraRays rays(f.cam, W, H);
+    std::vector<int> owner(W * H, -1);
+    for (size_t s = 0; s < sets.size(); ++s)
+      for (int p : sets[s].pixels) {
+        ASSERT_EQ(owner[p], -1) << "pixel " << p << " in two ray sets";
+        owner[p] = int(s);
+        // The set's major axis and direction are the pixel ray's own (z-, x- or y-major).
+        const Vec3 di = index_dir(rays.ray(p / W, p % W), f.vol);
+        const int c = sets[s].ax.c;
+        for (int k = 0; k < 3; ++k) ASSERT_LE(std::abs(di[k]), std::abs(di[c]) + 1e-12);
+        ASSERT_EQ(sets[s].sign, di[c] > 0 ? 1 : -1);
+        ASSERT_FALSE(sets[s].parallel);
+      }
+    // Every pixel that sees the box has a set.
+    const Vec3 lo = f.vol.origin;
+    const Vec3 hi{lo.x + f.vol.spacing.x * (f.vol.nx - 1), lo.y + f.vol.spacing.y * (f.vol.ny - 1),
+                  lo.z + f.vol.spacing.z * (f.vol.nz - 1)};
+    for (int p = 0; p < W * H; ++p) {
+      double t0, t1;
+      const bool hit = intersect_box(rays.ray(p / W, p % W), lo, hi, t0, t1, 1e-6 * f.vol.spacing) &&
+                       t1 >= std::max(t0, 0.0);
+      ASSERT_EQ(hit, owner[p] >= 0) << "pixel " << p;
+    }
+    multi += sets.size() > 1;
+  }
+  EXPECT_GT(multi, 0);  // wide fans do need separate x-, y- and z-major sets
+}
+
+TEST(ViewUnit, FanRaySpacingIsTheBeamScaleOfEveryPrp) {
+  for (int trial = 0; trial < 60; ++trial) {
+    const FanCase f = random_fan(trial % 3 == 0);
+    const auto sets = make_ray_sets(f.vol, f.cam, 20, 16, 0.5, 2.5);
+    for (const auto& rs : sets) {
+      const int dims[3] = {f.vol.nx, f.vol.ny, f.vol.nz};
+      // The base plane is the fan's front: the near face, or one voxel beyond the eye.
+      const double ec = rs.eye_index[rs.ax.c];
+      ASSERT_GE(rs.sign * (rs.c_ref - ec), 1.0 - 1e-9);
+      const double near = rs.sign > 0 ? 0 : dims[rs.ax.c] - 1;
+      ASSERT_TRUE(rs.c_ref == near || std::abs(rs.c_ref - (ec + rs.sign)) < 1e-9);
+      EXPECT_NEAR(rs.ray_spacing(rs.c_ref), rs.h, 1e-12);
+      for (int rep = 0; rep < 20; ++rep) {
+        const int alpha = int(uni(0, rs.na - 1)), beta = int(uni(0, rs.nb - 1));  // one PRP, one ray in it
+        const double c = uni(0, dims[rs.ax.c] - 1);
+        if (rs.sign * (c - ec) <= 0) continue;  // behind the eye
+        // Where this ray and its neighbours in the PRP (alpha + 1) and across PRPs
+        // (beta + 1) cross slice c, in index space.
+        auto cross = [&](int a, int b) {
+          double tb;
+          const Ray r = rs.world_ray(a, b, tb);
+          const Vec3 di = index_dir(r, f.vol);
+          Vec3 oi;
+          for (int k = 0; k < 3; ++k) oi[k] = (r.origin[k] - f.vol.origin[k]) / f.vol.spacing[k];
+          return oi + ((c - oi[rs.ax.c]) / di[rs.ax.c]) * di;
+        };
+        const Vec3 p = cross(alpha, beta), pa = cross(alpha + 1, beta), pb = cross(alpha, beta + 1);
+        const double s = rs.ray_spacing(c);
+        ASSERT_NEAR(norm(pa - p), s, 1e-9 * (1 + s));
+        ASSERT_NEAR(norm(pb - p), s, 1e-9 * (1 + s));
+        ASSERT_NEAR(pa[rs.ax.a] - p[rs.ax.a], s, 1e-9 * (1 + s));  // the scale acts along a ...
+        ASSERT_NEAR(pb[rs.ax.b] - p[rs.ax.b], s, 1e-9 * (1 + s));  // ... and across the PRPs along b
+        // Averaging level: 2^L beams into one with 2^L <= spacing < 2^(L+1) (none below 2).
+        const int L = rs.averaging_level(c);
+        if (s < 2) {
+          ASSERT_EQ(L, 0);
+        } else {
+          ASSERT_LE(double(1 << L), s);
+          if (L < kMaxAveragingLevel) {
+            ASSERT_LT(s, double(2 << L));
+          }
+        }
+      }
+    }
+  }
+}
+
+TEST(ViewUnit, ParallelRaySetsKeepTheirSpacingAndAreNeverAveraged) {
+  FanCase f = random_fan(false);
+  f.cam.parallel_projection = true;
+  f.cam.parallel_scale = 10;
+  const auto sets = make_ray_sets(f.vol, f.cam, 20, 16, 0.5, 2.5);
+  ASSERT_EQ(sets.size(), 1u);
+  for (double c : {0.0, 3.0, 100.0}) {
+    EXPECT_EQ(sets[0].ray_spacing(c), sets[0].h);
+    EXPECT_EQ(sets[0].averaging_level(c), 0);
+  }
+}
