@@ -91,9 +91,12 @@ def look():
 FULL = {"scale": 1.0, "quality": 85, "still_ms": 1, "sample_distance_scale": 1.0}  # every frame at full resolution and quality
 
 
-async def latency(address: str, dataset: str, bounds, size: int, updates: int, interaction=None) -> dict:
+async def latency(address: str, dataset: str, bounds, size: int, updates: int, interaction=None,
+                  pause_s: float = 0.0) -> dict:
     """Camera update -> the frame answering it. interaction=None: the server's default (frames
-    while the view changes at half resolution, JPEG q50; the full frame follows when it stops)."""
+    while the view changes at half resolution, JPEG q50; the full frame follows when it stops).
+    pause_s > 0: wait that long after each answer, so that the next update arrives while the
+    server renders the full-quality still frame (it starts 150 ms after the last change)."""
     import cube3
     from cube3_client.client import AsyncClient
 
@@ -112,6 +115,8 @@ async def latency(address: str, dataset: str, bounds, size: int, updates: int, i
                         break
                 lat.append((f.received - t0) * 1e3)
                 sizes.append(f.width)
+                if pause_s:
+                    await asyncio.sleep(pause_s)
                 render.append(f.render_ms)
                 encode.append(f.encode_ms)
                 nbytes.append(len(f.data))
@@ -315,6 +320,10 @@ def main(argv=None) -> int:
                     f"{ilat['p50_ms']:.1f} / {ilat['p95_ms']:.1f} ms", "p95 <= 50 ms", ilat["p95_ms"] <= 50)
                 row(f"  (frames while steering: {ilat['frame_width_median']:.0f}^2 q50) render / encode",
                     f"{ilat['render_ms_median']:.1f} / {ilat['encode_ms_median']:.1f} ms", "", None)
+                plat = asyncio.run(latency(srv.address, "vol256", bounds, size, 10 if q else 30, None, 0.25))
+                res["latency_after_pause"] = plat
+                row("  same, each update arriving during a still frame: p50 / p95",
+                    f"{plat['p50_ms']:.1f} / {plat['p95_ms']:.1f} ms", "", None)
                 lat = asyncio.run(latency(srv.address, "vol256", bounds, size, 15 if q else 60, FULL))
                 loc = local_render(data, bounds, size, 3 if q else 8, not args.no_vtk)
                 lat.update(loc)

@@ -75,18 +75,42 @@ def test_lazy_view_is_read_when_the_worker_takes_the_job():
             g = state["gen"]
             return View(cams[g], 24, 16, {}, "rgba8", 0), g
 
-        gate, started = threading.Event(), threading.Event()
+        gate, started, lane_started = threading.Event(), threading.Event(), threading.Event()
         blocker = renderer._pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
         await asyncio.to_thread(started.wait)
+        lane = renderer._pool.submit(R.INTERACTIVE, lambda: (lane_started.set(), gate.wait()))
+        await asyncio.to_thread(lane_started.wait)  # the interactive lane is busy too
         job = asyncio.ensure_future(renderer.render(vol, current, R.INTERACTIVE))
         await asyncio.sleep(0.01)
         state["gen"] = 1  # the update arrives while the job waits
         gate.set()
-        await blocker
+        await asyncio.gather(blocker, lane)
         rendered, tag = await job
         assert tag == 1
         direct = await renderer.render(vol, View(cams[1], 24, 16, {}, "rgba8", 0))
         assert rendered.data == direct.data
         renderer.close()
+
+    asyncio.run(main())
+
+
+def test_interactive_lane_takes_steering_frames_only():
+    """With the one worker busy (a still frame), a steering frame runs on the lane at once;
+    a still or unary job waits for the worker."""
+    async def main():
+        pool = R.PriorityPool(1, "test", lanes=1)
+        gate, started = threading.Event(), threading.Event()
+        ran = []
+        blocker = pool.submit(R.STILL, lambda: (started.set(), gate.wait()))
+        await asyncio.to_thread(started.wait)
+        still = pool.submit(R.STILL, ran.append, "still")
+        unary = pool.submit(R.NORMAL, ran.append, "unary")
+        steer = pool.submit(R.INTERACTIVE, ran.append, "steer")
+        await steer  # finishes while the worker is still blocked
+        assert ran == ["steer"] and pool.pending() == [R.NORMAL, R.STILL]
+        gate.set()
+        await asyncio.gather(blocker, still, unary)
+        assert ran == ["steer", "unary", "still"]
+        pool.shutdown()
 
     asyncio.run(main())

@@ -65,14 +65,20 @@ INTERACTIVE, NORMAL, STILL = 0, 1, 2
 
 
 class PriorityPool:
-    """`workers` threads taking jobs by (priority, arrival); results go to asyncio futures."""
+    """`workers` threads taking jobs by (priority, arrival), plus `lanes` threads that take
+    only INTERACTIVE jobs: a steering frame then starts while every worker is busy with a
+    still frame or a unary render (which cannot be interrupted), instead of waiting for one.
+    Results go to asyncio futures."""
 
-    def __init__(self, workers: int, name: str):
+    def __init__(self, workers: int, name: str, lanes: int = 0):
         self._heap: list = []
         self._seq = itertools.count()
         self._cv = threading.Condition()
         self._closed = False
-        self._threads = [threading.Thread(target=self._work, name=f"{name}-{k}", daemon=True) for k in range(workers)]
+        self._threads = [threading.Thread(target=self._work, args=(False,), name=f"{name}-{k}", daemon=True)
+                         for k in range(workers)]
+        self._threads += [threading.Thread(target=self._work, args=(True,), name=f"{name}-interactive-{k}",
+                                           daemon=True) for k in range(lanes)]
         for t in self._threads:
             t.start()
 
@@ -83,7 +89,7 @@ class PriorityPool:
             if self._closed:
                 raise RuntimeError("the render pool is shut down")
             heapq.heappush(self._heap, (priority, next(self._seq), fn, args, fut, loop))
-            self._cv.notify()
+            self._cv.notify_all()
         return fut
 
     def pending(self) -> list[int]:
@@ -91,10 +97,11 @@ class PriorityPool:
         with self._cv:
             return [item[0] for item in sorted(self._heap)]
 
-    def _work(self) -> None:
+    def _work(self, interactive_only: bool) -> None:
         while True:
             with self._cv:
-                while not self._heap and not self._closed:
+                while not self._closed and not (self._heap and (not interactive_only
+                                                                or self._heap[0][0] == INTERACTIVE)):
                     self._cv.wait()
                 if self._closed:
                     return
@@ -144,7 +151,8 @@ class Renderer:
         self.engine = engine
         self._threads = max(1, (os.cpu_count() or 1) // self.workers)
         self._local = threading.local()
-        self._pool = PriorityPool(self.workers, "cube3-render")
+        # One interactive lane: a steering frame need not wait for a still frame being rendered.
+        self._pool = PriorityPool(self.workers, "cube3-render", lanes=1)
         self.loader = cube3.Device(engine=engine, threads=1)  # makes volumes; never renders
         self.group = None
         if mpi:  # volumes live on an MPI render group (sort-last); meshes stay on this host

@@ -160,6 +160,25 @@ class FrameStream:
                                                           and self.inter_quality < self.view.quality)
         return reduces and time.monotonic() - self._last_change < self.still_s
 
+    async def _still_or_steer(self, job: asyncio.Future) -> bool:
+        """Wait for a still frame's render; False (and the job dropped) if the view changes
+        meanwhile, so the steering frame renders on the pool's interactive lane at once
+        instead of after the still frame nobody wants any more."""
+        submitted = self.generation
+        while not job.done():
+            self.wake.clear()
+            waiter = asyncio.ensure_future(self.wake.wait())
+            try:
+                await asyncio.wait({job, waiter}, return_when=asyncio.FIRST_COMPLETED)
+            finally:
+                waiter.cancel()
+            if not job.done() and (self._error is not None
+                                   or (self.generation != submitted and self._interactive_now())):
+                job.cancel()
+                self.wake.set()
+                return False
+        return True
+
     def _current_view(self):
         """(View, (generation, interactive)) as of now; called on a render worker thread."""
         generation, view = self.generation, self.view
@@ -196,8 +215,11 @@ class FrameStream:
             vol, holder = await self.host.volume_for(self.ds, step)
             # The view is read when a render worker takes the job: an update that arrived while
             # the job waited in the queue is in this frame already (latest wins in the queue too).
-            r, (generation, interactive) = await self.host.renderer.render(
-                vol, self._current_view, R.INTERACTIVE if interactive else R.STILL)
+            job = asyncio.ensure_future(self.host.renderer.render(
+                vol, self._current_view, R.INTERACTIVE if interactive else R.STILL))
+            if not interactive and not await self._still_or_steer(job):
+                continue  # the view changed during a still frame: steer now, drop the still
+            r, (generation, interactive) = await job
             shown = holder.step_of(r.version)
             if step is None:
                 first_of_version = r.version != self.rendered_version
