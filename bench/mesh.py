@@ -48,7 +48,18 @@ def tet_grid(n_tets: int, seed: int = 0):
     rng = np.random.default_rng(seed)
     pts = np.asarray(grid.points).copy()
     inner = np.all((pts > 1e-9) & (pts < 1 - 1e-9), axis=1)
+    base = pts.copy()
     pts[inner] += rng.uniform(-0.2 / m, 0.2 / m, (int(inner.sum()), 3))
+    # The jitter may turn a thin tetrahedron inside out (cells overlapping: not a mesh,
+    # and no sort can be exact on it); put the points of such ones back, until none is.
+    tets = np.asarray(grid.cells).reshape(-1, 5)[:, 1:]
+    while True:
+        p = pts[tets]
+        vol = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])
+        bad = np.unique(tets[vol <= 1e-3 / m**3])
+        if len(bad) == 0:
+            break
+        pts[bad] = base[bad]
     grid.points = pts
     grid.point_data["s"] = np.sin(6 * pts[:, 0]) * np.cos(5 * pts[:, 1]) + pts[:, 2]
     return grid

@@ -1,12 +1,18 @@
-"""The NNS visibility sort of meshes, checked by the ray-interval oracle
+"""The visibility sort of meshes, checked by the ray-interval oracle
 (cube3.mesh_reference.sort_violations): on every pixel ray, cells crossed in disjoint
-depth intervals must come back before front. Fresh random meshes and views each run."""
+depth intervals must come back before front. Fresh random meshes and views each run.
+Both methods are checked on every mesh: "nns" (the paper's sort of all cells) and
+"adjacency" (shared faces order neighbours, the paper's tests the boundary pairs);
+Device.sort_cells picks one ("auto")."""
 import numpy as np
 import pytest
 
 import mesh_cases as mc
-from cube3 import Camera, Device
+from cube3 import Camera, Device, _core
+from cube3.device import _core_camera
 from cube3.mesh_reference import centroid_order, sort_violations
+
+METHODS = ["nns", "adjacency"]
 
 
 @pytest.fixture(scope="module")
@@ -14,69 +20,113 @@ def dev():
     return Device()
 
 
-def check_sort(dev, mesh, cam, seed, what):
-    ids = dev.sort_cells(mesh, cam)
-    st = dev.mesh_stats()["sort"]
-    info = f"{what}, seed {seed}, camera {cam}"
+def sort_with(dev, mesh, cam, method):
+    if method == "auto":
+        return dev.sort_cells(mesh, cam), dev.mesh_stats()["sort"]
+    ids, st = _core.mesh.visibility_sort(dev._core, mesh._core, _core_camera(cam), method)
+    assert st["method"] == method
+    return ids, dict(st)
+
+
+def check_sort(dev, mesh, cam, seed, what, method="auto", rays=40):
+    ids, st = sort_with(dev, mesh, cam, method)
+    info = f"{what}, method {method}, seed {seed}, camera {cam}"
     assert ids.dtype == np.int64
     assert np.array_equal(np.sort(ids), np.arange(mesh.n_cells)), f"not every cell id once: {info}"
     assert st["cycles"] == 0, f"cycles in an acyclic mesh: {st} ({info})"
-    n, examples = sort_violations(mesh, cam, ids, 40, 40)
+    n, examples = sort_violations(mesh, cam, ids, rays, rays)
     assert n == 0, f"{n} oracle violations, e.g. (front, back, ray) {examples}: {info}"
     return st
 
 
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("parallel", [False, True])
-def test_delaunay_tetrahedra_have_no_violations(dev, parallel):
+def test_delaunay_tetrahedra_have_no_violations(dev, parallel, method):
     rng, seed = mc.new_rng()
     mesh = dev.load_mesh(mc.delaunay(rng, 300))
-    st = check_sort(dev, mesh, mc.random_camera(rng, mesh.bounds, parallel), seed, "delaunay")
+    st = check_sort(dev, mesh, mc.random_camera(rng, mesh.bounds, parallel), seed, "delaunay", method)
     # The statistics add up: every candidate pair was decided by one test or failed.
     assert st["candidate_pairs"] == sum(st[k] for k in (
         "decided_x", "decided_y", "decided_back_plane", "decided_front_plane", "decided_edges", "failed"))
-    assert st["decided_back_plane"] > 0 and st["moved"] > 0
+    if method == "nns":
+        assert st["decided_back_plane"] > 0 and st["moved"] > 0
+    else:
+        # Every shared face was oriented; only cells on the hull were tested in pairs.
+        assert st["interior_faces"] > st["cells"] and 0 < st["tested_cells"] < st["cells"]
 
 
+def test_auto_method(dev):
+    """A conforming mesh is sorted through its shared faces, separate boxes by NNS."""
+    rng, seed = mc.new_rng()
+    mesh = dev.load_mesh(mc.delaunay(rng, 300))
+    dev.sort_cells(mesh, mc.random_camera(rng, mesh.bounds, False))
+    assert dev.mesh_stats()["sort"]["method"] == "adjacency"
+    mesh = dev.load_mesh(mc.centroid_trap(rng))
+    dev.sort_cells(mesh, mc.random_camera(rng, mesh.bounds, False))
+    assert dev.mesh_stats()["sort"]["method"] == "nns"
+    with pytest.raises(ValueError, match="method"):
+        _core.mesh.visibility_sort(dev._core, mesh._core, _core_camera(Camera()), "centroid")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_jittered_grid_denser_rays(dev, method):
+    """The benchmark's mesh (5 tetrahedra per jittered cube), 20k tetrahedra, 100^2 rays."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("bench_mesh", Path(__file__).parents[1] / "bench" / "mesh.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    rng, seed = mc.new_rng()
+    mesh = dev.load_mesh(bench.tet_grid(20000, seed=int(rng.integers(1 << 30))), "s")
+    for parallel in (False, True):
+        check_sort(dev, mesh, mc.random_camera(rng, mesh.bounds, parallel), seed, "jittered grid", method, rays=100)
+
+
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("parallel", [False, True])
-def test_piston_in_cylinder_non_convex_with_cavities(dev, parallel):
+def test_piston_in_cylinder_non_convex_with_cavities(dev, parallel, method):
     """Two bodies (a cylinder wall and a hollow piston inside it), meshed by tetgen."""
     rng, seed = mc.new_rng()
     mesh = dev.load_mesh(mc.piston_in_cylinder(rng, res=20, maxvolume=0.008))
-    check_sort(dev, mesh, mc.random_camera(rng, mesh.bounds, parallel), seed, "piston in cylinder")
+    check_sort(dev, mesh, mc.random_camera(rng, mesh.bounds, parallel), seed, "piston in cylinder", method)
 
 
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("parallel", [False, True])
-def test_mixed_cell_types(dev, parallel):
+def test_mixed_cell_types(dev, parallel, method):
     rng, seed = mc.new_rng()
     grid = mc.mixed_cells(rng, 4)
     mesh = dev.load_mesh(grid)
     assert {10, 12, 13, 14} >= set(np.unique(mesh.cell_types).tolist())
-    check_sort(dev, mesh, mc.random_camera(rng, mesh.bounds, parallel), seed, "mixed cells")
+    check_sort(dev, mesh, mc.random_camera(rng, mesh.bounds, parallel), seed, "mixed cells", method)
 
 
-def test_oracle_catches_a_centroid_order(dev):
+@pytest.mark.parametrize("method", METHODS)
+def test_oracle_catches_a_centroid_order(dev, method):
     """Long slabs tilted in depth with small boxes just in front of their far ends:
-    the centroid order is wrong there and the oracle says so; the NNS order is right."""
+    the centroid order is wrong there and the oracle says so; the exact order is right."""
     rng, seed = mc.new_rng()
     mesh = dev.load_mesh(mc.centroid_trap(rng))
     for parallel in (False, True):
         cam = Camera(position=(5, 5, 30), focal_point=(5, 5, 0), parallel_projection=parallel, parallel_scale=8)
         bad, _ = sort_violations(mesh, cam, centroid_order(mesh, cam), 40, 40)
         assert bad > 0, f"the trap did not defeat the centroid order (seed {seed})"
-        check_sort(dev, mesh, cam, seed, "centroid trap")
+        check_sort(dev, mesh, cam, seed, "centroid trap", method)
 
 
-def test_cells_behind_the_camera_are_returned_first(dev):
+@pytest.mark.parametrize("method", METHODS)
+def test_cells_behind_the_camera_are_returned_first(dev, method):
     rng, seed = mc.new_rng()
     mesh = dev.load_mesh(mc.delaunay(rng, 200))
     cam = Camera(position=(0, 0, 0.2), focal_point=(0, 0, -1))  # inside the mesh
-    ids = dev.sort_cells(mesh, cam)
-    st = dev.mesh_stats()["sort"]
+    ids, st = sort_with(dev, mesh, cam, method)
     assert np.array_equal(np.sort(ids), np.arange(mesh.n_cells))
     assert 0 < st["behind_camera"] < mesh.n_cells
 
 
-def test_a_cycle_is_found_and_broken(dev):
+@pytest.mark.parametrize("method", METHODS)
+def test_a_cycle_is_found_and_broken(dev, method):
     """Three long boxes woven over and under each other (the paper's Figure 4)."""
     import pyvista as pv
 
@@ -96,6 +146,6 @@ def test_a_cycle_is_found_and_broken(dev):
     grid = pv.UnstructuredGrid(np.concatenate(cells), np.full(3, 12, np.uint8), np.array(pts))
     grid.point_data["s"] = np.arange(grid.n_points, dtype=float)
     mesh = dev.load_mesh(grid)
-    ids = dev.sort_cells(mesh, Camera(position=(0, 0, 10), focal_point=(0, 0, 0), parallel_projection=True))
+    ids, st = sort_with(dev, mesh, Camera(position=(0, 0, 10), focal_point=(0, 0, 0), parallel_projection=True), method)
     assert sorted(ids.tolist()) == [0, 1, 2]
-    assert dev.mesh_stats()["sort"]["cycles"] >= 1
+    assert st["cycles"] >= 1

@@ -1,6 +1,7 @@
 // Bindings of the mesh units: Mesh, the NNS visibility sort, projected tetrahedra.
 #include <cstring>
 #include <optional>
+#include <string>
 
 #include "bindings.hpp"
 #include "cube3/device.hpp"
@@ -33,6 +34,13 @@ pyb::dict sort_stats_dict(const SortStats& s) {
   d["moved"] = s.moved;
   d["cycles"] = s.cycles;
   d["bins"] = s.bins;
+  d["method"] = s.adjacency ? "adjacency" : "nns";
+  d["interior_faces"] = s.interior_faces;
+  d["undecided_faces"] = s.undecided_faces;
+  d["tested_cells"] = s.tested_cells;
+  d["z_edges"] = s.z_edges;
+  d["test_edges"] = s.test_edges;
+  d["ms_adjacency"] = s.ms_adjacency;
   d["ms_transform"] = s.ms_transform;
   d["ms_presort"] = s.ms_presort;
   d["ms_bins"] = s.ms_bins;
@@ -112,17 +120,23 @@ void bind_mesh(pyb::module_& m) {
 
   sm.def(
       "visibility_sort",
-      [](Device& dev, const Mesh& me, const Camera& cam) {
+      [](Device& dev, const Mesh& me, const Camera& cam, const std::string& method) {
         cam.validate();
+        SortMethod sm;
+        if (method == "auto") sm = SortMethod::Auto;
+        else if (method == "nns") sm = SortMethod::NNS;
+        else if (method == "adjacency") sm = SortMethod::Adjacency;
+        else throw std::invalid_argument("method must be 'auto', 'nns' or 'adjacency', not '" + method + "'");
         SortStats st;
         std::vector<int64_t> ids;
         {
           pyb::gil_scoped_release release;
-          ids = visibility_sort(me, cam, dev.pool(), st);
+          ids = visibility_sort(me, cam, dev.pool(), st, 512, 512, sm);
         }
         return pyb::make_tuple(pyb::array_t<int64_t>(ssize_t(ids.size()), ids.data()), sort_stats_dict(st));
       },
-      pyb::arg("device"), pyb::arg("mesh"), pyb::arg("camera"), "Cell ids back to front and the sort's statistics");
+      pyb::arg("device"), pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("method") = "auto",
+      "Cell ids back to front and the sort's statistics (method: auto, nns or adjacency)");
 
   sm.def(
       "render",

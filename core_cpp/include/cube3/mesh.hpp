@@ -11,6 +11,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <vector>
 
 #include "cube3/types.hpp"
@@ -45,6 +46,29 @@ struct CellShape {
 const CellShape& cell_shape(CellType t);  // throws std::invalid_argument on other types
 bool supported_cell_type(int vtk_type);
 
+// Face adjacency of a mesh (view-independent, built once per mesh on first use).
+// Every cell c has face slots slot_begin[c] .. slot_begin[c + 1] (one per face of its
+// shape, in the shape's face order). Two slots are partners when their faces have
+// the same point ids (a conforming shared face); a face met more than twice
+// (non-manifold) or once (the boundary, or a non-conforming neighbour) has none.
+struct FaceAdjacency {
+  std::vector<int32_t> slot_begin;    // n_cells + 1
+  std::vector<int32_t> cell_of_slot;  // per slot
+  std::vector<int32_t> partner;       // per slot: the partner slot, or -1
+  std::vector<int32_t> nbr;           // per slot: the partner slot's cell, or -1
+  std::vector<int32_t> interior;      // one slot of every shared face (the lower one)
+  // Per shared face (as interior): its kind and, for a triangle, its plane with the unit
+  // normal pointing from the cell of the lower slot to the other one (n . p = d).
+  enum Kind : uint8_t { kTriangle = 0, kQuad = 1, kFlat = 2 };  // kFlat: a cell's centre in its plane
+  std::vector<uint8_t> kind;
+  struct Plane {
+    double nx, ny, nz, d;
+  };
+  std::vector<Plane> plane;
+  int64_t boundary_cells = 0;         // cells with at least one face without a partner
+  double ms_build = 0;
+};
+
 class Mesh {
  public:
   // points: n*3 world coordinates; scalars: one per point; types: one VTK type per
@@ -74,9 +98,16 @@ class Mesh {
   size_t n_degenerate() const { return n_degenerate_; }  // cells of (near) zero volume
   size_t n_inverted() const { return n_inverted_; }      // cells given with inside-out orientation
   double max_tet_edge() const { return max_tet_edge_; }
+  // The face adjacency; built on the first call (thread-safe), then cached.
+  const FaceAdjacency& adjacency() const;
 
  private:
   void split_cells();
+  struct AdjCache {
+    std::once_flag once;
+    std::unique_ptr<FaceAdjacency> adj;
+  };
+  std::shared_ptr<AdjCache> adj_cache_ = std::make_shared<AdjCache>();
 
   std::vector<Vec3> points_;
   std::vector<double> scalars_;

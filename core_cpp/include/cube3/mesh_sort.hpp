@@ -26,6 +26,13 @@
 // for each cell the predecessors not yet rendered; the few cells wholly behind a moved
 // P in Z are tested during the walk, as in the paper. Face planes are computed once
 // per cell.
+//
+// SortMethod::Adjacency (docs/mesh.md): the shared faces of a conforming mesh order
+// their two cells exactly (the one on the eye's side of the plane is in front); the
+// paper's tests are run only on pairs of cells with boundary faces (P facing the eye
+// through one, Q facing away through one, projections overlapping), which are the only
+// other consecutive cells along a ray; then a topological sort, cycles found by
+// tagging and broken by the paper's rule.
 #pragma once
 
 #include <cstdint>
@@ -70,12 +77,24 @@ struct SortStats {
   int64_t moved = 0;            // Qs tagged and moved to the head of H
   int64_t cycles = 0;           // cycles found (tagged Q met again)
   int64_t bins = 0;
+  // The adjacency method (SortMethod::Adjacency):
+  bool adjacency = false;         // true when it was used
+  int64_t interior_faces = 0;     // shared faces, each ordering its two cells by its plane
+  int64_t undecided_faces = 0;    // shared faces the plane could not decide (edge-on, flat cells)
+  int64_t tested_cells = 0;       // cells with a boundary or undecided face (pairs tested among them)
+  int64_t z_edges = 0;            // tested-cell pairs ordered by disjoint Z ranges
+  int64_t test_edges = 0;         // tested-cell pairs ordered by Test_Polyhedra
+  double ms_adjacency = 0;        // building the face adjacency (first sort of a mesh only)
   double ms_transform = 0, ms_presort = 0, ms_bins = 0, ms_tests = 0, ms_walk = 0, ms_total = 0;
 };
 
+// Auto: Adjacency when at most half of the cells have a face without a conforming
+// neighbour, else NNS.
+enum class SortMethod { Auto, NNS, Adjacency };
+
 // Cell ids back to front. Every id appears once.
 std::vector<int64_t> visibility_sort(const Mesh& mesh, const Camera& camera, ThreadPool& pool, SortStats& stats,
-                                     int width = 512, int height = 512);
+                                     int width = 512, int height = 512, SortMethod method = SortMethod::Auto);
 
 // The screen-space points of the mesh (all_points(), including split centroids)
 // and a flag per point: in front of the camera.

@@ -2,6 +2,8 @@
 #include "cube3/mesh.hpp"
 
 #include <algorithm>
+#include <chrono>
+#include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -191,6 +193,130 @@ void Mesh::split_cells() {
     if (sv < 0 && vol > 1e-12 * edge * edge * edge) ++n_inverted_;
   }
   tet_offsets_[n_cells()] = int32_t(tets_.size());
+}
+
+// Faces are bucketed by their smallest point id (a counting sort over the points);
+// within a bucket, faces with the same other ids (sorted) are the same face.
+const FaceAdjacency& Mesh::adjacency() const {
+  std::call_once(adj_cache_->once, [this] {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto A = std::make_unique<FaceAdjacency>();
+    const size_t n = n_cells();
+    A->slot_begin.assign(n + 1, 0);
+    int64_t ns = 0;
+    for (size_t c = 0; c < n; ++c) {
+      A->slot_begin[c] = int32_t(ns);
+      ns += cell_shape(type(c)).n_faces;
+      if (ns >= int64_t(std::numeric_limits<int32_t>::max()))
+        throw std::invalid_argument("too many cell faces for the adjacency (" + std::to_string(ns) + ")");
+    }
+    A->slot_begin[n] = int32_t(ns);
+    A->cell_of_slot.resize(size_t(ns));
+    A->partner.assign(size_t(ns), -1);
+    // Sorted point ids of every face: {min, a, b, c} (c = INT32_MAX for triangles).
+    struct Key {
+      int32_t a, b, c, slot;
+    };
+    std::vector<int32_t> start(n_points() + 1, 0);
+    auto face_ids = [&](size_t c, int f, int32_t v[4]) {
+      const CellShape& sh = cell_shape(type(c));
+      const int32_t* g = cell_points(c);
+      const int k = sh.faces[size_t(f)][3] < 0 ? 3 : 4;
+      for (int i = 0; i < k; ++i) v[i] = g[sh.faces[size_t(f)][size_t(i)]];
+      if (k == 3) v[3] = std::numeric_limits<int32_t>::max();
+      // Sorting network of 4 (a triangle's pad sorts last).
+      auto cs = [&](int i, int j) {
+        if (v[j] < v[i]) std::swap(v[i], v[j]);
+      };
+      cs(0, 1), cs(2, 3), cs(0, 2), cs(1, 3), cs(1, 2);
+      return k;
+    };
+    for (size_t c = 0; c < n; ++c) {
+      const int nf = cell_shape(type(c)).n_faces;
+      for (int f = 0; f < nf; ++f) {
+        const int32_t s = A->slot_begin[c] + f;
+        int32_t v[4];
+        face_ids(c, f, v);
+        A->cell_of_slot[size_t(s)] = int32_t(c);
+        ++start[size_t(v[0]) + 1];
+      }
+    }
+    for (size_t i = 0; i < n_points(); ++i) start[i + 1] += start[i];
+    std::vector<Key> keys(static_cast<size_t>(ns));
+    {
+      std::vector<int32_t> fill(start.begin(), start.end() - 1);
+      for (size_t c = 0; c < n; ++c) {
+        const int nf = cell_shape(type(c)).n_faces;
+        for (int f = 0; f < nf; ++f) {
+          const int32_t s = A->slot_begin[c] + f;
+          int32_t v[4];
+          face_ids(c, f, v);
+          keys[size_t(fill[size_t(v[0])]++)] = Key{v[1], v[2], v[3], s};
+        }
+      }
+    }
+    auto less = [](const Key& x, const Key& y) {
+      return x.a != y.a ? x.a < y.a : (x.b != y.b ? x.b < y.b : x.c < y.c);
+    };
+    auto same = [](const Key& x, const Key& y) { return x.a == y.a && x.b == y.b && x.c == y.c; };
+    std::vector<uint8_t> boundary(n, 0);
+    for (size_t p = 0; p < n_points(); ++p) {
+      Key* lo = keys.data() + start[p];
+      Key* hi = keys.data() + start[p + 1];
+      std::sort(lo, hi, less);
+      for (Key* it = lo; it < hi;) {
+        Key* e = it + 1;
+        while (e < hi && same(*e, *it)) ++e;
+        if (e - it == 2 && A->cell_of_slot[size_t(it[0].slot)] != A->cell_of_slot[size_t(it[1].slot)]) {
+          A->partner[size_t(it[0].slot)] = it[1].slot;
+          A->partner[size_t(it[1].slot)] = it[0].slot;
+          A->interior.push_back(std::min(it[0].slot, it[1].slot));
+        } else {
+          for (Key* k = it; k < e; ++k) boundary[size_t(A->cell_of_slot[size_t(k->slot)])] = 1;
+        }
+        it = e;
+      }
+    }
+    std::sort(A->interior.begin(), A->interior.end());
+    for (size_t c = 0; c < n; ++c) A->boundary_cells += boundary[c];
+    A->nbr.assign(size_t(ns), -1);
+    for (int64_t s = 0; s < ns; ++s)
+      if (A->partner[size_t(s)] >= 0) A->nbr[size_t(s)] = A->cell_of_slot[size_t(A->partner[size_t(s)])];
+    // Planes of the shared triangles, oriented from the lower slot's cell to the other.
+    const size_t ni = A->interior.size();
+    A->kind.assign(ni, FaceAdjacency::kQuad);
+    A->plane.assign(ni, FaceAdjacency::Plane{0, 0, 0, 0});
+    auto centre = [&](size_t c) {
+      Vec3 s{0, 0, 0};
+      for (int i = 0; i < cell_size(c); ++i) s = s + points_[size_t(cell_points(c)[i])];
+      return (1.0 / cell_size(c)) * s;
+    };
+    for (size_t i = 0; i < ni; ++i) {
+      const int32_t sa = A->interior[i];
+      const size_t ca = size_t(A->cell_of_slot[size_t(sa)]);
+      const size_t cb = size_t(A->cell_of_slot[size_t(A->partner[size_t(sa)])]);
+      const CellShape& sh = cell_shape(type(ca));
+      const auto& fv = sh.faces[size_t(sa - A->slot_begin[ca])];
+      if (fv[3] >= 0) continue;  // a quadrilateral: oriented per view
+      const int32_t* g = cell_points(ca);
+      const Vec3 a = points_[size_t(g[fv[0]])], b = points_[size_t(g[fv[1]])], c = points_[size_t(g[fv[2]])];
+      Vec3 nrm = cross(b - a, c - a);
+      const double nn = norm(nrm);
+      const double lim = 1e-9 * nn * std::sqrt(nn);
+      const double sa_ = dot(nrm, centre(ca) - a), sb_ = dot(nrm, centre(cb) - a);
+      if (!(nn > 0) || !(std::abs(sa_) > lim) || !(std::abs(sb_) > lim) || (sa_ > 0) == (sb_ > 0)) {
+        A->kind[i] = FaceAdjacency::kFlat;
+        continue;
+      }
+      if (sa_ > 0) nrm = -1.0 * nrm;  // from a's cell towards b's
+      nrm = (1.0 / nn) * nrm;
+      A->kind[i] = FaceAdjacency::kTriangle;
+      A->plane[i] = {nrm.x, nrm.y, nrm.z, dot(nrm, a)};
+    }
+    A->ms_build = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    adj_cache_->adj = std::move(A);
+  });
+  return *adj_cache_->adj;
 }
 
 }  // namespace cube3::mesh

@@ -118,6 +118,52 @@ TEST(VisibilitySort, TwoBoxesOneBehindTheOther) {
   EXPECT_EQ(st.cycles, 0);
 }
 
+TEST(VisibilitySort, StackedBoxesThroughTheirSharedFaces) {
+  // Three unit cubes stacked along z, as hexahedra (two shared quadrilaterals); then
+  // two tetrahedra sharing a triangle. Both methods put them back to front.
+  Built b;
+  for (int k = 0; k < 4; ++k)
+    for (auto [x, y] : std::vector<std::array<double, 2>>{{0, 0}, {1, 0}, {1, 1}, {0, 1}}) b.point(x, y, k);
+  b.cell(12, {4, 5, 6, 7, 8, 9, 10, 11});   // middle
+  b.cell(12, {8, 9, 10, 11, 12, 13, 14, 15});  // top (nearest the eye at +z)
+  b.cell(12, {0, 1, 2, 3, 4, 5, 6, 7});      // bottom
+  const Mesh m = b.make();
+  const FaceAdjacency& A = m.adjacency();
+  EXPECT_EQ(A.interior.size(), 2u);
+  EXPECT_EQ(A.boundary_cells, 3);
+  Camera cam;
+  cam.position = {0.3, 0.4, 10};
+  cam.focal_point = {0.5, 0.5, 0};
+  ThreadPool pool(2);
+  for (SortMethod meth : {SortMethod::NNS, SortMethod::Adjacency}) {
+    SortStats st;
+    const auto ids = visibility_sort(m, cam, pool, st, 512, 512, meth);
+    ASSERT_EQ(ids.size(), 3u);
+    EXPECT_EQ(ids[0], 2);
+    EXPECT_EQ(ids[1], 0);
+    EXPECT_EQ(ids[2], 1);
+    EXPECT_EQ(st.cycles, 0);
+    EXPECT_EQ(st.adjacency, meth == SortMethod::Adjacency);
+  }
+  // Two tetrahedra sharing the triangle (0, 1, 2) at z = 0, apexes above and below.
+  Built t;
+  t.point(0, 0, 0), t.point(1, 0, 0), t.point(0, 1, 0), t.point(0.2, 0.2, 1), t.point(0.2, 0.2, -1);
+  t.cell(10, {0, 1, 2, 3});
+  t.cell(10, {0, 2, 1, 4});
+  const Mesh mt = t.make();
+  EXPECT_EQ(mt.adjacency().interior.size(), 1u);
+  EXPECT_EQ(mt.adjacency().kind[0], FaceAdjacency::kTriangle);
+  for (double z : {10.0, -10.0}) {
+    cam.position = {0.2, 0.2, z};
+    cam.focal_point = {0.2, 0.2, 0};
+    SortStats st;
+    const auto ids = visibility_sort(mt, cam, pool, st, 512, 512, SortMethod::Adjacency);
+    ASSERT_EQ(ids.size(), 2u);
+    EXPECT_EQ(ids[0], z > 0 ? 1 : 0);  // the one away from the eye first
+    EXPECT_EQ(st.interior_faces, 1);
+  }
+}
+
 TEST(ProjectedTetrahedra, ConstantSlabOpacity) {
   // A unit cube of opacity a per unit distance seen face on: alpha = a, colour = white * a.
   const Mesh m = unit_cube(12).make();

@@ -135,19 +135,26 @@ int test_edges(const Poly& P, const Poly& Q, const Tol& tol) {
     const Vec3& a = P.v[P.sh->edges[size_t(i)][0]];
     const Vec3& b = P.v[P.sh->edges[size_t(i)][1]];
     const double ex = b.x - a.x, ey = b.y - a.y;
+    const double le = std::sqrt(ex * ex + ey * ey);
     for (int j = 0; j < Q.ne; ++j) {
       const Vec3& c = Q.v[Q.sh->edges[size_t(j)][0]];
       const Vec3& d = Q.v[Q.sh->edges[size_t(j)][1]];
       const double fx = d.x - c.x, fy = d.y - c.y;
-      double den = ex * fy - ey * fx;
-      const double gx = c.x - a.x, gy = c.y - a.y;
-      double ns = gx * fy - gy * fx, nt = gx * ey - gy * ex;
-      if (den < 0) den = -den, ns = -ns, nt = -nt;
-      // A proper crossing: both parameters ns / den and nt / den strictly inside (0, 1);
-      // tested before dividing, since most edge pairs do not cross.
-      const double m = 1e-9 * den;
-      if (!(den > 1e-300 && ns > m && ns < den - m && nt > m && nt < den - m)) continue;
-      const double s = ns / den, t = nt / den;
+      // A proper crossing: c and d strictly on opposite sides of the line ab, and a and
+      // b of the line cd, each farther than tol.xy from it. Signs of orientations, not
+      // the parameters of a solved system, which are ill-conditioned for nearly
+      // parallel edges (two edges meeting at a shared vertex at a small angle gave a
+      // false crossing short of that vertex, with the depths of the wrong ends).
+      const double d1 = ex * (c.y - a.y) - ey * (c.x - a.x);  // side of c from ab
+      const double d2 = ex * (d.y - a.y) - ey * (d.x - a.x);  // side of d
+      const double m1 = tol.xy * le;
+      if (!((d1 > m1 && d2 < -m1) || (d1 < -m1 && d2 > m1))) continue;
+      const double lf = std::sqrt(fx * fx + fy * fy);
+      const double d3 = fx * (a.y - c.y) - fy * (a.x - c.x);  // side of a from cd
+      const double d4 = fx * (b.y - c.y) - fy * (b.x - c.x);
+      const double m2 = tol.xy * lf;
+      if (!((d3 > m2 && d4 < -m2) || (d3 < -m2 && d4 > m2))) continue;
+      const double s = d3 / (d3 - d4), t = d1 / (d1 - d2);
       const double zp = a.z + s * (b.z - a.z), zq = c.z + t * (d.z - c.z);
       if (zp < zq - tol.z) return 1;
       if (zp > zq + tol.z) return 0;
@@ -165,6 +172,33 @@ int test_edges(const Poly& P, const Poly& Q, const Tol& tol) {
       if (P.v[i].z < zb - tol.z) return 1;
     }
   return 2;
+}
+
+// Whether the projections of A and B share area (more than touching): no separating
+// line parallel to a projected edge of either (the convex hulls' edges are among them).
+bool projections_overlap(const Poly& A, const Poly& B, const Tol& tol) {
+  for (int side = 0; side < 2; ++side) {
+    const Poly& E = side ? B : A;
+    for (int i = 0; i < E.ne; ++i) {
+      const Vec3& a = E.v[E.sh->edges[size_t(i)][0]];
+      const Vec3& b = E.v[E.sh->edges[size_t(i)][1]];
+      const double nx = -(b.y - a.y), ny = b.x - a.x;
+      const double len = std::sqrt(nx * nx + ny * ny);
+      if (!(len > 1e-300)) continue;
+      double a0 = std::numeric_limits<double>::infinity(), a1 = -a0, b0 = a0, b1 = -a0;
+      for (int k = 0; k < A.nv; ++k) {
+        const double d = nx * A.v[k].x + ny * A.v[k].y;
+        a0 = std::min(a0, d), a1 = std::max(a1, d);
+      }
+      for (int k = 0; k < B.nv; ++k) {
+        const double d = nx * B.v[k].x + ny * B.v[k].y;
+        b0 = std::min(b0, d), b1 = std::max(b1, d);
+      }
+      const double eps = tol.xy * len;
+      if (a1 <= b0 + eps || b1 <= a0 + eps) return false;
+    }
+  }
+  return true;
 }
 
 // Per-rank data of the list H.
@@ -305,10 +339,12 @@ void transform_points(const Mesh& mesh, const ScreenSpace& ss, ThreadPool& pool,
   });
 }
 
-std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st,
-                                     int width, int height) {
+namespace {
+
+// The NNS sort of every cell (SortMethod::NNS).
+std::vector<int64_t> nns_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st, int width,
+                              int height) {
   const auto t_start = Clock::now();
-  st = SortStats{};
   const size_t n = m.n_cells();
   st.cells = int64_t(n);
   std::vector<int64_t> out;
@@ -608,6 +644,458 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
   st.ms_total = ms_since(t_start);
   if (out.size() != n) throw std::logic_error("visibility_sort lost cells");
   return out;
+}
+
+
+// ---------------------------------------------------------------------------------
+// SortMethod::Adjacency. Two convex cells sharing a face lie on opposite sides of its
+// plane, so the one on the eye's side is in front along every ray crossing both: each
+// shared face gives an exact edge of the visibility graph (as in Williams' MPVO). Along
+// a ray, consecutive cells either share the face the ray crosses, or the ray leaves
+// the mesh between them: it exits P through a boundary face of P facing the eye and
+// enters Q through a boundary face of Q facing away from it. So the shared faces plus
+// the pairs (P with a front-facing boundary face, Q with a back-facing one) whose
+// projections overlap order every ray's cells, and only those pairs need the paper's
+// tests. A shared face whose plane cannot decide (the eye in its plane within round-
+// off, a flat or warped cell) counts as a boundary face facing both ways for both
+// cells. The graph is then sorted topologically; a cycle is found by tagging (walking
+// to predecessors not yet emitted until a tagged cell comes back) and broken by the
+// paper's rule.
+
+// Sign of the eye's side of a face with points v[0..k) (k = 3 or 4) relative to the
+// normal of its vertex order: +1, -1, or 0 when any corner triangle is too close to
+// edge-on to tell or the corners disagree (a warped quadrilateral seen edge-on).
+int eye_side(const Vec3* v, int k, const Vec3& nrm, const ScreenSpace& ss) {
+  int sign = 0;
+  const int corners = k == 3 ? 1 : 4;
+  for (int i = 0; i < corners; ++i) {
+    const Vec3& a = v[(i + k - 1) % k];
+    const Vec3& b = v[i];
+    const Vec3& c = v[(i + 1) % k];
+    const Vec3 cr = cross(b - a, c - b);
+    const double cn = norm(cr);
+    if (k == 4) {
+      const double al = dot(cr, nrm);
+      if (al <= 1e-9 * cn * norm(nrm)) {
+        if (cn <= 1e-12 * norm(nrm)) continue;  // a straight corner decides nothing
+        return 0;                               // a corner turning the other way
+      }
+    }
+    const Vec3 w = ss.perspective ? ss.eye - b : -1.0 * ss.d;
+    const double o = dot(cr, w);
+    if (!(std::abs(o) > 1e-10 * cn * norm(w))) return 0;
+    const int sg = o > 0 ? 1 : -1;
+    if (sign != 0 && sg != sign) return 0;
+    sign = sg;
+  }
+  return sign;
+}
+
+// Newell normal (not normalised) and centre of a face.
+void face_frame(const Vec3* v, int k, Vec3& n, Vec3& fc) {
+  n = {0, 0, 0}, fc = {0, 0, 0};
+  for (int i = 0; i < k; ++i) {
+    const Vec3& p = v[i];
+    const Vec3& q = v[(i + 1) % k];
+    n.x += (p.y - q.y) * (p.z + q.z);
+    n.y += (p.z - q.z) * (p.x + q.x);
+    n.z += (p.x - q.x) * (p.y + q.y);
+    fc = fc + p;
+  }
+  fc = (1.0 / k) * fc;
+}
+
+// The side of a face's plane a cell's centre is on: -1 (n points out of the cell), +1,
+// or 0 when the centre is (nearly) in the plane (a flat cell).
+int centre_side(const Vec3& n, const Vec3& fc, const Vec3& cen) {
+  const double nn = norm(n);
+  const double s = dot(n, cen - fc);
+  if (!(std::abs(s) > 1e-9 * nn * std::sqrt(nn))) return 0;
+  return s > 0 ? 1 : -1;
+}
+
+constexpr int8_t kFront = 1;   // the neighbour is in front of the cell: cell -> neighbour
+constexpr int8_t kBack = -1;   // the neighbour is behind: neighbour -> cell
+constexpr int8_t kBound = 2;   // no (valid) neighbour: a boundary face
+constexpr int8_t kAmbig = 3;   // shared but undecided: a boundary face facing both ways
+
+std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st, int width,
+                                    int height) {
+  const auto t_start = Clock::now();
+  st.adjacency = true;
+  const size_t n = m.n_cells();
+  st.cells = int64_t(n);
+  std::vector<int64_t> out;
+  out.reserve(n);
+  const FaceAdjacency& A = m.adjacency();
+  const ScreenSpace ss(camera, width, height);
+
+  // 1. View transform; validity (wholly in front of the camera) and world centre of
+  // every cell.
+  auto t = Clock::now();
+  std::vector<Vec3> sp;
+  std::vector<uint8_t> ok;
+  transform_points(m, ss, pool, sp, ok);
+  const auto& wp = m.all_points();
+  const bool all_valid = std::all_of(ok.begin(), ok.end(), [](uint8_t o) { return o != 0; });
+  std::vector<uint8_t> valid(n, 1);
+  if (!all_valid) {
+    pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
+      for (size_t c = b; c < e; ++c) {
+        const int32_t* g = m.cell_points(c);
+        bool v = true;
+        for (int i = 0; i < m.cell_size(c); ++i) v = v && ok[size_t(g[i])];
+        valid[c] = v;
+      }
+    });
+    for (size_t c = 0; c < n; ++c)
+      if (!valid[c]) out.push_back(int64_t(c));
+  }
+  auto centre = [&](size_t c) {
+    const int32_t* g = m.cell_points(c);
+    Vec3 s{0, 0, 0};
+    for (int i = 0; i < m.cell_size(c); ++i) s = s + wp[size_t(g[i])];
+    return (1.0 / m.cell_size(c)) * s;
+  };
+  const double eye_norm = norm(ss.eye);
+  st.behind_camera = int64_t(out.size());
+  st.ms_transform = ms_since(t);
+
+  // 2. Orientation of every shared face; roles of the cells with boundary faces.
+  t = Clock::now();
+  const size_t nslots = A.cell_of_slot.size();
+  std::vector<int8_t> facing(nslots, kBound);
+  auto face_points = [&](int32_t slot, Vec3 v[4]) {
+    const size_t c = size_t(A.cell_of_slot[size_t(slot)]);
+    const CellShape& sh = cell_shape(m.type(c));
+    const auto& fv = sh.faces[size_t(slot - A.slot_begin[c])];
+    const int32_t* g = m.cell_points(c);
+    const int k = fv[3] < 0 ? 3 : 4;
+    for (int i = 0; i < k; ++i) v[i] = wp[size_t(g[fv[size_t(i)]])];
+    return k;
+  };
+  std::vector<int64_t> undecided(size_t(pool.size()), 0);
+  pool.parallel_for(A.interior.size(), 16384, [&](size_t b, size_t e, int w) {
+    for (size_t i = b; i < e; ++i) {
+      const int32_t sa = A.interior[i], sb = A.partner[size_t(sa)];
+      const uint8_t kind = A.kind[i];
+      if (kind == FaceAdjacency::kTriangle && all_valid) {
+        // The common case: the eye's side of the face's plane (unit normal from a to b).
+        const FaceAdjacency::Plane& F = A.plane[i];
+        double o, lim;
+        if (ss.perspective) {
+          o = F.nx * ss.eye.x + F.ny * ss.eye.y + F.nz * ss.eye.z - F.d;
+          lim = 1e-10 * (eye_norm + std::abs(F.d));
+        } else {
+          o = -(F.nx * ss.d.x + F.ny * ss.d.y + F.nz * ss.d.z);
+          lim = 1e-10;
+        }
+        if (o > lim) facing[size_t(sa)] = kFront, facing[size_t(sb)] = kBack;
+        else if (o < -lim) facing[size_t(sa)] = kBack, facing[size_t(sb)] = kFront;
+        else facing[size_t(sa)] = facing[size_t(sb)] = kAmbig, ++undecided[size_t(w)];
+        continue;
+      }
+      const int32_t ca = A.cell_of_slot[size_t(sa)], cb = A.cell_of_slot[size_t(sb)];
+      if (!valid[size_t(ca)] || !valid[size_t(cb)]) continue;  // kBound for the valid one
+      if (kind == FaceAdjacency::kFlat) {
+        facing[size_t(sa)] = facing[size_t(sb)] = kAmbig, ++undecided[size_t(w)];
+        continue;
+      }
+      Vec3 v[4], nrm, fc;
+      const int k = face_points(sa, v);
+      face_frame(v, k, nrm, fc);
+      const int ea = centre_side(nrm, fc, centre(size_t(ca))), eb = centre_side(nrm, fc, centre(size_t(cb)));
+      const int es = (ea != 0 && eb == -ea) ? eye_side(v, k, nrm, ss) : 0;
+      if (es == 0) {
+        facing[size_t(sa)] = facing[size_t(sb)] = kAmbig;
+        ++undecided[size_t(w)];
+        continue;
+      }
+      const bool b_front = (es > 0) == (ea < 0);  // the eye on b's side
+      facing[size_t(sa)] = b_front ? kFront : kBack;
+      facing[size_t(sb)] = b_front ? kBack : kFront;
+    }
+  });
+  st.interior_faces = int64_t(A.interior.size());
+  for (int64_t u : undecided) st.undecided_faces += u;
+  // role: bit 0 has a boundary face facing the eye (F), bit 1 one facing away (G).
+  std::vector<uint8_t> role(n, 0);
+  std::vector<int32_t> indeg(n, 0);
+  pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
+    for (size_t c = b; c < e; ++c) {
+      if (!valid[c]) continue;
+      int deg = 0;
+      uint8_t r = 0;
+      for (int32_t s = A.slot_begin[c]; s < A.slot_begin[c + 1]; ++s) {
+        const int8_t f = facing[size_t(s)];
+        if (f == kBack) ++deg;
+        else if (f == kAmbig) r = 3;
+        else if (f == kBound && r != 3) {
+          Vec3 v[4], nrm, fc;
+          const int k = face_points(s, v);
+          face_frame(v, k, nrm, fc);
+          const int ec = centre_side(nrm, fc, centre(c));
+          const int es = ec != 0 ? eye_side(v, k, nrm, ss) : 0;
+          if (es == 0) r = 3;
+          else r |= ((es > 0) == (ec < 0)) ? 1 : 2;  // the eye outside: facing it
+        }
+      }
+      indeg[c] = deg;
+      role[c] = r;
+    }
+  });
+  st.ms_presort = ms_since(t);
+
+  // 3. The tested cells (with a boundary face), their screen boxes, faces and vertices.
+  t = Clock::now();
+  ListH H;
+  for (size_t c = 0; c < n; ++c)
+    if (valid[c] && role[c]) H.id.push_back(int64_t(c));
+  const size_t ns = H.id.size();
+  st.tested_cells = int64_t(ns);
+  H.b.resize(ns);
+  std::vector<int64_t> fbeg(ns + 1, 0), vbeg(ns + 1, 0);
+  for (size_t r = 0; r < ns; ++r) {
+    const CellShape& sh = cell_shape(m.type(size_t(H.id[r])));
+    fbeg[r + 1] = fbeg[r] + sh.n_faces;
+    vbeg[r + 1] = vbeg[r] + sh.n_points;
+  }
+  double zlo = std::numeric_limits<double>::infinity(), zhi = -zlo;
+  double gx0 = zlo, gx1 = -zlo, gy0 = zlo, gy1 = -zlo, ext = 0;
+  std::vector<Vec3> rv(static_cast<size_t>(vbeg[ns]));
+  for (size_t r = 0; r < ns; ++r) {
+    const size_t c = size_t(H.id[r]);
+    const int32_t* g = m.cell_points(c);
+    Box& B = H.b[r];
+    B.x0 = B.y0 = B.rear = std::numeric_limits<double>::infinity();
+    B.x1 = B.y1 = B.front = -B.x0;
+    for (int i = 0; i < m.cell_size(c); ++i) {
+      const Vec3& p = sp[size_t(g[i])];
+      rv[size_t(vbeg[r]) + size_t(i)] = p;
+      B.x0 = std::min(B.x0, p.x), B.x1 = std::max(B.x1, p.x);
+      B.y0 = std::min(B.y0, p.y), B.y1 = std::max(B.y1, p.y);
+      B.rear = std::min(B.rear, p.z), B.front = std::max(B.front, p.z);
+    }
+    zlo = std::min(zlo, B.rear), zhi = std::max(zhi, B.front);
+    gx0 = std::min(gx0, B.x0), gx1 = std::max(gx1, B.x1);
+    gy0 = std::min(gy0, B.y0), gy1 = std::max(gy1, B.y1);
+    ext += std::max(B.x1 - B.x0, B.y1 - B.y0);
+  }
+  std::vector<std::pair<int32_t, int32_t>> edges;  // (before, after), cell ids
+  if (ns > 0) {
+    const double scale = std::max({double(width), double(height), gx1 - gx0, gy1 - gy0, zhi - zlo});
+    const Tol tol{1e-9 * scale, 1e-9 * scale, 1e-8 * scale};
+    std::vector<Face> faces(static_cast<size_t>(fbeg[ns]));
+    pool.parallel_for(ns, 4096, [&](size_t b, size_t e, int) {
+      for (size_t r = b; r < e; ++r) make_faces(m, size_t(H.id[r]), sp, tol, faces.data() + fbeg[r]);
+    });
+    PairTester tester{m, sp, H, faces, fbeg, rv, vbeg, tol};
+    // Bins of the cells with a back-facing boundary face (the Qs).
+    Bins B;
+    {
+      double s = std::max(0.5 * ext / double(ns), 1e-12 * scale);
+      const double W = std::max(gx1 - gx0, s), Hh = std::max(gy1 - gy0, s);
+      while ((W / s + 1) * (Hh / s + 1) > 8.0 * double(ns) + 16) s *= 1.25;
+      B.ox = gx0, B.oy = gy0, B.inv = 1.0 / s;
+      B.nx = int(W / s) + 1, B.ny = int(Hh / s) + 1;
+    }
+    const size_t nb = size_t(B.nx) * size_t(B.ny);
+    st.bins = int64_t(nb);
+    B.start.assign(nb + 1, 0);
+    for (size_t r = 0; r < ns; ++r) H.b[r].bx0 = B.bx(H.b[r].x0), H.b[r].by0 = B.by(H.b[r].y0);
+    auto for_bins = [&](size_t r, auto&& fn) {
+      const int xa = B.bx(H.b[r].x0), xb = B.bx(H.b[r].x1), ya = B.by(H.b[r].y0), yb = B.by(H.b[r].y1);
+      for (int y = ya; y <= yb; ++y)
+        for (int x = xa; x <= xb; ++x) fn(size_t(y) * size_t(B.nx) + size_t(x), x, y);
+    };
+    for (size_t r = 0; r < ns; ++r)
+      if (role[size_t(H.id[r])] & 2) for_bins(r, [&](size_t bin, int, int) { ++B.start[bin + 1]; });
+    for (size_t k = 0; k < nb; ++k) B.start[k + 1] += B.start[k];
+    B.rank.resize(size_t(B.start[nb]));
+    {
+      std::vector<int64_t> fill(B.start.begin(), B.start.end() - 1);
+      for (size_t r = 0; r < ns; ++r)
+        if (role[size_t(H.id[r])] & 2)
+          for_bins(r, [&](size_t bin, int, int) { B.rank[size_t(fill[bin]++)] = int32_t(r); });
+    }
+    st.ms_bins = ms_since(t);
+
+    // 4. Every P with a front-facing boundary face against the Qs in its bins.
+    t = Clock::now();
+    const int nw = pool.size();
+    std::vector<std::vector<std::pair<int32_t, int32_t>>> wedges(static_cast<size_t>(nw));
+    std::vector<SortStats> tstats(static_cast<size_t>(nw));
+    pool.parallel_for(ns, 256, [&](size_t b, size_t e, int w) {
+      auto& E = wedges[size_t(w)];
+      SortStats& s = tstats[size_t(w)];
+      Poly P, Q;
+      for (size_t i = b; i < e; ++i) {
+        const int32_t p = int32_t(i);
+        const int32_t cp = int32_t(H.id[i]);
+        if (!(role[size_t(cp)] & 1)) continue;
+        tester.load(p, P);
+        const Box& bp = H.b[i];
+        const int xa = B.bx(bp.x0), ya = B.by(bp.y0);
+        for_bins(i, [&](size_t bin, int x, int y) {
+          for (int64_t j = B.start[bin]; j < B.start[bin + 1]; ++j) {
+            const int32_t q = B.rank[size_t(j)];
+            if (q == p) continue;
+            const Box& bq = H.b[size_t(q)];
+            // Count the pair once: in the first bin that P and Q share.
+            if (std::max(xa, bq.bx0) != x || std::max(ya, bq.by0) != y) continue;
+            const int32_t cq = int32_t(H.id[size_t(q)]);
+            // Q wholly behind P: Q is not entered in front of P's exit face.
+            if (!(bp.rear < bq.front - tol.z)) continue;
+            // P wholly behind Q: P goes first if their extents overlap.
+            if (!(bq.rear < bp.front - tol.z)) {
+              if (bp.x1 <= bq.x0 + tol.xy || bq.x1 <= bp.x0 + tol.xy || bp.y1 <= bq.y0 + tol.xy ||
+                  bq.y1 <= bp.y0 + tol.xy)
+                continue;
+              tester.load(q, Q);
+              if (!projections_overlap(P, Q, tol)) continue;
+              E.emplace_back(cp, cq);
+              ++s.z_edges;
+              continue;
+            }
+            ++s.candidate_pairs;
+            bool ql = false;
+            int which;
+            const Verdict v = tester.run(p, P, q, Q, ql, which);
+            // An edge only where the projections share area (so that some ray crosses
+            // both): a separating plane (tests 3, 4) or a touching edge orders any two
+            // cells, also two no ray crosses, and such an order can close a false cycle
+            // with the others (two cells sharing an edge are apart from both sides of
+            // the planes through it).
+            if (v != kFail) {
+              ++s.decided[which - 1];
+              if (v == kBehind && projections_overlap(P, Q, tol)) E.emplace_back(cp, cq), ++s.test_edges;
+              continue;
+            }
+            ++s.failed;
+            if (!projections_overlap(P, Q, tol)) continue;
+            ++s.reverse_tests;
+            bool pl = true;
+            const Verdict rv2 = tester.run(q, Q, p, P, pl, which);
+            if (rv2 == kSeparate) continue;
+            E.emplace_back(cq, cp), ++s.test_edges;  // Q behind P (or neither: a cycle)
+            if (rv2 == kFail) E.emplace_back(cp, cq), ++s.test_edges;
+          }
+        });
+      }
+    });
+    for (const auto& s : tstats) {
+      st.candidate_pairs += s.candidate_pairs;
+      st.failed += s.failed;
+      st.reverse_tests += s.reverse_tests;
+      st.z_edges += s.z_edges;
+      st.test_edges += s.test_edges;
+      for (int k = 0; k < 5; ++k) st.decided[k] += s.decided[k];
+    }
+    for (auto& E : wedges) edges.insert(edges.end(), E.begin(), E.end());
+    st.ms_tests = ms_since(t);
+  }
+
+  // 5. Topological sort (Kahn) of the shared-face edges and the tested pairs' edges.
+  t = Clock::now();
+  std::vector<int32_t> obeg(n + 1, 0), ibeg(n + 1, 0);
+  for (const auto& e : edges) ++obeg[size_t(e.first) + 1], ++ibeg[size_t(e.second) + 1];
+  for (size_t c = 0; c < n; ++c) obeg[c + 1] += obeg[c], ibeg[c + 1] += ibeg[c];
+  std::vector<int32_t> osucc(edges.size()), ipred(edges.size());
+  {
+    std::vector<int32_t> fo(obeg.begin(), obeg.end() - 1), fi(ibeg.begin(), ibeg.end() - 1);
+    for (const auto& e : edges) {
+      osucc[size_t(fo[size_t(e.first)]++)] = e.second;
+      ipred[size_t(fi[size_t(e.second)]++)] = e.first;
+      ++indeg[size_t(e.second)];
+    }
+  }
+  std::vector<uint8_t> emitted(n, 0), tagged(n, 0);
+  for (size_t c = 0; c < n; ++c) emitted[c] = !valid[c];
+  std::vector<int32_t> stack, path;
+  for (size_t c = n; c-- > 0;)
+    if (valid[c] && indeg[c] == 0) stack.push_back(int32_t(c));
+  auto release = [&](int32_t d) {
+    if (!emitted[size_t(d)] && --indeg[size_t(d)] == 0) stack.push_back(d);
+  };
+  auto emit = [&](int32_t c) {
+    emitted[size_t(c)] = 1;
+    out.push_back(c);
+    for (int32_t s = A.slot_begin[size_t(c)]; s < A.slot_begin[size_t(c) + 1]; ++s)
+      if (facing[size_t(s)] == kFront) release(A.nbr[size_t(s)]);
+    for (int32_t k = obeg[size_t(c)]; k < obeg[size_t(c) + 1]; ++k) release(osucc[size_t(k)]);
+  };
+  auto front_z = [&](int32_t c) {
+    double z = -std::numeric_limits<double>::infinity();
+    const int32_t* g = m.cell_points(size_t(c));
+    for (int i = 0; i < m.cell_size(size_t(c)); ++i) z = std::max(z, sp[size_t(g[i])].z);
+    return z;
+  };
+  auto unemitted_pred = [&](int32_t c) -> int32_t {
+    for (int32_t s = A.slot_begin[size_t(c)]; s < A.slot_begin[size_t(c) + 1]; ++s)
+      if (facing[size_t(s)] == kBack) {
+        const int32_t d = A.nbr[size_t(s)];
+        if (!emitted[size_t(d)]) return d;
+      }
+    for (int32_t k = ibeg[size_t(c)]; k < ibeg[size_t(c) + 1]; ++k)
+      if (!emitted[size_t(ipred[size_t(k)])]) return ipred[size_t(k)];
+    return -1;
+  };
+  size_t scan = 0;
+  while (out.size() < n) {
+    while (!stack.empty()) {
+      const int32_t c = stack.back();
+      stack.pop_back();
+      if (!emitted[size_t(c)]) emit(c);
+    }
+    if (out.size() >= n) break;
+    // Stalled: every cell left waits for another. Walk to predecessors, tagging, until
+    // a tagged cell comes back: a cycle; render first the one of the two whose
+    // front-most Z is farther from the eye.
+    while (emitted[scan]) ++scan;
+    int32_t cur = int32_t(scan);
+    path.assign(1, cur);
+    tagged[size_t(cur)] = 1;
+    for (;;) {
+      const int32_t q = unemitted_pred(cur);
+      if (q < 0) {  // cannot happen (indeg counts the predecessors left); be safe
+        emit(cur);
+        break;
+      }
+      if (tagged[size_t(q)]) {
+        ++st.cycles;
+        emit(front_z(q) < front_z(cur) ? q : cur);
+        break;
+      }
+      tagged[size_t(q)] = 1;
+      ++st.moved;
+      path.push_back(q);
+      cur = q;
+    }
+    for (int32_t c : path) tagged[size_t(c)] = 0;
+  }
+  st.ms_walk = ms_since(t);
+  st.ms_total = ms_since(t_start);
+  if (out.size() != n) throw std::logic_error("visibility_sort lost cells");
+  return out;
+}
+
+}  // namespace
+
+std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st,
+                                     int width, int height, SortMethod method) {
+  st = SortStats{};
+  camera.validate();
+  if (m.n_cells() == 0) return {};
+  if (method == SortMethod::NNS) return nns_sort(m, camera, pool, st, width, height);
+  const auto t = Clock::now();
+  const FaceAdjacency& A = m.adjacency();
+  const double ms_adj = ms_since(t);
+  if (method == SortMethod::Auto && 2 * A.boundary_cells > int64_t(m.n_cells()))
+    return nns_sort(m, camera, pool, st, width, height);
+  auto ids = adjacency_sort(m, camera, pool, st, width, height);
+  st.ms_adjacency = ms_adj > 0.5 * A.ms_build ? A.ms_build : 0.0;
+  st.ms_total += ms_adj;
+  return ids;
 }
 
 }  // namespace cube3::mesh
