@@ -1,5 +1,7 @@
-"""The render pool's order: interactive frames before unary renders and still frames, first
-come first served within a priority; a stream's queued job renders the newest view."""
+"""The render pool's order: interactive frames before unary renders and still frames (with
+aging, so steering cannot starve them), first come first served within a priority; a
+stream's queued job renders the newest view. The pool's clock is a fake: no wall-clock
+assertions."""
 from __future__ import annotations
 
 import asyncio
@@ -12,9 +14,17 @@ from cube3_server import rendering as R
 from cube3_server.params import View
 
 
+class FakeClock:
+    def __init__(self):
+        self.t = 1000.0
+
+    def __call__(self):
+        return self.t
+
+
 def test_priority_pool_runs_interactive_first_then_in_arrival_order():
     async def main():
-        pool = R.PriorityPool(1, "test")
+        pool = R.PriorityPool(1, "test", clock=FakeClock())
         gate, started = threading.Event(), threading.Event()
         ran = []
         blocker = pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
@@ -31,9 +41,36 @@ def test_priority_pool_runs_interactive_first_then_in_arrival_order():
     asyncio.run(main())
 
 
+def test_priority_pool_ages_waiting_jobs_past_later_interactive_ones():
+    """A unary render waiting longer than its slack goes before steering frames that came
+    after its deadline; a still frame likewise after its (longer) slack."""
+    async def main():
+        clock = FakeClock()
+        pool = R.PriorityPool(1, "test", clock=clock)
+        gate, started = threading.Event(), threading.Event()
+        ran = []
+        blocker = pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
+        await asyncio.to_thread(started.wait)
+        futs = [pool.submit(R.STILL, ran.append, "still"), pool.submit(R.NORMAL, ran.append, "unary")]
+        clock.t += R.SLACK_S[R.NORMAL] / 2
+        futs.append(pool.submit(R.INTERACTIVE, ran.append, "steer-early"))   # before unary's deadline
+        clock.t += R.SLACK_S[R.NORMAL]
+        futs.append(pool.submit(R.INTERACTIVE, ran.append, "steer-late"))    # after unary's deadline
+        clock.t += R.SLACK_S[R.STILL]
+        futs.append(pool.submit(R.INTERACTIVE, ran.append, "steer-latest"))  # after still's deadline
+        assert pool.pending() == [R.INTERACTIVE, R.NORMAL, R.INTERACTIVE, R.STILL, R.INTERACTIVE]
+        gate.set()
+        await blocker
+        await asyncio.gather(*futs)
+        assert ran == ["steer-early", "unary", "steer-late", "still", "steer-latest"]
+        pool.shutdown()
+
+    asyncio.run(main())
+
+
 def test_priority_pool_passes_exceptions_and_skips_cancelled_jobs():
     async def main():
-        pool = R.PriorityPool(1, "test")
+        pool = R.PriorityPool(1, "test", clock=FakeClock())
         gate, started = threading.Event(), threading.Event()
         ran = []
         blocker = pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
@@ -98,7 +135,7 @@ def test_interactive_lane_takes_steering_frames_only():
     """With the one worker busy (a still frame), a steering frame runs on the lane at once;
     a still or unary job waits for the worker."""
     async def main():
-        pool = R.PriorityPool(1, "test", lanes=1)
+        pool = R.PriorityPool(1, "test", lanes=1, clock=FakeClock())
         gate, started = threading.Event(), threading.Event()
         ran = []
         blocker = pool.submit(R.STILL, lambda: (started.set(), gate.wait()))

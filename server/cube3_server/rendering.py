@@ -1,14 +1,15 @@
 """The render worker pool: device renders (which release the GIL) and encoding, off the event loop.
 
-The pool's queue is ordered by priority, then arrival: INTERACTIVE frames (a viewer is
-steering) go before unary renders and full-quality STILL frames, so a camera update does
-not wait behind other viewers' refinement frames. A stream's job reads the newest view
+The pool's queue is ordered by priority with aging: INTERACTIVE frames (a viewer is
+steering) go before unary renders and full-quality STILL frames queued up to 50 / 100 ms
+earlier, so a camera update does not wait behind other viewers' refinement frames, and
+steering cannot starve the rest. A stream's job reads the newest view
 when a worker takes it (latest wins in the queue too, not only on the wire).
 """
 from __future__ import annotations
 
 import asyncio
-import heapq
+import collections
 import itertools
 import os
 import threading
@@ -64,14 +65,23 @@ class Rendered:
 INTERACTIVE, NORMAL, STILL = 0, 1, 2
 
 
-class PriorityPool:
-    """`workers` threads taking jobs by (priority, arrival), plus `lanes` threads that take
-    only INTERACTIVE jobs: a steering frame then starts while every worker is busy with a
-    still frame or a unary render (which cannot be interrupted), instead of waiting for one.
-    Results go to asyncio futures."""
+# How long a job of each priority may be overtaken by later jobs of a higher priority: the
+# queue serves the earliest (arrival + slack) first. Steering frames go first, yet viewers
+# that steer without pause cannot starve unary renders or still frames (a strict priority
+# did: 8 steering viewers cut a soak's Render calls from ~195 to 38 per second).
+SLACK_S = {INTERACTIVE: 0.0, NORMAL: 0.05, STILL: 0.1}
 
-    def __init__(self, workers: int, name: str, lanes: int = 0):
-        self._heap: list = []
+
+class PriorityPool:
+    """`workers` threads taking jobs by deadline (arrival + SLACK_S of the job's priority;
+    arrival order within a priority), plus `lanes` threads that take only INTERACTIVE jobs: a
+    steering frame then starts while every worker is busy with a still frame or a unary render
+    (which cannot be interrupted), instead of waiting for one. Results go to asyncio futures.
+    `clock` is for tests."""
+
+    def __init__(self, workers: int, name: str, lanes: int = 0, clock=time.monotonic):
+        self._queues: dict[int, collections.deque] = {p: collections.deque() for p in SLACK_S}
+        self._clock = clock
         self._seq = itertools.count()
         self._cv = threading.Condition()
         self._closed = False
@@ -88,24 +98,32 @@ class PriorityPool:
         with self._cv:
             if self._closed:
                 raise RuntimeError("the render pool is shut down")
-            heapq.heappush(self._heap, (priority, next(self._seq), fn, args, fut, loop))
+            self._queues[priority].append((self._clock() + SLACK_S[priority], next(self._seq), fn, args, fut, loop))
             self._cv.notify_all()
         return fut
 
     def pending(self) -> list[int]:
-        """Priorities of the queued jobs, in the order they will run (for tests and stats)."""
+        """Priorities of the queued jobs, in the order a worker would take them (for tests)."""
         with self._cv:
-            return [item[0] for item in sorted(self._heap)]
+            return [p for _, _, p in sorted((job[0], job[1], p) for p, q in self._queues.items() for job in q)]
+
+    def _next_locked(self, interactive_only: bool):
+        if interactive_only:
+            q = self._queues[INTERACTIVE]
+            return q.popleft() if q else None
+        heads = [q for q in self._queues.values() if q]
+        if not heads:
+            return None
+        return min(heads, key=lambda q: q[0][:2]).popleft()
 
     def _work(self, interactive_only: bool) -> None:
         while True:
             with self._cv:
-                while not self._closed and not (self._heap and (not interactive_only
-                                                                or self._heap[0][0] == INTERACTIVE)):
+                while not self._closed and (job := self._next_locked(interactive_only)) is None:
                     self._cv.wait()
                 if self._closed:
                     return
-                _, _, fn, args, fut, loop = heapq.heappop(self._heap)
+            _, _, fn, args, fut, loop = job
             if fut.cancelled():
                 continue
             try:
@@ -120,10 +138,12 @@ class PriorityPool:
     def shutdown(self) -> None:
         with self._cv:
             self._closed = True
-            jobs, self._heap = self._heap, []
+            jobs = [job for q in self._queues.values() for job in q]
+            for q in self._queues.values():
+                q.clear()
             self._cv.notify_all()
-        for item in jobs:
-            fut, loop = item[4], item[5]
+        for job in jobs:
+            fut, loop = job[4], job[5]
             try:
                 loop.call_soon_threadsafe(fut.cancel)
             except RuntimeError:
