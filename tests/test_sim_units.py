@@ -176,3 +176,46 @@ def test_sim_degenerate_volumes_and_eye_inside():
     assert psnr(img, render_reference(data, inside, 20, 16)) >= 40.0  # measured about 68 dB
     away = Camera(position=(40, 40, 40), focal_point=(80, 80, 80))
     assert not dev.render(vol, away, 8, 8).any() and dev.stats()["rays"] == 0
+
+
+@pytest.mark.parametrize("case", ["parallel", "perspective", "fan", "shaded26"])
+def test_sim_threads_give_the_same_image_and_counters(case):
+    """The PRPs of a frame run in spans on the device's threads (each span its own CFB port,
+    Fast Bus, averager, 2DSB and cone; the gradient stencil's neighbour PRPs fetched again
+    but counted once): 1, 2 and 3 threads give the same image, bit for bit, and the same
+    counters."""
+    rng = np.random.default_rng()
+    if case == "fan":  # diverging fan: averaged beams
+        shape = tuple(int(v) for v in rng.integers(36, 48, size=3))
+    else:
+        shape = tuple(int(v) for v in rng.integers(8, 20, size=3))
+    data = (rng.random(shape) * 65535).astype(np.uint16)
+    tf = TransferFunction(color=[(0, 0.1, 0.2, 0.9), (0.5, 0.9, 0.4, 0.1), (1, 1, 1, 0.8)],
+                          opacity=[(0, 0), (0.4, 0.2), (1, 0.7)])
+    kw = dict(mode=str(rng.choice(["composite", "mip", "xray", "first_opaque"])), transfer_function=tf)
+    if case == "shaded26":
+        kw.update(mode="composite", shading=True, gradient="26")
+    out = []
+    for threads in (1, 2, 3):
+        dev = Device(engine="sim", threads=threads)
+        vol = dev.load_volume(data, scalar_range=(0, 65535))
+        if case == "fan":
+            ext = np.array(shape[::-1], float)
+            d = rng.normal(size=3) if threads == 1 else d
+            d /= np.linalg.norm(d)
+            cam = Camera(position=tuple(0.5 * ext + 0.65 * np.linalg.norm(ext) * d), focal_point=tuple(0.5 * ext),
+                         view_up=(0, 0, 1) if abs(d[2]) < 0.9 else (1, 0, 0), view_angle=75)
+            w, h = 7, 6
+        else:
+            if threads == 1:
+                az, el = float(rng.uniform(0, 360)), float(rng.uniform(-80, 80))
+            cam = Camera.framing(vol.bounds, azimuth=az, elevation=el, parallel=case == "parallel")
+            w, h = 40, 32
+        img = dev.render(vol, cam, w, h, **kw)
+        out.append((img, dev.stats()))
+    for img, st in out[1:]:
+        np.testing.assert_array_equal(img, out[0][0])
+        assert st == out[0][1]
+    if case == "fan":
+        assert out[0][1]["max_averaging_factor"] >= 2
+    assert out[0][0][..., 3].max() > 0

@@ -13,6 +13,7 @@ namespace {
 
 class SimEngine final : public Engine {
  public:
+  explicit SimEngine(ThreadPool& pool) : pool_(pool) {}
   const char* name() const override { return "sim"; }
   void render(const VolumeData& vol, const RenderRequest& req, float* rgba, Counters& counters) override {
     // The CFB is loaded once per committed volume state (the host's volume download).
@@ -21,11 +22,12 @@ class SimEngine final : public Engine {
       version_ = vol.version;
       storage_ = vol.storage.get();
     }
-    sim::render_frame(*cfb_, vol.desc, req, rgba, counters);
+    sim::render_frame(*cfb_, vol.desc, req, rgba, counters, &pool_);
     counters["cfb_modules"] = double(cfb_->modules());
   }
 
  private:
+  ThreadPool& pool_;  // the PRP spans of a frame run on the device's threads
   std::unique_ptr<sim::CFB> cfb_;
   uint64_t version_ = 0;
   const void* storage_ = nullptr;
@@ -33,6 +35,6 @@ class SimEngine final : public Engine {
 
 }  // namespace
 
-std::unique_ptr<Engine> make_sim_engine(ThreadPool&) { return std::make_unique<SimEngine>(); }
+std::unique_ptr<Engine> make_sim_engine(ThreadPool& pool) { return std::make_unique<SimEngine>(pool); }
 
 }  // namespace cube3

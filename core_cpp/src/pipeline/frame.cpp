@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "cube3/camera.hpp"
+#include "cube3/thread_pool.hpp"
 #include "pipeline/abc_shader.hpp"
 #include "pipeline/beam_averager.hpp"
 #include "pipeline/cone.hpp"
@@ -42,8 +43,29 @@ struct PrpSamples {
   std::vector<uint16_t> w;
 };
 
+// What one worker's hardware counted: the CFB port, the Fast Bus, the averager and the
+// PRP / TRILIN tallies. Differences of two readings give what a span of work counted.
+struct Tally {
+  uint64_t cfb_beams = 0, cfb_voxels = 0, bus_beams = 0, bus_words = 0, bus_slices = 0, averaged = 0, inputs = 0,
+           prps = 0, trilin = 0;
+  Tally& operator+=(const Tally& o) {
+    cfb_beams += o.cfb_beams, cfb_voxels += o.cfb_voxels, bus_beams += o.bus_beams, bus_words += o.bus_words;
+    bus_slices += o.bus_slices, averaged += o.averaged, inputs += o.inputs, prps += o.prps, trilin += o.trilin;
+    return *this;
+  }
+  Tally operator-(const Tally& o) const {
+    Tally t;
+    t.cfb_beams = cfb_beams - o.cfb_beams, t.cfb_voxels = cfb_voxels - o.cfb_voxels;
+    t.bus_beams = bus_beams - o.bus_beams, t.bus_words = bus_words - o.bus_words;
+    t.bus_slices = bus_slices - o.bus_slices, t.averaged = averaged - o.averaged, t.inputs = inputs - o.inputs;
+    t.prps = prps - o.prps, t.trilin = trilin - o.trilin;
+    return t;
+  }
+};
+
 struct Pipeline {
-  CFB& cfb;
+  const CFB& cfb;
+  CFB::Port& port;
   const VolumeDesc& desc;
   const RenderParams& P;
   const RaySet& rs;
@@ -56,13 +78,24 @@ struct Pipeline {
   RayProjectionCone& cone;
   int dims[3];
   int n;
-  std::vector<RayGeo> geo{};  // [beta * na + alpha]
+  const std::vector<RayGeo>& geo;  // [beta * na + alpha], shared by the workers
   std::vector<std::unique_ptr<SkewedBuffer>> planes{};
   std::deque<PrpSamples> window{};
   int sa = 1, sk = 1;
   bool need_grad = false;
   uint64_t trilin_samples = 0, leaf_samples = 0, rays = 0, prps = 0;
   int max_k = 1;  // largest averaging factor used
+  Tally halo{};   // what the fetches of other workers' PRPs counted (not this worker's share)
+
+  Tally tally() const {
+    Tally t;
+    t.cfb_beams = port.beams, t.cfb_voxels = port.voxels, t.bus_beams = bus.beams(), t.bus_words = bus.transfers();
+    t.bus_slices = bus.time_slices(), t.averaged = averager.averaged_beams(), t.inputs = averager.input_beams();
+    t.prps = prps, t.trilin = trilin_samples;
+    return t;
+  }
+  // What this worker counted for its own PRPs.
+  Tally own() const { return tally() - halo; }
 
   const RayGeo& ray(int alpha, int beta) const {
     alpha = std::clamp(alpha, 0, rs.na - 1), beta = std::clamp(beta, 0, rs.nb - 1);
@@ -104,7 +137,14 @@ struct Pipeline {
   }
 
   // CFB -> Fast Bus -> 2DSB -> TRILIN for all lattice rays of PRP beta.
-  void fetch_prp(int beta) {
+  // A PRP fetched only as the gradient stencil's neighbour of another worker's PRPs
+  // (counted = false) is fetched again, counted, by its owner.
+  void fetch_prp(int beta, bool counted = true) {
+    const Tally before = tally();
+    fetch_prp_counted(beta);
+    if (!counted) halo += tally() - before;
+  }
+  void fetch_prp_counted(int beta) {
     PrpSamples s;
     s.beta = beta;
     int klo, khi;
@@ -183,14 +223,14 @@ struct Pipeline {
           const int k = kf[c];
           if (k == 1) {
             coord[B] = b;
-            cfb.fetch_beam(A, coord[o1], coord[o2], beam.data());
+            cfb.fetch_beam(port, A, coord[o1], coord[o2], beam.data());
             bus.transfer(beam.data(), dims[A], (b + c) % n, *planes[b - bmin[c]], c, shift[c]);
             continue;
           }
           averager.begin(k, dims[A]);
           for (int bb = b * k; bb < std::min(b * k + k, dims[B]); ++bb) {
             coord[B] = bb;
-            cfb.fetch_beam(A, coord[o1], coord[o2], beam.data());
+            cfb.fetch_beam(port, A, coord[o1], coord[o2], beam.data());
             bus.carry(beam.data(), dims[A], (bb + c) % n, c);
             averager.add(beam.data());
           }
@@ -361,7 +401,8 @@ struct Pipeline {
 
 }  // namespace
 
-void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, float* rgba, Counters& counters) {
+void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, float* rgba, Counters& counters,
+                  ThreadPool* pool) {
   const auto& P = req.params;
   const int W = req.width, H = req.height;
   std::fill(rgba, rgba + size_t(W) * H * 4, 0.f);
@@ -373,32 +414,26 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
   const ClassifyLUT lut(P.tf, off, scale, dt);
   std::unique_ptr<LightLUT> light;
   if (P.shading.enabled) light = std::make_unique<LightLUT>(P.shading);
-  FastBus bus(cfb.modules(), 16);
-  BeamAverager averager;
-  RayProjectionCone cone(cfb.modules());
   CameraRays cam(req.camera, W, H);
   cfb.reset_counters();
-  uint64_t trilin_samples = 0, leaf_samples = 0, rays = 0, prps = 0, lattice_rays = 0;
-  int max_k = 1;
+  uint64_t leaf_samples = 0, rays = 0, lattice_rays = 0, vcu_ops = 0;
+  Tally total;
+  int max_k = 1, channels = FastBus(cfb.modules(), 16).channels();
   double hsum = 0;
+  const bool need_grad = lut.has2d() || (light && (P.mode == Mode::Composite || P.mode == Mode::FirstOpaque));
+  const int sk = std::max(1, int(std::lround(std::min({desc.spacing.x, desc.spacing.y, desc.spacing.z}) / dt)));
   for (const auto& rs : sets) {
-    Pipeline pl{cfb, desc, P, rs, trilin, lut, light.get(), -1.0 * cam.direction(), bus, averager, cone,
-                {desc.nx, desc.ny, desc.nz}, cfb.modules()};
-    pl.lut_gradient_max = P.tf.gradient_max;
-    pl.need_grad = lut.has2d() || (light && (P.mode == Mode::Composite || P.mode == Mode::FirstOpaque));
     // Gradient stencil: neighbouring lattice rays about one voxel apart where the rays
     // are widest (a fan's far face; with averaging there, the next ray).
-    pl.sa = std::max(1, int(std::lround(1.0 / rs.ray_spacing(rs.c_far))));
-    pl.sk = std::max(1, int(std::lround(std::min({desc.spacing.x, desc.spacing.y, desc.spacing.z}) / dt)));
-    if (!pl.need_grad) pl.sa = 0;
+    const int sa = need_grad ? std::max(1, int(std::lround(1.0 / rs.ray_spacing(rs.c_far)))) : 0;
     // View registers of every lattice ray: world ray, base-plane t and sample range.
     const Vec3 lo = desc.origin;
     const Vec3 hi{desc.origin.x + desc.spacing.x * (desc.nx - 1), desc.origin.y + desc.spacing.y * (desc.ny - 1),
                   desc.origin.z + desc.spacing.z * (desc.nz - 1)};
-    pl.geo.resize(size_t(rs.na) * rs.nb);
+    std::vector<RayGeo> geo(size_t(rs.na) * rs.nb);
     for (int b = 0; b < rs.nb; ++b)
       for (int a = 0; a < rs.na; ++a) {
-        RayGeo& g = pl.geo[size_t(b) * rs.na + a];
+        RayGeo& g = geo[size_t(b) * rs.na + a];
         double tb;
         const Ray r = rs.world_ray(a, b, tb);
         g.o = r.origin, g.d = r.dir, g.tb = tb;
@@ -413,14 +448,52 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
         g.khi = int(std::floor((t1 - t0) / dt + 1e-9));
       }
     std::vector<float> lattice(size_t(rs.na) * rs.nb * 6, 0.f);  // rgba, hit flag, path length
-    const int lead = pl.sa;
-    for (int b = 0; b < std::min(lead, rs.nb); ++b) pl.fetch_prp(b);
-    for (int b = 0; b < rs.nb; ++b) {
-      if (b + lead < rs.nb) pl.fetch_prp(b + lead);
-      pl.project_prp(b, lattice.data());
+    // The PRPs are split into contiguous spans, one per worker, each with its own CFB
+    // port, Fast Bus, averager, 2DSB planes and cone (several Cube-3 pipelines side by
+    // side). A span also fetches the sa PRPs either side of it that its gradients need,
+    // without counting them (their owners count them), so the image and every counter
+    // are the same for any number of threads.
+    struct Worker {
+      CFB::Port port;
+      FastBus bus;
+      BeamAverager averager;
+      RayProjectionCone cone;
+      Tally own;
+      uint64_t leaf_samples = 0, rays = 0;
+      int max_k = 1;
+    };
+    const int spans = std::max(1, std::min(pool ? pool->size() : 1, rs.nb));
+    std::vector<std::unique_ptr<Worker>> workers(static_cast<size_t>(spans));
+    auto run_span = [&](size_t j) {
+      auto w = std::make_unique<Worker>(Worker{CFB::Port{}, FastBus(cfb.modules(), 16), BeamAverager{},
+                                               RayProjectionCone(cfb.modules()), Tally{}, 0, 0, 1});
+      Pipeline pl{cfb, w->port, desc, P, rs, trilin, lut, light.get(), -1.0 * cam.direction(), w->bus, w->averager,
+                  w->cone, {desc.nx, desc.ny, desc.nz}, cfb.modules(), geo};
+      pl.lut_gradient_max = P.tf.gradient_max;
+      pl.need_grad = need_grad;
+      pl.sa = sa, pl.sk = sk;
+      const int b0 = int(size_t(rs.nb) * j / spans), b1 = int(size_t(rs.nb) * (j + 1) / spans);
+      const int lead = pl.sa;
+      for (int b = std::max(0, b0 - lead); b < std::min(rs.nb, b0 + lead); ++b) pl.fetch_prp(b, b >= b0 && b < b1);
+      for (int b = b0; b < b1; ++b) {
+        if (b + lead < rs.nb) pl.fetch_prp(b + lead, b + lead < b1);
+        pl.project_prp(b, lattice.data());
+      }
+      w->own = pl.own();
+      w->leaf_samples = pl.leaf_samples, w->rays = pl.rays, w->max_k = pl.max_k;
+      workers[j] = std::move(w);
+    };
+    if (spans > 1)
+      pool->parallel_for(size_t(spans), 1, [&](size_t b, size_t e, int) {
+        for (size_t j = b; j < e; ++j) run_span(j);
+      });
+    else
+      run_span(0);
+    for (const auto& w : workers) {
+      total += w->own;
+      leaf_samples += w->leaf_samples, rays += w->rays, vcu_ops += w->cone.vcu_operations();
+      max_k = std::max(max_k, w->max_k);
     }
-    max_k = std::max(max_k, pl.max_k);
-    trilin_samples += pl.trilin_samples, leaf_samples += pl.leaf_samples, rays += pl.rays, prps += pl.prps;
     lattice_rays += uint64_t(rs.na) * rs.nb;
     hsum += rs.h;
     // 2D transformation: each pixel's ray crossing on the base plane, bilinear over the
@@ -458,23 +531,23 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
   counters["ray_sets"] = double(sets.size());
   counters["lattice_rays"] = double(lattice_rays);
   counters["lattice_spacing"] = sets.empty() ? 0.0 : hsum / sets.size();
-  counters["prps"] = double(prps);
-  counters["beams_fetched"] = double(cfb.beams_fetched());
-  counters["voxels_fetched"] = double(cfb.voxels_fetched());
-  counters["bus_transfers"] = double(bus.transfers());
-  counters["bus_time_slices"] = double(bus.time_slices());
-  counters["bus_channels"] = double(bus.channels());
+  counters["prps"] = double(total.prps);
+  counters["beams_fetched"] = double(total.cfb_beams);
+  counters["voxels_fetched"] = double(total.cfb_voxels);
+  counters["bus_transfers"] = double(total.bus_words);
+  counters["bus_time_slices"] = double(total.bus_slices);
+  counters["bus_channels"] = double(channels);
   // Perspective fans [§3.2]: beams written by the averager, the CFB beams that went into
   // them (each also counted in beams_fetched and the bus figures), the largest factor.
-  counters["averaged_beams"] = double(averager.averaged_beams());
-  counters["beams_averaged"] = double(averager.input_beams());
+  counters["averaged_beams"] = double(total.averaged);
+  counters["beams_averaged"] = double(total.inputs);
   counters["max_averaging_factor"] = double(max_k);
-  counters["trilin_samples"] = double(trilin_samples);
+  counters["trilin_samples"] = double(total.trilin);
   counters["samples"] = double(leaf_samples);
   counters["rays"] = double(rays);
-  counters["vcu_operations"] = double(cone.vcu_operations());
+  counters["vcu_operations"] = double(vcu_ops);
   // The paper's frame-rate model (§4): the pipeline is bus bound, one bus clock per time slice.
-  counters["bus_clock_hz_for_30fps"] = double(bus.time_slices()) * 30.0;
+  counters["bus_clock_hz_for_30fps"] = double(total.bus_slices) * 30.0;
 }
 
 }  // namespace cube3::sim

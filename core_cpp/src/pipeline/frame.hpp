@@ -8,12 +8,16 @@
 #pragma once
 
 #include "cube3/engine.hpp"
+#include "cube3/thread_pool.hpp"
 #include "volume/cfb.hpp"
 
 namespace cube3::sim {
 
 // Renders one frame from the CFB into rgba (height * width * 4, premultiplied, row 0
-// at the top) and fills `counters`.
-void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, float* rgba, Counters& counters);
+// at the top) and fills `counters`. With a pool, the PRPs of each ray set are split
+// into contiguous spans rendered side by side; image and counters do not depend on
+// the number of threads.
+void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, float* rgba, Counters& counters,
+                  ThreadPool* pool = nullptr);
 
 }  // namespace cube3::sim

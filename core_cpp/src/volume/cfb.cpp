@@ -30,7 +30,6 @@ CFB::CFB(const VolumeData& v, int m) {
     scale_ = hi > lo ? (hi - lo) / 65535.0 : 1.0;
   }
   mem_.assign(n_, std::vector<uint16_t>(size_t(dims_[lo_]) * dims_[hi_], 0));
-  stamp_.assign(n_, 0);
   for (int z = 0; z < d.nz; ++z)
     for (int y = 0; y < d.ny; ++y)
       for (int x = 0; x < d.nx; ++x) {
@@ -45,25 +44,30 @@ CFB::CFB(const VolumeData& v, int m) {
 }
 
 void CFB::fetch_beam(int axis, int p, int q, uint16_t* out, int* modules_out) {
+  fetch_beam(own_, axis, p, q, out, modules_out);
+}
+
+void CFB::fetch_beam(Port& port, int axis, int p, int q, uint16_t* out, int* modules_out) const {
   if (axis < 0 || axis > 2) throw std::invalid_argument("CFB::fetch_beam: axis = " + std::to_string(axis));
   const int o1 = axis == 0 ? 1 : 0, o2 = axis == 2 ? 1 : 2;
   if (p < 0 || p >= dims_[o1] || q < 0 || q >= dims_[o2])
     throw std::invalid_argument("CFB::fetch_beam: beam (" + std::to_string(p) + ", " + std::to_string(q) +
                                 ") outside the volume");
-  ++beams_;
-  if (++access_ == 0) std::fill(stamp_.begin(), stamp_.end(), 0), access_ = 1;
-  const uint32_t tag = access_;
+  if (port.stamp.size() != size_t(n_)) port.stamp.assign(size_t(n_), 0), port.access = 0;
+  ++port.beams;
+  if (++port.access == 0) std::fill(port.stamp.begin(), port.stamp.end(), 0), port.access = 1;
+  const uint32_t tag = port.access;
   int c[3];
   c[o1] = p, c[o2] = q;
   for (int t = 0; t < dims_[axis]; ++t) {
     c[axis] = t;
     const int k = module_of(c[0], c[1], c[2], n_);
-    if (stamp_[k] == tag) throw std::logic_error("CFB: module conflict in one beam access");
-    stamp_[k] = tag;
+    if (port.stamp[k] == tag) throw std::logic_error("CFB: module conflict in one beam access");
+    port.stamp[k] = tag;
     out[t] = mem_[k][address(c[0], c[1], c[2])];
     if (modules_out) modules_out[t] = k;
   }
-  voxels_ += uint64_t(dims_[axis]);
+  port.voxels += uint64_t(dims_[axis]);
 }
 
 }  // namespace cube3::sim

@@ -53,9 +53,19 @@ class CFB {
   // of the beam would come from one module (cannot happen for the skewing above).
   void fetch_beam(int axis, int p, int q, uint16_t* out, int* modules_out = nullptr);
 
-  uint64_t beams_fetched() const { return beams_; }
-  uint64_t voxels_fetched() const { return voxels_; }
-  void reset_counters() { beams_ = voxels_ = 0; }
+  // A read port: the per-access conflict bookkeeping and the counters of one reader,
+  // so that several PRP pipelines (the simulation's threads) read the modules at once.
+  struct Port {
+    std::vector<uint32_t> stamp;  // per module: last access that used it
+    uint32_t access = 0;          // access tag, never reset with the counters
+    uint64_t beams = 0, voxels = 0;
+  };
+  // fetch_beam through `port` (its counters, not the CFB's own).
+  void fetch_beam(Port& port, int axis, int p, int q, uint16_t* out, int* modules_out = nullptr) const;
+
+  uint64_t beams_fetched() const { return own_.beams; }
+  uint64_t voxels_fetched() const { return own_.voxels; }
+  void reset_counters() { own_.beams = own_.voxels = 0; }
 
  private:
   int n_;
@@ -63,9 +73,7 @@ class CFB {
   int lo_ = 0, hi_ = 1;  // the address axes (the longest axis is left out)
   double offset_ = 0, scale_ = 1;
   std::vector<std::vector<uint16_t>> mem_;  // mem_[module][address]
-  std::vector<uint32_t> stamp_;             // per module: last access that used it (conflict check)
-  uint32_t access_ = 0;                     // access tag, never reset with the counters
-  uint64_t beams_ = 0, voxels_ = 0;
+  Port own_;                                // the port of fetch_beam without one
 };
 
 }  // namespace cube3::sim
