@@ -4,7 +4,10 @@ Both run in this process on the same volume, view, transfer function, sample dis
 and image size (VTK offscreen through pyvista, with automatic sample-distance adjustment
 off, so both sample the whole image every frame). Per row it prints the median ms per
 frame over the orbit views, fps, our speed-up over VTK and the PSNR between the two
-images (RGB, premultiplied over black). A scaling table shows how our cost grows with
+images (RGB, premultiplied over black), and 'ref dB', the PSNR (RGBA) of ours against the
+float64 reference (cube3.reference, docs/conventions.md) on the first view at a small image
+(--ref-size, default 64^2; the reference is the correctness anchor, VTK's images differ from
+it by design: its own sampling, gradient and opacity correction). A scaling table shows how our cost grows with
 volume size, image size and threads; a 4D-update row times writing one slab of 16
 cross-sections then rendering. JSON goes to bench/results/.
 
@@ -25,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from cube3 import Camera, Device, TransferFunction
-from cube3.reference import psnr
+from cube3 import reference
+from cube3.reference import psnr, render_reference
 
 MODES = ("composite", "shaded", "mip", "minip", "xray")
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -161,6 +165,40 @@ class VtkRenderer:
         self.pl.close()
 
 
+# ----------------------------------------------------------------------------- reference
+class _Normalised:
+    """(v - lo) / (hi - lo) in float64 for the voxels indexed, without a float64 copy of the volume."""
+
+    def __init__(self, data, lo, hi):
+        self.data, self.lo, self.scale = data, float(lo), 1.0 / (float(hi) - float(lo))
+
+    def __getitem__(self, idx):
+        return (self.data[idx].astype(np.float64) - self.lo) * self.scale
+
+
+class _LazyField(reference.Field):
+    """cube3.reference.Field with the same arithmetic per sample, but converting only the voxels
+    a sample reads (the reference's float64 copy of a 512^3 volume is 1 GB)."""
+
+    def __init__(self, data, spacing, origin, lo, hi):
+        super().__init__(np.zeros((1, 1, 1), data.dtype), spacing, origin, lo, hi)
+        self.u = _Normalised(data, lo, hi)
+        self.n = np.array(data.shape[::-1])
+
+
+def psnr_vs_reference(dev, vol, data, spacing, origin, cam, size, kw, dt):
+    """PSNR (RGBA) of ours against the float64 reference (cube3.reference) at a size x size image."""
+    img = dev.render(vol, cam, size, size, **kw)
+    field = reference.Field
+    reference.Field = _LazyField
+    try:
+        ref = render_reference(data, cam, size, size, spacing=spacing, origin=origin, scalar_range=vol.scalar_range,
+                               sample_distance=dt, **kw)
+    finally:
+        reference.Field = field
+    return psnr(img, ref)
+
+
 # ----------------------------------------------------------------------------- runs
 def rss_mb() -> float:
     with open("/proc/self/status") as f:
@@ -206,6 +244,10 @@ def bench_dataset(name, data, spacing, origin, tf, args, rows, vtk_ok):
                "samples": stats.get("samples"), "simd_lanes": stats.get("simd_lanes"),
                "rss_growth_mb": engine_mb, "engine_mb": stats.get("engine_bytes", 0) / 2**20,
                "volume_mb": data.nbytes / 2**20}
+        if args.ref_size:
+            kw = dict(mode="composite" if mode == "shaded" else mode, transfer_function=tf, shading=mode == "shaded")
+            row["psnr_vs_reference_db"] = psnr_vs_reference(dev, vol, data, spacing, origin, cams[0], args.ref_size,
+                                                            kw, dt)
         if vr is not None:
             vr.configure(tf, lo, hi, mode, dt)
             vr.render(cams[0])  # warm-up (VTK builds its gradient and min-max tables here)
@@ -226,13 +268,16 @@ def bench_dataset(name, data, spacing, origin, tf, args, rows, vtk_ok):
     return dev, vol, cams
 
 
-HEADER = f"{'dataset':<14}{'mode':<10}{'ours ms':>9}{'fps':>7}{'VTK ms':>9}{'VTK fps':>8}{'x VTK':>7}{'PSNR dB':>9}"
+HEADER = (f"{'dataset':<14}{'mode':<10}{'ours ms':>9}{'fps':>7}{'VTK ms':>9}{'VTK fps':>8}{'x VTK':>7}{'PSNR dB':>9}"
+          f"{'ref dB':>8}")
 
 
 def print_row(r):
     v = r.get("vtk_ms")
+    ref = r.get("psnr_vs_reference_db")
     print(f"{r['dataset']:<14}{r['mode']:<10}{r['ours_ms']:>9.1f}{1e3 / r['ours_ms']:>7.1f}"
-          + (f"{v:>9.1f}{1e3 / v:>8.1f}{r['speedup']:>7.2f}{r['psnr_vs_vtk_db']:>9.1f}" if v else f"{'-':>9}{'-':>8}{'-':>7}{'-':>9}"),
+          + (f"{v:>9.1f}{1e3 / v:>8.1f}{r['speedup']:>7.2f}{r['psnr_vs_vtk_db']:>9.1f}" if v else f"{'-':>9}{'-':>8}{'-':>7}{'-':>9}")
+          + (f"{ref:>8.1f}" if ref is not None else f"{'-':>8}"),
           flush=True)
 
 
@@ -294,12 +339,18 @@ def main(argv=None) -> int:
     p.add_argument("--volumes", default=None, help="comma list of synthetic sides (default 256,512; quick 128)")
     p.add_argument("--modes", default=",".join(MODES), help=f"comma list of {MODES}")
     p.add_argument("--no-vtk", action="store_true", help="ours only")
+    p.add_argument("--ref-size", type=int, default=None,
+                   help="image side of the per-row check against the float64 reference, first view "
+                        "(PSNR in 'ref dB'; default 64, quick 32; 0 skips it)")
     p.add_argument("--no-frog", action="store_true", help="skip frog_tissues")
     p.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
     p.add_argument("--out", help="JSON path (default bench/results/volume-<time>.json)")
     args = p.parse_args(argv)
     args.size = args.size or (256 if args.quick else 512)
     args.views = args.views or (2 if args.quick else 8)
+    args.ref_size = (32 if args.quick else 64) if args.ref_size is None else args.ref_size
+    if args.ref_size < 0:
+        p.error("--ref-size must be >= 0")
     args.modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     for m in args.modes:
         if m not in MODES:
