@@ -143,3 +143,35 @@ def test_shaded_kernels_agree_with_each_other_and_the_reference(monkeypatch, nx,
     for kernel in KERNELS[1:]:
         p = psnr(imgs["scalar"], imgs[kernel])
         assert p >= bound("composite", True), f"scalar vs {kernel} nx={nx} {dtype.__name__}: PSNR {p:.1f} dB"
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("mode", ["composite", "shaded", "mip", "minip", "xray"])
+def test_coarse_brick_skipping_matches_reference(monkeypatch, kernel, mode):
+    """A volume large enough for coarse bricks (32^3 cells): about a third of the 32^3 blocks
+    hold a small box of noise, the others are empty, so rays jump whole coarse bricks and land
+    right before content."""
+    use_kernel(monkeypatch, kernel)
+    rng = np.random.default_rng()
+    shape = tuple(int(v) for v in rng.integers(70, 100, size=3))
+    data = np.zeros(shape, np.uint16)
+    for z0 in range(0, shape[0], 32):
+        for y0 in range(0, shape[1], 32):
+            for x0 in range(0, shape[2], 32):
+                if rng.random() < 0.35:
+                    lo = np.minimum(np.array([z0, y0, x0]) + rng.integers(0, 24, 3), np.array(shape) - 1)
+                    hi = np.minimum(lo + rng.integers(3, 9, 3), shape)
+                    box = tuple(slice(a, b) for a, b in zip(lo, hi))
+                    data[box] = rng.integers(0, 65535, size=tuple(hi - lo), dtype=np.uint16)
+    dev = Device(engine="fast")
+    vol = dev.load_volume(data, scalar_range=(0, 65535))
+    cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-60, 60)),
+                         parallel=bool(rng.integers(2)))
+    tf = TransferFunction(color=[(0, 0, 0, 0), (0.4, 0.9, 0.4, 0.1), (1, 1, 1, 0.6)],
+                          opacity=[(0, 0), (0.05, 0), (0.5, 0.3), (1, 0.9)], range=(0, 65535))
+    kw = dict(mode="composite" if mode == "shaded" else mode, transfer_function=tf, shading=mode == "shaded")
+    img = dev.render(vol, cam, 40, 36, **kw)
+    check_used(dev, kernel, kw["mode"])
+    ref = render_reference(data, cam, 40, 36, **kw)
+    p = psnr(img, ref)
+    assert p >= bound(kw["mode"], kw["shading"]), f"{kernel_used(dev)} {mode}: PSNR {p:.1f} dB"

@@ -120,6 +120,25 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     f.skip[b] = P.mode == Mode::FirstOpaque ? amax < P.opaque_threshold : amax <= 0.0;
     f.any_skip |= f.skip[b] != 0;
   }
+  // Coarse bricks: skipped when all their bricks are; extrema over their bricks.
+  for (int a = 0; a < 3; ++a) f.ncb[a] = (f.nb[a] + (1 << kCoarseShift) - 1) >> kCoarseShift;
+  const size_t ncbk = size_t(f.ncb[0]) * f.ncb[1] * f.ncb[2];
+  f.skip2.assign(ncbk + 4, 1);
+  f.skip2.back() = f.skip2[ncbk + 2] = f.skip2[ncbk + 1] = f.skip2[ncbk] = 0;
+  f.umax2.assign(extrema ? ncbk : 0, -1.f);
+  f.umin2.assign(extrema ? ncbk : 0, 2.f);
+  for (int bz = 0; bz < f.nb[2]; ++bz)
+    for (int by = 0; by < f.nb[1]; ++by)
+      for (int bx = 0; bx < f.nb[0]; ++bx) {
+        const size_t b = (size_t(bz) * f.nb[1] + by) * f.nb[0] + bx;
+        const size_t c = (size_t(bz >> kCoarseShift) * f.ncb[1] + (by >> kCoarseShift)) * f.ncb[0] + (bx >> kCoarseShift);
+        if (extrema) {
+          f.umax2[c] = std::max(f.umax2[c], f.umax[b]);
+          f.umin2[c] = std::min(f.umin2[c], f.umin[b]);
+        } else if (!f.skip[b]) {
+          f.skip2[c] = 0;
+        }
+      }
 }
 
 }  // namespace cube3::fast

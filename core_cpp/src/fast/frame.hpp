@@ -23,6 +23,7 @@ constexpr int kSpecLut = 2048;  // cells of the |N.L|^p table
 // Composite stops once the accumulated opacity reaches this; the skipped remainder
 // changes any channel by at most 1 - kOpaque (the PSNR budget of early termination).
 constexpr float kOpaque = 0.995f;
+constexpr int kCoarseShift = 2;  // coarse brick = 4^3 bricks = 32^3 cells
 
 struct Frame {
   // Volume, grid space: voxel (i, j, k) at grid point (i, j, k).
@@ -72,10 +73,17 @@ struct Frame {
   bool any_skip = false;      // some brick is skipped (else the kernels need not look)
   std::vector<uint8_t> skip;  // padded by 4 bytes so a 32-bit gather may read any entry
   std::vector<float> umax, umin;
+  // Coarse bricks of kCoarse^3 bricks, the same tables over their bricks (skip2 = all
+  // skipped, umax2 / umin2 = max / min): a lane in a skipped brick whose coarse brick is
+  // skipped too jumps past the coarse brick in one step (SIMD kernels).
+  int ncb[3] = {0, 0, 0};
+  std::vector<uint8_t> skip2;  // padded by 4 bytes as skip
+  std::vector<float> umax2, umin2;
 
   size_t bytes() const {  // memory held by the tables
-    return (lut.capacity() + lut_alpha.capacity() + spec.capacity() + umax.capacity() + umin.capacity()) * 4 +
-           lut_rgb10.capacity() * 4 + lut_alpha2.capacity() * 8 + skip.capacity();
+    return (lut.capacity() + lut_alpha.capacity() + spec.capacity() + umax.capacity() + umin.capacity() +
+            umax2.capacity() + umin2.capacity()) * 4 +
+           lut_rgb10.capacity() * 4 + lut_alpha2.capacity() * 8 + skip.capacity() + skip2.capacity();
   }
 };
 

@@ -201,7 +201,7 @@ struct Packet {
     V GMAX[3];
     I CMAX[3];
     for (int a = 0; a < 3; ++a) GMAX[a] = splat(f.gmax[a]), CMAX[a] = splati(f.cmax[a]);
-    const I nbx = splati(f.nb[0]), nby = splati(f.nb[1]);
+    const I nbx = splati(f.nb[0]), nby = splati(f.nb[1]), ncbx = splati(f.ncb[0]), ncby = splati(f.ncb[1]);
     const I py = splati(int(f.pitch[1])), pz = splati(int(f.pitch[2]));
     const I sy = splati(int(f.stride[1])), sz = splati(int(f.stride[2]));
     const V lo = splat(f.lo), inv = splat(f.inv);
@@ -310,12 +310,29 @@ struct Packet {
           sk = mandnot(live, _mm256_cmpeq_epi32(mand(s, splati(0xff)), izero));
         }
         if (bits(sk)) {
-          // Steps to the first sample outside the brick (as the scalar kernel's exit_steps).
+          // Lanes whose coarse brick is skipped too leave the coarse brick.
+          const int cs = kBrickShift + kCoarseShift;
+          const I cb = _mm256_add_epi32(
+              _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(_mm256_srai_epi32(ii[2], cs), ncby),
+                                                  _mm256_srai_epi32(ii[1], cs)),
+                                 ncbx),
+              _mm256_srai_epi32(ii[0], cs));
+          I sk2;
+          if constexpr (MODE == Mode::Mip) {
+            sk2 = mand(sk, le(gatherf(f.umax2.data(), cb, sk), best));
+          } else if constexpr (MODE == Mode::Minip) {
+            sk2 = mand(sk, ge(gatherf(f.umin2.data(), cb, sk), best));
+          } else {
+            const I s2 = _mm256_mask_i32gather_epi32(izero, reinterpret_cast<const int*>(f.skip2.data()), cb, sk, 1);
+            sk2 = mandnot(sk, _mm256_cmpeq_epi32(mand(s2, splati(0xff)), izero));
+          }
+          const I sh = seli(splati(kBrickShift), splati(cs), sk2);
+          const V size = sel(splat(float(kBrick)), splat(float(1 << cs)), sk2);
+          // Steps to the first sample outside the (coarse) brick (as the scalar kernel's exit_steps).
           V s = inf;
-          const I bi[3] = {bx, by, bz};
           for (int a = 0; a < 3; ++a) {
-            const V b0 = _mm256_cvtepi32_ps(_mm256_slli_epi32(bi[a], kBrickShift));
-            const V up = _mm256_mul_ps(_mm256_sub_ps(_mm256_add_ps(b0, splat(float(kBrick))), g[a]), IDG[a]);
+            const V b0 = _mm256_cvtepi32_ps(_mm256_sllv_epi32(_mm256_srav_epi32(ii[a], sh), sh));
+            const V up = _mm256_mul_ps(_mm256_sub_ps(_mm256_add_ps(b0, size), g[a]), IDG[a]);
             const V dn = _mm256_mul_ps(_mm256_sub_ps(g[a], b0), IDG[a]);
             s = sel(s, _mm256_min_ps(s, up), gt(DG[a], zero));
             s = sel(s, _mm256_min_ps(s, dn), lt(DG[a], zero));

@@ -327,7 +327,7 @@ struct Packet {
     I CMAX[3];
     for (int a = 0; a < 3; ++a) GMAX[a] = splat(f.gmax[a]), CMAX[a] = splati(f.cmax[a]);
     I K = splati(-1), k = _mm512_setzero_si512(), pix = _mm512_setzero_si512();
-    const I nbx = splati(f.nb[0]), nby = splati(f.nb[1]);
+    const I nbx = splati(f.nb[0]), nby = splati(f.nb[1]), ncbx = splati(f.ncb[0]), ncby = splati(f.ncb[1]);
     const I py = splati(int(f.pitch[1])), pz = splati(int(f.pitch[2]));
     const I sy = splati(int(f.stride[1])), sz = splati(int(f.stride[2]));
     const V lo = splat(f.lo), inv = splat(f.inv);
@@ -423,12 +423,29 @@ struct Packet {
           sk = _mm512_mask_test_epi32_mask(live, s, splati(0xff));
         }
         if (sk) {
-          // Steps to the first sample outside the brick (as the scalar kernel's exit_steps).
+          // Lanes whose coarse brick is skipped too leave the coarse brick.
+          const int cs = kBrickShift + kCoarseShift;
+          const I cb = _mm512_add_epi32(
+              _mm512_mullo_epi32(_mm512_add_epi32(_mm512_mullo_epi32(_mm512_srai_epi32(ii[2], cs), ncby),
+                                                  _mm512_srai_epi32(ii[1], cs)),
+                                 ncbx),
+              _mm512_srai_epi32(ii[0], cs));
+          M sk2;
+          if constexpr (MODE == Mode::Mip) {
+            sk2 = _mm512_mask_cmp_ps_mask(sk, _mm512_mask_i32gather_ps(zero, sk, cb, f.umax2.data(), 4), best, _CMP_LE_OQ);
+          } else if constexpr (MODE == Mode::Minip) {
+            sk2 = _mm512_mask_cmp_ps_mask(sk, _mm512_mask_i32gather_ps(zero, sk, cb, f.umin2.data(), 4), best, _CMP_GE_OQ);
+          } else {
+            const I s2 = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), sk, cb, f.skip2.data(), 1);
+            sk2 = _mm512_mask_test_epi32_mask(sk, s2, splati(0xff));
+          }
+          const I sh = _mm512_mask_mov_epi32(splati(kBrickShift), sk2, splati(cs));
+          const V size = _mm512_mask_mov_ps(splat(float(kBrick)), sk2, splat(float(1 << cs)));
+          // Steps to the first sample outside the (coarse) brick (as the scalar kernel's exit_steps).
           V s = inf;
-          const I bi[3] = {bx, by, bz};
           for (int a = 0; a < 3; ++a) {
-            const V b0 = _mm512_cvtepi32_ps(_mm512_slli_epi32(bi[a], kBrickShift));
-            const V up = _mm512_mul_ps(_mm512_sub_ps(_mm512_add_ps(b0, splat(float(kBrick))), g[a]), IDG[a]);
+            const V b0 = _mm512_cvtepi32_ps(_mm512_sllv_epi32(_mm512_srav_epi32(ii[a], sh), sh));
+            const V up = _mm512_mul_ps(_mm512_sub_ps(_mm512_add_ps(b0, size), g[a]), IDG[a]);
             const V dn = _mm512_mul_ps(_mm512_sub_ps(g[a], b0), IDG[a]);
             s = _mm512_mask_min_ps(s, _mm512_cmp_ps_mask(DG[a], zero, _CMP_GT_OQ), s, up);
             s = _mm512_mask_min_ps(s, _mm512_cmp_ps_mask(DG[a], zero, _CMP_LT_OQ), s, dn);
