@@ -316,19 +316,19 @@ def main(argv=None) -> int:
             if "latency" in parts:
                 ilat = asyncio.run(latency(srv.address, "vol256", bounds, size, 20 if q else 80))
                 res["latency_interactive"] = ilat
-                row("camera -> frame, 256^3, 512^2 JPEG, interactive: p50 / p95",
+                row("camera -> frame, 256^3, 512^2 JPEG, steering: p50 / p95",
                     f"{ilat['p50_ms']:.1f} / {ilat['p95_ms']:.1f} ms", "p95 <= 50 ms", ilat["p95_ms"] <= 50)
                 row(f"  (frames while steering: {ilat['frame_width_median']:.0f}^2 q50) render / encode",
                     f"{ilat['render_ms_median']:.1f} / {ilat['encode_ms_median']:.1f} ms", "", None)
                 plat = asyncio.run(latency(srv.address, "vol256", bounds, size, 10 if q else 30, None, 0.25))
                 res["latency_after_pause"] = plat
-                row("  same, each update arriving during a still frame: p50 / p95",
+                row("  same, each update landing in a still frame: p50/p95",
                     f"{plat['p50_ms']:.1f} / {plat['p95_ms']:.1f} ms", "", None)
                 lat = asyncio.run(latency(srv.address, "vol256", bounds, size, 15 if q else 60, FULL))
                 loc = local_render(data, bounds, size, 3 if q else 8, not args.no_vtk)
                 lat.update(loc)
                 res["latency"] = lat
-                row("camera -> frame, full 512^2 JPEG q85 every frame: p50 / p95",
+                row("camera -> frame, full 512^2 q85 every frame: p50/p95",
                     f"{lat['p50_ms']:.1f} / {lat['p95_ms']:.1f} ms", "", None)
                 row("  of which server render / encode (median)",
                     f"{lat['render_ms_median']:.1f} / {lat['encode_ms_median']:.1f} ms", "", None)

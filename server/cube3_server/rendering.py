@@ -74,10 +74,12 @@ SLACK_S = {INTERACTIVE: 0.0, NORMAL: 0.05, STILL: 0.1}
 
 class PriorityPool:
     """`workers` threads taking jobs by deadline (arrival + SLACK_S of the job's priority;
-    arrival order within a priority), plus `lanes` threads that take only INTERACTIVE jobs: a
-    steering frame then starts while every worker is busy with a still frame or a unary render
-    (which cannot be interrupted), instead of waiting for one. Results go to asyncio futures.
-    `clock` is for tests."""
+    arrival order within a priority), plus `lanes` threads that take only INTERACTIVE jobs and
+    only while every worker is busy: a steering frame then starts while a still frame or a
+    unary render (which cannot be interrupted) occupies the workers, instead of waiting for it.
+    (A lane that also took jobs when a worker was free made steady steering slower: frames
+    alternating between two devices rendered in 24-31 instead of 14-15 ms.)
+    Results go to asyncio futures. `clock` is for tests."""
 
     def __init__(self, workers: int, name: str, lanes: int = 0, clock=time.monotonic):
         self._queues: dict[int, collections.deque] = {p: collections.deque() for p in SLACK_S}
@@ -85,6 +87,7 @@ class PriorityPool:
         self._seq = itertools.count()
         self._cv = threading.Condition()
         self._closed = False
+        self._idle = 0  # workers (not lanes) waiting for a job
         self._threads = [threading.Thread(target=self._work, args=(False,), name=f"{name}-{k}", daemon=True)
                          for k in range(workers)]
         self._threads += [threading.Thread(target=self._work, args=(True,), name=f"{name}-interactive-{k}",
@@ -116,11 +119,21 @@ class PriorityPool:
             return None
         return min(heads, key=lambda q: q[0][:2]).popleft()
 
-    def _work(self, interactive_only: bool) -> None:
+    def _take_locked(self, lane: bool):
+        if lane and self._idle:  # a worker is free: it renders (switching devices costs; measured)
+            return None
+        return self._next_locked(lane)
+
+    def _work(self, lane: bool) -> None:
         while True:
             with self._cv:
-                while not self._closed and (job := self._next_locked(interactive_only)) is None:
+                if not lane:
+                    self._idle += 1
+                while not self._closed and (job := self._take_locked(lane)) is None:
                     self._cv.wait()
+                if not lane:
+                    self._idle -= 1
+                    self._cv.notify_all()  # the lane may take steering frames now
                 if self._closed:
                     return
             _, _, fn, args, fut, loop = job
