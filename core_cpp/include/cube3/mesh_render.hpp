@@ -9,7 +9,13 @@
 //    the ray through the tetrahedron is longest; the other vertices are thin;
 //  - per pixel the front and back depths and scalars are interpolated over the
 //    triangle (perspective-correct: screen depth Z = k / depth and scalar * Z are
-//    linear in screen space), giving the exact length l of the ray in the cell;
+//    linear in screen space), giving the exact length l of the ray in the cell. Over
+//    each Shirley-Tuchman triangle the front depth is the plane of one front-facing
+//    face and the back depth that of one back-facing face, so the scan conversion
+//    evaluates, per pixel of the outline's row spans, the nearest front plane and the
+//    farthest back plane (the same values, without per-triangle setup or shared-edge
+//    tie rules: the thickness is zero on the outline); the class comes from the faces'
+//    facing (one against three: class 1, two against two: class 2);
 //  - opacity is 1 - exp(-tau l): from a 1D table over tau l when the transfer
 //    function's opacity is constant, else from a 2D table over (tau, l) with tau
 //    the mean of its front and back values (tau varying linearly along the ray);

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -25,7 +26,7 @@ struct LutEntry {
 
 struct Tables {
   std::vector<LutEntry> lut;
-  std::vector<float> alpha, beta;  // 1 - e^-x, (1 - e^-x)/x - e^-x
+  std::vector<float> ab;           // interleaved: 1 - e^-x, (1 - e^-x)/x - e^-x
   std::vector<float> tab2;         // 1 - exp(-tau l) over (tau, l)
   double tau_max = 0, l_max = 1;
   float inv_tau_max = 0, inv_l_max = 1;
@@ -45,13 +46,12 @@ struct Tables {
     constant_tau = true;
     for (const auto& p : tf.opacity) constant_tau = constant_tau && p[1] == tf.opacity.front()[1];
     tau0 = lut[0].tau;
-    alpha.resize(kExp + 2);
-    beta.resize(kExp + 2);
+    ab.resize(2 * (kExp + 2));
     for (int i = 0; i <= kExp + 1; ++i) {
       const double x = kExpMax * double(i) / kExp;
       const double e = std::exp(-x);
-      alpha[i] = float(-std::expm1(-x));
-      beta[i] = x < 1e-3 ? float(x / 2 - x * x / 3 + x * x * x / 8) : float(-std::expm1(-x) / x - e);
+      ab[2 * size_t(i)] = float(-std::expm1(-x));
+      ab[2 * size_t(i) + 1] = x < 1e-3 ? float(x / 2 - x * x / 3 + x * x * x / 8) : float(-std::expm1(-x) / x - e);
     }
     l_max = std::max(l_max_in, 1e-30);
     inv_l_max = float(1.0 / l_max);
@@ -81,8 +81,9 @@ struct Tables {
     const float s = x * float(kExp / kExpMax);
     const int i = int(s);
     const float f = s - float(i);
-    al = alpha[i] + f * (alpha[i + 1] - alpha[i]);
-    be = beta[i] + f * (beta[i + 1] - beta[i]);
+    const float* t = ab.data() + 2 * size_t(i);
+    al = t[0] + f * (t[2] - t[0]);
+    be = t[1] + f * (t[3] - t[1]);
   }
   float opacity2d(float tau, float l) const {
     const float s = std::clamp(tau * inv_tau_max, 0.0f, 1.0f) * float(kTab2 - 1);
@@ -93,12 +94,6 @@ struct Tables {
     const float* r1 = r0 + kTab2;
     return (1 - fs) * ((1 - ft) * r0[0] + ft * r0[1]) + fs * ((1 - ft) * r1[0] + ft * r1[1]);
   }
-};
-
-// A vertex of a Shirley-Tuchman triangle: screen position and front/back screen
-// depth and scalar-times-depth (equal at thin vertices).
-struct TVert {
-  double x, y, zf, zb, sf, sb;
 };
 
 struct TileCtx {
@@ -119,78 +114,105 @@ inline int pixel_hi(double b, int lo, int hi) {
   return std::min(hi - 1, int(std::floor(std::clamp(b - 0.5, double(lo) - 1, double(hi) + 1))));
 }
 
-// An edge function E = A lx + B ly + C in tile-local pixel coordinates, from the
-// edge's end points in a canonical order, so that two triangles sharing an edge
-// evaluate it bit for bit the same (up to sign) and a pixel centre goes to exactly one
-// of them.
-struct EdgeFn {
-  float A, B, C;
-  bool own_zero;  // tie rule: of the two directions of an edge, exactly one owns E == 0
-  EdgeFn(const TVert& a, const TVert& b, int x0, int y0) {
-    const bool swap = (b.y < a.y) || (b.y == a.y && b.x < a.x);
-    const TVert& p = swap ? b : a;
-    const TVert& q = swap ? a : b;
-    const double px = p.x - x0, py = p.y - y0;
-    double A0 = -(q.y - p.y), B0 = q.x - p.x, C0 = -(A0 * px + B0 * py);
-    if (swap) A0 = -A0, B0 = -B0, C0 = -C0;
-    A = float(A0), B = float(B0), C = float(C0);
-    own_zero = (a.y == b.y) ? (b.x < a.x) : (b.y > a.y);
-  }
-  float at(float lx, float ly) const { return A * lx + B * ly + C; }
-};
-
-// Scan conversion of one Shirley-Tuchman triangle. Per pixel the front depth zf, the
-// thickness dz = zf - zb (screen units) and the front/back scalar(-times-depth) are
-// linear over the triangle, so they are evaluated as planes.
+// Scan conversion of one tetrahedron in a tile. Its Shirley-Tuchman class comes from
+// the facing of its faces: one face against three (class 1: the vertex opposite the
+// lone face projects inside it, 3 triangles around that thick vertex) or two against
+// two (class 2: the edge of the two front faces crosses the edge of the two back
+// faces at the thick point, 4 triangles). Over each of those triangles the front depth
+// is the plane of one front face and the back depth that of one back face, so the
+// linear interpolation from the thick vertex to the thin ones is, per pixel, the
+// nearest front plane and the farthest back plane; they are evaluated directly, in
+// double (the triangles' planes without their setup, and without tie rules on shared
+// edges: the thickness is zero on the outline, so a pixel on it adds nothing). The
+// pixels of a row are those of the projected outline's span (the hull edges are among
+// the six projected edges). Per pixel: ray length l from the two depths (perspective:
+// Z = k / depth), scalars at both ends from the scalar's affine form in (X, Y, Z)
+// (scalar * Z for perspective), opacity and Williams-Max colour from the tables.
+// p: screen points; s: scalar * Z (perspective) or scalar (parallel). Returns the class
+// (0: flat, covers nothing).
 template <bool Persp, bool ConstTau>
-void raster_triangle(TileCtx& C, TVert v0, TVert v1, TVert v2) {
-  double area = (v1.x - v0.x) * (v2.y - v0.y) - (v1.y - v0.y) * (v2.x - v0.x);
-  if (area < 0) std::swap(v1, v2), area = -area;
-  if (!(area > 1e-12)) return;
-  const int xa = pixel_lo(std::min({v0.x, v1.x, v2.x}), C.x0, C.x1);
-  const int xb = pixel_hi(std::max({v0.x, v1.x, v2.x}), C.x0, C.x1);
-  const int ya = pixel_lo(std::min({v0.y, v1.y, v2.y}), C.y0, C.y1);
-  const int yb = pixel_hi(std::max({v0.y, v1.y, v2.y}), C.y0, C.y1);
-  if (xa > xb || ya > yb) return;
-  const EdgeFn e0(v1, v2, C.x0, C.y0), e1(v2, v0, C.x0, C.y0), e2(v0, v1, C.x0, C.y0);
-  // Attribute planes f = f0 + fx lx + fy ly (tile-local) through the three vertices.
-  const double inv = 1.0 / area;
-  const double X0 = v0.x - C.x0, Y0 = v0.y - C.y0;
-  const double dx1 = v1.x - v0.x, dy1 = v1.y - v0.y, dx2 = v2.x - v0.x, dy2 = v2.y - v0.y;
-  auto plane = [&](double a0, double a1, double a2, float& f0, float& fx, float& fy) {
-    const double d1 = a1 - a0, d2 = a2 - a0;
-    const double gx = (d1 * dy2 - d2 * dy1) * inv, gy = (d2 * dx1 - d1 * dx2) * inv;
-    f0 = float(a0 - gx * X0 - gy * Y0), fx = float(gx), fy = float(gy);
-  };
-  float zf0, zfx, zfy, dz0, dzx, dzy, sf0, sfx, sfy, sb0, sbx, sby;
-  plane(v0.zf, v1.zf, v2.zf, zf0, zfx, zfy);
-  plane(v0.zf - v0.zb, v1.zf - v1.zb, v2.zf - v2.zb, dz0, dzx, dzy);
-  plane(v0.sf, v1.sf, v2.sf, sf0, sfx, sfy);
-  plane(v0.sb, v1.sb, v2.sb, sb0, sbx, sby);
+int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
+  static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};  // opposite vertex k
+  static constexpr int kEdge[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
+  const Vec3 e1 = p[1] - p[0], e2 = p[2] - p[0], e3 = p[3] - p[0];
+  const Vec3 c23 = cross(e2, e3), c31 = cross(e3, e1), c12 = cross(e1, e2);
+  const double det = dot(e1, c23);
+  if (!(det * det > 1e-18 * dot(e1, e1) * dot(e2, e2) * dot(e3, e3))) return 0;
+  const double ox = C.x0, oy = C.y0;
+  // Face planes z = c0 + cx lx + cy ly in tile-local pixel coordinates; unused slots
+  // are planes at +inf (front) / -inf (back), so that every pixel takes 3 and 3.
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  double fc0[4] = {kInf, kInf, kInf, kInf}, fcx[4] = {0, 0, 0, 0}, fcy[4] = {0, 0, 0, 0};
+  double bc0[4] = {-kInf, -kInf, -kInf, -kInf}, bcx[4] = {0, 0, 0, 0}, bcy[4] = {0, 0, 0, 0};
+  int nf = 0, nb = 0;
+  for (int k = 0; k < 4; ++k) {
+    const Vec3& a = p[kFace[k][0]];
+    Vec3 n = cross(p[kFace[k][1]] - a, p[kFace[k][2]] - a);
+    if (dot(n, p[k] - a) > 0) n = -1.0 * n;  // outward
+    if (!(n.z * n.z > 1e-18 * dot(n, n))) continue;  // edge-on: crossed by no ray
+    const double gx = -n.x / n.z, gy = -n.y / n.z;
+    const double c0 = a.z + gx * (ox - a.x) + gy * (oy - a.y);
+    if (n.z > 0) fc0[nf] = c0, fcx[nf] = gx, fcy[nf] = gy, ++nf;
+    else bc0[nb] = c0, bcx[nb] = gx, bcy[nb] = gy, ++nb;
+  }
+  if (nf == 0 || nb == 0) return 0;
+  const int cls = (nf == 2 && nb == 2) ? 2 : 1;
+  // The scalar's affine form S = S0 + gx lx + gy ly + gz Z.
+  const double d1 = s[1] - s[0], d2 = s[2] - s[0], d3 = s[3] - s[0];
+  const Vec3 g = (1.0 / det) * (d1 * c23 + d2 * c31 + d3 * c12);
+  const double S0 = s[0] + g.x * (ox - p[0].x) + g.y * (oy - p[0].y) - g.z * p[0].z;
+  const int ya = pixel_lo(std::min({p[0].y, p[1].y, p[2].y, p[3].y}), C.y0, C.y1);
+  const int yb = pixel_hi(std::max({p[0].y, p[1].y, p[2].y, p[3].y}), C.y0, C.y1);
+  if (ya > yb) return cls;
+  // Projected edges as x = ex0 + Y * slope over [ey0, ey1] (horizontal ones are left
+  // out: their ends are on the other edges through them).
+  double slope[6], ex0[6], ey0[6], ey1[6];
+  for (int i = 0; i < 6; ++i) {
+    const Vec3& a = p[kEdge[i][0]];
+    const Vec3& b = p[kEdge[i][1]];
+    if (a.y != b.y) {
+      slope[i] = (b.x - a.x) / (b.y - a.y);
+      ex0[i] = a.x - a.y * slope[i];
+      ey0[i] = std::min(a.y, b.y), ey1[i] = std::max(a.y, b.y);
+    } else {
+      slope[i] = ex0[i] = 0, ey0[i] = kInf, ey1[i] = -kInf;
+    }
+  }
   const Tables& T = C.T;
-  const float k = float(C.ss.k), inv_k = float(1.0 / C.ss.k);
+  const double k = C.ss.k, inv_k = 1.0 / C.ss.k;
   for (int y = ya; y <= yb; ++y) {
-    const float ly = float(y - C.y0) + 0.5f;
+    const double Y = y + 0.5;
+    double xl = kInf, xr = -kInf;
+    for (int i = 0; i < 6; ++i) {  // branch-free: the edges met are a toss-up
+      const double x = ex0[i] + Y * slope[i];
+      const bool in = ey0[i] <= Y && Y <= ey1[i];
+      xl = std::min(xl, in ? x : kInf), xr = std::max(xr, in ? x : -kInf);
+    }
+    if (!(xl <= xr)) continue;
+    const int xa = pixel_lo(xl, C.x0, C.x1), xb = pixel_hi(xr, C.x0, C.x1);
+    if (xa > xb) continue;
+    const double ly = Y - oy;
+    double fr[3], br[3];
+    for (int i = 0; i < 3; ++i) fr[i] = fc0[i] + fcy[i] * ly, br[i] = bc0[i] + bcy[i] * ly;
+    const double srow = S0 + g.y * ly;
     float* row = C.buf + size_t(y - C.y0) * kTile * 4;
     const float* rk = C.ray_k + size_t(y - C.y0) * kTile;
     for (int x = xa; x <= xb; ++x) {
-      const float lx = float(x - C.x0) + 0.5f;
-      const float a0 = e0.at(lx, ly), a1 = e1.at(lx, ly), a2 = e2.at(lx, ly);
-      if (a0 < 0 || a1 < 0 || a2 < 0) continue;
-      if ((a0 == 0 && !e0.own_zero) || (a1 == 0 && !e1.own_zero) || (a2 == 0 && !e2.own_zero)) continue;
-      const float dz = dz0 + dzx * lx + dzy * ly;
+      const double lx = x - C.x0 + 0.5;
+      const double zf = std::min({fr[0] + fcx[0] * lx, fr[1] + fcx[1] * lx, fr[2] + fcx[2] * lx});
+      const double zb = std::max({br[0] + bcx[0] * lx, br[1] + bcx[1] * lx, br[2] + bcx[2] * lx});
+      const double dz = zf - zb;
       if (!(dz > 0)) continue;
-      const float zf = zf0 + zfx * lx + zfy * ly;
-      const float sf = sf0 + sfx * lx + sfy * ly, sb = sb0 + sbx * lx + sby * ly;
+      const double sxy = srow + g.x * lx;
+      const double sf = sxy + g.z * zf, sb = sxy + g.z * zb;
       float len, uf, ub;
       if constexpr (Persp) {
-        const float zb = zf - dz;
-        const float r = 1.0f / (zf * zb);  // one division for 1/zf, 1/zb and the length
-        len = k * dz * r * rk[x - C.x0];
-        uf = sf * zb * r, ub = sb * zf * r;
+        const double r = 1.0 / (zf * zb);  // one division for 1/zf, 1/zb and the length
+        len = float(k * dz * r) * rk[x - C.x0];
+        uf = float(sf * zb * r), ub = float(sb * zf * r);
       } else {
-        len = dz * inv_k;
-        uf = sf, ub = sb;
+        len = float(dz * inv_k);
+        uf = float(sf), ub = float(sb);
       }
       const LutEntry F = T.at(uf), Bk = T.at(ub);
       float al, be;
@@ -211,65 +233,7 @@ void raster_triangle(TileCtx& C, TVert v0, TVert v1, TVert v2) {
       ++C.fragments;
     }
   }
-}
-
-// Proper crossing of segments ab and cd in the screen plane: parameters s on ab, t on cd.
-inline bool crossing(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d, double& s, double& t) {
-  const double ex = b.x - a.x, ey = b.y - a.y, fx = d.x - c.x, fy = d.y - c.y;
-  const double den = ex * fy - ey * fx;
-  if (std::abs(den) <= 1e-300) return false;
-  const double gx = c.x - a.x, gy = c.y - a.y;
-  s = (gx * fy - gy * fx) / den;
-  t = (gx * ey - gy * ex) / den;
-  return s > 0 && s < 1 && t > 0 && t < 1;
-}
-
-// Shirley-Tuchman classification and scan conversion of one tetrahedron.
-// p: screen points; s: scalar * Z (perspective) or scalar (parallel). Returns the class.
-template <bool Persp, bool ConstTau>
-int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
-  auto thin = [&](int i) { return TVert{p[i].x, p[i].y, p[i].z, p[i].z, s[i], s[i]}; };
-  static constexpr int kPairs[3][4] = {{0, 1, 2, 3}, {0, 2, 1, 3}, {0, 3, 1, 2}};
-  for (const auto& q : kPairs) {
-    double a, b;
-    if (!crossing(p[q[0]], p[q[1]], p[q[2]], p[q[3]], a, b)) continue;
-    // Class 2: edges (i, j) and (k, l) cross at the thick vertex X.
-    const int i = q[0], j = q[1], k = q[2], l = q[3];
-    const double z1 = p[i].z + a * (p[j].z - p[i].z), s1 = s[i] + a * (s[j] - s[i]);
-    const double z2 = p[k].z + b * (p[l].z - p[k].z), s2 = s[k] + b * (s[l] - s[k]);
-    TVert X{p[i].x + a * (p[j].x - p[i].x), p[i].y + a * (p[j].y - p[i].y), z1, z2, s1, s2};
-    if (z2 > z1) X.zf = z2, X.zb = z1, X.sf = s2, X.sb = s1;
-    const TVert vi = thin(i), vj = thin(j), vk = thin(k), vl = thin(l);
-    raster_triangle<Persp, ConstTau>(C, X, vi, vk);
-    raster_triangle<Persp, ConstTau>(C, X, vk, vj);
-    raster_triangle<Persp, ConstTau>(C, X, vj, vl);
-    raster_triangle<Persp, ConstTau>(C, X, vl, vi);
-    return 2;
-  }
-  // Class 1: the vertex m inside the triangle of the other three is thick.
-  int best = -1;
-  double best_min = -1e300, bl[3] = {0, 0, 0};
-  for (int m = 0; m < 4; ++m) {
-    const int o0 = (m + 1) & 3, o1 = (m + 2) & 3, o2 = (m + 3) & 3;
-    const double ar = (p[o1].x - p[o0].x) * (p[o2].y - p[o0].y) - (p[o1].y - p[o0].y) * (p[o2].x - p[o0].x);
-    if (std::abs(ar) <= 1e-300) continue;
-    const double w1 = ((p[m].x - p[o0].x) * (p[o2].y - p[o0].y) - (p[m].y - p[o0].y) * (p[o2].x - p[o0].x)) / ar;
-    const double w2 = ((p[o1].x - p[o0].x) * (p[m].y - p[o0].y) - (p[o1].y - p[o0].y) * (p[m].x - p[o0].x)) / ar;
-    const double w0 = 1 - w1 - w2;
-    const double mn = std::min({w0, w1, w2});
-    if (mn > best_min) best_min = mn, best = m, bl[0] = w0, bl[1] = w1, bl[2] = w2;
-  }
-  if (best < 0) return 0;  // projects to a segment or a point: covers no pixel
-  const int m = best, o0 = (m + 1) & 3, o1 = (m + 2) & 3, o2 = (m + 3) & 3;
-  const double zo = bl[0] * p[o0].z + bl[1] * p[o1].z + bl[2] * p[o2].z;
-  const double so = bl[0] * s[o0] + bl[1] * s[o1] + bl[2] * s[o2];
-  TVert X{p[m].x, p[m].y, p[m].z, zo, s[m], so};
-  if (zo > p[m].z) X.zf = zo, X.zb = p[m].z, X.sf = so, X.sb = s[m];
-  const TVert a = thin(o0), b = thin(o1), c = thin(o2);
-  raster_triangle<Persp, ConstTau>(C, X, a, b);
-  raster_triangle<Persp, ConstTau>(C, X, b, c);
-  raster_triangle<Persp, ConstTau>(C, X, c, a);
-  return 1;
+  return cls;
 }
 
 }  // namespace
@@ -345,17 +309,24 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
   const auto& tets = m.tets();
   st.tets = int64_t(tets.size());
   std::vector<int32_t> seq;
-  seq.reserve(tets.size());
   {
     std::vector<uint8_t> seen(m.n_cells(), 0);
-    int32_t buf[12];
-    for (int64_t c : order) {
+    std::vector<int64_t> at(order.size() + 1, 0);  // first position of each cell's tetrahedra
+    for (size_t i = 0; i < order.size(); ++i) {
+      const int64_t c = order[i];
       if (c < 0 || size_t(c) >= m.n_cells() || seen[size_t(c)])
         throw std::invalid_argument("order has a bad or repeated cell id " + std::to_string(c));
       seen[size_t(c)] = 1;
-      cell_tet_order(m, size_t(c), sp, buf);
-      for (int k = 0; k < m.tet_begin(size_t(c) + 1) - m.tet_begin(size_t(c)); ++k) seq.push_back(buf[k]);
+      at[i + 1] = at[i] + (m.tet_begin(size_t(c) + 1) - m.tet_begin(size_t(c)));
     }
+    seq.resize(size_t(at.back()));
+    pool.parallel_for(order.size(), 16384, [&](size_t b, size_t e, int) {
+      for (size_t i = b; i < e; ++i) {
+        const size_t c = size_t(order[i]);
+        if (at[i + 1] - at[i] == 1) seq[size_t(at[i])] = m.tet_begin(c);
+        else cell_tet_order(m, c, sp, seq.data() + at[i]);
+      }
+    });
   }
   const int ntx = (width + kTile - 1) / kTile, nty = (height + kTile - 1) / kTile;
   const size_t ntiles = size_t(ntx) * nty;
@@ -381,29 +352,55 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
       tile_of[2 * i + 1] = (pya / kTile) | ((pyb / kTile) << 16);
     }
   });
+  // Tile lists in drawing order: the sequence is cut in one chunk per thread; each
+  // counts its tiles, and fills its part of every tile's list after the chunks before.
+  const size_t nchunk = size_t(pool.size());
+  const size_t clen = (seq.size() + nchunk - 1) / nchunk;
+  std::vector<std::vector<int64_t>> ccount(nchunk, std::vector<int64_t>(ntiles, 0));
+  std::vector<int64_t> cbehind(nchunk, 0);
+  pool.parallel_for(nchunk, 1, [&](size_t b, size_t e, int) {
+    for (size_t ch = b; ch < e; ++ch) {
+      auto& cnt = ccount[ch];
+      for (size_t i = ch * clen; i < std::min(seq.size(), (ch + 1) * clen); ++i) {
+        if (tile_of[2 * i] < 0) {
+          if (tile_of[2 * i + 1] == -2) ++cbehind[ch];
+          continue;
+        }
+        const int xa = tile_of[2 * i] & 0xffff, xb = tile_of[2 * i] >> 16;
+        const int ya = tile_of[2 * i + 1] & 0xffff, yb = tile_of[2 * i + 1] >> 16;
+        for (int y = ya; y <= yb; ++y)
+          for (int x = xa; x <= xb; ++x) ++cnt[size_t(y) * ntx + x];
+      }
+    }
+  });
   std::vector<int64_t> tstart(ntiles + 1, 0);
-  for (size_t i = 0; i < seq.size(); ++i) {
-    if (tile_of[2 * i] < 0) {
-      if (tile_of[2 * i + 1] == -2) ++st.tets_behind_camera;
-      continue;
-    }
-    const int xa = tile_of[2 * i] & 0xffff, xb = tile_of[2 * i] >> 16;
-    const int ya = tile_of[2 * i + 1] & 0xffff, yb = tile_of[2 * i + 1] >> 16;
-    for (int y = ya; y <= yb; ++y)
-      for (int x = xa; x <= xb; ++x) ++tstart[size_t(y) * ntx + x + 1];
+  for (size_t k = 0; k < ntiles; ++k) {
+    int64_t sum = 0;
+    for (size_t ch = 0; ch < nchunk; ++ch) sum += ccount[ch][k];
+    tstart[k + 1] = tstart[k] + sum;
   }
-  for (size_t k = 0; k < ntiles; ++k) tstart[k + 1] += tstart[k];
+  for (size_t ch = 0; ch < nchunk; ++ch) st.tets_behind_camera += cbehind[ch];
   std::vector<int32_t> tlist(size_t(tstart[ntiles]));
-  {
-    std::vector<int64_t> fill(tstart.begin(), tstart.end() - 1);
-    for (size_t i = 0; i < seq.size(); ++i) {
-      if (tile_of[2 * i] < 0) continue;
-      const int xa = tile_of[2 * i] & 0xffff, xb = tile_of[2 * i] >> 16;
-      const int ya = tile_of[2 * i + 1] & 0xffff, yb = tile_of[2 * i + 1] >> 16;
-      for (int y = ya; y <= yb; ++y)
-        for (int x = xa; x <= xb; ++x) tlist[size_t(fill[size_t(y) * ntx + x]++)] = seq[i];
+  for (size_t k = 0; k < ntiles; ++k) {  // ccount becomes each chunk's fill position
+    int64_t pos = tstart[k];
+    for (size_t ch = 0; ch < nchunk; ++ch) {
+      const int64_t c = ccount[ch][k];
+      ccount[ch][k] = pos;
+      pos += c;
     }
   }
+  pool.parallel_for(nchunk, 1, [&](size_t b, size_t e, int) {
+    for (size_t ch = b; ch < e; ++ch) {
+      auto& fill = ccount[ch];
+      for (size_t i = ch * clen; i < std::min(seq.size(), (ch + 1) * clen); ++i) {
+        if (tile_of[2 * i] < 0) continue;
+        const int xa = tile_of[2 * i] & 0xffff, xb = tile_of[2 * i] >> 16;
+        const int ya = tile_of[2 * i + 1] & 0xffff, yb = tile_of[2 * i + 1] >> 16;
+        for (int y = ya; y <= yb; ++y)
+          for (int x = xa; x <= xb; ++x) tlist[size_t(fill[size_t(y) * ntx + x]++)] = seq[i];
+      }
+    }
+  });
   st.ms_bin = ms_since(t);
 
   // Scan conversion, tile by tile; each tile draws its tetrahedra in global order.
