@@ -87,3 +87,38 @@ TEST(BeamAverager, BusCarryCountsLikeATransfer) {
   EXPECT_EQ(a.transfers(), b.transfers());
   EXPECT_EQ(a.time_slices(), b.time_slices());
 }
+
+TEST(BeamAverager, AveragedSliceSampledAtCellCoordinatesKeepsLinearData) {
+  // The fan reads an averaged slice at level_coordinate(position): on data linear in
+  // (a, b), box averages are the data at the cell centres, so the bi-linear read at the
+  // sample's cell coordinates returns the data at the sample's own position (inside the
+  // full cells; a half-cell offset would be off by k / 2 voxels of slope).
+  std::mt19937 rng(std::random_device{}());
+  BeamAverager avg;
+  for (int k : {2, 4, 8}) {
+    const int na = 3 * k + int(rng() % (4 * k)), nb = 3 * k + int(rng() % (4 * k));
+    auto value = [](double a, double b) { return 1000.0 + 300.0 * a + 170.0 * b; };
+    std::vector<std::vector<uint16_t>> beams(nb, std::vector<uint16_t>(na));
+    for (int b = 0; b < nb; ++b)
+      for (int a = 0; a < na; ++a) beams[b][a] = uint16_t(value(a, b));
+    const int ca = na / k, cb = nb / k;  // full cells
+    std::vector<std::vector<uint16_t>> cells(level_length(nb, k));
+    for (int B = 0; B < level_length(nb, k); ++B) {
+      avg.begin(k, na);
+      for (int b = B * k; b < std::min(nb, B * k + k); ++b) avg.add(beams[b].data());
+      const uint16_t* out = avg.finish();
+      cells[B].assign(out, out + avg.length());
+    }
+    for (int trial = 0; trial < 500; ++trial) {
+      const double lo = 0.5 * (k - 1);
+      const double qa = std::uniform_real_distribution<double>(lo, (ca - 1) * k + lo)(rng);
+      const double qb = std::uniform_real_distribution<double>(lo, (cb - 1) * k + lo)(rng);
+      const double A = level_coordinate(qa, k, na), B = level_coordinate(qb, k, nb);
+      const int A0 = std::min(int(A), ca - 2), B0 = std::min(int(B), cb - 2);
+      const double fa = A - A0, fb = B - B0;
+      const double v = (1 - fa) * (1 - fb) * cells[B0][A0] + fa * (1 - fb) * cells[B0][A0 + 1] +
+                       (1 - fa) * fb * cells[B0 + 1][A0] + fa * fb * cells[B0 + 1][A0 + 1];
+      ASSERT_NEAR(v, value(qa, qb), 1.0) << "k " << k << " at (" << qa << ", " << qb << ")";
+    }
+  }
+}
