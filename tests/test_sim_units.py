@@ -199,17 +199,22 @@ def test_sim_threads_give_the_same_image_and_counters(case):
     for threads in (1, 2, 3):
         dev = Device(engine="sim", threads=threads)
         vol = dev.load_volume(data, scalar_range=(0, 65535))
-        if case == "fan":
+        if threads > 1:
+            pass  # the camera drawn with 1 thread, for every thread count
+        elif case == "fan":  # a view direction whose fan reaches two voxels (most do)
             ext = np.array(shape[::-1], float)
-            d = rng.normal(size=3) if threads == 1 else d
-            d /= np.linalg.norm(d)
-            cam = Camera(position=tuple(0.5 * ext + 0.65 * np.linalg.norm(ext) * d), focal_point=tuple(0.5 * ext),
-                         view_up=(0, 0, 1) if abs(d[2]) < 0.9 else (1, 0, 0), view_angle=75)
             w, h = 7, 6
+            for _ in range(20):
+                d = rng.normal(size=3)
+                d /= np.linalg.norm(d)
+                cam = Camera(position=tuple(0.5 * ext + 0.65 * np.linalg.norm(ext) * d), focal_point=tuple(0.5 * ext),
+                             view_up=(0, 0, 1) if abs(d[2]) < 0.9 else (1, 0, 0), view_angle=75)
+                dev.render(vol, cam, w, h, **kw)
+                if dev.stats()["max_averaging_factor"] >= 2:
+                    break
         else:
-            if threads == 1:
-                az, el = float(rng.uniform(0, 360)), float(rng.uniform(-80, 80))
-            cam = Camera.framing(vol.bounds, azimuth=az, elevation=el, parallel=case == "parallel")
+            cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-80, 80)),
+                                 parallel=case == "parallel")
             w, h = 40, 32
         img = dev.render(vol, cam, w, h, **kw)
         out.append((img, dev.stats()))
