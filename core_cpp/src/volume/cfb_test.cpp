@@ -109,3 +109,28 @@ TEST(CFB, FlatVolumesDoNotWasteModuleMemory) {
         ASSERT_EQ(cfb.word(x, y, z), data[(size_t(z) * 48 + y) * 64 + x]);
       }
 }
+
+TEST(CFB, ReadPortsCountSeparatelyAndReadTheSameWords) {
+  // The sim's threads read the CFB through ports (conflict bookkeeping and counters each).
+  std::vector<uint16_t> data;
+  auto snap = make_volume(20, 12, 9, data);
+  CFB cfb(*snap, 16);
+  CFB::Port p1, p2;
+  std::vector<uint16_t> a(20), b(20), c(20);
+  for (int z = 0; z < 9; ++z)
+    for (int y = 0; y < 12; ++y) {
+      cfb.fetch_beam(0, y, z, a.data());
+      cfb.fetch_beam(p1, 0, y, z, b.data());
+      if (z % 2) {
+        cfb.fetch_beam(p2, 0, y, z, c.data());
+        EXPECT_EQ(a, c);
+      }
+      ASSERT_EQ(a, b);
+      for (int x = 0; x < 20; ++x) ASSERT_EQ(a[x], data[(size_t(z) * 12 + y) * 20 + x]);
+    }
+  EXPECT_EQ(cfb.beams_fetched(), 108u);
+  EXPECT_EQ(p1.beams, 108u);
+  EXPECT_EQ(p1.voxels, 108u * 20);
+  EXPECT_EQ(p2.beams, 48u);
+  EXPECT_THROW(cfb.fetch_beam(p1, 1, 20, 0, b.data()), std::invalid_argument);
+}
