@@ -78,3 +78,32 @@ def test_no_repeated_still_frame_when_reducing_changes_nothing(server):
                 assert f.params_generation == 4, "an extra still frame was sent"
 
     asyncio.run(main())
+
+
+def test_updates_during_still_frames_are_answered_by_steering_frames(server):
+    """The still frame follows a pause; an update that lands while it renders (it may also
+    land before or after: the checks hold either way) is answered by a reduced frame, frames
+    never go back to an older update, and sequence numbers stay consecutive."""
+    async def main():
+        async with AsyncClient(server.address) as c:
+            cam = cube3.Camera.framing(BOUNDS, elevation=10)
+            async with c.stream("shell", cam, 384, 384, encoding="jpeg", quality=90, transfer_function="ramp",
+                                sample_distance=0.25,  # a slow still frame, so updates tend to land in it
+                                interaction={"scale": 0.25, "quality": 40, "still_ms": 100}) as s:
+                frames = [await s.__anext__()]
+                for k in range(1, 9):
+                    gen = await s.set_camera(cam.orbit(azimuth=7 * k))
+                    while True:
+                        f = await s.__anext__()
+                        frames.append(f)
+                        if f.params_generation >= gen:
+                            break
+                    assert f.interactive and (f.width, f.height) == (96, 96), (k, f.interactive, f.width)
+                    await asyncio.sleep(0.11 + 0.01 * k)  # past still_ms: the still frame starts
+                gens = [f.params_generation for f in frames]
+                assert gens == sorted(gens), gens
+                assert [f.sequence for f in frames] == list(range(1, len(frames) + 1))
+                stills = [f for f in frames[1:] if not f.interactive]
+                assert all((f.width, f.height, f.quality) == (384, 384, 90) for f in stills)
+
+    asyncio.run(main())
