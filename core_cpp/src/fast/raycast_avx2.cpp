@@ -361,6 +361,10 @@ struct Packet {
           for (unsigned mm = sm; mm; mm &= mm - 1) {
             const uintptr_t q = d + uintptr_t(intptr_t(idx[__builtin_ctz(mm)]) * esz);
             pf(q), pf(q + oy), pf(q + oz), pf(q + oy + oz);
+            if constexpr (SHADE) {  // the gradient's rows at y - 1, y + 2 (z0, z1) and z - 1, z + 2 (y0, y1)
+              pf(q - oy), pf(q - oy + oz), pf(q + 2 * oy), pf(q + 2 * oy + oz);
+              pf(q - oz), pf(q - oz + oy), pf(q + 2 * oz), pf(q + 2 * oz + oy);
+            }
           }
         }
         for (const auto& cp : f.clip) {
