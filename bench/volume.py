@@ -1,8 +1,9 @@
 """`cube3 bench volume`: the fast engine against VTK's vtkFixedPointVolumeRayCastMapper.
 
 Both run in this process on the same volume, view, transfer function, sample distance
-and image size (VTK offscreen through pyvista, with automatic sample-distance adjustment
-off, so both sample the whole image every frame). Per row it prints the median ms per
+and image size, alternating view by view so that a change of the machine's load hits both
+(VTK offscreen through pyvista, with automatic sample-distance adjustment off, so both
+sample the whole image every frame). Per row it prints the median ms per
 frame over the orbit views, fps, our speed-up over VTK and the PSNR between the two
 images (RGB, premultiplied over black), and 'ref dB', the PSNR (RGBA) of ours against the
 float64 reference (cube3.reference, docs/conventions.md) on the first view at a small image
@@ -236,7 +237,23 @@ def bench_dataset(name, data, spacing, origin, tf, args, rows, vtk_ok):
             print(f"VTK unavailable: {e}", file=sys.stderr)
     for mode in args.modes:
         rss0 = rss_mb()
-        first, times, imgs, stats = run_ours(dev, vol, cams, args.size, tf, mode)
+        kw = dict(mode="composite" if mode == "shaded" else mode, transfer_function=tf, shading=mode == "shaded")
+        t = time.perf_counter()
+        dev.render(vol, cams[0], args.size, args.size, **kw)  # warm-up: builds the brick grid if needed
+        first = time.perf_counter() - t
+        if vr is not None:
+            vr.configure(tf, lo, hi, mode, dt)
+            vr.render(cams[0])  # warm-up (VTK builds its gradient and min-max tables here)
+        # Ours and VTK alternate view by view, so that a change of the machine's load hits both.
+        times, vt, ps = [], [], []
+        for cam in cams:
+            t = time.perf_counter()
+            img = dev.render(vol, cam, args.size, args.size, **kw)
+            times.append(time.perf_counter() - t)
+            if vr is not None:
+                vt.append(vr.render(cam))
+                ps.append(psnr(img[..., :3].astype(np.float64), vr.image()))
+        stats = dev.stats()
         engine_mb = rss_mb() - rss0
         row = {"dataset": name, "shape": list(data.shape), "dtype": str(data.dtype), "mode": mode,
                "image": args.size, "threads": args.threads, "views": len(cams),
@@ -245,16 +262,9 @@ def bench_dataset(name, data, spacing, origin, tf, args, rows, vtk_ok):
                "rss_growth_mb": engine_mb, "engine_mb": stats.get("engine_bytes", 0) / 2**20,
                "volume_mb": data.nbytes / 2**20}
         if args.ref_size:
-            kw = dict(mode="composite" if mode == "shaded" else mode, transfer_function=tf, shading=mode == "shaded")
             row["psnr_vs_reference_db"] = psnr_vs_reference(dev, vol, data, spacing, origin, cams[0], args.ref_size,
                                                             kw, dt)
         if vr is not None:
-            vr.configure(tf, lo, hi, mode, dt)
-            vr.render(cams[0])  # warm-up (VTK builds its gradient and min-max tables here)
-            vt, ps = [], []
-            for cam, img in zip(cams, imgs):
-                vt.append(vr.render(cam))
-                ps.append(psnr(img[..., :3].astype(np.float64), vr.image()))
             row["vtk_ms"] = 1e3 * statistics.median(vt)
             row["speedup"] = row["vtk_ms"] / row["ours_ms"]
             row["psnr_vs_vtk_db"] = float(np.median(ps))
