@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import mesh_cases as mc
-from cube3 import Device, TransferFunction
+from cube3 import Camera, Device, TransferFunction
 from cube3.mesh_reference import centroid_order, render_mesh_reference
 from cube3.reference import psnr
 
@@ -113,3 +113,33 @@ def test_cube3_render_a_vtu_file(tmp_path):
     img = read_image(out)
     assert img.shape == (48, 64, 4)
     assert img[24, 32, 3] > 0.2 and img[0, 0, 3] < 0.05
+
+
+@pytest.mark.parametrize("split", [False, True])
+def test_rays_inside_shared_faces_count_once(dev, split):
+    """An axis-aligned grid of hexahedra (or their tetrahedra) seen face on in parallel
+    projection: many pixel rays run inside faces seen edge-on (the hexahedra's split
+    around their centres has them on every diagonal), which both cells of the face
+    would count. Exact: alpha = 1 - (1 - a)^depth on every pixel inside, <= 2e-4 (the
+    tables). (The float64 reference counts such rays twice, so the bound is analytic.)"""
+    import pyvista as pv
+
+    rng, seed = mc.new_rng()
+    m = int(rng.integers(2, 5))
+    grid = pv.ImageData(dimensions=(m + 1,) * 3, spacing=(1 / m,) * 3).cast_to_unstructured_grid()
+    grid.point_data["s"] = np.asarray(grid.points) @ rng.uniform(-1, 1, 3)
+    if split:
+        grid = grid.triangulate()
+    mesh = dev.load_mesh(grid, "s")
+    a = float(rng.uniform(0.3, 0.9))
+    tf = TransferFunction(color=[(0, 1, 1, 1), (1, 1, 1, 1)], opacity=[(0, a), (1, a)])
+    n = int(rng.integers(24, 60))
+    cam = Camera(position=(0.5, 0.5, 4), focal_point=(0.5, 0.5, 0.5), parallel_projection=True, parallel_scale=0.6)
+    img = dev.render_mesh(mesh, cam, n, n, transfer_function=tf)
+    # Pixel centres strictly inside the unit square (one pixel from its edges).
+    c = (np.arange(n) + 0.5 - n / 2) / (n / 2) * 0.6 + 0.5
+    px = 1.2 / n
+    inside = (c > px) & (c < 1 - px)
+    alpha = img[..., 3][np.ix_(inside[::-1], inside)]
+    err = float(np.abs(alpha - a).max())
+    assert err <= 2e-4, f"alpha off by {err} (m {m}, split {split}, {n}^2, seed {seed})"

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <thread>
 #include <string>
 
 namespace cube3::mesh {
@@ -231,53 +232,65 @@ const FaceAdjacency& Mesh::adjacency() const {
       cs(0, 1), cs(2, 3), cs(0, 2), cs(1, 3), cs(1, 2);
       return k;
     };
-    for (size_t c = 0; c < n; ++c) {
-      const int nf = cell_shape(type(c)).n_faces;
-      for (int f = 0; f < nf; ++f) {
-        const int32_t s = A->slot_begin[c] + f;
-        int32_t v[4];
-        face_ids(c, f, v);
-        A->cell_of_slot[size_t(s)] = int32_t(c);
-        ++start[size_t(v[0]) + 1];
-      }
-    }
-    for (size_t i = 0; i < n_points(); ++i) start[i + 1] += start[i];
-    std::vector<Key> keys(static_cast<size_t>(ns));
-    {
-      std::vector<int32_t> fill(start.begin(), start.end() - 1);
-      for (size_t c = 0; c < n; ++c) {
+    // [0, n) in one range per thread (this one and at most 3 more); ranges write
+    // disjoint elements.
+    const int nthreads = int(std::clamp(std::thread::hardware_concurrency(), 1u, 4u));
+    auto par = [&](size_t count, auto&& fn) {
+      if (nthreads == 1 || count < 4096) return fn(size_t(0), count);
+      std::vector<std::thread> th;
+      for (int t = 1; t < nthreads; ++t)
+        th.emplace_back([&, t] { fn(count * size_t(t) / size_t(nthreads), count * size_t(t + 1) / size_t(nthreads)); });
+      fn(size_t(0), count / size_t(nthreads));
+      for (auto& x : th) x.join();
+    };
+    std::vector<Key> skey(static_cast<size_t>(ns));
+    std::vector<int32_t> smin(static_cast<size_t>(ns));
+    par(n, [&](size_t b, size_t e) {
+      for (size_t c = b; c < e; ++c) {
         const int nf = cell_shape(type(c)).n_faces;
         for (int f = 0; f < nf; ++f) {
           const int32_t s = A->slot_begin[c] + f;
           int32_t v[4];
           face_ids(c, f, v);
-          keys[size_t(fill[size_t(v[0])]++)] = Key{v[1], v[2], v[3], s};
+          A->cell_of_slot[size_t(s)] = int32_t(c);
+          smin[size_t(s)] = v[0];
+          skey[size_t(s)] = Key{v[1], v[2], v[3], s};
         }
       }
+    });
+    for (int64_t s = 0; s < ns; ++s) ++start[size_t(smin[size_t(s)]) + 1];
+    for (size_t i = 0; i < n_points(); ++i) start[i + 1] += start[i];
+    std::vector<Key> keys(static_cast<size_t>(ns));
+    {
+      std::vector<int32_t> fill(start.begin(), start.end() - 1);
+      for (int64_t s = 0; s < ns; ++s) keys[size_t(fill[size_t(smin[size_t(s)])]++)] = skey[size_t(s)];
     }
+    std::vector<Key>().swap(skey);
     auto less = [](const Key& x, const Key& y) {
       return x.a != y.a ? x.a < y.a : (x.b != y.b ? x.b < y.b : x.c < y.c);
     };
     auto same = [](const Key& x, const Key& y) { return x.a == y.a && x.b == y.b && x.c == y.c; };
-    std::vector<uint8_t> boundary(n, 0);
-    for (size_t p = 0; p < n_points(); ++p) {
-      Key* lo = keys.data() + start[p];
-      Key* hi = keys.data() + start[p + 1];
-      std::sort(lo, hi, less);
-      for (Key* it = lo; it < hi;) {
-        Key* e = it + 1;
-        while (e < hi && same(*e, *it)) ++e;
-        if (e - it == 2 && A->cell_of_slot[size_t(it[0].slot)] != A->cell_of_slot[size_t(it[1].slot)]) {
-          A->partner[size_t(it[0].slot)] = it[1].slot;
-          A->partner[size_t(it[1].slot)] = it[0].slot;
-          A->interior.push_back(std::min(it[0].slot, it[1].slot));
-        } else {
-          for (Key* k = it; k < e; ++k) boundary[size_t(A->cell_of_slot[size_t(k->slot)])] = 1;
+    par(n_points(), [&](size_t b, size_t e) {
+      for (size_t p = b; p < e; ++p) {
+        Key* lo = keys.data() + start[p];
+        Key* hi = keys.data() + start[p + 1];
+        std::sort(lo, hi, less);
+        for (Key* it = lo; it < hi;) {
+          Key* q = it + 1;
+          while (q < hi && same(*q, *it)) ++q;
+          if (q - it == 2 && A->cell_of_slot[size_t(it[0].slot)] != A->cell_of_slot[size_t(it[1].slot)]) {
+            A->partner[size_t(it[0].slot)] = it[1].slot;
+            A->partner[size_t(it[1].slot)] = it[0].slot;
+          }
+          it = q;
         }
-        it = e;
       }
-    }
-    std::sort(A->interior.begin(), A->interior.end());
+    });
+    std::vector<uint8_t> boundary(n, 0);
+    for (int64_t s = 0; s < ns; ++s)
+      if (A->partner[size_t(s)] < 0) boundary[size_t(A->cell_of_slot[size_t(s)])] = 1;
+    for (int64_t s = 0; s < ns; ++s)
+      if (A->partner[size_t(s)] > s) A->interior.push_back(int32_t(s));
     for (size_t c = 0; c < n; ++c) A->boundary_cells += boundary[c];
     A->nbr.assign(size_t(ns), -1);
     for (int64_t s = 0; s < ns; ++s)
@@ -286,12 +299,17 @@ const FaceAdjacency& Mesh::adjacency() const {
     const size_t ni = A->interior.size();
     A->kind.assign(ni, FaceAdjacency::kQuad);
     A->plane.assign(ni, FaceAdjacency::Plane{0, 0, 0, 0});
-    auto centre = [&](size_t c) {
-      Vec3 s{0, 0, 0};
-      for (int i = 0; i < cell_size(c); ++i) s = s + points_[size_t(cell_points(c)[i])];
-      return (1.0 / cell_size(c)) * s;
-    };
-    for (size_t i = 0; i < ni; ++i) {
+    std::vector<Vec3> cen(n);
+    par(n, [&](size_t b, size_t e) {
+      for (size_t c = b; c < e; ++c) {
+        Vec3 s{0, 0, 0};
+        for (int i = 0; i < cell_size(c); ++i) s = s + points_[size_t(cell_points(c)[i])];
+        cen[c] = (1.0 / cell_size(c)) * s;
+      }
+    });
+    auto centre = [&](size_t c) { return cen[c]; };
+    par(ni, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) {
       const int32_t sa = A->interior[i];
       const size_t ca = size_t(A->cell_of_slot[size_t(sa)]);
       const size_t cb = size_t(A->cell_of_slot[size_t(A->partner[size_t(sa)])]);
@@ -313,6 +331,7 @@ const FaceAdjacency& Mesh::adjacency() const {
       A->kind[i] = FaceAdjacency::kTriangle;
       A->plane[i] = {nrm.x, nrm.y, nrm.z, dot(nrm, a)};
     }
+    });
     A->ms_build = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     adj_cache_->adj = std::move(A);
   });

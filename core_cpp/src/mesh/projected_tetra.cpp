@@ -144,12 +144,29 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
   constexpr double kInf = std::numeric_limits<double>::infinity();
   double fc0[4] = {kInf, kInf, kInf, kInf}, fcx[4] = {0, 0, 0, 0}, fcy[4] = {0, 0, 0, 0};
   double bc0[4] = {-kInf, -kInf, -kInf, -kInf}, bcx[4] = {0, 0, 0, 0}, bcy[4] = {0, 0, 0, 0};
-  int nf = 0, nb = 0;
+  int nf = 0, nb = 0, nh = 0;
+  double hA[4], hB[4], hC[4], hs[4];  // edge-on faces: inside where hs (A X + B Y + C) < 0
   for (int k = 0; k < 4; ++k) {
     const Vec3& a = p[kFace[k][0]];
     Vec3 n = cross(p[kFace[k][1]] - a, p[kFace[k][2]] - a);
     if (dot(n, p[k] - a) > 0) n = -1.0 * n;  // outward
-    if (!(n.z * n.z > 1e-18 * dot(n, n))) continue;  // edge-on: crossed by no ray
+    if (!(n.z * n.z > 1e-18 * dot(n, n))) {
+      // Edge-on: a ray in its plane runs inside the face, which both its cells would
+      // count; a half-plane through its projected segment instead, from the
+      // segment's ends in a canonical order (both cells compute the same line), and
+      // a tie rule: of the two cells, the one on its negative side owns E == 0.
+      const Vec3* q[3] = {&a, &p[kFace[k][1]], &p[kFace[k][2]]};
+      auto lex = [](const Vec3* u, const Vec3* v) { return u->x != v->x ? u->x < v->x : u->y < v->y; };
+      const Vec3* lo = q[0];
+      const Vec3* hi = q[0];
+      for (const Vec3* v : q) lo = lex(v, lo) ? v : lo, hi = lex(hi, v) ? v : hi;
+      const double A = -(hi->y - lo->y), B = hi->x - lo->x, Cc = -(A * lo->x + B * lo->y);
+      const double side = A * p[k].x + B * p[k].y + Cc;  // the cell's own vertex: inside
+      if (side == 0) return 0;
+      hA[nh] = A, hB[nh] = B, hC[nh] = Cc, hs[nh] = side < 0 ? 1.0 : -1.0;
+      ++nh;
+      continue;
+    }
     const double gx = -n.x / n.z, gy = -n.y / n.z;
     const double c0 = a.z + gx * (ox - a.x) + gy * (oy - a.y);
     if (n.z > 0) fc0[nf] = c0, fcx[nf] = gx, fcy[nf] = gy, ++nf;
@@ -161,8 +178,11 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
   const double d1 = s[1] - s[0], d2 = s[2] - s[0], d3 = s[3] - s[0];
   const Vec3 g = (1.0 / det) * (d1 * c23 + d2 * c31 + d3 * c12);
   const double S0 = s[0] + g.x * (ox - p[0].x) + g.y * (oy - p[0].y) - g.z * p[0].z;
-  const int ya = pixel_lo(std::min({p[0].y, p[1].y, p[2].y, p[3].y}), C.y0, C.y1);
-  const int yb = pixel_hi(std::max({p[0].y, p[1].y, p[2].y, p[3].y}), C.y0, C.y1);
+  // With an edge-on face the half-plane decides the pixels on its line, so the rows
+  // and spans (interpolated, rounded otherwise) are one pixel wider.
+  const double wide = nh ? 1.0 : 0.0;
+  const int ya = pixel_lo(std::min({p[0].y, p[1].y, p[2].y, p[3].y}) - wide, C.y0, C.y1);
+  const int yb = pixel_hi(std::max({p[0].y, p[1].y, p[2].y, p[3].y}) + wide, C.y0, C.y1);
   if (ya > yb) return cls;
   // Projected edges as x = ex0 + Y * slope over [ey0, ey1] (horizontal ones are left
   // out: their ends are on the other edges through them).
@@ -188,8 +208,11 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
       const bool in = ey0[i] <= Y && Y <= ey1[i];
       xl = std::min(xl, in ? x : kInf), xr = std::max(xr, in ? x : -kInf);
     }
-    if (!(xl <= xr)) continue;
-    const int xa = pixel_lo(xl, C.x0, C.x1), xb = pixel_hi(xr, C.x0, C.x1);
+    if (!(xl <= xr)) {
+      if (!nh) continue;
+      xl = std::min({p[0].x, p[1].x, p[2].x, p[3].x}), xr = std::max({p[0].x, p[1].x, p[2].x, p[3].x});
+    }
+    const int xa = pixel_lo(xl - wide, C.x0, C.x1), xb = pixel_hi(xr + wide, C.x0, C.x1);
     if (xa > xb) continue;
     const double ly = Y - oy;
     double fr[3], br[3];
@@ -203,6 +226,14 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
       const double zb = std::max({br[0] + bcx[0] * lx, br[1] + bcx[1] * lx, br[2] + bcx[2] * lx});
       const double dz = zf - zb;
       if (!(dz > 0)) continue;
+      if (nh) {
+        bool out = false;
+        for (int i = 0; i < nh; ++i) {
+          const double e = hs[i] * (hA[i] * (x + 0.5) + hB[i] * Y + hC[i]);
+          out = out || e > 0 || (e == 0 && hs[i] < 0);
+        }
+        if (out) continue;
+      }
       const double sxy = srow + g.x * lx;
       const double sf = sxy + g.z * zf, sb = sxy + g.z * zb;
       float len, uf, ub;

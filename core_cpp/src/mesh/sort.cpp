@@ -1014,15 +1014,22 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
   std::vector<int32_t> stack, path;
   for (size_t c = n; c-- > 0;)
     if (valid[c] && indeg[c] == 0) stack.push_back(int32_t(c));
+  // A cell goes on the stack once, when its count of predecessors left reaches 0; a
+  // cell emitted to break a cycle gets a count that never does.
   auto release = [&](int32_t d) {
-    if (!emitted[size_t(d)] && --indeg[size_t(d)] == 0) stack.push_back(d);
+    if (--indeg[size_t(d)] == 0) stack.push_back(d);
   };
   auto emit = [&](int32_t c) {
     emitted[size_t(c)] = 1;
     out.push_back(c);
     for (int32_t s = A.slot_begin[size_t(c)]; s < A.slot_begin[size_t(c) + 1]; ++s)
       if (facing[size_t(s)] == kFront) release(A.nbr[size_t(s)]);
-    for (int32_t k = obeg[size_t(c)]; k < obeg[size_t(c) + 1]; ++k) release(osucc[size_t(k)]);
+    if (role[size_t(c)])  // tested pairs' edges join tested cells only
+      for (int32_t k = obeg[size_t(c)]; k < obeg[size_t(c) + 1]; ++k) release(osucc[size_t(k)]);
+  };
+  auto force = [&](int32_t c) {
+    indeg[size_t(c)] = std::numeric_limits<int32_t>::min() / 2;
+    emit(c);
   };
   auto front_z = [&](int32_t c) {
     double z = -std::numeric_limits<double>::infinity();
@@ -1045,7 +1052,7 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
     while (!stack.empty()) {
       const int32_t c = stack.back();
       stack.pop_back();
-      if (!emitted[size_t(c)]) emit(c);
+      emit(c);
     }
     if (out.size() >= n) break;
     // Stalled: every cell left waits for another. Walk to predecessors, tagging, until
@@ -1058,12 +1065,12 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
     for (;;) {
       const int32_t q = unemitted_pred(cur);
       if (q < 0) {  // cannot happen (indeg counts the predecessors left); be safe
-        emit(cur);
+        force(cur);
         break;
       }
       if (tagged[size_t(q)]) {
         ++st.cycles;
-        emit(front_z(q) < front_z(cur) ? q : cur);
+        force(front_z(q) < front_z(cur) ? q : cur);
         break;
       }
       tagged[size_t(q)] = 1;
