@@ -41,15 +41,11 @@ void bind_volume(pyb::module_& m) {
              d.nx = int(data.shape(2));
              d.spacing = spacing;
              d.origin = origin;
-             auto v = std::make_shared<Volume>(d);
              auto c = pyb::array::ensure(data, pyb::array::c_style);
              const void* p = c.data();
-             {
-               pyb::gil_scoped_release release;
-               v->write(p, d.bytes());
-               v->commit();
-             }
-             return v;
+             const size_t n = size_t(c.nbytes());
+             pyb::gil_scoped_release release;
+             return std::make_shared<Volume>(d, p, n);
            }),
            pyb::arg("data"), pyb::arg("spacing"), pyb::arg("origin"))
       .def_property_readonly("shape", [](const Volume& v) {

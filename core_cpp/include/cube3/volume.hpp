@@ -53,7 +53,10 @@ struct VolumeData {
 
 class Volume {
  public:
-  explicit Volume(const VolumeDesc& desc);
+  explicit Volume(const VolumeDesc& desc);  // all zeros
+  // Holding `data` (the volume's dtype, C order (z, y, x), `bytes` long) as its first state:
+  // one buffer, no back buffer or spare until the first write.
+  Volume(const VolumeDesc& desc, const void* data, size_t bytes);
   const VolumeDesc& desc() const { return desc_; }
 
   // Writes land in the back buffer. `data` has the volume's dtype, C order (z, y, x).
@@ -65,9 +68,13 @@ class Volume {
   // The visible state; valid for as long as the caller holds it.
   std::shared_ptr<const VolumeData> snapshot() const;
   bool has_pending_writes() const;
+  // Voxel memory held: the front, a back buffer being written, and the previous front kept
+  // for reuse by the next step (double buffering of a time series).
+  size_t bytes_held() const;
 
  private:
   void prepare_back_locked(std::unique_lock<std::mutex>& lock);
+  void init_front();
   VolumeDesc desc_;
   uint64_t id_;
   mutable std::mutex mu_;
@@ -76,6 +83,7 @@ class Volume {
   std::shared_ptr<VolumeData> spare_; // the previous front, reused once renders release it
   std::vector<Box> pending_;          // boxes written into back_
   std::vector<Box> spare_stale_;      // boxes in which spare_ lags the front
+  std::vector<Box> back_stale_;       // boxes in which back_ lags the front (filled at commit)
 };
 
 }  // namespace cube3

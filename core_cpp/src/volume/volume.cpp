@@ -1,6 +1,7 @@
 // Double-buffered volume memory (cube3/volume.hpp).
 #include "cube3/volume.hpp"
 
+#include <algorithm>
 #include <atomic>
 #include <cstring>
 #include <new>
@@ -26,6 +27,25 @@ void copy_box(const VolumeDesc& d, const std::byte* src, std::byte* dst, const B
       const size_t off = ((size_t(z) * d.ny + y) * d.nx + b.x0) * es;
       std::memcpy(dst + off, src + off, row);
     }
+}
+
+// The parts of box a outside box b, as at most six disjoint boxes.
+void subtract_box(const Box& a, const Box& b, std::vector<Box>& out) {
+  const Box i{std::max(a.x0, b.x0), std::max(a.y0, b.y0), std::max(a.z0, b.z0),
+              std::min(a.x1, b.x1), std::min(a.y1, b.y1), std::min(a.z1, b.z1)};
+  if (i.empty()) {
+    out.push_back(a);
+    return;
+  }
+  auto keep = [&out](const Box& q) {
+    if (!q.empty()) out.push_back(q);
+  };
+  keep(Box{a.x0, a.y0, a.z0, a.x1, a.y1, i.z0});          // below the overlap in z
+  keep(Box{a.x0, a.y0, i.z1, a.x1, a.y1, a.z1});          // above it
+  keep(Box{a.x0, a.y0, i.z0, a.x1, i.y0, i.z1});          // in its z range: before it in y
+  keep(Box{a.x0, i.y1, i.z0, a.x1, a.y1, i.z1});          // after it in y
+  keep(Box{a.x0, i.y0, i.z0, i.x0, i.y1, i.z1});          // in its z and y range: before it in x
+  keep(Box{i.x1, i.y0, i.z0, a.x1, i.y1, i.z1});          // after it in x
 }
 
 }  // namespace
@@ -64,26 +84,50 @@ std::atomic<uint64_t> next_volume_id{1};
 
 Volume::Volume(const VolumeDesc& desc) : desc_(desc), id_(next_volume_id++) {
   desc_.validate();
+  init_front();
+  std::memset(front_->storage.get(), 0, desc_.bytes());
+}
+
+Volume::Volume(const VolumeDesc& desc, const void* data, size_t bytes) : desc_(desc), id_(next_volume_id++) {
+  desc_.validate();
+  if (bytes != desc_.bytes()) {
+    std::ostringstream m;
+    m << "volume of " << desc_.nz << " x " << desc_.ny << " x " << desc_.nx << " " << dtype_name(desc_.dtype)
+      << " needs " << desc_.bytes() << " bytes, got " << bytes;
+    throw std::invalid_argument(m.str());
+  }
+  init_front();
+  std::memcpy(front_->storage.get(), data, bytes);
+}
+
+void Volume::init_front() {
   front_ = std::make_shared<VolumeData>();
   front_->volume_id = id_;
   front_->desc = desc_;
   front_->version = 1;
   front_->storage = allocate(desc_.bytes());
-  std::memset(front_->storage.get(), 0, desc_.bytes());
   front_->dirty = {Box{0, 0, 0, desc_.nx, desc_.ny, desc_.nz}};
+}
+
+size_t Volume::bytes_held() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return (size_t(bool(front_)) + size_t(bool(back_)) + size_t(bool(spare_))) * desc_.bytes();
 }
 
 void Volume::prepare_back_locked(std::unique_lock<std::mutex>&) {
   if (back_) return;
-  // Reuse the previous front once no render holds it; otherwise take fresh memory.
+  // Reuse the previous front once no render holds it; otherwise take fresh memory. Either
+  // way the back buffer lags the front in `back_stale_`, which commit() fills from the front
+  // except where this round's writes cover it: a write that replaces the whole volume (or
+  // the slab a scanner sends) then costs one copy of its bytes, not two.
   if (spare_ && spare_.use_count() == 1) {
     back_ = std::move(spare_);
-    for (const Box& b : spare_stale_) copy_box(desc_, front_->storage.get(), back_->storage.get(), b);
+    back_stale_ = std::move(spare_stale_);
   } else {
     back_ = std::make_shared<VolumeData>();
     back_->desc = desc_;
     back_->storage = allocate(desc_.bytes());
-    std::memcpy(back_->storage.get(), front_->storage.get(), desc_.bytes());
+    back_stale_ = {Box{0, 0, 0, desc_.nx, desc_.ny, desc_.nz}};
   }
   spare_.reset();
   spare_stale_.clear();
@@ -135,6 +179,15 @@ void Volume::write_brick(const Box& b, const void* data, size_t bytes) {
 void Volume::commit() {
   std::unique_lock<std::mutex> lock(mu_);
   if (!back_) return;
+  // Bring what this round did not write up to the front's state.
+  std::vector<Box> stale = std::move(back_stale_), rest;
+  for (const Box& w : pending_) {
+    rest.clear();
+    for (const Box& q : stale) subtract_box(q, w, rest);
+    stale.swap(rest);
+  }
+  for (const Box& q : stale) copy_box(desc_, front_->storage.get(), back_->storage.get(), q);
+  back_stale_.clear();
   back_->desc = desc_;
   back_->volume_id = id_;
   back_->parent_version = front_->version;

@@ -72,3 +72,69 @@ TEST(Volume, RejectsBadDims) {
   EXPECT_THROW(Volume(desc16(-1, 3, 2)), std::invalid_argument);
   EXPECT_THROW(Volume(desc16(100000, 100000, 100000)), std::invalid_argument);
 }
+
+// Random box writes and commits, with snapshots held now and then (so commits alternate
+// between fresh back buffers and the reused spare), against a plain copy of what the
+// volume must hold: the back buffer is filled from the front only where no write covers it.
+TEST(Volume, RandomWritesMatchAModelWithAndWithoutHeldSnapshots) {
+  const int nx = 7, ny = 5, nz = 6;
+  Volume v(desc16(nx, ny, nz));
+  std::vector<uint16_t> model(size_t(nx) * ny * nz, 0);
+  uint32_t state = 12345;
+  auto rnd = [&state](int n) {
+    state = state * 1664525u + 1013904223u;
+    return int((state >> 8) % uint32_t(n));
+  };
+  std::vector<std::shared_ptr<const VolumeData>> held;
+  uint16_t value = 1;
+  for (int round = 0; round < 200; ++round) {
+    std::vector<uint16_t> next = model;
+    const int writes = rnd(4);  // 0 writes: a commit with nothing pending
+    for (int w = 0; w < writes; ++w) {
+      Box b;
+      b.x0 = rnd(nx), b.x1 = b.x0 + 1 + rnd(nx - b.x0);
+      b.y0 = rnd(ny), b.y1 = b.y0 + 1 + rnd(ny - b.y0);
+      b.z0 = rnd(nz), b.z1 = b.z0 + 1 + rnd(nz - b.z0);
+      if (rnd(5) == 0) b = Box{0, 0, 0, nx, ny, nz};
+      std::vector<uint16_t> data;
+      for (int z = b.z0; z < b.z1; ++z)
+        for (int y = b.y0; y < b.y1; ++y)
+          for (int x = b.x0; x < b.x1; ++x) {
+            data.push_back(value);
+            next[(size_t(z) * ny + y) * nx + x] = value++;
+          }
+      v.write_brick(b, data.data(), data.size() * 2);
+    }
+    auto before = v.snapshot();
+    v.commit();
+    if (writes) model = next;
+    auto s = v.snapshot();
+    for (int z = 0; z < nz; ++z)
+      for (int y = 0; y < ny; ++y)
+        for (int x = 0; x < nx; ++x)
+          ASSERT_EQ(s->at(x, y, z), double(model[(size_t(z) * ny + y) * nx + x]))
+              << "round " << round << " voxel " << x << "," << y << "," << z;
+    if (rnd(3) == 0) held.push_back(before);  // a render still holding the previous step
+    if (held.size() > 2 || rnd(4) == 0) held.clear();
+  }
+}
+
+TEST(Volume, ConstructedWithDataHoldsOneBuffer) {
+  std::vector<uint16_t> data(4 * 3 * 2);
+  std::iota(data.begin(), data.end(), 1);
+  Volume v(desc16(4, 3, 2), data.data(), data.size() * 2);
+  EXPECT_EQ(v.bytes_held(), data.size() * 2);  // no zeroed first state kept as a spare
+  auto s = v.snapshot();
+  EXPECT_EQ(s->at(3, 2, 1), 24.0);
+  ASSERT_EQ(s->dirty.size(), 1u);
+  EXPECT_THROW(Volume(desc16(4, 3, 2), data.data(), 47), std::invalid_argument);
+  // A time series: the previous front is kept for the next step (two buffers), and a slab
+  // write fills the rest of the back buffer from the front.
+  std::vector<uint16_t> slab(12, 99);
+  v.write_slab(1, 1, slab.data(), slab.size() * 2);
+  v.commit();
+  s.reset();
+  EXPECT_EQ(v.bytes_held(), 2 * data.size() * 2);
+  EXPECT_EQ(v.snapshot()->at(3, 2, 0), 12.0);
+  EXPECT_EQ(v.snapshot()->at(3, 2, 1), 99.0);
+}
