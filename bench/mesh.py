@@ -4,8 +4,10 @@ Meshes of 100k to 1.5M tetrahedra (a jittered grid of cubes, 5 tetrahedra each, 
 smooth point scalar), one perspective view, one transfer function (linear colour,
 constant opacity per unit distance), 512^2 images, all in this process:
 
-- sort: our exact NNS sort (Device.sort_cells) against vtkCellCenterDepthSort (a full
-  traversal of its back-to-front batches), and their ratio (target <= 1.5);
+- sort: our exact sort (Device.sort_cells) against vtkCellCenterDepthSort (a full
+  traversal of its back-to-front batches), and their ratio (target <= 1.5): medians of
+  the sorts after the first one of the mesh; the first ones are shown apart (ours
+  builds the mesh's face adjacency then, VTK its cell centres);
 - render: our projected tetrahedra with a given order, and sort + render, against
   vtkProjectedTetrahedraMapper and vtkUnstructuredGridVolumeRayCastMapper (offscreen,
   same camera, same colours and extinction: those mappers read the opacity value as
@@ -69,7 +71,8 @@ def opacity_per_unit() -> float:
     return float(1 - np.exp(-2.0))  # optical depth about 2 across the unit cube
 
 
-def vtk_sort_ms(grid, cam: Camera, repeat: int) -> float:
+def vtk_sort_ms(grid, cam: Camera, repeat: int):
+    """(ms of the first sort, which computes the cell centres; median ms of the next ones)."""
     import vtk
 
     sorter = vtk.vtkCellCenterDepthSort()
@@ -80,7 +83,7 @@ def vtk_sort_ms(grid, cam: Camera, repeat: int) -> float:
     sorter.SetCamera(c)
     sorter.SetDirectionToBackToFront()
     times = []
-    for _ in range(repeat):
+    for _ in range(repeat + 1):
         t = time.perf_counter()
         sorter.InitTraversal()
         n = 0
@@ -88,7 +91,7 @@ def vtk_sort_ms(grid, cam: Camera, repeat: int) -> float:
             n += batch.GetNumberOfTuples()
         times.append(1e3 * (time.perf_counter() - t))
         assert n == grid.n_cells
-    return statistics.median(times)
+    return times[0], statistics.median(times[1:])
 
 
 def vtk_render(grid, cam: Camera, size: int, mapper_name: str, lo: float, hi: float):
@@ -149,13 +152,17 @@ def run_size(dev: Device, n_tets: int, args) -> dict:
     tf = TransferFunction(color=COLOR, opacity=[(0, opacity_per_unit()), (1, opacity_per_unit())])
     row = {"cells": mesh.n_cells, "tets": mesh.n_tets}
     sort_ms, ids = [], None
-    for _ in range(args.repeat):
+    for _ in range(args.repeat + 1):
         t = time.perf_counter()
         ids = dev.sort_cells(mesh, cam)
         sort_ms.append(1e3 * (time.perf_counter() - t))
+        if len(sort_ms) == 1:
+            row["sort_first_stats"] = dev.mesh_stats()["sort"]
     row["sort_stats"] = dev.mesh_stats()["sort"]
-    row["sort_ms"] = statistics.median(sort_ms)
-    row["vtk_sort_ms"] = vtk_sort_ms(grid, cam, args.repeat)
+    # The first sort of a mesh builds its face adjacency (once per mesh), as VTK's first
+    # computes the cell centres: both are reported apart from the steady-state medians.
+    row["sort_first_ms"], row["sort_ms"] = sort_ms[0], statistics.median(sort_ms[1:])
+    row["vtk_sort_first_ms"], row["vtk_sort_ms"] = vtk_sort_ms(grid, cam, args.repeat)
     render_ms, both_ms, cpu_ms = [], [], []
     for _ in range(args.repeat):
         t, c = time.perf_counter(), time.process_time()
@@ -200,19 +207,21 @@ def main(argv=None) -> int:
     print(f"cube3 bench mesh: {args.size}^2 images, {dev.threads} threads, load average "
           f"{' '.join(f'{x:.2f}' for x in load)}")
     rows = []
-    head = (f"{'tets':>9} {'sort':>7} {'vtkSort':>7} {'ratio':>5} {'render':>7} {'cpu':>7} {'sort+r':>7} "
-            f"{'vtkPT':>7} {'x PT':>5} {'vtkRC':>7} {'PSNR':>5}  cycles  moved")
+    head = (f"{'tets':>9} {'sort':>7} {'vtkSort':>7} {'ratio':>5} {'1st':>6} {'vtk1st':>6} {'render':>7} {'cpu':>7} "
+            f"{'sort+r':>7} {'vtkPT':>7} {'x PT':>5} {'vtkRC':>7} {'PSNR':>5}  cycles method")
     print(head)
     for n in sizes:
         r = run_size(dev, n, args)
         rows.append(r)
         print(f"{r['tets']:>9} {fmt(r['sort_ms']):>7} {fmt(r['vtk_sort_ms']):>7} "
-              f"{r['sort_ms'] / r['vtk_sort_ms']:>5.2f} {fmt(r['render_ms']):>7} {fmt(r['render_cpu_ms']):>7} "
+              f"{r['sort_ms'] / r['vtk_sort_ms']:>5.2f} {fmt(r['sort_first_ms']):>6} {fmt(r['vtk_sort_first_ms']):>6} "
+              f"{fmt(r['render_ms']):>7} {fmt(r['render_cpu_ms']):>7} "
               f"{fmt(r['sort_render_ms']):>7} {fmt(r['vtk_pt_ms']):>7} {r['vtk_pt_ms'] / r['sort_render_ms']:>5.1f} "
               f"{fmt(r.get('vtk_rc_ms')):>7} {fmt(r.get('psnr_vs_vtk_rc'), '.1f'):>5}  "
-              f"{r['sort_stats']['cycles']:>6} {r['sort_stats']['moved']:>6}", flush=True)
-    print("ms, wall clock (cpu: process CPU time of our render, both threads); ratio = sort / vtkSort "
-          "(target <= 1.5); x PT = vtkPT / (sort + render) (target >= 10); PSNR of our image against "
+              f"{r['sort_stats']['cycles']:>6} {r['sort_stats']['method']}", flush=True)
+    print("ms, wall clock (cpu: process CPU time of our render, both threads); sort, vtkSort: medians after "
+          "the first sort of the mesh (1st, vtk1st: ours builds the face adjacency, VTK the cell centres); "
+          "ratio = sort / vtkSort (target <= 1.5); x PT = vtkPT / (sort + render) (target >= 10); PSNR of our image against "
           f"the VTK ray caster (RGB over black). Load average now {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     result = {"args": vars(args), "threads": dev.threads, "load_before": load, "load_after": os.getloadavg(),
               "rows": rows}
