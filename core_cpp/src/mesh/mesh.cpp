@@ -243,7 +243,7 @@ const FaceAdjacency& Mesh::adjacency() const {
       fn(size_t(0), count / size_t(nthreads));
       for (auto& x : th) x.join();
     };
-    std::vector<Key> skey(static_cast<size_t>(ns));
+    // Buckets hold slots only (the keys are made again per bucket: less memory to fill).
     std::vector<int32_t> smin(static_cast<size_t>(ns));
     par(n, [&](size_t b, size_t e) {
       for (size_t c = b; c < e; ++c) {
@@ -254,26 +254,34 @@ const FaceAdjacency& Mesh::adjacency() const {
           face_ids(c, f, v);
           A->cell_of_slot[size_t(s)] = int32_t(c);
           smin[size_t(s)] = v[0];
-          skey[size_t(s)] = Key{v[1], v[2], v[3], s};
         }
       }
     });
     for (int64_t s = 0; s < ns; ++s) ++start[size_t(smin[size_t(s)]) + 1];
     for (size_t i = 0; i < n_points(); ++i) start[i + 1] += start[i];
-    std::vector<Key> keys(static_cast<size_t>(ns));
+    std::vector<int32_t> bucket(static_cast<size_t>(ns));
     {
       std::vector<int32_t> fill(start.begin(), start.end() - 1);
-      for (int64_t s = 0; s < ns; ++s) keys[size_t(fill[size_t(smin[size_t(s)])]++)] = skey[size_t(s)];
+      for (int64_t s = 0; s < ns; ++s) bucket[size_t(fill[size_t(smin[size_t(s)])]++)] = int32_t(s);
     }
-    std::vector<Key>().swap(skey);
+    std::vector<int32_t>().swap(smin);
     auto less = [](const Key& x, const Key& y) {
       return x.a != y.a ? x.a < y.a : (x.b != y.b ? x.b < y.b : x.c < y.c);
     };
     auto same = [](const Key& x, const Key& y) { return x.a == y.a && x.b == y.b && x.c == y.c; };
     par(n_points(), [&](size_t b, size_t e) {
+      std::vector<Key> keys;
       for (size_t p = b; p < e; ++p) {
-        Key* lo = keys.data() + start[p];
-        Key* hi = keys.data() + start[p + 1];
+        keys.clear();
+        for (int32_t k = start[p]; k < start[p + 1]; ++k) {
+          const int32_t s = bucket[size_t(k)];
+          const size_t c = size_t(A->cell_of_slot[size_t(s)]);
+          int32_t v[4];
+          face_ids(c, int(s - A->slot_begin[c]), v);
+          keys.push_back(Key{v[1], v[2], v[3], s});
+        }
+        Key* lo = keys.data();
+        Key* hi = keys.data() + keys.size();
         std::sort(lo, hi, less);
         for (Key* it = lo; it < hi;) {
           Key* q = it + 1;
