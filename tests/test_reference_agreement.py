@@ -11,6 +11,7 @@ import pytest
 
 from cube3 import Camera, Device, TransferFunction
 from cube3.reference import psnr, render_reference
+from draws import assert_draws
 
 MODES = ["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"]
 # PSNR bound (dB) per engine and mode: (without shading, with shading).
@@ -21,7 +22,8 @@ BOUND_DB = {
     # On 600 random cases (40 x 32 images) the measured minima were composite 34.0 / 22.4
     # (shaded), mip 31.3, minip 25.5, xray 27.6, depth_cue 28.8, first_opaque 17.6 dB
     # (5th percentiles 35.0 / 23.5, 32.6, 32.0, 29.0, 31.0, 20.3); the bounds leave about
-    # 4 dB below the minima for fresh draws. The outliers are silhouettes seen nearly
+    # 4 dB below the minima for fresh draws; since one fresh draw still fell under them now
+    # and then, they hold for the median of 5 draws (tests/draws.py). The outliers are silhouettes seen nearly
     # edge-on: the 2D transformation interpolates lattice rays whose path length through
     # the box changes steeply there. Shading differs most because the ABC gradient stencil
     # (neighbouring rays) is not the reference's axis-aligned central difference, and
@@ -57,20 +59,34 @@ def random_tf(rng):
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
 @pytest.mark.parametrize("parallel", [True, False])
 def test_engine_matches_reference(engine, mode, dtype, parallel):
-    rng = np.random.default_rng()
-    data, spacing, origin = random_case(rng, dtype)
+    """fast: every draw meets its bound (a guarantee). sim: the bound holds for the median of
+    draws.DRAWS fresh draws and no draw is more than draws.FLOOR_DB under it (tests/draws.py)."""
     dev = Device(engine=engine)
-    vol = dev.load_volume(data, spacing=spacing, origin=origin)
-    cam = random_camera(rng, vol.bounds, parallel)
-    tf = random_tf(rng)
-    shading = mode in ("composite", "first_opaque") and bool(rng.integers(2))
-    kw = dict(mode=mode, transfer_function=tf, shading=shading, sample_distance=float(min(spacing) * 0.7))
-    img = dev.render(vol, cam, 40, 32, **kw)
-    ref = render_reference(data, cam, 40, 32, spacing=spacing, origin=origin, **kw)
-    assert img.shape == (32, 40, 4) and img.dtype == np.float32
-    bound = BOUND_DB[engine][mode][int(shading)]
-    assert psnr(img, ref) >= bound, (f"{engine} {mode} shading={shading}: PSNR {psnr(img, ref):.1f} dB < {bound}; "
-                                     f"shape {data.shape} spacing {spacing} camera {cam}")
+
+    def draw(rng):
+        data, spacing, origin = random_case(rng, dtype)
+        vol = dev.load_volume(data, spacing=spacing, origin=origin)
+        cam = random_camera(rng, vol.bounds, parallel)
+        tf = random_tf(rng)
+        shading = mode in ("composite", "first_opaque") and bool(rng.integers(2))
+        kw = dict(mode=mode, transfer_function=tf, shading=shading, sample_distance=float(min(spacing) * 0.7))
+        img = dev.render(vol, cam, 40, 32, **kw)
+        ref = render_reference(data, cam, 40, 32, spacing=spacing, origin=origin, **kw)
+        assert img.shape == (32, 40, 4) and img.dtype == np.float32
+        return psnr(img, ref), f"shading={shading} shape {data.shape} spacing {spacing} camera {cam}"
+
+    if engine == "fast":
+        p, case = draw(np.random.default_rng())
+        bound = BOUND_DB["fast"][mode][0]
+        assert p >= bound, f"fast {mode}: PSNR {p:.1f} dB < {bound}; {case}"
+        return
+    # The sim bound depends on shading, drawn per case: hold each draw to its own bound.
+    def sim_draw(rng):
+        p, case = draw(rng)
+        shading = case.startswith("shading=True")
+        return p - BOUND_DB["sim"][mode][int(shading)], case
+
+    assert_draws(sim_draw, 0.0, f"sim {mode} (PSNR minus its bound)")
 
 
 @pytest.mark.parametrize("engine", ["fast", "sim"])

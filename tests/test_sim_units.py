@@ -224,3 +224,25 @@ def test_sim_threads_give_the_same_image_and_counters(case):
     if case == "fan":
         assert out[0][1]["max_averaging_factor"] >= 2
     assert out[0][0][..., 3].max() > 0
+
+
+def test_sim_device_renders_each_new_volume_not_a_cached_one():
+    """The sim engine keeps its CFB between frames of one volume state. A new volume of the
+    same shape, loaded after the previous one was freed, gets the same version and usually
+    the same memory: it must still be loaded into the CFB (and one of another shape must not
+    be read through the old CFB, which wrote out of bounds)."""
+    import gc
+
+    rng = np.random.default_rng()
+    dev = Device(engine="sim")
+    tf = TransferFunction(color=[(0, 1, 1, 1), (1, 1, 1, 1)], opacity=[(0, 0.2), (1, 0.9)])
+    for shape in [(12, 10, 9)] * 4 + [(7, 15, 11), (12, 10, 9), (5, 6, 20)]:
+        data = (rng.random(shape) * 65535).astype(np.uint16)
+        vol = dev.load_volume(data)
+        cam = Camera.framing(vol.bounds, azimuth=30, elevation=20)
+        img = dev.render(vol, cam, 24, 20, mode="mip", transfer_function=tf)
+        fresh = Device(engine="sim")
+        want = fresh.render(fresh.load_volume(data), cam, 24, 20, mode="mip", transfer_function=tf)
+        np.testing.assert_array_equal(img, want)
+        del vol, fresh
+        gc.collect()

@@ -16,9 +16,12 @@ class SimEngine final : public Engine {
   explicit SimEngine(ThreadPool& pool) : pool_(pool) {}
   const char* name() const override { return "sim"; }
   void render(const VolumeData& vol, const RenderRequest& req, float* rgba, Counters& counters) override {
-    // The CFB is loaded once per committed volume state (the host's volume download).
-    if (!cfb_ || version_ != vol.version || storage_ != vol.storage.get()) {
+    // The CFB is loaded once per committed volume state (the host's volume download). A
+    // state is (volume_id, version): versions count per volume, and a new volume's memory
+    // may sit where a freed one's was, so neither the version nor the address alone names it.
+    if (!cfb_ || volume_id_ != vol.volume_id || version_ != vol.version || storage_ != vol.storage.get()) {
       cfb_ = std::make_unique<sim::CFB>(vol, 16);
+      volume_id_ = vol.volume_id;
       version_ = vol.version;
       storage_ = vol.storage.get();
     }
@@ -29,7 +32,7 @@ class SimEngine final : public Engine {
  private:
   ThreadPool& pool_;  // the PRP spans of a frame run on the device's threads
   std::unique_ptr<sim::CFB> cfb_;
-  uint64_t version_ = 0;
+  uint64_t volume_id_ = 0, version_ = 0;
   const void* storage_ = nullptr;
 };
 

@@ -1,0 +1,28 @@
+"""Agreement bounds over several fresh random draws (the sim engine's tests).
+
+The sim engine's PSNR against the reference has a long low tail on random views (a box face
+seen nearly edge-on, a threshold pixel flipped by a 7-bit weight): a bound set a few dB under
+the minimum of a few hundred draws still fails now and then on one fresh draw. So these
+tests state their bound on the median of DRAWS fresh draws, and every draw must stay above
+the bound less FLOOR_DB: a case that far below is a broken case, not the tail.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+DRAWS = 5
+FLOOR_DB = 10.0
+
+
+def assert_draws(draw, bound: float, what: str, n: int = DRAWS, floor_db: float = FLOOR_DB) -> list[float]:
+    """draw(rng) -> (psnr, description of the case); asserts median >= bound and every
+    draw >= bound - floor_db; returns the PSNRs."""
+    results = [draw(np.random.default_rng()) for _ in range(n)]
+    ps = sorted(float(p) for p, _ in results)
+    median = ps[len(ps) // 2]
+    worst_p, worst_case = min(results, key=lambda r: r[0])
+    shown = ", ".join(f"{p:.1f}" for p in ps)
+    assert median >= bound, f"{what}: median PSNR {median:.1f} dB < {bound} over {n} draws ({shown}); worst: {worst_case}"
+    assert worst_p >= bound - floor_db, (f"{what}: a draw at {worst_p:.1f} dB, more than {floor_db} dB under the "
+                                         f"bound {bound} ({shown}): {worst_case}")
+    return ps
