@@ -220,32 +220,40 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
     const double srow = S0 + g.y * ly;
     float* row = C.buf + size_t(y - C.y0) * kTile * 4;
     const float* rk = C.ray_k + size_t(y - C.y0) * kTile;
-    for (int x = xa; x <= xb; ++x) {
-      const double lx = x - C.x0 + 0.5;
+    // Two passes over the span: the depths, length and end scalars of every pixel
+    // (no branches: the compiler may use vector lanes), then the tables and the
+    // compositing of those with a positive length.
+    const int nx = xb - xa + 1;
+    float Lq[kTile], Uf[kTile], Ub[kTile];
+    for (int t = 0; t < nx; ++t) {
+      const double lx = xa + t - C.x0 + 0.5;
       const double zf = std::min({fr[0] + fcx[0] * lx, fr[1] + fcx[1] * lx, fr[2] + fcx[2] * lx});
       const double zb = std::max({br[0] + bcx[0] * lx, br[1] + bcx[1] * lx, br[2] + bcx[2] * lx});
       const double dz = zf - zb;
-      if (!(dz > 0)) continue;
-      if (nh) {
-        bool out = false;
-        for (int i = 0; i < nh; ++i) {
-          const double e = hs[i] * (hA[i] * (x + 0.5) + hB[i] * Y + hC[i]);
-          out = out || e > 0 || (e == 0 && hs[i] < 0);
-        }
-        if (out) continue;
-      }
       const double sxy = srow + g.x * lx;
       const double sf = sxy + g.z * zf, sb = sxy + g.z * zb;
-      float len, uf, ub;
       if constexpr (Persp) {
         const double r = 1.0 / (zf * zb);  // one division for 1/zf, 1/zb and the length
-        len = float(k * dz * r) * rk[x - C.x0];
-        uf = float(sf * zb * r), ub = float(sb * zf * r);
+        Lq[t] = dz > 0 ? float(k * dz * r) * rk[xa + t - C.x0] : 0.0f;
+        Uf[t] = float(sf * zb * r), Ub[t] = float(sb * zf * r);
       } else {
-        len = float(dz * inv_k);
-        uf = float(sf), ub = float(sb);
+        Lq[t] = dz > 0 ? float(dz * inv_k) : 0.0f;
+        Uf[t] = float(sf), Ub[t] = float(sb);
       }
-      const LutEntry F = T.at(uf), Bk = T.at(ub);
+    }
+    if (nh)
+      for (int t = 0; t < nx; ++t) {
+        bool out = false;
+        for (int i = 0; i < nh; ++i) {
+          const double e = hs[i] * (hA[i] * (xa + t + 0.5) + hB[i] * Y + hC[i]);
+          out = out || e > 0 || (e == 0 && hs[i] < 0);
+        }
+        if (out) Lq[t] = 0;
+      }
+    for (int t = 0; t < nx; ++t) {
+      const float len = Lq[t];
+      if (!(len > 0)) continue;
+      const LutEntry F = T.at(Uf[t]), Bk = T.at(Ub[t]);
       float al, be;
       if constexpr (ConstTau) {
         T.exp_tables(T.tau0 * len, al, be);
@@ -255,7 +263,7 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
         float a_unused;
         T.exp_tables(tau * len, a_unused, be);
       }
-      float* o = row + size_t(x - C.x0) * 4;
+      float* o = row + size_t(xa + t - C.x0) * 4;
       const float keep = 1.0f - al;
       o[0] = F.r * al + (Bk.r - F.r) * be + keep * o[0];
       o[1] = F.g * al + (Bk.g - F.g) * be + keep * o[1];
