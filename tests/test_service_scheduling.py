@@ -9,6 +9,7 @@ import threading
 
 import cube3
 import numpy as np
+import pytest
 
 from cube3_server import rendering as R
 from cube3_server.params import View
@@ -149,5 +150,65 @@ def test_interactive_lane_takes_steering_frames_only():
         await asyncio.gather(blocker, still, unary)
         assert ran == ["steer", "unary", "still"]
         pool.shutdown()
+
+    asyncio.run(main())
+
+
+def test_an_update_cancels_the_still_frame_and_its_worker_renders_the_update():
+    """A still frame superseded by a camera update is cancelled on the device (cube3.CancelToken):
+    its future never gets a frame, and the steering frame goes to the freed worker (its warm
+    device), not to the interactive lane. Progress is read from the pool's state, not timed."""
+    async def main():
+        renderer = R.Renderer(workers=1)
+        data = np.random.default_rng(11).random((48, 48, 48), dtype=np.float32)
+        vol = renderer.loader.load_volume(data, scalar_range=(0.0, 1.0))
+        cam = cube3.Camera.framing(vol.bounds, azimuth=30)
+        # A still frame of seconds: 4096^2 at a quarter-voxel step.
+        big = View(cam, 4096, 4096, {"sample_distance": 0.25}, "rgba8", 0)
+        small = View(cam.orbit(azimuth=5), 32, 32, {}, "rgba8", 0)
+        threads = {}
+
+        def viewer(name, v):
+            def current():
+                threads[name] = threading.current_thread().name
+                return v, name
+            return current
+
+        token = cube3.CancelToken()
+        still = asyncio.ensure_future(renderer.render(vol, viewer("still", big), R.STILL, cancel=token))
+        while not renderer._pool._cancellable:  # the worker is inside the device render
+            await asyncio.sleep(0.005)
+        token.cancel()  # what FrameStream does when an update lands in the still frame
+        still.cancel()
+        steer = await renderer.render(vol, viewer("steer", small), R.INTERACTIVE)
+        assert threads["still"] == threads["steer"] == "cube3-render-0"  # not the lane
+        with pytest.raises(asyncio.CancelledError):
+            await still
+        frame, tag = steer
+        assert tag == "steer"
+        assert frame.data == (await renderer.render(vol, small)).data
+        assert not renderer._pool._cancellable
+        renderer.close()
+
+    asyncio.run(main())
+
+
+def test_a_cancelled_job_raises_render_cancelled_and_the_worker_goes_on():
+    """Awaited without cancelling the future, a cancelled render raises cube3.RenderCancelled
+    (never a frame), at any point: before the worker takes it or during the device render."""
+    async def main():
+        renderer = R.Renderer(workers=1)
+        data = np.random.default_rng(5).random((16, 16, 16), dtype=np.float32)
+        vol = renderer.loader.load_volume(data, scalar_range=(0.0, 1.0))
+        view = View(cube3.Camera.framing(vol.bounds), 24, 16, {}, "rgba8", 0)
+        tok = cube3.CancelToken()
+        tok.cancel()
+        with pytest.raises(cube3.RenderCancelled):
+            await renderer.render(vol, view, R.STILL, cancel=tok)
+        with pytest.raises(cube3.RenderCancelled):
+            await renderer.render(vol, lambda: (view, 0), R.STILL, cancel=tok)
+        ok = await renderer.render(vol, view, R.STILL, cancel=cube3.CancelToken())
+        assert ok.data == (await renderer.render(vol, view)).data
+        renderer.close()
 
     asyncio.run(main())

@@ -4,7 +4,9 @@ The pool's queue is ordered by priority with aging: INTERACTIVE frames (a viewer
 steering) go before unary renders and full-quality STILL frames queued up to 50 / 100 ms
 earlier, so a camera update does not wait behind other viewers' refinement frames, and
 steering cannot starve the rest. A stream's job reads the newest view
-when a worker takes it (latest wins in the queue too, not only on the wire).
+when a worker takes it (latest wins in the queue too, not only on the wire). A stream's
+still frame carries a cube3.CancelToken: a newer camera update cancels it, the device stops
+between tiles and the worker is free for the update within a tile's time.
 """
 from __future__ import annotations
 
@@ -78,7 +80,9 @@ class PriorityPool:
     only while every worker is busy: a steering frame then starts while a still frame or a
     unary render (which cannot be interrupted) occupies the workers, instead of waiting for it.
     (A lane that also took jobs when a worker was free made steady steering slower: frames
-    alternating between two devices rendered in 24-31 instead of 14-15 ms.)
+    alternating between two devices rendered in 24-31 instead of 14-15 ms.) A worker whose
+    render was cancelled (mark_cancellable, then the token's cancel()) counts as free: it
+    stops within a tile, so the lane leaves the steering frame to it (and its warm device).
     Results go to asyncio futures. `clock` is for tests."""
 
     def __init__(self, workers: int, name: str, lanes: int = 0, clock=time.monotonic):
@@ -88,6 +92,7 @@ class PriorityPool:
         self._cv = threading.Condition()
         self._closed = False
         self._idle = 0  # workers (not lanes) waiting for a job
+        self._cancellable: dict[int, object] = {}  # thread id -> CancelToken of its render
         self._threads = [threading.Thread(target=self._work, args=(False,), name=f"{name}-{k}", daemon=True)
                          for k in range(workers)]
         self._threads += [threading.Thread(target=self._work, args=(True,), name=f"{name}-interactive-{k}",
@@ -119,8 +124,19 @@ class PriorityPool:
             return None
         return min(heads, key=lambda q: q[0][:2]).popleft()
 
+    def mark_cancellable(self, token) -> None:
+        """Called by a job on its worker thread: its render stops promptly once `token` is
+        cancelled (the fast engine checks between tiles), so the worker is then as good as free."""
+        with self._cv:
+            self._cancellable[threading.get_ident()] = token
+
+    def _freeing_locked(self) -> bool:
+        return any(t.cancelled for t in self._cancellable.values())
+
     def _take_locked(self, lane: bool):
-        if lane and self._idle:  # a worker is free: it renders (switching devices costs; measured)
+        # A worker is free, or about to be (its render was cancelled): it renders (switching
+        # devices costs; measured).
+        if lane and (self._idle or self._freeing_locked()):
             return None
         return self._next_locked(lane)
 
@@ -143,6 +159,10 @@ class PriorityPool:
                 result, exc = fn(*args), None
             except BaseException as e:  # handed to the awaiting coroutine
                 result, exc = None, e
+            finally:
+                if self._cancellable:
+                    with self._cv:
+                        self._cancellable.pop(threading.get_ident(), None)
             try:
                 loop.call_soon_threadsafe(_resolve, fut, result, exc)
             except RuntimeError:  # the loop is closed
@@ -200,12 +220,19 @@ class Renderer:
             dev = self._local.device = cube3.Device(engine=self.engine, threads=self._threads)
         return dev
 
-    def render_sync(self, target, view: View) -> Rendered:
-        """target: a cube3 Volume (ray casting) or a cube3 Mesh (projected tetrahedra)."""
+    def render_sync(self, target, view: View, cancel=None) -> Rendered:
+        """target: a cube3 Volume (ray casting) or a cube3 Mesh (projected tetrahedra).
+
+        cancel: a cube3.CancelToken; once cancelled this raises cube3.RenderCancelled instead
+        of returning a frame. The fast engine stops between tiles; the sim engine, meshes and
+        the MPI group render to the end first (the frame is dropped all the same)."""
         dev = self._device()
         t0 = time.perf_counter()
         if isinstance(target, cube3.Volume):
-            img = dev.render(target, view.camera, view.width, view.height, **view.kwargs)
+            tf = view.kwargs.get("transfer_function")
+            if cancel is not None and self.engine == "fast" and getattr(tf, "table2d", None) is None:
+                self._pool.mark_cancellable(cancel)
+            img = dev.render(target, view.camera, view.width, view.height, cancel=cancel, **view.kwargs)
             version = int(dev.stats().get("volume_version", target.version))
         elif isinstance(target, MPIVolume):
             img, version = self.group.render_with_version(target, view.camera, view.width, view.height,
@@ -215,25 +242,30 @@ class Renderer:
                                   transfer_function=view.kwargs["transfer_function"])
             version = 0
         t1 = time.perf_counter()
+        if cancel is not None and cancel.cancelled:
+            raise cube3.RenderCancelled("render cancelled")
         data = encode(img, view.format, view.quality)
         t2 = time.perf_counter()
         return Rendered(data, view.width, view.height, view.format, view.quality, version,
                         (t1 - t0) * 1e3, (t2 - t1) * 1e3)
 
-    async def render(self, target, view, priority: int = NORMAL):
+    async def render(self, target, view, priority: int = NORMAL, cancel=None):
         """One frame. `view` is a View, or a callable returning (View, tag) that the worker calls
         when it takes the job (so a queued stream frame shows the newest camera); the result is
-        then (Rendered, tag)."""
+        then (Rendered, tag). cancel: a cube3.CancelToken (render_sync); cancel it together with
+        the awaiting task or future, which then never sees the frame."""
         if callable(view):
             def job():
+                if cancel is not None and cancel.cancelled:
+                    raise cube3.RenderCancelled("render cancelled")
                 v, tag = view()
                 if isinstance(target, (cube3.Volume, MPIVolume)):
                     check_cost(target, v)
-                return self.render_sync(target, v), tag
+                return self.render_sync(target, v, cancel), tag
             return await self._pool.submit(priority, job)
         if isinstance(target, (cube3.Volume, MPIVolume)):
             check_cost(target, view)
-        return await self._pool.submit(priority, self.render_sync, target, view)
+        return await self._pool.submit(priority, self.render_sync, target, view, cancel)
 
     async def sort_cells(self, mesh, camera) -> tuple[np.ndarray, float]:
         def sort():

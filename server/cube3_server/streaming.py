@@ -5,7 +5,9 @@ always from the newest state (camera, parameters, time step), so a slow viewer g
 fresh frames instead of a growing queue and a viewer that stops reading costs nothing
 but the one frame in flight: memory stays bounded. While the view keeps changing,
 frames are reduced (Interaction.scale, JPEG quality); `still_ms` after the last change a
-full-quality frame follows, as ParaView and trame do.
+full-quality frame follows, as ParaView and trame do. A camera or parameter update that
+arrives while the still frame renders cancels it (cube3.CancelToken): the device stops
+between tiles, the frame is never sent and the worker renders the update.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import asyncio
 import math
 import time
 
+import cube3
 from cube3.v1 import render_pb2 as pb
 
 from . import params as P
@@ -160,10 +163,10 @@ class FrameStream:
                                                           and self.inter_quality < self.view.quality)
         return reduces and time.monotonic() - self._last_change < self.still_s
 
-    async def _still_or_steer(self, job: asyncio.Future) -> bool:
-        """Wait for a still frame's render; False (and the job dropped) if the view changes
-        meanwhile, so the steering frame renders on the pool's interactive lane at once
-        instead of after the still frame nobody wants any more."""
+    async def _still_or_steer(self, job: asyncio.Future, token) -> bool:
+        """Wait for a still frame's render; False (the render cancelled and the job dropped) if
+        the view changes meanwhile: the device stops between tiles and the worker renders the
+        steering frame at once instead of after the still frame nobody wants any more."""
         submitted = self.generation
         while not job.done():
             self.wake.clear()
@@ -174,6 +177,7 @@ class FrameStream:
                 waiter.cancel()
             if not job.done() and (self._error is not None
                                    or (self.generation != submitted and self._interactive_now())):
+                token.cancel()  # the device stops between tiles; the frame is never sent
                 job.cancel()
                 self.wake.set()
                 return False
@@ -215,11 +219,22 @@ class FrameStream:
             vol, holder = await self.host.volume_for(self.ds, step)
             # The view is read when a render worker takes the job: an update that arrived while
             # the job waited in the queue is in this frame already (latest wins in the queue too).
+            token = None if interactive else cube3.CancelToken()
             job = asyncio.ensure_future(self.host.renderer.render(
-                vol, self._current_view, R.INTERACTIVE if interactive else R.STILL))
-            if not interactive and not await self._still_or_steer(job):
-                continue  # the view changed during a still frame: steer now, drop the still
-            r, (generation, interactive) = await job
+                vol, self._current_view, R.INTERACTIVE if interactive else R.STILL, cancel=token))
+            if token is not None:
+                try:
+                    still = await self._still_or_steer(job, token)
+                except BaseException:  # the stream ends (the viewer left): stop the render too
+                    token.cancel()
+                    job.cancel()
+                    raise
+                if not still:
+                    continue  # the view changed during a still frame: cancelled; steer now
+            try:
+                r, (generation, interactive) = await job
+            except cube3.RenderCancelled:  # not sent (only a cancelled token raises this)
+                continue
             shown = holder.step_of(r.version)
             if step is None:
                 first_of_version = r.version != self.rendered_version

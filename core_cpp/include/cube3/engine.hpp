@@ -3,7 +3,9 @@
 // simulation of Cube-3, and `fast`, the optimised CPU engine.
 #pragma once
 
+#include <atomic>
 #include <memory>
+#include <stdexcept>
 #include <string>
 
 #include "cube3/types.hpp"
@@ -13,10 +15,31 @@ namespace cube3 {
 
 class ThreadPool;
 
+// Render cancellation: the host sets the token (from any thread) on an in-flight render; the
+// fast engine checks it between image tiles and skips the remaining ones. Device::render
+// then throws RenderCancelled (never returning a partial image) whenever the token is set
+// before the render returns. Engines that do not check it (sim, the exact caster of brick
+// requests and 2D transfer functions, meshes) run to the end and are cancelled at the end.
+class CancelToken {
+ public:
+  void cancel() noexcept { flag_.store(true, std::memory_order_release); }
+  bool cancelled() const noexcept { return flag_.load(std::memory_order_acquire); }
+
+ private:
+  std::atomic<bool> flag_{false};
+};
+
+class RenderCancelled : public std::runtime_error {
+ public:
+  RenderCancelled() : std::runtime_error("render cancelled") {}
+};
+
 struct RenderRequest {
   Camera camera;
   int width = 0, height = 0;
   RenderParams params;
+  const CancelToken* cancel = nullptr;  // optional; owned by the caller, alive for the render
+  bool cancelled() const { return cancel && cancel->cancelled(); }
   void validate() const;  // throws std::invalid_argument naming the bad value
 };
 

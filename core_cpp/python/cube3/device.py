@@ -17,6 +17,11 @@ GRADIENTS = {"6": _core.Gradient.n6, "10": _core.Gradient.n10, "26": _core.Gradi
 ENGINES = ("fast", "sim")
 DTYPES = (np.uint8, np.uint16, np.float32)
 
+# Render cancellation: CancelToken().cancel() is thread-safe and the device reads the flag
+# without the GIL; a cancelled render raises RenderCancelled (never a partial image).
+CancelToken = _core.CancelToken
+RenderCancelled = _core.RenderCancelled
+
 
 @dataclass(frozen=True)
 class Shading:
@@ -138,14 +143,22 @@ class Device:
                transfer_function: TransferFunction | None = None, shading: bool | Shading = False,
                gradient: str = "6", clip_planes=(), sample_distance: float | None = None,
                depth_cue_weight: float = 0.99, opaque_threshold: float = 0.5, sample_box=None, region=None,
-               output: str = "rgba") -> np.ndarray:
-        """One frame: (height, width, 4) float32 premultiplied RGBA, row 0 at the top."""
+               output: str = "rgba", cancel: "CancelToken | None" = None) -> np.ndarray:
+        """One frame: (height, width, 4) float32 premultiplied RGBA, row 0 at the top.
+
+        cancel: a cube3.CancelToken; when its cancel() is called (from any thread) before the
+        render returns, the render raises cube3.RenderCancelled instead of returning an image.
+        The fast engine stops between 16 x 16 tiles; the sim engine, 2D transfer functions
+        and sort-last bricks (the exact caster) run to the end first.
+        """
+        if cancel is not None and not isinstance(cancel, CancelToken):
+            raise TypeError(f"cancel must be a cube3.CancelToken, got {type(cancel).__name__}")
         req = build_request(volume, camera, width, height, mode=mode, transfer_function=transfer_function,
                             shading=shading, gradient=gradient, clip_planes=clip_planes,
                             sample_distance=sample_distance, depth_cue_weight=depth_cue_weight,
                             opaque_threshold=opaque_threshold, sample_box=sample_box, region=region,
                             output=output)
-        return self._core.render(volume._core, req)
+        return self._core.render(volume._core, req, cancel)
 
     def stats(self) -> dict:
         """Counters of the last frame (samples, rays, bus transfers, ...)."""

@@ -32,8 +32,10 @@ Device::~Device() = default;
 
 void Device::render(const Volume& volume, const RenderRequest& request, float* rgba) {
   request.validate();
+  if (request.cancelled()) throw RenderCancelled();
   auto snap = volume.snapshot();
   std::lock_guard<std::mutex> lock(mu_);
+  if (request.cancelled()) throw RenderCancelled();  // cancelled while waiting for the device
   Counters counters;
   if (request.params.is_brick_request()) {
     // Sort-last bricks go through the exact (double-precision) caster of any engine, so
@@ -44,7 +46,10 @@ void Device::render(const Volume& volume, const RenderRequest& request, float* r
     engine_->render(*snap, request, rgba, counters);
   }
   counters["volume_version"] = double(snap->version);
+  const bool cancelled = request.cancelled();
+  if (cancelled) counters["cancelled"] = 1;
   last_ = std::move(counters);
+  if (cancelled) throw RenderCancelled();  // the image may be partial: never returned
 }
 
 Counters Device::stats() const {

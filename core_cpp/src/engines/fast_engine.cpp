@@ -8,6 +8,7 @@
 // docs/conventions.md, in float, with early termination and empty-space skipping.
 // 2D transfer functions go to the exact double-precision caster.
 #include <algorithm>
+#include <atomic>
 #include <cstdlib>
 #include <cstring>
 #include <stdexcept>
@@ -69,8 +70,11 @@ class FastEngine final : public Engine {
     auto kernel = wide ? fast::render_tile_avx512 : narrow ? fast::render_tile_avx2 : fast::render_tile_scalar;
     const int tw = (req.width + kTile - 1) / kTile, th = (req.height + kTile - 1) / kTile;
     std::vector<double> samples(size_t(tw) * th, 0.0);
+    std::atomic<size_t> tiles_done{0};
     pool_.parallel_for(samples.size(), 1, [&](size_t a, size_t b, int) {
       for (size_t t = a; t < b; ++t) {
+        if (req.cancelled()) return;  // cancellation: skip the remaining tiles (Device throws)
+        tiles_done.fetch_add(1, std::memory_order_relaxed);
         const int r0 = int(t / tw) * kTile, c0 = int(t % tw) * kTile;
         samples[t] = kernel(frame_, r0, std::min(r0 + kTile, req.height), c0,
                                               std::min(c0 + kTile, req.width), rgba);
@@ -79,6 +83,8 @@ class FastEngine final : public Engine {
     double total = 0;
     for (double s : samples) total += s;
     counters["samples"] = total;
+    counters["tiles"] = double(samples.size());
+    counters["tiles_rendered"] = double(tiles_done.load());
     counters["rays"] = double(req.width) * req.height;
     counters["bricks"] = double(bricks.size());
     counters["simd_lanes"] = wide ? 16 : narrow ? 8 : 1;
