@@ -121,7 +121,7 @@ def test_rays_inside_shared_faces_count_once(dev, split):
     projection: many pixel rays run inside faces seen edge-on (the hexahedra's split
     around their centres has them on every diagonal), which both cells of the face
     would count. Exact: alpha = 1 - (1 - a)^depth on every pixel inside, <= 2e-4 (the
-    tables). (The float64 reference counts such rays twice, so the bound is analytic.)"""
+    tables); the float64 reference (its own tie rule for rays in a face's plane) to 1e-9."""
     import pyvista as pv
 
     rng, seed = mc.new_rng()
@@ -143,3 +143,6 @@ def test_rays_inside_shared_faces_count_once(dev, split):
     alpha = img[..., 3][np.ix_(inside[::-1], inside)]
     err = float(np.abs(alpha - a).max())
     assert err <= 2e-4, f"alpha off by {err} (m {m}, split {split}, {n}^2, seed {seed})"
+    ref = render_mesh_reference(mesh, cam, n, n, transfer_function=tf)[..., 3][np.ix_(inside[::-1], inside)]
+    ref_err = float(np.abs(ref - a).max())
+    assert ref_err <= 1e-9, f"reference alpha off by {ref_err} (m {m}, split {split}, {n}^2, seed {seed})"

@@ -87,6 +87,11 @@ def _ray_tet(origins, dirs, points, scalars, tets, rays, tet):
         t0 = np.where(den < 0, np.maximum(t0, tt), t0)
         t1 = np.where(den > 0, np.minimum(t1, tt), t1)
         hit &= ~((den == 0) & (num < 0))
+        # A ray inside the face's plane runs along the face, which the cell across it would
+        # count too: of the two cells, the one whose outward normal has its first non-zero
+        # component positive owns it (the normals of a shared face are opposite).
+        first = np.where(n[:, 0] != 0, n[:, 0], np.where(n[:, 1] != 0, n[:, 1], n[:, 2]))
+        hit &= ~((den == 0) & (num == 0) & (first < 0))
     hit &= t1 > t0
     # Scalar: linear in the tetrahedron (barycentric gradient).
     M = np.stack([P[:, 1] - P[:, 0], P[:, 2] - P[:, 0], P[:, 3] - P[:, 0]], axis=1)  # (m, 3, 3)
