@@ -122,3 +122,53 @@ def test_cli_render_mpi_gives_the_same_picture(tmp_path):
     assert imgs[4][..., 3].max() > 0.5
     # against the fast engine (float, LUT classification) in one process
     assert psnr(imgs[4], imgs[0]) >= 50
+
+
+# The fast engine renders brick requests on its scalar kernel (the SIMD kernels say through
+# their *_covers that they do not take them, so CUBE3_FAST_KERNEL = avx2/avx512 fall back).
+@pytest.mark.parametrize("kernel", ["scalar", "avx512"])
+@pytest.mark.parametrize("mode", ["composite", "first_opaque", "mip", "minip"])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+def test_fast_bricks_equal_one_fast_brick_and_agree_with_the_exact_path(monkeypatch, kernel, mode, dtype):
+    monkeypatch.setenv("CUBE3_FAST_KERNEL", kernel)
+    rng = np.random.default_rng()
+    data, spacing, origin, tf = case(rng)
+    data = (data / 65535.0).astype(np.float32) if dtype == np.float32 else data.astype(dtype) if dtype == np.uint16 \
+        else (data >> 8).astype(np.uint8)
+    fast, exact = Device(engine="fast"), Device(engine="sim")  # sim runs bricks on the exact caster
+    vol = fast.load_volume(data, spacing=spacing, origin=origin)
+    cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-70, 70)),
+                         parallel=bool(rng.integers(2)), zoom=float(rng.uniform(0.9, 1.4)))
+    kw = dict(spacing=spacing, origin=origin, mode=mode, transfer_function=tf,
+              shading=mode in ("composite", "first_opaque") and bool(rng.integers(2)),
+              sample_distance=float(min(spacing) * rng.uniform(0.4, 1.2)))
+    if rng.integers(2):  # a clip plane through the middle, random normal
+        c = np.array(origin) + np.array(spacing) * (np.array(data.shape[::-1]) - 1) / 2
+        kw["clip_planes"] = [(tuple(c), tuple(rng.normal(size=3)))]
+    nranks = int(rng.integers(2, 6))
+    one = render_local(data, 1, cam, 40, 32, renderer=device_renderer(fast), **kw)
+    st = fast.stats()
+    assert st.get("brick_path") == 1 and "exact_path" not in st and st["simd_lanes"] == 1, st
+    many = render_local(data, nranks, cam, 40, 32, renderer=device_renderer(fast), **kw)
+    if mode in ("mip", "minip"):
+        np.testing.assert_array_equal(many, one)
+    else:
+        np.testing.assert_allclose(many, one, atol=1e-6)
+    ref = render_local(data, nranks, cam, 40, 32, renderer=device_renderer(exact), **kw)
+    assert exact.stats().get("brick_path") == 1
+    p = psnr(many, ref)
+    assert p >= 45, f"{mode} {dtype.__name__} {nranks} bricks: fast vs exact brick path PSNR {p:.1f} dB"
+    assert many[..., 3].max() > 0
+
+
+def test_fast_brick_of_a_larger_volume_samples_only_its_share():
+    """A brick's rays are cut to its own box: far fewer samples than the whole lattice."""
+    rng = np.random.default_rng()
+    data = (rng.random((40, 40, 40)) * 65535).astype(np.uint16)
+    dev = Device(engine="fast")
+    cam = Camera.framing((0, 39, 0, 39, 0, 39), azimuth=30, elevation=20)
+    kw = dict(mode="mip", transfer_function=TransferFunction(), renderer=device_renderer(dev))
+    render_local(data, 1, cam, 32, 32, **kw)
+    whole = dev.stats()["samples"]
+    render_local(data, 8, cam, 32, 32, **kw)  # the last brick rendered holds 1/8 of the volume
+    assert 0 < dev.stats()["samples"] < 0.3 * whole, (dev.stats()["samples"], whole)

@@ -6,7 +6,9 @@
 // cores cast the rays of 16 x 16 image tiles (dynamic scheduling, so cheap empty tiles
 // do not unbalance the threads). Each ray samples at t0 + k dt exactly as
 // docs/conventions.md, in float, with early termination and empty-space skipping.
-// 2D transfer functions go to the exact double-precision caster.
+// 2D transfer functions go to the exact double-precision caster. Sort-last brick requests
+// (RenderParams::lattice, region, output_extremum) run on the scalar kernel, which places
+// their samples on the whole volume's lattice (fast/frame.hpp, Frame::bounded).
 #include <algorithm>
 #include <atomic>
 #include <cstdlib>
@@ -88,6 +90,7 @@ class FastEngine final : public Engine {
     counters["rays"] = double(req.width) * req.height;
     counters["bricks"] = double(bricks.size());
     counters["simd_lanes"] = wide ? 16 : narrow ? 8 : 1;
+    if (frame_.bounded) counters["brick_path"] = 1;
     // Memory the engine holds beyond the volume: brick grids and this frame's tables.
     counters["engine_bytes"] = double(cache_.bytes() + frame_.bytes());
   }

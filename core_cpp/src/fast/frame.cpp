@@ -50,15 +50,42 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   f.box_hi = {d.origin.x + d.spacing.x * (d.nx - 1), d.origin.y + d.spacing.y * (d.ny - 1),
               d.origin.z + d.spacing.z * (d.nz - 1)};
   f.tol = 1e-6 * d.spacing;
+  f.vol_lo = f.box_lo, f.vol_hi = f.box_hi;
+  f.ref = d.origin;
+  f.bounded = P.is_brick_request();
+  f.extremum_out = P.output_extremum;
+  for (int a = 0; a < 3; ++a) f.goff[a] = 0.f, f.rlo[a] = -HUGE_VALF, f.rhi[a] = HUGE_VALF;
+  if (f.bounded) {
+    if (P.lattice) {
+      f.box_lo = P.lattice_lo, f.box_hi = P.lattice_hi;
+      // Whole voxels from the lattice origin to this volume's origin: positions are then
+      // computed from the lattice origin, identically in every brick.
+      bool integral = true;
+      double off[3];
+      for (int a = 0; a < 3; ++a) {
+        const double o = (d.origin[a] - P.lattice_lo[a]) / d.spacing[a];
+        off[a] = std::round(o);
+        integral &= std::abs(o - off[a]) <= 1e-6 * std::max(1.0, std::abs(o)) && std::abs(off[a]) < 1 << 22;
+      }
+      if (integral) {
+        f.ref = P.lattice_lo;
+        for (int a = 0; a < 3; ++a) f.goff[a] = float(off[a]);
+      }
+    }
+    for (int a = 0; a < 3; ++a) {
+      f.rlo[a] = float((P.region_lo[a] - f.ref[a]) / d.spacing[a]);
+      f.rhi[a] = float((P.region_hi[a] - f.ref[a]) / d.spacing[a]);
+    }
+  }
   f.dt = P.sample_distance > 0 ? P.sample_distance : std::min({d.spacing.x, d.spacing.y, d.spacing.z});
   f.mode = P.mode;
   f.shade = P.shading.enabled && (P.mode == Mode::Composite || P.mode == Mode::FirstOpaque);
-  // Clip planes in grid space: n . (origin + s g - o) = (n s) . g + n . (origin - o).
+  // Clip planes in grid space: n . (ref + s g - o) = (n s) . g + n . (ref - o).
   f.clip.clear();
   for (const auto& cp : P.clip_planes) {
     ClipPlane g;
     g.normal = {cp.normal.x * d.spacing.x, cp.normal.y * d.spacing.y, cp.normal.z * d.spacing.z};
-    g.origin = {dot(cp.normal, d.origin - cp.origin), 0, 0};  // origin.x holds the offset
+    g.origin = {dot(cp.normal, f.ref - cp.origin), 0, 0};  // origin.x holds the offset (grid of f.ref)
     f.clip.push_back(g);
   }
   f.tf = &tf;

@@ -53,6 +53,22 @@ struct Frame {
   float opaque_threshold = 0.5f;
   float depth_log2 = 0;  // log2(W) * dt: weight of sample k is exp2(k * depth_log2)
 
+  // Sort-last bricks (RenderParams::lattice, region_lo/hi, output_extremum). Rays enter
+  // box_lo/hi = the lattice box (the whole volume's), samples sit at t0 + k dt from there.
+  // Sample positions are computed in the grid of `ref` (the lattice origin when the brick's
+  // origin is an integer number of voxels from it, else the brick's own origin), so every
+  // brick of a volume computes bit-identical positions; `goff` (integers) is then subtracted
+  // exactly to index this brick's voxels. A sample is kept when rlo <= g_ref < rhi (the region
+  // in ref's grid, float, +-inf when open). Brick frames accumulate in double and never stop
+  // early except where the stop is exact (first opaque, mip/minip at the range's end), so N
+  // bricks composite to one brick's image.
+  bool bounded = false;
+  bool extremum_out = false;  // mip/minip: write (u*, u*, u*, 1) where the ray has samples
+  Vec3 ref;                   // world origin of the sample-position grid
+  float goff[3] = {0, 0, 0};  // this volume's origin in ref's grid (integers)
+  float rlo[3] = {0, 0, 0}, rhi[3] = {0, 0, 0};
+  Vec3 vol_lo, vol_hi;        // this volume's own box: the rays' k range is cut to it
+
   // Classification: (r, g, b, alpha) per entry; alpha is step-corrected.
   std::vector<float> lut;
   // The same for the SIMD kernels, split so that one gather reads one channel:

@@ -453,7 +453,8 @@ bool avx2_covers(const Frame& f) {
   const int64_t voxels = int64_t(f.n[0]) * f.n[1] * f.n[2];
   const bool mode_ok = f.mode == Mode::Composite || f.mode == Mode::Mip || f.mode == Mode::Minip ||
                        f.mode == Mode::Xray;
-  return mode_ok && f.n[0] >= 2 && voxels >= 4 && voxels < (int64_t(1) << 31) - 8;
+  // Sort-last brick frames (lattice, region, extremum output) are the scalar kernel's.
+  return mode_ok && !f.bounded && f.n[0] >= 2 && voxels >= 4 && voxels < (int64_t(1) << 31) - 8;
 }
 
 double render_tile_avx2(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {

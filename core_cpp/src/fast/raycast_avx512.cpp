@@ -600,7 +600,8 @@ bool avx512_covers(const Frame& f) {
   const bool mode_ok = f.mode == Mode::Composite || f.mode == Mode::Mip || f.mode == Mode::Minip ||
                        f.mode == Mode::Xray;
   // 32-bit gather indices (in elements), x pairs need nx >= 2, uint8 reads 4 bytes.
-  return mode_ok && f.n[0] >= 2 && voxels >= 4 && voxels < (int64_t(1) << 31) - 8;
+  // Sort-last brick frames (lattice, region, extremum output) are the scalar kernel's.
+  return mode_ok && !f.bounded && f.n[0] >= 2 && voxels >= 4 && voxels < (int64_t(1) << 31) - 8;
 }
 
 double render_tile_avx512(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <type_traits>
 
 #include "fast/dispatch.hpp"
 #include "fast/frame.hpp"
@@ -12,8 +13,12 @@
 namespace cube3::fast {
 namespace {
 
-template <class T, Mode M, bool SHADE>
+// BR: a sort-last brick frame (Frame::bounded): positions in the grid of f.ref, samples
+// kept in [rlo, rhi), k cut to this volume's box, double accumulation, no inexact early stop.
+template <class T, Mode M, bool SHADE, bool BR>
 struct Caster {
+  using Acc = std::conditional_t<BR, double, float>;
+
   const Frame& f;
   const T* data;
 
@@ -49,9 +54,12 @@ struct Caster {
     const bool interior = i[0] >= 1 && i[0] + 3 <= f.n[0] && i[1] >= 1 && i[1] + 3 <= f.n[1] &&
                           i[2] >= 1 && i[2] + 3 <= f.n[2];
     if (!interior) {
-      G[0] = value_at(g[0] + 1, g[1], g[2]) - value_at(g[0] - 1, g[1], g[2]);
-      G[1] = value_at(g[0], g[1] + 1, g[2]) - value_at(g[0], g[1] - 1, g[2]);
-      G[2] = value_at(g[0], g[1], g[2] + 1) - value_at(g[0], g[1], g[2] - 1);
+      // g +- 1, rounded in f.ref's grid for bricks (g + goff is exact), so that every brick
+      // reads the same points; the - goff is exact again.
+      auto at = [&](int a, float s) { return BR ? ((g[a] + f.goff[a]) + s) - f.goff[a] : g[a] + s; };
+      G[0] = value_at(at(0, 1), g[1], g[2]) - value_at(at(0, -1), g[1], g[2]);
+      G[1] = value_at(g[0], at(1, 1), g[2]) - value_at(g[0], at(1, -1), g[2]);
+      G[2] = value_at(g[0], g[1], at(2, 1)) - value_at(g[0], g[1], at(2, -1));
       return;
     }
     const T* p = data + i[0] * f.pitch[0] + i[1] * f.pitch[1] + i[2] * f.pitch[2];
@@ -120,23 +128,33 @@ struct Caster {
     t0 = std::max(t0, 0.0);
     if (t1 < t0) return 0;
     const long K = long(std::floor((t1 - t0) / f.dt + 1e-9));
+    long k = 0, kend = K;
+    if constexpr (BR) {
+      // Only samples in this volume's box can be owned (the region lies inside it); one
+      // step of margin each way, ownership is decided per sample below.
+      double s0, s1;
+      if (!intersect_box(ray, f.vol_lo, f.vol_hi, s0, s1, f.tol)) return 0;
+      k = std::max(0L, long(std::floor((s0 - t0) / f.dt)) - 1);
+      kend = std::min(K, long(std::ceil((s1 - t0) / f.dt)) + 1);
+    }
     float g0[3], dg[3], idg[3];
     for (int a = 0; a < 3; ++a) {
-      g0[a] = float((ray.origin[a] + t0 * ray.dir[a] - f.origin[a]) * f.inv_spacing[a]);
+      g0[a] = float((ray.origin[a] + t0 * ray.dir[a] - f.ref[a]) * f.inv_spacing[a]);
       dg[a] = float(ray.dir[a] * f.dt * f.inv_spacing[a]);
       idg[a] = dg[a] != 0 ? 1.f / std::abs(dg[a]) : 0.f;
     }
     const bool has_clip = !f.clip.empty();
-    float C[3] = {0, 0, 0}, A = 0;
+    Acc C[3] = {0, 0, 0}, A = 0;
     float best = M == Mode::Mip ? -1.f : 2.f;
     bool any = false;
     long ns = 0;
-    for (long k = 0; k <= K;) {
+    while (k <= kend) {
       const float kf = float(k);
-      float gu[3], g[3], fr[3];
+      float gu[3], gw[3], g[3], fr[3];
       int i[3];
       for (int a = 0; a < 3; ++a) {
-        gu[a] = g0[a] + kf * dg[a];
+        gw[a] = g0[a] + kf * dg[a];          // grid of f.ref: the same in every brick
+        gu[a] = BR ? gw[a] - f.goff[a] : gw[a];  // exact: owned samples have gw >= goff
         g[a] = std::clamp(gu[a], 0.f, f.gmax[a]);
         i[a] = std::min(int(g[a]), f.cmax[a]);
       }
@@ -154,7 +172,12 @@ struct Caster {
         continue;
       }
       const long kk = k++;
-      if (has_clip && clipped(gu)) continue;
+      if constexpr (BR) {
+        if (!(gw[0] >= f.rlo[0] && gw[0] < f.rhi[0] && gw[1] >= f.rlo[1] && gw[1] < f.rhi[1] &&
+              gw[2] >= f.rlo[2] && gw[2] < f.rhi[2]))
+          continue;
+      }
+      if (has_clip && clipped(gw)) continue;
       ++ns;
       const float v = trilinear(g, i, fr);
       const float u = std::clamp((v - f.lo) * f.inv, 0.f, 1.f);
@@ -169,7 +192,7 @@ struct Caster {
           const auto c = f.tf->eval_color(u);
           float rgb[3] = {float(c[0]), float(c[1]), float(c[2])};
           if constexpr (SHADE) shade(g, i, fr, rgb);
-          C[0] = rgb[0], C[1] = rgb[1], C[2] = rgb[2], A = 1.f;
+          C[0] = rgb[0], C[1] = rgb[1], C[2] = rgb[2], A = 1;
           break;
         }
       } else {
@@ -182,26 +205,31 @@ struct Caster {
         float rgb[3] = {e[0] + w * (e[4] - e[0]), e[1] + w * (e[5] - e[1]), e[2] + w * (e[6] - e[2])};
         if constexpr (M == Mode::Composite) {
           if constexpr (SHADE) shade(g, i, fr, rgb);
-          const float wt = (1.f - A) * alpha;
+          const Acc wt = (1 - A) * alpha;
           C[0] += wt * rgb[0], C[1] += wt * rgb[1], C[2] += wt * rgb[2];
           A += wt;
-          if (A >= kOpaque) break;
+          if (!BR && A >= kOpaque) break;
         } else {
-          const float wt = M == Mode::Xray ? alpha : alpha * std::exp2(float(kk) * f.depth_log2);
+          const Acc wt = M == Mode::Xray ? alpha : alpha * std::exp2(float(kk) * f.depth_log2);
           C[0] += wt * rgb[0], C[1] += wt * rgb[1], C[2] += wt * rgb[2];
           A += wt;
-          if (A >= 1.f && C[0] >= 1.f && C[1] >= 1.f && C[2] >= 1.f) break;  // all clamp to 1
+          if (!BR && A >= 1 && C[0] >= 1 && C[1] >= 1 && C[2] >= 1) break;  // all clamp to 1
         }
       }
     }
     if constexpr (M == Mode::Mip || M == Mode::Minip) {
       if (!any) return ns;
+      if (BR && f.extremum_out) {
+        out[0] = out[1] = out[2] = best;
+        out[3] = 1.f;
+        return ns;
+      }
       const auto c = f.tf->eval_color(best);
       const double a = f.tf->eval_opacity(best);
       C[0] = float(c[0] * a), C[1] = float(c[1] * a), C[2] = float(c[2] * a), A = float(a);
     }
-    for (int c = 0; c < 3; ++c) out[c] = std::min(C[c], 1.f);
-    out[3] = std::min(A, 1.f);
+    for (int c = 0; c < 3; ++c) out[c] = float(std::min<Acc>(C[c], 1));
+    out[3] = float(std::min<Acc>(A, 1));
     return ns;
   }
 };
@@ -209,7 +237,11 @@ struct Caster {
 template <class T, Mode M, bool SHADE>
 struct ScalarTile {
   static double run(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-    Caster<T, M, SHADE> caster(f);
+    return f.bounded ? cast<true>(f, r0, r1, c0, c1, rgba) : cast<false>(f, r0, r1, c0, c1, rgba);
+  }
+  template <bool BR>
+  static double cast(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
+    Caster<T, M, SHADE, BR> caster(f);
     double ns = 0;
     for (int r = r0; r < r1; ++r)
       for (int c = c0; c < c1; ++c)
