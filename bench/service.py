@@ -92,37 +92,58 @@ FULL = {"scale": 1.0, "quality": 85, "still_ms": 1, "sample_distance_scale": 1.0
 
 
 async def latency(address: str, dataset: str, bounds, size: int, updates: int, interaction=None,
-                  pause_s: float = 0.0) -> dict:
+                  in_still: bool = False) -> dict:
     """Camera update -> the frame answering it. interaction=None: the server's default (frames
     while the view changes at half resolution, JPEG q50; the full frame follows when it stops).
-    pause_s > 0: wait that long after each answer, so that the next update arrives while the
-    server renders the full-quality still frame (it starts 150 ms after the last change)."""
+    in_still: each update is sent while the server renders the full-quality still frame: at
+    still_ms (150, when the server starts it) + half its render time (the median of the still
+    frames seen so far, which arrive only when an update came too late) after the previous
+    update. 'landed' counts the updates with no still frame of the previous view received."""
     import cube3
     from cube3_client.client import AsyncClient
 
     cam = cube3.Camera.framing(bounds, azimuth=30, elevation=20)
-    lat, render, encode, nbytes, sizes = [], [], [], [], []
+    lat, render, encode, nbytes, sizes, still_render = [], [], [], [], [], []
+    landed = 0
+    still_s = ((interaction or {}).get("still_ms") or 150.0) / 1e3
     async with AsyncClient(address) as c:
         async with c.stream(dataset, cam, size, size, encoding="jpeg", quality=85, transfer_function=look(),
                             interaction=interaction) as s:
             await s.__anext__()
-            for k in range(updates):
+            if in_still:  # the still frame's render time at this size
                 cam = cam.orbit(azimuth=3)
-                t0 = time.perf_counter()
-                gen = await s.set_camera(cam)
+                await s.set_camera(cam)
                 async for f in s:
+                    if not f.interactive:
+                        still_render.append(f.render_ms)
+                        break
+            t_prev = time.perf_counter()
+            for k in range(updates):
+                if in_still:
+                    await asyncio.sleep(max(0.0, t_prev + still_s + statistics.median(still_render) / 2e3
+                                            - time.perf_counter()))
+                cam = cam.orbit(azimuth=3)
+                t0 = t_prev = time.perf_counter()
+                gen = await s.set_camera(cam)
+                saw_still = False
+                async for f in s:
+                    if not f.interactive and f.params_generation < gen:
+                        saw_still = True
+                        still_render.append(f.render_ms)
                     if f.params_generation >= gen:
                         break
+                landed += not saw_still
                 lat.append((f.received - t0) * 1e3)
                 sizes.append(f.width)
-                if pause_s:
-                    await asyncio.sleep(pause_s)
                 render.append(f.render_ms)
                 encode.append(f.encode_ms)
                 nbytes.append(len(f.data))
-    return {"size": size, "updates": updates, "p50_ms": pct(lat, 50), "p95_ms": pct(lat, 95),
-            "render_ms_median": statistics.median(render), "encode_ms_median": statistics.median(encode),
-            "frame_kB_median": statistics.median(nbytes) / 1e3, "frame_width_median": statistics.median(sizes)}
+    out = {"size": size, "updates": updates, "p50_ms": pct(lat, 50), "p95_ms": pct(lat, 95),
+           "render_ms_median": statistics.median(render), "encode_ms_median": statistics.median(encode),
+           "frame_kB_median": statistics.median(nbytes) / 1e3, "frame_width_median": statistics.median(sizes)}
+    if in_still:
+        out.update(landed=landed, still_render_ms_median=statistics.median(still_render))
+    return out
 
 
 async def viewers(address: str, dataset: str, bounds, size: int, count: int, seconds: float) -> dict:
@@ -320,9 +341,10 @@ def main(argv=None) -> int:
                     f"{ilat['p50_ms']:.1f} / {ilat['p95_ms']:.1f} ms", "p95 <= 50 ms", ilat["p95_ms"] <= 50)
                 row(f"  (frames while steering: {ilat['frame_width_median']:.0f}^2 q50) render / encode",
                     f"{ilat['render_ms_median']:.1f} / {ilat['encode_ms_median']:.1f} ms", "", None)
-                plat = asyncio.run(latency(srv.address, "vol256", bounds, size, 10 if q else 30, None, 0.25))
+                plat = asyncio.run(latency(srv.address, "vol256", bounds, size, 10 if q else 40, None, True))
                 res["latency_after_pause"] = plat
-                row("  same, each update landing in a still frame: p50/p95",
+                row(f"  same, each update landing in a still frame ({plat['landed']}/{plat['updates']} "
+                    f"did; still {plat['still_render_ms_median']:.0f} ms): p50/p95",
                     f"{plat['p50_ms']:.1f} / {plat['p95_ms']:.1f} ms", "", None)
                 lat = asyncio.run(latency(srv.address, "vol256", bounds, size, 15 if q else 60, FULL))
                 loc = local_render(data, bounds, size, 3 if q else 8, not args.no_vtk)
