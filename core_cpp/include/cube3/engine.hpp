@@ -18,8 +18,9 @@ class ThreadPool;
 // Render cancellation: the host sets the token (from any thread) on an in-flight render; the
 // fast engine checks it between image tiles and skips the remaining ones. Device::render
 // then throws RenderCancelled (never returning a partial image) whenever the token is set
-// before the render returns. Engines that do not check it (sim, the exact caster of brick
-// requests and 2D transfer functions, meshes) run to the end and are cancelled at the end.
+// before the render returns. Paths that do not check it (the sim engine, the exact caster
+// of 2D transfer functions and of the sim engine's brick requests, meshes) run to the end
+// and are cancelled at the end.
 class CancelToken {
  public:
   void cancel() noexcept { flag_.store(true, std::memory_order_release); }

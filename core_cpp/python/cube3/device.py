@@ -148,8 +148,8 @@ class Device:
 
         cancel: a cube3.CancelToken; when its cancel() is called (from any thread) before the
         render returns, the render raises cube3.RenderCancelled instead of returning an image.
-        The fast engine stops between 16 x 16 tiles; the sim engine, 2D transfer functions
-        and sort-last bricks (the exact caster) run to the end first.
+        The fast engine stops between 16 x 16 tiles (sort-last bricks too); the sim engine
+        and 2D transfer functions (the exact caster) run to the end first.
         """
         if cancel is not None and not isinstance(cancel, CancelToken):
             raise TypeError(f"cancel must be a cube3.CancelToken, got {type(cancel).__name__}")
