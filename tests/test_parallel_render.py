@@ -145,6 +145,9 @@ def test_fast_bricks_equal_one_fast_brick_and_agree_with_the_exact_path(monkeypa
     if rng.integers(2):  # a clip plane through the middle, random normal
         c = np.array(origin) + np.array(spacing) * (np.array(data.shape[::-1]) - 1) / 2
         kw["clip_planes"] = [(tuple(c), tuple(rng.normal(size=3)))]
+    if rng.integers(2):  # nearly opaque: brick rays stop early (at opacity 1 - 2^-23)
+        kw["transfer_function"] = TransferFunction(color=[(0, 0.9, 0.1, 0.1), (1, 0.2, 0.3, 1)],
+                                                   opacity=[(0, 0.9), (1, 1.0)])
     nranks = int(rng.integers(2, 6))
     one = render_local(data, 1, cam, 40, 32, renderer=device_renderer(fast), **kw)
     st = fast.stats()

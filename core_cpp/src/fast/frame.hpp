@@ -59,9 +59,9 @@ struct Frame {
   // origin is an integer number of voxels from it, else the brick's own origin), so every
   // brick of a volume computes bit-identical positions; `goff` (integers) is then subtracted
   // exactly to index this brick's voxels. A sample is kept when rlo <= g_ref < rhi (the region
-  // in ref's grid, float, +-inf when open). Brick frames accumulate in double and never stop
-  // early except where the stop is exact (first opaque, mip/minip at the range's end), so N
-  // bricks composite to one brick's image.
+  // in ref's grid, float, +-inf when open). Brick frames accumulate in double and stop early
+  // only where the stop is exact (first opaque, mip/minip at the range's end) or composite
+  // opacity reaches 1 - 2^-23, so N bricks composite to one brick's image (within 1e-6).
   bool bounded = false;
   bool extremum_out = false;  // mip/minip: write (u*, u*, u*, 1) where the ray has samples
   Vec3 ref;                   // world origin of the sample-position grid

@@ -14,7 +14,8 @@ namespace cube3::fast {
 namespace {
 
 // BR: a sort-last brick frame (Frame::bounded): positions in the grid of f.ref, samples
-// kept in [rlo, rhi), k cut to this volume's box, double accumulation, no inexact early stop.
+// kept in [rlo, rhi), k cut to this volume's box, double accumulation, early stop only at
+// opacity 1 - 2^-23.
 template <class T, Mode M, bool SHADE, bool BR>
 struct Caster {
   using Acc = std::conditional_t<BR, double, float>;
@@ -208,7 +209,9 @@ struct Caster {
           const Acc wt = (1 - A) * alpha;
           C[0] += wt * rgb[0], C[1] += wt * rgb[1], C[2] += wt * rgb[2];
           A += wt;
-          if (!BR && A >= kOpaque) break;
+          // Bricks stop only where the rest changes a channel by < 2^-23 (N bricks then
+          // equal one brick within 1e-6); whole frames at kOpaque (frame.hpp).
+          if (A >= (BR ? 1.0 - 0x1p-23 : kOpaque)) break;
         } else {
           const Acc wt = M == Mode::Xray ? alpha : alpha * std::exp2(float(kk) * f.depth_log2);
           C[0] += wt * rgb[0], C[1] += wt * rgb[1], C[2] += wt * rgb[2];
