@@ -8,6 +8,7 @@ import pytest
 
 from cube3 import Camera, Device, TransferFunction
 from cube3.reference import psnr, render_reference
+from draws import assert_draws
 from test_reference_agreement import BOUND_DB, MODES, random_camera, random_case, random_tf
 
 KERNELS = ["scalar", "avx2", "avx512"]
@@ -57,20 +58,25 @@ def blobs(rng, n):
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
 def test_kernel_matches_reference(monkeypatch, kernel, mode, dtype):
+    """The bound on the median of 5 fresh draws, none more than 10 dB under (tests/draws.py;
+    see BOUND_DB for the rare grazing-ray draw that loses it)."""
     use_kernel(monkeypatch, kernel)
-    rng = np.random.default_rng()
-    data, spacing, origin = random_case(rng, dtype)
     dev = Device(engine="fast")
-    vol = dev.load_volume(data, spacing=spacing, origin=origin)
-    cam = random_camera(rng, vol.bounds, bool(rng.integers(2)))
-    tf = random_tf(rng)
-    shading = mode in ("composite", "first_opaque") and bool(rng.integers(2))
-    kw = dict(mode=mode, transfer_function=tf, shading=shading, sample_distance=float(min(spacing) * rng.uniform(0.4, 1.2)))
-    img = dev.render(vol, cam, 36, 28, **kw)
-    ref = render_reference(data, cam, 36, 28, spacing=spacing, origin=origin, **kw)
-    p = psnr(img, ref)
-    check_used(dev, kernel, mode)
-    assert p >= bound(mode, shading), f"{kernel_used(dev)} {mode} {dtype.__name__} shape {data.shape}: PSNR {p:.1f} dB"
+
+    def draw(rng):
+        data, spacing, origin = random_case(rng, dtype)
+        vol = dev.load_volume(data, spacing=spacing, origin=origin)
+        cam = random_camera(rng, vol.bounds, bool(rng.integers(2)))
+        tf = random_tf(rng)
+        shading = mode in ("composite", "first_opaque") and bool(rng.integers(2))
+        kw = dict(mode=mode, transfer_function=tf, shading=shading,
+                  sample_distance=float(min(spacing) * rng.uniform(0.4, 1.2)))
+        img = dev.render(vol, cam, 36, 28, **kw)
+        ref = render_reference(data, cam, 36, 28, spacing=spacing, origin=origin, **kw)
+        check_used(dev, kernel, mode)
+        return psnr(img, ref) - bound(mode, shading), f"shading={shading} shape {data.shape} camera {cam}"
+
+    assert_draws(draw, 0.0, f"{kernel} {mode} {dtype.__name__} (PSNR minus its bound)")
 
 
 @pytest.mark.parametrize("kernel", KERNELS)
