@@ -58,7 +58,7 @@ def blobs(rng, n):
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
 def test_kernel_matches_reference(monkeypatch, kernel, mode, dtype):
-    """The bound on the median of 5 fresh draws, none more than 10 dB under (tests/draws.py;
+    """The bound on the median of 5 fresh draws, none more than 15 dB under (tests/draws.py;
     see BOUND_DB for the rare grazing-ray draw that loses it)."""
     use_kernel(monkeypatch, kernel)
     dev = Device(engine="fast")

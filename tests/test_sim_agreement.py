@@ -5,7 +5,7 @@ which is resampled twice (TRILIN's 7-bit weights, and the 2D transformation of t
 lattice rays onto the image). On band-limited data -- what scanners deliver -- the
 agreement is much closer; the bounds here are stated per mode and shading, with about
 4 dB of headroom below the minima measured on fresh draws, and hold for the median of 5
-fresh draws, no draw more than 10 dB under (tests/draws.py: single draws still fell under
+fresh draws, no draw more than 15 dB under (tests/draws.py: single draws still fell under
 them now and then).
 """
 import numpy as np
