@@ -79,12 +79,10 @@ def test_kernel_matches_reference(monkeypatch, kernel, mode, dtype):
     assert_draws(draw, 0.0, f"{kernel} {mode} {dtype.__name__} (PSNR minus its bound)")
 
 
-@pytest.mark.parametrize("kernel", KERNELS)
-@pytest.mark.parametrize("mode", ["composite", "shaded", "mip", "minip", "xray", "first_opaque"])
-def test_empty_space_skipping_matches_reference(monkeypatch, kernel, mode):
-    use_kernel(monkeypatch, kernel)
-    rng = np.random.default_rng()
-    data = blobs(rng, 28)
+def render_sparse(rng, data, mode):
+    """A sparse uint16 volume through the fast engine and the reference, a random orbit view,
+    a transfer function that is transparent below 5 %; mode 'shaded' is shaded composite.
+    Returns (device, PSNR, render keywords)."""
     dev = Device(engine="fast")
     vol = dev.load_volume(data, scalar_range=(0, 65535))
     cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-60, 60)),
@@ -94,7 +92,15 @@ def test_empty_space_skipping_matches_reference(monkeypatch, kernel, mode):
     kw = dict(mode="composite" if mode == "shaded" else mode, transfer_function=tf, shading=mode == "shaded")
     img = dev.render(vol, cam, 40, 36, **kw)
     ref = render_reference(data, cam, 40, 36, **kw)
-    p = psnr(img, ref)
+    return dev, psnr(img, ref), kw
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("mode", ["composite", "shaded", "mip", "minip", "xray", "first_opaque"])
+def test_empty_space_skipping_matches_reference(monkeypatch, kernel, mode):
+    use_kernel(monkeypatch, kernel)
+    rng = np.random.default_rng()
+    dev, p, kw = render_sparse(rng, blobs(rng, 28), mode)
     assert p >= bound(kw["mode"], kw["shading"]), f"{kernel_used(dev)} {mode}: PSNR {p:.1f} dB"
     # The reference takes every sample; the engine must have skipped some.
     assert dev.stats()["samples"] < dev.stats()["rays"] * 28, dev.stats()
@@ -169,15 +175,6 @@ def test_coarse_brick_skipping_matches_reference(monkeypatch, kernel, mode):
                     hi = np.minimum(lo + rng.integers(3, 9, 3), shape)
                     box = tuple(slice(a, b) for a, b in zip(lo, hi))
                     data[box] = rng.integers(0, 65535, size=tuple(hi - lo), dtype=np.uint16)
-    dev = Device(engine="fast")
-    vol = dev.load_volume(data, scalar_range=(0, 65535))
-    cam = Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-60, 60)),
-                         parallel=bool(rng.integers(2)))
-    tf = TransferFunction(color=[(0, 0, 0, 0), (0.4, 0.9, 0.4, 0.1), (1, 1, 1, 0.6)],
-                          opacity=[(0, 0), (0.05, 0), (0.5, 0.3), (1, 0.9)], range=(0, 65535))
-    kw = dict(mode="composite" if mode == "shaded" else mode, transfer_function=tf, shading=mode == "shaded")
-    img = dev.render(vol, cam, 40, 36, **kw)
+    dev, p, kw = render_sparse(rng, data, mode)
     check_used(dev, kernel, kw["mode"])
-    ref = render_reference(data, cam, 40, 36, **kw)
-    p = psnr(img, ref)
     assert p >= bound(kw["mode"], kw["shading"]), f"{kernel_used(dev)} {mode}: PSNR {p:.1f} dB"

@@ -77,15 +77,11 @@ def test_engine_matches_reference(engine, mode, dtype, parallel):
         img = dev.render(vol, cam, 40, 32, **kw)
         ref = render_reference(data, cam, 40, 32, spacing=spacing, origin=origin, **kw)
         assert img.shape == (32, 40, 4) and img.dtype == np.float32
-        return psnr(img, ref), f"shading={shading} shape {data.shape} spacing {spacing} camera {cam}"
+        # The bound depends on the shading drawn: each draw against its own bound.
+        return (psnr(img, ref) - BOUND_DB[engine][mode][int(shading)],
+                f"shading={shading} shape {data.shape} spacing {spacing} camera {cam}")
 
-    # The bound depends on shading, drawn per case: hold each draw to its own bound.
-    def against_bound(rng):
-        p, case = draw(rng)
-        shading = case.startswith("shading=True")
-        return p - BOUND_DB[engine][mode][int(shading)], case
-
-    assert_draws(against_bound, 0.0, f"{engine} {mode} (PSNR minus its bound)")
+    assert_draws(draw, 0.0, f"{engine} {mode} (PSNR minus its bound)")
 
 
 @pytest.mark.parametrize("engine", ["fast", "sim"])

@@ -23,13 +23,20 @@ class FakeClock:
         return self.t
 
 
+async def occupy(pool, priority=R.NORMAL):
+    """Submits a job that holds the pool's one worker until the returned gate is set; returns
+    (gate, the job's future) once the worker is busy with it."""
+    gate, started = threading.Event(), threading.Event()
+    blocker = pool.submit(priority, lambda: (started.set(), gate.wait()))
+    await asyncio.to_thread(started.wait)
+    return gate, blocker
+
+
 def test_priority_pool_runs_interactive_first_then_in_arrival_order():
     async def main():
         pool = R.PriorityPool(1, "test", clock=FakeClock())
-        gate, started = threading.Event(), threading.Event()
         ran = []
-        blocker = pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
-        await asyncio.to_thread(started.wait)  # the one worker is busy from here on
+        gate, blocker = await occupy(pool)  # the one worker is busy from here on
         jobs = [(R.STILL, "still-1"), (R.NORMAL, "unary-1"), (R.INTERACTIVE, "steer-1"), (R.STILL, "still-2"),
                 (R.INTERACTIVE, "steer-2"), (R.NORMAL, "unary-2")]
         futs = [pool.submit(p, ran.append, name) for p, name in jobs]
@@ -48,10 +55,8 @@ def test_priority_pool_ages_waiting_jobs_past_later_interactive_ones():
     async def main():
         clock = FakeClock()
         pool = R.PriorityPool(1, "test", clock=clock)
-        gate, started = threading.Event(), threading.Event()
         ran = []
-        blocker = pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
-        await asyncio.to_thread(started.wait)
+        gate, blocker = await occupy(pool)
         futs = [pool.submit(R.STILL, ran.append, "still"), pool.submit(R.NORMAL, ran.append, "unary")]
         clock.t += R.SLACK_S[R.NORMAL] / 2
         futs.append(pool.submit(R.INTERACTIVE, ran.append, "steer-early"))   # before unary's deadline
@@ -72,10 +77,8 @@ def test_priority_pool_ages_waiting_jobs_past_later_interactive_ones():
 def test_priority_pool_passes_exceptions_and_skips_cancelled_jobs():
     async def main():
         pool = R.PriorityPool(1, "test", clock=FakeClock())
-        gate, started = threading.Event(), threading.Event()
         ran = []
-        blocker = pool.submit(R.NORMAL, lambda: (started.set(), gate.wait()))
-        await asyncio.to_thread(started.wait)
+        gate, blocker = await occupy(pool)
         dropped = pool.submit(R.STILL, ran.append, "dropped")
         kept = pool.submit(R.STILL, ran.append, "kept")
         dropped.cancel()
@@ -137,10 +140,8 @@ def test_interactive_lane_takes_steering_frames_only():
     a still or unary job waits for the worker."""
     async def main():
         pool = R.PriorityPool(1, "test", lanes=1, clock=FakeClock())
-        gate, started = threading.Event(), threading.Event()
         ran = []
-        blocker = pool.submit(R.STILL, lambda: (started.set(), gate.wait()))
-        await asyncio.to_thread(started.wait)
+        gate, blocker = await occupy(pool, R.STILL)
         still = pool.submit(R.STILL, ran.append, "still")
         unary = pool.submit(R.NORMAL, ran.append, "unary")
         steer = pool.submit(R.INTERACTIVE, ran.append, "steer")

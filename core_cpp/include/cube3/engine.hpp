@@ -55,6 +55,9 @@ class Engine {
   // at the top). `counters` receives what the engine counts for this frame.
   virtual void render(const VolumeData& volume, const RenderRequest& request, float* rgba,
                       Counters& counters) = 0;
+  // Whether render() takes sort-last brick requests (RenderParams::is_brick_request) itself;
+  // otherwise the device sends them to the exact caster (fast/exact_caster.hpp).
+  virtual bool renders_bricks() const { return false; }
 };
 
 // Factories, one per engine (src/engines/<name>_engine.cpp).

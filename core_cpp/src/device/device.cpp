@@ -37,7 +37,7 @@ void Device::render(const Volume& volume, const RenderRequest& request, float* r
   std::lock_guard<std::mutex> lock(mu_);
   if (request.cancelled()) throw RenderCancelled();  // cancelled while waiting for the device
   Counters counters;
-  if (request.params.is_brick_request() && engine_name_ != "fast") {
+  if (request.params.is_brick_request() && !engine_->renders_bricks()) {
     // Sort-last bricks on engines without a brick path go through the exact
     // (double-precision) caster, so every rank places and owns samples identically; the
     // fast engine's scalar kernel renders them itself (fast/frame.hpp, Frame::bounded).

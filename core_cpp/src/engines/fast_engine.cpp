@@ -55,6 +55,7 @@ class FastEngine final : public Engine {
  public:
   explicit FastEngine(ThreadPool& pool) : pool_(pool) {}
   const char* name() const override { return "fast"; }
+  bool renders_bricks() const override { return true; }  // the scalar kernel (Frame::bounded)
 
   void render(const VolumeData& vol, const RenderRequest& req, float* rgba, Counters& counters) override {
     if (!req.params.tf.table2d.empty()) {
@@ -66,9 +67,9 @@ class FastEngine final : public Engine {
     CameraRays rays(req.camera, req.width, req.height);
     fast::setup_frame(frame_, vol, req, rays, bricks);
     const Kernel choice = kernel_choice();
-    const bool wide = (choice == Kernel::Auto || choice == Kernel::Avx512) && cpu_has_avx512() &&
-                      fast::avx512_covers(frame_);
-    const bool narrow = !wide && choice != Kernel::Scalar && cpu_has_avx2() && fast::avx2_covers(frame_);
+    const bool simd = choice != Kernel::Scalar && fast::simd_covers(frame_);
+    const bool wide = simd && choice != Kernel::Avx2 && cpu_has_avx512();
+    const bool narrow = simd && !wide && cpu_has_avx2();
     auto kernel = wide ? fast::render_tile_avx512 : narrow ? fast::render_tile_avx2 : fast::render_tile_scalar;
     const int tw = (req.width + kTile - 1) / kTile, th = (req.height + kTile - 1) / kTile;
     std::vector<double> samples(size_t(tw) * th, 0.0);

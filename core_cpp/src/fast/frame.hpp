@@ -111,13 +111,14 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
 // The portable kernel covers every mode and dtype.
 double render_tile_scalar(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
+// Whether the SIMD packet kernels handle this frame (mode, size); the CPU is the caller's
+// check. They cover composite, MIP, MinIP and x-ray; not sort-last brick frames.
+bool simd_covers(const Frame& f);
+
 // The AVX-512 kernel (raycast_avx512.cpp): 16 rays per packet, refilled from the tile.
-// `avx512_covers` says whether it handles this frame (CPU, mode, dtype, size).
-bool avx512_covers(const Frame& f);
 double render_tile_avx512(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
 // The AVX2 kernel (raycast_avx2.cpp): 8 rays per packet, for CPUs without AVX-512.
-bool avx2_covers(const Frame& f);
 double render_tile_avx2(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
 }  // namespace cube3::fast

@@ -582,30 +582,10 @@ struct Packet {
   }
 };
 
-template <class T, Mode MODE, bool SHADE>
-struct Avx512Tile {
-  static double run(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-    if constexpr (MODE == Mode::DepthCue || MODE == Mode::FirstOpaque) {
-      return 0;  // not covered (avx512_covers); the scalar kernel renders these
-    } else {
-      return Packet<T, MODE, SHADE>(f).tile(r0, r1, c0, c1, rgba);
-    }
-  }
-};
-
 }  // namespace
 
-bool avx512_covers(const Frame& f) {
-  const int64_t voxels = int64_t(f.n[0]) * f.n[1] * f.n[2];
-  const bool mode_ok = f.mode == Mode::Composite || f.mode == Mode::Mip || f.mode == Mode::Minip ||
-                       f.mode == Mode::Xray;
-  // 32-bit gather indices (in elements), x pairs need nx >= 2, uint8 reads 4 bytes.
-  // Sort-last brick frames (lattice, region, extremum output) are the scalar kernel's.
-  return mode_ok && !f.bounded && f.n[0] >= 2 && voxels >= 4 && voxels < (int64_t(1) << 31) - 8;
-}
-
 double render_tile_avx512(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-  return dispatch<Avx512Tile>(f, r0, r1, c0, c1, rgba);
+  return dispatch<PacketTile<Packet>::template Of>(f, r0, r1, c0, c1, rgba);
 }
 
 }  // namespace cube3::fast

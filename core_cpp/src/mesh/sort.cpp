@@ -218,6 +218,16 @@ struct Bins {
   std::vector<int32_t> rank;   // ranks, ascending within a bin
   int bx(double x) const { return std::clamp(int(std::floor((x - ox) * inv)), 0, nx - 1); }
   int by(double y) const { return std::clamp(int(std::floor((y - oy) * inv)), 0, ny - 1); }
+  // Bins over [x0, x1] x [y0, y1] for `count` cells of summed extent `ext`: about half a mean
+  // extent wide, at most ~8 bins per cell; `start` sized, still zero.
+  void fit(double x0, double x1, double y0, double y1, double ext, size_t count, double scale) {
+    double s = std::max(0.5 * ext / double(count), 1e-12 * scale);
+    const double W = std::max(x1 - x0, s), H = std::max(y1 - y0, s);
+    while ((W / s + 1) * (H / s + 1) > 8.0 * double(count) + 16) s *= 1.25;
+    ox = x0, oy = y0, inv = 1.0 / s;
+    nx = int(W / s) + 1, ny = int(H / s) + 1;
+    start.assign(size_t(nx) * size_t(ny) + 1, 0);
+  }
 };
 
 // Test_Polyhedra(P, Q) of the paper, tests in order of cost: may P be rendered
@@ -438,16 +448,9 @@ std::vector<int64_t> nns_sort(const Mesh& m, const Camera& camera, ThreadPool& p
   // Screen-space bins, about half a mean cell extent wide, at most ~8 per cell.
   t = Clock::now();
   Bins B;
-  {
-    double s = std::max(0.5 * ext / double(nv), 1e-12 * scale);
-    const double W = std::max(gx1 - gx0, s), Hh = std::max(gy1 - gy0, s);
-    while ((W / s + 1) * (Hh / s + 1) > 8.0 * double(nv) + 16) s *= 1.25;
-    B.ox = gx0, B.oy = gy0, B.inv = 1.0 / s;
-    B.nx = int(W / s) + 1, B.ny = int(Hh / s) + 1;
-  }
+  B.fit(gx0, gx1, gy0, gy1, ext, nv, scale);
   const size_t nb = size_t(B.nx) * size_t(B.ny);
   st.bins = int64_t(nb);
-  B.start.assign(nb + 1, 0);
   for (size_t r = first_valid; r < n; ++r) H.b[r].bx0 = B.bx(H.b[r].x0), H.b[r].by0 = B.by(H.b[r].y0);
   for (size_t r = first_valid; r < n; ++r) {
     const int xa = B.bx(H.b[r].x0), xb = B.bx(H.b[r].x1), ya = B.by(H.b[r].y0), yb = B.by(H.b[r].y1);
@@ -892,16 +895,9 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
     PairTester tester{m, sp, H, faces, fbeg, rv, vbeg, tol};
     // Bins of the cells with a back-facing boundary face (the Qs).
     Bins B;
-    {
-      double s = std::max(0.5 * ext / double(ns), 1e-12 * scale);
-      const double W = std::max(gx1 - gx0, s), Hh = std::max(gy1 - gy0, s);
-      while ((W / s + 1) * (Hh / s + 1) > 8.0 * double(ns) + 16) s *= 1.25;
-      B.ox = gx0, B.oy = gy0, B.inv = 1.0 / s;
-      B.nx = int(W / s) + 1, B.ny = int(Hh / s) + 1;
-    }
+    B.fit(gx0, gx1, gy0, gy1, ext, ns, scale);
     const size_t nb = size_t(B.nx) * size_t(B.ny);
     st.bins = int64_t(nb);
-    B.start.assign(nb + 1, 0);
     for (size_t r = 0; r < ns; ++r) H.b[r].bx0 = B.bx(H.b[r].x0), H.b[r].by0 = B.by(H.b[r].y0);
     auto for_bins = [&](size_t r, auto&& fn) {
       const int xa = B.bx(H.b[r].x0), xb = B.bx(H.b[r].x1), ya = B.by(H.b[r].y0), yb = B.by(H.b[r].y1);

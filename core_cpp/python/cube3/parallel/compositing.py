@@ -28,28 +28,18 @@ def over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
 def combine(fragments: list, mode: str, extrema: list | None = None) -> np.ndarray:
     """Combine one pixel block's fragments, given front to back.
 
-    composite/first_opaque: the over operator. xray/depth_cue: sums (clamped to 1 at the end).
-    mip/minip: `extrema` are the ranks' (u*, ., ., hit) images; each pixel takes the RGBA of
-    the rank whose u* wins (ties give equal RGBA since it is a function of u*).
+    composite/first_opaque: the over operator. xray/depth_cue: sums (clamped to 1 at the end;
+    partial sums are saturated per brick as for the whole image: exact while the whole-ray
+    sums stay below 1). mip/minip: `extrema` are the ranks' (u*, ., ., hit) images; each pixel
+    takes the RGBA of the rank whose u* wins, the front-most of equal ones (their RGBA is
+    equal, a function of u*). combine_regions() with every fragment covering the block.
     """
+    h, w, c = fragments[0].shape
     if mode in ("mip", "minip"):
         assert extrema is not None and len(extrema) == len(fragments)
-        u = np.stack([e[..., 0] for e in extrema])
-        hit = np.stack([e[..., 3] > 0 for e in extrema])
-        fill = -np.inf if mode == "mip" else np.inf
-        u = np.where(hit, u, fill)
-        pick = np.argmax(u, axis=0) if mode == "mip" else np.argmin(u, axis=0)
-        stack = np.stack(fragments)
-        out = np.take_along_axis(stack, pick[None, ..., None], axis=0)[0]
-        return np.where(hit.any(axis=0)[..., None], out, 0.0).astype(fragments[0].dtype)
-    if mode in ADDITIVE:
-        # Partial sums are saturated at 1 per brick as for the whole image; exact while the
-        # whole-ray sums stay below 1.
-        return np.minimum(np.sum(fragments, axis=0), 1.0).astype(fragments[0].dtype)
-    acc = fragments[0].astype(np.float64)
-    for f in fragments[1:]:
-        acc = over(acc, f.astype(np.float64))
-    return acc.astype(fragments[0].dtype)
+        fragments = [np.concatenate([f, e], axis=2) for f, e in zip(fragments, extrema)]
+    whole = (0, h, 0, w)
+    return combine_regions((h, w), [(whole, f) for f in fragments], mode, c)
 
 
 def strips(height: int, nranks: int) -> list[tuple[int, int]]:
@@ -86,17 +76,19 @@ def rect_size(rect: Rect) -> int:
 
 
 def combine_regions(shape: tuple, pieces: list, mode: str, channels: int) -> np.ndarray:
-    """combine() for fragments that are zero outside a rectangle.
+    """Combine fragments given front to back, each zero outside its rectangle.
 
-    `pieces` are (rect, values) front to back, `values` of shape (rect rows, rect columns,
-    channels + extremum channels). Bit-identical to combine() of the zero-padded full
-    fragments: the same operations in the same order on every pixel a fragment covers, and
-    outside it the identity (over with zero, a sum with zero, an extremum that did not hit).
+    `pieces` are (rect, values), `values` of shape (rect rows, rect columns, channels +
+    extremum channels for mip/minip); the result has `shape` + (channels,), in the values'
+    dtype. Equal, bit for bit, to combining the zero-padded full fragments: the same
+    operations in the same order on every pixel a fragment covers, and outside it the
+    identity (over with zero, a sum with zero, an extremum that did not hit).
     """
     h, w = shape
     c = channels
+    dtype = pieces[0][1].dtype if pieces else np.dtype(np.float32)
     if mode in ("mip", "minip"):
-        out = np.zeros((h, w, c), np.float32)
+        out = np.zeros((h, w, c), dtype)
         fill = -np.inf if mode == "mip" else np.inf
         best = np.full((h, w), fill)
         for (y0, y1, x0, x1), v in pieces:
@@ -107,7 +99,7 @@ def combine_regions(shape: tuple, pieces: list, mode: str, channels: int) -> np.
             b[wins] = u[wins]
         return out
     if mode in ADDITIVE:
-        acc = np.zeros((h, w, c), np.float32)
+        acc = np.zeros((h, w, c), dtype)
         for (y0, y1, x0, x1), v in pieces:
             acc[y0:y1, x0:x1] += v[..., :c]
         return np.minimum(acc, 1.0)
@@ -115,7 +107,7 @@ def combine_regions(shape: tuple, pieces: list, mode: str, channels: int) -> np.
     for (y0, y1, x0, x1), v in pieces:
         a = acc[y0:y1, x0:x1]
         a[...] = over(a, v[..., :c].astype(np.float64))
-    return acc.astype(np.float32)
+    return acc.astype(dtype)
 
 
 def direct_send(comm, image: np.ndarray, order: list[int], mode: str, extremum: np.ndarray | None = None,
