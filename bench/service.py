@@ -59,7 +59,16 @@ def pct(values, q) -> float:
 
 
 # ----------------------------------------------------------------------------- ingest
-async def ingest(address: str, n: int, steps: int, name: str) -> dict:
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process pid, all its threads (Linux /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+async def ingest(address: str, n: int, steps: int, name: str, server_pid: int | None = None) -> dict:
+    """Steps sent back to back; CPU seconds per GB of the server (server_pid) and of this
+    client process: on a shared machine they say more than the wall-clock rate."""
     from cube3_client.client import AsyncClient
     from cube3_client.simulate import Heart
 
@@ -68,16 +77,25 @@ async def ingest(address: str, n: int, steps: int, name: str) -> dict:
     async with AsyncClient(address, timeout=120) as c:
         acq = c.acquire(name, vols[0].shape, np.uint16, scalar_range=(0, 65535))
         await acq.start()
+        await acq.send_step(0, vols[0])  # the first step creates the series (not timed)
+        await acq.next_ack()
+        c0, s0 = time.process_time(), cpu_seconds(server_pid) if server_pid else 0.0
         t0 = time.perf_counter()
-        for s in range(steps):
+        for s in range(1, steps + 1):
             await acq.send_step(s, vols[s % 2])
         acks = await acq.finish()
         dt = time.perf_counter() - t0
-    assert [a.step for a in acks] == list(range(steps)), [a.step for a in acks]
+        c1, s1 = time.process_time(), cpu_seconds(server_pid) if server_pid else 0.0
+    assert [a.step for a in acks] == list(range(1, steps + 1)), [a.step for a in acks]
     nbytes = vols[0].nbytes
-    return {"n": n, "steps": steps, "seconds": dt, "volumes_per_s": steps / dt, "MB_per_s": steps * nbytes / dt / 1e6,
-            "record_ms_median": statistics.median(a.record_ms for a in acks),
-            "receive_ms_median": statistics.median(a.receive_ms for a in acks)}
+    gb = steps * nbytes / 1e9
+    out = {"n": n, "steps": steps, "seconds": dt, "volumes_per_s": steps / dt, "MB_per_s": steps * nbytes / dt / 1e6,
+           "record_ms_median": statistics.median(a.record_ms for a in acks),
+           "receive_ms_median": statistics.median(a.receive_ms for a in acks),
+           "client_cpu_s_per_GB": (c1 - c0) / gb, "load": os.getloadavg()[0]}
+    if server_pid:
+        out["server_cpu_s_per_GB"] = (s1 - s0) / gb
+    return out
 
 
 # ----------------------------------------------------------------------------- latency and viewers
@@ -289,9 +307,11 @@ def main(argv=None) -> int:
     if "ghz" not in parts:
         args.no_ghz = True
     import cube3
+    from cube3.process import keep_freed_memory
 
     from cube3_client.simulate import Heart
 
+    keep_freed_memory()  # this process is the scanner: as `cube3 scan` does
     load = os.getloadavg()
     engine = engine_version()
     print(f"cube3 bench service: {os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, "
@@ -313,12 +333,14 @@ def main(argv=None) -> int:
             srv = Server(rec)
             try:
                 for n, steps, target in ((512, 3 if q else 6, 2.0), (256, 10 if q else 30, 20.0)):
-                    r = asyncio.run(ingest(srv.address, n, steps, f"ingest{n}"))
+                    r = asyncio.run(ingest(srv.address, n, steps, f"ingest{n}", srv.proc.pid))
                     r["recording"] = where
                     ingest_res.append(r)
                     row(f"ingest {n}^3 uint16, recording on {where}",
                         f"{r['volumes_per_s']:.2f} vol/s, {r['MB_per_s']:.0f} MB/s", f">= {target:g} vol/s",
                         r["volumes_per_s"] >= target)
+                    row(f"  CPU s/GB server / client (load {r['load']:.1f})",
+                        f"{r['server_cpu_s_per_GB']:.2f} / {r['client_cpu_s_per_GB']:.2f}", "", None)
             finally:
                 srv.stop()
     res["ingest"] = ingest_res

@@ -129,6 +129,10 @@ def run_scan(args) -> int:
     shape, dtype, rng, spacing, origin, n_steps, gen = scan_source(args)
     import numpy as np
 
+    from cube3.process import keep_freed_memory
+
+    keep_freed_memory()  # before the client's threads start: no page faults per message (cube3.process)
+
     nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
     with connect(args) as c:
         c.wait_ready(args.connect_timeout)

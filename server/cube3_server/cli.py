@@ -48,6 +48,9 @@ def run(args) -> int:
     import os
     from pathlib import Path
 
+    from cube3.process import keep_freed_memory
+
+    keep_freed_memory()  # before gRPC starts its threads (see cube3.process)
     from .app import serve
     from .config import Limits, MiB, ServerConfig
 
