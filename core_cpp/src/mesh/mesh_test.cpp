@@ -3,7 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
+#include <random>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "cube3/mesh.hpp"
@@ -184,6 +187,58 @@ TEST(ProjectedTetrahedra, ConstantSlabOpacity) {
   EXPECT_NEAR(px[3], 0.6, 1e-4);
   EXPECT_NEAR(px[0], 0.6, 1e-4);
   EXPECT_TRUE(st.constant_tau);
+}
+
+// The float kernels (scalar and AVX2, CUBE3_MESH_KERNEL) against the double path
+// ("exact") on fresh random tetrahedra of all sizes, overlapping (the order is any:
+// the same for all three), perspective and parallel, constant and varying opacity.
+TEST(ProjectedTetrahedra, FloatKernelsMatchTheDoublePath) {
+  std::random_device rd;
+  const unsigned seed = rd();
+  SCOPED_TRACE("seed " + std::to_string(seed));
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> U(0, 1);
+  Built b;
+  for (int c = 0; c < 3000; ++c) {
+    const double size = std::pow(10.0, -2.5 + 2.3 * U(rng));
+    const double cx = U(rng), cy = U(rng), cz = U(rng);
+    for (int k = 0; k < 4; ++k) {
+      b.pts.insert(b.pts.end(), {cx + size * (U(rng) - 0.5), cy + size * (U(rng) - 0.5), cz + size * (U(rng) - 0.5)});
+      b.sc.push_back(U(rng));
+    }
+    b.cell(10, {4 * c, 4 * c + 1, 4 * c + 2, 4 * c + 3});
+  }
+  const Mesh m = b.make();
+  std::vector<int64_t> order(m.n_cells());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = int64_t(i);
+  ThreadPool pool(2);
+  const int W = 160, H = 120;
+  for (int view = 0; view < 4; ++view) {
+    Camera cam;
+    const double az = 2 * M_PI * U(rng), el = U(rng) - 0.5;
+    cam.focal_point = {0.5, 0.5, 0.5};
+    cam.position = {0.5 + 3 * std::cos(az) * std::cos(el), 0.5 + 3 * std::sin(el), 0.5 + 3 * std::sin(az) * std::cos(el)};
+    cam.parallel_projection = view % 2 == 1;
+    cam.parallel_scale = 0.9;
+    TransferFunction tf;
+    tf.color = {{0, 0.1, 0.9, 0.2}, {0.4, 1, 0.2, 0.1}, {1, 0.3, 0.3, 1}};
+    tf.opacity = view < 2 ? std::vector<std::array<double, 2>>{{0, 0.9}, {1, 0.9}}
+                          : std::vector<std::array<double, 2>>{{0, 0.1}, {0.5, 0.95}, {1, 0.4}};
+    std::vector<std::vector<float>> img;
+    for (const char* k : {"exact", "scalar", "avx2"}) {
+      setenv("CUBE3_MESH_KERNEL", k, 1);
+      img.emplace_back(size_t(W) * H * 4);
+      MeshRenderStats st;
+      render_mesh(m, cam, W, H, tf, order, pool, img.back().data(), st);
+      EXPECT_GT(st.fragments, 1000);
+    }
+    unsetenv("CUBE3_MESH_KERNEL");
+    for (int k = 1; k < 3; ++k) {
+      double worst = 0;
+      for (size_t i = 0; i < img[0].size(); ++i) worst = std::max(worst, double(std::abs(img[k][i] - img[0][i])));
+      EXPECT_LT(worst, 2e-4) << "kernel " << k << " view " << view;
+    }
+  }
 }
 
 }  // namespace

@@ -4,20 +4,28 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <cstring>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 #include <string>
+
+#include "mesh/raster.hpp"
 
 namespace cube3::mesh {
 namespace {
 
+using raster::kExp;
+using raster::kLut;
+using raster::kRow;
+using raster::kTile;
+using raster::TetRec;
+
 using Clock = std::chrono::steady_clock;
 double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
-constexpr int kTile = 32;
-constexpr int kLut = 4096;     // transfer-function samples over u in [0, 1]
-constexpr int kExp = 8192;     // 1D tables over x = tau l in [0, kExpMax]
-constexpr double kExpMax = 40.0;
+constexpr double kExpMax = raster::kExpMax;
 constexpr int kTab2 = 512;     // 2D opacity table side
 
 struct LutEntry {
@@ -65,6 +73,7 @@ struct Tables {
     }
   }
 
+  raster::Tabs tabs() const { return {&lut[0].r, ab.data(), tau0}; }
   LutEntry at(float u) const {
     u = std::clamp(u, 0.0f, 1.0f) * float(kLut);
     const int i = std::min(int(u), kLut - 1);
@@ -96,11 +105,32 @@ struct Tables {
   }
 };
 
+// One fragment of ray length len > 0 with normalised scalars uf (front) and ub (back),
+// composited under what the pixel o (r, g, b, a in the tile buffer) holds.
+template <bool ConstTau>
+inline void shade(const Tables& T, float* o, float len, float uf, float ub) {
+  const LutEntry F = T.at(uf), Bk = T.at(ub);
+  float al, be;
+  if constexpr (ConstTau) {
+    T.exp_tables(T.tau0 * len, al, be);
+  } else {
+    const float tau = 0.5f * (F.tau + Bk.tau);
+    al = T.opacity2d(tau, len);
+    float a_unused;
+    T.exp_tables(tau * len, a_unused, be);
+  }
+  const float keep = 1.0f - al;
+  o[0] = F.r * al + (Bk.r - F.r) * be + keep * o[0];
+  o[1] = F.g * al + (Bk.g - F.g) * be + keep * o[1];
+  o[2] = F.b * al + (Bk.b - F.b) * be + keep * o[2];
+  o[3] = al + keep * o[3];
+}
+
 struct TileCtx {
   const ScreenSpace& ss;
   const Tables& T;
   int x0, y0, x1, y1;  // tile pixel range [x0, x1) x [y0, y1)
-  float* buf;          // kTile * kTile * 4
+  float* buf;          // rgba per pixel, row stride kRow pixels
   const float* ray_k;  // perspective: world length per unit depth of each pixel's ray
   int64_t fragments = 0;
 };
@@ -218,7 +248,7 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
     double fr[3], br[3];
     for (int i = 0; i < 3; ++i) fr[i] = fc0[i] + fcy[i] * ly, br[i] = bc0[i] + bcy[i] * ly;
     const double srow = S0 + g.y * ly;
-    float* row = C.buf + size_t(y - C.y0) * kTile * 4;
+    float* row = C.buf + size_t(y - C.y0) * kRow * 4;
     const float* rk = C.ray_k + size_t(y - C.y0) * kTile;
     // Two passes over the span: the depths, length and end scalars of every pixel
     // (no branches: the compiler may use vector lanes), then the tables and the
@@ -251,28 +281,143 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
         if (out) Lq[t] = 0;
       }
     for (int t = 0; t < nx; ++t) {
-      const float len = Lq[t];
-      if (!(len > 0)) continue;
-      const LutEntry F = T.at(Uf[t]), Bk = T.at(Ub[t]);
-      float al, be;
-      if constexpr (ConstTau) {
-        T.exp_tables(T.tau0 * len, al, be);
-      } else {
-        const float tau = 0.5f * (F.tau + Bk.tau);
-        al = T.opacity2d(tau, len);
-        float a_unused;
-        T.exp_tables(tau * len, a_unused, be);
-      }
-      float* o = row + size_t(xa + t - C.x0) * 4;
-      const float keep = 1.0f - al;
-      o[0] = F.r * al + (Bk.r - F.r) * be + keep * o[0];
-      o[1] = F.g * al + (Bk.g - F.g) * be + keep * o[1];
-      o[2] = F.b * al + (Bk.b - F.b) * be + keep * o[2];
-      o[3] = al + keep * o[3];
+      if (!(Lq[t] > 0)) continue;
+      shade<ConstTau>(T, row + (xa + t - C.x0) * 4, Lq[t], Uf[t], Ub[t]);
       ++C.fragments;
     }
   }
   return cls;
+}
+
+// The once-per-frame setup of a tetrahedron for the float kernels (raster::TetRec), in
+// double: the faces' planes and the scalar's affine form around the centre of the
+// bounding box's first pixel, then rounded to float. Tetrahedra with a face seen
+// (nearly) edge-on are left to the double path (draw_tet): their half-plane rule, and
+// steep planes whose float values would lose the thickness.
+void setup_tet(const Vec3 p[4], const double s[4], int width, int height, TetRec& r) {
+  static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};  // opposite vertex k
+  r.kind = raster::kSkip, r.cls = 0;
+  double xa = p[0].x, xb = xa, ya = p[0].y, yb = ya, za = p[0].z, zb = za;
+  for (int k = 1; k < 4; ++k) {
+    xa = std::min(xa, p[k].x), xb = std::max(xb, p[k].x), ya = std::min(ya, p[k].y), yb = std::max(yb, p[k].y);
+    za = std::min(za, p[k].z), zb = std::max(zb, p[k].z);
+  }
+  const int px0 = pixel_lo(xa, 0, width), px1 = pixel_hi(xb, 0, width);
+  const int py0 = pixel_lo(ya, 0, height), py1 = pixel_hi(yb, 0, height);
+  r.px0 = int16_t(px0), r.px1 = int16_t(px1), r.py0 = int16_t(py0), r.py1 = int16_t(py1);
+  if (px0 > px1 || py0 > py1) return;
+  const Vec3 e1 = p[1] - p[0], e2 = p[2] - p[0], e3 = p[3] - p[0];
+  const Vec3 c23 = cross(e2, e3), c31 = cross(e3, e1), c12 = cross(e1, e2);
+  const double det = dot(e1, c23);
+  if (!(det * det > 1e-18 * dot(e1, e1) * dot(e2, e2) * dot(e3, e3))) return;  // flat
+  const double ox = px0 + 0.5, oy = py0 + 0.5, zref = 0.5 * (za + zb);
+  double c0[4], cx[4], cy[4];
+  bool front[4];
+  int nf = 0, nb = 0;  // front / back faces, not edge-on (as draw_tet counts them)
+  bool steep = false;
+  for (int k = 0; k < 4; ++k) {
+    const Vec3& a = p[kFace[k][0]];
+    Vec3 n = cross(p[kFace[k][1]] - a, p[kFace[k][2]] - a);
+    if (dot(n, p[k] - a) > 0) n = -1.0 * n;  // outward
+    steep = steep || !(n.z * n.z > 1e-8 * dot(n, n));
+    const bool on = n.z * n.z > 1e-18 * dot(n, n);
+    nf += on && n.z > 0, nb += on && n.z < 0;
+    if (steep) continue;
+    cx[k] = -n.x / n.z, cy[k] = -n.y / n.z;
+    c0[k] = a.z - zref + cx[k] * (ox - a.x) + cy[k] * (oy - a.y);
+    front[k] = n.z > 0;
+  }
+  if (nf == 0 || nb == 0) return;
+  r.cls = nf == 2 && nb == 2 ? 2 : 1;
+  r.kind = raster::kExact;
+  if (steep) return;
+  for (int pass = 0, q = 0; pass < 2; ++pass)
+    for (int k = 0; k < 4; ++k)
+      if (front[k] == (pass == 0)) r.c0[q] = float(c0[k]), r.cx[q] = float(cx[k]), r.cy[q] = float(cy[k]), ++q;
+  r.nf = uint8_t(nf);
+  const double d1 = s[1] - s[0], d2 = s[2] - s[0], d3 = s[3] - s[0];
+  const Vec3 g = (1.0 / det) * (d1 * c23 + d2 * c31 + d3 * c12);
+  r.s0 = float(s[0] + g.x * (ox - p[0].x) + g.y * (oy - p[0].y) + g.z * (zref - p[0].z));
+  r.sx = float(g.x), r.sy = float(g.y), r.sz = float(g.z);
+  r.zref = float(zref);
+  r.kind = raster::kFloat;
+}
+
+}  // namespace
+
+raster::Slots raster::plane_slots(const TetRec& r) {
+  Slots P;
+  const int nf = r.nf;
+  for (int q = 0; q < 3; ++q) {
+    const int f = q < nf ? q : 0, b = q < 4 - nf ? nf + q : nf;
+    P.fc0[q] = r.c0[f], P.fcx[q] = r.cx[f], P.fcy[q] = r.cy[f];
+    P.bc0[q] = r.c0[b], P.bcx[q] = r.cx[b], P.bcy[q] = r.cy[b];
+  }
+  return P;
+}
+
+namespace {
+
+// The portable float kernel for a kFloat tetrahedron: per row of its bounding box in
+// the tile, the nearest front plane and the farthest back plane of every pixel, each
+// plane's row value stepped by its x slope (one multiply-add a pixel; vector lanes),
+// then the tables and the compositing of the pixels with a positive length.
+template <bool Persp, bool ConstTau>
+int64_t draw_rec(const TileCtx& C, const TetRec& r) {
+  const int ya = std::max<int>(r.py0, C.y0), yb = std::min<int>(r.py1, C.y1 - 1);
+  const int xa = std::max<int>(r.px0, C.x0), xb = std::min<int>(r.px1, C.x1 - 1);
+  if (ya > yb || xa > xb) return 0;
+  const raster::Slots P = raster::plane_slots(r);
+  const float *fc0 = P.fc0, *fcx = P.fcx, *fcy = P.fcy, *bc0 = P.bc0, *bcx = P.bcx, *bcy = P.bcy;
+  const float k = float(C.ss.k), inv_k = float(1.0 / C.ss.k), zref = r.zref;
+  const int nx = xb - xa + 1, i0 = xa - r.px0;
+  int64_t frags = 0;
+  for (int y = ya; y <= yb; ++y) {
+    const float j = float(y - r.py0);
+    float fr[3], br[3];
+    for (int q = 0; q < 3; ++q) fr[q] = fc0[q] + fcy[q] * j, br[q] = bc0[q] + bcy[q] * j;
+    const float srow = r.s0 + r.sy * j;
+    const float* rk = C.ray_k + size_t(y - C.y0) * kTile + (xa - C.x0);
+    float Lq[kTile], Uf[kTile], Ub[kTile];
+    for (int t = 0; t < nx; ++t) {
+      const float i = float(i0 + t);
+      const float zf = std::min(std::min(fr[0] + fcx[0] * i, fr[1] + fcx[1] * i), fr[2] + fcx[2] * i);
+      const float zb = std::max(std::max(br[0] + bcx[0] * i, br[1] + bcx[1] * i), br[2] + bcx[2] * i);
+      const float dz = zf - zb;
+      const float sxy = srow + r.sx * i;
+      const float sf = sxy + r.sz * zf, sb = sxy + r.sz * zb;
+      if constexpr (Persp) {
+        const float Zf = zref + zf, Zb = zref + zb;
+        const float q = 1.0f / (Zf * Zb);
+        Lq[t] = dz > 0 ? k * dz * q * rk[t] : 0.0f;
+        Uf[t] = sf * Zb * q, Ub[t] = sb * Zf * q;
+      } else {
+        Lq[t] = dz > 0 ? dz * inv_k : 0.0f;
+        Uf[t] = sf, Ub[t] = sb;
+      }
+    }
+    float* row = C.buf + (size_t(y - C.y0) * kRow + (xa - C.x0)) * 4;
+    for (int t = 0; t < nx; ++t) {
+      if (!(Lq[t] > 0)) continue;
+      shade<ConstTau>(C.T, row + 4 * t, Lq[t], Uf[t], Ub[t]);
+      ++frags;
+    }
+  }
+  return frags;
+}
+
+// Which kernel draws kFloat tetrahedra: CUBE3_MESH_KERNEL = auto (AVX2 when the CPU
+// has it), avx2, scalar (the portable float kernel) or exact (every tetrahedron by the
+// double path, as before the float kernels; the tests compare them).
+enum class MeshKernel { Exact, Scalar, Avx2 };
+MeshKernel mesh_kernel() {
+  const char* e = std::getenv("CUBE3_MESH_KERNEL");
+  static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  if (!e || !*e || !std::strcmp(e, "auto")) return avx2 ? MeshKernel::Avx2 : MeshKernel::Scalar;
+  if (!std::strcmp(e, "exact")) return MeshKernel::Exact;
+  if (!std::strcmp(e, "scalar")) return MeshKernel::Scalar;
+  if (!std::strcmp(e, "avx2")) return avx2 ? MeshKernel::Avx2 : MeshKernel::Scalar;
+  throw std::invalid_argument(std::string("CUBE3_MESH_KERNEL = '") + e + "' (expected auto, avx2, scalar or exact)");
 }
 
 }  // namespace
@@ -369,26 +514,30 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
   }
   const int ntx = (width + kTile - 1) / kTile, nty = (height + kTile - 1) / kTile;
   const size_t ntiles = size_t(ntx) * nty;
+  // Every tetrahedron set up once (raster::TetRec, in drawing order), with its tiles.
+  const MeshKernel kernel = mesh_kernel();
+  std::unique_ptr<TetRec[]> rec(new TetRec[seq.size()]);  // not zeroed: every one is set up
   std::vector<int32_t> tile_of(seq.size() * 2);  // packed tile range: (tx0 | tx1 << 16), (ty0 | ty1 << 16)
-  pool.parallel_for(seq.size(), 16384, [&](size_t b, size_t e, int) {
+  std::vector<int64_t> cls_count(2 * size_t(pool.size()), 0);
+  pool.parallel_for(seq.size(), 16384, [&](size_t b, size_t e, int w) {
     for (size_t i = b; i < e; ++i) {
       const auto& q = tets[size_t(seq[i])];
-      double xa = 1e300, xb = -1e300, ya = 1e300, yb = -1e300;
-      bool v = true;
-      for (int k = 0; k < 4; ++k) {
-        const Vec3& p = sp[size_t(q[k])];
-        v = v && ok[size_t(q[k])];
-        xa = std::min(xa, p.x), xb = std::max(xb, p.x), ya = std::min(ya, p.y), yb = std::max(yb, p.y);
+      const bool v = ok[size_t(q[0])] && ok[size_t(q[1])] && ok[size_t(q[2])] && ok[size_t(q[3])];
+      TetRec& r = rec[i];
+      if (v) {
+        const Vec3 p[4] = {sp[size_t(q[0])], sp[size_t(q[1])], sp[size_t(q[2])], sp[size_t(q[3])]};
+        const double s[4] = {su[size_t(q[0])], su[size_t(q[1])], su[size_t(q[2])], su[size_t(q[3])]};
+        setup_tet(p, s, width, height, r);
+        if (r.cls) ++cls_count[2 * size_t(w) + r.cls - 1];
+        if (r.kind == raster::kFloat && kernel == MeshKernel::Exact) r.kind = raster::kExact;
       }
-      const int pxa = pixel_lo(xa, 0, width), pxb = pixel_hi(xb, 0, width);
-      const int pya = pixel_lo(ya, 0, height), pyb = pixel_hi(yb, 0, height);
-      if (!v || pxa > pxb || pya > pyb) {
+      if (!v || r.px0 > r.px1 || r.py0 > r.py1 || r.kind == raster::kSkip) {
         tile_of[2 * i] = -1;
         if (!v) tile_of[2 * i + 1] = -2;
         continue;
       }
-      tile_of[2 * i] = (pxa / kTile) | ((pxb / kTile) << 16);
-      tile_of[2 * i + 1] = (pya / kTile) | ((pyb / kTile) << 16);
+      tile_of[2 * i] = (r.px0 / kTile) | ((r.px1 / kTile) << 16);
+      tile_of[2 * i + 1] = (r.py0 / kTile) | ((r.py1 / kTile) << 16);
     }
   });
   // Tile lists in drawing order: the sequence is cut in one chunk per thread; each
@@ -436,7 +585,7 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
         const int xa = tile_of[2 * i] & 0xffff, xb = tile_of[2 * i] >> 16;
         const int ya = tile_of[2 * i + 1] & 0xffff, yb = tile_of[2 * i + 1] >> 16;
         for (int y = ya; y <= yb; ++y)
-          for (int x = xa; x <= xb; ++x) tlist[size_t(fill[size_t(y) * ntx + x]++)] = seq[i];
+          for (int x = xa; x <= xb; ++x) tlist[size_t(fill[size_t(y) * ntx + x]++)] = int32_t(i);
       }
     }
   });
@@ -446,9 +595,10 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
   t = Clock::now();
   const Tables T(tf, m.max_tet_edge());
   st.constant_tau = T.constant_tau;
-  std::vector<int64_t> frag(size_t(pool.size()), 0), c1(size_t(pool.size()), 0), c2(size_t(pool.size()), 0);
+  const raster::Tabs tabs = T.tabs();
+  std::vector<int64_t> frag(size_t(pool.size()), 0);
   pool.parallel_for(ntiles, 1, [&](size_t b, size_t e, int w) {
-    std::vector<float> buf(size_t(kTile) * kTile * 4), rk(size_t(kTile) * kTile, 1.0f);
+    std::vector<float> buf(size_t(kTile) * kRow * 4), rk(size_t(kTile) * kTile + 8, 1.0f);  // + 8: an 8-pixel run from any column
     for (size_t tile = b; tile < e; ++tile) {
       std::fill(buf.begin(), buf.end(), 0.0f);
       const int tx = int(tile % size_t(ntx)), ty = int(tile / size_t(ntx));
@@ -458,22 +608,31 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
         for (int y = C.y0; y < C.y1; ++y)
           for (int x = C.x0; x < C.x1; ++x)
             rk[size_t(y - C.y0) * kTile + size_t(x - C.x0)] = float(ss.ray_factor(x + 0.5, y + 0.5));
+      const raster::Tile RT{C.x0, C.y0, C.x1, C.y1, C.buf, C.ray_k, float(ss.k)};
+      const bool simd = kernel == MeshKernel::Avx2 && T.constant_tau;
       for (int64_t k = tstart[tile]; k < tstart[tile + 1]; ++k) {
-        const auto& q = tets[size_t(tlist[size_t(k)])];
+        const size_t i = size_t(tlist[size_t(k)]);
+        const TetRec& r = rec[i];
+        if (r.kind == raster::kFloat) {
+          if (simd) C.fragments += raster::draw_avx2(RT, tabs, r, ss.perspective);
+          else if (ss.perspective) C.fragments += T.constant_tau ? draw_rec<true, true>(C, r) : draw_rec<true, false>(C, r);
+          else C.fragments += T.constant_tau ? draw_rec<false, true>(C, r) : draw_rec<false, false>(C, r);
+          continue;
+        }
+        const auto& q = tets[size_t(seq[i])];
         const Vec3 p[4] = {sp[size_t(q[0])], sp[size_t(q[1])], sp[size_t(q[2])], sp[size_t(q[3])]};
         const double s[4] = {su[size_t(q[0])], su[size_t(q[1])], su[size_t(q[2])], su[size_t(q[3])]};
-        int cls;
-        if (ss.perspective) cls = T.constant_tau ? draw_tet<true, true>(C, p, s) : draw_tet<true, false>(C, p, s);
-        else cls = T.constant_tau ? draw_tet<false, true>(C, p, s) : draw_tet<false, false>(C, p, s);
-        (cls == 1 ? c1 : c2)[size_t(w)] += cls != 0;
+        if (ss.perspective) T.constant_tau ? draw_tet<true, true>(C, p, s) : draw_tet<true, false>(C, p, s);
+        else T.constant_tau ? draw_tet<false, true>(C, p, s) : draw_tet<false, false>(C, p, s);
       }
       frag[size_t(w)] += C.fragments;
       for (int y = C.y0; y < C.y1; ++y)
-        std::copy(buf.begin() + size_t(y - C.y0) * kTile * 4, buf.begin() + (size_t(y - C.y0) * kTile + (C.x1 - C.x0)) * 4,
+        std::copy(buf.begin() + size_t(y - C.y0) * kRow * 4, buf.begin() + (size_t(y - C.y0) * kRow + (C.x1 - C.x0)) * 4,
                   rgba + (size_t(y) * width + C.x0) * 4);
     }
   });
-  for (size_t w = 0; w < frag.size(); ++w) st.fragments += frag[w], st.class1 += c1[w], st.class2 += c2[w];
+  for (size_t w = 0; w < frag.size(); ++w) st.fragments += frag[w];
+  for (size_t w = 0; w < size_t(pool.size()); ++w) st.class1 += cls_count[2 * w], st.class2 += cls_count[2 * w + 1];
   st.tets_drawn = int64_t(tlist.size());
   st.ms_raster = ms_since(t);
   st.ms_total = ms_since(t_start);
