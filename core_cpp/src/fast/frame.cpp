@@ -113,11 +113,13 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   }
   f.lut_alpha[kLut + 1] = f.lut_alpha[kLut];
   f.lut_alpha2.assign(kLut + 1, 0u);
+  f.lut_argb.assign(kLut + 1, 0u);
   for (int i = 0; i <= kLut; ++i) {
     uint32_t a0, a1;
     std::memcpy(&a0, &f.lut_alpha[i], 4);
     std::memcpy(&a1, &f.lut_alpha[i + 1], 4);
     f.lut_alpha2[i] = uint64_t(a0) | uint64_t(a1) << 32;
+    f.lut_argb[i] = uint64_t(a0) | uint64_t(f.lut_rgb10[i]) << 32;
   }
 
   f.ka = float(P.shading.ambient), f.kd = float(P.shading.diffuse), f.ks = float(P.shading.specular);

@@ -77,6 +77,9 @@ struct Frame {
   std::vector<float> lut_alpha;     // kLut + 2 (one pad entry)
   std::vector<uint64_t> lut_alpha2; // kLut + 1: the bits of (lut_alpha[i], lut_alpha[i + 1])
   std::vector<uint32_t> lut_rgb10;  // kLut + 1: r | g << 10 | b << 20
+  // Both in one table (AVX2 kernel): entry i = the bits of lut_alpha[i] | lut_rgb10[i] << 32,
+  // kLut + 1 entries, so one 128-bit read at entry i gives entries i and i + 1.
+  std::vector<uint64_t> lut_argb;
 
   // Shading (Phong headlight), view direction in grid space scaled for the gradient.
   float ka = 0, kd = 0, ks = 0;
@@ -99,7 +102,7 @@ struct Frame {
   size_t bytes() const {  // memory held by the tables
     return (lut.capacity() + lut_alpha.capacity() + spec.capacity() + umax.capacity() + umin.capacity() +
             umax2.capacity() + umin2.capacity()) * 4 +
-           lut_rgb10.capacity() * 4 + lut_alpha2.capacity() * 8 + skip.capacity() + skip2.capacity();
+           lut_rgb10.capacity() * 4 + (lut_alpha2.capacity() + lut_argb.capacity()) * 8 + skip.capacity() + skip2.capacity();
   }
 };
 

@@ -8,13 +8,26 @@
 #include <sstream>
 #include <stdexcept>
 
+#include <sys/mman.h>
+
 namespace cube3 {
 namespace {
 
+// Voxel buffers of 2 MB and more start on a 2 MB boundary and are advised for transparent
+// huge pages (Linux, THP "madvise" mode), before the first write touches them: the fast
+// engine's gathers jump between z-slices (512 KB apart for 512^2 uint16), so with 4 KB pages
+// nearly every sample's cell costs TLB misses, and a page walk under virtualisation is
+// dear. The same memory, no copy; where THP is off the advice is ignored.
+constexpr size_t kHugePage = size_t(2) << 20;
+
 std::shared_ptr<std::byte[]> allocate(size_t bytes) {
-  void* p = ::operator new[](bytes ? bytes : 1, std::align_val_t(64));
-  return std::shared_ptr<std::byte[]>(static_cast<std::byte*>(p), [](std::byte* q) {
-    ::operator delete[](q, std::align_val_t(64));
+  const size_t align = bytes >= kHugePage ? kHugePage : 64;
+  void* p = ::operator new[](bytes ? bytes : 1, std::align_val_t(align));
+#ifdef MADV_HUGEPAGE
+  if (align == kHugePage) (void)madvise(p, bytes, MADV_HUGEPAGE);
+#endif
+  return std::shared_ptr<std::byte[]>(static_cast<std::byte*>(p), [align](std::byte* q) {
+    ::operator delete[](q, std::align_val_t(align));
   });
 }
 
