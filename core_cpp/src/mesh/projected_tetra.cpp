@@ -295,7 +295,6 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
 // (nearly) edge-on are left to the double path (draw_tet): their half-plane rule, and
 // steep planes whose float values would lose the thickness.
 void setup_tet(const Vec3 p[4], const double s[4], int width, int height, TetRec& r) {
-  static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};  // opposite vertex k
   r.kind = raster::kSkip, r.cls = 0;
   double xa = p[0].x, xb = xa, ya = p[0].y, yb = ya, za = p[0].z, zb = za;
   for (int k = 1; k < 4; ++k) {
@@ -315,15 +314,21 @@ void setup_tet(const Vec3 p[4], const double s[4], int width, int height, TetRec
   bool front[4];
   int nf = 0, nb = 0;  // front / back faces, not edge-on (as draw_tet counts them)
   bool steep = false;
+  // Outward face normals from the edge cross products: the face opposite vertex k
+  // (k = 1, 2, 3) is normal to c23, c31, c12 (pointing to vertex k when det > 0), the
+  // one opposite vertex 0 to their sum.
+  const double sg = det > 0 ? -1.0 : 1.0;
+  const Vec3 nrm[4] = {-sg * (c23 + c31 + c12), sg * c23, sg * c31, sg * c12};
   for (int k = 0; k < 4; ++k) {
-    const Vec3& a = p[kFace[k][0]];
-    Vec3 n = cross(p[kFace[k][1]] - a, p[kFace[k][2]] - a);
-    if (dot(n, p[k] - a) > 0) n = -1.0 * n;  // outward
-    steep = steep || !(n.z * n.z > 1e-8 * dot(n, n));
-    const bool on = n.z * n.z > 1e-18 * dot(n, n);
+    const Vec3& n = nrm[k];
+    const double nn = dot(n, n);
+    steep = steep || !(n.z * n.z > 1e-8 * nn);
+    const bool on = n.z * n.z > 1e-18 * nn;
     nf += on && n.z > 0, nb += on && n.z < 0;
     if (steep) continue;
-    cx[k] = -n.x / n.z, cy[k] = -n.y / n.z;
+    const Vec3& a = p[k == 0 ? 1 : 0];  // a vertex of the face
+    const double inv = -1.0 / n.z;
+    cx[k] = n.x * inv, cy[k] = n.y * inv;
     c0[k] = a.z - zref + cx[k] * (ox - a.x) + cy[k] * (oy - a.y);
     front[k] = n.z > 0;
   }
