@@ -24,6 +24,35 @@ pyb::array checked(const Volume& v, const pyb::array& a, const char* arg) {
   return pyb::array::ensure(a, pyb::array::c_style);
 }
 
+// take_buffer() arrays own their memory through a capsule of this name (their numpy base),
+// which holds a shared_ptr to it; commit_buffer() takes the memory back from there.
+constexpr const char* kBufferCapsule = "cube3.VolumeBuffer";
+using Storage = std::shared_ptr<std::byte[]>;
+
+pyb::dtype numpy_dtype(DType t) {
+  return t == DType::U8 ? pyb::dtype::of<uint8_t>() : t == DType::U16 ? pyb::dtype::of<uint16_t>()
+                                                                      : pyb::dtype::of<float>();
+}
+
+pyb::array buffer_array(const Volume& v, Storage buf) {
+  const auto& d = v.desc();
+  void* p = buf.get();
+  pyb::capsule owner(new Storage(std::move(buf)), kBufferCapsule, [](void* q) { delete static_cast<Storage*>(q); });
+  return pyb::array(numpy_dtype(d.dtype), std::vector<ssize_t>{d.nz, d.ny, d.nx}, p, owner);
+}
+
+Storage buffer_storage(const Volume& v, const pyb::array& a) {
+  const pyb::object base = a.base();
+  Storage* s = nullptr;
+  if (base && PyCapsule_IsValid(base.ptr(), kBufferCapsule))
+    s = static_cast<Storage*>(PyCapsule_GetPointer(base.ptr(), kBufferCapsule));
+  if (!s || !*s || a.data() != s->get())
+    throw pyb::type_error("commit_buffer: expected an array from take_buffer() (not a copy or a view of one)");
+  if (!a.dtype().is(numpy_dtype(v.desc().dtype)) || size_t(a.nbytes()) != v.desc().bytes())
+    throw pyb::value_error("commit_buffer: the buffer is not one of this volume's shape and dtype");
+  return *s;
+}
+
 }  // namespace
 
 void bind_volume(pyb::module_& m) {
@@ -94,15 +123,25 @@ void bind_volume(pyb::module_& m) {
              v.write_brick(b, p, n);
            })
       .def("commit", &Volume::commit, pyb::call_guard<pyb::gil_scoped_release>())
+      .def("take_buffer", [](Volume& v) {
+             Storage buf;
+             {
+               pyb::gil_scoped_release release;
+               buf = v.take_buffer();
+             }
+             return buffer_array(v, std::move(buf));
+           })
+      .def("commit_buffer", [](Volume& v, const pyb::array& a) {
+             Storage buf = buffer_storage(v, a);
+             pyb::gil_scoped_release release;
+             v.commit_buffer(std::move(buf));
+           })
       .def("has_pending_writes", &Volume::has_pending_writes)
       .def("to_numpy", [](const Volume& v) {
         auto snap = v.snapshot();
         const auto& d = snap->desc;
         std::vector<ssize_t> shape{d.nz, d.ny, d.nx};
-        pyb::array out(d.dtype == DType::U8 ? pyb::dtype::of<uint8_t>()
-                       : d.dtype == DType::U16 ? pyb::dtype::of<uint16_t>()
-                                               : pyb::dtype::of<float>(),
-                       shape);
+        pyb::array out(numpy_dtype(d.dtype), shape);
         std::memcpy(out.mutable_data(), snap->data(), d.bytes());
         return out;
       });

@@ -122,11 +122,18 @@ class Ingest:
             self.ds.producer = on
 
     # ------------------------------------------------------------ stages
-    def _take_buffer(self) -> np.ndarray:
-        """A step buffer: a recycled one when there is one. Fresh 32-256 MB arrays cost a page
-        fault per 4 KiB on first touch (and unmapping at free), more than the copy itself.
-        Page-aligned, so the recorder can write it with O_DIRECT."""
-        return self._free.pop() if self._free else aligned_empty(self.shape, self.dtype)
+    def _take_buffer(self) -> tuple[np.ndarray, bool]:
+        """A step buffer, and whether it is the device volume's own memory. Once the series
+        exists, the step is assembled in memory of the device volume (Volume.take_buffer:
+        that of an earlier step no render reads any more), which commit_buffer() then shows
+        without a copy; before that (and for volumes without it: MPI) a recycled array when
+        there is one: fresh 32-256 MB arrays cost a page fault per 4 KiB on first touch (and
+        unmapping at free), more than the copy itself. Page-aligned either way, so the
+        recorder can write it with O_DIRECT."""
+        vol = self.ds.volume if self.ds is not None else None
+        if hasattr(vol, "take_buffer"):
+            return vol.take_buffer(), True
+        return (self._free.pop() if self._free else aligned_empty(self.shape, self.dtype)), False
 
     def _give_buffer(self, buf: np.ndarray) -> None:
         if len(self._free) < 2:
@@ -152,7 +159,7 @@ class Ingest:
                                     self.name, step, int(covered.sum()), nz)
                     step, covered, t_first = s.step, np.zeros(nz, bool), time.perf_counter()
                     if buf is None:
-                        buf = self._take_buffer()
+                        buf, device_buffer = self._take_buffer()
                 if not s.z0 < s.z1 <= nz:
                     raise InvalidArgument(f"slab z0 = {s.z0}, z1 = {s.z1} must satisfy 0 <= z0 < z1 <= nz = {nz}")
                 data = s.data  # once: each access of a protobuf bytes field makes a copy
@@ -168,7 +175,7 @@ class Ingest:
                     if self.dtype == np.float32 and not np.isfinite(buf).all():
                         raise InvalidArgument(f"step {step} contains NaN or infinite values")
                     self.next_step = step + 1
-                    await store_q.put((step, buf, (time.perf_counter() - t_first) * 1e3))
+                    await store_q.put((step, buf, device_buffer, (time.perf_counter() - t_first) * 1e3))
                     step = buf = covered = None
             if step is not None:
                 self.discarded += 1
@@ -187,9 +194,10 @@ class Ingest:
                 if item is _END or isinstance(item, BaseException):
                     await out_q.put(item)
                     return
-                step, buf, receive_ms = item
+                step, buf, device_buffer, receive_ms = item
+                del item  # no reference may outlive the step: the device reuses its buffer once unheld
                 t0 = time.perf_counter()
-                recycle = await self._commit(step, buf)
+                recycle = await self._commit(step, buf, device_buffer)
                 if recycle:
                     self._give_buffer(buf)
                 del buf
@@ -205,8 +213,9 @@ class Ingest:
         except BaseException as exc:
             await out_q.put(exc)
 
-    async def _commit(self, step: int, buf: np.ndarray) -> bool:
-        """Record durably and make visible; both before the ack. True when buf may be reused."""
+    async def _commit(self, step: int, buf: np.ndarray, device_buffer: bool = False) -> bool:
+        """Record durably and make visible; both before the ack. True when buf may be reused
+        (never a device buffer: the device shows it)."""
         if self.ds is None:
             # The first step of a new series: it fixes the scalar range and creates the dataset.
             rng = self.scalar_range or (float(buf.min()), float(buf.max()))
@@ -238,6 +247,6 @@ class Ingest:
             return False
         ds = self.ds
         await asyncio.gather(asyncio.to_thread(ds.recorder.write, step, buf),
-                             asyncio.to_thread(ds.commit_step, step, buf))
+                             asyncio.to_thread(ds.commit_step, step, buf, device_buffer))
         ds.notify()
-        return True  # both copied the step out of buf: it may be reused
+        return not device_buffer  # else both copied the step out of buf: it may be reused

@@ -45,11 +45,15 @@ class Dataset:
         with self._lock:
             return self._steps.get(version, self.live_step)
 
-    def commit_step(self, step: int, data: np.ndarray) -> int:
-        """Write a whole step and make it visible (runs on a worker thread). Returns the version."""
+    def commit_step(self, step: int, data: np.ndarray, device_buffer: bool = False) -> int:
+        """Write a whole step and make it visible (runs on a worker thread). Returns the version.
+        device_buffer: data came from self.volume.take_buffer() and is shown without a copy."""
         with self._lock:
-            self.volume.write(data)
-            self.volume.commit()
+            if device_buffer:
+                self.volume.commit_buffer(data)
+            else:
+                self.volume.write(data)
+                self.volume.commit()
             v = self.volume.version
             self._steps[v] = step
             while len(self._steps) > 256:
@@ -130,7 +134,7 @@ class MeshDataset(Dataset):
         self._rendered = asyncio.Event()
         self._seen = {}
 
-    def commit_step(self, step, data):
+    def commit_step(self, step, data, device_buffer=False):
         raise InvalidArgument(f"dataset {self.name!r} is a mesh; it takes no time steps")
 
     def info(self) -> pb.DatasetInfo:

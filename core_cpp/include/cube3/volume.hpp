@@ -65,6 +65,13 @@ class Volume {
   void write_brick(const Box& box, const void* data, size_t bytes);
   // Makes all writes since the last commit visible at once.
   void commit();
+  // A whole time step without the copy into the back buffer: take_buffer() gives memory for
+  // one volume (desc().bytes(), page-aligned) to fill, commit_buffer() makes it the visible
+  // state, as write() + commit() would (writes pending in the back buffer are dropped). The
+  // buffer is the memory of an earlier state once nothing else holds it (no render, no
+  // caller), else fresh memory; after commit_buffer() the caller must not change it.
+  std::shared_ptr<std::byte[]> take_buffer();
+  void commit_buffer(std::shared_ptr<std::byte[]> buf);
   // The visible state; valid for as long as the caller holds it.
   std::shared_ptr<const VolumeData> snapshot() const;
   bool has_pending_writes() const;

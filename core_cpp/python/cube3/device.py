@@ -103,6 +103,18 @@ class Volume(VolumeGeometry):
     def commit(self) -> None:
         self._core.commit()
 
+    def take_buffer(self) -> np.ndarray:
+        """Memory for a whole time step: a writable (nz, ny, nx) array of the volume's dtype,
+        page-aligned, to fill and pass to commit_buffer(). It is the memory of an earlier state
+        once nothing holds it any more (no render, no array of yours), else fresh memory."""
+        return self._core.take_buffer()
+
+    def commit_buffer(self, buffer: np.ndarray) -> None:
+        """Show a filled take_buffer() array as the next state without copying it: the same
+        as write(buffer) + commit() (writes not yet committed are dropped). The memory is the
+        device's from then on: read it if you like, never change it."""
+        self._core.commit_buffer(buffer)
+
     def to_numpy(self) -> np.ndarray:
         return self._core.to_numpy()
 

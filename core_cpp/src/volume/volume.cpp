@@ -17,11 +17,13 @@ namespace {
 // huge pages (Linux, THP "madvise" mode), before the first write touches them: the fast
 // engine's gathers jump between z-slices (512 KB apart for 512^2 uint16), so with 4 KB pages
 // nearly every sample's cell costs TLB misses, and a page walk under virtualisation is
-// dear. The same memory, no copy; where THP is off the advice is ignored.
+// dear. The same memory, no copy; where THP is off the advice is ignored. Smaller ones are
+// page-aligned: every state can be written with O_DIRECT (a recorder writes a device buffer).
 constexpr size_t kHugePage = size_t(2) << 20;
+constexpr size_t kPage = 4096;
 
 std::shared_ptr<std::byte[]> allocate(size_t bytes) {
-  const size_t align = bytes >= kHugePage ? kHugePage : 64;
+  const size_t align = bytes >= kHugePage ? kHugePage : kPage;
   void* p = ::operator new[](bytes ? bytes : 1, std::align_val_t(align));
 #ifdef MADV_HUGEPAGE
   if (align == kHugePage) (void)madvise(p, bytes, MADV_HUGEPAGE);
@@ -29,6 +31,11 @@ std::shared_ptr<std::byte[]> allocate(size_t bytes) {
   return std::shared_ptr<std::byte[]>(static_cast<std::byte*>(p), [align](std::byte* q) {
     ::operator delete[](q, std::align_val_t(align));
   });
+}
+
+// Only the volume holds this state (no render's snapshot, no caller's buffer).
+bool unshared(const std::shared_ptr<VolumeData>& d) {
+  return d && d.use_count() == 1 && d->storage.use_count() == 1;
 }
 
 // Copies box `b` from src to dst (both full volumes of desc).
@@ -133,7 +140,7 @@ void Volume::prepare_back_locked(std::unique_lock<std::mutex>&) {
   // way the back buffer lags the front in `back_stale_`, which commit() fills from the front
   // except where this round's writes cover it: a write that replaces the whole volume (or
   // the slab a scanner sends) then costs one copy of its bytes, not two.
-  if (spare_ && spare_.use_count() == 1) {
+  if (unshared(spare_)) {
     back_ = std::move(spare_);
     back_stale_ = std::move(spare_stale_);
   } else {
@@ -211,6 +218,40 @@ void Volume::commit() {
   pending_.clear();
   front_ = std::move(back_);
   back_.reset();
+}
+
+std::shared_ptr<std::byte[]> Volume::take_buffer() {
+  std::shared_ptr<VolumeData> old;  // released after the lock
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (unshared(spare_)) {
+      old = std::move(spare_);
+      spare_stale_.clear();
+      return std::move(old->storage);
+    }
+  }
+  return allocate(desc_.bytes());
+}
+
+void Volume::commit_buffer(std::shared_ptr<std::byte[]> buf) {
+  if (!buf) throw std::invalid_argument("commit_buffer: no buffer");
+  auto next = std::make_shared<VolumeData>();
+  next->desc = desc_;
+  next->volume_id = id_;
+  next->storage = std::move(buf);
+  const Box all{0, 0, 0, desc_.nx, desc_.ny, desc_.nz};
+  next->dirty = {all};
+  std::shared_ptr<VolumeData> dropped_back, dropped;  // released after the lock
+  std::lock_guard<std::mutex> lock(mu_);
+  next->parent_version = front_->version;
+  next->version = front_->version + 1;
+  dropped_back = std::move(back_);
+  pending_.clear();
+  back_stale_.clear();
+  dropped = std::move(spare_);
+  spare_ = std::move(front_);
+  spare_stale_ = {all};
+  front_ = std::move(next);
 }
 
 std::shared_ptr<const VolumeData> Volume::snapshot() const {

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <numeric>
 #include <vector>
 
@@ -12,6 +13,28 @@ VolumeDesc desc16(int nx, int ny, int nz) {
   VolumeDesc d;
   d.nx = nx, d.ny = ny, d.nz = nz, d.dtype = DType::U16;
   return d;
+}
+
+// A random non-empty box inside (nx, ny, nz); rnd(k) gives 0..k-1.
+template <class Rnd>
+Box random_box(Rnd& rnd, int nx, int ny, int nz) {
+  Box b;
+  b.x0 = rnd(nx), b.x1 = b.x0 + 1 + rnd(nx - b.x0);
+  b.y0 = rnd(ny), b.y1 = b.y0 + 1 + rnd(ny - b.y0);
+  b.z0 = rnd(nz), b.z1 = b.z0 + 1 + rnd(nz - b.z0);
+  return b;
+}
+
+// The brick's data: consecutive values from `value`, also written into the full-volume model.
+std::vector<uint16_t> fill_box(const Box& b, int nx, int ny, uint16_t& value, std::vector<uint16_t>& model) {
+  std::vector<uint16_t> data;
+  for (int z = b.z0; z < b.z1; ++z)
+    for (int y = b.y0; y < b.y1; ++y)
+      for (int x = b.x0; x < b.x1; ++x) {
+        data.push_back(value);
+        model[(size_t(z) * ny + y) * nx + x] = value++;
+      }
+  return data;
 }
 }  // namespace
 
@@ -91,18 +114,9 @@ TEST(Volume, RandomWritesMatchAModelWithAndWithoutHeldSnapshots) {
     std::vector<uint16_t> next = model;
     const int writes = rnd(4);  // 0 writes: a commit with nothing pending
     for (int w = 0; w < writes; ++w) {
-      Box b;
-      b.x0 = rnd(nx), b.x1 = b.x0 + 1 + rnd(nx - b.x0);
-      b.y0 = rnd(ny), b.y1 = b.y0 + 1 + rnd(ny - b.y0);
-      b.z0 = rnd(nz), b.z1 = b.z0 + 1 + rnd(nz - b.z0);
+      Box b = random_box(rnd, nx, ny, nz);
       if (rnd(5) == 0) b = Box{0, 0, 0, nx, ny, nz};
-      std::vector<uint16_t> data;
-      for (int z = b.z0; z < b.z1; ++z)
-        for (int y = b.y0; y < b.y1; ++y)
-          for (int x = b.x0; x < b.x1; ++x) {
-            data.push_back(value);
-            next[(size_t(z) * ny + y) * nx + x] = value++;
-          }
+      const auto data = fill_box(b, nx, ny, value, next);
       v.write_brick(b, data.data(), data.size() * 2);
     }
     auto before = v.snapshot();
@@ -137,4 +151,51 @@ TEST(Volume, ConstructedWithDataHoldsOneBuffer) {
   EXPECT_EQ(v.bytes_held(), 2 * data.size() * 2);
   EXPECT_EQ(v.snapshot()->at(3, 2, 0), 12.0);
   EXPECT_EQ(v.snapshot()->at(3, 2, 1), 99.0);
+}
+
+TEST(Volume, CommittedBuffersMatchAModelMixedWithBrickWrites) {
+  const int nx = 6, ny = 4, nz = 5;
+  const size_t n = size_t(nx) * ny * nz;
+  Volume v(desc16(nx, ny, nz));
+  std::vector<uint16_t> model(n, 0);
+  uint32_t state = 777;
+  auto rnd = [&state](int k) {
+    state = state * 1664525u + 1013904223u;
+    return int((state >> 8) % uint32_t(k));
+  };
+  std::vector<std::shared_ptr<const VolumeData>> held;                      // renders
+  std::vector<std::pair<std::shared_ptr<std::byte[]>, std::vector<uint16_t>>> kept;  // callers' buffers
+  uint16_t value = 1;
+  for (int round = 0; round < 300; ++round) {
+    auto before = v.snapshot();
+    if (rnd(2) == 0) {  // a whole step through take_buffer / commit_buffer
+      if (rnd(4) == 0) {  // a brick written but superseded: commit_buffer drops it
+        std::vector<uint16_t> one(1, 60000);
+        v.write_brick(Box{0, 0, 0, 1, 1, 1}, one.data(), 2);
+      }
+      auto buf = v.take_buffer();
+      ASSERT_EQ(reinterpret_cast<uintptr_t>(buf.get()) % 4096, 0u);
+      for (const auto& k : kept) ASSERT_NE(k.first.get(), buf.get()) << "a held buffer was handed out again";
+      for (const auto& h : held) ASSERT_NE(static_cast<const void*>(h->data()), static_cast<const void*>(buf.get()));
+      auto* p = reinterpret_cast<uint16_t*>(buf.get());
+      for (size_t i = 0; i < n; ++i) model[i] = p[i] = value++;
+      const uint64_t version = v.snapshot()->version;
+      v.commit_buffer(buf);
+      EXPECT_EQ(v.snapshot()->version, version + 1);
+      if (rnd(3) == 0) kept.emplace_back(buf, model);  // the caller still reads it (a recorder)
+    } else {
+      const Box b = random_box(rnd, nx, ny, nz);
+      const auto data = fill_box(b, nx, ny, value, model);
+      v.write_brick(b, data.data(), data.size() * 2);
+      v.commit();
+    }
+    auto s = v.snapshot();
+    for (size_t i = 0; i < n; ++i) ASSERT_EQ(s->as<uint16_t>()[i], model[i]) << "round " << round << " voxel " << i;
+    for (const auto& k : kept)
+      ASSERT_EQ(std::memcmp(k.first.get(), k.second.data(), n * 2), 0) << "a held buffer changed, round " << round;
+    if (rnd(3) == 0) held.push_back(before);
+    if (held.size() > 2 || rnd(4) == 0) held.clear();
+    if (kept.size() > 2 || rnd(3) == 0) kept.clear();
+  }
+  EXPECT_THROW(v.commit_buffer(nullptr), std::invalid_argument);
 }
