@@ -120,6 +120,47 @@ def test_axis_aligned_mip_is_exact_on_both_kernels(monkeypatch):
         np.testing.assert_allclose(img[..., 0], want, atol=1e-6, err_msg=kernel_used(dev))
 
 
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+def test_extremum_premarch_gives_the_same_image(monkeypatch, kernel, mode):
+    """MIP / MinIP with the pre-march (every 32nd sample first, then all of them from that
+    extremum on, skipping the bricks that cannot beat it) against a single march: bit-identical,
+    on fresh random volumes (smooth + noise, so bricks differ; with and without empty space),
+    views, sample distances and dtypes."""
+    use_kernel(monkeypatch, kernel)
+    rng = np.random.default_rng()
+    dtype = [np.uint8, np.uint16, np.float32][int(rng.integers(3))]
+    shape = tuple(int(v) for v in rng.integers(40, 72, size=3))
+    zz, yy, xx = np.indices(shape, dtype=np.float64)
+    w = rng.uniform(0.05, 0.3, size=3)
+    field = 0.5 + 0.25 * np.sin(w[0] * xx + rng.uniform(0, 6)) * np.cos(w[1] * yy) + 0.2 * np.sin(w[2] * zz)
+    field = np.clip(field + rng.normal(0, 0.05, shape), 0, 1)
+    if rng.integers(2):  # empty space around a box of content
+        lo = rng.integers(0, np.array(shape) // 3)
+        hi = lo + rng.integers(np.array(shape) // 3, 2 * np.array(shape) // 3)
+        keep = np.zeros(shape, bool)
+        keep[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = True
+        field = np.where(keep, field, 0.0 if mode == "mip" else 1.0)
+    hi_v = {np.uint8: 255, np.uint16: 65535, np.float32: 1.0}[dtype]
+    data = (field * hi_v).astype(dtype)
+    spacing = tuple(float(v) for v in rng.uniform(0.5, 2.0, size=3))
+    dev = Device(engine="fast")
+    vol = dev.load_volume(data, spacing=spacing)
+    kw = dict(mode=mode, transfer_function=random_tf(rng), sample_distance=float(min(spacing) * rng.uniform(0.4, 1.2)))
+    for _ in range(2):
+        cam = random_camera(rng, vol.bounds, bool(rng.integers(2)))
+        imgs, samples = {}, {}
+        for how in ("off", "on"):
+            monkeypatch.setenv("CUBE3_FAST_PREMARCH", how)
+            imgs[how] = dev.render(vol, cam, 48, 40, **kw)
+            samples[how] = dev.stats()["samples"]
+            check_used(dev, kernel, mode)
+        assert np.array_equal(imgs["on"], imgs["off"]), (kernel_used(dev), dtype.__name__, shape, cam)
+    monkeypatch.setenv("CUBE3_FAST_PREMARCH", "sometimes")
+    with pytest.raises(ValueError, match="CUBE3_FAST_PREMARCH"):
+        dev.render(vol, cam, 8, 8, **kw)
+
+
 def test_bad_kernel_name_is_a_clear_error(monkeypatch):
     monkeypatch.setenv("CUBE3_FAST_KERNEL", "gpu")
     dev = Device()

@@ -2,7 +2,10 @@
 // brick classification for this transfer function (fast/frame.hpp).
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <stdexcept>
+#include <string>
 
 #include "fast/frame.hpp"
 
@@ -15,6 +18,23 @@ double max_opacity(const TransferFunction& tf, double u0, double u1) {
   for (const auto& p : tf.opacity)
     if (p[0] > u0 && p[0] < u1) m = std::max(m, p[1]);
   return m;
+}
+
+// Frame::premarch for MIP (mip) or MinIP: on where fewer than half the bricks can be skipped
+// from a ray's first sample on, i.e. hold nothing but the volume's extreme value (a sparse volume
+// skips its empty space with or without a pre-march, which would only add a second traversal).
+int premarch_stride(const std::vector<float>& umin, const std::vector<float>& umax, bool mip) {
+  const char* e = std::getenv("CUBE3_FAST_PREMARCH");
+  const std::string how = e ? e : "auto";
+  if (how == "on") return kPremarch;
+  if (how == "off") return 1;
+  if (how != "auto" && !how.empty())
+    throw std::invalid_argument("CUBE3_FAST_PREMARCH = '" + how + "' (expected auto, on or off)");
+  if (umax.empty()) return 1;
+  const float lo = *std::min_element(umin.begin(), umin.end()), hi = *std::max_element(umax.begin(), umax.end());
+  size_t flat = 0;  // bricks of the extreme value only
+  for (size_t b = 0; b < umax.size(); ++b) flat += mip ? umax[b] <= lo : umin[b] >= hi;
+  return 2 * flat < umax.size() ? kPremarch : 1;
 }
 
 }  // namespace
@@ -149,6 +169,7 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     f.skip[b] = P.mode == Mode::FirstOpaque ? amax < P.opaque_threshold : amax <= 0.0;
     f.any_skip |= f.skip[b] != 0;
   }
+  f.premarch = extrema ? premarch_stride(f.umin, f.umax, P.mode == Mode::Mip) : 1;
   // Coarse bricks: skipped when all their bricks are; extrema over their bricks.
   for (int a = 0; a < 3; ++a) f.ncb[a] = (f.nb[a] + (1 << kCoarseShift) - 1) >> kCoarseShift;
   const size_t ncbk = size_t(f.ncb[0]) * f.ncb[1] * f.ncb[2];

@@ -24,6 +24,7 @@ constexpr int kSpecLut = 2048;  // cells of the |N.L|^p table
 // changes any channel by at most 1 - kOpaque (the PSNR budget of early termination).
 constexpr float kOpaque = 0.995f;
 constexpr int kCoarseShift = 2;  // coarse brick = 4^3 bricks = 32^3 cells
+constexpr int kPremarch = 32;    // Frame::premarch when on (dense 512^3 MIP: 188 -> 143 ms; 8: 166, 64: 138)
 
 struct Frame {
   // Volume, grid space: voxel (i, j, k) at grid point (i, j, k).
@@ -95,6 +96,11 @@ struct Frame {
   // Coarse bricks of kCoarse^3 bricks, the same tables over their bricks (skip2 = all
   // skipped, umax2 / umin2 = max / min): a lane in a skipped brick whose coarse brick is
   // skipped too jumps past the coarse brick in one step (SIMD kernels).
+  // MIP / MinIP pre-march (AVX2 kernel): > 1 = each ray first takes every premarch-th sample,
+  // then all of them from that extremum on (same image, fewer samples where bricks are skipped
+  // only for their extrema, as in dense volumes); 1 = a single march. CUBE3_FAST_PREMARCH =
+  // auto (default: on when fewer than half the bricks are skippable from the first sample) | on | off.
+  int premarch = 1;
   int ncb[3] = {0, 0, 0};
   std::vector<uint8_t> skip2;  // padded by 4 bytes as skip
   std::vector<float> umax2, umin2;

@@ -314,18 +314,25 @@ struct Packet {
     const V lo = splat(f.lo), inv = splat(f.inv);
     const bool has_clip = !f.clip.empty();
     const bool check_bricks = f.any_skip || MODE == Mode::Mip || MODE == Mode::Minip;
+    // MIP / MinIP with Frame::premarch: each ray is marched twice, first every premarch-th
+    // sample (a subset of the ray's samples), then every sample starting from the extremum of
+    // the first march, so that the second skips from the start the bricks that cannot beat it.
+    // The extremum over all the samples is the same (max and min do not depend on the order).
+    constexpr bool extrema = MODE == Mode::Mip || MODE == Mode::Minip;
+    const int stride = extrema ? f.premarch : 1;
+    const int fine0 = stride > 1 ? 0 : -1;  // lanes start in the fine march (all ones) or not
     // Shading reads whole x-rows (Loader::quad) where the loader has them and nx >= 4.
     const bool use_quad = SHADE && Loader<T>::kQuad && f.n[0] >= 4;
 
     // Lane state, in memory for the refill (scalar, per lane) and in registers for the march.
     alignas(32) float s_g0[3][8], s_dg[3][8], s_idg[3][8], s_c[3][8], s_a[8], s_best[8];
-    alignas(32) int s_k[8], s_kk[8], s_pix[8], s_any[8];
+    alignas(32) int s_k[8], s_kk[8], s_pix[8], s_any[8], s_fine[8];
     for (int l = 0; l < 8; ++l) {
       for (int a = 0; a < 3; ++a) s_g0[a][l] = 0.f, s_dg[a][l] = 1.f, s_idg[a][l] = 1.f, s_c[a][l] = 0.f;
-      s_a[l] = 0.f, s_best[l] = best0, s_k[l] = -1, s_kk[l] = 0, s_pix[l] = 0, s_any[l] = 0;
+      s_a[l] = 0.f, s_best[l] = best0, s_k[l] = -1, s_kk[l] = 0, s_pix[l] = 0, s_any[l] = 0, s_fine[l] = fine0;
     }
     V G0[3], DG[3], IDG[3], C[3], A, best;
-    I K, k, pix, any;
+    I K, k, pix, any, fine;
     auto load = [&] {
       for (int a = 0; a < 3; ++a)
         G0[a] = _mm256_load_ps(s_g0[a]), DG[a] = _mm256_load_ps(s_dg[a]), IDG[a] = _mm256_load_ps(s_idg[a]),
@@ -335,6 +342,7 @@ struct Packet {
       k = _mm256_load_si256(reinterpret_cast<const I*>(s_kk));
       pix = _mm256_load_si256(reinterpret_cast<const I*>(s_pix));
       any = _mm256_load_si256(reinterpret_cast<const I*>(s_any));
+      fine = _mm256_load_si256(reinterpret_cast<const I*>(s_fine));
     };
     auto store = [&] {
       for (int a = 0; a < 3; ++a)
@@ -345,6 +353,7 @@ struct Packet {
       _mm256_store_si256(reinterpret_cast<I*>(s_kk), k);
       _mm256_store_si256(reinterpret_cast<I*>(s_pix), pix);
       _mm256_store_si256(reinterpret_cast<I*>(s_any), any);
+      _mm256_store_si256(reinterpret_cast<I*>(s_fine), fine);
     };
     // Writes the pixels of the lanes in `done` (state in memory).
     auto write = [&](unsigned done) {
@@ -385,7 +394,7 @@ struct Packet {
             s_idg[a][l] = 1.f / ad;
           }
           s_k[l] = q_k[next], s_kk[l] = 0, s_pix[l] = q_pix[next];
-          s_a[l] = 0.f, s_best[l] = best0, s_any[l] = 0;
+          s_a[l] = 0.f, s_best[l] = best0, s_any[l] = 0, s_fine[l] = fine0;
           ++next;
         }
         load();
@@ -410,10 +419,13 @@ struct Packet {
       };
       const V kf = _mm256_cvtepi32_ps(k);
       V gu[3], g[3], fr[3];
-      I ii[3];
+      I ii[3], sk = izero;
       position(kf, gu, g, ii, fr);
-      I sk = izero, step = splati(1);
+      // Lanes in a skippable brick leave it (or its coarse brick) this pass. Testing again
+      // where they land within the same pass, so that more lanes sample together, measured
+      // no faster (dense 512^3 MIP; only 12% of the lane-passes are skips there).
       if (check_bricks) {
+        I step = splati(1);
         const I bx = _mm256_srai_epi32(ii[0], kBrickShift), by = _mm256_srai_epi32(ii[1], kBrickShift),
                 bz = _mm256_srai_epi32(ii[2], kBrickShift);
         const I b = _mm256_add_epi32(_mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(bz, nby), by), nbx), bx);
@@ -457,19 +469,38 @@ struct Packet {
           s = _mm256_sub_ps(_mm256_min_ps(s, splat(1e9f)), splat(1e-3f));
           const I st = _mm256_add_epi32(_mm256_cvttps_epi32(_mm256_floor_ps(s)), splati(1));
           step = seli(step, _mm256_max_epi32(st, splati(1)), sk);
+          k = _mm256_add_epi32(k, mand(step, sk));
+          // With a pre-march (dense volumes), prefetch the cells the skipping lanes land in (dense
+          // 512^3 MIP: 3-5% less time; sparse volumes, whose skips land in empty space: 6-10% more).
+          if (stride > 1) {
+            V gl[3], gc[3], fl[3];
+            I il[3];
+            position(_mm256_cvtepi32_ps(k), gl, gc, il, fl);
+            alignas(32) int idx[8];
+            put(idx, cell(il));
+            const T* d = static_cast<const T*>(f.data);
+            for (unsigned m = bits(sk); m; m &= m - 1) {
+              const T* q = d + idx[__builtin_ctz(m)];
+              _mm_prefetch(reinterpret_cast<const char*>(q), _MM_HINT_T0);
+              _mm_prefetch(reinterpret_cast<const char*>(q + f.stride[1]), _MM_HINT_T0);
+              _mm_prefetch(reinterpret_cast<const char*>(q + f.stride[2]), _MM_HINT_T0);
+              _mm_prefetch(reinterpret_cast<const char*>(q + f.stride[1] + f.stride[2]), _MM_HINT_T0);
+            }
+          }
         }
       }
       // One sample per lane per pass: on Zen 3 the march is bound by the uop count, not by
       // latency (two samples per pass as in the AVX-512 kernel measured 7% slower).
       const I s0 = mandnot(live, sk);
-      k = _mm256_add_epi32(k, mand(step, live));
+      k = _mm256_add_epi32(k, mand(seli(splati(stride), splati(1), fine), s0));
       if (bits(s0)) {
         // Prefetch the cell kPrefetch samples ahead, every lane (a dead lane's cell is valid
         // too): two of its four x-rows, the diagonal pair (y, z) and (y + 1, z + 1) on even
         // passes, (y + 1, z) and (y, z + 1) on odd ones. A ray moves about one cell per sample,
         // so the other two rows are those of the neighbouring cells, prefetched a pass before
         // or after (half the prefetches of all four rows, the same time per sample).
-        const V kp = _mm256_min_ps(_mm256_add_ps(kf, splat(float(kPrefetch))), _mm256_cvtepi32_ps(K));
+        const V kp = _mm256_min_ps(_mm256_add_ps(kf, sel(splat(float(kPrefetch * stride)), splat(float(kPrefetch)), fine)),
+                                   _mm256_cvtepi32_ps(K));
         V gup[3], gp[3], frp[3];
         I ip[3];
         position(kp, gup, gp, ip, frp);
@@ -572,7 +603,13 @@ struct Packet {
       };
       const I sample0 = has_clip ? clipped(gu, s0) : s0;
       const I done = bits(sample0) ? process(ii, fr, sample0) : izero;
-      const I still = mandnot(mand(live, _mm256_cmpgt_epi32(_mm256_add_epi32(K, splati(1)), k)), done);
+      const I on = _mm256_cmpgt_epi32(_mm256_add_epi32(K, splati(1)), k);  // k <= K
+      I restart = izero;
+      if (extrema) {  // lanes at the end of their coarse march start the fine one
+        restart = mandnot(mandnot(mandnot(live, on), fine), done);
+        if (bits(restart)) k = seli(k, izero, restart), fine = _mm256_or_si256(fine, restart);
+      }
+      const I still = mandnot(mand(live, _mm256_or_si256(on, restart)), done);
       pending |= bits(mandnot(live, still));
       live = still;
     }
