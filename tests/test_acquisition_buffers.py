@@ -1,0 +1,71 @@
+"""Acquire over localhost gRPC on fresh random steps: what the device shows and what the
+recording holds are exactly what was sent. Once a series exists its steps are assembled in
+the device volume's own memory (Volume.take_buffer, reused once no render or recording reads
+it) and shown without a copy (commit_buffer); renders run all the while, so memory they still
+read must never be handed out for a new step."""
+import threading
+
+import numpy as np
+
+import cube3
+from cube3_client.client import Client
+from cube3_server.recorder import Recorder, recording_path
+from conftest import ServerProcess
+
+SHAPE = (24, 20, 18)  # (nz, ny, nx)
+TF = cube3.TransferFunction.grey_ramp(range=(0, 65535))
+
+
+def camera() -> cube3.Camera:
+    nz, ny, nx = SHAPE
+    return cube3.Camera.framing((0, nx - 1, 0, ny - 1, 0, nz - 1), azimuth=25, elevation=15)
+
+
+def frame(c: Client, step=None) -> bytes:
+    return c.render("rnd", camera(), 40, 40, mode="mip", transfer_function=TF, encoding="rgba8",
+                    time_step=step).data
+
+
+def test_random_steps_are_shown_and_recorded_exactly(tmp_path):
+    rec_dir = tmp_path / "rec"
+    srv = ServerProcess("--record-dir", str(rec_dir))
+    r = np.random.default_rng()
+    sent: dict[int, np.ndarray] = {}
+    try:
+        with Client(srv.address) as c:
+            stop = threading.Event()
+            renders = []
+
+            def viewer():  # renders hold snapshots of the live step while steps arrive
+                with Client(srv.address) as v:
+                    info = v.get_dataset("rnd", wait=60)
+                    assert info.name == "rnd"
+                    while not stop.is_set():
+                        renders.append(frame(v))
+
+            t = threading.Thread(target=viewer)
+            t.start()
+            try:
+                with c.acquire("rnd", SHAPE, np.uint16, scalar_range=(0, 65535)) as acq:
+                    for s in range(14):
+                        data = r.integers(0, 65536, SHAPE, dtype=np.uint16)
+                        if s == 6:  # half a step, then the next one starts: step 6 is discarded
+                            acq.send_slab(s, 0, data[: SHAPE[0] // 2])
+                            continue
+                        acq.send_step(s, data, slabs=int(r.integers(1, 6)))
+                        sent[s] = data
+                    acks = acq.finish()
+            finally:
+                stop.set()
+                t.join(60)
+            assert renders, "the viewer rendered nothing"
+            last = max(sent)
+            assert frame(c) == frame(c, last)  # the live device state is the last step, exactly
+            assert frame(c, last) != frame(c, last - 1)
+    finally:
+        srv.stop()
+    assert [a.step for a in acks][-1] == last and acks[-1].discarded == 1
+    rec = Recorder.open(recording_path(rec_dir, "rnd"))
+    assert rec.steps() == sorted(sent)
+    for s, data in sent.items():
+        assert np.array_equal(rec.read(s), data), f"step {s} recorded wrongly"
