@@ -21,16 +21,35 @@ def _axes(n: int):
 class Heart:
     """A beating heart-like shell: an ellipsoidal wall whose radius pulses, one beat per `period` steps."""
 
+    R_MIN, R_MAX = 0.45, 0.60  # the wall's radius over a beat
+
     def __init__(self, n: int, period: int = 20):
         z, y, x = _axes(n)
         self.r = np.sqrt(x * x + (1.2 * y) ** 2 + (0.9 * z) ** 2)
         self.period = period
         self.width = max(2.5 / n, 0.05)
+        # The wall is non-zero only where |r - radius| < width: a shell holding ~10% of the
+        # voxels. A step computes just those (the same float32 arithmetic, so the same values)
+        # and leaves the rest zero: ~5x faster than the whole grid, so the scanner keeps up
+        # with the ingest it is meant to exercise.
+        r = self.r.ravel()
+        margin = 2 * self.width
+        self._shell = np.flatnonzero((r > self.R_MIN - margin) & (r < self.R_MAX + margin))
+        self._r_shell = r[self._shell]
+
+    def radius(self, t: int) -> float:
+        beat = 0.5 + 0.5 * math.sin(2 * math.pi * t / self.period)
+        return 0.45 + 0.15 * beat  # R_MIN .. R_MAX
 
     def __call__(self, t: int) -> np.ndarray:
-        beat = 0.5 + 0.5 * math.sin(2 * math.pi * t / self.period)
-        radius = 0.45 + 0.15 * beat
-        wall = np.clip(1.0 - np.abs(self.r - radius) / self.width, 0.0, 1.0)
+        out = np.zeros(self.r.shape, np.uint16)
+        wall = np.clip(1.0 - np.abs(self._r_shell - self.radius(t)) / self.width, 0.0, 1.0)
+        out.ravel()[self._shell] = (wall * VMAX).astype(np.uint16)
+        return out
+
+    def reference(self, t: int) -> np.ndarray:
+        """The same step over the whole grid (what __call__ is tested against)."""
+        wall = np.clip(1.0 - np.abs(self.r - self.radius(t)) / self.width, 0.0, 1.0)
         return (wall * VMAX).astype(np.uint16)
 
 
