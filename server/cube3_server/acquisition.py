@@ -132,6 +132,7 @@ class Ingest:
         recorder can write it with O_DIRECT."""
         vol = self.ds.volume if self.ds is not None else None
         if hasattr(vol, "take_buffer"):
+            self._free.clear()  # arrays of the first steps: not needed any more
             return vol.take_buffer(), True
         return (self._free.pop() if self._free else aligned_empty(self.shape, self.dtype)), False
 
