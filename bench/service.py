@@ -1,9 +1,11 @@
 """`cube3 bench service`: the render service over loopback, against a real `cube3 serve` subprocess.
 
 Measures (issue 6 targets in brackets):
-  ingest      Acquire of 512^3 and 256^3 uint16 steps, from the first slab to the last
-              acknowledgement (every step recorded to OME-Zarr and fsynced, then committed)
-              [>= 2 and >= 20 volumes/s]; once with the recording on disk, once on tmpfs
+  ingest      Acquire of 512^3 and 256^3 uint16 steps, from the first slab of the second step
+              to the last acknowledgement (the first step, which creates the series, is not
+              timed; every step recorded to OME-Zarr and fsynced, then committed)
+              [>= 2 and >= 20 volumes/s]; once with the recording on disk, once on tmpfs;
+              with the CPU seconds per GB of the server process and of this (client) process
   latency     camera update -> frame received through StreamFrames, 256^3 volume, 512^2 JPEG,
               full resolution (Interaction.scale = 1) [p95 <= 50 ms]; the same frame rendered
               in-process by cube3.Device and by VTK's vtkFixedPointVolumeRayCastMapper (the
