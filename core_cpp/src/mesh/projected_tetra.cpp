@@ -8,6 +8,9 @@
 #include <cstring>
 #include <limits>
 #include <memory>
+#include <new>
+
+#include <sys/mman.h>
 #include <stdexcept>
 #include <string>
 
@@ -425,6 +428,31 @@ MeshKernel mesh_kernel() {
   throw std::invalid_argument(std::string("CUBE3_MESH_KERNEL = '") + e + "' (expected auto, avx2, scalar or exact)");
 }
 
+// A large scratch array in transparent huge pages (Linux THP "madvise" mode; the
+// advice is ignored elsewhere), not zeroed: the records of a 1M-tetrahedra frame are
+// ~90 MB, written once then read by the tiles in strides, so with 4 KB pages a frame
+// would fault in and zero ~23k pages and miss the TLB on most records.
+template <class T>
+class HugeArray {
+ public:
+  explicit HugeArray(size_t n) : bytes_(std::max<size_t>(n * sizeof(T), 1)) {
+    p_ = static_cast<T*>(::operator new[](bytes_, std::align_val_t(kHuge)));
+#ifdef MADV_HUGEPAGE
+    if (bytes_ >= kHuge) (void)madvise(p_, bytes_, MADV_HUGEPAGE);
+#endif
+  }
+  ~HugeArray() { ::operator delete[](p_, std::align_val_t(kHuge)); }
+  HugeArray(const HugeArray&) = delete;
+  HugeArray& operator=(const HugeArray&) = delete;
+  T& operator[](size_t i) { return p_[i]; }
+  const T& operator[](size_t i) const { return p_[i]; }
+
+ private:
+  static constexpr size_t kHuge = size_t(2) << 20;
+  size_t bytes_;
+  T* p_;
+};
+
 }  // namespace
 
 void cell_tet_order(const Mesh& m, size_t c, const std::vector<Vec3>& sp, int32_t* out) {
@@ -521,7 +549,7 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
   const size_t ntiles = size_t(ntx) * nty;
   // Every tetrahedron set up once (raster::TetRec, in drawing order), with its tiles.
   const MeshKernel kernel = mesh_kernel();
-  std::unique_ptr<TetRec[]> rec(new TetRec[seq.size()]);  // not zeroed: every one is set up
+  HugeArray<TetRec> rec(seq.size());  // not zeroed: every one is set up
   std::vector<int32_t> tile_of(seq.size() * 2);  // packed tile range: (tx0 | tx1 << 16), (ty0 | ty1 << 16)
   std::vector<int64_t> cls_count(2 * size_t(pool.size()), 0);
   pool.parallel_for(seq.size(), 16384, [&](size_t b, size_t e, int w) {
