@@ -4,10 +4,15 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <stdexcept>
 #include <thread>
 #include <string>
+
+#include <sys/mman.h>
+
+#include "mesh/huge_pages.hpp"
 
 namespace cube3::mesh {
 namespace {
@@ -196,6 +201,14 @@ void Mesh::split_cells() {
   tet_offsets_[n_cells()] = int32_t(tets_.size());
 }
 
+void advise_huge_pages(const void* p, size_t bytes) {
+#ifdef MADV_HUGEPAGE
+  const uintptr_t a = (uintptr_t(p) + kHugePage - 1) & ~(kHugePage - 1);
+  const uintptr_t e = (uintptr_t(p) + bytes) & ~(kHugePage - 1);
+  if (e > a) (void)madvise(reinterpret_cast<void*>(a), e - a, MADV_HUGEPAGE);
+#endif
+}
+
 // Faces are bucketed by their smallest point id (a counting sort over the points);
 // within a bucket, faces with the same other ids (sorted) are the same face.
 const FaceAdjacency& Mesh::adjacency() const {
@@ -212,8 +225,8 @@ const FaceAdjacency& Mesh::adjacency() const {
         throw std::invalid_argument("too many cell faces for the adjacency (" + std::to_string(ns) + ")");
     }
     A->slot_begin[n] = int32_t(ns);
-    A->cell_of_slot.resize(size_t(ns));
-    A->partner.assign(size_t(ns), -1);
+    huge_assign(A->cell_of_slot, size_t(ns), 0);
+    huge_assign(A->partner, size_t(ns), -1);
     // Sorted point ids of every face: {min, a, b, c} (c = INT32_MAX for triangles).
     struct Key {
       int32_t a, b, c, slot;
@@ -244,7 +257,8 @@ const FaceAdjacency& Mesh::adjacency() const {
       for (auto& x : th) x.join();
     };
     // Buckets hold slots only (the keys are made again per bucket: less memory to fill).
-    std::vector<int32_t> smin(static_cast<size_t>(ns));
+    std::vector<int32_t> smin;
+    huge_assign(smin, size_t(ns), 0);
     par(n, [&](size_t b, size_t e) {
       for (size_t c = b; c < e; ++c) {
         const int nf = cell_shape(type(c)).n_faces;
@@ -259,7 +273,8 @@ const FaceAdjacency& Mesh::adjacency() const {
     });
     for (int64_t s = 0; s < ns; ++s) ++start[size_t(smin[size_t(s)]) + 1];
     for (size_t i = 0; i < n_points(); ++i) start[i + 1] += start[i];
-    std::vector<int32_t> bucket(static_cast<size_t>(ns));
+    std::vector<int32_t> bucket;
+    huge_assign(bucket, size_t(ns), 0);
     {
       std::vector<int32_t> fill(start.begin(), start.end() - 1);
       for (int64_t s = 0; s < ns; ++s) bucket[size_t(fill[size_t(smin[size_t(s)])]++)] = int32_t(s);
@@ -300,14 +315,15 @@ const FaceAdjacency& Mesh::adjacency() const {
     for (int64_t s = 0; s < ns; ++s)
       if (A->partner[size_t(s)] > s) A->interior.push_back(int32_t(s));
     for (size_t c = 0; c < n; ++c) A->boundary_cells += boundary[c];
-    A->nbr.assign(size_t(ns), -1);
+    huge_assign(A->nbr, size_t(ns), -1);
     for (int64_t s = 0; s < ns; ++s)
       if (A->partner[size_t(s)] >= 0) A->nbr[size_t(s)] = A->cell_of_slot[size_t(A->partner[size_t(s)])];
     // Planes of the shared triangles, oriented from the lower slot's cell to the other.
     const size_t ni = A->interior.size();
-    A->kind.assign(ni, FaceAdjacency::kQuad);
-    A->plane.assign(ni, FaceAdjacency::Plane{0, 0, 0, 0});
-    std::vector<Vec3> cen(n);
+    huge_assign(A->kind, ni, uint8_t(FaceAdjacency::kQuad));
+    huge_assign(A->plane, ni, FaceAdjacency::Plane{0, 0, 0, 0});
+    std::vector<Vec3> cen;
+    huge_assign(cen, n, Vec3{0, 0, 0});
     par(n, [&](size_t b, size_t e) {
       for (size_t c = b; c < e; ++c) {
         Vec3 s{0, 0, 0};

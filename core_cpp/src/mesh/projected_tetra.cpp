@@ -8,12 +8,10 @@
 #include <cstring>
 #include <limits>
 #include <memory>
-#include <new>
-
-#include <sys/mman.h>
 #include <stdexcept>
 #include <string>
 
+#include "mesh/huge_pages.hpp"
 #include "mesh/raster.hpp"
 
 namespace cube3::mesh {
@@ -427,31 +425,6 @@ MeshKernel mesh_kernel() {
   if (!std::strcmp(e, "avx2")) return avx2 ? MeshKernel::Avx2 : MeshKernel::Scalar;
   throw std::invalid_argument(std::string("CUBE3_MESH_KERNEL = '") + e + "' (expected auto, avx2, scalar or exact)");
 }
-
-// A large scratch array in transparent huge pages (Linux THP "madvise" mode; the
-// advice is ignored elsewhere), not zeroed: the records of a 1M-tetrahedra frame are
-// ~90 MB, written once then read by the tiles in strides, so with 4 KB pages a frame
-// would fault in and zero ~23k pages and miss the TLB on most records.
-template <class T>
-class HugeArray {
- public:
-  explicit HugeArray(size_t n) : bytes_(std::max<size_t>(n * sizeof(T), 1)) {
-    p_ = static_cast<T*>(::operator new[](bytes_, std::align_val_t(kHuge)));
-#ifdef MADV_HUGEPAGE
-    if (bytes_ >= kHuge) (void)madvise(p_, bytes_, MADV_HUGEPAGE);
-#endif
-  }
-  ~HugeArray() { ::operator delete[](p_, std::align_val_t(kHuge)); }
-  HugeArray(const HugeArray&) = delete;
-  HugeArray& operator=(const HugeArray&) = delete;
-  T& operator[](size_t i) { return p_[i]; }
-  const T& operator[](size_t i) const { return p_[i]; }
-
- private:
-  static constexpr size_t kHuge = size_t(2) << 20;
-  size_t bytes_;
-  T* p_;
-};
 
 }  // namespace
 
