@@ -477,6 +477,8 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
   const auto t_start = Clock::now();
   st = MeshRenderStats{};
   if (width <= 0 || height <= 0) throw std::invalid_argument("width and height must be positive");
+  if (width > 32767 || height > 32767)  // TetRec keeps pixel bounds in int16
+    throw std::invalid_argument("width and height must be at most 32767");
   tf.validate();
   const ScreenSpace ss(camera, width, height);
   auto t = Clock::now();
