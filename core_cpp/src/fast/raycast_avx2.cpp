@@ -279,28 +279,103 @@ struct Packet {
 
   static constexpr int kMaxRays = 16 * 16;
 
+  // Queues the ray of pixel (r, c) from its origin o, direction d and box entry / exit t0, t1
+  // (t0 >= 0, t1 >= t0): CameraRays' and the conventions' formulas in double.
+  void enqueue(int r, int c, const double* o, const double* d, double t0, double t1, int& n,
+               float (*q_g0)[kMaxRays], float (*q_dg)[kMaxRays], int* q_k, int* q_pix) const {
+    const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
+    q_k[n] = int(kf < 1e9 ? kf : 1e9);
+    q_pix[n] = r * f.width + c;
+    for (int a = 0; a < 3; ++a) {
+      q_g0[a][n] = float((o[a] + t0 * d[a] - f.origin[a]) * f.inv_spacing[a]);
+      q_dg[a][n] = float(d[a] * f.dt * f.inv_spacing[a]);
+    }
+    ++n;
+  }
+
+  // Set-up of 4 rays of row r from column c (up to c1) in double precision, CameraRays' and
+  // intersect_box's arithmetic lane by lane (as the AVX-512 kernel's enqueue8). Rays parallel
+  // to a face or within the face tolerance of missing the box take the scalar set-up, which
+  // applies the tolerance. Frog 512^2 composite: the scalar set-up alone was 16% of the time.
+  template <class Scalar>
+  void enqueue4(int r, int c, int c1, int& n, float (*q_g0)[kMaxRays], float (*q_dg)[kMaxRays], int* q_k,
+                int* q_pix, Scalar& scalar) const {
+    using D = __m256d;
+    auto set = [](double x) { return _mm256_set1_pd(x); };
+    const unsigned valid = (1u << (c1 - c < 4 ? c1 - c : 4)) - 1;
+    const D col = _mm256_add_pd(set(double(c)), _mm256_setr_pd(0, 1, 2, 3));
+    const double sy = 1.0 - 2.0 * (double(r) + 0.5) / double(f.height);
+    const D sx = _mm256_mul_pd(
+        _mm256_sub_pd(_mm256_div_pd(_mm256_mul_pd(set(2.0), _mm256_add_pd(col, set(0.5))), set(double(f.width))), set(1.0)),
+        set(f.aspect));
+    D o[3], d[3];
+    if (f.parallel) {
+      const D ssx = _mm256_mul_pd(set(f.parallel_scale), sx);
+      const double ssy = f.parallel_scale * sy;
+      for (int a = 0; a < 3; ++a) {
+        o[a] = _mm256_add_pd(_mm256_add_pd(set(f.cam_pos[a]), _mm256_mul_pd(ssx, set(f.cam_r[a]))), set(ssy * f.cam_u[a]));
+        d[a] = set(f.cam_d[a]);
+      }
+    } else {
+      const D tsx = _mm256_mul_pd(set(f.tan_half), sx);
+      const double tsy = f.tan_half * sy;
+      for (int a = 0; a < 3; ++a) {
+        o[a] = set(f.cam_pos[a]);
+        d[a] = _mm256_add_pd(_mm256_add_pd(set(f.cam_d[a]), _mm256_mul_pd(tsx, set(f.cam_r[a]))), set(tsy * f.cam_u[a]));
+      }
+      const D nn = _mm256_sqrt_pd(
+          _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])), _mm256_mul_pd(d[2], d[2])));
+      const D inv = _mm256_div_pd(set(1.0), nn);
+      for (int a = 0; a < 3; ++a) d[a] = _mm256_mul_pd(inv, d[a]);
+    }
+    D t0 = set(-__builtin_inf()), t1 = set(__builtin_inf());
+    unsigned odd = 0;
+    for (int a = 0; a < 3; ++a) {
+      odd |= unsigned(_mm256_movemask_pd(_mm256_cmp_pd(d[a], _mm256_setzero_pd(), _CMP_EQ_OQ)));
+      const D ta = _mm256_div_pd(_mm256_sub_pd(set(f.box_lo[a]), o[a]), d[a]);
+      const D tb = _mm256_div_pd(_mm256_sub_pd(set(f.box_hi[a]), o[a]), d[a]);
+      t0 = _mm256_max_pd(t0, _mm256_min_pd(ta, tb));
+      t1 = _mm256_min_pd(t1, _mm256_max_pd(ta, tb));
+    }
+    // Near misses (a gap within about the face tolerance) are decided by the scalar test.
+    const D gap = _mm256_sub_pd(t0, t1);
+    const D lim = _mm256_mul_pd(set(1e-5), _mm256_add_pd(set(1.0), _mm256_andnot_pd(set(-0.0), t0)));
+    odd |= unsigned(_mm256_movemask_pd(
+        _mm256_and_pd(_mm256_cmp_pd(gap, _mm256_setzero_pd(), _CMP_GT_OQ), _mm256_cmp_pd(gap, lim, _CMP_LE_OQ))));
+    odd &= valid;
+    t0 = _mm256_max_pd(t0, _mm256_setzero_pd());
+    const unsigned hit = unsigned(_mm256_movemask_pd(_mm256_cmp_pd(t1, t0, _CMP_GE_OQ))) & valid & ~odd;
+    if (hit) {
+      alignas(32) double so[3][4], sd[3][4], st0[4], st1[4];
+      for (int a = 0; a < 3; ++a) _mm256_store_pd(so[a], o[a]), _mm256_store_pd(sd[a], d[a]);
+      _mm256_store_pd(st0, t0), _mm256_store_pd(st1, t1);
+      for (unsigned m = hit; m; m &= m - 1) {
+        const int l = __builtin_ctz(m);
+        const double ol[3] = {so[0][l], so[1][l], so[2][l]}, dl[3] = {sd[0][l], sd[1][l], sd[2][l]};
+        enqueue(r, c + l, ol, dl, st0[l], st1[l], n, q_g0, q_dg, q_k, q_pix);
+      }
+    }
+    for (unsigned m = odd; m; m &= m - 1) scalar(r, c + __builtin_ctz(m));
+  }
+
   double tile(int r0, int r1, int c0, int c1, float* rgba) const {
-    // The tile's rays that meet the box, as a queue (scalar set-up: conventions' box test).
+    // The tile's rays that meet the box, as a queue.
     alignas(32) float q_g0[3][kMaxRays], q_dg[3][kMaxRays];
     alignas(32) int q_k[kMaxRays], q_pix[kMaxRays];
     int n = 0;
+    // The scalar set-up of one ray (conventions' box test with its face tolerance).
+    auto enqueue_scalar = [&](int r, int c) {
+      const Ray ray = f.rays->ray(double(r), double(c));
+      double t0, t1;
+      if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) return;
+      t0 = t0 > 0.0 ? t0 : 0.0;
+      if (t1 < t0) return;
+      const double o[3] = {ray.origin.x, ray.origin.y, ray.origin.z}, d[3] = {ray.dir.x, ray.dir.y, ray.dir.z};
+      enqueue(r, c, o, d, t0, t1, n, q_g0, q_dg, q_k, q_pix);
+    };
     for (int r = r0; r < r1; ++r) {
       __builtin_memset(rgba + (size_t(r) * f.width + c0) * 4, 0, sizeof(float) * 4 * size_t(c1 - c0));
-      for (int c = c0; c < c1; ++c) {
-        const Ray ray = f.rays->ray(double(r), double(c));
-        double t0, t1;
-        if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) continue;
-        t0 = t0 > 0.0 ? t0 : 0.0;
-        if (t1 < t0) continue;
-        const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
-        q_k[n] = int(kf < 1e9 ? kf : 1e9);
-        q_pix[n] = r * f.width + c;
-        for (int a = 0; a < 3; ++a) {
-          q_g0[a][n] = float((ray.origin[a] + t0 * ray.dir[a] - f.origin[a]) * f.inv_spacing[a]);
-          q_dg[a][n] = float(ray.dir[a] * f.dt * f.inv_spacing[a]);
-        }
-        ++n;
-      }
+      for (int c = c0; c < c1; c += 4) enqueue4(r, c, c1, n, q_g0, q_dg, q_k, q_pix, enqueue_scalar);
     }
 
     const V zero = _mm256_setzero_ps(), onef = splat(1.f), inf = splat(__builtin_inff());
