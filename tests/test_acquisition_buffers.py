@@ -6,6 +6,7 @@ read must never be handed out for a new step."""
 import threading
 
 import numpy as np
+import pytest
 
 import cube3
 from cube3_client.client import Client
@@ -69,3 +70,50 @@ def test_random_steps_are_shown_and_recorded_exactly(tmp_path):
     assert rec.steps() == sorted(sent)
     for s, data in sent.items():
         assert np.array_equal(rec.read(s), data), f"step {s} recorded wrongly"
+
+
+def test_a_slab_with_a_wrong_checksum_fails_the_stream_and_nothing_of_its_step_shows(tmp_path):
+    """The checksum is computed while the slab is copied into the step buffer (the device's
+    memory, once the series exists): a mismatch answers INVALID_ARGUMENT and the step it was
+    copied into is never shown nor recorded."""
+    import google_crc32c
+    import grpc
+    from cube3.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc
+    from cube3_client.convert import DTYPE_ENUM
+
+    srv = ServerProcess("--record-dir", str(tmp_path / "rec"))
+    r = np.random.default_rng()
+    nz, ny, nx = SHAPE
+    steps = [r.integers(0, 65536, SHAPE, dtype=np.uint16) for _ in range(2)]
+    acked = threading.Event()
+
+    def slab(step, z0, z1, corrupt=False):
+        data = steps[step][z0:z1].tobytes()
+        crc = google_crc32c.value(data) ^ (1 if corrupt else 0)
+        return apb.AcquireRequest(slab=apb.StepSlab(step=step, z0=z0, z1=z1, data=data, crc32c=crc))
+
+    try:
+        with Client(srv.address) as c, grpc.insecure_channel(srv.address) as ch:
+            start = apb.AcquireStart(session_id=c.session_id, dataset="rnd", dims=[nx, ny, nz],
+                                     dtype=DTYPE_ENUM[np.dtype("<u2")], scalar_min=0, scalar_max=65535)
+
+            def requests():
+                yield apb.AcquireRequest(start=start)
+                yield slab(0, 0, nz)
+                assert acked.wait(60)  # step 1 goes to the device's own buffer
+                yield slab(1, 0, nz // 2)
+                yield slab(1, nz // 2, nz, corrupt=True)
+
+            replies = acquisition_pb2_grpc.AcquisitionServiceStub(ch).Acquire(requests(), timeout=60)
+            assert next(replies).HasField("ready")
+            assert next(replies).ack.step == 0
+            acked.set()
+            with pytest.raises(grpc.RpcError) as err:
+                next(replies)
+            assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+            assert "crc32c mismatch" in err.value.details()
+            info = c.get_dataset("rnd")
+            assert list(info.recorded_steps) == [0] and info.live_step == 0
+            assert frame(c) == frame(c, 0)
+    finally:
+        srv.stop()

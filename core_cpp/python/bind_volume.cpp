@@ -1,6 +1,7 @@
 #include <sstream>
 
 #include "bindings.hpp"
+#include "cube3/crc32c.hpp"
 #include "cube3/volume.hpp"
 
 namespace cube3::py {
@@ -53,9 +54,40 @@ Storage buffer_storage(const Volume& v, const pyb::array& a) {
   return *s;
 }
 
+// A C-contiguous buffer's bytes (writable when asked).
+pyb::buffer_info contiguous(const pyb::buffer& b, bool writable, const char* arg) {
+  pyb::buffer_info info = b.request(writable);
+  ssize_t expect = info.itemsize;
+  for (ssize_t d = info.ndim - 1; d >= 0; --d) {
+    if (info.shape[d] > 1 && info.strides[d] != expect)
+      throw pyb::value_error(std::string(arg) + ": the buffer is not C-contiguous");
+    expect *= info.shape[d];
+  }
+  return info;
+}
+
 }  // namespace
 
 void bind_volume(pyb::module_& m) {
+  m.def("crc32c", [](const pyb::buffer& data, uint32_t crc) {
+        auto in = contiguous(data, false, "data");
+        pyb::gil_scoped_release release;
+        return cube3::crc32c(in.ptr, size_t(in.size * in.itemsize), crc);
+      }, pyb::arg("data"), pyb::arg("crc") = 0,
+      "CRC-32C of a bytes-like object, continuing from crc (as google_crc32c.extend).");
+  m.def("copy_crc32c", [](const pyb::buffer& dst, const pyb::buffer& src) {
+        auto out = contiguous(dst, true, "dst");
+        auto in = contiguous(src, false, "src");
+        const size_t n = size_t(in.size * in.itemsize);
+        if (size_t(out.size * out.itemsize) != n)
+          throw pyb::value_error("copy_crc32c: dst holds " + std::to_string(out.size * out.itemsize) +
+                                 " bytes, src " + std::to_string(n));
+        pyb::gil_scoped_release release;
+        return cube3::copy_crc32c(out.ptr, in.ptr, n);
+      }, pyb::arg("dst"), pyb::arg("src"),
+      "Copy src into dst (same byte count) and return the CRC-32C of the bytes, reading src once; "
+      "the GIL is released.");
+
   pyb::class_<Box>(m, "Box")
       .def_readonly("x0", &Box::x0).def_readonly("y0", &Box::y0).def_readonly("z0", &Box::z0)
       .def_readonly("x1", &Box::x1).def_readonly("y1", &Box::y1).def_readonly("z1", &Box::z1);

@@ -18,9 +18,9 @@ import logging
 import math
 import time
 
-import google_crc32c
 import numpy as np
 
+from cube3._core import copy_crc32c
 from cube3.v1 import acquisition_pb2 as apb
 
 from . import params as P
@@ -168,9 +168,11 @@ class Ingest:
                 if len(data) != expect:
                     raise InvalidArgument(f"slab of step {s.step}, z {s.z0}..{s.z1}: {len(data)} bytes, expected "
                                           f"(z1 - z0) x ny x nx x {self.dtype.itemsize} = {expect}")
-                if s.HasField("crc32c") and google_crc32c.value(data) != s.crc32c:
+                # One pass: the copy into the step buffer computes the checksum (the GIL released);
+                # a mismatch fails the stream, so the step it was copied into is never shown.
+                crc = copy_crc32c(buf[s.z0:s.z1], data)
+                if s.HasField("crc32c") and crc != s.crc32c:
                     raise InvalidArgument(f"slab of step {s.step}, z {s.z0}..{s.z1}: crc32c mismatch")
-                buf[s.z0:s.z1] = np.frombuffer(data, self.dtype).reshape(s.z1 - s.z0, *self.shape[1:])
                 covered[s.z0:s.z1] = True
                 if covered.all():
                     if self.dtype == np.float32 and not np.isfinite(buf).all():
