@@ -71,7 +71,11 @@ inline I words16(const void* p, const int* idx) {  // 16 bits, zero-extended
 }
 inline I words8(const void* p, const int* idx) {  // 8 bits, zero-extended
   __m128i a = _mm_cvtsi32_si128(at<1, uint8_t>(p, idx, 0));
-  for (int l = 1; l < 8; ++l) a = _mm_insert_epi8(a, at<1, uint8_t>(p, idx, l), l);
+  // The lane is an immediate: written out, not a loop (a loop compiles only where it is unrolled).
+  a = _mm_insert_epi8(a, at<1, uint8_t>(p, idx, 1), 1), a = _mm_insert_epi8(a, at<1, uint8_t>(p, idx, 2), 2);
+  a = _mm_insert_epi8(a, at<1, uint8_t>(p, idx, 3), 3), a = _mm_insert_epi8(a, at<1, uint8_t>(p, idx, 4), 4);
+  a = _mm_insert_epi8(a, at<1, uint8_t>(p, idx, 5), 5), a = _mm_insert_epi8(a, at<1, uint8_t>(p, idx, 6), 6);
+  a = _mm_insert_epi8(a, at<1, uint8_t>(p, idx, 7), 7);
   return _mm256_cvtepu8_epi32(a);
 }
 // 64 bits at each lane's offset, as their low and high 32-bit halves.
