@@ -161,6 +161,43 @@ def test_extremum_premarch_gives_the_same_image(monkeypatch, kernel, mode):
         dev.render(vol, cam, 8, 8, **kw)
 
 
+def test_brick_tables_kept_between_frames_are_never_stale():
+    """The brick classification is kept while volume state, mode and opacity function stay the
+    same: one device renders a sequence in which each frame changes one of them (or nothing but
+    the view) and gives what a fresh device gives, bit for bit (random volume, views, functions)."""
+    rng = np.random.default_rng()
+    shape = tuple(int(v) for v in rng.integers(28, 40, size=3))
+    ramp = np.linspace(0, 1, shape[2])[None, None, :] + rng.uniform(0, 0.05, size=shape)  # bricks by x
+    data = (np.clip(ramp, 0, 1) * 65535).astype(np.uint16)
+    dev = Device(engine="fast")
+    vol = dev.load_volume(data, scalar_range=(0, 65535))
+    cut = float(rng.uniform(0.3, 0.6))  # opacity 0 below: bricks under it are skipped
+    wide = TransferFunction(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 0), (0.01, 0.2), (1, 0.8)],
+                            range=(0, 65535))
+    narrow = TransferFunction(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 0), (cut, 0), (1, 0.8)],
+                              range=(0, 65535))
+    shifted = TransferFunction(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 0), (cut, 0), (1, 0.8)],
+                               range=(0, 65535 * (1 - cut)))
+    steps = [("composite", narrow, 0.5, False), ("composite", narrow, 0.5, False), ("composite", wide, 0.5, False),
+             ("composite", narrow, 0.5, False), ("composite", shifted, 0.5, False), ("composite", shifted, 0.5, True), ("first_opaque", shifted, 0.2, False),
+             ("first_opaque", shifted, 0.7, False), ("mip", shifted, 0.7, False), ("mip", shifted, 0.7, True),
+             ("minip", shifted, 0.7, False), ("xray", shifted, 0.7, False), ("xray", wide, 0.7, False)]
+    for i, (mode, tf, thr, update) in enumerate(steps):
+        if update:  # a 4D update: a slab of new content
+            z0 = int(rng.integers(0, data.shape[0] - 4))
+            slab = rng.integers(30000, 65535, size=(4,) + data.shape[1:], dtype=np.uint16)
+            vol.write_slab(z0, slab)
+            vol.commit()
+            data = data.copy()
+            data[z0:z0 + 4] = slab
+        kw = dict(mode=mode, transfer_function=tf, opaque_threshold=thr)
+        cam = random_camera(rng, vol.bounds, bool(rng.integers(2)))
+        img = dev.render(vol, cam, 32, 28, **kw)
+        fresh = Device(engine="fast")
+        want = fresh.render(fresh.load_volume(data, scalar_range=(0, 65535)), cam, 32, 28, **kw)
+        assert np.array_equal(img, want), (i, mode)
+
+
 def test_bad_kernel_name_is_a_clear_error(monkeypatch):
     monkeypatch.setenv("CUBE3_FAST_KERNEL", "gpu")
     dev = Device()

@@ -20,21 +20,26 @@ double max_opacity(const TransferFunction& tf, double u0, double u1) {
   return m;
 }
 
-// Frame::premarch for MIP (mip) or MinIP: on where fewer than half the bricks can be skipped
+// Frame::premarch for MIP (mip) or MinIP by default: on where fewer than half the bricks can be skipped
 // from a ray's first sample on, i.e. hold nothing but the volume's extreme value (a sparse volume
 // skips its empty space with or without a pre-march, which would only add a second traversal).
-int premarch_stride(const std::vector<float>& umin, const std::vector<float>& umax, bool mip) {
+int premarch_auto(const std::vector<float>& umin, const std::vector<float>& umax, bool mip) {
+  if (umax.empty()) return 1;
+  const float lo = *std::min_element(umin.begin(), umin.end()), hi = *std::max_element(umax.begin(), umax.end());
+  size_t flat = 0;  // bricks of the extreme value only
+  for (size_t b = 0; b < umax.size(); ++b) flat += mip ? umax[b] <= lo : umin[b] >= hi;
+  return 2 * flat < umax.size() ? kPremarch : 1;
+}
+
+// Frame::premarch: CUBE3_FAST_PREMARCH = on | off, else the default (auto).
+int premarch_choice(int automatic) {
   const char* e = std::getenv("CUBE3_FAST_PREMARCH");
   const std::string how = e ? e : "auto";
   if (how == "on") return kPremarch;
   if (how == "off") return 1;
   if (how != "auto" && !how.empty())
     throw std::invalid_argument("CUBE3_FAST_PREMARCH = '" + how + "' (expected auto, on or off)");
-  if (umax.empty()) return 1;
-  const float lo = *std::min_element(umin.begin(), umin.end()), hi = *std::max_element(umax.begin(), umax.end());
-  size_t flat = 0;  // bricks of the extreme value only
-  for (size_t b = 0; b < umax.size(); ++b) flat += mip ? umax[b] <= lo : umin[b] >= hi;
-  return 2 * flat < umax.size() ? kPremarch : 1;
+  return automatic;
 }
 
 }  // namespace
@@ -148,10 +153,21 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   const Vec3 dir = rays.direction();
   f.view_dir[0] = float(dir.x), f.view_dir[1] = float(dir.y), f.view_dir[2] = float(dir.z);
 
-  // Brick classification for this transfer function and mode.
+  // Brick classification for this transfer function and mode (kept from the last frame when
+  // it was for the same volume state, mode and opacity function).
+  Frame::BrickKey key;
+  key.volume_id = v.volume_id, key.version = v.version, key.mode = P.mode;
+  key.opaque_threshold = P.opaque_threshold, key.range_lo = tf.range_lo, key.range_hi = tf.range_hi;
+  key.opacity = tf.opacity;
+  const bool extrema = P.mode == Mode::Mip || P.mode == Mode::Minip;
+  if (f.brick_key_valid && f.brick_key == key && f.nb[0] == bricks.nb[0] && f.nb[1] == bricks.nb[1] &&
+      f.nb[2] == bricks.nb[2]) {
+    f.premarch = extrema ? premarch_choice(f.premarch_auto) : 1;
+    return;
+  }
+  f.brick_key_valid = false;
   for (int a = 0; a < 3; ++a) f.nb[a] = bricks.nb[a];
   const size_t nbk = bricks.size();
-  const bool extrema = P.mode == Mode::Mip || P.mode == Mode::Minip;
   f.skip.assign(nbk + 4, 0);
   f.any_skip = false;
   f.umax.assign(extrema ? nbk : 0, 0.f);
@@ -169,7 +185,8 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     f.skip[b] = P.mode == Mode::FirstOpaque ? amax < P.opaque_threshold : amax <= 0.0;
     f.any_skip |= f.skip[b] != 0;
   }
-  f.premarch = extrema ? premarch_stride(f.umin, f.umax, P.mode == Mode::Mip) : 1;
+  f.premarch_auto = extrema ? premarch_auto(f.umin, f.umax, P.mode == Mode::Mip) : 1;
+  f.premarch = extrema ? premarch_choice(f.premarch_auto) : 1;
   // Coarse bricks: skipped when all their bricks are; extrema over their bricks.
   for (int a = 0; a < 3; ++a) f.ncb[a] = (f.nb[a] + (1 << kCoarseShift) - 1) >> kCoarseShift;
   const size_t ncbk = size_t(f.ncb[0]) * f.ncb[1] * f.ncb[2];
@@ -189,6 +206,8 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
           f.skip2[c] = 0;
         }
       }
+  f.brick_key = std::move(key);
+  f.brick_key_valid = true;
 }
 
 bool simd_covers(const Frame& f) {

@@ -9,6 +9,7 @@
 // is fixed for the frame.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -100,10 +101,27 @@ struct Frame {
   // then all of them from that extremum on (same image, fewer samples where bricks are skipped
   // only for their extrema, as in dense volumes); 1 = a single march. CUBE3_FAST_PREMARCH =
   // auto (default: on when fewer than half the bricks are skippable from the first sample) | on | off.
-  int premarch = 1;
+  int premarch = 1, premarch_auto = 1;  // premarch_auto: the default, with the brick tables
   int ncb[3] = {0, 0, 0};
   std::vector<uint8_t> skip2;  // padded by 4 bytes as skip
   std::vector<float> umax2, umin2;
+
+  // What the brick tables above were classified for: they are kept while the volume state,
+  // mode and opacity function stay the same (orbiting a volume re-renders with the same
+  // ones; sparse 512^3: the classification was 7% of a frame).
+  struct BrickKey {
+    uint64_t volume_id = 0, version = 0;
+    Mode mode = Mode::Composite;
+    double opaque_threshold = 0, range_lo = 0, range_hi = 0;
+    std::vector<std::array<double, 2>> opacity;
+    bool operator==(const BrickKey& o) const {
+      return volume_id == o.volume_id && version == o.version && mode == o.mode &&
+             opaque_threshold == o.opaque_threshold && range_lo == o.range_lo && range_hi == o.range_hi &&
+             opacity == o.opacity;
+    }
+  };
+  BrickKey brick_key;
+  bool brick_key_valid = false;
 
   size_t bytes() const {  // memory held by the tables
     return (lut.capacity() + lut_alpha.capacity() + spec.capacity() + umax.capacity() + umin.capacity() +
