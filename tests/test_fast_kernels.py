@@ -124,7 +124,8 @@ def test_axis_aligned_mip_is_exact_on_both_kernels(monkeypatch):
 @pytest.mark.parametrize("mode", ["mip", "minip"])
 def test_extremum_premarch_gives_the_same_image(monkeypatch, kernel, mode):
     """MIP / MinIP with the pre-march (every 32nd sample first, then all of them from that
-    extremum on, skipping the bricks that cannot beat it) against a single march: bit-identical,
+    extremum on, skipping the bricks that cannot beat it), a single march with skipping, and
+    one that skips no brick (CUBE3_FAST_SKIP=off): bit-identical,
     on fresh random volumes (smooth + noise, so bricks differ; with and without empty space),
     views, sample distances and dtypes."""
     use_kernel(monkeypatch, kernel)
@@ -149,13 +150,17 @@ def test_extremum_premarch_gives_the_same_image(monkeypatch, kernel, mode):
     kw = dict(mode=mode, transfer_function=random_tf(rng), sample_distance=float(min(spacing) * rng.uniform(0.4, 1.2)))
     for _ in range(2):
         cam = random_camera(rng, vol.bounds, bool(rng.integers(2)))
-        imgs, samples = {}, {}
+        imgs = {}
         for how in ("off", "on"):
             monkeypatch.setenv("CUBE3_FAST_PREMARCH", how)
             imgs[how] = dev.render(vol, cam, 48, 40, **kw)
-            samples[how] = dev.stats()["samples"]
             check_used(dev, kernel, mode)
+        monkeypatch.setenv("CUBE3_FAST_SKIP", "off")  # no brick skipped at all
+        monkeypatch.setenv("CUBE3_FAST_PREMARCH", "off")
+        imgs["all"] = dev.render(vol, cam, 48, 40, **kw)
+        monkeypatch.delenv("CUBE3_FAST_SKIP")
         assert np.array_equal(imgs["on"], imgs["off"]), (kernel_used(dev), dtype.__name__, shape, cam)
+        assert np.array_equal(imgs["off"], imgs["all"]), (kernel_used(dev), dtype.__name__, shape, cam)
     monkeypatch.setenv("CUBE3_FAST_PREMARCH", "sometimes")
     with pytest.raises(ValueError, match="CUBE3_FAST_PREMARCH"):
         dev.render(vol, cam, 8, 8, **kw)

@@ -159,6 +159,8 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   key.volume_id = v.volume_id, key.version = v.version, key.mode = P.mode;
   key.opaque_threshold = P.opaque_threshold, key.range_lo = tf.range_lo, key.range_hi = tf.range_hi;
   key.opacity = tf.opacity;
+  const char* skip_env = std::getenv("CUBE3_FAST_SKIP");  // off: tests compare skipping with none
+  key.no_skip = skip_env && std::string(skip_env) == "off";
   const bool extrema = P.mode == Mode::Mip || P.mode == Mode::Minip;
   if (f.brick_key_valid && f.brick_key == key && f.nb[0] == bricks.nb[0] && f.nb[1] == bricks.nb[1] &&
       f.nb[2] == bricks.nb[2]) {
@@ -177,12 +179,12 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     const double u0 = std::clamp((double(bricks.vmin[b]) - lo) * inv, 0.0, 1.0);
     const double u1 = std::clamp((double(bricks.vmax[b]) - lo) * inv, 0.0, 1.0);
     if (extrema) {
-      f.umin[b] = float(u0), f.umax[b] = float(u1);
+      f.umin[b] = key.no_skip ? -1.f : float(u0), f.umax[b] = key.no_skip ? 2.f : float(u1);
       continue;
     }
     // The LUT interpolates between the entries around u, so look one cell further each way.
     const double amax = max_opacity(tf, std::max(0.0, u0 - 1.0 / kLut), std::min(1.0, u1 + 1.0 / kLut));
-    f.skip[b] = P.mode == Mode::FirstOpaque ? amax < P.opaque_threshold : amax <= 0.0;
+    f.skip[b] = !key.no_skip && (P.mode == Mode::FirstOpaque ? amax < P.opaque_threshold : amax <= 0.0);
     f.any_skip |= f.skip[b] != 0;
   }
   f.premarch_auto = extrema ? premarch_auto(f.umin, f.umax, P.mode == Mode::Mip) : 1;

@@ -114,10 +114,11 @@ struct Frame {
     Mode mode = Mode::Composite;
     double opaque_threshold = 0, range_lo = 0, range_hi = 0;
     std::vector<std::array<double, 2>> opacity;
+    bool no_skip = false;  // CUBE3_FAST_SKIP=off (tests): no brick is ever skipped
     bool operator==(const BrickKey& o) const {
       return volume_id == o.volume_id && version == o.version && mode == o.mode &&
              opaque_threshold == o.opaque_threshold && range_lo == o.range_lo && range_hi == o.range_hi &&
-             opacity == o.opacity;
+             opacity == o.opacity && no_skip == o.no_skip;
     }
   };
   BrickKey brick_key;
