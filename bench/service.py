@@ -299,6 +299,9 @@ def main(argv=None) -> int:
     p.add_argument("--no-ghz", action="store_true", help="skip the ghz load run")
     p.add_argument("--parts", default="ingest,latency,viewers,ghz",
                    help="comma-separated subset of ingest,latency,viewers,ghz (default: all)")
+    p.add_argument("--record-compression", choices=("auto", "lz4", "lz4-noshuffle", "none"),
+                   default="auto", help="the server's --record-compression for the ingest runs (default auto, the "
+                   "server's default; the heart's steps are mostly exact zeros: auto stores them as lz4-noshuffle)")
     p.add_argument("--disk-dir", default=None, help="folder for the on-disk recording (default: a temporary folder)")
     p.add_argument("--out", help="JSON path (default bench/results/service-<time>.json)")
     args = p.parse_args(argv)
@@ -332,13 +335,14 @@ def main(argv=None) -> int:
         if "ingest" not in parts or (where == "tmpfs" and base is None):
             continue
         with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-", dir=base) as rec:
-            srv = Server(rec)
+            srv = Server(rec, ["--record-compression", args.record_compression])
             try:
                 for n, steps, target in ((512, 3 if q else 6, 2.0), (256, 10 if q else 30, 20.0)):
                     r = asyncio.run(ingest(srv.address, n, steps, f"ingest{n}", srv.proc.pid))
                     r["recording"] = where
+                    r["record_compression"] = args.record_compression
                     ingest_res.append(r)
-                    row(f"ingest {n}^3 uint16, recording on {where}",
+                    row(f"ingest {n}^3 uint16, recording on {where} ({args.record_compression})",
                         f"{r['volumes_per_s']:.2f} vol/s, {r['MB_per_s']:.0f} MB/s", f">= {target:g} vol/s",
                         r["volumes_per_s"] >= target)
                     row(f"  CPU s/GB server / client (load {r['load']:.1f})",

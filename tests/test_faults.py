@@ -415,7 +415,8 @@ def test_full_recording_disk(tmp_path):
     if not _mount_tmpfs(rec, "512k"):
         pytest.skip("mounting a size-limited tmpfs needs root (CAP_SYS_ADMIN); run under `make reliability` as root")
     try:
-        srv = ServerProcess("--record-dir", str(rec))
+        # Stored raw: the simulated steps would shrink under compression and not fill the disk.
+        srv = ServerProcess("--record-dir", str(rec), "--record-compression", "none")
         try:
             acked, err = asyncio.run(_scan_until_error(srv.address, "full", 25))
             assert err is not None, f"a 512 KiB disk took {len(acked)} steps of 32 KiB"

@@ -26,7 +26,7 @@ from cube3.v1 import acquisition_pb2 as apb
 from . import params as P
 from .datasets import Dataset
 from .errors import FailedPrecondition, InvalidArgument
-from .recorder import Recorder, aligned_empty, find_recordings, recording_path
+from .recorder import Recorder, aligned_empty, choose_compression, find_recordings, recording_path
 
 log = logging.getLogger("cube3.acquisition")
 _END = object()
@@ -232,8 +232,9 @@ class Ingest:
                                              "move it away or pick another dataset name")
                 self.host.sessions.reserve(self.session, self.nbytes, f"time series {self.name!r}")
                 try:
+                    compression = await asyncio.to_thread(choose_compression, self.host.record_compression, buf)
                     rec = await asyncio.to_thread(Recorder.create, path, self.shape, self.dtype, self.spacing,
-                                                  self.origin, rng)
+                                                  self.origin, rng, compression)
                     await asyncio.to_thread(rec.write, step, buf)
                     vol = await asyncio.to_thread(self.host.renderer.loader.load_volume, buf, self.spacing,
                                                   self.origin, rng)

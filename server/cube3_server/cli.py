@@ -23,6 +23,10 @@ def register(sub) -> None:
                    help="seconds health reports NOT_SERVING before the listener closes (default 1)")
     p.add_argument("--record-dir", default=None,
                    help="folder for time-series recordings (OME-Zarr); reopened at start (default: a temporary folder)")
+    p.add_argument("--record-compression", choices=("auto", "lz4", "lz4-noshuffle", "none"), default="auto",
+                   help="how recorded steps are stored: Blosc LZ4 with byte shuffle (lz4) or without (lz4-noshuffle), "
+                   "raw (none), or auto (the default): LZ4 only where a sample of a series' first step shrinks "
+                   "at least 2x, without the shuffle where that costs little ratio")
     p.add_argument("--data-root", default=None, help="LoadVolume paths are confined to this folder")
     p.add_argument("--token", default=None, help="require 'authorization: Bearer TOKEN' on every rpc but health "
                    "(or set CUBE3_TOKEN)")
@@ -68,6 +72,7 @@ def run(args) -> int:
     limits = Limits(max_sessions=args.max_sessions, max_session_bytes=int(args.max_session_mb * MiB),
                     idle_timeout_s=args.idle_timeout, max_chunk_bytes=int(args.chunk_mb * MiB))
     config = ServerConfig(limits=limits, record_dir=Path(args.record_dir) if args.record_dir else None,
+                          record_compression=args.record_compression,
                           data_root=Path(args.data_root) if args.data_root else None,
                           token=args.token or os.environ.get("CUBE3_TOKEN") or None,
                           tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers,

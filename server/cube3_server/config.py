@@ -28,6 +28,7 @@ class Limits:
 class ServerConfig:
     limits: Limits
     record_dir: Path | None = None     # where time series are recorded (None: a temporary folder)
+    record_compression: str = "auto"   # recorder.COMPRESSIONS: auto (lz4 where the first step shrinks), lz4, none
     data_root: Path | None = None      # LoadVolume paths are confined to this folder
     token: str | None = None           # bearer token required on every rpc but health
     tls_cert: Path | None = None

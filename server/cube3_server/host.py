@@ -21,6 +21,7 @@ from .config import ServerConfig
 from .datasets import (Dataset, DatasetRegistry, MeshDataset, MeshUpload, Upload, builtin_shell, confine,
                        grid_from_arrays, scalar_range_of)
 from .errors import InvalidArgument, NotFound
+from .recorder import COMPRESSIONS
 from .rendering import Rendered, Renderer
 from .sessions import Session, SessionManager
 
@@ -40,6 +41,9 @@ class Host:
             config.record_dir = Path(self._tmp.name)
         self.record_dir = Path(config.record_dir)
         self.record_dir.mkdir(parents=True, exist_ok=True)
+        if config.record_compression not in COMPRESSIONS:
+            raise ValueError(f"record_compression {config.record_compression!r} is not one of {', '.join(COMPRESSIONS)}")
+        self.record_compression = config.record_compression
         self._step_cache: collections.OrderedDict[tuple[str, int], tuple[cube3.Volume, Dataset]] = \
             collections.OrderedDict()
         self._reaper: asyncio.Task | None = None

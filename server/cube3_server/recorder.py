@@ -3,8 +3,8 @@
 Layout of <record_dir>/<dataset>.ome.zarr:
   zarr.json          group; attributes "ome" (multiscales with axes t, c, z, y, x and the
                      voxel spacing/origin as scale/translation) and "cube3" (scalar range)
-  0/                 array (T, 1, nz, ny, nx), chunks (1, 1, nz, ny, nx), no compression
-                     (so a 512^3 uint16 step is stored at disk speed; see _write_chunk)
+  0/                 array (T, 1, nz, ny, nx), chunks (1, 1, nz, ny, nx), uncompressed or
+                     Blosc LZ4 with byte shuffle (COMPRESSIONS; see choose_compression)
   cube3_steps.json   the manifest: the steps that are complete and durable
 
 A step is acknowledged only after its chunk file is fsynced and the manifest that lists
@@ -25,6 +25,42 @@ import numpy as np
 
 MANIFEST = "cube3_steps.json"
 SUFFIX = ".ome.zarr"
+
+# How steps are stored. "lz4": Blosc LZ4, level 1, byte shuffle (~0.3 s/GB of one core): a
+# volume with background around its object shrinks (the simulated heart 15x), so the disk
+# (a durable 500-650 MB/s here) stops being the limit of ingest, and the shuffle lets noisy
+# 12-16 bit data shrink too. "lz4-noshuffle": the same without the shuffle, half the CPU where
+# the background is exact zeros. Noise does not shrink and costs ~1 s/GB for nothing: "auto"
+# compresses a sample of the series' first step both ways and takes the cheaper where it keeps
+# 90 % of the better ratio, and compresses only if that ratio is at least AUTO_MIN_RATIO.
+COMPRESSIONS = ("auto", "lz4", "lz4-noshuffle", "none")
+AUTO_MIN_RATIO = 2.0
+AUTO_SAMPLE_BYTES = 4 << 20
+
+
+def _blosc(compression: str):
+    from numcodecs import Blosc
+
+    return Blosc(cname="lz4", clevel=1, shuffle=Blosc.NOSHUFFLE if compression == "lz4-noshuffle" else Blosc.SHUFFLE)
+
+
+def choose_compression(mode: str, first_step: np.ndarray) -> str:
+    """How a series whose first step is first_step is stored: mode itself unless 'auto'. 'auto'
+    compresses a few evenly spaced whole cross-sections (about AUTO_SAMPLE_BYTES, so slabs of
+    background and of object weigh as in the volume)."""
+    if mode not in COMPRESSIONS:
+        raise ValueError(f"record compression {mode!r} is not one of {', '.join(COMPRESSIONS)}")
+    if mode != "auto":
+        return mode
+    a = np.ascontiguousarray(first_step)
+    if a.ndim < 1 or a.size == 0:
+        return "none"
+    per = max(1, a[0].nbytes) if a.ndim > 1 else a.nbytes
+    k = int(min(a.shape[0], max(1, AUTO_SAMPLE_BYTES // per)))
+    sample = np.ascontiguousarray(a[np.linspace(0, a.shape[0] - 1, k).astype(np.intp)])
+    ratio = {c: sample.nbytes / max(1, len(_blosc(c).encode(sample))) for c in ("lz4", "lz4-noshuffle")}
+    best = "lz4-noshuffle" if ratio["lz4-noshuffle"] >= 0.9 * ratio["lz4"] else "lz4"
+    return best if ratio[best] >= AUTO_MIN_RATIO else "none"
 
 
 def _fsync_path(path: Path, directory: bool = False) -> None:
@@ -82,6 +118,11 @@ class Recorder:
         # Every step gets its chunk file, also one equal to the fill value (an all-zero step):
         # zarr skips such chunks by default, and write() fsyncs the chunk it wrote.
         self._array = array.with_config({"write_empty_chunks": True})
+        self.compression = "none"
+        if array.compressors:
+            shuffle = str(getattr(array.compressors[0], "shuffle", "shuffle"))
+            self.compression = "lz4-noshuffle" if shuffle.endswith("noshuffle") else "lz4"
+        self._codec = _blosc(self.compression) if array.compressors else None
         self._steps = sorted(steps)
         self._set = set(self._steps)
         self._lock = threading.Lock()
@@ -103,8 +144,14 @@ class Recorder:
         return np.dtype(self._array.dtype)
 
     @classmethod
-    def create(cls, path: Path, shape, dtype, spacing, origin, scalar_range) -> "Recorder":
+    def create(cls, path: Path, shape, dtype, spacing, origin, scalar_range, compression: str = "none") -> "Recorder":
+        """A new, empty recording. compression: one of COMPRESSIONS but 'auto' (choose_compression
+        decides that)."""
         import zarr
+        from zarr.codecs import BloscCodec
+
+        if compression not in COMPRESSIONS[1:]:
+            raise ValueError(f"record compression {compression!r} must be one of {', '.join(COMPRESSIONS[1:])} here")
 
         nz, ny, nx = shape
         sx, sy, sz = spacing
@@ -120,7 +167,10 @@ class Recorder:
         group = zarr.create_group(store=str(path), zarr_format=3, overwrite=True,
                                   attributes={"ome": ome, "cube3": cube3})
         array = group.create_array("0", shape=(0, 1, nz, ny, nx), chunks=(1, 1, nz, ny, nx),
-                                   dtype=np.dtype(dtype).newbyteorder("<"), compressors=None, fill_value=0,
+                                   dtype=np.dtype(dtype).newbyteorder("<"), fill_value=0,
+                                   compressors=None if compression == "none" else [BloscCodec(
+                                       cname="lz4", clevel=1,
+                                       shuffle="noshuffle" if compression == "lz4-noshuffle" else "shuffle")],
                                    dimension_names=["t", "c", "z", "y", "x"])
         rec = cls(path, group, array, [])
         rec._write_manifest()
@@ -169,19 +219,22 @@ class Recorder:
         return self.path / "0" / "c" / str(step) / "0" / "0" / "0" / "0"
 
     def _write_chunk(self, step: int, data: np.ndarray) -> None:
-        """The step's chunk, as zarr's 'bytes' codec stores it (little-endian C order, no
-        compression), written straight to a file: zarr-python's write path costs ~8x the
-        disk time for a 32 MB chunk. Written to a temporary name, fsynced, then renamed, so a
-        crash leaves either no chunk or a whole one. tests/test_acquisition_recording.py
-        reads it back through zarr."""
+        """The step's chunk, as zarr's codecs store it (little-endian C order, then the Blosc
+        frame where the array is compressed), written straight to a file: zarr-python's write
+        path costs ~8x the disk time for a 32 MB chunk. Written to a temporary name, fsynced,
+        then renamed, so a crash leaves either no chunk or a whole one.
+        tests/test_acquisition_recording.py reads it back through zarr."""
         arr = np.ascontiguousarray(data, dtype=self.dtype)
         if arr.shape != self.shape:
             raise ValueError(f"step {step}: shape {arr.shape} differs from the recording's {self.shape}")
         path = self._chunk_path(step)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".partial")
-        data = memoryview(arr).cast("B")
-        if not _write_direct(tmp, arr, data):
+        if self._codec is not None:
+            data = memoryview(self._codec.encode(arr)).cast("B")  # releases the GIL
+        else:
+            data = memoryview(arr).cast("B")
+        if self._codec is not None or not _write_direct(tmp, arr, data):
             with open(tmp, "wb") as f:
                 f.write(data)
                 f.flush()
