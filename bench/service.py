@@ -274,7 +274,8 @@ def ghz_run(address: str, total: int, concurrency: int) -> dict:
 
 
 def engine_version() -> str:
-    """The fast engine measured: the last commit touching core_cpp/src/engines, and its SIMD width."""
+    """The fast engine measured: the last commit touching its code (core_cpp/src/engines and
+    core_cpp/src/fast), and its SIMD width."""
     import cube3
 
     dev = cube3.Device(threads=1)
@@ -283,7 +284,8 @@ def engine_version() -> str:
     lanes = int(dev.stats().get("simd_lanes", 1))
     repo = Path(__file__).resolve().parents[1]
     try:
-        commit = subprocess.run(["git", "-C", str(repo), "log", "-1", "--format=%h", "--", "core_cpp/src/engines"],
+        commit = subprocess.run(["git", "-C", str(repo), "log", "-1", "--format=%h", "--",
+                                 "core_cpp/src/engines", "core_cpp/src/fast"],
                                 capture_output=True, text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.TimeoutExpired):
         commit = ""
