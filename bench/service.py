@@ -301,8 +301,10 @@ def main(argv=None) -> int:
     p.add_argument("--no-ghz", action="store_true", help="skip the ghz load run")
     p.add_argument("--parts", default="ingest,latency,viewers,ghz",
                    help="comma-separated subset of ingest,latency,viewers,ghz (default: all)")
-    p.add_argument("--record-compression", choices=("auto", "lz4", "lz4-noshuffle", "none"),
-                   default="auto", help="the server's --record-compression for the ingest runs (default auto, the "
+    from cube3_server.recorder import COMPRESSIONS
+
+    p.add_argument("--record-compression", choices=COMPRESSIONS, default="auto",
+                   help="the server's --record-compression for the ingest runs (default auto, the "
                    "server's default; the heart's steps are mostly exact zeros: auto stores them as lz4-noshuffle)")
     p.add_argument("--disk-dir", default=None, help="folder for the on-disk recording (default: a temporary folder)")
     p.add_argument("--out", help="JSON path (default bench/results/service-<time>.json)")

@@ -68,10 +68,11 @@ def test_auto_compression_follows_the_first_step():
     shape = (64, 48, 40)
     # Exact zeros around the object: no shuffle needed.
     assert choose_compression("auto", scanner_like(rng, shape, np.uint16)) == "lz4-noshuffle"
-    # 10-bit noise in uint16 everywhere: only the shuffle (the high bytes) makes it shrink.
+    # 10-bit noise in uint16 everywhere: the shuffle (the high bytes) shrinks it only ~1.2x: raw.
     ten_bit = rng.integers(0, 1024, shape, dtype=np.uint16)
-    assert choose_compression("auto", ten_bit) in ("lz4", "none")
-    assert choose_compression("auto", np.where(rng.random(shape) < 0.8, 0, ten_bit).astype(np.uint16)) != "none"
+    assert choose_compression("auto", ten_bit) == "none"
+    # The same noise on 80 % zeros: ~2.2x without the shuffle, ~1.9x with it.
+    assert choose_compression("auto", np.where(rng.random(shape) < 0.8, 0, ten_bit).astype(np.uint16)) == "lz4-noshuffle"
     assert choose_compression("auto", rng.integers(0, 65535, shape, dtype=np.uint16)) == "none"  # noise
     assert choose_compression("auto", np.zeros((0, 4, 4), np.uint8)) == "none"
     assert choose_compression("none", np.zeros(shape, np.uint16)) == "none"

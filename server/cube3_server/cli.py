@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 
+from .recorder import COMPRESSIONS
+
 EXAMPLE = """examples:
   cube3 serve                         listen on 127.0.0.1:50051
   cube3 serve --port 0                pick a free port and print it
@@ -23,7 +25,7 @@ def register(sub) -> None:
                    help="seconds health reports NOT_SERVING before the listener closes (default 1)")
     p.add_argument("--record-dir", default=None,
                    help="folder for time-series recordings (OME-Zarr); reopened at start (default: a temporary folder)")
-    p.add_argument("--record-compression", choices=("auto", "lz4", "lz4-noshuffle", "none"), default="auto",
+    p.add_argument("--record-compression", choices=COMPRESSIONS, default="auto",
                    help="how recorded steps are stored: Blosc LZ4 with byte shuffle (lz4) or without (lz4-noshuffle), "
                    "raw (none), or auto (the default): LZ4 only where a sample of a series' first step shrinks "
                    "at least 2x, without the shuffle where that costs little ratio")

@@ -4,7 +4,7 @@ Layout of <record_dir>/<dataset>.ome.zarr:
   zarr.json          group; attributes "ome" (multiscales with axes t, c, z, y, x and the
                      voxel spacing/origin as scale/translation) and "cube3" (scalar range)
   0/                 array (T, 1, nz, ny, nx), chunks (1, 1, nz, ny, nx), uncompressed or
-                     Blosc LZ4 with byte shuffle (COMPRESSIONS; see choose_compression)
+                     Blosc LZ4 with or without byte shuffle (COMPRESSIONS; see choose_compression)
   cube3_steps.json   the manifest: the steps that are complete and durable
 
 A step is acknowledged only after its chunk file is fsynced and the manifest that lists
@@ -28,20 +28,23 @@ SUFFIX = ".ome.zarr"
 
 # How steps are stored. "lz4": Blosc LZ4, level 1, byte shuffle (~0.3 s/GB of one core): a
 # volume with background around its object shrinks (the simulated heart 15x), so the disk
-# (a durable 500-650 MB/s here) stops being the limit of ingest, and the shuffle lets noisy
+# (a durable 350-650 MB/s here) stops being the limit of ingest, and the shuffle lets noisy
 # 12-16 bit data shrink too. "lz4-noshuffle": the same without the shuffle, half the CPU where
 # the background is exact zeros. Noise does not shrink and costs ~1 s/GB for nothing: "auto"
 # compresses a sample of the series' first step both ways and takes the cheaper where it keeps
 # 90 % of the better ratio, and compresses only if that ratio is at least AUTO_MIN_RATIO.
 COMPRESSIONS = ("auto", "lz4", "lz4-noshuffle", "none")
+SHUFFLE = {"lz4": "shuffle", "lz4-noshuffle": "noshuffle"}  # compression -> zarr BloscCodec's shuffle
 AUTO_MIN_RATIO = 2.0
 AUTO_SAMPLE_BYTES = 4 << 20
 
 
 def _blosc(compression: str):
+    """The numcodecs Blosc that writes chunks of a `compression` array as its zarr BloscCodec reads them."""
     from numcodecs import Blosc
 
-    return Blosc(cname="lz4", clevel=1, shuffle=Blosc.NOSHUFFLE if compression == "lz4-noshuffle" else Blosc.SHUFFLE)
+    shuffle = {"shuffle": Blosc.SHUFFLE, "noshuffle": Blosc.NOSHUFFLE}[SHUFFLE[compression]]
+    return Blosc(cname="lz4", clevel=1, shuffle=shuffle)
 
 
 def choose_compression(mode: str, first_step: np.ndarray) -> str:
@@ -119,9 +122,9 @@ class Recorder:
         # zarr skips such chunks by default, and write() fsyncs the chunk it wrote.
         self._array = array.with_config({"write_empty_chunks": True})
         self.compression = "none"
-        if array.compressors:
-            shuffle = str(getattr(array.compressors[0], "shuffle", "shuffle"))
-            self.compression = "lz4-noshuffle" if shuffle.endswith("noshuffle") else "lz4"
+        if array.compressors:  # a BloscCodec; its shuffle is an enum whose value is SHUFFLE's name
+            shuffle = getattr(array.compressors[0].shuffle, "value", array.compressors[0].shuffle)
+            self.compression = {v: k for k, v in SHUFFLE.items()}[shuffle]
         self._codec = _blosc(self.compression) if array.compressors else None
         self._steps = sorted(steps)
         self._set = set(self._steps)
@@ -168,9 +171,8 @@ class Recorder:
                                   attributes={"ome": ome, "cube3": cube3})
         array = group.create_array("0", shape=(0, 1, nz, ny, nx), chunks=(1, 1, nz, ny, nx),
                                    dtype=np.dtype(dtype).newbyteorder("<"), fill_value=0,
-                                   compressors=None if compression == "none" else [BloscCodec(
-                                       cname="lz4", clevel=1,
-                                       shuffle="noshuffle" if compression == "lz4-noshuffle" else "shuffle")],
+                                   compressors=None if compression == "none" else [
+                                       BloscCodec(cname="lz4", clevel=1, shuffle=SHUFFLE[compression])],
                                    dimension_names=["t", "c", "z", "y", "x"])
         rec = cls(path, group, array, [])
         rec._write_manifest()
