@@ -65,7 +65,7 @@ def test_random_steps_are_shown_and_recorded_exactly(tmp_path):
             assert frame(c, last) != frame(c, last - 1)
     finally:
         srv.stop()
-    assert [a.step for a in acks][-1] == last and acks[-1].discarded == 1
+    assert acks[-1].step == last and acks[-1].discarded == 1
     rec = Recorder.open(recording_path(rec_dir, "rnd"))
     assert rec.steps() == sorted(sent)
     for s, data in sent.items():

@@ -76,19 +76,21 @@ bool have_sse42() {
 #endif
 }
 
+// Both entries: the SSE 4.2 loop where the CPU has it, else a copy and the byte table.
+uint32_t copy_or_sum(unsigned char* dst, const unsigned char* src, size_t n, uint32_t c) {
+  if (have_sse42()) return copy_sse42(dst, src, n, c);
+  if (dst) std::memcpy(dst, src, n);
+  return ~bytes_sw(~c, src, n);
+}
+
 }  // namespace crc
 
 uint32_t crc32c(const void* data, size_t n, uint32_t c) {
-  const auto* p = static_cast<const unsigned char*>(data);
-  if (crc::have_sse42()) return crc::copy_sse42(nullptr, p, n, c);
-  return ~crc::bytes_sw(~c, p, n);
+  return crc::copy_or_sum(nullptr, static_cast<const unsigned char*>(data), n, c);
 }
 
 uint32_t copy_crc32c(void* dst, const void* src, size_t n, uint32_t c) {
-  const auto* s = static_cast<const unsigned char*>(src);
-  if (crc::have_sse42()) return crc::copy_sse42(static_cast<unsigned char*>(dst), s, n, c);
-  std::memcpy(dst, src, n);
-  return ~crc::bytes_sw(~c, s, n);
+  return crc::copy_or_sum(static_cast<unsigned char*>(dst), static_cast<const unsigned char*>(src), n, c);
 }
 
 }  // namespace cube3

@@ -9,7 +9,7 @@ namespace cube3::crc {
 constexpr uint32_t kPoly = 0x82f63b78u;  // CRC-32C, reflected
 constexpr size_t kLong = 8192;           // bytes per stream in the three-stream loop (a power of 2)
 
-// Multiplies a CRC by x^(8 kLong) (appends kLong zero bytes): 4 lookups (zeros_long()).
+// Multiplies a CRC by x^(8 kLong) (appends kLong zero bytes): 4 lookups in Tables::zeros.
 uint32_t shift_long(uint32_t crc);
 // One byte at a time, the portable way.
 uint32_t bytes_sw(uint32_t crc, const unsigned char* p, size_t n);

@@ -43,7 +43,9 @@ TEST(Crc32c, RandomLengthsOffsetsAndContinuationsMatchTheBitwiseReference) {
     EXPECT_EQ(copy_crc32c(dst.data() + doff, src.data() + off, n, start), want) << "n " << n;
     EXPECT_EQ(std::memcmp(dst.data() + doff, src.data() + off, n), 0);
     EXPECT_EQ(dst[doff + n], 0xAB);  // nothing written past the end
-    if (doff) EXPECT_EQ(dst[doff - 1], 0xAB);
+    if (doff) {
+      EXPECT_EQ(dst[doff - 1], 0xAB);
+    }
     const size_t cut = n ? size_t(rng() % n) : 0;  // in two parts
     EXPECT_EQ(crc32c(src.data() + off + cut, n - cut, crc32c(src.data() + off, cut, start)), want);
   }

@@ -392,12 +392,12 @@ struct Packet {
     const I py = splati(int(f.pitch[1])), pz = splati(int(f.pitch[2]));
     const V lo = splat(f.lo), inv = splat(f.inv);
     const bool has_clip = !f.clip.empty();
-    const bool check_bricks = f.any_skip || MODE == Mode::Mip || MODE == Mode::Minip;
+    constexpr bool extrema = MODE == Mode::Mip || MODE == Mode::Minip;
+    const bool check_bricks = f.any_skip || extrema;
     // MIP / MinIP with Frame::premarch: each ray is marched twice, first every premarch-th
     // sample (a subset of the ray's samples), then every sample starting from the extremum of
     // the first march, so that the second skips from the start the bricks that cannot beat it.
     // The extremum over all the samples is the same (max and min do not depend on the order).
-    constexpr bool extrema = MODE == Mode::Mip || MODE == Mode::Minip;
     const int stride = extrema ? f.premarch : 1;
     const int fine0 = stride > 1 ? 0 : -1;  // lanes start in the fine march (all ones) or not
     // Shading reads whole x-rows (Loader::quad) where the loader has them and nx >= 4.

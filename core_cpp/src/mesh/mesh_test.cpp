@@ -191,7 +191,9 @@ TEST(ProjectedTetrahedra, ConstantSlabOpacity) {
 
 // The float kernels (scalar and AVX2, CUBE3_MESH_KERNEL) against the double path
 // ("exact") on fresh random tetrahedra of all sizes, overlapping (the order is any:
-// the same for all three), perspective and parallel, constant and varying opacity.
+// the same for all three), perspective and parallel, constant and varying opacity. The
+// AVX2 kernel is for constant opacity (views 0, 1); with varying opacity (views 2, 3), and on
+// a CPU without AVX2 + FMA, "avx2" renders with the scalar kernel.
 TEST(ProjectedTetrahedra, FloatKernelsMatchTheDoublePath) {
   std::random_device rd;
   const unsigned seed = rd();

@@ -145,6 +145,26 @@ inline int pixel_hi(double b, int lo, int hi) {
   return std::min(hi - 1, int(std::floor(std::clamp(b - 0.5, double(lo) - 1, double(hi) + 1))));
 }
 
+// A tetrahedron's edges from vertex 0, their cross products and determinant (6 x its
+// signed volume); flat where the determinant is negligible against the edges' lengths.
+struct TetBasis {
+  Vec3 c23, c31, c12;
+  double det;
+  bool flat;
+};
+inline TetBasis tet_basis(const Vec3 p[4]) {
+  const Vec3 e1 = p[1] - p[0], e2 = p[2] - p[0], e3 = p[3] - p[0];
+  TetBasis b{cross(e2, e3), cross(e3, e1), cross(e1, e2), 0.0, false};
+  b.det = dot(e1, b.c23);
+  b.flat = !(b.det * b.det > 1e-18 * dot(e1, e1) * dot(e2, e2) * dot(e3, e3));
+  return b;
+}
+// The gradient of the linear scalar with values s at the vertices.
+inline Vec3 scalar_gradient(const TetBasis& b, const double s[4]) {
+  const double d1 = s[1] - s[0], d2 = s[2] - s[0], d3 = s[3] - s[0];
+  return (1.0 / b.det) * (d1 * b.c23 + d2 * b.c31 + d3 * b.c12);
+}
+
 // Scan conversion of one tetrahedron in a tile. Its Shirley-Tuchman class comes from
 // the facing of its faces: one face against three (class 1: the vertex opposite the
 // lone face projects inside it, 3 triangles around that thick vertex) or two against
@@ -165,10 +185,8 @@ template <bool Persp, bool ConstTau>
 int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
   static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};  // opposite vertex k
   static constexpr int kEdge[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
-  const Vec3 e1 = p[1] - p[0], e2 = p[2] - p[0], e3 = p[3] - p[0];
-  const Vec3 c23 = cross(e2, e3), c31 = cross(e3, e1), c12 = cross(e1, e2);
-  const double det = dot(e1, c23);
-  if (!(det * det > 1e-18 * dot(e1, e1) * dot(e2, e2) * dot(e3, e3))) return 0;
+  const TetBasis basis = tet_basis(p);
+  if (basis.flat) return 0;
   const double ox = C.x0, oy = C.y0;
   // Face planes z = c0 + cx lx + cy ly in tile-local pixel coordinates; unused slots
   // are planes at +inf (front) / -inf (back), so that every pixel takes 3 and 3.
@@ -206,8 +224,7 @@ int draw_tet(TileCtx& C, const Vec3 p[4], const double s[4]) {
   if (nf == 0 || nb == 0) return 0;
   const int cls = (nf == 2 && nb == 2) ? 2 : 1;
   // The scalar's affine form S = S0 + gx lx + gy ly + gz Z.
-  const double d1 = s[1] - s[0], d2 = s[2] - s[0], d3 = s[3] - s[0];
-  const Vec3 g = (1.0 / det) * (d1 * c23 + d2 * c31 + d3 * c12);
+  const Vec3 g = scalar_gradient(basis, s);
   const double S0 = s[0] + g.x * (ox - p[0].x) + g.y * (oy - p[0].y) - g.z * p[0].z;
   // With an edge-on face the half-plane decides the pixels on its line, so the rows
   // and spans (interpolated, rounded otherwise) are one pixel wider.
@@ -306,13 +323,13 @@ void setup_tet(const Vec3 p[4], const double s[4], int width, int height, TetRec
   const int py0 = pixel_lo(ya, 0, height), py1 = pixel_hi(yb, 0, height);
   r.px0 = int16_t(px0), r.px1 = int16_t(px1), r.py0 = int16_t(py0), r.py1 = int16_t(py1);
   if (px0 > px1 || py0 > py1) return;
-  const Vec3 e1 = p[1] - p[0], e2 = p[2] - p[0], e3 = p[3] - p[0];
-  const Vec3 c23 = cross(e2, e3), c31 = cross(e3, e1), c12 = cross(e1, e2);
-  const double det = dot(e1, c23);
-  if (!(det * det > 1e-18 * dot(e1, e1) * dot(e2, e2) * dot(e3, e3))) return;  // flat
+  const TetBasis basis = tet_basis(p);
+  if (basis.flat) return;
+  const Vec3 &c23 = basis.c23, &c31 = basis.c31, &c12 = basis.c12;
+  const double det = basis.det;
   const double ox = px0 + 0.5, oy = py0 + 0.5, zref = 0.5 * (za + zb);
-  double c0[4], cx[4], cy[4];
-  bool front[4];
+  double c0[4] = {}, cx[4] = {}, cy[4] = {};  // set where not steep; read only then
+  bool front[4] = {};
   int nf = 0, nb = 0;  // front / back faces, not edge-on (as draw_tet counts them)
   bool steep = false;
   // Outward face normals from the edge cross products: the face opposite vertex k
@@ -341,8 +358,7 @@ void setup_tet(const Vec3 p[4], const double s[4], int width, int height, TetRec
     for (int k = 0; k < 4; ++k)
       if (front[k] == (pass == 0)) r.c0[q] = float(c0[k]), r.cx[q] = float(cx[k]), r.cy[q] = float(cy[k]), ++q;
   r.nf = uint8_t(nf);
-  const double d1 = s[1] - s[0], d2 = s[2] - s[0], d3 = s[3] - s[0];
-  const Vec3 g = (1.0 / det) * (d1 * c23 + d2 * c31 + d3 * c12);
+  const Vec3 g = scalar_gradient(basis, s);
   r.s0 = float(s[0] + g.x * (ox - p[0].x) + g.y * (oy - p[0].y) + g.z * (zref - p[0].z));
   r.sx = float(g.x), r.sy = float(g.y), r.sz = float(g.z);
   r.zref = float(zref);
