@@ -28,7 +28,7 @@ SUFFIX = ".ome.zarr"
 
 # How steps are stored. "lz4": Blosc LZ4, level 1, byte shuffle (~0.3 s/GB of one core): a
 # volume with background around its object shrinks (the simulated heart 15x), so the disk
-# (a durable 350-650 MB/s here) stops being the limit of ingest, and the shuffle lets noisy
+# (a durable 350-630 MB/s here) stops being the limit of ingest, and the shuffle lets noisy
 # 12-16 bit data shrink too. "lz4-noshuffle": the same without the shuffle, half the CPU where
 # the background is exact zeros. Noise does not shrink and costs ~1 s/GB for nothing: "auto"
 # compresses a sample of the series' first step both ways and takes the cheaper where it keeps
