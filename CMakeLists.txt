@@ -22,10 +22,10 @@ if(CUBE3_BUILD_PYTHON)
   target_link_libraries(_core PRIVATE cube3core)
   target_compile_options(_core PRIVATE ${CUBE3_WARNINGS})
 
-  # gRPC stubs, generated at build time from proto/ (never hand-edited).
+  # gRPC stubs, generated at build time from proto/ into the wire package cube3_wire (never hand-edited).
   file(GLOB_RECURSE CUBE3_PROTOS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/proto/*.proto)
   if(CUBE3_INPLACE)
-    set(CUBE3_PYGEN ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/python)
+    set(CUBE3_PYGEN ${CMAKE_CURRENT_SOURCE_DIR}/proto)
     set_target_properties(_core PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/python/cube3)
   else()
     set(CUBE3_PYGEN ${CMAKE_CURRENT_BINARY_DIR}/pygen)
@@ -33,19 +33,16 @@ if(CUBE3_BUILD_PYTHON)
   set(CUBE3_PROTO_STAMP ${CMAKE_CURRENT_BINARY_DIR}/protos.stamp)
   add_custom_command(
     OUTPUT ${CUBE3_PROTO_STAMP}
-    COMMAND ${CMAKE_COMMAND} -E make_directory ${CUBE3_PYGEN}/cube3/v1
-    COMMAND ${Python_EXECUTABLE} -m grpc_tools.protoc -I${CMAKE_CURRENT_SOURCE_DIR}/proto
-            --python_out=${CUBE3_PYGEN} --pyi_out=${CUBE3_PYGEN} --grpc_python_out=${CUBE3_PYGEN} ${CUBE3_PROTOS}
-    COMMAND ${CMAKE_COMMAND} -E touch ${CUBE3_PYGEN}/cube3/v1/__init__.py
+    COMMAND ${Python_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/gen_wire.py ${CMAKE_CURRENT_SOURCE_DIR}/proto ${CUBE3_PYGEN}
     COMMAND ${CMAKE_COMMAND} -E touch ${CUBE3_PROTO_STAMP}
-    DEPENDS ${CUBE3_PROTOS}
-    COMMENT "Generating gRPC code from proto/"
+    DEPENDS ${CUBE3_PROTOS} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/gen_wire.py
+    COMMENT "Generating the wire package's gRPC stubs from proto/"
     VERBATIM)
   add_custom_target(cube3_protos ALL DEPENDS ${CUBE3_PROTO_STAMP})
 
   if(NOT CUBE3_INPLACE)
     install(TARGETS _core LIBRARY DESTINATION cube3)
-    install(DIRECTORY ${CUBE3_PYGEN}/cube3/v1 DESTINATION cube3)
+    install(DIRECTORY ${CUBE3_PYGEN}/cube3_wire/v1 DESTINATION cube3_wire)
     install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/bench/ DESTINATION cube3_bench
             FILES_MATCHING PATTERN "*.py" PATTERN "__pycache__" EXCLUDE PATTERN "results" EXCLUDE)
   endif()

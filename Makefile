@@ -72,10 +72,10 @@ reliability: setup build ghz
 	cd tests && CUBE3_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) CUBE3_FUZZ_FILES=$(FUZZ_FILES) \
 	  CUBE3_FUZZ_REPORT=$(CURDIR)/bench/results/fuzz_rpc.json \
 	  $(PY) -m pytest -q -s -p no:cacheprovider test_fuzz_rpc.py test_fuzz_readers.py test_faults.py
-	$(PY) -m cube3.cli bench soak --duration $(SOAK_SECONDS) --out bench/results/soak.json
+	$(PY) -m cube3_app.cli bench soak --duration $(SOAK_SECONDS) --out bench/results/soak.json
 
 demo: setup build
-	$(PY) -m cube3_client.demo
+	$(PY) -m cube3_app.demo
 
 # Developer build: _core and the gRPC code in the source tree; run pytest with PYTHONPATH=build/devpath.
 dev: venv
@@ -86,10 +86,12 @@ dev: venv
 	ln -sfn $(CURDIR)/core_cpp/python/cube3 build/devpath/cube3
 	ln -sfn $(CURDIR)/server/cube3_server build/devpath/cube3_server
 	ln -sfn $(CURDIR)/client/cube3_client build/devpath/cube3_client
+	ln -sfn $(CURDIR)/proto/cube3_wire build/devpath/cube3_wire
+	ln -sfn $(CURDIR)/app/cube3_app build/devpath/cube3_app
 	ln -sfn $(CURDIR)/bench build/devpath/cube3_bench
 
 lint:
 	$(VENV_ABS)/bin/hadolint docker/Dockerfile
 
 clean:
-	rm -rf build core_cpp/python/cube3/_core*.so core_cpp/python/cube3/v1
+	rm -rf build core_cpp/python/cube3/_core*.so proto/cube3_wire/v1

@@ -36,7 +36,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 class Server:
     def __init__(self, record_dir: str, extra=()):
-        cmd = [sys.executable, "-m", "cube3.cli", "serve", "--port", "0", "--drain", "0", "--grace", "1",
+        cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--drain", "0", "--grace", "1",
                "--record-dir", record_dir, "--max-session-mb", "8192", *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         for line in self.proc.stdout:
@@ -71,7 +71,7 @@ def cpu_seconds(pid: int) -> float:
 async def ingest(address: str, n: int, steps: int, name: str, server_pid: int | None = None) -> dict:
     """Steps sent back to back; CPU seconds per GB of the server (server_pid) and of this
     client process: on a shared machine they say more than the wall-clock rate."""
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
     from cube3_client.simulate import Heart
 
     gen = Heart(n)
@@ -120,7 +120,7 @@ async def latency(address: str, dataset: str, bounds, size: int, updates: int, i
     frames seen so far, which arrive only when an update came too late) after the previous
     update. 'landed' counts the updates with no still frame of the previous view received."""
     import cube3
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
 
     cam = cube3.Camera.framing(bounds, azimuth=30, elevation=20)
     lat, render, encode, nbytes, sizes, still_render = [], [], [], [], [], []
@@ -168,7 +168,7 @@ async def latency(address: str, dataset: str, bounds, size: int, updates: int, i
 
 async def viewers(address: str, dataset: str, bounds, size: int, count: int, seconds: float) -> dict:
     import cube3
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
 
     async def one(k: int, counts: list, stop: float):
         cam = cube3.Camera.framing(bounds, azimuth=10 * k, elevation=20)
@@ -235,7 +235,7 @@ def write_render_protoset(path: Path) -> Path:
     Python's reflection service does not resolve: "Symbol not found: cube3.v1.RenderService.Render")."""
     from google.protobuf import descriptor_pb2
 
-    from cube3.v1 import render_pb2 as pb
+    from cube3_wire.v1 import render_pb2 as pb
 
     fds = descriptor_pb2.FileDescriptorSet()
     pb.DESCRIPTOR.CopyToProto(fds.file.add())
@@ -246,7 +246,7 @@ def write_render_protoset(path: Path) -> Path:
 def ghz_run(address: str, total: int, concurrency: int) -> dict:
     import grpc
 
-    from cube3.v1 import render_pb2 as pb, render_pb2_grpc
+    from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
 
     exe = find_ghz()
     if exe is None:
@@ -361,7 +361,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-") as rec:
         srv = Server(rec)
         try:
-            from cube3_client.client import Client
+            from cube3_client import Client
 
             owner = Client(srv.address, timeout=120)  # its session keeps the upload alive
             owner.upload_volume("vol256", data, scalar_range=(0, 65535))

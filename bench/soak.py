@@ -59,7 +59,7 @@ def rss_mib(pid: int) -> float:
 
 
 def start_server(record_dir: str) -> tuple[subprocess.Popen, str]:
-    cmd = [sys.executable, "-m", "cube3.cli", "serve", "--host", "127.0.0.1", "--port", "0", "--grace", "2",
+    cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--host", "127.0.0.1", "--port", "0", "--grace", "2",
            "--drain", "0", "--record-dir", record_dir, "--max-sessions", "1024"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 120
@@ -86,7 +86,7 @@ def camera(angle: float):
 
 async def session_worker(address, stats: Stats, stop: float, wid: int):
     import cube3
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
 
     cam = cube3.Camera.framing((0, 63, 0, 63, 0, 63), azimuth=wid * 17)
     n = 0
@@ -113,7 +113,7 @@ async def session_worker(address, stats: Stats, stop: float, wid: int):
 
 
 async def scanner(address, stats: Stats, stop: float, sid: int, rate: float, acked: dict):
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
 
     name = f"soak-series-{sid}"
     acked[name] = []
@@ -143,7 +143,7 @@ async def scanner(address, stats: Stats, stop: float, sid: int, rate: float, ack
 
 
 async def viewer(address, stats: Stats, stop: float, vid: int, dataset: str):
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
 
     async with AsyncClient(address, timeout=60, client_name=f"soak-v{vid}") as c:
         try:
@@ -167,7 +167,7 @@ async def viewer(address, stats: Stats, stop: float, vid: int, dataset: str):
 
 
 def run_ghz(address: str, seconds: float, concurrency: int, session: str) -> dict | None:
-    from cube3_client.convert import render_params
+    from cube3_wire.encode import render_params
     from google.protobuf import json_format
 
     from .service import find_ghz, write_render_protoset
@@ -176,7 +176,7 @@ def run_ghz(address: str, seconds: float, concurrency: int, session: str) -> dic
     if ghz is None:
         return None
     import cube3
-    from cube3.v1 import render_pb2 as pb
+    from cube3_wire.v1 import render_pb2 as pb
 
     req = pb.RenderRequest(session_id=session, dataset="shell", params=render_params(
         cube3.Camera.framing((0, 63, 0, 63, 0, 63)), 64, 64, mode="mip", encoding="png"))
@@ -201,7 +201,7 @@ def run_ghz(address: str, seconds: float, concurrency: int, session: str) -> dic
 
 
 async def soak(address: str, pid: int, args) -> dict:
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
 
     stats = Stats()
     acked: dict[str, list[int]] = {}
@@ -259,7 +259,7 @@ def main(argv=None) -> int:
             r = asyncio.run(soak(address, pid, args))
             ghz = None
             if args.ghz_seconds > 0:
-                from cube3_client.client import Client
+                from cube3_client import Client
 
                 with Client(address) as c:
                     ghz = run_ghz(address, args.ghz_seconds, args.ghz_concurrency, c.session_id)

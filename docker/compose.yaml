@@ -25,7 +25,7 @@ services:
         condition: service_healthy
   web:
     image: cube3:latest
-    entrypoint: ["python", "-m", "cube3_server.web"]
+    entrypoint: ["python", "-m", "cube3_app.web"]
     command: ["--server", "server:50051", "--host", "0.0.0.0", "--port", "8080", "--dataset", "live"]
     ports:
       - "127.0.0.1:8080:8080"

@@ -34,7 +34,7 @@ class ServerProcess:
     """`cube3 serve --port 0` in a subprocess; the port is read from its first line."""
 
     def __init__(self, *extra: str):
-        cmd = [sys.executable, "-m", "cube3.cli", "serve", "--port", "0", "--grace", "2", "--drain", "0", *extra]
+        cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--grace", "2", "--drain", "0", *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         deadline = time.monotonic() + 60

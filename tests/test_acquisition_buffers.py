@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import cube3
-from cube3_client.client import Client
+from cube3_client import Client
 from cube3_server.recorder import Recorder, recording_path
 from conftest import ServerProcess
 
@@ -78,8 +78,8 @@ def test_a_slab_with_a_wrong_checksum_fails_the_stream_and_nothing_of_its_step_s
     copied into is never shown nor recorded."""
     import google_crc32c
     import grpc
-    from cube3.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc
-    from cube3_client.convert import DTYPE_ENUM
+    from cube3_wire.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc
+    from cube3_wire.names import DTYPE_ENUM
 
     srv = ServerProcess("--record-dir", str(tmp_path / "rec"))
     r = np.random.default_rng()

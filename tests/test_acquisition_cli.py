@@ -9,7 +9,7 @@ from conftest import ServerProcess
 
 
 def cube3(*args, timeout=120):
-    return subprocess.Popen([sys.executable, "-m", "cube3.cli", *args], stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "cube3_app.cli", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
@@ -64,7 +64,7 @@ def test_scan_replays_a_folder_of_vtk_images_and_view_writes_exr(srv, tmp_path):
 
 def test_render_one_frame_from_the_server(srv, tmp_path):
     out = tmp_path / "shell.png"
-    r = subprocess.run([sys.executable, "-m", "cube3.cli", "render", "--server", srv.address, "shell", "-o", str(out),
+    r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", "--server", srv.address, "shell", "-o", str(out),
                         "--size", "40x30", "--mode", "mip", "--azimuth", "20"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -72,13 +72,13 @@ def test_render_one_frame_from_the_server(srv, tmp_path):
 
     img = read_image(out)
     assert img.shape[:2] == (30, 40) and img.max() > 0.5
-    r = subprocess.run([sys.executable, "-m", "cube3.cli", "render", "--server", srv.address, "no-such", "-o",
+    r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", "--server", srv.address, "no-such", "-o",
                         str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 3 and "NOT_FOUND" in r.stderr
 
 
 def test_scan_to_a_dead_server_is_a_clear_error():
-    r = subprocess.run([sys.executable, "-m", "cube3.cli", "scan", "--server", "127.0.0.1:1", "--dataset", "x",
+    r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "scan", "--server", "127.0.0.1:1", "--dataset", "x",
                         "--simulate", "heart", "--size", "8", "--steps", "1", "--connect-timeout", "2"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 3 and "did not answer" in r.stderr and "Traceback" not in r.stderr, r.stderr
@@ -91,7 +91,7 @@ def test_sigkill_of_the_scanner_process_mid_stream_keeps_only_whole_steps(srv):
     import time
 
     import cube3_client.simulate as sim
-    from cube3_client.client import Client
+    from cube3_client import Client
 
     scan = cube3("scan", "--server", srv.address, "--dataset", "killed", "--simulate", "blobs", "--size", "48",
                  "--steps", "100000", "--rate", "0", "--slabs", "6", "--quiet")

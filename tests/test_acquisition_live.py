@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import cube3
-from cube3.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc
-from cube3_client.client import AsyncClient, Client
+from cube3_wire.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc
+from cube3_client import AsyncClient, Client
 from conftest import ServerProcess
 
 N = 32

@@ -11,7 +11,7 @@ from io_common import NX, NY, NZ, blob
 
 
 def cube3(*args, timeout=180):
-    return subprocess.run([sys.executable, "-m", "cube3.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "cube3_app.cli", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout)
 
 

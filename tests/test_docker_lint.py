@@ -23,4 +23,4 @@ def test_compose_names_the_three_services():
 
 def test_compose_serves_the_browser_viewer():
     text = (REPO / "docker" / "compose.yaml").read_text()
-    assert "web:" in text and '"cube3_server.web"' in text and '"127.0.0.1:8080:8080"' in text
+    assert "web:" in text and '"cube3_app.web"' in text and '"127.0.0.1:8080:8080"' in text

@@ -28,9 +28,9 @@ import grpc
 import numpy as np
 import pytest
 
-from cube3.v1 import render_pb2 as pb, render_pb2_grpc
+from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
 from cube3_bench.soak import rss_mib
-from cube3_client.client import AsyncClient, Client
+from cube3_client import AsyncClient, Client
 from conftest import ServerProcess
 from test_acquisition_live import N, TF, check_frame, side_camera, step_volume, value
 
@@ -57,7 +57,7 @@ def check_recording(address: str, dataset: str, acked: list[int]) -> list[int]:
 SCANNER = textwrap.dedent("""
     import asyncio, os, signal, sys
     import numpy as np
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
     N = %d
     async def main(address, dataset, start, steps):
         async with AsyncClient(address) as c:
@@ -226,7 +226,7 @@ def test_stalled_viewers_keep_server_memory_bounded(tmp_path):
 KILLED_UPLOADER = textwrap.dedent("""
     import os, signal, sys
     import google_crc32c, grpc
-    from cube3.v1 import render_pb2 as pb, render_pb2_grpc
+    from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
     ch = grpc.insecure_channel(sys.argv[1])
     stub = render_pb2_grpc.RenderServiceStub(ch)
     sid = stub.OpenSession(pb.OpenSessionRequest(client_name="dies"), timeout=60).session_id

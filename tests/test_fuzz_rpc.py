@@ -35,7 +35,7 @@ import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from cube3.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
+from cube3_wire.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
 from conftest import ServerProcess
 from fuzz_proto import HINTS, messages, mutations, requests
 

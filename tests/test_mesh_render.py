@@ -107,7 +107,7 @@ def test_cube3_render_a_vtu_file(tmp_path):
     path = tmp_path / "mesh.vtu"
     mc.delaunay(rng, 200).save(path)
     out = tmp_path / "mesh.png"
-    r = subprocess.run([sys.executable, "-m", "cube3.cli", "render", str(path), "-o", str(out), "--size", "64x48"],
+    r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", str(path), "-o", str(out), "--size", "64x48"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     img = read_image(out)

@@ -113,7 +113,7 @@ def test_cli_render_mpi_gives_the_same_picture(tmp_path):
     imgs = {}
     for ranks in (0, 4):
         out = tmp_path / f"o{ranks}.exr"
-        r = subprocess.run([sys.executable, "-m", "cube3.cli", "render", str(raw), "--dims", f"{n}x{n}x{n}",
+        r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", str(raw), "--dims", f"{n}x{n}x{n}",
                             "--dtype", "uint16", "-o", str(out), "--size", "64x48", "--azimuth", "30",
                             "--elevation", "20", "--shading", "--mpi", str(ranks)],
                            capture_output=True, text=True, timeout=300)

@@ -7,7 +7,7 @@ import pytest
 
 import cube3
 from cube3.parallel.mpi_render import device_renderer, render_local
-from cube3_client.client import AsyncClient, Client
+from cube3_client import AsyncClient, Client
 from conftest import ServerProcess
 from test_acquisition_live import N, check_frame, scan, side_camera, view_until
 

@@ -24,7 +24,7 @@ def tour_commands() -> list[str]:
 
 
 def test_every_tour_command_parses():
-    from cube3.cli import build_parser
+    from cube3_app.cli import build_parser
 
     cmds = tour_commands()
     assert {c.split()[1] for c in cmds} >= {"render", "serve", "view", "scan"}, cmds
@@ -41,7 +41,7 @@ def test_the_picture_command_runs(tmp_path):
     argv = [a.replace("$FROG", examples.frogtissuesfile) for a in shlex.split(cmd)[1:]]
     argv = [str(tmp_path / "frog.png") if a == "frog.png" else a for a in argv]
     argv[argv.index("--size") + 1] = "70x45"  # the picture's command, at a test's size
-    r = subprocess.run([sys.executable, "-m", "cube3.cli", *argv], capture_output=True, text=True, timeout=300,
+    r = subprocess.run([sys.executable, "-m", "cube3_app.cli", *argv], capture_output=True, text=True, timeout=300,
                        cwd=REPO)
     assert r.returncode == 0, r.stderr
     assert re.search(r"wrote .*frog\.png \(1 frame, 70x45, composite, preset labels", r.stdout), r.stdout

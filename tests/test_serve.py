@@ -6,7 +6,7 @@ import grpc
 import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
-from cube3.v1 import render_pb2, render_pb2_grpc
+from cube3_wire.v1 import render_pb2, render_pb2_grpc
 from conftest import ServerProcess
 
 
@@ -60,6 +60,6 @@ def test_bad_port_is_a_clear_error():
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "cube3.cli", "serve", "--port", "70000"], capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "serve", "--port", "70000"], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and "--port 70000" in r.stderr

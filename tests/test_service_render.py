@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import cube3
-from cube3.v1 import render_pb2 as pb, render_pb2_grpc
-from cube3_client.client import Client
-from cube3_client.convert import render_params
+from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
+from cube3_client import Client
+from cube3_wire.encode import render_params
 from conftest import ServerProcess, find_tool
 
 GRPCURL = find_tool("grpcurl")

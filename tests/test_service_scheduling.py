@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from cube3_server import rendering as R
-from cube3_server.params import View
+from cube3_wire.decode import View
 
 
 class FakeClock:

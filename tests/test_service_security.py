@@ -7,7 +7,7 @@ import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 import cube3
-from cube3_client.client import Client
+from cube3_client import Client
 from conftest import ServerProcess
 
 

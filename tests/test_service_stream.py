@@ -5,7 +5,7 @@ import grpc
 import pytest
 
 import cube3
-from cube3_client.client import AsyncClient
+from cube3_client import AsyncClient
 
 BOUNDS = (0, 63, 0, 63, 0, 63)
 

@@ -1,6 +1,6 @@
 """The Acquire slab fast paths against protobuf: the client's one-copy encoder
-(cube3_client.client.encode_slab_request) and the server's in-place parser
-(cube3_server.wire.parse_slab_request), on fresh random messages and random corruptions."""
+(cube3_wire.slab.encode_slab_request) and the server's in-place parser
+(cube3_wire.slab.parse_slab_request), on fresh random messages and random corruptions."""
 from __future__ import annotations
 
 import os
@@ -9,9 +9,9 @@ import random
 import google_crc32c
 import pytest
 
-from cube3.v1 import acquisition_pb2 as apb
-from cube3_client.client import encode_slab_request
-from cube3_server.wire import parse_slab_request
+from cube3_wire.v1 import acquisition_pb2 as apb
+from cube3_wire.slab import encode_slab_request
+from cube3_wire.slab import parse_slab_request
 
 STEPS = [0, 1, 127, 128, 300, 2**40, -1, -2**63, 2**63 - 1]
 U32 = [0, 1, 127, 128, 2**31, 2**32 - 1]

@@ -145,7 +145,7 @@ def test_cli_render_through_the_sim_engine(tmp_path):
     imgs = {}
     for engine in ("sim", "fast"):
         out = tmp_path / f"{engine}.png"
-        r = subprocess.run([sys.executable, "-m", "cube3.cli", "render", str(src), "-o", str(out), "--engine", engine,
+        r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", str(src), "-o", str(out), "--engine", engine,
                             "--size", "48x40", "--azimuth", "30", "--elevation", "20"], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         imgs[engine] = np.asarray(read_image(out), np.float64)

@@ -35,7 +35,7 @@ def step_volume(t: int) -> np.ndarray:
 
 def push_steps(address: str, steps) -> None:
     """The scanner: one Acquire call that sends the given time steps and waits for their acks."""
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
 
     async def run():
         async with AsyncClient(address, client_name="test scanner") as c:
@@ -65,7 +65,7 @@ def stream_frames_runs(address: str) -> str | None:
     import grpc
 
     import cube3
-    from cube3_client.client import AsyncClient
+    from cube3_client import AsyncClient
 
     async def probe():
         async with AsyncClient(address, client_name="probe") as c:
@@ -140,7 +140,7 @@ STILL = "window.cube3.lastFrame.interactive === false"
 
 def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
     web_server = streaming_server
-    from cube3_client.client import Client
+    from cube3_client import Client
 
     with Client(web_server.address, client_name="test uploader") as c:  # the dataset lives with this session
         c.upload_volume("ball", step_volume(0), scalar_range=(0, 1200))
@@ -221,31 +221,35 @@ def test_browser_shows_the_step_the_scanner_pushes(streaming_server, tmp_path):
 
 
 def test_bridge_checks_what_a_page_sends():
-    from cube3.v1 import render_pb2 as pb
-    from cube3_server.web.bridge import View, camera_for, look_for
+    from cube3_wire.v1 import render_pb2 as pb
+    from cube3_app.web.bridge import View, camera_for, look_for
 
     v = View()
     assert v.update({"azimuth": 10, "elevation": 120, "zoom": 1e9}) == {"azimuth", "elevation", "zoom"}
     assert v.elevation == 89.0 and v.zoom == 50.0  # clamped: view_up never parallel, zoom bounded
     for bad, text in (({"mode": "nope"}, "mode = 'nope'"), ({"azimuth": "x"}, "azimuth = 'x'"),
-                      ({"zoom": float("nan")}, "zoom = nan"), ({"preset": "hot"}, "preset = 'hot'")):
+                      ({"zoom": float("nan")}, "zoom = nan"), ({"preset": "nope"}, "preset = 'nope'")):
         with pytest.raises(ValueError, match=re.escape(text)):
             View().update(bad)
     info = pb.DatasetInfo(name="d", dims=[10, 20, 30], spacing=[1, 1, 2], origin=[0, 0, 0], scalar_min=0,
                           scalar_max=29)
     cam = camera_for(info, View())
     assert np.allclose(cam.focal_point, (4.5, 9.5, 29.0))
-    for preset in ("mr-brain", "ct-bone", "mip-grey", "labels"):
+    from cube3 import presets
+
+    for preset in ("mr-brain", "ct-bone", "mip-grey", "labels", "hot"):
         look = look_for(info, View(preset=preset))
-        assert look["transfer_function"].table2d is None  # the wire carries 1D functions
+        # the preset goes by name: the server resolves it against the dataset, as cube3 render does
+        assert look["transfer_function"] == presets.PresetRef(preset)
+        assert look["shading"] == presets.get(preset).shading
 
 
 def test_standalone_viewer_beside_a_server(server):
-    """python -m cube3_server.web --server HOST:PORT (the compose 'web' service) serves the page."""
+    """python -m cube3_app.web --server HOST:PORT (the compose 'web' service) serves the page."""
     import subprocess
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-m", "cube3_server.web", "--server", server.address, "--port", "0"],
+    proc = subprocess.Popen([sys.executable, "-m", "cube3_app.web", "--server", server.address, "--port", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         line = proc.stdout.readline()

@@ -20,11 +20,12 @@ import time
 
 import numpy as np
 
-from cube3._core import copy_crc32c
-from cube3.v1 import acquisition_pb2 as apb
+from cube3.checksum import copy_crc32c
+from cube3_wire.v1 import acquisition_pb2 as apb
 
-from . import params as P
+from cube3_wire import decode as P
 from .datasets import Dataset
+from .edge import first_message
 from .errors import FailedPrecondition, InvalidArgument
 from .recorder import Recorder, aligned_empty, choose_compression, find_recordings, recording_path
 
@@ -56,7 +57,7 @@ class Ingest:
         self._free: list[np.ndarray] = []  # step buffers to reuse (receive takes, store gives back)
 
     async def run(self):
-        it, start = await P.first_message(self._requests, "msg", "start", "Acquire")
+        it, start = await first_message(self._requests, "msg", "start", "Acquire")
         self._configure(start)
         self.ds = self.host.datasets.find(self.name)
         if self.ds is not None:

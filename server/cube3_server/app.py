@@ -10,7 +10,7 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from cube3.v1 import acquisition_pb2, acquisition_pb2_grpc, render_pb2, render_pb2_grpc
+from cube3_wire.v1 import acquisition_pb2, acquisition_pb2_grpc, render_pb2, render_pb2_grpc
 
 from .auth import BearerTokenInterceptor
 from .config import SERVER_KEEPALIVE_OPTIONS, ServerConfig
@@ -90,27 +90,22 @@ def create_server(address: str = "127.0.0.1:50051", config: ServerConfig | None 
 
 
 async def serve(host: str = "127.0.0.1", port: int = 50051, grace: float = 5.0, drain: float = 1.0,
-                config: ServerConfig | None = None, web: tuple[str, int] | None = None) -> None:
-    """Run until SIGINT/SIGTERM, then stop gracefully. web=(host, port) also serves the
-    browser viewer (cube3_server.web), bridged to this server."""
+                config: ServerConfig | None = None, companions=()) -> None:
+    """Run until SIGINT/SIGTERM, then stop gracefully. companions: async callables
+    start(grpc_address) -> stop coroutine function, started once the server listens and
+    stopped before it (the `cube3 serve --web` command passes the browser viewer's)."""
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
     srv = create_server(f"{host}:{port}", config)
     await srv.start()
-    web_runner = None
-    if web is not None:
-        from .web import start_web_viewer
-
-        local = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
-        web_runner, web_port = await start_web_viewer(f"{local}:{srv.port}", web[0], web[1],
-                                                      (config.token if config else None))
-        print(f"cube3 web viewer on http://{web[0]}:{web_port}/", flush=True)
+    local = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
+    stoppers = [await start(f"{local}:{srv.port}") for start in companions]
     print(f"cube3 server listening on {host}:{srv.port}", flush=True)
     await stop.wait()
-    if web_runner is not None:
-        await web_runner.cleanup()
+    for stop_companion in reversed(stoppers):
+        await stop_companion()
     log.info("shutting down: NOT_SERVING, %.1f s drain, %.1f s grace", drain, grace)
     print("cube3 server shutting down", flush=True)
     await srv.stop(grace, drain)

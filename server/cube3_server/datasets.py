@@ -16,9 +16,10 @@ import google_crc32c
 import numpy as np
 
 import cube3
-from cube3.v1 import render_pb2 as pb
+from cube3_wire.v1 import render_pb2 as pb
 
-from . import params as P
+from cube3_wire import decode as P
+from cube3_wire.names import DTYPE_ENUM
 from .errors import AlreadyExists, FailedPrecondition, InvalidArgument, NotFound, PermissionDenied, ResourceExhausted
 
 
@@ -109,7 +110,7 @@ class Dataset:
         nz, ny, nx = self.volume.shape
         lo, hi = self.volume.scalar_range
         steps = self.recorder.steps() if self.recorder is not None else []
-        return pb.DatasetInfo(name=self.name, dims=[nx, ny, nz], dtype=P.DTYPE_ENUM[self.volume.dtype],
+        return pb.DatasetInfo(name=self.name, dims=[nx, ny, nz], dtype=DTYPE_ENUM[self.volume.dtype],
                               spacing=list(self.volume.spacing), origin=list(self.volume.origin),
                               scalar_min=lo, scalar_max=hi, time_series=self.time_series,
                               recorded_steps=steps, live_step=self.live_step)

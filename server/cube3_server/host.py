@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 
 import cube3
-from cube3.v1 import render_pb2 as pb
+from cube3_wire.v1 import render_pb2 as pb
 
-from . import params as P
+from cube3_wire import decode as P
 from .config import ServerConfig
 from .datasets import (Dataset, DatasetRegistry, MeshDataset, MeshUpload, Upload, builtin_shell, confine,
                        grid_from_arrays, scalar_range_of)

@@ -22,11 +22,13 @@ import cube3
 from cube3.parallel.group import MPIVolume
 import numpy as np
 
-from .encoders import encode
-from cube3.v1 import render_pb2 as pb
+from cube3.frame_codec import encode
+from cube3_wire.v1 import render_pb2 as pb
 
 from .errors import InvalidArgument
-from .params import FORMAT_ENUM, View
+from .looks import PresetResolver
+from cube3_wire.decode import View
+from cube3_wire.names import FORMAT_ENUM
 
 # Samples along one ray across the volume's diagonal: a bound on the cost of one frame, so
 # that a tiny sample_distance (1e-9) cannot hold a render worker for hours. 65536 samples
@@ -204,6 +206,7 @@ class Renderer:
         self.engine = engine
         self._threads = max(1, (os.cpu_count() or 1) // self.workers)
         self._local = threading.local()
+        self.presets = PresetResolver()
         # One interactive lane: a steering frame need not wait for a still frame being rendered.
         self._pool = PriorityPool(self.workers, "cube3-render", lanes=1)
         self.loader = cube3.Device(engine=engine, threads=1)  # makes volumes; never renders
@@ -228,18 +231,18 @@ class Renderer:
         the MPI group render to the end first (the frame is dropped all the same)."""
         dev = self._device()
         t0 = time.perf_counter()
+        kwargs = self.presets.kwargs(target, view.kwargs)
         if isinstance(target, cube3.Volume):
-            tf = view.kwargs.get("transfer_function")
+            tf = kwargs.get("transfer_function")
             if cancel is not None and self.engine == "fast" and getattr(tf, "table2d", None) is None:
                 self._pool.mark_cancellable(cancel)
-            img = dev.render(target, view.camera, view.width, view.height, cancel=cancel, **view.kwargs)
+            img = dev.render(target, view.camera, view.width, view.height, cancel=cancel, **kwargs)
             version = int(dev.stats().get("volume_version", target.version))
         elif isinstance(target, MPIVolume):
-            img, version = self.group.render_with_version(target, view.camera, view.width, view.height,
-                                                          **view.kwargs)
+            img, version = self.group.render_with_version(target, view.camera, view.width, view.height, **kwargs)
         else:
             img = dev.render_mesh(target, view.camera, view.width, view.height,
-                                  transfer_function=view.kwargs["transfer_function"])
+                                  transfer_function=kwargs["transfer_function"])
             version = 0
         t1 = time.perf_counter()
         if cancel is not None and cancel.cancelled:

@@ -12,9 +12,10 @@ import logging
 
 import grpc
 
-from cube3.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
+from cube3_wire.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
 
-from . import params as P
+from cube3_wire import decode as P
+from .edge import first_message
 from .errors import InvalidArgument, status_of
 
 log = logging.getLogger("cube3.rpc")
@@ -97,13 +98,13 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
 
     @adapt
     async def UploadVolume(self, request_iterator, context):
-        it, header = await P.first_message(request_iterator, "part", "header", "UploadVolume")
+        it, header = await first_message(request_iterator, "part", "header", "UploadVolume")
         ds = await self.host.upload(header, _chunks(it, "UploadVolume"))
         return ds.info()
 
     @adapt
     async def UploadMesh(self, request_iterator, context):
-        it, header = await P.first_message(request_iterator, "part", "header", "UploadMesh")
+        it, header = await first_message(request_iterator, "part", "header", "UploadMesh")
         return (await self.host.upload_mesh(header, _chunks(it, "UploadMesh"))).info()
 
     @adapt

@@ -16,10 +16,11 @@ import math
 import time
 
 import cube3
-from cube3.v1 import render_pb2 as pb
+from cube3_wire.v1 import render_pb2 as pb
 
-from . import params as P
+from cube3_wire import decode as P
 from . import rendering as R
+from .edge import first_message
 from .errors import InvalidArgument, NotFound
 
 
@@ -38,7 +39,7 @@ class FrameStream:
         self._time: tuple = ("live",)
 
     async def run(self):
-        it, start = await P.first_message(self._requests, "msg", "start", "StreamFrames")
+        it, start = await first_message(self._requests, "msg", "start", "StreamFrames")
         session = self.host.session(start.session_id)
         self.view = P.view(start.params, self.host.limits.max_image_side, "start.params")
         ia = start.interaction

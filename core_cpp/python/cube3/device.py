@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -10,11 +9,11 @@ import numpy as np
 from . import _core
 from . import _validate as V
 from .camera import Camera
+from .shading import Shading
 from .transfer_function import TransferFunction
+from .vocabulary import ENGINES, MODES
 
-MODES = ("composite", "mip", "minip", "xray", "depth_cue", "first_opaque")
 GRADIENTS = {"6": _core.Gradient.n6, "10": _core.Gradient.n10, "26": _core.Gradient.n26}
-ENGINES = ("fast", "sim")
 DTYPES = (np.uint8, np.uint16, np.float32)
 
 # Render cancellation: CancelToken().cancel() is thread-safe and the device reads the flag
@@ -22,19 +21,6 @@ DTYPES = (np.uint8, np.uint16, np.float32)
 CancelToken = _core.CancelToken
 RenderCancelled = _core.RenderCancelled
 
-
-@dataclass(frozen=True)
-class Shading:
-    """Phong coefficients (VTK's defaults); the light is a headlight at the camera."""
-
-    ambient: float = 0.1
-    diffuse: float = 0.7
-    specular: float = 0.2
-    specular_power: float = 10.0
-
-    def __post_init__(self):
-        for name in ("ambient", "diffuse", "specular", "specular_power"):
-            V.finite_number(f"shading.{name}", getattr(self, name), lo=0)
 
 
 def check_volume_array(data, name: str = "data") -> np.ndarray:

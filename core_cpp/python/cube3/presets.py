@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
 
 from .transfer_function import TransferFunction
+from .vocabulary import default_preset
 
 # 20 distinguishable colours (Tableau 20 order), cycled for more labels.
 PALETTE = np.array([
@@ -90,6 +91,20 @@ def ct_skin(data):
 def mr_brain(data):
     return _relative([(0, 0, 0, 0), (0.3, 0.55, 0.25, 0.15), (0.6, 0.9, 0.6, 0.45), (1, 1, 0.95, 0.9)],
                      [(0, 0), (0.2, 0), (0.5, 0.08), (1, 0.4)], data)
+
+
+def grey(data):
+    # An opaque linear grey over the volume's own scalar range (range None: resolved by the device).
+    return TransferFunction.grey_ramp()
+
+
+def ramp(data):
+    return TransferFunction(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 0), (1, 0.5)])
+
+
+def hot(data):
+    return TransferFunction(color=[(0, 0, 0, 0), (0.4, 0.9, 0.1, 0), (0.8, 1, 0.9, 0), (1, 1, 1, 1)],
+                            opacity=[(0, 0), (1, 0.6)])
 
 
 def mip_grey(data):
@@ -217,7 +232,27 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("mip-grey", "maximum intensity projection, linear grey over the data range", "mip", False, mip_grey),
     Preset("labels", "label volume: one colour per label, label 0 clear (colour segmentation)", "composite",
            True, labels),
+    Preset("grey", "linear grey, opaque, over the volume's scalar range", "composite", False, grey),
+    Preset("ramp", "linear grey, opacity rising to 0.5 over the volume's scalar range", "composite", False, ramp),
+    Preset("hot", "black-red-yellow-white heat colours over the volume's scalar range", "composite", False, hot),
 )}
+
+# The transfer function a wire request with neither a preset nor points gets.
+DEFAULT_WIRE_FUNCTION = grey(None)
+
+
+@dataclass(frozen=True)
+class PresetRef:
+    """A preset named by a remote client: resolved against the data it is drawn on (the
+    dataset's current step, on the server) exactly as the embedded renderer resolves it
+    against a file. range, if given, replaces the preset's own range (--range)."""
+
+    name: str
+    range: tuple | None = None
+
+    def resolve(self, data: np.ndarray, spacing=(1.0, 1.0, 1.0)) -> TransferFunction:
+        tf, _, _ = get(self.name).apply(data, spacing=spacing)
+        return tf if self.range is None else replace(tf, range=tuple(self.range))
 
 
 def get(name: str) -> Preset:
@@ -232,7 +267,7 @@ def default_for(data: np.ndarray, is_labels: bool = False, mode: str | None = No
     mr-brain, a composite relative to the data's own range (works on any scale)."""
     if is_labels:
         return PRESETS["labels"]
-    return PRESETS["mip-grey"] if mode in ("mip", "minip", "xray") else PRESETS["mr-brain"]
+    return PRESETS[default_preset(mode or "")]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -13,10 +13,12 @@ from pathlib import Path
 import grpc
 from aiohttp import WSMsgType, web
 
+from cube3 import presets, vocabulary
+
 log = logging.getLogger("cube3.web")
 STATIC = Path(__file__).resolve().parent / "static"
-MODES = ("composite", "mip", "minip", "xray", "depth_cue", "first_opaque")
-WEB_PRESETS = ("mr-brain", "ct-bone", "ct-skin", "mip-grey", "labels")
+MODES = vocabulary.MODES
+WEB_PRESETS = tuple(presets.PRESETS)
 MAX_SIDE = 2048
 
 
@@ -66,27 +68,17 @@ def dataset_bounds(info) -> tuple[float, ...]:
 
 
 def camera_for(info, view: View):
-    from cube3.commands.render import orbit_camera
+    from ..commands.render import orbit_camera
 
     return orbit_camera(dataset_bounds(info), view.azimuth, view.elevation, view.zoom)
 
 
 def look_for(info, view: View) -> dict:
-    """Render keyword arguments (mode, transfer function, shading) of the page's preset over the
-    dataset's scalar range (the wire carries 1D transfer functions: labels use narrow steps)."""
-    import numpy as np
-
-    from cube3 import presets
-
-    lo, hi = float(info.scalar_min), float(info.scalar_max)
-    if not hi > lo:
-        hi = lo + 1.0
-    if view.preset == "labels":
-        lo_i, hi_i = math.floor(lo), math.ceil(hi)
-        tf, shading = presets.label_steps(np.arange(lo_i, min(hi_i, lo_i + 255) + 1)), True
-    else:
-        tf, _, shading = presets.get(view.preset).apply(np.linspace(lo, hi, 201, dtype=np.float32))
-    return {"mode": view.mode, "transfer_function": tf, "shading": shading}
+    """Render keyword arguments of the page's mode and preset: the preset goes by name, and the
+    server resolves it against the dataset exactly as `cube3 render` resolves it against a file
+    (its range, percentiles, label values; a label volume gets the 2D label table)."""
+    return {"mode": view.mode, "transfer_function": presets.PresetRef(view.preset),
+            "shading": presets.get(view.preset).shading}
 
 
 def info_message(info) -> dict:
@@ -99,7 +91,7 @@ class Bridge:
     """One page: its session, its StreamFrames call, the pump of frames to the socket."""
 
     def __init__(self, viewer: "WebViewer", ws: web.WebSocketResponse, dataset: str):
-        from cube3_client.client import AsyncClient
+        from cube3_client import AsyncClient
 
         self.ws = ws
         self.dataset = dataset

@@ -27,6 +27,9 @@ def _connection_args(p) -> None:
 
 
 def register(sub) -> None:
+    from cube3 import vocabulary as voc
+    from cube3.presets import PRESETS
+
     p = sub.add_parser("scan", help="simulated acquisition device feeding time steps",
                        description="Stream time steps of a 4D dataset to a server, like a scanner; prints the "
                                    "achieved volumes/s and MB/s.",
@@ -40,7 +43,7 @@ def register(sub) -> None:
     p.add_argument("--steps", type=int, default=None, help="steps to send (default 20; files: all their steps)")
     p.add_argument("--rate", type=float, default=5.0, help="steps per second (0: as fast as the server takes them)")
     p.add_argument("--slabs", type=int, default=1, help="send each step as K slabs of cross-sections")
-    p.add_argument("--policy", choices=["drop_oldest", "block"], default="drop_oldest",
+    p.add_argument("--policy", choices=voc.BACK_PRESSURE, default=voc.DEFAULT_BACK_PRESSURE,
                    help="back-pressure when viewers fall behind (default drop_oldest)")
     p.add_argument("--quiet", action="store_true", help="no line per acknowledged step")
     p.set_defaults(run=run_scan)
@@ -54,12 +57,13 @@ def register(sub) -> None:
     v.add_argument("--frames", type=int, default=30, help="frames to receive (default 30)")
     v.add_argument("--output", default=None, help="folder for the frames (frame_000001.png, ...)")
     v.add_argument("--format", choices=["png", "exr"], default="png", help="files written to --output")
-    v.add_argument("--encoding", choices=["png", "jpeg", "rgba8", "exr_float", "exr_half"], default=None,
+    v.add_argument("--encoding", choices=voc.ENCODINGS, default=None,
                    help="wire encoding (default: png, or exr_half for --format exr)")
     v.add_argument("--size", default="512x512", help="WIDTHxHEIGHT")
-    v.add_argument("--mode", default="composite",
-                   choices=["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"])
-    v.add_argument("--preset", default="ramp", choices=["grey", "ramp", "hot"], help="transfer function preset")
+    v.add_argument("--mode", default=voc.DEFAULT_MODE, choices=voc.MODES, help="VCU operation (default composite)")
+    v.add_argument("--preset", default=None, choices=sorted(PRESETS),
+                   help="transfer function preset, resolved by the server against the dataset (default: "
+                        "mip-grey for --mode mip/minip/xray, else mr-brain, as cube3 render)")
     v.add_argument("--orbit", type=float, default=0.0, help="degrees of azimuth to turn after each frame")
     v.add_argument("--replay", action="store_true", help="play the recorded steps from the first")
     v.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the dataset (default 60)")
@@ -89,7 +93,7 @@ def rpc_errors(fn):
 
 
 def connect(args):
-    from .client import Client
+    from cube3_client import Client
 
     ca_path = getattr(args, "tls_ca", None)
     ca = open(ca_path, "rb").read() if ca_path else None
@@ -102,7 +106,7 @@ def scan_source(args):
     import numpy as np
 
     if args.simulate:
-        from .simulate import VMAX, series
+        from cube3_client.simulate import VMAX, series
 
         gen = series(args.simulate, args.size)
         n = args.size
@@ -172,21 +176,18 @@ def _poll(acq):
     return acq.next_ack(5)
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise ValueError(f"--size {text!r} must be WIDTHxHEIGHT, e.g. 512x512") from None
-    return w, h
-
-
 @rpc_errors
 def run_view(args) -> int:
     import numpy as np
 
     import cube3
+    from cube3 import presets, vocabulary as voc
 
-    width, height = parse_size(args.size)
+    from .render import parse_size
+
+    width, height = parse_size(args.size, limit=voc.MAX_WIRE_IMAGE_SIDE, where="a server's frame")
+    preset_name = args.preset or voc.default_preset(args.mode)
+    preset = presets.get(preset_name)
     if args.frames < 1:
         raise ValueError(f"--frames {args.frames} must be >= 1")
     encoding = args.encoding or ("exr_half" if args.format == "exr" else "png")
@@ -204,7 +205,8 @@ def run_view(args) -> int:
         pending = {}  # generation -> time the camera was sent
         latencies = []
         t_end = time.monotonic() + args.timeout
-        with c.stream(args.dataset, cam, width, height, mode=args.mode, transfer_function=args.preset,
+        with c.stream(args.dataset, cam, width, height, mode=args.mode, transfer_function=presets.PresetRef(preset_name),
+                      shading=preset.shading,
                       encoding=encoding, wait=args.wait) as s:
             if args.replay:
                 s.play(0, steps_per_second=10)
@@ -243,36 +245,81 @@ def run_view(args) -> int:
     return 0
 
 
+# Options of `cube3 render` that need the file or the embedded device: with --server they are
+# refused, each with the reason, instead of being ignored.
+REMOTE_REFUSED = {
+    "mpi": "--mpi renders a file on local MPI ranks; a server has its own render group (cube3 serve --mpi N)",
+    "label_colors": "--label-colors: label colours do not travel over the wire; the server's labels preset uses "
+                    "its palette",
+    "colorbar": "--colorbar needs the transfer function the server resolves from its data, which the frame "
+                "does not carry",
+    "orbit": "--orbit with --server: stream the orbit with `cube3 view --orbit` instead",
+    "dims": "--dims/--dtype describe a raw file; with --server INPUT is a dataset name",
+    "spacing": "--spacing/--origin change a file's geometry; with --server INPUT is a dataset on the server",
+    "origin": "--spacing/--origin change a file's geometry; with --server INPUT is a dataset on the server",
+    "scalars": "--scalars picks an array of a file; with --server INPUT is a dataset on the server",
+}
+
+
+def check_remote_options(args) -> None:
+    for name, why in REMOTE_REFUSED.items():
+        if getattr(args, name, None):
+            raise ValueError(why)
+    if args.engine != "fast":
+        raise ValueError("--engine picks the embedded device's engine; a server renders with its own")
+    if str(args.time) == "all":
+        raise ValueError("--time all with --server: stream the steps with `cube3 view --replay` instead")
+
+
 @rpc_errors
 def render_remote(args) -> int:
-    """`cube3 render --server HOST:PORT DATASET -o out.png`: one frame of a server's dataset.
+    """`cube3 render --server HOST:PORT DATASET -o out.png`: one frame of a server's dataset,
+    drawn as `cube3 render FILE` draws the file: the same preset (resolved by the server against
+    its data), mode, shading, camera (--camera, --azimuth/--elevation/--zoom/--parallel),
+    --range, --time, --background and -q. The frame comes as premultiplied RGBA8 (EXR float for
+    .exr outputs), so the written file is what the embedded device would have written."""
+    import time
 
-    Uses the render command's --size, --mode, --azimuth/--elevation/--zoom/--parallel, --range
-    and --time; the transfer function is the server's 'grey' preset for MIP-like modes, else 'ramp'.
-    """
-    import cube3
+    import numpy as np
 
-    from cube3.commands.render import parse_size
+    from cube3 import presets, vocabulary as voc
+    from cube3.image_io import over_background, parse_color, write_image
 
-    width, height = parse_size(args.size)
-    mode = args.mode or "composite"
-    preset = "grey" if mode in ("mip", "minip", "xray") else "ramp"
-    tf = cube3.TransferFunction(**{"grey": dict(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 1), (1, 1)]),
-                                   "ramp": dict(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 0), (1, 0.5)])}[preset],
-                                range=tuple(args.range) if args.range else None)
-    step = None if str(args.time) in ("", "0", "live") else int(args.time)
-    ext = os.path.splitext(args.output)[1].lower()
+    from .render import check_output, make_camera, parse_size
+
+    check_remote_options(args)
+    width, height = parse_size(args.size, limit=voc.MAX_WIRE_IMAGE_SIDE, where="a server's frame")
+    check_output(args.output, 1)
+    background = parse_color(args.background) if args.background else None
+    preset_name = args.preset or voc.default_preset(args.mode or "")
+    preset = presets.get(preset_name)
+    mode = args.mode or preset.mode
+    shading = preset.shading if args.shading is None else args.shading
+    if args.range and not args.range[1] > args.range[0]:
+        raise ValueError(f"--range {args.range[0]:g} {args.range[1]:g} must be increasing")
+    tf = presets.PresetRef(preset_name, tuple(args.range) if args.range else None)
+    try:
+        step = None if str(args.time) in ("", "0", "live") else int(args.time)
+    except ValueError:
+        raise ValueError(f"--time {args.time!r} must be a step number") from None
+    exr = os.path.splitext(args.output)[1].lower() == ".exr"
+    t0 = time.perf_counter()
     with connect(args) as c:
         c.wait_ready(30)
         info = c.get_dataset(args.input)
         nx, ny, nz = info.dims
         sp, o = info.spacing, info.origin
         bounds = (o[0], o[0] + sp[0] * (nx - 1), o[1], o[1] + sp[1] * (ny - 1), o[2], o[2] + sp[2] * (nz - 1))
-        cam = cube3.Camera.framing(bounds, azimuth=args.azimuth, elevation=args.elevation, zoom=args.zoom,
-                                   parallel=args.parallel)
-        f = c.render(args.input, cam, width, height, mode=mode, transfer_function=tf, time_step=step,
-                     encoding="exr_float" if ext == ".exr" else "png")
-        f.save(args.output)
-    print(f"wrote {args.output} ({width}x{height}, {mode}, step {f.time_step}, from {args.server}: "
-          f"render {f.render_ms:.1f} ms, encode {f.encode_ms:.1f} ms)")
+        cam = make_camera(bounds, args)
+        f = c.render(args.input, cam, width, height, mode=mode, transfer_function=tf, shading=shading,
+                     time_step=step, encoding="exr_float" if exr else "rgba8")
+    img = f.image()
+    img = img.astype(np.float32) if exr else img.astype(np.float32) / 255.0
+    if background is not None:
+        img = over_background(img, background)
+    write_image(args.output, img)
+    if not args.quiet:
+        print(f"wrote {args.output} (1 frame, {width}x{height}, {mode}, preset {preset_name}, step {f.time_step}, "
+              f"from {args.server}: render {f.render_ms:.1f} ms, encode {f.encode_ms:.1f} ms, "
+              f"{time.perf_counter() - t0:.2f} s)")
     return 0

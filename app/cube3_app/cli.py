@@ -1,12 +1,14 @@
-"""The `cube3` command: serve, render, scan, view, bench.
+"""The `cube3` command: serve, render, scan, view, and the commands other packages register.
 
-Each subcommand's parser lives with the code it runs (cube3_server.cli, cube3.commands,
-cube3_client.cli, cube3_bench); heavy imports happen only when a command runs.
+Each subcommand's parser lives in cube3_app.commands with the code it runs; packages above
+the app (cube3_bench: `cube3 bench`) add theirs through the `cube3_app.commands` entry point
+group, so nothing here imports upward. Heavy imports happen only when a command runs.
 """
 from __future__ import annotations
 
 import argparse
 import sys
+from importlib.metadata import entry_points
 
 EPILOG = """examples:
   cube3 serve --port 50051                 start the render server on localhost
@@ -18,21 +20,16 @@ EPILOG = """examples:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from cube3_bench.cli import register as register_bench
-    from cube3_client.cli import register as register_client
-    from cube3_server.cli import register as register_serve
-
-    from .commands import register as register_local
+    from .commands import register as register_commands
 
     parser = argparse.ArgumentParser(
         prog="cube3", description="Cube-3 real-time volume rendering: server, renderer, scanner and viewer.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    register_serve(sub)
-    register_local(sub)
-    register_client(sub)
-    register_bench(sub)
+    register_commands(sub)
+    for entry in sorted(entry_points(group="cube3.commands"), key=lambda e: e.name):
+        entry.load()(sub)
     return parser
 
 

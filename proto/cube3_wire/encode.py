@@ -1,18 +1,11 @@
-"""cube3 objects and keyword arguments -> wire messages (the inverse of cube3_server.params)."""
+"""Plain cube3 types and keyword arguments -> wire messages (the inverse of cube3_wire.decode)."""
 from __future__ import annotations
 
-import numpy as np
-
 import cube3
-from cube3.v1 import render_pb2 as pb
+from cube3 import presets, vocabulary as voc
 
-MODE_ENUM = {"composite": pb.MODE_COMPOSITE, "mip": pb.MODE_MIP, "minip": pb.MODE_MINIP, "xray": pb.MODE_XRAY,
-             "depth_cue": pb.MODE_DEPTH_CUE, "first_opaque": pb.MODE_FIRST_OPAQUE}
-GRADIENT_ENUM = {"6": pb.GRADIENT_6, "10": pb.GRADIENT_10, "26": pb.GRADIENT_26}
-FORMAT_ENUM = {"rgba8": pb.FORMAT_RGBA8, "png": pb.FORMAT_PNG, "jpeg": pb.FORMAT_JPEG,
-               "exr_float": pb.FORMAT_EXR_FLOAT, "exr_half": pb.FORMAT_EXR_HALF}
-FORMAT_NAMES = {v: k for k, v in FORMAT_ENUM.items()} | {pb.FORMAT_UNSPECIFIED: "png"}
-DTYPE_ENUM = {np.dtype("<u1"): pb.DTYPE_UINT8, np.dtype("<u2"): pb.DTYPE_UINT16, np.dtype("<f4"): pb.DTYPE_FLOAT32}
+from .names import FORMAT_ENUM, GRADIENT_ENUM, MODE_ENUM
+from .v1 import render_pb2 as pb
 
 
 def camera_message(cam) -> pb.Camera:
@@ -27,6 +20,11 @@ def transfer_function_message(tf) -> pb.TransferFunction:
         return pb.TransferFunction()
     if isinstance(tf, str):
         return pb.TransferFunction(preset=tf)
+    if isinstance(tf, presets.PresetRef):
+        msg = pb.TransferFunction(preset=tf.name)
+        if tf.range is not None:
+            msg.range_lo, msg.range_hi = tf.range
+        return msg
     if not isinstance(tf, cube3.TransferFunction):
         raise TypeError(f"transfer_function must be a cube3.TransferFunction or a preset name, got {tf!r}")
     if tf.table2d is not None:
@@ -38,10 +36,11 @@ def transfer_function_message(tf) -> pb.TransferFunction:
     return msg
 
 
-def render_params(camera, width: int, height: int, *, mode: str = "composite", transfer_function=None,
-                  shading=False, gradient: str = "6", clip_planes=(), sample_distance: float | None = None,
-                  depth_cue_weight: float | None = None, opaque_threshold: float | None = None,
-                  encoding: str = "png", quality: int = 90) -> pb.RenderParams:
+def render_params(camera, width: int, height: int, *, mode: str = voc.DEFAULT_MODE, transfer_function=None,
+                  shading=False, gradient: str = voc.DEFAULT_GRADIENT, clip_planes=(),
+                  sample_distance: float | None = None, depth_cue_weight: float | None = None,
+                  opaque_threshold: float | None = None, encoding: str = voc.DEFAULT_ENCODING,
+                  quality: int = voc.DEFAULT_JPEG_QUALITY) -> pb.RenderParams:
     """The RenderParams for cube3.Device.render's arguments plus the frame encoding."""
     if mode not in MODE_ENUM:
         raise ValueError(f"mode = {mode!r} is not one of {', '.join(MODE_ENUM)}")

@@ -1,34 +1,21 @@
-"""Wire parameters -> device parameters: every check names the proto field and the bad value."""
+"""Wire messages -> plain cube3 types: every check names the proto field and the bad value.
+
+The server's servicers call these at the edge, once per message; what they return (a
+cube3.Camera, a cube3.TransferFunction or a preset to resolve against the dataset, a View)
+is what the host and the device take.
+"""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 import cube3
-from cube3.v1 import render_pb2 as pb
+from cube3 import presets, vocabulary as voc
 
-from .errors import InvalidArgument
+from .errors import InvalidField as InvalidArgument
+from .names import DTYPES, FORMATS, GRADIENTS, MODES
+from .v1 import render_pb2 as pb
 
-MODES = {pb.MODE_UNSPECIFIED: "composite", pb.MODE_COMPOSITE: "composite", pb.MODE_MIP: "mip",
-         pb.MODE_MINIP: "minip", pb.MODE_XRAY: "xray", pb.MODE_DEPTH_CUE: "depth_cue",
-         pb.MODE_FIRST_OPAQUE: "first_opaque"}
-GRADIENTS = {pb.GRADIENT_UNSPECIFIED: "6", pb.GRADIENT_6: "6", pb.GRADIENT_10: "10", pb.GRADIENT_26: "26"}
-FORMATS = {pb.FORMAT_UNSPECIFIED: "png", pb.FORMAT_RGBA8: "rgba8", pb.FORMAT_PNG: "png", pb.FORMAT_JPEG: "jpeg",
-           pb.FORMAT_EXR_FLOAT: "exr_float", pb.FORMAT_EXR_HALF: "exr_half"}
-FORMAT_ENUM = {"rgba8": pb.FORMAT_RGBA8, "png": pb.FORMAT_PNG, "jpeg": pb.FORMAT_JPEG,
-               "exr_float": pb.FORMAT_EXR_FLOAT, "exr_half": pb.FORMAT_EXR_HALF}
-DTYPES = {pb.DTYPE_UINT8: np.dtype("<u1"), pb.DTYPE_UINT16: np.dtype("<u2"), pb.DTYPE_FLOAT32: np.dtype("<f4")}
-DTYPE_ENUM = {np.dtype(np.uint8): pb.DTYPE_UINT8, np.dtype(np.uint16): pb.DTYPE_UINT16,
-              np.dtype(np.float32): pb.DTYPE_FLOAT32}
-PRESETS = {
-    "grey": cube3.TransferFunction.grey_ramp(),
-    "ramp": cube3.TransferFunction(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 0), (1, 0.5)]),
-    "hot": cube3.TransferFunction(color=[(0, 0, 0, 0), (0.4, 0.9, 0.1, 0), (0.8, 1, 0.9, 0), (1, 1, 1, 1)],
-                                  opacity=[(0, 0), (1, 0.6)]),
-}
-MAX_CLIP_PLANES = 6
 
 
 def enum_value(field: str, value: int, table: dict, enum_type) -> object:
@@ -65,34 +52,40 @@ def camera(msg: pb.Camera, field: str = "params.camera") -> cube3.Camera:
         if not math.isfinite(v):
             raise InvalidArgument(f"{field}.{name} = {v} is not finite")
     try:
-        return cube3.Camera(position=pos, focal_point=foc, view_up=up, view_angle=msg.view_angle or 30.0,
+        return cube3.Camera(position=pos, focal_point=foc, view_up=up, view_angle=msg.view_angle or voc.DEFAULT_VIEW_ANGLE,
                             parallel_projection=msg.parallel_projection,
-                            parallel_scale=msg.parallel_scale or 1.0)
+                            parallel_scale=msg.parallel_scale or voc.DEFAULT_PARALLEL_SCALE)
     except (ValueError, TypeError) as exc:
         raise InvalidArgument(f"{field}: {exc}") from None
 
 
-def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_function") -> cube3.TransferFunction:
+def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_function"
+                      ) -> cube3.TransferFunction | presets.PresetRef:
+    """Points -> a TransferFunction; a preset name -> a PresetRef that the server resolves
+    against the dataset it draws (its range, percentiles, labels), as the embedded renderer
+    resolves it against the file; neither -> the vocabulary's default function."""
     rng = None
     if msg.HasField("range_lo") or msg.HasField("range_hi"):
         if not (msg.HasField("range_lo") and msg.HasField("range_hi")):
             raise InvalidArgument(f"{field}: set both range_lo and range_hi, or neither")
         rng = (msg.range_lo, msg.range_hi)
-    if msg.preset:
-        if msg.color or msg.opacity:
-            raise InvalidArgument(f"{field}: give a preset or points, not both")
-        if msg.preset not in PRESETS:
-            raise InvalidArgument(f"{field}.preset = {msg.preset!r} is not one of {', '.join(PRESETS)}")
-        base = PRESETS[msg.preset]
-        color, opacity = base.color, base.opacity
-    elif msg.color or msg.opacity:
-        color = [(p.x, p.r, p.g, p.b) for p in msg.color] or PRESETS["grey"].color
-        opacity = [(p.x, p.a) for p in msg.opacity] or PRESETS["grey"].opacity
-    else:
-        color, opacity = PRESETS["grey"].color, PRESETS["grey"].opacity
     try:
+        if msg.preset:
+            if msg.color or msg.opacity:
+                raise InvalidArgument(f"{field}: give a preset or points, not both")
+            if msg.preset not in presets.PRESETS:
+                raise InvalidArgument(f"{field}.preset = {msg.preset!r} is not one of {', '.join(presets.PRESETS)}")
+            return presets.PresetRef(msg.preset, rng)
+        default = presets.DEFAULT_WIRE_FUNCTION
+        if msg.color or msg.opacity:
+            color = [(p.x, p.r, p.g, p.b) for p in msg.color] or default.color
+            opacity = [(p.x, p.a) for p in msg.opacity] or default.opacity
+        else:
+            color, opacity = default.color, default.opacity
         return cube3.TransferFunction(color=color, opacity=opacity, range=rng)
     except (ValueError, TypeError) as exc:
+        if isinstance(exc, InvalidArgument):
+            raise
         raise InvalidArgument(f"{field}: {exc}") from None
 
 
@@ -114,7 +107,7 @@ class View:
         return View(self.camera, w, h, self.kwargs, self.format, q)
 
 
-def view(msg: pb.RenderParams, max_side: int = 4096, field: str = "params") -> View:
+def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: str = "params") -> View:
     if not msg.HasField("camera"):
         raise InvalidArgument(f"{field}.camera is required")
     cam = camera(msg.camera, f"{field}.camera")
@@ -125,7 +118,7 @@ def view(msg: pb.RenderParams, max_side: int = 4096, field: str = "params") -> V
     mode = enum_value(f"{field}.mode", msg.mode, MODES, pb.Mode)
     gradient = enum_value(f"{field}.gradient", msg.gradient, GRADIENTS, pb.Gradient)
     fmt = enum_value(f"{field}.encoding.format", msg.encoding.format, FORMATS, pb.Format)
-    quality = msg.encoding.quality or 90
+    quality = msg.encoding.quality or voc.DEFAULT_JPEG_QUALITY
     if not 1 <= quality <= 100:
         raise InvalidArgument(f"{field}.encoding.quality = {quality} must be in 1..100")
     tf = transfer_function(msg.transfer_function, f"{field}.transfer_function")
@@ -139,8 +132,8 @@ def view(msg: pb.RenderParams, max_side: int = 4096, field: str = "params") -> V
                                                                      d.specular_power))))
         except ValueError as exc:
             raise InvalidArgument(f"{field}.{exc}") from None
-    if len(msg.clip_planes) > MAX_CLIP_PLANES:
-        raise InvalidArgument(f"{field}.clip_planes has {len(msg.clip_planes)} planes; at most {MAX_CLIP_PLANES}")
+    if len(msg.clip_planes) > voc.MAX_CLIP_PLANES:
+        raise InvalidArgument(f"{field}.clip_planes has {len(msg.clip_planes)} planes; at most {voc.MAX_CLIP_PLANES}")
     planes = []
     for i, p in enumerate(msg.clip_planes):
         o = vec3(f"{field}.clip_planes[{i}].origin", p.origin)
@@ -152,11 +145,12 @@ def view(msg: pb.RenderParams, max_side: int = 4096, field: str = "params") -> V
     if sd < 0:
         raise InvalidArgument(f"{field}.sample_distance = {sd} must be >= 0 (0 means the smallest spacing)")
     if not 0 <= w <= 1:
-        raise InvalidArgument(f"{field}.depth_cue_weight = {w} must be in (0, 1] (0 means 0.99)")
+        raise InvalidArgument(f"{field}.depth_cue_weight = {w} must be in (0, 1] (0 means {voc.DEFAULT_DEPTH_CUE_WEIGHT})")
     if not 0 <= thr <= 1:
-        raise InvalidArgument(f"{field}.opaque_threshold = {thr} must be in (0, 1] (0 means 0.5)")
+        raise InvalidArgument(f"{field}.opaque_threshold = {thr} must be in (0, 1] (0 means {voc.DEFAULT_OPAQUE_THRESHOLD})")
     kwargs = dict(mode=mode, transfer_function=tf, shading=shading, gradient=gradient, clip_planes=planes,
-                  sample_distance=sd or None, depth_cue_weight=w or 0.99, opaque_threshold=thr or 0.5)
+                  sample_distance=sd or None, depth_cue_weight=w or voc.DEFAULT_DEPTH_CUE_WEIGHT,
+                  opaque_threshold=thr or voc.DEFAULT_OPAQUE_THRESHOLD)
     return View(cam, msg.width, msg.height, kwargs, fmt, quality if fmt == "jpeg" else 0)
 
 
@@ -177,16 +171,3 @@ def shape_of(field: str, dims, dtype_enum: int, dtype_field: str):
     dt = enum_value(dtype_field, dtype_enum, DTYPES, pb.DType)
     nx, ny, nz = dims
     return (nz, ny, nx), dt, nx * ny * nz * dt.itemsize
-
-
-async def first_message(requests, oneof: str, kind: str, rpc: str):
-    """(iterator, first message's `kind` part) of a client stream whose first message must be `kind`."""
-    it = requests.__aiter__()
-    try:
-        first = await it.__anext__()
-    except StopAsyncIteration:
-        raise InvalidArgument(f"{rpc}: the stream is empty; the first message must be a {kind}") from None
-    got = first.WhichOneof(oneof)
-    if got != kind:
-        raise InvalidArgument(f"{rpc}: the first message must be a {kind}, got {got}")
-    return it, getattr(first, kind)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .recorder import COMPRESSIONS
+from cube3_server.recorder import COMPRESSIONS
 
 EXAMPLE = """examples:
   cube3 serve                         listen on 127.0.0.1:50051
@@ -34,7 +34,7 @@ def register(sub) -> None:
                    "(or set CUBE3_TOKEN)")
     p.add_argument("--tls-cert", default=None, help="PEM certificate chain (with --tls-key: serve TLS)")
     p.add_argument("--tls-key", default=None, help="PEM private key")
-    p.add_argument("--max-sessions", type=int, default=64)
+    p.add_argument("--max-sessions", type=int, default=64, help="sessions open at once (default 64)")
     p.add_argument("--max-session-mb", type=float, default=2048, help="voxel MiB one session may load")
     p.add_argument("--idle-timeout", type=float, default=600, help="seconds before an unused session closes")
     p.add_argument("--chunk-mb", type=float, default=4, help="largest data chunk per message, MiB (1..16)")
@@ -57,8 +57,8 @@ def run(args) -> int:
     from cube3.process import keep_freed_memory
 
     keep_freed_memory()  # before gRPC starts its threads (see cube3.process)
-    from .app import serve
-    from .config import Limits, MiB, ServerConfig
+    from cube3_server.app import serve
+    from cube3_server.config import Limits, MiB, ServerConfig
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     if not 0 <= args.port <= 65535:
@@ -86,6 +86,18 @@ def run(args) -> int:
     if args.web and (args.tls_cert or args.tls_key):
         raise ValueError("--web with --tls-cert/--tls-key is not supported yet (the viewer bridge speaks plaintext "
                          "gRPC to the server)")
-    web = (args.web_host or args.host, args.web_port) if args.web else None
-    asyncio.run(serve(args.host, args.port, args.grace, args.drain, config, web=web))
+    companions = [web_companion(args.web_host or args.host, args.web_port, config.token)] if args.web else []
+    asyncio.run(serve(args.host, args.port, args.grace, args.drain, config, companions=companions))
     return 0
+
+
+def web_companion(host: str, port: int, token: str | None):
+    """The browser viewer on host:port, bridged to the server once it listens."""
+
+    async def start(grpc_address: str):
+        from ..web import start_web_viewer
+
+        runner, web_port = await start_web_viewer(grpc_address, host, port, token)
+        print(f"cube3 web viewer on http://{host}:{web_port}/", flush=True)
+        return runner.cleanup
+    return start

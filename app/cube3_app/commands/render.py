@@ -33,7 +33,8 @@ exit codes: 0 done, 2 bad arguments, 3 input unreadable, 4 output not writable, 
 
 
 def register(sub) -> None:
-    from ..presets import PRESETS
+    from cube3.presets import PRESETS
+    from cube3.vocabulary import DEFAULT_ENGINE, ENGINES, MODES
 
     p = sub.add_parser("render", help="render a volume file to an image or movie (embedded device)",
                        description="Render a volume file to an image, a numbered sequence or a movie with "
@@ -48,9 +49,7 @@ def register(sub) -> None:
                       help="transfer function preset (default: labels for label volumes, mip-grey for "
                            "--mode mip/minip/xray, else mr-brain); "
                       + "; ".join(f"{k}: {v.description}" for k, v in PRESETS.items()))
-    look.add_argument("--mode", default=None,
-                      choices=["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"],
-                      help="VCU operation (default: the preset's)")
+    look.add_argument("--mode", default=None, choices=MODES, help="VCU operation (default: the preset's)")
     look.add_argument("--shading", dest="shading", action="store_true", default=None, help="Phong shading on")
     look.add_argument("--no-shading", dest="shading", action="store_false", help="shading off")
     look.add_argument("--range", nargs=2, type=float, metavar=("LO", "HI"),
@@ -60,7 +59,7 @@ def register(sub) -> None:
     look.add_argument("--background", metavar="COLOUR",
                       help="composite over a colour (black, white, slate, #rrggbb, r,g,b); default: "
                            "transparent (PNG/TIFF alpha, EXR premultiplied)")
-    look.add_argument("--engine", default="fast", choices=["fast", "sim"])
+    look.add_argument("--engine", default=DEFAULT_ENGINE, choices=ENGINES, help="embedded device engine")
     look.add_argument("--size", default="512x512", help="WIDTHxHEIGHT (default 512x512)")
     cam = p.add_argument_group("camera")
     cam.add_argument("--azimuth", type=float, default=0.0, help="degrees about the view-up axis")
@@ -91,13 +90,17 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
-def parse_size(text: str) -> tuple[int, int]:
+def parse_size(text: str, limit: int | None = None, where: str = "an image") -> tuple[int, int]:
+    """--size WIDTHxHEIGHT, each side in 1..limit (the device's MAX_IMAGE_SIDE by default)."""
+    from cube3.vocabulary import MAX_IMAGE_SIDE
+
+    limit = MAX_IMAGE_SIDE if limit is None else limit
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise ValueError(f"--size {text!r} must be WIDTHxHEIGHT, e.g. 512x512") from None
-    if not (0 < w <= 16384 and 0 < h <= 16384):
-        raise ValueError(f"--size {text!r}: each side must be in 1..16384")
+    if not (0 < w <= limit and 0 < h <= limit):
+        raise ValueError(f"--size {text!r}: each side of {where} must be in 1..{limit}")
     return w, h
 
 
@@ -140,7 +143,7 @@ def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, o
 
     import numpy as np
 
-    from ..camera import Camera
+    from cube3.camera import Camera
 
     if not zoom > 0:
         raise ValueError(f"--zoom {zoom} must be positive")
@@ -161,7 +164,7 @@ def make_camera(bounds, args):
 
 
 def raw_layout(args):
-    from .. import io
+    from cube3 import io
 
     if not (args.dims or args.dtype):
         return None
@@ -171,7 +174,7 @@ def raw_layout(args):
 
 
 def load_input(args):
-    from .. import io
+    from cube3 import io
 
     if args.mpi < 0:
         raise ValueError(f"--mpi {args.mpi} must be a positive number of ranks")
@@ -183,14 +186,14 @@ def load_input(args):
 
 def choose_look(vf, data, args):
     """(transfer function, mode, shading, label values or None, label colours or None)."""
-    from .. import presets
-    from ..transfer_function import TransferFunction
+    from cube3 import presets
+    from cube3.transfer_function import TransferFunction
 
     preset = presets.get(args.preset) if args.preset else presets.default_for(data, vf.labels, args.mode)
     colours = presets.read_label_colours(args.label_colors) if args.label_colors else None
     labels = None
     if preset.name == "labels":
-        from ..io import label_values
+        from cube3.io import label_values
 
         labels = label_values(data)
         if labels is None:
@@ -261,7 +264,7 @@ def progress(quiet: bool, total: int, what: str):
 
 
 def check_output(path: str, n_frames: int) -> str:
-    from ..image_io import is_movie, is_sequence_pattern
+    from cube3.image_io import is_movie, is_sequence_pattern
 
     ext = os.path.splitext(path)[1].lower()
     if is_movie(path):
@@ -278,7 +281,7 @@ def check_output(path: str, n_frames: int) -> str:
 
 
 def run(args) -> int:
-    from .. import io
+    from cube3 import io
 
     def fail(code, msg):
         print(f"cube3 render: error: {msg}", file=sys.stderr)
@@ -286,7 +289,7 @@ def run(args) -> int:
 
     try:
         if args.server:
-            from cube3_client.cli import render_remote
+            from .remote import render_remote
 
             return render_remote(args)
         width, height = parse_size(args.size)
@@ -312,9 +315,9 @@ def run(args) -> int:
 def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
     import time
 
-    from .. import Device
-    from ..image_io import MovieWriter, over_background, parse_color, sequence_path, write_image
-    from ..presets import colorbar
+    from cube3 import Device
+    from cube3.image_io import MovieWriter, over_background, parse_color, sequence_path, write_image
+    from cube3.presets import colorbar
 
     background = parse_color(args.background) if args.background else None
     data0 = vf.step(frames_plan[0][0])
@@ -336,7 +339,7 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
                     shown_step = step
                 cam = base.orbit(az, 0.0) if az else base
                 if args.mpi:
-                    from ..parallel.launch import render_file_mpi
+                    from cube3.parallel.launch import render_file_mpi
 
                     img = render_file_mpi(args.mpi, vf, step, vol, cam, width, height, mode=mode,
                                           transfer_function=tf, shading=shading, raw=raw_layout(args))
@@ -380,7 +383,7 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
 
 def render_mesh(mf, args) -> int:
     """Unstructured grids go to the mesh renderer (cube3.mesh: sort + projected tetrahedra)."""
-    from ..mesh import render_grid
+    from cube3.mesh import render_grid
 
     print(render_grid(mf.grid, args.output, size=parse_size(args.size), scalars=args.scalars,
                       camera=lambda bounds: make_camera(bounds, args)))

@@ -20,7 +20,7 @@ DEMO_SECONDS = 40.0
 
 
 def start_server(record_dir: str) -> tuple[subprocess.Popen, int]:
-    proc = subprocess.Popen([sys.executable, "-m", "cube3.cli", "serve", "--port", "0", "--drain", "0",
+    proc = subprocess.Popen([sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--drain", "0",
                              "--record-dir", record_dir], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     for line in proc.stdout:
         print("server:", line.rstrip(), flush=True)
@@ -32,7 +32,7 @@ def start_server(record_dir: str) -> tuple[subprocess.Popen, int]:
 
 def main() -> int:
     import cube3
-    from cube3_client.client import Client
+    from cube3_client import Client
 
     out = Path("out/demo")
     out.mkdir(parents=True, exist_ok=True)
@@ -48,7 +48,7 @@ def main() -> int:
                 f.save(out / "shell.png")
                 print(f"built-in dataset 'shell': one frame by Render, {f.width}x{f.height}, "
                       f"render {f.render_ms:.1f} ms -> {out / 'shell.png'}", flush=True)
-                scanner = subprocess.Popen([sys.executable, "-m", "cube3.cli", "scan", "--server", address,
+                scanner = subprocess.Popen([sys.executable, "-m", "cube3_app.cli", "scan", "--server", address,
                                             "--dataset", "heart", "--simulate", "heart", "--size", "96",
                                             "--steps", "40", "--rate", "10", "--slabs", "4", "--quiet"])
                 info = c.get_dataset("heart", wait=20)

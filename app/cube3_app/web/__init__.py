@@ -1,7 +1,7 @@
 """The browser viewer: a small HTTP + WebSocket bridge (aiohttp) to the StreamFrames rpc.
 
     cube3 serve --web [--web-port 8080]          the gRPC server and the viewer in one process
-    python -m cube3_server.web --server HOST:PORT --port 8080   the viewer alone, for a server elsewhere
+    python -m cube3_app.web --server HOST:PORT --port 8080   the viewer alone, for a server elsewhere
 
 GET /            the page (static/index.html + viewer.js): drag to orbit, scroll to zoom, mode and
                  preset menus, a time slider over a 4D series, fps and latency

@@ -1,4 +1,4 @@
-"""python -m cube3_server.web --server HOST:PORT [--host H] [--port P]: the viewer alone."""
+"""python -m cube3_app.web --server HOST:PORT [--host H] [--port P]: the viewer alone."""
 from __future__ import annotations
 
 import argparse
@@ -9,7 +9,7 @@ import sys
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m cube3_server.web",
+    p = argparse.ArgumentParser(prog="python -m cube3_app.web",
                                 description="The Cube-3 browser viewer, bridged to a running server.")
     p.add_argument("--server", default="127.0.0.1:50051", help="gRPC server HOST:PORT")
     p.add_argument("--host", default="127.0.0.1", help="address the page is served on (default 127.0.0.1)")

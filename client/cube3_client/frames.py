@@ -1,0 +1,51 @@
+"""A frame as the client receives it: the encoded bytes, what the server says about them,
+and decoding to pixels (numpy alone for rgba8; OpenImageIO for PNG, JPEG and EXR)."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cube3_wire.names import FORMAT_NAMES
+from cube3_wire.v1 import render_pb2 as pb
+
+
+@dataclass
+class Frame:
+    """A frame as received: the encoded bytes and what the server says about them."""
+
+    sequence: int
+    time_step: int
+    width: int
+    height: int
+    format: str
+    data: bytes
+    render_ms: float
+    encode_ms: float
+    interactive: bool
+    quality: int
+    params_generation: int
+    received: float = field(default_factory=time.perf_counter)  # local perf_counter at arrival
+
+    @classmethod
+    def from_message(cls, m: pb.Frame) -> "Frame":
+        return cls(m.sequence, m.time_step, m.width, m.height, FORMAT_NAMES.get(m.format, str(m.format)), m.data,
+                   m.render_ms, m.encode_ms, m.interactive, m.quality, m.params_generation)
+
+    def image(self) -> np.ndarray:
+        """Decoded pixels: uint8 (h, w, 4) for rgba8/png, (h, w, 3) for jpeg, float32 (h, w, 4) for exr."""
+        from cube3.frame_codec import decode
+
+        return decode(self.data, self.format, self.width, self.height)
+
+    def save(self, path) -> None:
+        """Write the frame as an image file (the format follows the extension), through OIIO."""
+        from cube3.image_io import write_image
+
+        img = self.image()
+        if img.dtype == np.uint8:
+            img = img.astype(np.float32) / 255.0
+        if img.shape[2] == 3:
+            img = np.concatenate([img, np.ones_like(img[..., :1])], axis=2)
+        write_image(path, img)

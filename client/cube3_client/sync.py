@@ -1,0 +1,146 @@
+"""The blocking client: Client runs an AsyncClient on a private event loop thread, for
+scripts and command lines; SyncStream and SyncAcquisition wrap its stream and acquisition."""
+from __future__ import annotations
+
+import asyncio
+import threading
+
+import numpy as np
+
+from cube3_wire.v1 import render_pb2 as pb
+
+from .aio import AsyncClient
+from .frames import Frame
+
+class _LoopThread:
+    """An event loop on a daemon thread, for the blocking facade."""
+
+    def __init__(self):
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self.loop.run_forever, name="cube3-client", daemon=True)
+        self.thread.start()
+
+    def run(self, coro, timeout=None):
+        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
+
+    def stop(self):
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(5)
+        self.loop.close()
+
+
+class Client:
+    """The blocking client: AsyncClient's calls, run on a private event loop thread."""
+
+    def __init__(self, address: str, **kwargs):
+        self._lt = _LoopThread()
+        self._async = self._lt.run(_make(address, kwargs))
+
+    @property
+    def aio(self) -> AsyncClient:
+        return self._async
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._lt is not None:
+            self._lt.run(self._async.close())
+            self._lt.stop()
+            self._lt = None
+
+    def wait_ready(self, timeout: float = 20.0) -> None:
+        self._lt.run(self._async.wait_ready(timeout))
+
+    @property
+    def session_id(self) -> str:
+        return self._lt.run(self._async.session())
+
+    def upload_volume(self, name, array, **kwargs) -> pb.DatasetInfo:
+        return self._lt.run(self._async.upload_volume(name, array, **kwargs))
+
+    def upload_mesh(self, name, grid_or_path, **kwargs) -> pb.DatasetInfo:
+        return self._lt.run(self._async.upload_mesh(name, grid_or_path, **kwargs))
+
+    def sort_cells(self, dataset, camera) -> np.ndarray:
+        return self._lt.run(self._async.sort_cells(dataset, camera))
+
+    def load_volume(self, name, path) -> pb.DatasetInfo:
+        return self._lt.run(self._async.load_volume(name, path))
+
+    def get_dataset(self, name, wait: float = 0.0) -> pb.DatasetInfo:
+        return self._lt.run(self._async.get_dataset(name, wait))
+
+    def list_datasets(self) -> list[pb.DatasetInfo]:
+        return self._lt.run(self._async.list_datasets())
+
+    def render(self, dataset, camera, width, height, **kwargs) -> Frame:
+        return self._lt.run(self._async.render(dataset, camera, width, height, **kwargs))
+
+    def stream(self, dataset, camera, width, height, **kwargs) -> "SyncStream":
+        return SyncStream(self._lt, self._async.stream(dataset, camera, width, height, **kwargs))
+
+    def acquire(self, dataset, shape, dtype, **kwargs) -> "SyncAcquisition":
+        return SyncAcquisition(self._lt, self._async.acquire(dataset, shape, dtype, **kwargs))
+
+
+async def _make(address, kwargs) -> AsyncClient:
+    return AsyncClient(address, **kwargs)
+
+
+class _SyncWrap:
+    """Blocking versions of an async object's coroutine methods."""
+
+    _methods: tuple = ()
+
+    def __init__(self, lt: _LoopThread, inner):
+        self._lt, self._inner = lt, inner
+
+    def __getattr__(self, name):
+        attr = getattr(self._inner, name)
+        if name in self._methods:
+            return lambda *a, **k: self._lt.run(attr(*a, **k))
+        return attr
+
+
+class SyncStream(_SyncWrap):
+    _methods = ("start", "set_camera", "set_params", "follow_live", "seek", "play", "pause", "close")
+
+    def __enter__(self):
+        self._lt.run(self._inner.start())
+        return self
+
+    def __exit__(self, *exc):
+        self._lt.run(self._inner.close())
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> Frame:
+        try:
+            return self._lt.run(self._inner.__anext__())
+        except StopAsyncIteration:
+            raise StopIteration from None
+
+    def next(self, timeout: float | None = None) -> Frame:
+        return self._lt.run(self._inner.__anext__(), timeout)
+
+
+class SyncAcquisition(_SyncWrap):
+    _methods = ("start", "send_slab", "send_step", "next_ack", "finish")
+
+    def __enter__(self):
+        self._lt.run(self._inner.start())
+        return self
+
+    def __exit__(self, *exc):
+        if exc[0] is None:
+            self._lt.run(self._inner.finish())
+        else:
+            self._lt.loop.call_soon_threadsafe(self._inner.abort)
+
+    def abort(self):
+        self._lt.loop.call_soon_threadsafe(self._inner.abort)
