@@ -183,7 +183,7 @@ def run_view(args) -> int:
     import cube3
     from cube3 import presets, vocabulary as voc
 
-    from .render import parse_size
+    from ..options import parse_size
 
     width, height = parse_size(args.size, limit=voc.MAX_WIRE_IMAGE_SIDE, where="a server's frame")
     preset_name = args.preset or voc.default_preset(args.mode)
@@ -285,7 +285,7 @@ def render_remote(args) -> int:
     from cube3 import presets, vocabulary as voc
     from cube3.image_io import over_background, parse_color, write_image
 
-    from .render import check_output, make_camera, parse_size
+    from ..options import check_output, make_camera, parse_size
 
     check_remote_options(args)
     width, height = parse_size(args.size, limit=voc.MAX_WIRE_IMAGE_SIDE, where="a server's frame")

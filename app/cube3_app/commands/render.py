@@ -7,9 +7,10 @@ be written, 130 interrupted.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
+
+from ..options import check_output, make_camera, parse_size
 
 EXIT_OK, EXIT_USAGE, EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
@@ -88,79 +89,6 @@ def register(sub) -> None:
     anim.add_argument("--fps", type=float, default=24.0, help="movie frame rate (default 24)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and summary")
     p.set_defaults(run=run)
-
-
-def parse_size(text: str, limit: int | None = None, where: str = "an image") -> tuple[int, int]:
-    """--size WIDTHxHEIGHT, each side in 1..limit (the device's MAX_IMAGE_SIDE by default)."""
-    from cube3.vocabulary import MAX_IMAGE_SIDE
-
-    limit = MAX_IMAGE_SIDE if limit is None else limit
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise ValueError(f"--size {text!r} must be WIDTHxHEIGHT, e.g. 512x512") from None
-    if not (0 < w <= limit and 0 < h <= limit):
-        raise ValueError(f"--size {text!r}: each side of {where} must be in 1..{limit}")
-    return w, h
-
-
-CAMERA_KEYS = ("position", "focal_point", "view_up", "view_angle", "parallel_projection", "parallel_scale")
-
-
-def parse_camera(spec: str) -> dict:
-    """'position=0,0,5 focal_point=0,0,0 view_up=0,1,0 view_angle=30', JSON, or a .json file."""
-    text = spec.strip()
-    if text.lower().endswith(".json") and os.path.isfile(text):
-        with open(text, encoding="utf-8") as f:
-            text = f.read()
-    if text.startswith("{"):
-        try:
-            values = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--camera: not valid JSON ({exc})") from None
-    else:
-        values = {}
-        for item in text.replace(";", " ").split():
-            if "=" not in item:
-                raise ValueError(f"--camera item {item!r} must be key=value (keys: {', '.join(CAMERA_KEYS)})")
-            key, val = item.split("=", 1)
-            nums = [v for v in val.split(",") if v]
-            try:
-                values[key] = [float(v) for v in nums] if len(nums) > 1 else (
-                    val.lower() in ("1", "true", "yes", "on") if key == "parallel_projection" else float(nums[0]))
-            except (ValueError, IndexError):
-                raise ValueError(f"--camera {key}={val!r} is not a number or a list of numbers") from None
-    bad = [k for k in values if k not in CAMERA_KEYS]
-    if bad:
-        raise ValueError(f"--camera: unknown key {bad[0]!r} (keys: {', '.join(CAMERA_KEYS)})")
-    return values
-
-
-def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, overrides: dict | None = None):
-    """The data's framing (ParaView's reset camera), zoomed (perspective: vtkCamera.Dolly;
-    parallel: a smaller parallel_scale), VTK-style overrides applied, then orbited."""
-    from dataclasses import asdict
-
-    import numpy as np
-
-    from cube3.camera import Camera
-
-    if not zoom > 0:
-        raise ValueError(f"--zoom {zoom} must be positive")
-    fields = asdict(Camera.framing(bounds, zoom=zoom, parallel=parallel))
-    if not parallel:
-        foc = np.asarray(fields["focal_point"])
-        fields["position"] = tuple(foc + (np.asarray(fields["position"]) - foc) / zoom)
-    if overrides:
-        fields.update(overrides)
-    cam = Camera(**fields)
-    return cam.orbit(azimuth, elevation) if (azimuth or elevation) else cam
-
-
-def make_camera(bounds, args):
-    """Auto framing from the bounds, --camera overrides, then --azimuth/--elevation."""
-    return orbit_camera(bounds, args.azimuth, args.elevation, args.zoom, args.parallel,
-                        parse_camera(args.camera) if args.camera else None)
 
 
 def raw_layout(args):
@@ -263,23 +191,6 @@ def progress(quiet: bool, total: int, what: str):
     return Bar()
 
 
-def check_output(path: str, n_frames: int) -> str:
-    from cube3.image_io import is_movie, is_sequence_pattern
-
-    ext = os.path.splitext(path)[1].lower()
-    if is_movie(path):
-        return "movie"
-    if ext not in (".png", ".exr", ".tif", ".tiff", ".jpg", ".jpeg"):
-        raise ValueError(f"-o {path}: unknown output type {ext or '(none)'}; use .png .exr .tif .jpg, "
-                         "a pattern like f_%04d.png, or .mp4 .gif")
-    if is_sequence_pattern(path):
-        return "sequence"
-    if n_frames > 1:
-        raise ValueError(f"-o {path}: {n_frames} frames need a movie (.mp4, .gif) or a numbered pattern "
-                         "(f_%04d.png)")
-    return "image"
-
-
 def run(args) -> int:
     from cube3 import io
 
@@ -298,7 +209,7 @@ def run(args) -> int:
         except io.VolumeFileError as exc:
             return fail(EXIT_INPUT, exc)
         if isinstance(vf, io.MeshFile):
-            return render_mesh(vf, args)
+            return render_mesh(vf, args, width, height)
         frames_plan = plan_frames(vf, args)
         kind = check_output(args.output, len(frames_plan))
         return render_volume(vf, args, width, height, frames_plan, kind, fail)
@@ -381,10 +292,64 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
     return EXIT_OK
 
 
-def render_mesh(mf, args) -> int:
-    """Unstructured grids go to the mesh renderer (cube3.mesh: sort + projected tetrahedra)."""
-    from cube3.mesh import render_grid
+def render_mesh(mf, args, width: int, height: int) -> int:
+    """Unstructured grids go to the mesh renderer (cube3.mesh: sort + projected tetrahedra):
+    one picture, with the preset (resolved against the mesh's point scalars), --range,
+    --background and the camera options; what meshes cannot do is refused, saying why."""
+    import time
 
-    print(render_grid(mf.grid, args.output, size=parse_size(args.size), scalars=args.scalars,
-                      camera=lambda bounds: make_camera(bounds, args)))
+    import numpy as np
+
+    from cube3 import Device, presets
+    from cube3.image_io import over_background, parse_color, write_image
+    from cube3.transfer_function import TransferFunction
+
+    for name, why in (("orbit", "--orbit: meshes render one picture (no movie of a mesh yet)"),
+                      ("mpi", "--mpi: the MPI render group renders volumes, not meshes"),
+                      ("label_colors", "--label-colors: a mesh has no label volume")):
+        if getattr(args, name):
+            raise ValueError(why)
+    if str(args.time) == "all":
+        raise ValueError("--time all: a mesh file holds one time step")
+    if args.mode not in (None, "composite"):
+        raise ValueError(f"--mode {args.mode}: meshes are drawn by projected tetrahedra, which composite only")
+    if args.shading:
+        raise ValueError("--shading: projected tetrahedra carry no gradients to shade with")
+    if args.engine != "fast":
+        raise ValueError("--engine sim: the sim engine renders volumes; meshes have one renderer")
+    check_output(args.output, 1)
+    background = parse_color(args.background) if args.background else None
+    t0 = time.perf_counter()
+    dev = Device(engine="fast")
+    mesh = dev.load_mesh(mf.grid, scalars=args.scalars)
+    cam = make_camera(mesh.bounds, args)
+    b = mesh.bounds
+    if args.preset:
+        lo, hi = mesh.scalar_range
+        values = np.asarray(mf.grid.point_data[mesh.scalars_name]) if mesh.scalars_name in mf.grid.point_data \
+            else np.linspace(lo, hi, 201)
+        tf = presets.PresetRef(args.preset).resolve(values)
+        if tf.table2d is not None:
+            raise ValueError(f"--preset {args.preset}: its 2D table needs gradients, which meshes do not have")
+        preset_name = args.preset
+    else:
+        diag = float(np.linalg.norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]])) or 1.0
+        # About 2.5 optical depths across the mesh's diagonal at the top of the scalar range.
+        tf = TransferFunction(color=[(0, 0.1, 0.2, 0.9), (0.5, 0.9, 0.9, 0.2), (1, 0.9, 0.1, 0.1)],
+                              opacity=[(0, 0.0), (1, float(1 - np.exp(-2.5 / diag)))])
+        preset_name = "mesh default"
+    if args.range:
+        lo, hi = args.range
+        if not hi > lo:
+            raise ValueError(f"--range {lo:g} {hi:g} must be increasing")
+        tf = TransferFunction(color=tf.color, opacity=tf.opacity, range=(lo, hi))
+    img = dev.render_mesh(mesh, cam, width, height, transfer_function=tf)
+    if background is not None:
+        img = over_background(img, background)
+    if args.colorbar:
+        img = presets.colorbar(img, tf, mesh.scalar_range)
+    write_image(args.output, img)
+    if not args.quiet:
+        print(f"wrote {args.output} ({width}x{height}, mesh of {mesh.n_cells} cells, scalars {mesh.scalars_name!r}, "
+              f"preset {preset_name}, {time.perf_counter() - t0:.2f} s)")
     return 0

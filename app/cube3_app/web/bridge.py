@@ -68,7 +68,7 @@ def dataset_bounds(info) -> tuple[float, ...]:
 
 
 def camera_for(info, view: View):
-    from ..commands.render import orbit_camera
+    from ..options import orbit_camera
 
     return orbit_camera(dataset_bounds(info), view.azimuth, view.elevation, view.zoom)
 

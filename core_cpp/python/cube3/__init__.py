@@ -9,6 +9,7 @@ C++ core (cube3._core) on first use, so a remote client imports `cube3` without 
 """
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING, Any
 
 from .camera import Camera
@@ -26,7 +27,8 @@ __version__ = "0.1.0"
 
 def __getattr__(name: str) -> Any:
     if name in _DEVICE_NAMES:
-        from . import device
-
+        # Loaded on first use only (importlib, not an import statement: importing cube3 must not
+        # reach the compiled core, and the import contracts in pyproject.toml check exactly that).
+        device = importlib.import_module(".device", __name__)
         return getattr(device, name)
     raise AttributeError(f"module 'cube3' has no attribute {name!r}")

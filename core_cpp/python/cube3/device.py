@@ -200,7 +200,7 @@ class Device:
             if order.ndim != 1 or not np.issubdtype(order.dtype, np.integer):
                 raise ValueError(f"order must be a 1D array of cell ids, got {order.dtype} shape {order.shape}")
         img, st = _core.mesh.render(self._core, mesh._core, _core_camera(camera), width, height,
-                                    tf.to_core(mesh.scalar_range), order)
+                                    _core_transfer_function(tf, mesh.scalar_range), order)
         st = dict(st)
         self._mesh_stats = {"sort": dict(st.pop("sort"))} if "sort" in st else {}
         self._mesh_stats["render"] = st
@@ -218,6 +218,19 @@ def _check_mesh_args(mesh, camera) -> None:
         raise TypeError(f"mesh must be a cube3 Mesh (from Device.load_mesh), got {type(mesh).__name__}")
     if not isinstance(camera, Camera):
         raise TypeError(f"camera must be a cube3.Camera, got {type(camera).__name__}")
+
+
+def _core_transfer_function(tf: TransferFunction, scalar_range) -> "_core.TransferFunction":
+    """The device's LUT registers of a transfer function over its resolved scalar range."""
+    core = _core.TransferFunction()
+    core.color = [tuple(r) for r in tf.color.tolist()]
+    core.opacity = [tuple(r) for r in tf.opacity.tolist()]
+    core.range_lo, core.range_hi = tf.resolved_range(scalar_range)
+    if tf.table2d is not None:
+        core.table2d = tf.table2d.reshape(-1).tolist()
+        core.table2d_ng, core.table2d_nv = int(tf.table2d.shape[0]), int(tf.table2d.shape[1])
+        core.gradient_max = float(tf.gradient_max)
+    return core
 
 
 def _core_camera(camera: Camera) -> "_core.Camera":
@@ -275,7 +288,7 @@ def build_request(volume: Volume, camera: Camera, width: int, height: int, *, mo
         raise TypeError(f"shading must be a bool or cube3.Shading, got {shading!r}")
     params = _core.RenderParams()
     params.mode = getattr(_core.Mode, mode)
-    params.tf = tf.to_core(volume.scalar_range)
+    params.tf = _core_transfer_function(tf, volume.scalar_range)
     cs = _core.Shading()
     cs.enabled = enabled
     cs.ambient, cs.diffuse, cs.specular, cs.specular_power = sh.ambient, sh.diffuse, sh.specular, sh.specular_power
@@ -287,12 +300,8 @@ def build_request(volume: Volume, camera: Camera, width: int, height: int, *, mo
     params.depth_cue_weight = V.finite_number("depth_cue_weight", depth_cue_weight, lo=0, hi=1, lo_open=True)
     params.opaque_threshold = V.finite_number("opaque_threshold", opaque_threshold, lo=0, hi=1, lo_open=True)
     _brick_params(params, mode, sample_box, region, output)
-    cam = _core.Camera()
-    cam.position, cam.focal_point, cam.view_up = camera.position, camera.focal_point, camera.view_up
-    cam.view_angle, cam.parallel_projection, cam.parallel_scale = (
-        camera.view_angle, camera.parallel_projection, camera.parallel_scale)
     req = _core.RenderRequest()
-    req.camera, req.width, req.height, req.params = cam, width, height, params
+    req.camera, req.width, req.height, req.params = _core_camera(camera), width, height, params
     return req
 
 

@@ -167,28 +167,3 @@ def load_mesh(grid_or_path, scalars=None) -> Mesh:
     except ValueError as exc:
         raise MeshError(f"{where}: {exc}") from None
     return Mesh(core, name, types, where)
-
-
-def render_grid(grid_or_path, output, *, size=(512, 512), scalars=None, camera=None) -> str:
-    """One picture of a mesh (`cube3 render mesh.vtu -o out.png`): camera is a Camera, a
-    function of the mesh bounds giving one, or None for the default framing."""
-    from .camera import Camera
-    from .device import Device
-    from .image_io import write_image
-    from .transfer_function import TransferFunction
-
-    width, height = size
-    dev = Device(engine="fast")
-    mesh = dev.load_mesh(grid_or_path, scalars=scalars)
-    b = mesh.bounds
-    if camera is None:
-        camera = Camera.framing(b)
-    elif callable(camera):
-        camera = camera(b)
-    diag = float(np.linalg.norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]])) or 1.0
-    # About 2.5 optical depths across the mesh's diagonal at the top of the scalar range.
-    tf = TransferFunction(color=[(0, 0.1, 0.2, 0.9), (0.5, 0.9, 0.9, 0.2), (1, 0.9, 0.1, 0.1)],
-                          opacity=[(0, 0.0), (1, float(1 - np.exp(-2.5 / diag)))])
-    img = dev.render_mesh(mesh, camera, width, height, transfer_function=tf)
-    write_image(output, img)
-    return f"wrote {output} ({width}x{height}, mesh of {mesh.n_cells} cells, scalars {mesh.scalars_name!r})"

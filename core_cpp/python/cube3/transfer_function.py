@@ -58,16 +58,3 @@ class TransferFunction:
         if not hi > lo:
             hi = lo + 1.0
         return float(lo), float(hi)
-
-    def to_core(self, scalar_range):
-        from . import _core
-
-        tf = _core.TransferFunction()
-        tf.color = [tuple(r) for r in self.color.tolist()]
-        tf.opacity = [tuple(r) for r in self.opacity.tolist()]
-        tf.range_lo, tf.range_hi = self.resolved_range(scalar_range)
-        if self.table2d is not None:
-            tf.table2d = self.table2d.reshape(-1).tolist()
-            tf.table2d_ng, tf.table2d_nv = int(self.table2d.shape[0]), int(self.table2d.shape[1])
-            tf.gradient_max = float(self.gradient_max)
-        return tf

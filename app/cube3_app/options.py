@@ -1,0 +1,97 @@
+"""Options every `cube3` command and the browser viewer share, parsed one way: --size
+(WIDTHxHEIGHT), the camera (the data's framing, --camera overrides, --azimuth/--elevation/
+--zoom/--parallel) and the kinds of output file."""
+from __future__ import annotations
+
+import json
+import os
+
+
+def parse_size(text: str, limit: int | None = None, where: str = "an image") -> tuple[int, int]:
+    """--size WIDTHxHEIGHT, each side in 1..limit (the device's MAX_IMAGE_SIDE by default)."""
+    from cube3.vocabulary import MAX_IMAGE_SIDE
+
+    limit = MAX_IMAGE_SIDE if limit is None else limit
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size {text!r} must be WIDTHxHEIGHT, e.g. 512x512") from None
+    if not (0 < w <= limit and 0 < h <= limit):
+        raise ValueError(f"--size {text!r}: each side of {where} must be in 1..{limit}")
+    return w, h
+
+
+CAMERA_KEYS = ("position", "focal_point", "view_up", "view_angle", "parallel_projection", "parallel_scale")
+
+
+def parse_camera(spec: str) -> dict:
+    """'position=0,0,5 focal_point=0,0,0 view_up=0,1,0 view_angle=30', JSON, or a .json file."""
+    text = spec.strip()
+    if text.lower().endswith(".json") and os.path.isfile(text):
+        with open(text, encoding="utf-8") as f:
+            text = f.read()
+    if text.startswith("{"):
+        try:
+            values = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--camera: not valid JSON ({exc})") from None
+    else:
+        values = {}
+        for item in text.replace(";", " ").split():
+            if "=" not in item:
+                raise ValueError(f"--camera item {item!r} must be key=value (keys: {', '.join(CAMERA_KEYS)})")
+            key, val = item.split("=", 1)
+            nums = [v for v in val.split(",") if v]
+            try:
+                values[key] = [float(v) for v in nums] if len(nums) > 1 else (
+                    val.lower() in ("1", "true", "yes", "on") if key == "parallel_projection" else float(nums[0]))
+            except (ValueError, IndexError):
+                raise ValueError(f"--camera {key}={val!r} is not a number or a list of numbers") from None
+    bad = [k for k in values if k not in CAMERA_KEYS]
+    if bad:
+        raise ValueError(f"--camera: unknown key {bad[0]!r} (keys: {', '.join(CAMERA_KEYS)})")
+    return values
+
+
+def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, overrides: dict | None = None):
+    """The data's framing (ParaView's reset camera), zoomed (perspective: vtkCamera.Dolly;
+    parallel: a smaller parallel_scale), VTK-style overrides applied, then orbited."""
+    from dataclasses import asdict
+
+    import numpy as np
+
+    from cube3.camera import Camera
+
+    if not zoom > 0:
+        raise ValueError(f"--zoom {zoom} must be positive")
+    fields = asdict(Camera.framing(bounds, zoom=zoom, parallel=parallel))
+    if not parallel:
+        foc = np.asarray(fields["focal_point"])
+        fields["position"] = tuple(foc + (np.asarray(fields["position"]) - foc) / zoom)
+    if overrides:
+        fields.update(overrides)
+    cam = Camera(**fields)
+    return cam.orbit(azimuth, elevation) if (azimuth or elevation) else cam
+
+
+def make_camera(bounds, args):
+    """Auto framing from the bounds, --camera overrides, then --azimuth/--elevation."""
+    return orbit_camera(bounds, args.azimuth, args.elevation, args.zoom, args.parallel,
+                        parse_camera(args.camera) if args.camera else None)
+
+
+def check_output(path: str, n_frames: int) -> str:
+    from cube3.image_io import is_movie, is_sequence_pattern
+
+    ext = os.path.splitext(path)[1].lower()
+    if is_movie(path):
+        return "movie"
+    if ext not in (".png", ".exr", ".tif", ".tiff", ".jpg", ".jpeg"):
+        raise ValueError(f"-o {path}: unknown output type {ext or '(none)'}; use .png .exr .tif .jpg, "
+                         "a pattern like f_%04d.png, or .mp4 .gif")
+    if is_sequence_pattern(path):
+        return "sequence"
+    if n_frames > 1:
+        raise ValueError(f"-o {path}: {n_frames} frames need a movie (.mp4, .gif) or a numbered pattern "
+                         "(f_%04d.png)")
+    return "image"
