@@ -74,6 +74,19 @@ def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, o
     return cam.orbit(azimuth, elevation) if (azimuth or elevation) else cam
 
 
+def add_camera_args(group, azimuth: float = 0.0, elevation: float = 0.0) -> None:
+    """The camera options, one meaning in every command (render, render --server, view)."""
+    group.add_argument("--azimuth", type=float, default=azimuth,
+                       help=f"degrees about the view-up axis, as vtkCamera.Azimuth (default {azimuth:g})")
+    group.add_argument("--elevation", type=float, default=elevation,
+                       help=f"degrees about the right axis, as vtkCamera.Elevation (default {elevation:g})")
+    group.add_argument("--zoom", type=float, default=1.0, help="> 1 moves closer (default 1)")
+    group.add_argument("--parallel", action="store_true", help="parallel projection")
+    group.add_argument("--camera", metavar="SPEC",
+                       help="VTK camera values overriding the framing: 'position=x,y,z focal_point=x,y,z "
+                            "view_up=x,y,z view_angle=30 parallel_scale=S' or JSON, or a .json file")
+
+
 def make_camera(bounds, args):
     """Auto framing from the bounds, --camera overrides, then --azimuth/--elevation."""
     return orbit_camera(bounds, args.azimuth, args.elevation, args.zoom, args.parallel,

@@ -14,7 +14,7 @@ SCAN_EXAMPLE = """examples:
 """
 VIEW_EXAMPLE = """examples:
   cube3 view --server 127.0.0.1:50051 --dataset live --frames 30 --output frames/
-  cube3 view --server 127.0.0.1:50051 --dataset live --frames 100 --orbit 3 --encoding jpeg
+  cube3 view --server 127.0.0.1:50051 --dataset live --frames 120 --orbit 120 --encoding jpeg
   cube3 view --server 127.0.0.1:50051 --dataset live --replay --output replay/ --format exr
 """
 
@@ -29,6 +29,8 @@ def _connection_args(p) -> None:
 def register(sub) -> None:
     from cube3 import vocabulary as voc
     from cube3.presets import PRESETS
+
+    from ..options import add_camera_args
 
     p = sub.add_parser("scan", help="simulated acquisition device feeding time steps",
                        description="Stream time steps of a 4D dataset to a server, like a scanner; prints the "
@@ -64,7 +66,9 @@ def register(sub) -> None:
     v.add_argument("--preset", default=None, choices=sorted(PRESETS),
                    help="transfer function preset, resolved by the server against the dataset (default: "
                         "mip-grey for --mode mip/minip/xray, else mr-brain, as cube3 render)")
-    v.add_argument("--orbit", type=float, default=0.0, help="degrees of azimuth to turn after each frame")
+    v.add_argument("--orbit", type=int, default=0, metavar="N",
+                   help="turn the camera through a 360-degree orbit in N frames, as cube3 render --orbit N")
+    add_camera_args(v.add_argument_group("camera"), azimuth=30.0, elevation=20.0)
     v.add_argument("--replay", action="store_true", help="play the recorded steps from the first")
     v.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the dataset (default 60)")
     v.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
@@ -183,9 +187,11 @@ def run_view(args) -> int:
     import cube3
     from cube3 import presets, vocabulary as voc
 
-    from ..options import parse_size
+    from ..options import make_camera, parse_size
 
     width, height = parse_size(args.size, limit=voc.MAX_WIRE_IMAGE_SIDE, where="a server's frame")
+    if args.orbit < 0:
+        raise ValueError(f"--orbit {args.orbit} must be >= 0")
     preset_name = args.preset or voc.default_preset(args.mode)
     preset = presets.get(preset_name)
     if args.frames < 1:
@@ -200,7 +206,7 @@ def run_view(args) -> int:
         nx, ny, nz = info.dims
         sp, o = info.spacing, info.origin
         bounds = (o[0], o[0] + sp[0] * (nx - 1), o[1], o[1] + sp[1] * (ny - 1), o[2], o[2] + sp[2] * (nz - 1))
-        cam = cube3.Camera.framing(bounds, azimuth=30, elevation=20)
+        cam = make_camera(bounds, args)
         stats = []
         pending = {}  # generation -> time the camera was sent
         latencies = []
@@ -225,7 +231,7 @@ def run_view(args) -> int:
                     ext = ".exr" if args.format == "exr" else ".png"
                     f.save(os.path.join(args.output, f"frame_{f.sequence:06d}{ext}"))
                 if args.orbit:
-                    cam = cam.orbit(azimuth=args.orbit)
+                    cam = cam.orbit(azimuth=360.0 / args.orbit)
                     gen = s.set_camera(cam)
                     pending[gen] = time.perf_counter()
         if len(stats) > 1:

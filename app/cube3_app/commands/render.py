@@ -10,7 +10,7 @@ import argparse
 import os
 import sys
 
-from ..options import check_output, make_camera, parse_size
+from ..options import add_camera_args, check_output, make_camera, parse_size
 
 EXIT_OK, EXIT_USAGE, EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
@@ -62,14 +62,7 @@ def register(sub) -> None:
                            "transparent (PNG/TIFF alpha, EXR premultiplied)")
     look.add_argument("--engine", default=DEFAULT_ENGINE, choices=ENGINES, help="embedded device engine")
     look.add_argument("--size", default="512x512", help="WIDTHxHEIGHT (default 512x512)")
-    cam = p.add_argument_group("camera")
-    cam.add_argument("--azimuth", type=float, default=0.0, help="degrees about the view-up axis")
-    cam.add_argument("--elevation", type=float, default=0.0, help="degrees about the right axis")
-    cam.add_argument("--zoom", type=float, default=1.0, help="> 1 moves closer (default 1)")
-    cam.add_argument("--parallel", action="store_true", help="parallel projection")
-    cam.add_argument("--camera", metavar="SPEC",
-                     help="VTK camera values overriding the framing: 'position=x,y,z focal_point=x,y,z "
-                          "view_up=x,y,z view_angle=30 parallel_scale=S' or JSON, or a .json file")
+    add_camera_args(p.add_argument_group("camera"))
     data = p.add_argument_group("data")
     data.add_argument("--dims", help="raw files: NXxNYxNZ")
     data.add_argument("--dtype", help="raw files: uint8 int8 uint16 int16 uint32 int32 float32 float64")

@@ -98,6 +98,7 @@ class Bridge:
         self.client = AsyncClient(viewer.grpc_address, token=viewer.token, client_name="web viewer")
         self.viewer = viewer
         self.view = View()
+        self.encoding = "jpeg"  # the page's frames; ?encoding=png asks for lossless ones
         self.info = None
         self.stream = None
         self.steps: set[int] = set()
@@ -111,7 +112,7 @@ class Bridge:
             self.steps = set(self.info.recorded_steps)
             await self.ws.send_json(info_message(self.info))
             self.stream = self.client.stream(self.dataset, camera_for(self.info, self.view), self.view.width,
-                                             self.view.height, encoding="jpeg", quality=90,
+                                             self.view.height, encoding=self.encoding, quality=90,
                                              interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
                                              wait=5.0, **look_for(self.info, self.view))
             await self.stream.start()
@@ -176,7 +177,7 @@ class Bridge:
             changed = self.view.update(data)
             if changed & {"mode", "preset", "width", "height"}:
                 gen = await self.stream.set_params(camera_for(self.info, self.view), self.view.width,
-                                                   self.view.height, encoding="jpeg", quality=90,
+                                                   self.view.height, encoding=self.encoding, quality=90,
                                                    **look_for(self.info, self.view))
             elif changed:
                 gen = await self.stream.set_camera(camera_for(self.info, self.view))
@@ -199,6 +200,31 @@ class Bridge:
                 await self.ws.send_json({"type": "error", "text": text})
             except (ConnectionResetError, RuntimeError):
                 pass
+
+
+PAGE_ENCODINGS = ("jpeg", "png")
+
+
+def page_view(bridge: Bridge, query) -> None:
+    """The first view of a page from its URL: ?size=PX (or width/height), azimuth, elevation,
+    zoom, mode, preset, encoding=jpeg|png (png: lossless frames, e.g. for a screenshot)."""
+    update: dict = {}
+    if "size" in query:
+        update["width"] = update["height"] = query["size"]
+    for key in ("width", "height", "azimuth", "elevation", "zoom", "mode", "preset"):
+        if key in query:
+            update[key] = query[key]
+    encoding = query.get("encoding", bridge.encoding)
+    if encoding not in PAGE_ENCODINGS:
+        raise ValueError(f"encoding = {encoding!r} is not one of {', '.join(PAGE_ENCODINGS)}")
+    bridge.encoding = encoding
+    for key in ("width", "height"):
+        if key in update:
+            try:
+                update[key] = int(update[key])
+            except ValueError:
+                raise ValueError(f"{key} = {update[key]!r} is not an int") from None
+    bridge.view.update(update)
 
 
 class WebViewer:
@@ -234,10 +260,9 @@ class WebViewer:
         try:
             bridge = Bridge(self, ws, dataset)
             try:
-                side = int(request.query.get("size", "512"))
-                bridge.view.update({"width": side, "height": side})
-            except ValueError:
-                pass  # a bad size in the URL: the default
+                page_view(bridge, request.query)
+            except ValueError as exc:  # a bad value in the page's URL: said on the page, defaults kept
+                await bridge._error(f"URL: {exc}")
             await bridge.run()
         finally:
             self.sockets.discard(ws)

@@ -8,19 +8,27 @@
   const params = new URLSearchParams(location.search);
   const dataset = params.get("dataset") || "live";
   const size = parseInt(params.get("size") || "512", 10);
-  img.width = size; img.height = size;
+  const num = (key, dflt) => (params.has(key) ? parseFloat(params.get(key)) : dflt);
+  const view = {
+    azimuth: num("azimuth", 30), elevation: num("elevation", 20), zoom: num("zoom", 1),
+    mode: params.get("mode") || "composite", preset: params.get("preset") || "mr-brain",
+    width: parseInt(params.get("width") || size, 10), height: parseInt(params.get("height") || size, 10),
+  };
+  img.width = view.width; img.height = view.height;
   const state = window.cube3 = {
-    dataset, frames: 0, lastFrame: null, fps: 0, latencyMs: null, steps: [], timeStep: null,
-    view: { azimuth: 30, elevation: 20, zoom: 1, mode: "composite", preset: "mr-brain", width: size, height: size },
-    errors: [], status: "connecting",
+    dataset, frames: 0, lastFrame: null, lastBlob: null, fps: 0, latencyMs: null, steps: [], timeStep: null,
+    view, errors: [], status: "connecting",
   };
   const sentAt = new Map();   // update id -> time sent; its ack gives the generation
   const genSent = new Map();  // generation -> time sent
   let nextId = 1, pendingHeader = null, frameTimes = [], lastUrl = null, dirty = false;
 
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const ws = new WebSocket(`${proto}//${location.host}/ws?dataset=${encodeURIComponent(dataset)}&size=${size}` +
-    (params.get("token") ? `&token=${encodeURIComponent(params.get("token"))}` : ""));
+  // The page's URL parameters (dataset, size, width, height, azimuth, elevation, zoom, mode, preset,
+  // encoding, token) go to the bridge as they are: it checks them and starts the view from them.
+  const wsParams = new URLSearchParams(params);
+  wsParams.set("dataset", dataset);
+  const ws = new WebSocket(`${proto}//${location.host}/ws?${wsParams.toString()}`);
   ws.binaryType = "blob";
   $("dataset").textContent = dataset;
 
@@ -79,9 +87,10 @@
     if (!h) return;
     const now = performance.now();
     if (lastUrl) URL.revokeObjectURL(lastUrl);
-    lastUrl = URL.createObjectURL(blob);
+    const typed = new Blob([blob], { type: h.format === "png" ? "image/png" : "image/jpeg" });
+    lastUrl = URL.createObjectURL(typed);
     img.src = lastUrl;
-    state.frames += 1; state.lastFrame = h; state.timeStep = h.time_step;
+    state.frames += 1; state.lastFrame = h; state.lastBlob = typed; state.timeStep = h.time_step;
     state.status = "streaming"; $("status").textContent = "";
     frameTimes.push(now);
     while (frameTimes.length && now - frameTimes[0] > 2000) frameTimes.shift();
@@ -122,6 +131,16 @@
     $("live").checked = false;
     const step = state.steps[parseInt(e.target.value, 10)];
     if (step !== undefined) send({ type: "time", step });
+  });
+  // Save: the frame on screen, as the server encoded it (with ?encoding=png, lossless).
+  $("save").addEventListener("click", () => {
+    if (!state.lastBlob) return;
+    const a = document.createElement("a");
+    const h = state.lastFrame;
+    a.href = URL.createObjectURL(state.lastBlob);
+    a.download = `${dataset}_step${Math.max(0, h.time_step)}_${h.sequence}.${h.format === "png" ? "png" : "jpg"}`;
+    document.body.appendChild(a); a.click(); a.remove();
+    setTimeout(() => URL.revokeObjectURL(a.href), 1000);
   });
   $("live").addEventListener("change", (e) => { if (e.target.checked) send({ type: "time", live: true }); });
 })();
