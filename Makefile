@@ -11,7 +11,7 @@ export GOBIN
 export PATH := $(GOBIN):$(VENV_ABS)/bin:$(PATH)
 JOBS ?= $(shell nproc)
 
-.PHONY: setup system venv tools ghz build cpp-test cpp-sanitize py-test test reliability demo dev clean lint
+.PHONY: setup system venv tools ghz build cpp-test cpp-sanitize py-test py-lint stubs test reliability demo dev clean lint
 
 system:
 	bash scripts/setup_system.sh
@@ -59,7 +59,22 @@ cpp-sanitize:
 py-test:
 	cd tests && $(PY) -m pytest -q -p no:cacheprovider
 
-test: setup build cpp-test cpp-sanitize py-test
+# Lint (ruff, settings in pyproject.toml) and type-check the installed packages (mypy reads the
+# generated gRPC stubs and cube3/_core/*.pyi from there, hence `build` first).
+MYPY_PACKAGES := -p cube3 -p cube3_wire -p cube3_client -p cube3_server
+py-lint: build
+	$(VENV_ABS)/bin/ruff check .
+	$(VENV_ABS)/bin/mypy $(MYPY_PACKAGES)
+
+# Regenerate the stub of the compiled core from the installed bindings (tests/test_core_stub.py
+# fails while it is out of date); `make build` again to install the new stub.
+stubs: build
+	rm -rf build/stubs
+	$(VENV_ABS)/bin/pybind11-stubgen cube3._core -o build/stubs
+	rm -rf core_cpp/python/cube3/_core
+	cp -r build/stubs/cube3/_core core_cpp/python/cube3/_core
+
+test: setup build py-lint cpp-test cpp-sanitize py-test
 
 # The heavier runs, not part of `make test` (README "Reliability"): 1000 fuzzed calls per rpc,
 # 400 corrupted files per reader format, the fault tests, a 5-minute soak and ghz on Render.

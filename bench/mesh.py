@@ -221,8 +221,9 @@ def main(argv=None) -> int:
               f"{r['sort_stats']['cycles']:>6} {r['sort_stats']['method']}", flush=True)
     print("ms, wall clock (cpu: process CPU time of our render, both threads); sort, vtkSort: medians after "
           "the first sort of the mesh (1st, vtk1st: ours builds the face adjacency, VTK the cell centres); "
-          "ratio = sort / vtkSort (target <= 1.5); x PT = vtkPT / (sort + render) (target >= 10); PSNR of our image against "
-          f"the VTK ray caster (RGB over black). Load average now {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+          "ratio = sort / vtkSort (target <= 1.5); x PT = vtkPT / (sort + render) (target >= 10); "
+          "PSNR of our image against the VTK ray caster (RGB over black). "
+          f"Load average now {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     result = {"args": vars(args), "threads": dev.threads, "load_before": load, "load_after": os.getloadavg(),
               "rows": rows}
     out = Path(args.out) if args.out else RESULTS / f"mesh-{time.strftime('%Y%m%d-%H%M%S')}.json"

@@ -109,7 +109,8 @@ def main(argv=None) -> int:
             if p.returncode != 0:
                 print(p.stdout + p.stderr, file=sys.stderr)
                 return 1
-            per = json.load(open(tj))["per_rank"]
+            with open(tj) as f:
+                per = json.load(f)["per_rank"]
             row = {"ranks": k, "wall_s": wall,
                    "load_ms": max(q["load_s"] for q in per) * 1e3,
                    "render_ms": max(q["render_s"] for q in per) * 1e3,
@@ -130,7 +131,8 @@ def main(argv=None) -> int:
             if p.returncode != 0:
                 print(p.stdout + p.stderr, file=sys.stderr)
                 return 1
-            rows = json.load(open(out))
+            with open(out) as f:
+                rows = json.load(f)
             result["compositing"].append({"ranks": k, "rows": rows})
             print(f"{k:>5} " + " ".join(f"{q['composite_ms']:10.2f}ms {q['footprint_ms']:8.2f}ms" for q in rows))
     os.makedirs(os.path.dirname(a.json) or ".", exist_ok=True)

@@ -93,7 +93,8 @@ def main(argv=None) -> int:
     print(f"measured: {ns:.2f} ns/sample (fast engine, 1 thread), {blend:.2f} ns/pixel blend (numpy); "
           f"assumed: {a.bandwidth} GB/s, {a.latency} us/message, {a.cores} cores/rank; load {os.getloadavg()[0]:.1f}")
     print(f"{a.size}^3 uint16 ({2 * a.size ** 3 / 2**30:.0f} GiB) -> {a.image}^2, dense, one sample per voxel")
-    hdr = f"{'ranks':>6} {'brick':>6} {'GiB/rank':>9} {'render s':>9} {'dsend s':>9} {'dsend+fp s':>11} {'bswap s':>9} {'fps':>6}"
+    hdr = (f"{'ranks':>6} {'brick':>6} {'GiB/rank':>9} {'render s':>9} {'dsend s':>9} {'dsend+fp s':>11} "
+           f"{'bswap s':>9} {'fps':>6}")
     print(hdr)
     rows = []
     for P in (64, 128, 256, 512, 1024):

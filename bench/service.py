@@ -108,7 +108,8 @@ def look():
                                   opacity=[(0, 0), (0.3, 0.02), (1, 0.3)])
 
 
-FULL = {"scale": 1.0, "quality": 85, "still_ms": 1, "sample_distance_scale": 1.0}  # every frame at full resolution and quality
+# Every frame at full resolution and quality.
+FULL = {"scale": 1.0, "quality": 85, "still_ms": 1, "sample_distance_scale": 1.0}
 
 
 async def latency(address: str, dataset: str, bounds, size: int, updates: int, interaction=None,
@@ -138,7 +139,7 @@ async def latency(address: str, dataset: str, bounds, size: int, updates: int, i
                         still_render.append(f.render_ms)
                         break
             t_prev = time.perf_counter()
-            for k in range(updates):
+            for _ in range(updates):
                 if in_still:
                     await asyncio.sleep(max(0.0, t_prev + still_s + statistics.median(still_render) / 2e3
                                             - time.perf_counter()))
@@ -311,13 +312,13 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     q = args.quick
     parts = set(args.parts.split(","))
-    if parts - {"ingest", "latency", "viewers", "ghz"}:
-        p.error(f"--parts {args.parts!r}: unknown part(s) {', '.join(sorted(parts - {'ingest', 'latency', 'viewers', 'ghz'}))}")
+    unknown = parts - {"ingest", "latency", "viewers", "ghz"}
+    if unknown:
+        p.error(f"--parts {args.parts!r}: unknown part(s) {', '.join(sorted(unknown))}")
     if "ghz" not in parts:
         args.no_ghz = True
     import cube3
     from cube3.process import keep_freed_memory
-
     from cube3_client.simulate import Heart
 
     keep_freed_memory()  # this process is the scanner: as `cube3 scan` does

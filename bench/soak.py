@@ -100,13 +100,13 @@ async def session_worker(address, stats: Stats, stop: float, wid: int):
                     f = await c.render("shell", cam, 64, 64, mode="mip", encoding="png")
                     assert f.width == 64
                     stats.ok("Render", time.perf_counter() - t)
-                except Exception as exc:  # noqa: BLE001 - counted
+                except Exception as exc:  # counted
                     stats.error("Render", exc)
                 t = time.perf_counter()
                 try:
                     await c.get_dataset("shell")
                     stats.ok("GetDataset", time.perf_counter() - t)
-                except Exception as exc:  # noqa: BLE001
+                except Exception as exc:
                     stats.error("GetDataset", exc)
                 n += 1
         stats.ok("session open/close", 0.0)
@@ -133,7 +133,7 @@ async def scanner(address, stats: Stats, stop: float, sid: int, rate: float, ack
                     raise acq.error or RuntimeError("Acquire ended")
                 acked[name].append(ack.step)
                 stats.ok("Acquire step", time.perf_counter() - t)
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 stats.error("Acquire step", exc)
                 return
             step += 1
@@ -162,13 +162,14 @@ async def viewer(address, stats: Stats, stop: float, vid: int, dataset: str):
                     sent[g] = time.perf_counter()
                     for k in [k for k in sent if k < f.params_generation]:
                         sent.pop(k)  # superseded updates (latest wins): no frame answers them
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             stats.error("StreamFrames", exc)
 
 
 def run_ghz(address: str, seconds: float, concurrency: int, session: str) -> dict | None:
-    from cube3_wire.encode import render_params
     from google.protobuf import json_format
+
+    from cube3_wire.encode import render_params
 
     from .service import find_ghz, write_render_protoset
 
@@ -215,7 +216,8 @@ async def soak(address: str, pid: int, args) -> dict:
             rss.append((time.monotonic() - t0, rss_mib(pid)))
 
     tasks = [asyncio.create_task(sample())]
-    tasks += [asyncio.create_task(scanner(address, stats, stop, i, args.step_rate, acked)) for i in range(args.scanners)]
+    tasks += [asyncio.create_task(scanner(address, stats, stop, i, args.step_rate, acked))
+              for i in range(args.scanners)]
     tasks += [asyncio.create_task(session_worker(address, stats, stop, i)) for i in range(args.sessions)]
     tasks += [asyncio.create_task(viewer(address, stats, stop, i, f"soak-series-{i % max(1, args.scanners)}"))
               for i in range(args.viewers)]
@@ -287,8 +289,10 @@ def main(argv=None) -> int:
     print(f"soak: {args.duration:g} s on {address}: {args.sessions} session workers, {args.viewers} viewers, "
           f"{args.scanners} scanners at {args.step_rate:g} steps/s")
     print(f"{'kind':30s} {'count':>8s} {'per s':>8s} {'p50 ms':>8s} {'p99 ms':>8s} {'errors':>7s}")
+    def f(v):
+        return f"{v:8.1f}" if v is not None else f"{'-':>8s}"
+
     for row in rows:
-        f = (lambda v: f"{v:8.1f}" if v is not None else f"{'-':>8s}")
         print(f"{row['kind']:30s} {row['count']:8d} {row['per_s']:8.1f} {f(row['p50_ms'])} {f(row['p99_ms'])} "
               f"{row['errors']:7d} {row['error_codes'] or ''}")
     print(f"server RSS MiB: start {mib[0]:.0f}, max {max(mib):.0f}, end {mib[-1]:.0f}; "

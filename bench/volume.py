@@ -28,8 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cube3 import Camera, Device, TransferFunction
-from cube3 import reference
+from cube3 import Camera, Device, TransferFunction, reference
 from cube3.reference import psnr, render_reference
 
 MODES = ("composite", "shaded", "mip", "minip", "xray")
@@ -82,7 +81,7 @@ def frog_volume():
         if arr.dtype not in (np.uint8, np.uint16, np.float32):
             arr = arr.astype(np.uint16 if arr.max() > 255 else np.uint8)
         return np.ascontiguousarray(arr), tuple(float(s) for s in img.spacing), tuple(float(o) for o in img.origin)
-    except Exception as e:  # noqa: BLE001 - the benchmark goes on without it, and says so
+    except Exception as e:  # the benchmark goes on without it, and says so
         print(f"frog_tissues not available: {e}", file=sys.stderr)
         return None
 
@@ -233,7 +232,7 @@ def bench_dataset(name, data, spacing, origin, tf, args, rows, vtk_ok):
     if vtk_ok:
         try:
             vr = VtkRenderer(data, spacing, origin, args.size, args.threads)
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             print(f"VTK unavailable: {e}", file=sys.stderr)
     for mode in args.modes:
         rss0 = rss_mb()
@@ -286,7 +285,8 @@ def print_row(r):
     v = r.get("vtk_ms")
     ref = r.get("psnr_vs_reference_db")
     print(f"{r['dataset']:<14}{r['mode']:<10}{r['ours_ms']:>9.1f}{1e3 / r['ours_ms']:>7.1f}"
-          + (f"{v:>9.1f}{1e3 / v:>8.1f}{r['speedup']:>7.2f}{r['psnr_vs_vtk_db']:>9.1f}" if v else f"{'-':>9}{'-':>8}{'-':>7}{'-':>9}")
+          + (f"{v:>9.1f}{1e3 / v:>8.1f}{r['speedup']:>7.2f}{r['psnr_vs_vtk_db']:>9.1f}" if v
+             else f"{'-':>9}{'-':>8}{'-':>7}{'-':>9}")
           + (f"{ref:>8.1f}" if ref is not None else f"{'-':>8}"),
           flush=True)
 
@@ -394,13 +394,14 @@ def main(argv=None) -> int:
     print("\n4D update (write 16 cross-sections + commit, then render; composite, median of 4):")
     for name, u in updates.items():
         print(f"  {name}: write+commit {u['write_commit_ms']:.1f} ms, first render after it "
-              f"{u['render_after_update_ms']:.1f} ms, render of the same state again {u['render_same_state_ms']:.1f} ms, "
+              f"{u['render_after_update_ms']:.1f} ms, "
+              f"render of the same state again {u['render_same_state_ms']:.1f} ms, "
               f"bricks rebuilt {u['bricks_rebuilt']:.0f} of {u['bricks']:.0f}")
     scale = [] if args.no_scaling else scaling(args)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(f"\npeak RSS of the process (ours + VTK + numpy copies): {peak:.0f} MB; "
           f"load average now {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    result = {"args": {k: v for k, v in vars(args).items()}, "load_before": load, "load_after": os.getloadavg(),
+    result = {"args": dict(vars(args)), "load_before": load, "load_after": os.getloadavg(),
               "rows": rows, "updates": updates, "scaling": scale, "peak_rss_mb": peak, "time": time.time()}
     out = Path(args.out) if args.out else RESULTS / f"volume-{time.strftime('%Y%m%d-%H%M%S')}.json"
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,5 +1,6 @@
 """Print the project's runtime and test dependencies from pyproject.toml (for the Makefile)."""
 import pathlib
+
 import tomllib
 
 meta = tomllib.loads((pathlib.Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]

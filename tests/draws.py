@@ -25,7 +25,8 @@ def assert_draws(draw, bound: float, what: str, n: int = DRAWS, floor_db: float 
     median = ps[len(ps) // 2]
     worst_p, worst_case = min(results, key=lambda r: r[0])
     shown = ", ".join(f"{p:.1f}" for p in ps)
-    assert median >= bound, f"{what}: median PSNR {median:.1f} dB < {bound} over {n} draws ({shown}); worst: {worst_case}"
+    assert median >= bound, (f"{what}: median PSNR {median:.1f} dB < {bound} over {n} draws ({shown}); "
+                             f"worst: {worst_case}")
     assert worst_p >= bound - floor_db, (f"{what}: a draw at {worst_p:.1f} dB, more than {floor_db} dB under the "
                                          f"bound {bound} ({shown}): {worst_case}")
     return ps

@@ -76,17 +76,22 @@ def mixed_cells(rng, n=4):
                      [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]]
                 kind = rng.integers(4)
                 if kind == 0:
-                    cells.append([8, *v]); types.append(12)
+                    cells.append([8, *v])
+                    types.append(12)
                 elif kind == 1:  # two wedges split by the plane through edges 0-4 and 2-6
-                    cells.append([6, v[0], v[1], v[2], v[4], v[5], v[6]]); types.append(13)
-                    cells.append([6, v[0], v[2], v[3], v[4], v[6], v[7]]); types.append(13)
+                    cells.append([6, v[0], v[1], v[2], v[4], v[5], v[6]])
+                    types.append(13)
+                    cells.append([6, v[0], v[2], v[3], v[4], v[6], v[7]])
+                    types.append(13)
                 elif kind == 2:
                     ctr = pid(c + 0.5)
                     for f in [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]:
-                        cells.append([5, *(v[q] for q in f), ctr]); types.append(14)
+                        cells.append([5, *(v[q] for q in f), ctr])
+                        types.append(14)
                 else:
                     for t in [(0, 1, 3, 4), (1, 2, 3, 6), (1, 4, 5, 6), (3, 4, 6, 7), (1, 3, 4, 6)]:
-                        cells.append([4, *(v[q] for q in t)]); types.append(10)
+                        cells.append([4, *(v[q] for q in t)])
+                        types.append(10)
     P = np.array(pts) / n
     shear = np.eye(3) + rng.uniform(-0.3, 0.3, (3, 3))
     grid = pv.UnstructuredGrid(np.concatenate(cells), np.array(types, np.uint8), P @ shear.T)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import cube3
+from conftest import ServerProcess
 from cube3_client import Client
 from cube3_server.recorder import Recorder, recording_path
-from conftest import ServerProcess
 
 SHAPE = (24, 20, 18)  # (nz, ny, nx)
 TF = cube3.TransferFunction.grey_ramp(range=(0, 65535))
@@ -78,8 +78,9 @@ def test_a_slab_with_a_wrong_checksum_fails_the_stream_and_nothing_of_its_step_s
     copied into is never shown nor recorded."""
     import google_crc32c
     import grpc
-    from cube3_wire.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc
+
     from cube3_wire.names import DTYPE_ENUM
+    from cube3_wire.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc
 
     srv = ServerProcess("--record-dir", str(tmp_path / "rec"))
     r = np.random.default_rng()

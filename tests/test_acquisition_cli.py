@@ -64,8 +64,9 @@ def test_scan_replays_a_folder_of_vtk_images_and_view_writes_exr(srv, tmp_path):
 
 def test_render_one_frame_from_the_server(srv, tmp_path):
     out = tmp_path / "shell.png"
-    r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", "--server", srv.address, "shell", "-o", str(out),
-                        "--size", "40x30", "--mode", "mip", "--azimuth", "20"], capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", "--server", srv.address, "shell",
+                        "-o", str(out), "--size", "40x30", "--mode", "mip", "--azimuth", "20"],
+                       capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     from cube3.image_io import read_image
@@ -79,8 +80,8 @@ def test_render_one_frame_from_the_server(srv, tmp_path):
 
 def test_scan_to_a_dead_server_is_a_clear_error():
     r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "scan", "--server", "127.0.0.1:1", "--dataset", "x",
-                        "--simulate", "heart", "--size", "8", "--steps", "1", "--connect-timeout", "2"], capture_output=True, text=True,
-                       timeout=120)
+                        "--simulate", "heart", "--size", "8", "--steps", "1", "--connect-timeout", "2"],
+                       capture_output=True, text=True, timeout=120)
     assert r.returncode == 3 and "did not answer" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import cube3
-from cube3_wire.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc
-from cube3_client import AsyncClient, Client
 from conftest import ServerProcess
+from cube3_client import AsyncClient, Client
+from cube3_wire.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc
 
 N = 32
 TF = cube3.TransferFunction.grey_ramp(range=(0, 255))

@@ -72,7 +72,8 @@ def test_auto_compression_follows_the_first_step():
     ten_bit = rng.integers(0, 1024, shape, dtype=np.uint16)
     assert choose_compression("auto", ten_bit) == "none"
     # The same noise on 80 % zeros: ~2.2x without the shuffle, ~1.9x with it.
-    assert choose_compression("auto", np.where(rng.random(shape) < 0.8, 0, ten_bit).astype(np.uint16)) == "lz4-noshuffle"
+    sparse = np.where(rng.random(shape) < 0.8, 0, ten_bit).astype(np.uint16)
+    assert choose_compression("auto", sparse) == "lz4-noshuffle"
     assert choose_compression("auto", rng.integers(0, 65535, shape, dtype=np.uint16)) == "none"  # noise
     assert choose_compression("auto", np.zeros((0, 4, 4), np.uint8)) == "none"
     assert choose_compression("none", np.zeros(shape, np.uint16)) == "none"

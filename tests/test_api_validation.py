@@ -51,7 +51,8 @@ def test_nan_voxels(dev):
         dev.load_volume(a)
 
 
-@pytest.mark.parametrize("w,h,match", [(0, 10, "width"), (10, -1, "height"), (16385, 10, "width"), (10, 10**6, "height")])
+@pytest.mark.parametrize("w,h,match",
+                         [(0, 10, "width"), (10, -1, "height"), (16385, 10, "width"), (10, 10**6, "height")])
 def test_bad_image_size(dev, vol, w, h, match):
     with pytest.raises(ValueError, match=match):
         dev.render(vol, CAM, w, h)
@@ -78,7 +79,7 @@ def test_bad_camera_values(kw, match):
 
 
 def test_view_up_parallel_to_view_direction():
-    with pytest.raises(ValueError, match="view_up .* parallel"):
+    with pytest.raises(ValueError, match=r"view_up .* parallel"):
         Camera(position=(0, 0, 5), focal_point=(0, 0, 0), view_up=(0, 0, 2))
 
 

@@ -7,7 +7,8 @@ import pytest
 
 
 def cube3(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "cube3_app.cli", *args], capture_output=True, text=True, timeout=timeout)
+    return subprocess.run([sys.executable, "-m", "cube3_app.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
 
 
 @pytest.mark.parametrize("cmd", [[], ["serve"], ["render"], ["scan"], ["view"], ["bench"]])

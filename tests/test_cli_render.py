@@ -20,7 +20,8 @@ def head(tmp_path):
     import nibabel as nib
 
     vol = blob(np.int16)
-    nib.save(nib.Nifti1Image(np.transpose(vol, (2, 1, 0)), np.diag([1.0, 1.0, 1.5, 1.0])), str(tmp_path / "head.nii.gz"))
+    img = nib.Nifti1Image(np.transpose(vol, (2, 1, 0)), np.diag([1.0, 1.0, 1.5, 1.0]))
+    nib.save(img, str(tmp_path / "head.nii.gz"))
     return tmp_path / "head.nii.gz"
 
 

@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import threading
 
-import cube3
 import numpy as np
 import pytest
+
+import cube3
 
 
 def _volume(dev, seed=3, n=48):
@@ -41,7 +42,7 @@ def test_cancel_before_start_raises_at_once(engine):
 def test_cancel_must_be_a_token():
     dev = cube3.Device("fast", threads=1)
     vol = _volume(dev, n=8)
-    with pytest.raises(TypeError, match="cancel must be a cube3.CancelToken"):
+    with pytest.raises(TypeError, match=r"cancel must be a cube3\.CancelToken"):
         dev.render(vol, cube3.Camera.framing(vol.bounds), 8, 8, cancel=True)
 
 

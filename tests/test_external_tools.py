@@ -11,7 +11,8 @@ GRPCURL = find_tool("grpcurl")
 PROBE = find_tool("grpc_health_probe", "grpc-health-probe")
 
 
-@pytest.mark.skipif(GRPCURL is None, reason="grpcurl not installed (needs Go: go install github.com/fullstorydev/grpcurl/cmd/grpcurl@v1.9.3)")
+@pytest.mark.skipif(GRPCURL is None, reason="grpcurl not installed "
+                    "(needs Go: go install github.com/fullstorydev/grpcurl/cmd/grpcurl@v1.9.3)")
 def test_grpcurl_lists_services_through_reflection(server):
     r = subprocess.run([GRPCURL, "-plaintext", server.address, "list"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
@@ -22,7 +23,8 @@ def test_grpcurl_lists_services_through_reflection(server):
     assert r.returncode == 0 and "rpc Render" in r.stdout
 
 
-@pytest.mark.skipif(PROBE is None, reason="grpc_health_probe not installed (needs Go: go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.57)")
+@pytest.mark.skipif(PROBE is None, reason="grpc_health_probe not installed "
+                    "(needs Go: go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.57)")
 def test_grpc_health_probe_passes(server):
     r = subprocess.run([PROBE, f"-addr={server.address}"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -184,7 +184,8 @@ def test_brick_tables_kept_between_frames_are_never_stale():
     shifted = TransferFunction(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, 0), (cut, 0), (1, 0.8)],
                                range=(0, 65535 * (1 - cut)))
     steps = [("composite", narrow, 0.5, False), ("composite", narrow, 0.5, False), ("composite", wide, 0.5, False),
-             ("composite", narrow, 0.5, False), ("composite", shifted, 0.5, False), ("composite", shifted, 0.5, True), ("first_opaque", shifted, 0.2, False),
+             ("composite", narrow, 0.5, False), ("composite", shifted, 0.5, False), ("composite", shifted, 0.5, True),
+             ("first_opaque", shifted, 0.2, False),
              ("first_opaque", shifted, 0.7, False), ("mip", shifted, 0.7, False), ("mip", shifted, 0.7, True),
              ("minip", shifted, 0.7, False), ("xray", shifted, 0.7, False), ("xray", wide, 0.7, False)]
     for i, (mode, tf, thr, update) in enumerate(steps):
@@ -256,7 +257,7 @@ def test_coarse_brick_skipping_matches_reference(monkeypatch, kernel, mode):
                 if rng.random() < 0.35:
                     lo = np.minimum(np.array([z0, y0, x0]) + rng.integers(0, 24, 3), np.array(shape) - 1)
                     hi = np.minimum(lo + rng.integers(3, 9, 3), shape)
-                    box = tuple(slice(a, b) for a, b in zip(lo, hi))
+                    box = tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
                     data[box] = rng.integers(0, 65535, size=tuple(hi - lo), dtype=np.uint16)
     dev, p, kw = render_sparse(rng, data, mode)
     check_used(dev, kernel, kw["mode"])

@@ -28,11 +28,11 @@ import grpc
 import numpy as np
 import pytest
 
-from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
+from conftest import ServerProcess
 from cube3_bench.soak import rss_mib
 from cube3_client import AsyncClient, Client
-from conftest import ServerProcess
-from test_acquisition_live import N, TF, check_frame, side_camera, step_volume, value
+from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
+from test_acquisition_live import TF, N, check_frame, side_camera, step_volume
 
 # errors.status_of: a recording directory that is read-only / full while storing
 NOT_WRITABLE = grpc.StatusCode.FAILED_PRECONDITION
@@ -113,7 +113,7 @@ def test_server_sigkilled_during_acquisition_keeps_every_acked_step(tmp_path):
     for kill_after in (3, 1, 5):
         srv = ServerProcess("--record-dir", str(rec))
 
-        async def scan_until_killed():
+        async def scan_until_killed(srv, kill_after, recorded):
             async with AsyncClient(srv.address, timeout=10) as c:
                 acq = c.acquire("crash", (N, N, N), np.uint8, scalar_range=(0, 255))
                 ready = await acq.start()
@@ -144,7 +144,7 @@ def test_server_sigkilled_during_acquisition_keeps_every_acked_step(tmp_path):
                 except (asyncio.CancelledError, grpc.RpcError):
                     pass
 
-        asyncio.run(scan_until_killed())
+        asyncio.run(scan_until_killed(srv, kill_after, recorded))
         assert srv.proc.wait(60) == -signal.SIGKILL
         srv.stop()
         srv = ServerProcess("--record-dir", str(rec))
@@ -259,16 +259,16 @@ def test_upload_cut_off_keeps_nothing(tmp_path):
             hdr = pb.UploadHeader(session_id=sid, name="cut", dims=[128, 128, 48], dtype=pb.DTYPE_UINT8,
                                   total_bytes=len(raw), crc32c=google_crc32c.value(raw))
             for _ in range(3):
-                sent = []
+                sent: list[int] = []
 
-                def half():
+                def half(sent):
                     yield pb.UploadVolumeRequest(header=hdr)
                     for i in range(0, len(raw) // 2, 65536):
                         yield pb.UploadVolumeRequest(chunk=raw[i:i + 65536])
                         sent.append(i)
                     time.sleep(120)  # never finishes: the cancel below ends the call
 
-                fut = stub.UploadVolume.future(half(), timeout=120)
+                fut = stub.UploadVolume.future(half(sent), timeout=120)
                 deadline = time.monotonic() + 60
                 while len(sent) < len(raw) // 2 // 65536 and time.monotonic() < deadline:
                     time.sleep(0.05)

@@ -152,7 +152,7 @@ def worker(jobs_path: str) -> None:
                 res.update(ok=True, shape=None, mesh=True)
         except io.VolumeFileError as exc:
             res.update(ok=False, error="VolumeFileError", message=str(exc)[:2000])
-        except BaseException as exc:  # noqa: BLE001 - recorded, the test fails on it
+        except BaseException as exc:  # recorded, the test fails on it
             res.update(ok=False, error=type(exc).__name__, message=str(exc)[:2000])
         faulthandler.cancel_dump_traceback_later()
         print(json.dumps(res), flush=True)

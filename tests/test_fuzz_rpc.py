@@ -35,9 +35,9 @@ import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from cube3_wire.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
 from conftest import ServerProcess
-from fuzz_proto import HINTS, messages, mutations, requests
+from cube3_wire.v1 import acquisition_pb2 as apb, acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
+from fuzz_proto import HINTS, messages, requests
 
 EXAMPLES = int(os.environ.get("CUBE3_FUZZ_EXAMPLES", "100"))
 CALL_TIMEOUT = 120.0  # generous: the machine may be loaded; a call that takes longer counts as a hang
@@ -130,9 +130,9 @@ class Fuzzer:
                 elif value == "@unique":
                     setattr(msg, field.name, unique_name())
         d = msg.DESCRIPTOR
-        if "width" in d.fields_by_name and "height" in d.fields_by_name:
-            if msg.width <= 4096 and msg.height <= 4096 and msg.width * msg.height > 64 * 64:
-                msg.height = 1
+        if ("width" in d.fields_by_name and "height" in d.fields_by_name
+                and msg.width <= 4096 and msg.height <= 4096 and msg.width * msg.height > 64 * 64):
+            msg.height = 1
         for name in ("wait_s", "block_timeout_s"):
             if name in d.fields_by_name:
                 v = getattr(msg, name)

@@ -26,7 +26,10 @@ def test_generated_labels_show_only_their_own_colours():
     assert seen.sum() > 200, "labels are not visible"
     rgb = img[seen][:, :3] / img[seen][:, 3:]
     c1, c3 = (np.array(presets.label_colour(v)[:3]) for v in (1, 3))
-    cos = lambda c: (rgb @ c) / (np.linalg.norm(rgb, axis=1) * np.linalg.norm(c) + 1e-12)  # noqa: E731
+
+    def cos(c):
+        return (rgb @ c) / (np.linalg.norm(rgb, axis=1) * np.linalg.norm(c) + 1e-12)
+
     nearest = np.maximum(cos(c1), cos(c3))
     assert nearest.min() > 0.995, f"a pixel shows a colour of neither label (cos {nearest.min():.4f})"
     left, right = img[:, :40], img[:, 40:]

@@ -49,7 +49,7 @@ def test_nifti_broken_names_the_file(tmp_path):
 def write_dicom_series(folder, vol_zyx, slope=1.0, intercept=-1024.0, shuffle=True, ext=".dcm"):
     """A CT series as a scanner writes it: one file per slice, stored values = (HU - intercept) / slope,
     files named in an order unrelated to the slice position."""
-    from pydicom.dataset import FileMetaDataset, Dataset
+    from pydicom.dataset import Dataset, FileMetaDataset
     from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
 
     folder.mkdir()

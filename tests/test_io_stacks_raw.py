@@ -62,7 +62,8 @@ def test_stack_errors_name_the_slice(tmp_path):
     for k, plane in enumerate(vol[:3]):
         write_slice(tmp_path / f"s{k:02d}.png", plane)
     write_slice(tmp_path / "s03.png", vol[3, :-1])
-    with pytest.raises(io.VolumeFileError, match=r"s03\.png: slice is 20x15 pixels; the first slice .*s00\.png.* is 20x16"):
+    with pytest.raises(io.VolumeFileError,
+                       match=r"s03\.png: slice is 20x15 pixels; the first slice .*s00\.png.* is 20x16"):
         io.load(tmp_path / "s%02d.png")
     with pytest.raises(io.VolumeFileError, match=r"q_%02d\.png: no files match"):
         io.load(tmp_path / "q_%02d.png")

@@ -29,7 +29,7 @@ def test_unsupported_cell_type(dev):
 
 def test_missing_or_wrong_scalars(dev):
     g = one_tet()
-    with pytest.raises(MeshError, match="no point array 'density'.*point arrays: \\['s'\\]"):
+    with pytest.raises(MeshError, match=r"no point array 'density'.*point arrays: \['s'\]"):
         dev.load_mesh(g, scalars="density")
     g.cell_data["c"] = [1.0]
     with pytest.raises(MeshError, match="cell array"):
@@ -120,7 +120,7 @@ def test_bad_render_and_sort_arguments(dev):
     cam = Camera()
     with pytest.raises(TypeError, match="mesh must be a cube3 Mesh"):
         dev.sort_cells(one_tet(), cam)
-    with pytest.raises(TypeError, match="camera must be a cube3.Camera"):
+    with pytest.raises(TypeError, match=r"camera must be a cube3\.Camera"):
         dev.render_mesh(m, "camera", 8, 8)
     with pytest.raises(ValueError, match="width"):
         dev.render_mesh(m, cam, 0, 8)

@@ -57,7 +57,7 @@ def test_delaunay_tetrahedra_have_no_violations(dev, parallel, method):
 
 def test_auto_method(dev):
     """A conforming mesh is sorted through its shared faces, separate boxes by NNS."""
-    rng, seed = mc.new_rng()
+    rng, _ = mc.new_rng()
     mesh = dev.load_mesh(mc.delaunay(rng, 300))
     dev.sort_cells(mesh, mc.random_camera(rng, mesh.bounds, False))
     assert dev.mesh_stats()["sort"]["method"] == "adjacency"
@@ -117,7 +117,7 @@ def test_oracle_catches_a_centroid_order(dev, method):
 
 @pytest.mark.parametrize("method", METHODS)
 def test_cells_behind_the_camera_are_returned_first(dev, method):
-    rng, seed = mc.new_rng()
+    rng, _ = mc.new_rng()
     mesh = dev.load_mesh(mc.delaunay(rng, 200))
     cam = Camera(position=(0, 0, 0.2), focal_point=(0, 0, -1))  # inside the mesh
     ids, st = sort_with(dev, mesh, cam, method)

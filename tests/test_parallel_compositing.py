@@ -48,7 +48,7 @@ def test_strips_of_footprints_equal_combining_full_images(mode, n):
     extremal = mode in ("mip", "minip")
     order = list(rng.permutation(n))
     want = combine([imgs[r] for r in order], mode, [exts[r] for r in order] if extremal else None)
-    payloads = [np.concatenate([i, e], axis=2) if extremal else i for i, e in zip(imgs, exts)]
+    payloads = [np.concatenate([i, e], axis=2) if extremal else i for i, e in zip(imgs, exts, strict=True)]
     rects = [footprint(p) for p in payloads]
     got = np.zeros_like(want)
     for r0, r1 in strips(h, max(1, n - 1)):  # strip owners need not equal the ranks

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import cube3
+from conftest import ServerProcess
 from cube3.parallel.mpi_render import device_renderer, render_local
 from cube3_client import AsyncClient, Client
-from conftest import ServerProcess
-from test_acquisition_live import N, check_frame, scan, side_camera, view_until
+from test_acquisition_live import check_frame, scan, view_until
 
 pytestmark = pytest.mark.skipif(shutil.which("mpirun") is None, reason="OpenMPI (mpirun) not installed")
 

@@ -34,7 +34,10 @@ def test_every_preset_renders(name):
 def test_ct_bone_hides_soft_tissue_and_ct_skin_shows_it():
     bone, _, _ = presets.get("ct-bone").apply(None)
     skin, _, _ = presets.get("ct-skin").apply(None)
-    u = lambda tf, hu: (hu - tf.range[0]) / (tf.range[1] - tf.range[0])  # noqa: E731
+
+    def u(tf, hu):
+        return (hu - tf.range[0]) / (tf.range[1] - tf.range[0])
+
     assert bone.eval(u(bone, -1000))[1] == 0 and bone.eval(u(bone, 40))[1] < 0.1 and bone.eval(u(bone, 1200))[1] > 0.7
     assert skin.eval(u(skin, -1000))[1] == 0 and skin.eval(u(skin, 40))[1] > 0.5
 

@@ -22,7 +22,7 @@ BOUND_DB = {
     # perspective; not reproduced in 2,300 further draws): most likely a silhouette ray that
     # grazes the box within rounding, one sample in the float64 reference and none in float,
     # one pixel of 1280. Hence the median of 5 draws here too.
-    "fast": {m: (45.0, 45.0) for m in MODES},
+    "fast": dict.fromkeys(MODES, (45.0, 45.0)),
     # On 600 random cases (40 x 32 images) the measured minima were composite 34.0 / 22.4
     # (shaded), mip 31.3, minip 25.5, xray 27.6, depth_cue 28.8, first_opaque 17.6 dB
     # (5th percentiles 35.0 / 23.5, 32.6, 32.0, 29.0, 31.0, 20.3); the bounds leave about

@@ -1,12 +1,10 @@
 """`cube3 serve` as a user runs it: a subprocess on a free port, health over a real channel, SIGTERM."""
 import signal
-import time
 
 import grpc
 import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
-from cube3_wire.v1 import render_pb2, render_pb2_grpc
 from conftest import ServerProcess
 
 

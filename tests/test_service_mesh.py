@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import cube3
-from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
 from cube3_client import Client
+from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
 from mesh_cases import delaunay, mixed_cells, new_rng, random_camera
 
 

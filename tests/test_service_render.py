@@ -3,6 +3,7 @@
 One real `cube3 serve` subprocess serves the whole module; after every bad request the
 server must still render.
 """
+import functools
 import json
 import subprocess
 
@@ -11,10 +12,10 @@ import numpy as np
 import pytest
 
 import cube3
-from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
+from conftest import ServerProcess, find_tool
 from cube3_client import Client
 from cube3_wire.encode import render_params
-from conftest import ServerProcess, find_tool
+from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
 
 GRPCURL = find_tool("grpcurl")
 
@@ -139,8 +140,9 @@ def test_enum_out_of_range(stub, client):
     for field, value in (("mode", 42), ("gradient", 9)):
         params = render_params(cube3.Camera(), 8, 8)
         setattr(params, field, value)
-        msg = bad(lambda: stub.Render(pb.RenderRequest(session_id=sid, dataset="shell", params=params), timeout=10),
-                  grpc.StatusCode.INVALID_ARGUMENT)
+        render = functools.partial(stub.Render, pb.RenderRequest(session_id=sid, dataset="shell", params=params),
+                                   timeout=10)
+        msg = bad(render, grpc.StatusCode.INVALID_ARGUMENT)
         assert f"params.{field} = {value}" in msg
     params = render_params(cube3.Camera(), 8, 8)
     params.encoding.format = 99

@@ -7,10 +7,10 @@ from __future__ import annotations
 import asyncio
 import threading
 
-import cube3
 import numpy as np
 import pytest
 
+import cube3
 from cube3_server import rendering as R
 from cube3_wire.decode import View
 

@@ -7,8 +7,8 @@ import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 import cube3
-from cube3_client import Client
 from conftest import ServerProcess
+from cube3_client import Client
 
 
 def test_bearer_token_is_required_except_for_health():

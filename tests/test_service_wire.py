@@ -9,9 +9,8 @@ import random
 import google_crc32c
 import pytest
 
+from cube3_wire.slab import encode_slab_request, parse_slab_request
 from cube3_wire.v1 import acquisition_pb2 as apb
-from cube3_wire.slab import encode_slab_request
-from cube3_wire.slab import parse_slab_request
 
 STEPS = [0, 1, 127, 128, 300, 2**40, -1, -2**63, 2**63 - 1]
 U32 = [0, 1, 127, 128, 2**31, 2**32 - 1]

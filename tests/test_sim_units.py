@@ -60,7 +60,7 @@ def test_cone_equals_sequential_front_to_back(leaves):
 
 
 def test_bus_channel_map_is_table_1_and_conflict_free():
-    src, dst, ok = units.bus_channel_map(512, 16, 512, 0, 0)
+    src, _, ok = units.bus_channel_map(512, 16, 512, 0, 0)
     assert src.shape == (16, 32) and ok
     assert src[0, 0] == 0 and src[15, 0] == 15 and src[0, 31] == 496 and src[15, 31] == 511  # Table 1
     rng = np.random.default_rng()
@@ -117,7 +117,7 @@ def test_sim_bad_input_names_the_argument(kw, match):
 def test_sim_bad_image_size(w, h):
     dev = Device(engine="sim")
     vol = dev.load_volume(np.zeros((4, 4, 4), np.uint8))
-    with pytest.raises(ValueError, match="width|height"):
+    with pytest.raises(ValueError, match=r"width|height"):
         dev.render(vol, Camera.framing(vol.bounds), w, h)
 
 
@@ -145,8 +145,9 @@ def test_cli_render_through_the_sim_engine(tmp_path):
     imgs = {}
     for engine in ("sim", "fast"):
         out = tmp_path / f"{engine}.png"
-        r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", str(src), "-o", str(out), "--engine", engine,
-                            "--size", "48x40", "--azimuth", "30", "--elevation", "20"], capture_output=True, text=True)
+        r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", str(src), "-o", str(out),
+                            "--engine", engine, "--size", "48x40", "--azimuth", "30", "--elevation", "20"],
+                           capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         imgs[engine] = np.asarray(read_image(out), np.float64)
     assert imgs["sim"].shape[:2] == (40, 48)

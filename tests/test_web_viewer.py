@@ -144,7 +144,7 @@ def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
 
     with Client(web_server.address, client_name="test uploader") as c:  # the dataset lives with this session
         c.upload_volume("ball", step_volume(0), scalar_range=(0, 1200))
-        with browser_page(web_server.web_url + "?dataset=ball&size=256", tmp_path / "profile") as (page, errors):
+        with browser_page(web_server.web_url + "?dataset=ball&size=256", tmp_path / "profile") as (page, _):
             wait_for(page, f"window.cube3.frames > 0 && {STILL}")
             first = screenshot(page)
             page.screenshot(path=str(tmp_path / "page_first.png"))
@@ -203,7 +203,7 @@ def push_or_skip(address: str, steps) -> None:
 def test_browser_shows_the_step_the_scanner_pushes(streaming_server, tmp_path):
     web_server = streaming_server
     push_or_skip(web_server.address, [0])
-    with browser_page(web_server.web_url + "?dataset=live&size=256", tmp_path / "profile") as (page, errors):
+    with browser_page(web_server.web_url + "?dataset=live&size=256", tmp_path / "profile") as (page, _):
         wait_for(page, f"window.cube3.frames > 0 && window.cube3.timeStep === 0 && {STILL}")
         step0 = screenshot(page)
         assert step0.max() > 120, "the view is blank"
@@ -221,8 +221,8 @@ def test_browser_shows_the_step_the_scanner_pushes(streaming_server, tmp_path):
 
 
 def test_bridge_checks_what_a_page_sends():
-    from cube3_wire.v1 import render_pb2 as pb
     from cube3_app.web.bridge import View, camera_for, look_for
+    from cube3_wire.v1 import render_pb2 as pb
 
     v = View()
     assert v.update({"azimuth": 10, "elevation": 120, "zoom": 1e9}) == {"azimuth", "elevation", "zoom"}

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import asyncio
-import time
+import itertools
 from typing import TYPE_CHECKING
 
 import google_crc32c
@@ -13,12 +13,10 @@ from cube3_wire.names import DTYPE_ENUM, POLICY_ENUM
 from cube3_wire.slab import encode_slab_request
 from cube3_wire.v1 import acquisition_pb2 as apb
 
-from .channel import drain
+from .channel import DEFAULT_CHUNK, drain
 
 if TYPE_CHECKING:
     from .aio import AsyncClient
-
-
 
 
 def _serialize_request(msg) -> bytes:
@@ -44,13 +42,13 @@ class Acquisition:
         if scalar_range is not None:
             self._start.scalar_min, self._start.scalar_max = scalar_range
         self._queue: asyncio.Queue = asyncio.Queue(maxsize=8)  # bounded: the producer waits for the wire
-        self._call = None
+        self._call: grpc.aio.StreamStreamCall | None = None
         self.ready: apb.AcquireReady | None = None
         self.acks: asyncio.Queue = asyncio.Queue()
         self._reader: asyncio.Task | None = None
         self.error: grpc.RpcError | None = None
 
-    async def __aenter__(self) -> "Acquisition":
+    async def __aenter__(self) -> Acquisition:
         await self.start()
         return self
 
@@ -65,19 +63,19 @@ class Acquisition:
         acquire = self._client.channel.stream_stream("/cube3.v1.AcquisitionService/Acquire",
                                                      request_serializer=_serialize_request,
                                                      response_deserializer=apb.AcquireResponse.FromString)
-        self._call = acquire(drain(self._queue), metadata=self._client._metadata)
-        first = await self._call.read()
+        self._call = call = acquire(drain(self._queue), metadata=self._client._metadata)
+        first = await call.read()
         if first is grpc.aio.EOF:
-            await self._call  # raises the status
+            await call  # raises the status
             raise RuntimeError("Acquire ended without an answer")
         self.ready = first.ready
-        self._reader = asyncio.get_running_loop().create_task(self._read_acks())
-        return self.ready
+        self._reader = asyncio.get_running_loop().create_task(self._read_acks(call))
+        return first.ready
 
-    async def _read_acks(self) -> None:
+    async def _read_acks(self, call: grpc.aio.StreamStreamCall) -> None:
         try:
             while True:
-                msg = await self._call.read()
+                msg = await call.read()
                 if msg is grpc.aio.EOF:
                     break
                 await self.acks.put(msg.ack)
@@ -91,13 +89,13 @@ class Acquisition:
         if self.error is not None:
             raise self.error
         data = np.ascontiguousarray(data, dtype=self.dtype)
-        nz, ny, nx = self.shape
+        _, ny, nx = self.shape
         if data.ndim != 3 or data.shape[1:] != (ny, nx):
             raise ValueError(f"slab shape {data.shape} must be (k, {ny}, {nx})")
         limit = self._client.limits.max_chunk_bytes if self._client.limits else DEFAULT_CHUNK
         per = max(1, limit // (ny * nx * self.dtype.itemsize))
         for k in range(0, data.shape[0], per):
-            part = memoryview(data[k:k + per]).cast("B")
+            part = data[k:k + per].data.cast("B")
             z1 = z0 + k + part.nbytes // (ny * nx * self.dtype.itemsize)
             crc = google_crc32c.value(part) if checksum else None
             await self._queue.put(encode_slab_request(step, z0 + k, z1, part, crc))
@@ -108,7 +106,7 @@ class Acquisition:
         if volume.shape != self.shape:
             raise ValueError(f"step {step}: volume shape {volume.shape} differs from the series' {self.shape}")
         bounds = np.linspace(0, nz, max(1, min(slabs, nz)) + 1).astype(int)
-        for z0, z1 in zip(bounds[:-1], bounds[1:]):
+        for z0, z1 in itertools.pairwise(bounds):
             await self.send_slab(step, int(z0), volume[z0:z1])
 
     async def next_ack(self, timeout: float | None = None) -> apb.StepAck | None:

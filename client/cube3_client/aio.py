@@ -17,7 +17,6 @@ server's (see cube3_server.config); token= sends 'authorization: Bearer TOKEN'.
 from __future__ import annotations
 
 import asyncio
-import time
 
 import google_crc32c
 import grpc
@@ -27,9 +26,10 @@ from cube3_wire.encode import camera_message, render_params
 from cube3_wire.names import DTYPE_ENUM
 from cube3_wire.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
 
-from .frames import Frame
 from .acquisition import Acquisition
-from .channel import CHANNEL_OPTIONS, DEFAULT_CHUNK, MiB, drain
+from .channel import CHANNEL_OPTIONS, DEFAULT_CHUNK, drain
+from .frames import Frame
+
 
 class AsyncClient:
     """asyncio client; one session per client, opened on first use."""
@@ -50,7 +50,7 @@ class AsyncClient:
         self.session_id: str | None = None
         self.limits: pb.SessionLimits | None = None
 
-    async def __aenter__(self) -> "AsyncClient":
+    async def __aenter__(self) -> AsyncClient:
         return self
 
     async def __aexit__(self, *exc) -> None:
@@ -86,7 +86,7 @@ class AsyncClient:
         arr = np.ascontiguousarray(array)
         if arr.ndim != 3 or arr.dtype.newbyteorder("<") not in DTYPE_ENUM:
             raise ValueError(f"array must be 3D uint8/uint16/float32, got {arr.dtype} {arr.shape}")
-        raw = memoryview(arr.astype(arr.dtype.newbyteorder("<"), copy=False)).cast("B")
+        raw = arr.astype(arr.dtype.newbyteorder("<"), copy=False).data.cast("B")
         nz, ny, nx = arr.shape
         hdr = pb.UploadHeader(session_id=sid, name=name, dims=[nx, ny, nz],
                               dtype=DTYPE_ENUM[arr.dtype.newbyteorder("<")],
@@ -172,12 +172,12 @@ class AsyncClient:
         return Frame.from_message(await self.render_stub.Render(req, timeout=self.timeout, metadata=self._metadata))
 
     def stream(self, dataset: str, camera, width: int, height: int, *, wait: float = 0.0,
-               interaction: dict | None = None, **params) -> "FrameStream":
+               interaction: dict | None = None, **params) -> FrameStream:
         """A StreamFrames call: iterate frames; steer with set_camera/set_params/seek/play/pause."""
         return FrameStream(self, dataset, render_params(camera, width, height, **params), wait, interaction)
 
     def acquire(self, dataset: str, shape, dtype, *, spacing=None, origin=None, scalar_range=None,
-                back_pressure: str = "drop_oldest", block_timeout: float = 0.0) -> "Acquisition":
+                back_pressure: str = "drop_oldest", block_timeout: float = 0.0) -> Acquisition:
         """An Acquire call: send steps (whole or as slabs), receive acknowledgements."""
         return Acquisition(self, dataset, shape, np.dtype(dtype), spacing, origin, scalar_range, back_pressure,
                            block_timeout)
@@ -194,10 +194,10 @@ class FrameStream:
         self._wait = wait
         self._interaction = pb.Interaction(**(interaction or {}))
         self._queue: asyncio.Queue = asyncio.Queue()
-        self._call = None
+        self._call: grpc.aio.StreamStreamCall | None = None
         self.generation = 0  # updates sent so far; frames echo the one they answer
 
-    async def __aenter__(self) -> "FrameStream":
+    async def __aenter__(self) -> FrameStream:
         await self.start()
         return self
 
@@ -242,6 +242,7 @@ class FrameStream:
     async def __anext__(self) -> Frame:
         if self._call is None:
             await self.start()
+        assert self._call is not None, "start() opened the call"
         msg = await self._call.read()
         if msg is grpc.aio.EOF:
             raise StopAsyncIteration

@@ -29,7 +29,7 @@ class Frame:
     received: float = field(default_factory=time.perf_counter)  # local perf_counter at arrival
 
     @classmethod
-    def from_message(cls, m: pb.Frame) -> "Frame":
+    def from_message(cls, m: pb.Frame) -> Frame:
         return cls(m.sequence, m.time_step, m.width, m.height, FORMAT_NAMES.get(m.format, str(m.format)), m.data,
                    m.render_ms, m.encode_ms, m.interactive, m.quality, m.params_generation)
 

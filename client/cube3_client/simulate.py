@@ -65,7 +65,7 @@ class Blobs:
 
     def __call__(self, t: int) -> np.ndarray:
         out = np.zeros((self.c.size,) * 3, np.float32)
-        for (x0, y0, z0), w, s in zip(self.start, self.speed, self.sigma):
+        for (x0, y0, z0), w, s in zip(self.start, self.speed, self.sigma, strict=True):
             a = 0.1 * w * t  # rotation about z, plus a slow drift in z
             x = x0 * math.cos(a) - y0 * math.sin(a)
             y = x0 * math.sin(a) + y0 * math.cos(a)

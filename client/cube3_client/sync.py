@@ -12,6 +12,7 @@ from cube3_wire.v1 import render_pb2 as pb
 from .aio import AsyncClient
 from .frames import Frame
 
+
 class _LoopThread:
     """An event loop on a daemon thread, for the blocking facade."""
 
@@ -33,14 +34,26 @@ class Client:
     """The blocking client: AsyncClient's calls, run on a private event loop thread."""
 
     def __init__(self, address: str, **kwargs):
-        self._lt = _LoopThread()
-        self._async = self._lt.run(_make(address, kwargs))
+        lt = _LoopThread()
+        self._lt: _LoopThread | None = lt
+        self._async = lt.run(_make(address, kwargs))
+
+    def _loop(self) -> _LoopThread:
+        if self._lt is None:
+            raise RuntimeError("the cube3 Client is closed")
+        return self._lt
+
+    def _run(self, coro):
+        if self._lt is None:
+            coro.close()  # never awaited: say why instead of warning about it
+            raise RuntimeError("the cube3 Client is closed")
+        return self._lt.run(coro)
 
     @property
     def aio(self) -> AsyncClient:
         return self._async
 
-    def __enter__(self) -> "Client":
+    def __enter__(self) -> Client:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -53,38 +66,38 @@ class Client:
             self._lt = None
 
     def wait_ready(self, timeout: float = 20.0) -> None:
-        self._lt.run(self._async.wait_ready(timeout))
+        self._run(self._async.wait_ready(timeout))
 
     @property
     def session_id(self) -> str:
-        return self._lt.run(self._async.session())
+        return self._run(self._async.session())
 
     def upload_volume(self, name, array, **kwargs) -> pb.DatasetInfo:
-        return self._lt.run(self._async.upload_volume(name, array, **kwargs))
+        return self._run(self._async.upload_volume(name, array, **kwargs))
 
     def upload_mesh(self, name, grid_or_path, **kwargs) -> pb.DatasetInfo:
-        return self._lt.run(self._async.upload_mesh(name, grid_or_path, **kwargs))
+        return self._run(self._async.upload_mesh(name, grid_or_path, **kwargs))
 
     def sort_cells(self, dataset, camera) -> np.ndarray:
-        return self._lt.run(self._async.sort_cells(dataset, camera))
+        return self._run(self._async.sort_cells(dataset, camera))
 
     def load_volume(self, name, path) -> pb.DatasetInfo:
-        return self._lt.run(self._async.load_volume(name, path))
+        return self._run(self._async.load_volume(name, path))
 
     def get_dataset(self, name, wait: float = 0.0) -> pb.DatasetInfo:
-        return self._lt.run(self._async.get_dataset(name, wait))
+        return self._run(self._async.get_dataset(name, wait))
 
     def list_datasets(self) -> list[pb.DatasetInfo]:
-        return self._lt.run(self._async.list_datasets())
+        return self._run(self._async.list_datasets())
 
     def render(self, dataset, camera, width, height, **kwargs) -> Frame:
-        return self._lt.run(self._async.render(dataset, camera, width, height, **kwargs))
+        return self._run(self._async.render(dataset, camera, width, height, **kwargs))
 
-    def stream(self, dataset, camera, width, height, **kwargs) -> "SyncStream":
-        return SyncStream(self._lt, self._async.stream(dataset, camera, width, height, **kwargs))
+    def stream(self, dataset, camera, width, height, **kwargs) -> SyncStream:
+        return SyncStream(self._loop(), self._async.stream(dataset, camera, width, height, **kwargs))
 
-    def acquire(self, dataset, shape, dtype, **kwargs) -> "SyncAcquisition":
-        return SyncAcquisition(self._lt, self._async.acquire(dataset, shape, dtype, **kwargs))
+    def acquire(self, dataset, shape, dtype, **kwargs) -> SyncAcquisition:
+        return SyncAcquisition(self._loop(), self._async.acquire(dataset, shape, dtype, **kwargs))
 
 
 async def _make(address, kwargs) -> AsyncClient:

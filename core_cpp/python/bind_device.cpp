@@ -2,6 +2,7 @@
 #include "cube3/device.hpp"
 
 #include <memory>
+#include <optional>
 #include <string>
 
 namespace cube3::py {
@@ -31,10 +32,12 @@ void bind_device(pyb::module_& m) {
       .def_property_readonly("engine", &Device::engine_name)
       .def_property_readonly("threads", &Device::threads)
       .def("render",
-           [](Device& dev, const Volume& vol, const RenderRequest& req, std::shared_ptr<CancelToken> cancel) {
+           // std::optional, so the signature (and cube3/_core/__init__.pyi) says `CancelToken | None`.
+           [](Device& dev, const Volume& vol, const RenderRequest& req,
+              std::optional<std::shared_ptr<CancelToken>> cancel) {
              req.validate();
              RenderRequest r = req;
-             r.cancel = cancel.get();  // `cancel` holds the token alive for the render
+             r.cancel = cancel ? cancel->get() : nullptr;  // `cancel` holds the token alive for the render
              pyb::array_t<float> out({ssize_t(r.height), ssize_t(r.width), ssize_t(4)});
              float* p = out.mutable_data();
              {
@@ -43,7 +46,7 @@ void bind_device(pyb::module_& m) {
              }
              return out;
            },
-           pyb::arg("volume"), pyb::arg("request"), pyb::arg("cancel") = nullptr)
+           pyb::arg("volume"), pyb::arg("request"), pyb::arg("cancel") = pyb::none())
       .def("stats", &Device::stats);
 }
 

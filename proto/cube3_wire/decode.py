@@ -7,7 +7,9 @@ is what the host and the device take.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import cube3
 from cube3 import presets, vocabulary as voc
@@ -16,9 +18,10 @@ from .errors import InvalidField as InvalidArgument
 from .names import DTYPES, FORMATS, GRADIENTS, MODES
 from .v1 import render_pb2 as pb
 
+T = TypeVar("T")
 
 
-def enum_value(field: str, value: int, table: dict, enum_type) -> object:
+def enum_value(field: str, value: int, table: Mapping[Any, T], enum_type) -> T:
     """proto3 enums are open: an unknown number arrives as an int and is refused here."""
     if value not in table:
         names = ", ".join(f"{enum_type.Name(k)}={k}" for k in sorted(table))
@@ -40,7 +43,7 @@ def vec3(field: str, values, default=None) -> tuple[float, float, float]:
         return default
     if len(vals) != 3:
         raise InvalidArgument(f"{field} must have 3 values, got {len(vals)}")
-    return tuple(vals)
+    return (vals[0], vals[1], vals[2])
 
 
 def camera(msg: pb.Camera, field: str = "params.camera") -> cube3.Camera:
@@ -52,7 +55,8 @@ def camera(msg: pb.Camera, field: str = "params.camera") -> cube3.Camera:
         if not math.isfinite(v):
             raise InvalidArgument(f"{field}.{name} = {v} is not finite")
     try:
-        return cube3.Camera(position=pos, focal_point=foc, view_up=up, view_angle=msg.view_angle or voc.DEFAULT_VIEW_ANGLE,
+        return cube3.Camera(position=pos, focal_point=foc, view_up=up,
+                            view_angle=msg.view_angle or voc.DEFAULT_VIEW_ANGLE,
                             parallel_projection=msg.parallel_projection,
                             parallel_scale=msg.parallel_scale or voc.DEFAULT_PARALLEL_SCALE)
     except (ValueError, TypeError) as exc:
@@ -100,7 +104,7 @@ class View:
     format: str
     quality: int
 
-    def scaled(self, scale: float, quality: int) -> "View":
+    def scaled(self, scale: float, quality: int) -> View:
         """The reduced frame rendered while the view changes."""
         w, h = max(1, round(self.width * scale)), max(1, round(self.height * scale))
         q = min(self.quality, quality) if self.format == "jpeg" else self.quality
@@ -129,7 +133,7 @@ def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: s
         vals = finite(f"{field}.shading", [sh.ambient, sh.diffuse, sh.specular, sh.specular_power])
         try:
             shading = cube3.Shading(*(v or dv for v, dv in zip(vals, (d.ambient, d.diffuse, d.specular,
-                                                                     d.specular_power))))
+                                                                     d.specular_power), strict=True)))
         except ValueError as exc:
             raise InvalidArgument(f"{field}.{exc}") from None
     if len(msg.clip_planes) > voc.MAX_CLIP_PLANES:
@@ -145,9 +149,11 @@ def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: s
     if sd < 0:
         raise InvalidArgument(f"{field}.sample_distance = {sd} must be >= 0 (0 means the smallest spacing)")
     if not 0 <= w <= 1:
-        raise InvalidArgument(f"{field}.depth_cue_weight = {w} must be in (0, 1] (0 means {voc.DEFAULT_DEPTH_CUE_WEIGHT})")
+        raise InvalidArgument(f"{field}.depth_cue_weight = {w} must be in (0, 1] "
+                              f"(0 means {voc.DEFAULT_DEPTH_CUE_WEIGHT})")
     if not 0 <= thr <= 1:
-        raise InvalidArgument(f"{field}.opaque_threshold = {thr} must be in (0, 1] (0 means {voc.DEFAULT_OPAQUE_THRESHOLD})")
+        raise InvalidArgument(f"{field}.opaque_threshold = {thr} must be in (0, 1] "
+                              f"(0 means {voc.DEFAULT_OPAQUE_THRESHOLD})")
     kwargs = dict(mode=mode, transfer_function=tf, shading=shading, gradient=gradient, clip_planes=planes,
                   sample_distance=sd or None, depth_cue_weight=w or voc.DEFAULT_DEPTH_CUE_WEIGHT,
                   opaque_threshold=thr or voc.DEFAULT_OPAQUE_THRESHOLD)

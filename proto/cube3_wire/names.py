@@ -6,15 +6,16 @@ encoding or a dtype added to one side and not the other fails loudly instead of 
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from cube3 import vocabulary as voc
 
-from .v1 import acquisition_pb2 as apb
-from .v1 import render_pb2 as pb
+from .v1 import acquisition_pb2 as apb, render_pb2 as pb
 
 
-def _table(enum_type, prefix: str, words, word_of=lambda w: w) -> dict[str, int]:
+def _table(enum_type, prefix: str, words, word_of=lambda w: w) -> dict[str, Any]:
     table = {w: enum_type.Value(prefix + str(word_of(w)).upper()) for w in words}
     known = {v for k, v in enum_type.items() if not k.endswith("_UNSPECIFIED")}
     missing = sorted(enum_type.Name(v) for v in known - set(table.values()))
@@ -23,11 +24,11 @@ def _table(enum_type, prefix: str, words, word_of=lambda w: w) -> dict[str, int]
     return table
 
 
-MODE_ENUM = _table(pb.Mode, "MODE_", voc.MODES)
-GRADIENT_ENUM = _table(pb.Gradient, "GRADIENT_", voc.GRADIENTS)
-FORMAT_ENUM = _table(pb.Format, "FORMAT_", voc.ENCODINGS)
-POLICY_ENUM = _table(apb.BackPressure, "", voc.BACK_PRESSURE)
-DTYPE_ENUM_BY_NAME = _table(pb.DType, "DTYPE_", voc.DTYPES)
+MODE_ENUM: dict[str, pb.Mode] = _table(pb.Mode, "MODE_", voc.MODES)
+GRADIENT_ENUM: dict[str, pb.Gradient] = _table(pb.Gradient, "GRADIENT_", voc.GRADIENTS)
+FORMAT_ENUM: dict[str, pb.Format] = _table(pb.Format, "FORMAT_", voc.ENCODINGS)
+POLICY_ENUM: dict[str, apb.BackPressure] = _table(apb.BackPressure, "", voc.BACK_PRESSURE)
+DTYPE_ENUM_BY_NAME: dict[str, pb.DType] = _table(pb.DType, "DTYPE_", voc.DTYPES)
 
 # Decoding: the enum number -> the word; UNSPECIFIED (0) means the vocabulary's default.
 MODES = {v: k for k, v in MODE_ENUM.items()} | {pb.MODE_UNSPECIFIED: voc.DEFAULT_MODE}

@@ -68,7 +68,7 @@ class FastSlab:
         self._has_crc = crc is not None
         self.crc32c = crc or 0
 
-    def HasField(self, name: str) -> bool:  # noqa: N802 (protobuf's name)
+    def HasField(self, name: str) -> bool:  # protobuf's name
         if name != "crc32c":
             raise ValueError(f"StepSlab has no optional field {name!r}")
         return self._has_crc
@@ -80,7 +80,7 @@ class FastSlabRequest:
     def __init__(self, slab: FastSlab):
         self.slab = slab
 
-    def WhichOneof(self, name: str):  # noqa: N802
+    def WhichOneof(self, name: str):
         return "slab"
 
 

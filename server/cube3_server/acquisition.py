@@ -21,9 +21,9 @@ import time
 import numpy as np
 
 from cube3.checksum import copy_crc32c
+from cube3_wire import decode as P
 from cube3_wire.v1 import acquisition_pb2 as apb
 
-from cube3_wire import decode as P
 from .datasets import Dataset
 from .edge import first_message
 from .errors import FailedPrecondition, InvalidArgument
@@ -115,7 +115,7 @@ class Ingest:
         if ds.volume.shape != self.shape or ds.volume.dtype != self.dtype:
             raise FailedPrecondition(f"dataset {ds.name!r} is {ds.volume.shape} {ds.volume.dtype}; this series is "
                                      f"{self.shape} {self.dtype}")
-        if getattr(ds, "producer", False):
+        if ds.producer:
             raise FailedPrecondition(f"dataset {ds.name!r} already has a producer streaming to it")
 
     def _producing(self, on: bool) -> None:
@@ -132,7 +132,7 @@ class Ingest:
         unmapping at free), more than the copy itself. Page-aligned either way, so the
         recorder can write it with O_DIRECT."""
         vol = self.ds.volume if self.ds is not None else None
-        if hasattr(vol, "take_buffer"):
+        if vol is not None and hasattr(vol, "take_buffer"):
             self._free.clear()  # arrays of the first steps: not needed any more
             return vol.take_buffer(), True
         return (self._free.pop() if self._free else aligned_empty(self.shape, self.dtype)), False
@@ -143,8 +143,10 @@ class Ingest:
 
     async def _receive(self, it, store_q: asyncio.Queue) -> None:
         nz = self.shape[0]
-        step = None
-        buf = covered = None
+        step: int | None = None
+        buf: np.ndarray | None = None
+        device_buffer = False
+        covered = np.zeros(nz, bool)  # the cross-sections of `step` received so far
         t_first = 0.0
         try:
             async for msg in it:
@@ -160,8 +162,8 @@ class Ingest:
                         log.warning("%s: step %d incomplete (%d of %d cross-sections); discarded",
                                     self.name, step, int(covered.sum()), nz)
                     step, covered, t_first = s.step, np.zeros(nz, bool), time.perf_counter()
-                    if buf is None:
-                        buf, device_buffer = self._take_buffer()
+                if buf is None:  # a new step after a complete one (an incomplete one's buffer is reused)
+                    buf, device_buffer = self._take_buffer()
                 if not s.z0 < s.z1 <= nz:
                     raise InvalidArgument(f"slab z0 = {s.z0}, z1 = {s.z1} must satisfy 0 <= z0 < z1 <= nz = {nz}")
                 data = s.data  # once: each access of a protobuf bytes field makes a copy
@@ -180,7 +182,7 @@ class Ingest:
                         raise InvalidArgument(f"step {step} contains NaN or infinite values")
                     self.next_step = step + 1
                     await store_q.put((step, buf, device_buffer, (time.perf_counter() - t_first) * 1e3))
-                    step = buf = covered = None
+                    step = buf = None
             if step is not None:
                 self.discarded += 1
                 log.warning("%s: stream ended inside step %d; discarded", self.name, step)
@@ -208,6 +210,7 @@ class Ingest:
                 record_ms = (time.perf_counter() - t0) * 1e3
                 waited = 0
                 if self.policy == "block":
+                    assert self.ds is not None, "_commit created the dataset"
                     waited = await self.ds.wait_rendered(self.ds.version, self.block_timeout)
                 seq += 1
                 await out_q.put(apb.StepAck(step=step, sequence=seq, record_ms=record_ms, receive_ms=receive_ms,

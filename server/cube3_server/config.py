@@ -38,7 +38,7 @@ class ServerConfig:
     mpi: int = 0                       # > 0: volumes render on an MPI group of this many ranks
 
     @classmethod
-    def default(cls) -> "ServerConfig":
+    def default(cls) -> ServerConfig:
         return cls(limits=Limits())
 
 

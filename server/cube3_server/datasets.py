@@ -8,18 +8,20 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import itertools
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import google_crc32c
 import numpy as np
 
 import cube3
-from cube3_wire.v1 import render_pb2 as pb
-
 from cube3_wire import decode as P
 from cube3_wire.names import DTYPE_ENUM
+from cube3_wire.v1 import render_pb2 as pb
+
 from .errors import AlreadyExists, FailedPrecondition, InvalidArgument, NotFound, PermissionDenied, ResourceExhausted
 
 
@@ -29,8 +31,11 @@ class Dataset:
     def __init__(self, name: str, volume: cube3.Volume, *, time_series: bool = False, owner: str | None = None,
                  step: int = -1, recorder=None):
         self.name = name
-        self.volume = volume
+        # A cube3.Volume, an MPI render group's MPIVolume (its methods less take_buffer and
+        # commit_buffer), or None for a MeshDataset.
+        self.volume: Any = volume
         self.time_series = time_series
+        self.producer = False         # an Acquire call is streaming steps to it
         self.owner = owner            # session id that uploaded it (None: server-owned)
         self.recorder = recorder      # the OME-Zarr recording of a time series
         self.nbytes = int(np.prod(volume.shape)) * volume.dtype.itemsize
@@ -126,11 +131,12 @@ class MeshDataset(Dataset):
         self.time_series = False
         self.owner = owner
         self.recorder = None
+        self.producer = False
         self.nbytes = nbytes
         self.live_step = -1
         self.version = 0
         self._lock = threading.Lock()
-        self._steps = {0: -1}
+        self._steps = collections.OrderedDict({0: -1})
         self._listeners = set()
         self._rendered = asyncio.Event()
         self._seen = {}
@@ -206,10 +212,11 @@ class Upload:
 
     header: pb.UploadHeader
     max_chunk: int
-    shape: tuple = ()
-    dtype: np.dtype = None
-    total: int = 0
-    buf: bytearray = field(default=None, repr=False)
+    # Set by __post_init__ from the header:
+    shape: tuple = field(init=False)
+    dtype: np.dtype = field(init=False)
+    total: int = field(init=False)
+    buf: bytearray = field(init=False, repr=False)
     received: int = 0
     crc: int = 0
 
@@ -298,13 +305,14 @@ def grid_from_arrays(a: pb.MeshArrays):
         raise InvalidArgument(f"arrays.connectivity has point ids outside 0..{len(pts) - 1}")
     if len(a.scalars) != len(pts):
         raise InvalidArgument(f"arrays.scalars has {len(a.scalars)} values; expected one per point ({len(pts)})")
-    cells = np.concatenate([np.concatenate([[e - b], conn[b:e]]) for b, e in zip(offsets[:-1], offsets[1:])])
+    cells = np.concatenate([np.concatenate([[e - b], conn[b:e]]) for b, e in itertools.pairwise(offsets)])
     grid = pv.UnstructuredGrid(cells.astype(np.int64), types, pts)
     grid.point_data["scalars"] = np.asarray(a.scalars, np.float64)
     return grid
 
 
-def scalar_range_of(msg, data: np.ndarray, prefix: str) -> tuple[float, float]:
+def scalar_range_of(msg, data: np.ndarray | None, prefix: str) -> tuple[float, float]:
+    """The message's scalar_min/max if set (both or neither), else the range of `data`."""
     if msg.HasField("scalar_min") != msg.HasField("scalar_max"):
         raise InvalidArgument(f"{prefix}: set both scalar_min and scalar_max, or neither")
     if msg.HasField("scalar_min"):
@@ -312,6 +320,8 @@ def scalar_range_of(msg, data: np.ndarray, prefix: str) -> tuple[float, float]:
         if not hi > lo:
             raise InvalidArgument(f"{prefix}: scalar_max = {hi} must be > scalar_min = {lo}")
         return lo, hi
+    if data is None:
+        raise InvalidArgument(f"{prefix}: set scalar_min and scalar_max")
     return float(data.min()), float(data.max())
 
 

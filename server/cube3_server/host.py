@@ -14,12 +14,21 @@ from pathlib import Path
 import numpy as np
 
 import cube3
+from cube3_wire import decode as P
 from cube3_wire.v1 import render_pb2 as pb
 
-from cube3_wire import decode as P
 from .config import ServerConfig
-from .datasets import (Dataset, DatasetRegistry, MeshDataset, MeshUpload, Upload, builtin_shell, confine,
-                       grid_from_arrays, scalar_range_of)
+from .datasets import (
+    Dataset,
+    DatasetRegistry,
+    MeshDataset,
+    MeshUpload,
+    Upload,
+    builtin_shell,
+    confine,
+    grid_from_arrays,
+    scalar_range_of,
+)
 from .errors import InvalidArgument, NotFound
 from .recorder import COMPRESSIONS
 from .rendering import Rendered, Renderer
@@ -42,7 +51,8 @@ class Host:
         self.record_dir = Path(config.record_dir)
         self.record_dir.mkdir(parents=True, exist_ok=True)
         if config.record_compression not in COMPRESSIONS:
-            raise ValueError(f"record_compression {config.record_compression!r} is not one of {', '.join(COMPRESSIONS)}")
+            raise ValueError(f"record_compression {config.record_compression!r} is not one of "
+                             f"{', '.join(COMPRESSIONS)}")
         self.record_compression = config.record_compression
         self._step_cache: collections.OrderedDict[tuple[str, int], tuple[cube3.Volume, Dataset]] = \
             collections.OrderedDict()
@@ -154,7 +164,7 @@ class Host:
     async def sort_cells(self, session_id: str, name: str, camera) -> tuple[np.ndarray, float]:
         self.session(session_id)
         ds = self.datasets.get(name)
-        if ds.volume is not None:
+        if not isinstance(ds, MeshDataset):
             raise InvalidArgument(f"dataset {name!r} is a volume; SortCells takes a mesh")
         return await self.renderer.sort_cells(ds.mesh, camera)
 
@@ -180,9 +190,10 @@ class Host:
         return await self.datasets.wait_for(name, min(float(wait_s), self.limits.unary_deadline_s - 1))
 
     # ------------------------------------------------------------ frames
-    async def volume_for(self, ds: Dataset, step: int | None) -> tuple[cube3.Volume, Dataset | None]:
-        """The live volume, or a recorded step loaded from disk (kept in a small LRU cache)."""
-        if ds.volume is None:  # a mesh
+    async def volume_for(self, ds: Dataset, step: int | None) -> tuple[object, Dataset]:
+        """What to render (the live volume, a recorded step loaded from disk and kept in a small
+        LRU cache, or a mesh) and the dataset that tells the step of a version."""
+        if isinstance(ds, MeshDataset):
             if step is not None:
                 raise InvalidArgument(f"time_step = {step}: dataset {ds.name!r} is a mesh, not a time series")
             return ds.mesh, ds

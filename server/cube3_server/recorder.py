@@ -20,6 +20,7 @@ import json
 import os
 import threading
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -34,7 +35,8 @@ SUFFIX = ".ome.zarr"
 # compresses a sample of the series' first step both ways and takes the cheaper where it keeps
 # 90 % of the better ratio, and compresses only if that ratio is at least AUTO_MIN_RATIO.
 COMPRESSIONS = ("auto", "lz4", "lz4-noshuffle", "none")
-SHUFFLE = {"lz4": "shuffle", "lz4-noshuffle": "noshuffle"}  # compression -> zarr BloscCodec's shuffle
+# compression -> zarr BloscCodec's shuffle
+SHUFFLE: dict[str, Literal["shuffle", "noshuffle"]] = {"lz4": "shuffle", "lz4-noshuffle": "noshuffle"}
 AUTO_MIN_RATIO = 2.0
 AUTO_SAMPLE_BYTES = 4 << 20
 
@@ -147,7 +149,7 @@ class Recorder:
         return np.dtype(self._array.dtype)
 
     @classmethod
-    def create(cls, path: Path, shape, dtype, spacing, origin, scalar_range, compression: str = "none") -> "Recorder":
+    def create(cls, path: Path, shape, dtype, spacing, origin, scalar_range, compression: str = "none") -> Recorder:
         """A new, empty recording. compression: one of COMPRESSIONS but 'auto' (choose_compression
         decides that)."""
         import zarr
@@ -179,7 +181,7 @@ class Recorder:
         return rec
 
     @classmethod
-    def open(cls, path: Path) -> "Recorder":
+    def open(cls, path: Path) -> Recorder:
         import zarr
 
         group = zarr.open_group(str(path), mode="r+")
@@ -233,12 +235,12 @@ class Recorder:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".partial")
         if self._codec is not None:
-            data = memoryview(self._codec.encode(arr)).cast("B")  # releases the GIL
+            payload = memoryview(self._codec.encode(arr)).cast("B")  # releases the GIL
         else:
-            data = memoryview(arr).cast("B")
-        if self._codec is not None or not _write_direct(tmp, arr, data):
+            payload = arr.data.cast("B")
+        if self._codec is not None or not _write_direct(tmp, arr, payload):
             with open(tmp, "wb") as f:
-                f.write(data)
+                f.write(payload)
                 f.flush()
                 os.fsync(f.fileno())
         os.replace(tmp, path)

@@ -18,17 +18,17 @@ import threading
 import time
 from dataclasses import dataclass
 
-import cube3
-from cube3.parallel.group import MPIVolume
 import numpy as np
 
+import cube3
 from cube3.frame_codec import encode
+from cube3.parallel.group import MPIDevice, MPIVolume
+from cube3_wire.decode import View
+from cube3_wire.names import FORMAT_ENUM
 from cube3_wire.v1 import render_pb2 as pb
 
 from .errors import InvalidArgument
 from .looks import PresetResolver
-from cube3_wire.decode import View
-from cube3_wire.names import FORMAT_ENUM
 
 # Samples along one ray across the volume's diagonal: a bound on the cost of one frame, so
 # that a tiny sample_distance (1e-9) cannot hold a render worker for hours. 65536 samples
@@ -94,7 +94,7 @@ class PriorityPool:
         self._cv = threading.Condition()
         self._closed = False
         self._idle = 0  # workers (not lanes) waiting for a job
-        self._cancellable: dict[int, object] = {}  # thread id -> CancelToken of its render
+        self._cancellable: dict[int, cube3.CancelToken] = {}  # thread id -> CancelToken of its render
         self._threads = [threading.Thread(target=self._work, args=(False,), name=f"{name}-{k}", daemon=True)
                          for k in range(workers)]
         self._threads += [threading.Thread(target=self._work, args=(True,), name=f"{name}-interactive-{k}",
@@ -209,13 +209,12 @@ class Renderer:
         self.presets = PresetResolver()
         # One interactive lane: a steering frame need not wait for a still frame being rendered.
         self._pool = PriorityPool(self.workers, "cube3-render", lanes=1)
-        self.loader = cube3.Device(engine=engine, threads=1)  # makes volumes; never renders
-        self.group = None
+        local = cube3.Device(engine=engine, threads=1)
+        self.loader: cube3.Device | _GroupLoader = local  # makes volumes; never renders
+        self.group: MPIDevice | None = None
         if mpi:  # volumes live on an MPI render group (sort-last); meshes stay on this host
-            from cube3.parallel.group import MPIDevice
-
             self.group = MPIDevice(int(mpi))
-            self.loader = _GroupLoader(self.group, self.loader)
+            self.loader = _GroupLoader(self.group, local)
 
     def _device(self) -> cube3.Device:
         dev = getattr(self._local, "device", None)
@@ -239,6 +238,7 @@ class Renderer:
             img = dev.render(target, view.camera, view.width, view.height, cancel=cancel, **kwargs)
             version = int(dev.stats().get("volume_version", target.version))
         elif isinstance(target, MPIVolume):
+            assert self.group is not None, "an MPIVolume comes from this renderer's group"
             img, version = self.group.render_with_version(target, view.camera, view.width, view.height, **kwargs)
         else:
             img = dev.render_mesh(target, view.camera, view.width, view.height,

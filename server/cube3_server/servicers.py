@@ -12,9 +12,9 @@ import logging
 
 import grpc
 
+from cube3_wire import decode as P
 from cube3_wire.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
 
-from cube3_wire import decode as P
 from .edge import first_message
 from .errors import InvalidArgument, status_of
 

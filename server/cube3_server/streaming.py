@@ -16,9 +16,9 @@ import math
 import time
 
 import cube3
+from cube3_wire import decode as P
 from cube3_wire.v1 import render_pb2 as pb
 
-from cube3_wire import decode as P
 from . import rendering as R
 from .edge import first_message
 from .errors import InvalidArgument, NotFound

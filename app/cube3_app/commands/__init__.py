@@ -8,7 +8,7 @@ import argparse
 from . import remote, render, serve
 
 
-def register(sub: "argparse._SubParsersAction") -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     serve.register(sub)
     render.register(sub)
     remote.register(sub)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import pathlib
 import sys
 import time
 
@@ -100,7 +101,7 @@ def connect(args):
     from cube3_client import Client
 
     ca_path = getattr(args, "tls_ca", None)
-    ca = open(ca_path, "rb").read() if ca_path else None
+    ca = pathlib.Path(ca_path).read_bytes() if ca_path else None
     token = getattr(args, "token", None) or os.environ.get("CUBE3_TOKEN") or None
     return Client(args.server, token=token, root_certificates=ca)
 
@@ -184,7 +185,6 @@ def _poll(acq):
 def run_view(args) -> int:
     import numpy as np
 
-    import cube3
     from cube3 import presets, vocabulary as voc
 
     from ..options import make_camera, parse_size
@@ -211,8 +211,8 @@ def run_view(args) -> int:
         pending = {}  # generation -> time the camera was sent
         latencies = []
         t_end = time.monotonic() + args.timeout
-        with c.stream(args.dataset, cam, width, height, mode=args.mode, transfer_function=presets.PresetRef(preset_name),
-                      shading=preset.shading,
+        with c.stream(args.dataset, cam, width, height, mode=args.mode,
+                      transfer_function=presets.PresetRef(preset_name), shading=preset.shading,
                       encoding=encoding, wait=args.wait) as s:
             if args.replay:
                 s.play(0, steps_per_second=10)
@@ -242,7 +242,8 @@ def run_view(args) -> int:
                   f"({len(steps)} distinct)"
             if latencies:
                 lat = np.array(latencies)
-                msg += f", camera->frame latency p50 {np.percentile(lat, 50):.1f} ms p95 {np.percentile(lat, 95):.1f} ms"
+                msg += (f", camera->frame latency p50 {np.percentile(lat, 50):.1f} ms"
+                        f" p95 {np.percentile(lat, 95):.1f} ms")
             print(msg, flush=True)
     if len(stats) < args.frames:
         print(f"cube3 view: only {len(stats)} of {args.frames} frames before --timeout {args.timeout:g} s",

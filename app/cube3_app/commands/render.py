@@ -165,8 +165,8 @@ def progress(quiet: bool, total: int, what: str):
             def advance(self, *_):
                 pass
         return contextlib.nullcontext(Null())
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
     from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     class Bar:
         def __enter__(self):

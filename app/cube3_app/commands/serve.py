@@ -50,7 +50,6 @@ def register(sub) -> None:
 def run(args) -> int:
     import asyncio
     import logging
-
     import os
     from pathlib import Path
 

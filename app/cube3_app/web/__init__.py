@@ -7,8 +7,9 @@ GET /            the page (static/index.html + viewer.js): drag to orbit, scroll
                  preset menus, a time slider over a 4D series, fps and latency
 GET /healthz     "ok"
 GET /ws?dataset=NAME[&size=PX][&token=T]   one WebSocket per page (a server with a bearer token
-                 needs the same token from the page: open /?dataset=NAME&token=T): JSON updates in ({"type": "view", ...}), for each frame a
-                 JSON header ({"type": "frame", ...}) then the JPEG bytes out; {"type": "info"} whenever
+                 needs the same token from the page: open /?dataset=NAME&token=T): JSON updates
+                 in ({"type": "view", ...}), for each frame a JSON header ({"type": "frame", ...})
+                 then the JPEG bytes out; {"type": "info"} whenever
                  the dataset (its recorded time steps) changes. Each socket has its own session and
                  StreamFrames call, so the server's latest-wins rule keeps every page fresh.
 """

@@ -90,7 +90,7 @@ def info_message(info) -> dict:
 class Bridge:
     """One page: its session, its StreamFrames call, the pump of frames to the socket."""
 
-    def __init__(self, viewer: "WebViewer", ws: web.WebSocketResponse, dataset: str):
+    def __init__(self, viewer: WebViewer, ws: web.WebSocketResponse, dataset: str):
         from cube3_client import AsyncClient
 
         self.ws = ws

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 
 _DEVICE_NAMES = ("CancelToken", "Device", "RenderCancelled", "Volume")
 
-__all__ = ["CancelToken", "Camera", "Device", "RenderCancelled", "Shading", "TransferFunction", "Volume"]
+__all__ = ["Camera", "CancelToken", "Device", "RenderCancelled", "Shading", "TransferFunction", "Volume"]
 __version__ = "0.1.0"
 
 

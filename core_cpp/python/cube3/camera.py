@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -51,7 +51,7 @@ class Camera:
 
     @classmethod
     def framing(cls, bounds, *, azimuth: float = 0.0, elevation: float = 0.0, zoom: float = 1.0,
-                parallel: bool = False, view_angle: float = 30.0) -> "Camera":
+                parallel: bool = False, view_angle: float = 30.0) -> Camera:
         """Frame a box as ParaView's reset-camera does, looking down -z, then orbit.
 
         bounds = (xmin, xmax, ymin, ymax, zmin, zmax). azimuth rotates about view_up,
@@ -70,7 +70,7 @@ class Camera:
         return cls(position=tuple(center + dist * back), focal_point=tuple(center), view_up=tuple(up),
                    view_angle=view_angle, parallel_projection=parallel, parallel_scale=radius / zoom)
 
-    def orbit(self, azimuth: float = 0.0, elevation: float = 0.0) -> "Camera":
+    def orbit(self, azimuth: float = 0.0, elevation: float = 0.0) -> Camera:
         """A copy rotated about the focal point (vtkCamera.Azimuth then Elevation)."""
         foc = np.asarray(self.focal_point)
         off = np.asarray(self.position) - foc

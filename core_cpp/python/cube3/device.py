@@ -2,16 +2,19 @@
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import _core
-from . import _validate as V
+from . import _core, _validate as V
 from .camera import Camera
 from .shading import Shading
 from .transfer_function import TransferFunction
 from .vocabulary import ENGINES, MODES
+
+if TYPE_CHECKING:
+    from .mesh import Mesh
 
 GRADIENTS = {"6": _core.Gradient.n6, "10": _core.Gradient.n10, "26": _core.Gradient.n26}
 DTYPES = (np.uint8, np.uint16, np.float32)
@@ -20,7 +23,6 @@ DTYPES = (np.uint8, np.uint16, np.float32)
 # without the GIL; a cancelled render raises RenderCancelled (never a partial image).
 CancelToken = _core.CancelToken
 RenderCancelled = _core.RenderCancelled
-
 
 
 def check_volume_array(data, name: str = "data") -> np.ndarray:
@@ -63,7 +65,7 @@ class VolumeGeometry:
 class Volume(VolumeGeometry):
     """A volume on the device: double-buffered, so writes show only at commit()."""
 
-    def __init__(self, core: "_core.Volume", scalar_range: tuple[float, float]):
+    def __init__(self, core: _core.Volume, scalar_range: tuple[float, float]):
         self._core = core
         self.scalar_range = scalar_range
 
@@ -141,7 +143,7 @@ class Device:
                transfer_function: TransferFunction | None = None, shading: bool | Shading = False,
                gradient: str = "6", clip_planes=(), sample_distance: float | None = None,
                depth_cue_weight: float = 0.99, opaque_threshold: float = 0.5, sample_box=None, region=None,
-               output: str = "rgba", cancel: "CancelToken | None" = None) -> np.ndarray:
+               output: str = "rgba", cancel: CancelToken | None = None) -> np.ndarray:
         """One frame: (height, width, 4) float32 premultiplied RGBA, row 0 at the top.
 
         cancel: a cube3.CancelToken; when its cancel() is called (from any thread) before the
@@ -164,13 +166,13 @@ class Device:
 
     # --- Unstructured meshes (cube3/mesh.py; the C++ is core_cpp/src/mesh) ---------------
 
-    def load_mesh(self, grid_or_path, scalars: str | None = None) -> "Mesh":
+    def load_mesh(self, grid_or_path, scalars: str | None = None) -> Mesh:
         """A mesh from a pyvista UnstructuredGrid or a .vtu/.vtk path; point scalars by name."""
         from .mesh import load_mesh
 
         return load_mesh(grid_or_path, scalars=scalars)
 
-    def sort_cells(self, mesh: "Mesh", camera: Camera) -> np.ndarray:
+    def sort_cells(self, mesh: Mesh, camera: Camera) -> np.ndarray:
         """Cell ids back to front (int64, each id once): the exact NNS visibility sort.
 
         Its statistics (pairs decided by each test, cycles, timings) are then in mesh_stats().
@@ -180,7 +182,7 @@ class Device:
         self._mesh_stats = {"sort": dict(st)}
         return ids
 
-    def render_mesh(self, mesh: "Mesh", camera: Camera, width: int, height: int, *,
+    def render_mesh(self, mesh: Mesh, camera: Camera, width: int, height: int, *,
                     transfer_function: TransferFunction | None = None, order=None) -> np.ndarray:
         """Projected tetrahedra in visibility order: (height, width, 4) float32 premultiplied RGBA.
 
@@ -220,7 +222,7 @@ def _check_mesh_args(mesh, camera) -> None:
         raise TypeError(f"camera must be a cube3.Camera, got {type(camera).__name__}")
 
 
-def _core_transfer_function(tf: TransferFunction, scalar_range) -> "_core.TransferFunction":
+def _core_transfer_function(tf: TransferFunction, scalar_range) -> _core.TransferFunction:
     """The device's LUT registers of a transfer function over its resolved scalar range."""
     core = _core.TransferFunction()
     core.color = [tuple(r) for r in tf.color.tolist()]
@@ -233,7 +235,7 @@ def _core_transfer_function(tf: TransferFunction, scalar_range) -> "_core.Transf
     return core
 
 
-def _core_camera(camera: Camera) -> "_core.Camera":
+def _core_camera(camera: Camera) -> _core.Camera:
     cam = _core.Camera()
     cam.position, cam.focal_point, cam.view_up = camera.position, camera.focal_point, camera.view_up
     cam.view_angle, cam.parallel_projection, cam.parallel_scale = (
@@ -243,16 +245,16 @@ def _core_camera(camera: Camera) -> "_core.Camera":
 
 def parse_clip_planes(clip_planes) -> list[tuple[tuple, tuple]]:
     """Clip planes as (origin, normal) pairs or (a, b, c, d) with a x + b y + c z + d >= 0 kept."""
-    out = []
+    out: list[tuple[tuple, tuple]] = []
     for i, p in enumerate(clip_planes or ()):
         name = f"clip_planes[{i}]"
         if len(p) == 4 and np.ndim(p[0]) == 0:
             a, b, c, d = (V.finite_number(name, float(x)) for x in p)
-            n = np.array([a, b, c])
-            nn = float(np.dot(n, n))
+            normal = np.array([a, b, c])
+            nn = float(np.dot(normal, normal))
             if nn == 0:
                 raise ValueError(f"{name} = {tuple(p)} has a zero normal")
-            out.append((tuple(-d * n / nn), (a, b, c)))
+            out.append((tuple(-d * normal / nn), (a, b, c)))
         elif len(p) == 2:
             o = V.vec3(f"{name}.origin", p[0])
             n = V.vec3(f"{name}.normal", p[1])
@@ -267,7 +269,7 @@ def parse_clip_planes(clip_planes) -> list[tuple[tuple, tuple]]:
 def build_request(volume: Volume, camera: Camera, width: int, height: int, *, mode="composite",
                   transfer_function=None, shading=False, gradient="6", clip_planes=(),
                   sample_distance=None, depth_cue_weight=0.99, opaque_threshold=0.5, sample_box=None,
-                  region=None, output="rgba") -> "_core.RenderRequest":
+                  region=None, output="rgba") -> _core.RenderRequest:
     """Validate render arguments and pack them into the device's register block."""
     if not isinstance(volume, Volume):
         raise TypeError(f"volume must be a cube3 Volume (from Device.load_volume), got {type(volume).__name__}")
@@ -315,11 +317,11 @@ def _brick_params(params, mode: str, sample_box, region, output: str) -> None:
     if sample_box is not None:
         lo = V.vec3("sample_box[0]", sample_box[0])
         hi = V.vec3("sample_box[1]", sample_box[1])
-        if any(h < l for l, h in zip(lo, hi)):
+        if any(b < a for a, b in zip(lo, hi, strict=True)):
             raise ValueError(f"sample_box = ({lo}, {hi}) must have lo <= hi")
         params.lattice, params.lattice_lo, params.lattice_hi = True, lo, hi
     if region is not None:
-        lo, hi = (tuple(float(v) for v in np.asarray(b, dtype=np.float64).reshape(3)) for b in region)
-        if any(np.isnan(lo + hi)) or any(not l < h for l, h in zip(lo, hi)):
-            raise ValueError(f"region = ({lo}, {hi}) must have lo < hi on every axis")
-        params.region_lo, params.region_hi = lo, hi
+        r_lo, r_hi = (tuple(float(v) for v in np.asarray(b, dtype=np.float64).reshape(3)) for b in region)
+        if any(np.isnan(r_lo + r_hi)) or any(not a < b for a, b in zip(r_lo, r_hi, strict=True)):
+            raise ValueError(f"region = ({r_lo}, {r_hi}) must have lo < hi on every axis")
+        params.region_lo, params.region_hi = r_lo, r_hi

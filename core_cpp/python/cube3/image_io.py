@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import re
 import subprocess
+from collections.abc import Generator
 
 import numpy as np
 
@@ -115,9 +116,9 @@ class MovieWriter:
         os.makedirs(os.path.dirname(self.path) or ".", exist_ok=True)
         self.fps, self.quality = float(fps), int(quality)
         self.count = 0
-        self.size = None
+        self.size: tuple[int, ...] | None = None
         self._gif: list = []
-        self._ffmpeg = None
+        self._ffmpeg: Generator[None, bytes | None, None] | None = None  # imageio_ffmpeg.write_frames
 
     def append(self, frame: np.ndarray) -> None:
         rgb = np.ascontiguousarray(to_rgba8(frame)[..., :3])
@@ -213,10 +214,12 @@ def parse_color(text: str) -> tuple[float, float, float]:
         return names[t]
     try:
         if t.startswith("#") and len(t) == 7:
-            return tuple(int(t[i:i + 2], 16) / 255.0 for i in (1, 3, 5))
+            r, g, b = (int(t[i:i + 2], 16) / 255.0 for i in (1, 3, 5))
+            return (r, g, b)
         v = [float(p) for p in t.split(",")]
     except ValueError:
         v = []
     if len(v) != 3 or min(v) < 0 or max(v) > 255:
         raise ValueError(f"colour {text!r} must be a name ({', '.join(names)}), #rrggbb, or r,g,b")
-    return tuple(x / 255.0 for x in v) if max(v) > 1 else tuple(v)
+    scale = 255.0 if max(v) > 1 else 1.0
+    return (v[0] / scale, v[1] / scale, v[2] / scale)

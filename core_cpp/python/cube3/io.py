@@ -25,8 +25,9 @@ from __future__ import annotations
 import glob
 import os
 import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -171,9 +172,8 @@ def is_mesh_file(path) -> bool:
 
 def label_values(data: np.ndarray, limit: int = 256) -> np.ndarray | None:
     """The distinct values of an integer volume with at most `limit` of them, else None."""
-    if not np.issubdtype(data.dtype, np.integer):
-        if not np.all(data == np.round(data)):
-            return None
+    if not np.issubdtype(data.dtype, np.integer) and not np.all(data == np.round(data)):
+        return None
     vals = np.unique(data)
     return vals if vals.size <= limit else None
 
@@ -404,12 +404,17 @@ def _rectilinear(path, ds, scalars) -> VolumeFile:
         d = np.diff(c) if c.size > 1 else np.array([1.0])
         step = float(d.min())
         if c.size > 1 and not np.allclose(d, step, rtol=1e-6, atol=0):
-            n = int(round((c[-1] - c[0]) / step)) + 1
+            n = round((c[-1] - c[0]) / step) + 1
             grid = np.linspace(c[0], c[-1], n)
-            vol = np.apply_along_axis(lambda line: np.interp(grid, c, line), 2 - axis, vol.astype(np.float64))
+            vol = np.apply_along_axis(_resample_line, 2 - axis, vol.astype(np.float64), grid, c)
         spacing.append(step)
         origin.append(float(c[0]))
     return _single(path, _device_array(path, vol), spacing, origin, name, "vtr")
+
+
+def _resample_line(line, grid, coords):
+    """The samples `line`, taken at `coords`, interpolated linearly at `grid`."""
+    return np.interp(grid, coords, line)
 
 
 def _point_scalars(path, ds, scalars):
@@ -439,7 +444,8 @@ def _nifti(path: str) -> VolumeFile:
     except ImportError as exc:  # a declared dependency; say so if it is missing
         raise VolumeFileError(f"{path}: reading NIfTI needs nibabel (pip install nibabel)") from exc
     try:
-        img = nib.load(path)
+        # load() is typed as returning any file-based image; a .nii gives a Nifti1/Nifti2Image.
+        img: Any = nib.load(path)
         dataobj = img.dataobj
         shape = tuple(int(s) for s in img.shape)
         zooms = img.header.get_zooms()
@@ -452,8 +458,8 @@ def _nifti(path: str) -> VolumeFile:
         shape = shape + (1,)
     if len(shape) not in (3, 4):
         raise VolumeFileError(f"{path}: has {len(shape)} dimensions {shape}; expected 3 (a volume) or 4 (a series)")
-    spacing = tuple(float(abs(z)) or 1.0 for z in zooms[:3])
-    origin = tuple(float(v) for v in affine[:3, 3])
+    spacing = _vec3(path, "spacing", [abs(float(z)) or 1.0 for z in zooms[:3]], positive=True)
+    origin = _vec3(path, "origin", affine[:3, 3])
     intent = str(img.header.get_intent()[0]).lower() if hasattr(img.header, "get_intent") else ""
     n_steps = shape[3] if len(shape) == 4 else 1
 
@@ -514,14 +520,14 @@ def _dicom(folder: str) -> VolumeFile:
         keys = [float(getattr(ds, "InstanceNumber", i)) for i, (_, ds) in enumerate(slices)]
     order = np.argsort(keys)
     slices = [slices[i] for i in order]
-    keys = np.asarray(keys)[order]
+    positions = np.asarray(keys)[order]
     rows, cols = int(ds0.Rows), int(ds0.Columns)
     for f, ds in slices:
         if (int(ds.Rows), int(ds.Columns)) != (rows, cols):
             raise VolumeFileError(f"{f}: slice is {ds.Rows}x{ds.Columns}; the series' first slice is {rows}x{cols}")
-    dz = np.diff(keys)
+    dz = np.diff(positions)
     if np.any(np.abs(dz) < 1e-9):
-        raise VolumeFileError(f"{folder}: two slices share one position ({keys[int(np.argmin(np.abs(dz)))]:.3f})")
+        raise VolumeFileError(f"{folder}: two slices share one position ({positions[int(np.argmin(np.abs(dz)))]:.3f})")
     sz = float(np.median(dz)) if dz.size and np.any(dz) else float(getattr(ds0, "SliceThickness", 1.0) or 1.0)
     psp = [float(v) for v in getattr(ds0, "PixelSpacing", (1.0, 1.0))]
     planes = []
@@ -588,7 +594,7 @@ def _image_stack(path: str, files: list[str], multipage: bool = False) -> Volume
     else:
         planes = [_read_oiio(f) for f in files]
         names = files
-    for name, p in zip(names, planes):
+    for name, p in zip(names, planes, strict=True):
         if p.shape != planes[0].shape:
             raise VolumeFileError(f"{name}: slice is {p.shape[1]}x{p.shape[0]} pixels; "
                                   f"the first slice ({names[0]}) is {planes[0].shape[1]}x{planes[0].shape[0]}")
@@ -668,7 +674,7 @@ def _device_array(path: str, vol: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(vol)
 
 
-def _vec3(path, name, value, positive=False):
+def _vec3(path, name, value, positive=False) -> tuple[float, float, float]:
     try:
         v = tuple(float(x) for x in value)
     except (TypeError, ValueError):
@@ -677,7 +683,7 @@ def _vec3(path, name, value, positive=False):
         raise VolumeFileError(f"{path}: {name} {value!r} is not three finite numbers")
     if positive and min(v) <= 0:
         raise VolumeFileError(f"{path}: {name} {v} must be positive")
-    return v
+    return (v[0], v[1], v[2])
 
 
 def _numbered_siblings(path: str) -> list[str]:
@@ -687,7 +693,7 @@ def _numbered_siblings(path: str) -> list[str]:
     if not m:
         return [path]
     prefix, digits, suffix = m.groups()
-    rx = re.compile(re.escape(prefix) + r"\d{%d}" % len(digits) + re.escape(suffix) + "$")
+    rx = re.compile(re.escape(prefix) + rf"\d{{{len(digits)}}}" + re.escape(suffix) + "$")
     return _natural_sorted(os.path.join(folder, f) for f in os.listdir(folder or ".") if rx.match(f))
 
 

@@ -102,7 +102,7 @@ def _pick_scalars(grid, scalars, where: str) -> tuple[str, np.ndarray]:
         if not isinstance(scalars, str):
             raise TypeError(f"scalars must be the name of a point array, got {scalars!r}")
         if scalars not in names:
-            hint = " (it is a cell array; point scalars are needed)" if scalars in grid.cell_data.keys() else ""
+            hint = " (it is a cell array; point scalars are needed)" if scalars in grid.cell_data else ""
             raise MeshError(f"{where}: no point array {scalars!r}{hint}; point arrays: {names or 'none'}")
         index = names.index(scalars)
     name = names[index]

@@ -18,6 +18,8 @@ ordered back before front.
 """
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from .camera import Camera
@@ -117,7 +119,23 @@ def ray_segments(mesh, camera: Camera, width: int, height: int, chunk: int = 400
     rays, tet = _candidates(points, tets, camera, width, height)
     parts = [_ray_tet(origins, dirs, points, scalars, tets, rays[i:i + chunk], tet[i:i + chunk])
              for i in range(0, len(rays), chunk)]
-    return [np.concatenate(x) for x in zip(*parts)] if parts else [np.zeros(0)] * 6
+    return [np.concatenate(x) for x in zip(*parts, strict=True)] if parts else [np.zeros(0)] * 6
+
+
+def _piece_depth(wa, wb, lw, frac):
+    """Optical depth from the start of a piece (transparency wa to wb, linear; world length lw)
+    to a fraction of it, in closed form."""
+    w = wa + (wb - wa) * frac
+    m = wb - wa
+    small = np.abs(m) < 1e-6
+
+    def hw(v):
+        return v * np.log(v) - v
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        exact = (hw(wa) - hw(w)) / np.where(small, 1.0, m)
+    mid = -np.log(0.5 * (wa + w))
+    return lw * np.where(small, mid * frac, exact)
 
 
 def _segment_optics(L, u0, u1, tf: TransferFunction):
@@ -139,25 +157,14 @@ def _segment_optics(L, u0, u1, tf: TransferFunction):
         wa = 1.0 - np.minimum(tf.eval(ua)[1], A_MAX)
         wb = 1.0 - np.minimum(tf.eval(ub)[1], A_MAX)
         lw = L * h  # world length of the piece
-
-        def depth(frac):  # optical depth from the piece's start to a fraction of it (closed form)
-            w = wa + (wb - wa) * frac
-            m = wb - wa
-            small = np.abs(m) < 1e-6
-            hw = lambda v: v * np.log(v) - v  # noqa: E731
-            with np.errstate(divide="ignore", invalid="ignore"):
-                exact = (hw(wa) - hw(w)) / np.where(small, 1.0, m)
-            mid = -np.log(0.5 * (wa + w))
-            return lw * np.where(small, mid * frac, exact)
-
         e = np.zeros((len(L), 3))
-        for gx, gw in zip(_GX, _GW):
+        for gx, gw in zip(_GX, _GW, strict=True):
             u = np.clip(u0 + (xa + gx * h) * du, 0, 1)
             rgb, a = tf.eval(u)
             tau = -np.log1p(-np.minimum(a, A_MAX))
-            e += (gw * lw * tau * np.exp(-depth(gx)))[:, None] * rgb
+            e += (gw * lw * tau * np.exp(-_piece_depth(wa, wb, lw, gx)))[:, None] * rgb
         emis += trans[:, None] * e
-        trans = trans * np.exp(-depth(1.0))
+        trans = trans * np.exp(-_piece_depth(wa, wb, lw, 1.0))
     return emis, trans
 
 
@@ -209,9 +216,10 @@ def sort_violations(mesh, camera: Camera, order, width: int = 48, height: int = 
     if eps is None:
         eps = 1e-7 * float(np.linalg.norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]]))
     rays, cells, t0, t1 = cell_intervals(mesh, camera, width, height)
-    count, examples = 0, []
+    count = 0
+    examples: list[tuple[int, int, int]] = []
     bounds = np.r_[0, np.flatnonzero(np.diff(rays)) + 1, len(rays)]
-    for s, e in zip(bounds[:-1], bounds[1:]):
+    for s, e in itertools.pairwise(bounds):
         c, a, z = cells[s:e], t0[s:e], t1[s:e]
         bad = (z[:, None] < a[None, :] - eps) & (pos[c][:, None] < pos[c][None, :])
         n = int(bad.sum())

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
 
 import numpy as np
 
@@ -53,7 +53,10 @@ def _absolute(color, opacity) -> TransferFunction:
     """Points in data units (e.g. HU) -> a TransferFunction over their own range."""
     xs = [p[0] for p in color] + [p[0] for p in opacity]
     lo, hi = min(xs), max(xs)
-    norm = lambda x: (x - lo) / (hi - lo)  # noqa: E731
+
+    def norm(x):
+        return (x - lo) / (hi - lo)
+
     return TransferFunction(color=[(norm(x), r, g, b) for x, r, g, b in color],
                             opacity=[(norm(x), a) for x, a in opacity], range=(lo, hi))
 
@@ -125,8 +128,8 @@ def labels(data, colours: dict | None = None, opacity: float = 1.0, spacing=(1.0
 def label_colour(value, colours: dict | None = None) -> tuple[float, float, float, float]:
     """The colour (r, g, b, a) of a label: from `colours`, else the palette; label 0 is clear."""
     if colours and value in colours:
-        c = tuple(float(x) for x in colours[value])
-        return c if len(c) == 4 else c + (1.0,)
+        c = [float(x) for x in colours[value]]  # (r, g, b) or (r, g, b, a)
+        return (c[0], c[1], c[2], c[3] if len(c) == 4 else 1.0)
     if value == 0:
         return (0.0, 0.0, 0.0, 0.0)
     r, g, b = PALETTE[(int(value) - 1) % len(PALETTE)]
@@ -206,7 +209,7 @@ def read_label_colours(path) -> dict:
         if text.lstrip().startswith("{"):
             rows = [(float(k), *map(float, v)) for k, v in json.loads(text).items()]
         else:
-            for n, line in enumerate(text.splitlines(), 1):
+            for line in text.splitlines():
                 line = line.split("#")[0].strip()
                 if line:
                     rows.append(tuple(float(x) for x in line.replace(",", " ").split()))

@@ -68,7 +68,7 @@ class Field:
         i0 = np.minimum(np.floor(g).astype(np.int64), np.maximum(self.n - 2, 0))
         f = g - i0
         i1 = np.minimum(i0 + 1, self.n - 1)
-        out = 0.0
+        out = np.zeros(f.shape[:-1])
         for dx in (0, 1):
             wx = f[..., 0] if dx else 1.0 - f[..., 0]
             ix = i1[..., 0] if dx else i0[..., 0]

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -18,10 +19,11 @@ class TransferFunction:
     (n_gradient, n_value, 4) RGBA in [0, 1], replaces both functions.
     """
 
-    color: object = ((0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0))
-    opacity: object = ((0.0, 0.0), (1.0, 1.0))
-    range: object = None
-    table2d: object = None
+    # Any array-like in; float64 (n, 4) / (n, 2) arrays and a float32 table after __post_init__.
+    color: Any = ((0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0))
+    opacity: Any = ((0.0, 0.0), (1.0, 1.0))
+    range: tuple[float, float] | None = None
+    table2d: Any = None
     gradient_max: float = 1.0
 
     def __post_init__(self):
@@ -42,7 +44,7 @@ class TransferFunction:
             V.finite_number("transfer_function.gradient_max", self.gradient_max, lo=0, lo_open=True)
 
     @classmethod
-    def grey_ramp(cls, opacity: float = 1.0, range=None) -> "TransferFunction":
+    def grey_ramp(cls, opacity: float = 1.0, range=None) -> TransferFunction:
         """Linear grey colour, constant opacity: MIP of it is the normalised max."""
         return cls(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, opacity), (1, opacity)], range=range)
 

@@ -26,13 +26,17 @@ class Brick:
     @property
     def data_lo(self) -> tuple[int, int, int]:
         """First voxel (x, y, z) the brick holds."""
-        return tuple(max(0, l - self.ghost) for l in self.lo)
+        x, y, z = self.lo
+        g = self.ghost
+        return (max(0, x - g), max(0, y - g), max(0, z - g))
 
     @property
     def data_hi(self) -> tuple[int, int, int]:
         """One past the last voxel (x, y, z) the brick holds."""
-        n = self.shape[::-1]
-        return tuple(min(n[a], self.hi[a] + self.ghost + 1) for a in range(3))
+        nz, ny, nx = self.shape
+        x, y, z = self.hi
+        e = self.ghost + 1
+        return (min(nx, x + e), min(ny, y + e), min(nz, z + e))
 
     def slices(self) -> tuple[slice, slice, slice]:
         """numpy (z, y, x) slices of the voxels this brick holds."""
@@ -40,7 +44,8 @@ class Brick:
         return (slice(lo[2], hi[2]), slice(lo[1], hi[1]), slice(lo[0], hi[0]))
 
     def world_origin(self, origin, spacing) -> tuple[float, float, float]:
-        return tuple(float(origin[a] + spacing[a] * self.data_lo[a]) for a in range(3))
+        x, y, z = (float(origin[a] + spacing[a] * self.data_lo[a]) for a in range(3))
+        return (x, y, z)
 
     def world_region(self, origin, spacing) -> tuple[np.ndarray, np.ndarray]:
         """Owned half-open world box [lo, hi), infinite at the volume's faces."""
@@ -59,8 +64,8 @@ class Brick:
 class _Node:
     axis: int = -1          # split axis (x=0, y=1, z=2); -1 for a leaf
     split: int = 0          # index coordinate of the split plane
-    low: "_Node | None" = None
-    high: "_Node | None" = None
+    low: _Node | None = None
+    high: _Node | None = None
     rank: int = -1          # leaf only
 
 
@@ -88,11 +93,16 @@ class BrickTree:
             else:
                 low_first = camera.position[node.axis] < plane
             first, second = (node.low, node.high) if low_first else (node.high, node.low)
+            assert first is not None and second is not None, "an inner node has both halves"
             visit(first)
             visit(second)
 
         visit(self.root)
         return order
+
+
+def _ivec3(v) -> tuple[int, int, int]:
+    return (int(v[0]), int(v[1]), int(v[2]))
 
 
 def decompose(shape, nranks: int, origin=(0, 0, 0), spacing=(1, 1, 1), ghost: int = GHOST) -> BrickTree:
@@ -109,7 +119,7 @@ def decompose(shape, nranks: int, origin=(0, 0, 0), spacing=(1, 1, 1), ghost: in
     def split(lo, hi, ranks):
         if ranks == 1:
             rank = len(bricks)
-            bricks.append(Brick(rank, tuple(int(v) for v in lo), tuple(int(v) for v in hi), tuple(shape), ghost))
+            bricks.append(Brick(rank, _ivec3(lo), _ivec3(hi), tuple(shape), ghost))
             return _Node(rank=rank)
         ext = (hi - lo) * spacing
         for axis in np.argsort(-ext, kind="stable"):

@@ -37,7 +37,7 @@ def combine(fragments: list, mode: str, extrema: list | None = None) -> np.ndarr
     h, w, c = fragments[0].shape
     if mode in ("mip", "minip"):
         assert extrema is not None and len(extrema) == len(fragments)
-        fragments = [np.concatenate([f, e], axis=2) for f, e in zip(fragments, extrema)]
+        fragments = [np.concatenate([f, e], axis=2) for f, e in zip(fragments, extrema, strict=True)]
     whole = (0, h, 0, w)
     return combine_regions((h, w), [(whole, f) for f in fragments], mode, c)
 

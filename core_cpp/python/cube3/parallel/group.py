@@ -19,6 +19,7 @@ import struct
 import subprocess
 import sys
 import threading
+from typing import Any
 
 import numpy as np
 
@@ -64,7 +65,7 @@ def _tf_spec(tf: TransferFunction | None) -> dict | None:
 class MPIVolume(VolumeGeometry):
     """A volume held by the render group, brick by brick (the cube3.Volume interface)."""
 
-    def __init__(self, group: "MPIDevice", vid: int, shape, dtype, spacing, origin, scalar_range):
+    def __init__(self, group: MPIDevice, vid: int, shape, dtype, spacing, origin, scalar_range):
         self._group, self.id = group, vid
         self.shape, self.dtype = tuple(shape), np.dtype(dtype)
         self.spacing, self.origin = tuple(spacing), tuple(origin)
@@ -90,7 +91,7 @@ class MPIVolume(VolumeGeometry):
         if x0 < 0 or y0 < 0 or z0 < 0 or x0 + nx > self.shape[2] or y0 + ny > self.shape[1] or z0 + nz > self.shape[0]:
             raise ValueError(f"brick {data.shape} at {(x0, y0, z0)} is outside the volume {self.shape}")
         self._group._call({"cmd": "write", "id": self.id, "offset": [x0, y0, z0], "shape": list(data.shape)},
-                          memoryview(np.ascontiguousarray(data)).cast("B"))
+                          np.ascontiguousarray(data).data.cast("B"))
 
     def commit(self) -> None:
         self._group._call({"cmd": "commit", "id": self.id})
@@ -121,7 +122,7 @@ class MPIDevice:
         self._proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
         try:
             self._sock, _ = srv.accept()
-        except socket.timeout:
+        except TimeoutError:
             self._proc.kill()
             raise RuntimeError(f"mpirun -n {nranks}: rank 0 did not connect within {timeout:.0f} s") from None
         finally:
@@ -158,7 +159,7 @@ class MPIDevice:
             vid = self._next
             self._next += 1
         self._call({"cmd": "load", "id": vid, "shape": list(data.shape), "dtype": str(data.dtype),
-                    "spacing": spacing, "origin": origin}, memoryview(data).cast("B"))
+                    "spacing": spacing, "origin": origin}, data.data.cast("B"))
         return MPIVolume(self, vid, data.shape, data.dtype, spacing, origin, scalar_range)
 
     def free(self, volume: MPIVolume) -> None:
@@ -227,6 +228,15 @@ def _worker(address: str) -> int:
     if rank == 0:
         host, port = address.rsplit(":", 1)
         sock = socket.create_connection((host, int(port)))
+
+    def from_host() -> tuple[dict, bytearray]:
+        assert sock is not None, "only rank 0 talks to the host"
+        return _recv(sock)
+
+    def to_host(header: dict, payload: bytes | memoryview = b"") -> None:
+        assert sock is not None, "only rank 0 talks to the host"
+        _send(sock, header, payload)
+
     threads = max(1, (os.cpu_count() or 1) // size)
     dev = Device(threads=threads)
 
@@ -238,14 +248,15 @@ def _worker(address: str) -> int:
     vols: dict[int, dict] = {}  # id -> {tree, brick, volume, shape, dtype}
 
     while True:
-        header, payload = _recv(sock) if rank == 0 else (None, None)
+        header, payload = from_host() if rank == 0 else ({}, bytearray())
         header = comm.bcast(header, root=0)
         cmd = header["cmd"]
-        reply, out = {"ok": True}, b""
+        reply: dict[str, Any] = {"ok": True}
+        out: bytes | memoryview = b""
         try:
             if cmd == "close":
                 if rank == 0:
-                    _send(sock, reply)
+                    to_host(reply)
                 return 0
             if cmd == "load":
                 shape, dtype = tuple(header["shape"]), np.dtype(header["dtype"])
@@ -260,7 +271,8 @@ def _worker(address: str) -> int:
                     lo, hi = brick.data_lo, brick.data_hi
                     mine = np.empty((hi[2] - lo[2], hi[1] - lo[1], hi[0] - lo[0]), dtype=dtype)
                     comm.Recv(mine, source=0, tag=1)
-                vol = dev.load_volume(mine, spacing=header["spacing"], origin=brick.world_origin(tree.origin, tree.spacing))
+                vol = dev.load_volume(mine, spacing=header["spacing"],
+                                      origin=brick.world_origin(tree.origin, tree.spacing))
                 vols[header["id"]] = {"tree": tree, "brick": brick, "volume": vol, "shape": shape, "dtype": dtype,
                                       "version": 1}
             elif cmd == "free":
@@ -276,7 +288,7 @@ def _worker(address: str) -> int:
                     lo, hi = b.data_lo, b.data_hi
                     box_lo = (max(x0, lo[0]), max(y0, lo[1]), max(z0, lo[2]))
                     box_hi = (min(x0 + nx, hi[0]), min(y0 + ny, hi[1]), min(z0 + nz, hi[2]))
-                    if any(h <= l for l, h in zip(box_lo, box_hi)):
+                    if any(b <= a for a, b in zip(box_lo, box_hi, strict=True)):
                         continue
                     part_shape = (box_hi[2] - box_lo[2], box_hi[1] - box_lo[1], box_hi[0] - box_lo[0])
                     if rank == 0:
@@ -307,18 +319,21 @@ def _worker(address: str) -> int:
                 final = direct_send(comm, img, v["tree"].front_to_back(cam), header["mode"], ext)
                 reply["version"] = v["version"]
                 if rank == 0:
-                    out = memoryview(np.ascontiguousarray(final, dtype=np.float32)).cast("B")
+                    out = np.ascontiguousarray(final, dtype=np.float32).data.cast("B")
             else:
                 raise ValueError(f"unknown command {cmd!r}")
         except Exception as exc:  # reported to the host; the group keeps serving
-            reply = {"error": f"rank {rank}: {exc}", "kind": "value" if isinstance(exc, (ValueError, TypeError)) else "runtime"}
+            kind = "value" if isinstance(exc, (ValueError, TypeError)) else "runtime"
+            reply = {"error": f"rank {rank}: {exc}", "kind": kind}
         errors = comm.gather(reply.get("error"), root=0)
         if rank == 0:
+            assert errors is not None, "rank 0 is the root of the gather"
             errs = list(dict.fromkeys(e.split(": ", 1)[1] for e in errors if e))  # unique, rank-free
             if errs:
-                _send(sock, {"error": "; ".join(errs), "kind": reply.get("kind", "runtime") if reply.get("error") else "runtime"})
+                kind = reply.get("kind", "runtime") if reply.get("error") else "runtime"
+                to_host({"error": "; ".join(errs), "kind": kind})
             else:
-                _send(sock, reply, out)
+                to_host(reply, out)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,8 @@ single-process image: exactly for mip/minip, to float rounding for composite.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .bricking import BrickTree, decompose
@@ -110,14 +112,17 @@ def brick_loader(path: str, *, dims=None, dtype=None, offset: int = 0):
         nx, ny, nz = (int(v) for v in dims)
         arr = np.memmap(p, dtype=np.dtype(dtype or "uint16"), mode="r", offset=offset, shape=(nz, ny, nx))
         return arr.shape, lambda s: np.array(arr[s])
-    if p.rstrip("/").endswith(".zarr") or os.path.isdir(p) and os.path.exists(os.path.join(p, "zarr.json")):
+    if p.rstrip("/").endswith(".zarr") or (os.path.isdir(p) and os.path.exists(os.path.join(p, "zarr.json"))):
         import zarr
 
         root = zarr.open(p, mode="r")
-        arr = root if hasattr(root, "shape") else root["0"]
-        while arr.ndim > 3:  # OME-Zarr (t, c, z, y, x): the first time point and channel
-            arr = arr[0]
-        return tuple(arr.shape), lambda s: np.asarray(arr[s])
+        node = root if isinstance(root, zarr.Array) else root["0"]
+        if not isinstance(node, zarr.Array):
+            raise ValueError(f"{p}: '0' is a zarr group, not an array")
+        za: Any = node  # the zarr array, then (indexed) a numpy array
+        while za.ndim > 3:  # OME-Zarr (t, c, z, y, x): the first time point and channel
+            za = za[0]
+        return tuple(za.shape), lambda s: np.asarray(za[s])
     from ..io import read_volume
 
     data, _, _ = read_volume(p)
@@ -160,8 +165,8 @@ def main(argv=None) -> int:
             spec = json.load(f)
         cam = Camera(**spec["camera"])
         t = spec.get("transfer_function", {})
-        tf = TransferFunction(color=t.get("color", TransferFunction().color), opacity=t.get("opacity", ((0, 0), (1, 1))),
-                              range=t.get("range"))
+        tf = TransferFunction(color=t.get("color", TransferFunction().color),
+                              opacity=t.get("opacity", ((0, 0), (1, 1))), range=t.get("range"))
         w, h = int(spec["width"]), int(spec["height"])
         spacing, origin = tuple(spec.get("spacing", args.spacing)), tuple(spec.get("origin", (0, 0, 0)))
         kw = {k: spec[k] for k in ("shading", "sample_distance", "gradient", "depth_cue_weight",

@@ -1,0 +1,51 @@
+"""
+Unstructured meshes, visibility sort, projected tetrahedra
+"""
+from __future__ import annotations
+import cube3._core
+import numpy
+import numpy.typing
+import typing
+__all__: list[str] = ['Mesh', 'render', 'visibility_sort']
+class Mesh:
+    def __init__(self, points: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], scalars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], types: typing.Annotated[numpy.typing.ArrayLike, numpy.uint8], offsets: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], connectivity: typing.Annotated[numpy.typing.ArrayLike, numpy.int64]) -> None:
+        ...
+    def all_points(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    def all_scalars(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    def tet_offsets(self) -> numpy.typing.NDArray[numpy.int64]:
+        ...
+    def tets(self) -> numpy.typing.NDArray[numpy.int32]:
+        """
+        The split: (n_tets, 4) point ids into all_points()
+        """
+    @property
+    def bounds(self) -> typing.Annotated[list[float], "FixedSize(6)"]:
+        ...
+    @property
+    def n_cells(self) -> int:
+        ...
+    @property
+    def n_degenerate(self) -> int:
+        ...
+    @property
+    def n_inverted(self) -> int:
+        ...
+    @property
+    def n_points(self) -> int:
+        ...
+    @property
+    def n_tets(self) -> int:
+        ...
+    @property
+    def scalar_range(self) -> typing.Annotated[list[float], "FixedSize(2)"]:
+        ...
+def render(device: cube3._core.Device, mesh: Mesh, camera: cube3._core.Camera, width: typing.SupportsInt | typing.SupportsIndex, height: typing.SupportsInt | typing.SupportsIndex, tf: cube3._core.TransferFunction, order: typing.Annotated[numpy.typing.ArrayLike, numpy.int64] | None = None) -> tuple[numpy.typing.NDArray[numpy.float32], dict]:
+    """
+    Image (h, w, 4) premultiplied RGBA and statistics
+    """
+def visibility_sort(device: cube3._core.Device, mesh: Mesh, camera: cube3._core.Camera, method: str = 'auto') -> tuple[numpy.typing.NDArray[numpy.int64], dict]:
+    """
+    Cell ids back to front and the sort's statistics (method: auto, nns or adjacency)
+    """
