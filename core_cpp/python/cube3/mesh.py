@@ -30,6 +30,7 @@ import os
 import numpy as np
 
 from . import _core
+from .io.mesh_file import read_unstructured
 
 SUPPORTED = {10: "tetra", 12: "hexahedron", 13: "wedge", 14: "pyramid"}
 VTK_VOXEL = 11
@@ -71,15 +72,7 @@ def read_grid(path):
     path = os.fspath(path)
     if not os.path.exists(path):
         raise MeshError(f"{path}: no such file")
-    import pyvista as pv
-
-    try:
-        ds = pv.read(path)
-    except Exception as exc:  # the readers raise many types
-        raise MeshError(f"{path}: cannot be read as a mesh ({exc})") from exc
-    if not isinstance(ds, pv.UnstructuredGrid):
-        raise MeshError(f"{path}: holds a {type(ds).__name__}, not an unstructured grid")
-    return ds
+    return read_unstructured(path, MeshError, str)  # the reader's whole message, not cube3.io's first line
 
 
 def _pick_scalars(grid, scalars, where: str) -> tuple[str, np.ndarray]:

@@ -1,0 +1,52 @@
+"""NIfTI (.nii, .nii.gz) through nibabel: a 3D volume, or a 4D time series read step by step."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .types import LABEL_NAME, VolumeFile, VolumeFileError, _device_array, _short, label_values
+
+NIFTI_EXTS = (".nii", ".nii.gz")
+
+
+def _nifti(path: str) -> VolumeFile:
+    try:
+        import nibabel as nib
+    except ImportError as exc:  # a declared dependency; say so if it is missing
+        raise VolumeFileError(f"{path}: reading NIfTI needs nibabel (pip install nibabel)") from exc
+    try:
+        img = nib.load(path)
+        dataobj = img.dataobj
+        shape = tuple(int(s) for s in img.shape)
+        zooms = img.header.get_zooms()
+        affine = img.affine
+    except Exception as exc:
+        raise VolumeFileError(f"{path}: cannot be read as NIfTI ({_short(exc)})") from exc
+    while len(shape) > 3 and shape[-1] == 1:
+        shape = shape[:-1]
+    if len(shape) == 2:
+        shape = shape + (1,)
+    if len(shape) not in (3, 4):
+        raise VolumeFileError(f"{path}: has {len(shape)} dimensions {shape}; expected 3 (a volume) or 4 (a series)")
+    spacing = tuple(float(abs(z)) or 1.0 for z in zooms[:3])
+    origin = tuple(float(v) for v in affine[:3, 3])
+    intent = str(img.header.get_intent()[0]).lower() if hasattr(img.header, "get_intent") else ""
+    n_steps = shape[3] if len(shape) == 4 else 1
+
+    def step(t):
+        def read():
+            try:
+                a = np.asanyarray(dataobj[..., t] if len(img.shape) >= 4 else dataobj)
+            except Exception as exc:
+                raise VolumeFileError(f"{path}: cannot read the voxels of step {t} ({_short(exc)})") from exc
+            a = a.reshape(shape[:3])
+            return _device_array(path, np.transpose(a, (2, 1, 0)))  # (i, j, k) -> (nz, ny, nx)
+        return read
+
+    steps = [step(t) for t in range(n_steps)]
+    first = steps[0]()
+    vf = VolumeFile(path, first.shape, first.dtype, spacing, origin, steps, None,
+                    "label" in intent, "nifti" + ("-4d" if n_steps > 1 else ""), _first=first)
+    vf.labels = vf.labels or (bool(LABEL_NAME.search(os.path.basename(path))) and label_values(first) is not None)
+    return vf
