@@ -11,7 +11,7 @@ export GOBIN
 export PATH := $(GOBIN):$(VENV_ABS)/bin:$(PATH)
 JOBS ?= $(shell nproc)
 
-.PHONY: setup system venv tools ghz build cpp-test cpp-sanitize py-test test reliability demo dev clean lint
+.PHONY: setup system venv tools ghz build cpp-format-check format cpp-test cpp-sanitize py-test test reliability demo dev clean lint
 
 system:
 	bash scripts/setup_system.sh
@@ -44,6 +44,14 @@ setup: system venv tools
 build: venv
 	$(PIP) install -q --no-build-isolation .
 
+# The C++ layout (.clang-format) with the pinned clang-format from the venv: `cpp-format-check`
+# fails on any file that differs (part of `make test`), `format` rewrites them in place.
+cpp-format-check: venv
+	CLANG_FORMAT=$(VENV_ABS)/bin/clang-format bash scripts/check_cpp_format.sh
+
+format: venv
+	CLANG_FORMAT=$(VENV_ABS)/bin/clang-format bash scripts/check_cpp_format.sh --fix
+
 cpp-test:
 	cmake -S core_cpp -B build/ctest -G Ninja -DCUBE3_BUILD_TESTS=ON -DCMAKE_BUILD_TYPE=Release > /dev/null
 	cmake --build build/ctest -j $(JOBS)
@@ -59,7 +67,7 @@ cpp-sanitize:
 py-test:
 	cd tests && $(PY) -m pytest -q -p no:cacheprovider
 
-test: setup build cpp-test cpp-sanitize py-test
+test: setup cpp-format-check build cpp-test cpp-sanitize py-test
 
 # The heavier runs, not part of `make test` (README "Reliability"): 1000 fuzzed calls per rpc,
 # 400 corrupted files per reader format, the fault tests, a 5-minute soak and ghz on Render.

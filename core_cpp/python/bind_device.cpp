@@ -30,20 +30,21 @@ void bind_device(pyb::module_& m) {
       .def(pyb::init<const std::string&, int>(), pyb::arg("engine") = "fast", pyb::arg("threads") = 0)
       .def_property_readonly("engine", &Device::engine_name)
       .def_property_readonly("threads", &Device::threads)
-      .def("render",
-           [](Device& dev, const Volume& vol, const RenderRequest& req, std::shared_ptr<CancelToken> cancel) {
-             req.validate();
-             RenderRequest r = req;
-             r.cancel = cancel.get();  // `cancel` holds the token alive for the render
-             pyb::array_t<float> out({ssize_t(r.height), ssize_t(r.width), ssize_t(4)});
-             float* p = out.mutable_data();
-             {
-               pyb::gil_scoped_release release;
-               dev.render(vol, r, p);
-             }
-             return out;
-           },
-           pyb::arg("volume"), pyb::arg("request"), pyb::arg("cancel") = nullptr)
+      .def(
+          "render",
+          [](Device& dev, const Volume& vol, const RenderRequest& req, std::shared_ptr<CancelToken> cancel) {
+            req.validate();
+            RenderRequest r = req;
+            r.cancel = cancel.get();  // `cancel` holds the token alive for the render
+            pyb::array_t<float> out({ssize_t(r.height), ssize_t(r.width), ssize_t(4)});
+            float* p = out.mutable_data();
+            {
+              pyb::gil_scoped_release release;
+              dev.render(vol, r, p);
+            }
+            return out;
+          },
+          pyb::arg("volume"), pyb::arg("request"), pyb::arg("cancel") = nullptr)
       .def("stats", &Device::stats);
 }
 

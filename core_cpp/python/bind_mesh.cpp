@@ -92,14 +92,15 @@ void bind_mesh(pyb::module_& m) {
       .def_property_readonly("bounds", &Mesh::bounds)
       .def_property_readonly("n_degenerate", &Mesh::n_degenerate)
       .def_property_readonly("n_inverted", &Mesh::n_inverted)
-      .def("tets",
-           [](const Mesh& me) {
-             const auto& t = me.tets();
-             pyb::array_t<int32_t> a({ssize_t(t.size()), ssize_t(4)});
-             std::memcpy(a.mutable_data(), t.data(), t.size() * sizeof(t[0]));
-             return a;
-           },
-           "The split: (n_tets, 4) point ids into all_points()")
+      .def(
+          "tets",
+          [](const Mesh& me) {
+            const auto& t = me.tets();
+            pyb::array_t<int32_t> a({ssize_t(t.size()), ssize_t(4)});
+            std::memcpy(a.mutable_data(), t.data(), t.size() * sizeof(t[0]));
+            return a;
+          },
+          "The split: (n_tets, 4) point ids into all_points()")
       .def("tet_offsets",
            [](const Mesh& me) {
              pyb::array_t<int64_t> a(ssize_t(me.n_cells() + 1));

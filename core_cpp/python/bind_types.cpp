@@ -23,10 +23,7 @@ void bind_types(pyb::module_& m) {
       .value("first_opaque", Mode::FirstOpaque);
   m.def("mode_from_name", &mode_from_name);
 
-  pyb::enum_<Gradient>(m, "Gradient")
-      .value("n6", Gradient::N6)
-      .value("n10", Gradient::N10)
-      .value("n26", Gradient::N26);
+  pyb::enum_<Gradient>(m, "Gradient").value("n6", Gradient::N6).value("n10", Gradient::N10).value("n26", Gradient::N26);
 
   pyb::class_<Shading>(m, "Shading")
       .def(pyb::init<>())

@@ -18,7 +18,9 @@ DType dtype_of(const pyb::array& a, const char* arg) {
 
 // A C-contiguous 3D array of the volume's dtype.
 pyb::array checked(const Volume& v, const pyb::array& a, const char* arg) {
-  if (a.ndim() != 3) throw pyb::value_error(std::string(arg) + ": expected a 3D array (z, y, x), got ndim = " + std::to_string(a.ndim()));
+  if (a.ndim() != 3)
+    throw pyb::value_error(std::string(arg) +
+                           ": expected a 3D array (z, y, x), got ndim = " + std::to_string(a.ndim()));
   if (dtype_of(a, arg) != v.desc().dtype)
     throw pyb::type_error(std::string(arg) + ": dtype " + std::string(pyb::str(a.dtype())) +
                           " differs from the volume's " + dtype_name(v.desc().dtype));
@@ -31,8 +33,9 @@ constexpr const char* kBufferCapsule = "cube3.VolumeBuffer";
 using Storage = std::shared_ptr<std::byte[]>;
 
 pyb::dtype numpy_dtype(DType t) {
-  return t == DType::U8 ? pyb::dtype::of<uint8_t>() : t == DType::U16 ? pyb::dtype::of<uint16_t>()
-                                                                      : pyb::dtype::of<float>();
+  return t == DType::U8    ? pyb::dtype::of<uint8_t>()
+         : t == DType::U16 ? pyb::dtype::of<uint16_t>()
+                           : pyb::dtype::of<float>();
 }
 
 pyb::array buffer_array(const Volume& v, Storage buf) {
@@ -69,32 +72,44 @@ pyb::buffer_info contiguous(const pyb::buffer& b, bool writable, const char* arg
 }  // namespace
 
 void bind_volume(pyb::module_& m) {
-  m.def("crc32c", [](const pyb::buffer& data, uint32_t crc) {
+  m.def(
+      "crc32c",
+      [](const pyb::buffer& data, uint32_t crc) {
         auto in = contiguous(data, false, "data");
         pyb::gil_scoped_release release;
         return cube3::crc32c(in.ptr, size_t(in.size * in.itemsize), crc);
-      }, pyb::arg("data"), pyb::arg("crc") = 0,
+      },
+      pyb::arg("data"), pyb::arg("crc") = 0,
       "CRC-32C of a bytes-like object, continuing from crc (as google_crc32c.extend).");
-  m.def("copy_crc32c", [](const pyb::buffer& dst, const pyb::buffer& src) {
+  m.def(
+      "copy_crc32c",
+      [](const pyb::buffer& dst, const pyb::buffer& src) {
         auto out = contiguous(dst, true, "dst");
         auto in = contiguous(src, false, "src");
         const size_t n = size_t(in.size * in.itemsize);
         if (size_t(out.size * out.itemsize) != n)
-          throw pyb::value_error("copy_crc32c: dst holds " + std::to_string(out.size * out.itemsize) +
-                                 " bytes, src " + std::to_string(n));
+          throw pyb::value_error("copy_crc32c: dst holds " + std::to_string(out.size * out.itemsize) + " bytes, src " +
+                                 std::to_string(n));
         pyb::gil_scoped_release release;
         return cube3::copy_crc32c(out.ptr, in.ptr, n);
-      }, pyb::arg("dst"), pyb::arg("src"),
+      },
+      pyb::arg("dst"), pyb::arg("src"),
       "Copy src into dst (same byte count) and return the CRC-32C of the bytes, reading src once; "
       "the GIL is released.");
 
   pyb::class_<Box>(m, "Box")
-      .def_readonly("x0", &Box::x0).def_readonly("y0", &Box::y0).def_readonly("z0", &Box::z0)
-      .def_readonly("x1", &Box::x1).def_readonly("y1", &Box::y1).def_readonly("z1", &Box::z1);
+      .def_readonly("x0", &Box::x0)
+      .def_readonly("y0", &Box::y0)
+      .def_readonly("z0", &Box::z0)
+      .def_readonly("x1", &Box::x1)
+      .def_readonly("y1", &Box::y1)
+      .def_readonly("z1", &Box::z1);
 
   pyb::class_<Volume, std::shared_ptr<Volume>>(m, "Volume")
       .def(pyb::init([](pyb::array data, Vec3 spacing, Vec3 origin) {
-             if (data.ndim() != 3) throw pyb::value_error("volume: expected a 3D array (z, y, x), got ndim = " + std::to_string(data.ndim()));
+             if (data.ndim() != 3)
+               throw pyb::value_error("volume: expected a 3D array (z, y, x), got ndim = " +
+                                      std::to_string(data.ndim()));
              VolumeDesc d;
              d.dtype = dtype_of(data, "volume");
              d.nz = int(data.shape(0));
@@ -109,15 +124,15 @@ void bind_volume(pyb::module_& m) {
              return std::make_shared<Volume>(d, p, n);
            }),
            pyb::arg("data"), pyb::arg("spacing"), pyb::arg("origin"))
-      .def_property_readonly("shape", [](const Volume& v) {
-        return pyb::make_tuple(v.desc().nz, v.desc().ny, v.desc().nx);
-      })
+      .def_property_readonly("shape",
+                             [](const Volume& v) { return pyb::make_tuple(v.desc().nz, v.desc().ny, v.desc().nx); })
       .def_property_readonly("dtype", [](const Volume& v) { return std::string(dtype_name(v.desc().dtype)); })
       .def_property_readonly("spacing", [](const Volume& v) { return v.desc().spacing; })
       .def_property_readonly("origin", [](const Volume& v) { return v.desc().origin; })
       .def_property_readonly("version", [](const Volume& v) { return v.snapshot()->version; })
       .def_property_readonly("dirty", [](const Volume& v) { return v.snapshot()->dirty; })
-      .def("write", [](Volume& v, pyb::array a) {
+      .def("write",
+           [](Volume& v, pyb::array a) {
              auto c = checked(v, a, "data");
              const auto& d = v.desc();
              if (c.shape(0) != d.nz || c.shape(1) != d.ny || c.shape(2) != d.nx) {
@@ -131,13 +146,14 @@ void bind_volume(pyb::module_& m) {
              pyb::gil_scoped_release release;
              v.write(p, n);
            })
-      .def("write_slab", [](Volume& v, int z0, pyb::array a) {
+      .def("write_slab",
+           [](Volume& v, int z0, pyb::array a) {
              auto c = checked(v, a, "slab");
              const auto& d = v.desc();
              if (c.shape(1) != d.ny || c.shape(2) != d.nx) {
                std::ostringstream s;
-               s << "slab: cross-sections are (" << c.shape(1) << ", " << c.shape(2)
-                 << "), the volume's are (" << d.ny << ", " << d.nx << ")";
+               s << "slab: cross-sections are (" << c.shape(1) << ", " << c.shape(2) << "), the volume's are (" << d.ny
+                 << ", " << d.nx << ")";
                throw pyb::value_error(s.str());
              }
              const void* p = c.data();
@@ -146,7 +162,8 @@ void bind_volume(pyb::module_& m) {
              pyb::gil_scoped_release release;
              v.write_slab(z0, nz, p, n);
            })
-      .def("write_brick", [](Volume& v, int x0, int y0, int z0, pyb::array a) {
+      .def("write_brick",
+           [](Volume& v, int x0, int y0, int z0, pyb::array a) {
              auto c = checked(v, a, "brick");
              Box b{x0, y0, z0, x0 + int(c.shape(2)), y0 + int(c.shape(1)), z0 + int(c.shape(0))};
              const void* p = c.data();
@@ -155,7 +172,8 @@ void bind_volume(pyb::module_& m) {
              v.write_brick(b, p, n);
            })
       .def("commit", &Volume::commit, pyb::call_guard<pyb::gil_scoped_release>())
-      .def("take_buffer", [](Volume& v) {
+      .def("take_buffer",
+           [](Volume& v) {
              Storage buf;
              {
                pyb::gil_scoped_release release;
@@ -163,7 +181,8 @@ void bind_volume(pyb::module_& m) {
              }
              return buffer_array(v, std::move(buf));
            })
-      .def("commit_buffer", [](Volume& v, const pyb::array& a) {
+      .def("commit_buffer",
+           [](Volume& v, const pyb::array& a) {
              Storage buf = buffer_storage(v, a);
              pyb::gil_scoped_release release;
              v.commit_buffer(std::move(buf));

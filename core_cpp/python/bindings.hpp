@@ -18,15 +18,16 @@ template <> struct type_caster<cube3::Vec3> {
     if (seq.size() != 3) return false;
     for (size_t i = 0; i < 3; ++i) {
       PyObject* f = PyNumber_Float(seq[i].ptr());
-      if (!f) { PyErr_Clear(); return false; }
+      if (!f) {
+        PyErr_Clear();
+        return false;
+      }
       value[int(i)] = PyFloat_AsDouble(f);
       Py_DECREF(f);
     }
     return true;
   }
-  static handle cast(const cube3::Vec3& v, return_value_policy, handle) {
-    return make_tuple(v.x, v.y, v.z).release();
-  }
+  static handle cast(const cube3::Vec3& v, return_value_policy, handle) { return make_tuple(v.x, v.y, v.z).release(); }
 };
 }  // namespace pybind11::detail
 

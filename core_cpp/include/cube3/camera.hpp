@@ -35,7 +35,6 @@ class CameraRays {
 // Intersection [t0, t1] of a ray with the closed box [lo, hi]; false if missed. A ray
 // parallel to a face counts as inside when within `tol` of it (rounding of pixel centres
 // that lie exactly on a face), and a grazing hit within tol gives t1 = t0.
-bool intersect_box(const Ray& ray, const Vec3& lo, const Vec3& hi, double& t0, double& t1,
-                   const Vec3& tol = {0, 0, 0});
+bool intersect_box(const Ray& ray, const Vec3& lo, const Vec3& hi, double& t0, double& t1, const Vec3& tol = {0, 0, 0});
 
 }  // namespace cube3

@@ -53,8 +53,7 @@ class Engine {
   virtual const char* name() const = 0;
   // Renders into `rgba` (height * width * 4 floats, premultiplied RGBA, row 0
   // at the top). `counters` receives what the engine counts for this frame.
-  virtual void render(const VolumeData& volume, const RenderRequest& request, float* rgba,
-                      Counters& counters) = 0;
+  virtual void render(const VolumeData& volume, const RenderRequest& request, float* rgba, Counters& counters) = 0;
   // Whether render() takes sort-last brick requests (RenderParams::is_brick_request) itself;
   // otherwise the device sends them to the exact caster (fast/exact_caster.hpp).
   virtual bool renders_bricks() const { return false; }

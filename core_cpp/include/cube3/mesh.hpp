@@ -65,7 +65,7 @@ struct FaceAdjacency {
     double nx, ny, nz, d;
   };
   std::vector<Plane> plane;
-  int64_t boundary_cells = 0;         // cells with at least one face without a partner
+  int64_t boundary_cells = 0;  // cells with at least one face without a partner
   double ms_build = 0;
 };
 

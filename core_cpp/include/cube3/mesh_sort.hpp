@@ -69,22 +69,22 @@ struct ScreenSpace {
 
 struct SortStats {
   int64_t cells = 0;
-  int64_t behind_camera = 0;    // cells not wholly in front of the camera: put first, not tested
-  int64_t candidate_pairs = 0;  // (P, Q) pairs with Q in P's bins and rear(Q) < front(P)
+  int64_t behind_camera = 0;             // cells not wholly in front of the camera: put first, not tested
+  int64_t candidate_pairs = 0;           // (P, Q) pairs with Q in P's bins and rear(Q) < front(P)
   int64_t decided[5] = {0, 0, 0, 0, 0};  // pairs decided by test 1..5 (true returned)
-  int64_t failed = 0;           // pairs for which all five tests failed (Q must go first)
-  int64_t reverse_tests = 0;    // Test_Polyhedra(Q, P) run after Test_Polyhedra(P, Q) failed
-  int64_t moved = 0;            // Qs tagged and moved to the head of H
-  int64_t cycles = 0;           // cycles found (tagged Q met again)
+  int64_t failed = 0;                    // pairs for which all five tests failed (Q must go first)
+  int64_t reverse_tests = 0;             // Test_Polyhedra(Q, P) run after Test_Polyhedra(P, Q) failed
+  int64_t moved = 0;                     // Qs tagged and moved to the head of H
+  int64_t cycles = 0;                    // cycles found (tagged Q met again)
   int64_t bins = 0;
   // The adjacency method (SortMethod::Adjacency):
-  bool adjacency = false;         // true when it was used
-  int64_t interior_faces = 0;     // shared faces, each ordering its two cells by its plane
-  int64_t undecided_faces = 0;    // shared faces the plane could not decide (edge-on, flat cells)
-  int64_t tested_cells = 0;       // cells with a boundary or undecided face (pairs tested among them)
-  int64_t z_edges = 0;            // tested-cell pairs ordered by disjoint Z ranges
-  int64_t test_edges = 0;         // tested-cell pairs ordered by Test_Polyhedra
-  double ms_adjacency = 0;        // building the face adjacency (first sort of a mesh only)
+  bool adjacency = false;       // true when it was used
+  int64_t interior_faces = 0;   // shared faces, each ordering its two cells by its plane
+  int64_t undecided_faces = 0;  // shared faces the plane could not decide (edge-on, flat cells)
+  int64_t tested_cells = 0;     // cells with a boundary or undecided face (pairs tested among them)
+  int64_t z_edges = 0;          // tested-cell pairs ordered by disjoint Z ranges
+  int64_t test_edges = 0;       // tested-cell pairs ordered by Test_Polyhedra
+  double ms_adjacency = 0;      // building the face adjacency (first sort of a mesh only)
   double ms_transform = 0, ms_presort = 0, ms_bins = 0, ms_tests = 0, ms_walk = 0, ms_total = 0;
 };
 

@@ -22,8 +22,7 @@ class ThreadPool {
   int size() const { return int(workers_.size()) + 1; }
   // Calls fn(begin, end, worker_index) on disjoint chunks covering [0, n).
   // Blocks until all are done; rethrows the first exception a chunk threw.
-  void parallel_for(size_t n, size_t grain,
-                    const std::function<void(size_t, size_t, int)>& fn);
+  void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_t, int)>& fn);
 
  private:
   void worker_loop(int index);

@@ -22,9 +22,7 @@ inline Vec3 operator-(Vec3 a, Vec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}
 inline Vec3 operator*(double s, Vec3 a) { return {s * a.x, s * a.y, s * a.z}; }
 inline Vec3 operator*(Vec3 a, double s) { return s * a; }
 inline double dot(Vec3 a, Vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-inline Vec3 cross(Vec3 a, Vec3 b) {
-  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
-}
+inline Vec3 cross(Vec3 a, Vec3 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
 inline double norm(Vec3 a) { return std::sqrt(dot(a, a)); }
 inline Vec3 normalize(Vec3 a) { return (1.0 / norm(a)) * a; }
 inline bool finite(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z); }
@@ -91,7 +89,7 @@ struct RenderParams {
   Shading shading;
   Gradient gradient = Gradient::N6;
   std::vector<ClipPlane> clip_planes;
-  double sample_distance = 0.0;  // world units; <= 0 means min(spacing)
+  double sample_distance = 0.0;    // world units; <= 0 means min(spacing)
   double depth_cue_weight = 0.99;  // W per unit world distance (mode DepthCue)
   double opaque_threshold = 0.5;   // first_opaque: first sample with a(u) >= this
   // Sort-last bricks (cube3.parallel): with `lattice` set, samples are placed as for a volume

@@ -86,11 +86,11 @@ class Volume {
   uint64_t id_;
   mutable std::mutex mu_;
   std::shared_ptr<VolumeData> front_;
-  std::shared_ptr<VolumeData> back_;  // null until the first write after a commit
-  std::shared_ptr<VolumeData> spare_; // the previous front, reused once renders release it
-  std::vector<Box> pending_;          // boxes written into back_
-  std::vector<Box> spare_stale_;      // boxes in which spare_ lags the front
-  std::vector<Box> back_stale_;       // boxes in which back_ lags the front (filled at commit)
+  std::shared_ptr<VolumeData> back_;   // null until the first write after a commit
+  std::shared_ptr<VolumeData> spare_;  // the previous front, reused once renders release it
+  std::vector<Box> pending_;           // boxes written into back_
+  std::vector<Box> spare_stale_;       // boxes in which spare_ lags the front
+  std::vector<Box> back_stale_;        // boxes in which back_ lags the front (filled at commit)
 };
 
 }  // namespace cube3

@@ -31,8 +31,8 @@ TEST(Crc32c, RandomLengthsOffsetsAndContinuationsMatchTheBitwiseReference) {
   std::mt19937_64 rng(std::random_device{}());
   std::vector<unsigned char> src(5 * crc::kLong + 333), dst(src.size() + 16);
   for (auto& b : src) b = static_cast<unsigned char>(rng());
-  const size_t sizes[] = {0, 1, 7, 8, 9, 100, 3 * crc::kLong - 1, 3 * crc::kLong, 3 * crc::kLong + 5,
-                          4 * crc::kLong + 17};
+  const size_t sizes[] = {
+      0, 1, 7, 8, 9, 100, 3 * crc::kLong - 1, 3 * crc::kLong, 3 * crc::kLong + 5, 4 * crc::kLong + 17};
   for (int round = 0; round < 40; ++round) {
     const size_t n = round < 10 ? sizes[round] : size_t(rng() % (src.size() - 8));
     const size_t off = size_t(rng() % 8), doff = size_t(rng() % 8);

@@ -30,8 +30,7 @@ void check_points(const std::vector<std::array<double, N>>& pts, const char* nam
     }
     if (i > 0 && !(pts[i][0] > pts[i - 1][0])) {
       std::ostringstream s;
-      s << name << ": x must increase, but point " << i << " has x = " << pts[i][0]
-        << " after x = " << pts[i - 1][0];
+      s << name << ": x must increase, but point " << i << " has x = " << pts[i][0] << " after x = " << pts[i - 1][0];
       bad(s.str());
     }
   }
@@ -76,8 +75,7 @@ const char* mode_name(Mode m) {
 Mode mode_from_name(const std::string& name) {
   for (int i = 0; i <= int(Mode::FirstOpaque); ++i)
     if (name == mode_name(Mode(i))) return Mode(i);
-  bad("mode: unknown mode '" + name +
-      "' (expected composite, mip, minip, xray, depth_cue or first_opaque)");
+  bad("mode: unknown mode '" + name + "' (expected composite, mip, minip, xray, depth_cue or first_opaque)");
 }
 
 void Camera::validate() const {
@@ -106,18 +104,15 @@ void TransferFunction::validate() const {
   check_points(opacity, "transfer_function.opacity");
   if (!std::isfinite(range_lo) || !std::isfinite(range_hi) || !(range_hi > range_lo)) {
     std::ostringstream m;
-    m << "transfer_function.range = (" << range_lo << ", " << range_hi
-      << ") must be finite and increasing";
+    m << "transfer_function.range = (" << range_lo << ", " << range_hi << ") must be finite and increasing";
     bad(m.str());
   }
   if (!table2d.empty()) {
-    if (table2d_nv < 2 || table2d_ng < 2 ||
-        table2d.size() != size_t(table2d_nv) * size_t(table2d_ng) * 4)
+    if (table2d_nv < 2 || table2d_ng < 2 || table2d.size() != size_t(table2d_nv) * size_t(table2d_ng) * 4)
       bad("transfer_function.table2d must be (n_gradient >= 2, n_value >= 2, 4)");
     for (float v : table2d)
       if (!std::isfinite(v) || v < 0.f || v > 1.f) bad("transfer_function.table2d values must be in [0, 1]");
-    if (!std::isfinite(gradient_max) || gradient_max <= 0.0)
-      bad("transfer_function.gradient_max must be positive");
+    if (!std::isfinite(gradient_max) || gradient_max <= 0.0) bad("transfer_function.gradient_max must be positive");
   }
 }
 
@@ -166,12 +161,10 @@ void RenderParams::validate() const {
   for (int a = 0; a < 3; ++a)
     if (std::isnan(region_lo[a]) || std::isnan(region_hi[a]) || !(region_lo[a] < region_hi[a]))
       bad("region must have lo < hi on every axis (infinite ends allowed)");
-  if (output_extremum && mode != Mode::Mip && mode != Mode::Minip)
-    bad("output 'extremum' needs mode mip or minip");
+  if (output_extremum && mode != Mode::Mip && mode != Mode::Minip) bad("output 'extremum' needs mode mip or minip");
   for (size_t i = 0; i < clip_planes.size(); ++i) {
     const auto& p = clip_planes[i];
-    if (!finite(p.origin) || !finite(p.normal))
-      bad("clip_planes[" + std::to_string(i) + "] is not finite");
+    if (!finite(p.origin) || !finite(p.normal)) bad("clip_planes[" + std::to_string(i) + "] is not finite");
     if (norm(p.normal) == 0.0) bad("clip_planes[" + std::to_string(i) + "] has a zero normal");
   }
 }

@@ -1,5 +1,5 @@
-#include "cube3/thread_pool.hpp"
 #include "cube3/types.hpp"
+#include "cube3/thread_pool.hpp"
 
 #include <gtest/gtest.h>
 
@@ -47,8 +47,9 @@ TEST(ThreadPool, CoversEveryIndexOnceAndRethrows) {
     });
     for (auto& h : hits) ASSERT_EQ(h.load(), 1);
   }
-  EXPECT_THROW(pool.parallel_for(100, 1, [](size_t b, size_t, int) {
-                 if (b == 42) throw std::runtime_error("x");
-               }),
+  EXPECT_THROW(pool.parallel_for(100, 1,
+                                 [](size_t b, size_t, int) {
+                                   if (b == 42) throw std::runtime_error("x");
+                                 }),
                std::runtime_error);
 }

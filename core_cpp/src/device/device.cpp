@@ -11,21 +11,17 @@ namespace cube3 {
 void RenderRequest::validate() const {
   camera.validate();
   if (width <= 0 || height <= 0 || width > kMaxImageSide || height > kMaxImageSide)
-    throw std::invalid_argument("image size " + std::to_string(width) + " x " +
-                                std::to_string(height) + " must be within 1.." +
-                                std::to_string(kMaxImageSide));
+    throw std::invalid_argument("image size " + std::to_string(width) + " x " + std::to_string(height) +
+                                " must be within 1.." + std::to_string(kMaxImageSide));
   params.validate();
 }
 
 Device::Device(const std::string& engine, int threads) : engine_name_(engine) {
   if (threads < 0) throw std::invalid_argument("threads = " + std::to_string(threads) + " must be >= 0");
   pool_ = std::make_unique<ThreadPool>(threads);
-  if (engine == "fast")
-    engine_ = make_fast_engine(*pool_);
-  else if (engine == "sim")
-    engine_ = make_sim_engine(*pool_);
-  else
-    throw std::invalid_argument("engine: unknown engine '" + engine + "' (expected 'fast' or 'sim')");
+  if (engine == "fast") engine_ = make_fast_engine(*pool_);
+  else if (engine == "sim") engine_ = make_sim_engine(*pool_);
+  else throw std::invalid_argument("engine: unknown engine '" + engine + "' (expected 'fast' or 'sim')");
 }
 
 Device::~Device() = default;

@@ -79,8 +79,7 @@ class FastEngine final : public Engine {
         if (req.cancelled()) return;  // cancellation: skip the remaining tiles (Device throws)
         tiles_done.fetch_add(1, std::memory_order_relaxed);
         const int r0 = int(t / tw) * kTile, c0 = int(t % tw) * kTile;
-        samples[t] = kernel(frame_, r0, std::min(r0 + kTile, req.height), c0,
-                                              std::min(c0 + kTile, req.width), rgba);
+        samples[t] = kernel(frame_, r0, std::min(r0 + kTile, req.height), c0, std::min(c0 + kTile, req.width), rgba);
       }
     });
     double total = 0;

@@ -29,8 +29,7 @@ void minmax_brick(const VolumeData& v, int bx, int by, int bz, float& lo, float&
 
 }  // namespace
 
-void BrickGrid::rebuild(const VolumeData& v, int bx0, int bx1, int by0, int by1, int bz0, int bz1,
-                        ThreadPool& pool) {
+void BrickGrid::rebuild(const VolumeData& v, int bx0, int bx1, int by0, int by1, int bz0, int bz1, ThreadPool& pool) {
   const int nyz = (bz1 - bz0) * (by1 - by0);
   if (nyz <= 0 || bx1 <= bx0) return;
   pool.parallel_for(size_t(nyz), 1, [&](size_t a, size_t b, int) {

@@ -24,7 +24,7 @@ constexpr int kBrickShift = 3;
 constexpr int kBrick = 1 << kBrickShift;  // cells per brick side
 
 struct BrickGrid {
-  int nb[3] = {0, 0, 0};     // bricks per axis (x, y, z)
+  int nb[3] = {0, 0, 0};          // bricks per axis (x, y, z)
   std::vector<float> vmin, vmax;  // raw voxel values per brick, index (bz * nby + by) * nbx + bx
   size_t size() const { return vmin.size(); }
   // Full build from the data.

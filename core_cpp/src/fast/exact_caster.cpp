@@ -62,10 +62,13 @@ class ExactCaster {
     const auto& d = vol.desc;
     const auto& P = req.params;
     const auto& tf = P.tf;
-    const double dt = P.sample_distance > 0 ? P.sample_distance
-                                            : std::min({d.spacing.x, d.spacing.y, d.spacing.z});
-    Field field{vol, tf.range_lo, 1.0 / (tf.range_hi - tf.range_lo), d.origin,
-                {1.0 / d.spacing.x, 1.0 / d.spacing.y, 1.0 / d.spacing.z}, {d.nx, d.ny, d.nz}};
+    const double dt = P.sample_distance > 0 ? P.sample_distance : std::min({d.spacing.x, d.spacing.y, d.spacing.z});
+    Field field{vol,
+                tf.range_lo,
+                1.0 / (tf.range_hi - tf.range_lo),
+                d.origin,
+                {1.0 / d.spacing.x, 1.0 / d.spacing.y, 1.0 / d.spacing.z},
+                {d.nx, d.ny, d.nz}};
     // The box that places the samples: this volume's, or for a brick the whole volume's.
     const Vec3 lo = P.lattice ? P.lattice_lo : d.origin;
     const Vec3 hi = P.lattice ? P.lattice_hi
@@ -104,7 +107,8 @@ class ExactCaster {
         spec = std::pow(nl, P.shading.specular_power);
       }
       for (int c = 0; c < 3; ++c)
-        rgb[c] = std::clamp(rgb[c] * (P.shading.ambient + P.shading.diffuse * diff) + P.shading.specular * spec, 0.0, 1.0);
+        rgb[c] = std::clamp(rgb[c] * (P.shading.ambient + P.shading.diffuse * diff) + P.shading.specular * spec, 0.0,
+                            1.0);
     };
 
     pool_.parallel_for(size_t(req.height), 1, [&](size_t r0, size_t r1, int) {
@@ -125,7 +129,10 @@ class ExactCaster {
             const Vec3 p = ray.origin + (t0 + k * dt) * ray.dir;
             bool clipped = false;
             for (const auto& cp : P.clip_planes)
-              if (dot(cp.normal, p - cp.origin) < 0) { clipped = true; break; }
+              if (dot(cp.normal, p - cp.origin) < 0) {
+                clipped = true;
+                break;
+              }
             if (clipped || (bounded && !owned(p))) continue;
             ++nsamples;
             const double u = std::clamp(field.sample(p), 0.0, 1.0);

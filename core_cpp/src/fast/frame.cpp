@@ -200,7 +200,8 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     for (int by = 0; by < f.nb[1]; ++by)
       for (int bx = 0; bx < f.nb[0]; ++bx) {
         const size_t b = (size_t(bz) * f.nb[1] + by) * f.nb[0] + bx;
-        const size_t c = (size_t(bz >> kCoarseShift) * f.ncb[1] + (by >> kCoarseShift)) * f.ncb[0] + (bx >> kCoarseShift);
+        const size_t c = (size_t(bz >> kCoarseShift) * f.ncb[1] + (by >> kCoarseShift)) * f.ncb[0] +
+                         (bx >> kCoarseShift);
         if (extrema) {
           f.umax2[c] = std::max(f.umax2[c], f.umax[b]);
           f.umin2[c] = std::min(f.umin2[c], f.umin[b]);

@@ -32,8 +32,8 @@ struct Frame {
   const void* data = nullptr;
   DType dtype = DType::U8;
   int n[3] = {0, 0, 0};
-  float gmax[3] = {0, 0, 0};  // n - 1: samples are clamped to [0, gmax]
-  int cmax[3] = {0, 0, 0};    // last cell index max(n - 2, 0)
+  float gmax[3] = {0, 0, 0};      // n - 1: samples are clamped to [0, gmax]
+  int cmax[3] = {0, 0, 0};        // last cell index max(n - 2, 0)
   int64_t stride[3] = {0, 0, 0};  // element offset to the +1 neighbour (0 on an axis with one voxel)
   int64_t pitch[3] = {0, 0, 0};   // element offset per index step (1, nx, nx ny)
   float lo = 0, inv = 1;          // u = (v - lo) * inv
@@ -69,23 +69,23 @@ struct Frame {
   Vec3 ref;                   // world origin of the sample-position grid
   float goff[3] = {0, 0, 0};  // this volume's origin in ref's grid (integers)
   float rlo[3] = {0, 0, 0}, rhi[3] = {0, 0, 0};
-  Vec3 vol_lo, vol_hi;        // this volume's own box: the rays' k range is cut to it
+  Vec3 vol_lo, vol_hi;  // this volume's own box: the rays' k range is cut to it
 
   // Classification: (r, g, b, alpha) per entry; alpha is step-corrected.
   std::vector<float> lut;
   // The same for the SIMD kernels, split so that one gather reads one channel:
   // lut_alpha is interpolated (opacity errors accumulate along the ray, colour errors
   // do not: the weights sum to at most 1), lut_rgb10 is the nearest entry, 10 bits per channel.
-  std::vector<float> lut_alpha;     // kLut + 2 (one pad entry)
-  std::vector<uint64_t> lut_alpha2; // kLut + 1: the bits of (lut_alpha[i], lut_alpha[i + 1])
-  std::vector<uint32_t> lut_rgb10;  // kLut + 1: r | g << 10 | b << 20
+  std::vector<float> lut_alpha;      // kLut + 2 (one pad entry)
+  std::vector<uint64_t> lut_alpha2;  // kLut + 1: the bits of (lut_alpha[i], lut_alpha[i + 1])
+  std::vector<uint32_t> lut_rgb10;   // kLut + 1: r | g << 10 | b << 20
   // Both in one table (AVX2 kernel): entry i = the bits of lut_alpha[i] | lut_rgb10[i] << 32,
   // kLut + 1 entries, so one 128-bit read at entry i gives entries i and i + 1.
   std::vector<uint64_t> lut_argb;
 
   // Shading (Phong headlight), view direction in grid space scaled for the gradient.
   float ka = 0, kd = 0, ks = 0;
-  std::vector<float> spec;  // |N.L|^p at kSpecLut + 1 points
+  std::vector<float> spec;        // |N.L|^p at kSpecLut + 1 points
   float view_dir[3] = {0, 0, 0};  // ray direction d (world)
 
   // Bricks: skip[b] = 1 when no sample in the brick can change the pixel
@@ -125,9 +125,12 @@ struct Frame {
   bool brick_key_valid = false;
 
   size_t bytes() const {  // memory held by the tables
+    // clang-format off
     return (lut.capacity() + lut_alpha.capacity() + spec.capacity() + umax.capacity() + umin.capacity() +
             umax2.capacity() + umin2.capacity()) * 4 +
-           lut_rgb10.capacity() * 4 + (lut_alpha2.capacity() + lut_argb.capacity()) * 8 + skip.capacity() + skip2.capacity();
+           lut_rgb10.capacity() * 4 + (lut_alpha2.capacity() + lut_argb.capacity()) * 8 +
+           skip.capacity() + skip2.capacity();
+    // clang-format on
   }
 };
 

@@ -100,7 +100,7 @@ inline void float_pairs(const float* t, const int* idx, V& a0, V& a1) {  // t[i]
 // keeps the compiler from extracting them lane by lane, 2 uops each on Zen 3, instead).
 inline void put(int* out, I v) {
   _mm256_store_si256(reinterpret_cast<I*>(out), v);
-  asm("" : "+m"(*reinterpret_cast<int(*)[8]>(out)));
+  asm("" : "+m"(*reinterpret_cast<int (*)[8]>(out)));
 }
 // Entries i and i + 1 of Frame::lut_argb in one 128-bit read per lane: alpha a0, a1 and the
 // packed colours c0, c1.
@@ -194,15 +194,16 @@ struct Packet {
     const I nx1 = splati(f.n[0] - 1), ny1 = splati(f.n[1] - 1), nz1 = splati(f.n[2] - 1);
     const I py = splati(int(f.pitch[1])), pz = splati(int(f.pitch[2]));
     const I zero = _mm256_setzero_si256(), one = splati(1), two = splati(2);
-    const I y[4] = {_mm256_max_epi32(_mm256_sub_epi32(iy, one), zero), iy, _mm256_min_epi32(_mm256_add_epi32(iy, one), ny1),
-                    _mm256_min_epi32(_mm256_add_epi32(iy, two), ny1)};
-    const I z[4] = {_mm256_max_epi32(_mm256_sub_epi32(iz, one), zero), iz, _mm256_min_epi32(_mm256_add_epi32(iz, one), nz1),
-                    _mm256_min_epi32(_mm256_add_epi32(iz, two), nz1)};
+    const I y[4] = {_mm256_max_epi32(_mm256_sub_epi32(iy, one), zero), iy,
+                    _mm256_min_epi32(_mm256_add_epi32(iy, one), ny1), _mm256_min_epi32(_mm256_add_epi32(iy, two), ny1)};
+    const I z[4] = {_mm256_max_epi32(_mm256_sub_epi32(iz, one), zero), iz,
+                    _mm256_min_epi32(_mm256_add_epi32(iz, one), nz1), _mm256_min_epi32(_mm256_add_epi32(iz, two), nz1)};
     I yo[4], zo[4];
     for (int j = 0; j < 4; ++j) yo[j] = _mm256_mullo_epi32(y[j], py), zo[j] = _mm256_mullo_epi32(z[j], pz);
     alignas(32) int idx[2][4][8];  // [first / second read][read][lane]
     const V onef = splat(1.f);
-    const V wx[2] = {_mm256_sub_ps(onef, fx), fx}, wy[2] = {_mm256_sub_ps(onef, fy), fy}, wz[2] = {_mm256_sub_ps(onef, fz), fz};
+    const V wx[2] = {_mm256_sub_ps(onef, fx), fx}, wy[2] = {_mm256_sub_ps(onef, fy), fy},
+            wz[2] = {_mm256_sub_ps(onef, fz), fz};
     V gx = _mm256_setzero_ps(), gy = gx, gz = gx;
     V vm[2][2], vp[2][2];  // x-rows' x - 1 and x + 2 values, [z][y]
     if (xe) {
@@ -217,7 +218,8 @@ struct Packet {
           put(idx[0][2 * cc + b], _mm256_add_epi32(row, xm)), put(idx[1][2 * cc + b], _mm256_add_epi32(row, xp));
         }
       for (int cc = 0; cc < 2; ++cc)
-        for (int b = 0; b < 2; ++b) vm[cc][b] = ld.one(idx[0][2 * cc + b], 0), vp[cc][b] = ld.one(idx[1][2 * cc + b], 0);
+        for (int b = 0; b < 2; ++b)
+          vm[cc][b] = ld.one(idx[0][2 * cc + b], 0), vp[cc][b] = ld.one(idx[1][2 * cc + b], 0);
     }
     for (int b = 0; b < 2; ++b)
       for (int cc = 0; cc < 2; ++cc) {
@@ -285,8 +287,8 @@ struct Packet {
 
   // Queues the ray of pixel (r, c) from its origin o, direction d and box entry / exit t0, t1
   // (t0 >= 0, t1 >= t0): CameraRays' and the conventions' formulas in double.
-  void enqueue(int r, int c, const double* o, const double* d, double t0, double t1, int& n,
-               float (*q_g0)[kMaxRays], float (*q_dg)[kMaxRays], int* q_k, int* q_pix) const {
+  void enqueue(int r, int c, const double* o, const double* d, double t0, double t1, int& n, float (*q_g0)[kMaxRays],
+               float (*q_dg)[kMaxRays], int* q_k, int* q_pix) const {
     const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
     q_k[n] = int(kf < 1e9 ? kf : 1e9);
     q_pix[n] = r * f.width + c;
@@ -302,22 +304,24 @@ struct Packet {
   // to a face or within the face tolerance of missing the box take the scalar set-up, which
   // applies the tolerance. Frog 512^2 composite: the scalar set-up alone was 16% of the time.
   template <class Scalar>
-  void enqueue4(int r, int c, int c1, int& n, float (*q_g0)[kMaxRays], float (*q_dg)[kMaxRays], int* q_k,
-                int* q_pix, Scalar& scalar) const {
+  void enqueue4(int r, int c, int c1, int& n, float (*q_g0)[kMaxRays], float (*q_dg)[kMaxRays], int* q_k, int* q_pix,
+                Scalar& scalar) const {
     using D = __m256d;
     auto set = [](double x) { return _mm256_set1_pd(x); };
     const unsigned valid = (1u << (c1 - c < 4 ? c1 - c : 4)) - 1;
     const D col = _mm256_add_pd(set(double(c)), _mm256_setr_pd(0, 1, 2, 3));
     const double sy = 1.0 - 2.0 * (double(r) + 0.5) / double(f.height);
-    const D sx = _mm256_mul_pd(
-        _mm256_sub_pd(_mm256_div_pd(_mm256_mul_pd(set(2.0), _mm256_add_pd(col, set(0.5))), set(double(f.width))), set(1.0)),
-        set(f.aspect));
+    const D sx = _mm256_mul_pd(_mm256_sub_pd(_mm256_div_pd(_mm256_mul_pd(set(2.0), _mm256_add_pd(col, set(0.5))),
+                                                           set(double(f.width))),
+                                             set(1.0)),
+                               set(f.aspect));
     D o[3], d[3];
     if (f.parallel) {
       const D ssx = _mm256_mul_pd(set(f.parallel_scale), sx);
       const double ssy = f.parallel_scale * sy;
       for (int a = 0; a < 3; ++a) {
-        o[a] = _mm256_add_pd(_mm256_add_pd(set(f.cam_pos[a]), _mm256_mul_pd(ssx, set(f.cam_r[a]))), set(ssy * f.cam_u[a]));
+        o[a] = _mm256_add_pd(_mm256_add_pd(set(f.cam_pos[a]), _mm256_mul_pd(ssx, set(f.cam_r[a]))),
+                             set(ssy * f.cam_u[a]));
         d[a] = set(f.cam_d[a]);
       }
     } else {
@@ -325,10 +329,11 @@ struct Packet {
       const double tsy = f.tan_half * sy;
       for (int a = 0; a < 3; ++a) {
         o[a] = set(f.cam_pos[a]);
-        d[a] = _mm256_add_pd(_mm256_add_pd(set(f.cam_d[a]), _mm256_mul_pd(tsx, set(f.cam_r[a]))), set(tsy * f.cam_u[a]));
+        d[a] = _mm256_add_pd(_mm256_add_pd(set(f.cam_d[a]), _mm256_mul_pd(tsx, set(f.cam_r[a]))),
+                             set(tsy * f.cam_u[a]));
       }
-      const D nn = _mm256_sqrt_pd(
-          _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])), _mm256_mul_pd(d[2], d[2])));
+      const D nn = _mm256_sqrt_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
+                                                _mm256_mul_pd(d[2], d[2])));
       const D inv = _mm256_div_pd(set(1.0), nn);
       for (int a = 0; a < 3; ++a) d[a] = _mm256_mul_pd(inv, d[a]);
     }
@@ -426,7 +431,7 @@ struct Packet {
     auto store = [&] {
       for (int a = 0; a < 3; ++a)
         _mm256_store_ps(s_g0[a], G0[a]), _mm256_store_ps(s_dg[a], DG[a]), _mm256_store_ps(s_idg[a], IDG[a]),
-        _mm256_store_ps(s_c[a], C[a]);
+            _mm256_store_ps(s_c[a], C[a]);
       _mm256_store_ps(s_a, A), _mm256_store_ps(s_best, best);
       _mm256_store_si256(reinterpret_cast<I*>(s_k), K);
       _mm256_store_si256(reinterpret_cast<I*>(s_kk), k);
@@ -578,7 +583,8 @@ struct Packet {
         // passes, (y + 1, z) and (y, z + 1) on odd ones. A ray moves about one cell per sample,
         // so the other two rows are those of the neighbouring cells, prefetched a pass before
         // or after (half the prefetches of all four rows, the same time per sample).
-        const V kp = _mm256_min_ps(_mm256_add_ps(kf, sel(splat(float(kPrefetch * stride)), splat(float(kPrefetch)), fine)),
+        const V kp = _mm256_min_ps(_mm256_add_ps(kf,
+                                                 sel(splat(float(kPrefetch * stride)), splat(float(kPrefetch)), fine)),
                                    _mm256_cvtepi32_ps(K));
         V gup[3], gp[3], frp[3];
         I ip[3];
@@ -589,11 +595,13 @@ struct Packet {
         const bool odd = pass & 1;
         // Element offsets of the rows, from the cell's first: the cell's two, then (shading)
         // half the gradient's: y - 1 and y + 2 (at z0 or z1), z - 1 and z + 2 (at y0 or y1).
-        const intptr_t rows[6] = {odd ? oy : 0,           odd ? oz : oy + oz,     odd ? oz - oy : -oy,
-                                  odd ? 2 * oy : 2 * oy + oz, odd ? oy - oz : -oz, odd ? 2 * oz : oy + 2 * oz};
+        const intptr_t rows[6] = {odd ? oy : 0,        odd ? oz : oy + oz,
+                                  odd ? oz - oy : -oy, odd ? 2 * oy : 2 * oy + oz,
+                                  odd ? oy - oz : -oz, odd ? 2 * oz : oy + 2 * oz};
         constexpr int nr = SHADE ? 6 : 2;
         uintptr_t p[nr];  // as integers: a gradient row may lie outside the volume, which a prefetch ignores
-        for (int r = 0; r < nr; ++r) p[r] = reinterpret_cast<uintptr_t>(f.data) + uintptr_t(rows[r] * intptr_t(sizeof(T)));
+        for (int r = 0; r < nr; ++r)
+          p[r] = reinterpret_cast<uintptr_t>(f.data) + uintptr_t(rows[r] * intptr_t(sizeof(T)));
         for (int l = 0; l < 8; ++l) {
           const uintptr_t o = uintptr_t(intptr_t(idx[l]) * intptr_t(sizeof(T)));
           for (int r = 0; r < nr; ++r) _mm_prefetch(reinterpret_cast<const char*>(p[r] + o), _MM_HINT_T0);
@@ -673,8 +681,7 @@ struct Packet {
               const V wa = _mm256_and_ps(alpha, asf(am));
               for (int ch = 0; ch < 3; ++ch) C[ch] = _mm256_fmadd_ps(wa, rgb[ch], C[ch]);
               A = _mm256_add_ps(A, wa);
-              done = mand(mand(am, ge(A, onef)),
-                          mand(ge(C[0], onef), mand(ge(C[1], onef), ge(C[2], onef))));
+              done = mand(mand(am, ge(A, onef)), mand(ge(C[0], onef), mand(ge(C[1], onef), ge(C[2], onef))));
             }
           }
         }

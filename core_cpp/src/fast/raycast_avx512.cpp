@@ -58,8 +58,8 @@ struct Loader<uint16_t> {
   // Costs as many gathered elements as `pair` and gives the x-gradient's neighbours too.
   static constexpr bool kQuad = true;
   void quad(M m, I p, M first, M last, V& xm, V& v0, V& v1, V& xp) const {
-    I q = _mm512_sub_epi32(p, splati(1));   // interior: read x - 1 .. x + 2
-    q = _mm512_mask_mov_epi32(q, first, p);  // x = 0: read x .. x + 3
+    I q = _mm512_sub_epi32(p, splati(1));              // interior: read x - 1 .. x + 2
+    q = _mm512_mask_mov_epi32(q, first, p);            // x = 0: read x .. x + 3
     q = _mm512_mask_sub_epi32(q, last, p, splati(2));  // x = nx - 2: read x - 2 .. x + 1
     const I z = _mm512_setzero_si512();
     I w[2] = {_mm512_mask_i32gather_epi64(z, __mmask8(m), _mm512_castsi512_si256(q), d, 2),
@@ -72,7 +72,7 @@ struct Loader<uint16_t> {
       w[h] = _mm512_mask_or_epi64(w[h], lm, _mm512_srli_epi64(w[h], 16), _mm512_and_si512(w[h], top16));
     }
     const I even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-    const I lo = _mm512_permutex2var_epi32(w[0], even, w[1]);                        // xm | v0 << 16
+    const I lo = _mm512_permutex2var_epi32(w[0], even, w[1]);                               // xm | v0 << 16
     const I hi = _mm512_permutex2var_epi32(w[0], _mm512_add_epi32(even, splati(1)), w[1]);  // v1 | xp << 16
     const I m16 = splati(0xffff);
     xm = _mm512_cvtepi32_ps(_mm512_and_si512(lo, m16)), v0 = _mm512_cvtepi32_ps(_mm512_srli_epi32(lo, 16));
@@ -130,19 +130,17 @@ struct Packet {
   // the neighbour's index, so one formula serves the interior and the faces:
   // G_x = sum over the cell's 4 x-rows of w_y w_z [lerp(v1, v2, fx) - lerp(v-1, v0, fx)].
   // xe (or null): the row values at x - 1 and x + 2 (clamped), xe[z][y][0 / 1], from Loader::quad.
-  void gradient(M m, const I ix, const I iy, const I iz, V fx, V fy, V fz, const V c[2][2][2],
-                const V (*xe)[2][2], V G[3]) const {
+  void gradient(M m, const I ix, const I iy, const I iz, V fx, V fy, V fz, const V c[2][2][2], const V (*xe)[2][2],
+                V G[3]) const {
     const I nx1 = splati(f.n[0] - 1), ny1 = splati(f.n[1] - 1), nz1 = splati(f.n[2] - 1);
     const I py = splati(int(f.pitch[1])), pz = splati(int(f.pitch[2]));
     const I zero = _mm512_setzero_si512(), one = splati(1), two = splati(2);
     const I xm = _mm512_max_epi32(_mm512_sub_epi32(ix, one), zero);
     const I xp = _mm512_min_epi32(_mm512_add_epi32(ix, two), nx1);
     const I y[4] = {_mm512_max_epi32(_mm512_sub_epi32(iy, one), zero), iy,
-                    _mm512_min_epi32(_mm512_add_epi32(iy, one), ny1),
-                    _mm512_min_epi32(_mm512_add_epi32(iy, two), ny1)};
+                    _mm512_min_epi32(_mm512_add_epi32(iy, one), ny1), _mm512_min_epi32(_mm512_add_epi32(iy, two), ny1)};
     const I z[4] = {_mm512_max_epi32(_mm512_sub_epi32(iz, one), zero), iz,
-                    _mm512_min_epi32(_mm512_add_epi32(iz, one), nz1),
-                    _mm512_min_epi32(_mm512_add_epi32(iz, two), nz1)};
+                    _mm512_min_epi32(_mm512_add_epi32(iz, one), nz1), _mm512_min_epi32(_mm512_add_epi32(iz, two), nz1)};
     I yo[4], zo[4];
     for (int j = 0; j < 4; ++j) yo[j] = _mm512_mullo_epi32(y[j], py), zo[j] = _mm512_mullo_epi32(z[j], pz);
     const V one_f = splat(1.f);
@@ -201,8 +199,7 @@ struct Packet {
     // |N.L| = |G.d| / |G| by a reciprocal square root and one Newton step (relative error
     // about 1e-7, as the division; a zmm division and square root cost 4x as long).
     const V r0 = _mm512_maskz_rsqrt14_ps(nz, m2);
-    const V r = _mm512_mul_ps(_mm512_mul_ps(splat(0.5f), r0),
-                              _mm512_fnmadd_ps(_mm512_mul_ps(m2, r0), r0, splat(3.f)));
+    const V r = _mm512_mul_ps(_mm512_mul_ps(splat(0.5f), r0), _mm512_fnmadd_ps(_mm512_mul_ps(m2, r0), r0, splat(3.f)));
     V nl = _mm512_maskz_mul_ps(nz, _mm512_abs_ps(dotv), r);
     nl = _mm512_min_ps(nl, splat(1.f));
     const V x = _mm512_mul_ps(nl, splat(float(kSpecLut)));
@@ -239,7 +236,8 @@ struct Packet {
       const D ssx = _mm512_mul_pd(_mm512_set1_pd(f.parallel_scale), sx);
       const double ssy = f.parallel_scale * sy;
       for (int a = 0; a < 3; ++a) {
-        o[a] = _mm512_add_pd(_mm512_add_pd(_mm512_set1_pd(f.cam_pos[a]), _mm512_mul_pd(ssx, _mm512_set1_pd(f.cam_r[a]))),
+        o[a] = _mm512_add_pd(_mm512_add_pd(_mm512_set1_pd(f.cam_pos[a]),
+                                           _mm512_mul_pd(ssx, _mm512_set1_pd(f.cam_r[a]))),
                              _mm512_set1_pd(ssy * f.cam_u[a]));
         d[a] = _mm512_set1_pd(f.cam_d[a]);
       }
@@ -277,11 +275,13 @@ struct Packet {
                                   _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
       kf = _mm512_min_pd(kf, _mm512_set1_pd(1e9));
       _mm256_mask_compressstoreu_epi32(q_k + n, hit, _mm512_cvttpd_epi32(kf));
-      const __m256i pix = _mm256_add_epi32(_mm256_set1_epi32(r * f.width + c), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+      const __m256i pix = _mm256_add_epi32(_mm256_set1_epi32(r * f.width + c),
+                                           _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
       _mm256_mask_compressstoreu_epi32(q_pix + n, hit, pix);
       for (int a = 0; a < 3; ++a) {
         const D is = _mm512_set1_pd(f.inv_spacing[a]);
-        const D g0 = _mm512_mul_pd(_mm512_sub_pd(_mm512_add_pd(o[a], _mm512_mul_pd(t0, d[a])), _mm512_set1_pd(f.origin[a])), is);
+        const D g0 =
+            _mm512_mul_pd(_mm512_sub_pd(_mm512_add_pd(o[a], _mm512_mul_pd(t0, d[a])), _mm512_set1_pd(f.origin[a])), is);
         const D dg = _mm512_mul_pd(_mm512_mul_pd(d[a], _mm512_set1_pd(f.dt)), is);
         _mm256_mask_compressstoreu_ps(q_g0[a] + n, hit, _mm512_cvtpd_ps(g0));
         _mm256_mask_compressstoreu_ps(q_dg[a] + n, hit, _mm512_cvtpd_ps(dg));
@@ -432,9 +432,11 @@ struct Packet {
               _mm512_srai_epi32(ii[0], cs));
           M sk2;
           if constexpr (MODE == Mode::Mip) {
-            sk2 = _mm512_mask_cmp_ps_mask(sk, _mm512_mask_i32gather_ps(zero, sk, cb, f.umax2.data(), 4), best, _CMP_LE_OQ);
+            sk2 = _mm512_mask_cmp_ps_mask(sk, _mm512_mask_i32gather_ps(zero, sk, cb, f.umax2.data(), 4), best,
+                                          _CMP_LE_OQ);
           } else if constexpr (MODE == Mode::Minip) {
-            sk2 = _mm512_mask_cmp_ps_mask(sk, _mm512_mask_i32gather_ps(zero, sk, cb, f.umin2.data(), 4), best, _CMP_GE_OQ);
+            sk2 = _mm512_mask_cmp_ps_mask(sk, _mm512_mask_i32gather_ps(zero, sk, cb, f.umin2.data(), 4), best,
+                                          _CMP_GE_OQ);
           } else {
             const I s2 = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), sk, cb, f.skip2.data(), 1);
             sk2 = _mm512_mask_test_epi32_mask(sk, s2, splati(0xff));
@@ -479,7 +481,8 @@ struct Packet {
         (void)g;
         M d = 0;
         ns += __builtin_popcount(unsigned(sample));
-        const I base = _mm512_add_epi32(_mm512_add_epi32(ii[0], _mm512_mullo_epi32(ii[1], py)), _mm512_mullo_epi32(ii[2], pz));
+        const I base = _mm512_add_epi32(_mm512_add_epi32(ii[0], _mm512_mullo_epi32(ii[1], py)),
+                                        _mm512_mullo_epi32(ii[2], pz));
         V c[2][2][2];   // [z][y][x]
         V xe[2][2][2];  // with quad reads: [z][y][x - 1, x + 2]
         const I rows[2][2] = {{base, _mm512_add_epi32(base, sy)},
@@ -510,8 +513,8 @@ struct Packet {
           const V x = _mm512_mul_ps(u, splat(float(kLut)));
           const I li = _mm512_min_epi32(_mm512_cvttps_epi32(x), splati(kLut - 1));
           // Entry i of lut_alpha2 is the pair (a_i, a_i+1): one 64-bit read per lane.
-          const I plo = _mm512_mask_i32gather_epi64(_mm512_setzero_si512(), __mmask8(sample), _mm512_castsi512_si256(li),
-                                                    f.lut_alpha2.data(), 8);
+          const I plo = _mm512_mask_i32gather_epi64(_mm512_setzero_si512(), __mmask8(sample),
+                                                    _mm512_castsi512_si256(li), f.lut_alpha2.data(), 8);
           const I phi = _mm512_mask_i32gather_epi64(_mm512_setzero_si512(), __mmask8(sample >> 8),
                                                     _mm512_extracti64x4_epi64(li, 1), f.lut_alpha2.data(), 8);
           const V a0 = _mm512_castsi512_ps(_mm512_permutex2var_epi32(plo, even, phi));
@@ -536,7 +539,7 @@ struct Packet {
               for (int ch = 0; ch < 3; ++ch) C[ch] = _mm512_mask3_fmadd_ps(alpha, rgb[ch], C[ch], am);
               A = _mm512_mask_add_ps(A, am, A, alpha);
               d = _mm512_mask_cmp_ps_mask(am, A, onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[0], onef, _CMP_GE_OQ) &
-                     _mm512_cmp_ps_mask(C[1], onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[2], onef, _CMP_GE_OQ);
+                  _mm512_cmp_ps_mask(C[1], onef, _CMP_GE_OQ) & _mm512_cmp_ps_mask(C[2], onef, _CMP_GE_OQ);
             }
           }
         }

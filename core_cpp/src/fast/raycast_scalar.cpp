@@ -34,8 +34,7 @@ struct Caster {
     const T* p = data + i[0] * f.pitch[0] + i[1] * f.pitch[1] + i[2] * f.pitch[2];
     const int64_t sx = f.stride[0], sy = f.stride[1], sz = f.stride[2];
     const float c000 = float(p[0]), c100 = float(p[sx]), c010 = float(p[sy]), c110 = float(p[sx + sy]);
-    const float c001 = float(p[sz]), c101 = float(p[sx + sz]), c011 = float(p[sy + sz]),
-                c111 = float(p[sx + sy + sz]);
+    const float c001 = float(p[sz]), c101 = float(p[sx + sz]), c011 = float(p[sy + sz]), c111 = float(p[sx + sy + sz]);
     const float c00 = c000 + fr[0] * (c100 - c000), c10 = c010 + fr[0] * (c110 - c010);
     const float c01 = c001 + fr[0] * (c101 - c001), c11 = c011 + fr[0] * (c111 - c011);
     const float c0 = c00 + fr[1] * (c10 - c00), c1 = c01 + fr[1] * (c11 - c01);
@@ -52,8 +51,8 @@ struct Caster {
   // in grid units. Away from the faces this is the tri-linear interpolation of the
   // voxels' central differences, read from the 32 voxels around the cell.
   void gradient(const float g[3], const int i[3], const float fr[3], float G[3]) const {
-    const bool interior = i[0] >= 1 && i[0] + 3 <= f.n[0] && i[1] >= 1 && i[1] + 3 <= f.n[1] &&
-                          i[2] >= 1 && i[2] + 3 <= f.n[2];
+    const bool interior = i[0] >= 1 && i[0] + 3 <= f.n[0] && i[1] >= 1 && i[1] + 3 <= f.n[1] && i[2] >= 1 &&
+                          i[2] + 3 <= f.n[2];
     if (!interior) {
       // g +- 1, rounded in f.ref's grid for bricks (g + goff is exact), so that every brick
       // reads the same points; the - goff is exact again.
@@ -88,8 +87,8 @@ struct Caster {
     const float m2 = wx * wx + wy * wy + wz * wz;
     float diff = 0, spec = 0;
     if (m2 > 0) {
-      const float nl = std::min(1.f, std::abs(wx * f.view_dir[0] + wy * f.view_dir[1] + wz * f.view_dir[2]) /
-                                         std::sqrt(m2));
+      const float nl = std::min(1.f,
+                                std::abs(wx * f.view_dir[0] + wy * f.view_dir[1] + wz * f.view_dir[2]) / std::sqrt(m2));
       diff = nl;
       const float x = nl * kSpecLut;
       const int s = std::min(int(x), kSpecLut - 1);
@@ -101,8 +100,7 @@ struct Caster {
 
   bool clipped(const float g[3]) const {
     for (const auto& cp : f.clip)
-      if (float(cp.normal.x) * g[0] + float(cp.normal.y) * g[1] + float(cp.normal.z) * g[2] +
-              float(cp.origin.x) < 0.f)
+      if (float(cp.normal.x) * g[0] + float(cp.normal.y) * g[1] + float(cp.normal.z) * g[2] + float(cp.origin.x) < 0.f)
         return true;
     return false;
   }
@@ -112,10 +110,8 @@ struct Caster {
     float s = std::numeric_limits<float>::infinity();
     for (int a = 0; a < 3; ++a) {
       const float b0 = float((i[a] >> kBrickShift) << kBrickShift);
-      if (dg[a] > 0)
-        s = std::min(s, (b0 + float(kBrick) - g[a]) * idg[a]);
-      else if (dg[a] < 0)
-        s = std::min(s, (g[a] - b0) * idg[a]);
+      if (dg[a] > 0) s = std::min(s, (b0 + float(kBrick) - g[a]) * idg[a]);
+      else if (dg[a] < 0) s = std::min(s, (g[a] - b0) * idg[a]);
     }
     // Rounding may leave us one step short (the brick is then tested again), never past.
     return std::max(1L, long(std::floor(std::min(s, 1e9f) - 1e-3f)) + 1);
@@ -154,28 +150,25 @@ struct Caster {
       float gu[3], gw[3], g[3], fr[3];
       int i[3];
       for (int a = 0; a < 3; ++a) {
-        gw[a] = g0[a] + kf * dg[a];          // grid of f.ref: the same in every brick
+        gw[a] = g0[a] + kf * dg[a];              // grid of f.ref: the same in every brick
         gu[a] = BR ? gw[a] - f.goff[a] : gw[a];  // exact: owned samples have gw >= goff
         g[a] = std::clamp(gu[a], 0.f, f.gmax[a]);
         i[a] = std::min(int(g[a]), f.cmax[a]);
       }
-      const size_t b = (size_t(i[2] >> kBrickShift) * size_t(f.nb[1]) + size_t(i[1] >> kBrickShift)) *
-                           size_t(f.nb[0]) + size_t(i[0] >> kBrickShift);
+      const size_t b = (size_t(i[2] >> kBrickShift) * size_t(f.nb[1]) + size_t(i[1] >> kBrickShift)) * size_t(f.nb[0]) +
+                       size_t(i[0] >> kBrickShift);
       bool skip;
-      if constexpr (M == Mode::Mip)
-        skip = f.umax[b] <= best;
-      else if constexpr (M == Mode::Minip)
-        skip = f.umin[b] >= best;
-      else
-        skip = f.skip[b];
+      if constexpr (M == Mode::Mip) skip = f.umax[b] <= best;
+      else if constexpr (M == Mode::Minip) skip = f.umin[b] >= best;
+      else skip = f.skip[b];
       if (skip) {
         k += exit_steps(g, i, dg, idg);
         continue;
       }
       const long kk = k++;
       if constexpr (BR) {
-        if (!(gw[0] >= f.rlo[0] && gw[0] < f.rhi[0] && gw[1] >= f.rlo[1] && gw[1] < f.rhi[1] &&
-              gw[2] >= f.rlo[2] && gw[2] < f.rhi[2]))
+        if (!(gw[0] >= f.rlo[0] && gw[0] < f.rhi[0] && gw[1] >= f.rlo[1] && gw[1] < f.rhi[1] && gw[2] >= f.rlo[2] &&
+              gw[2] < f.rhi[2]))
           continue;
       }
       if (has_clip && clipped(gw)) continue;

@@ -7,8 +7,8 @@
 #include <cstdint>
 #include <limits>
 #include <stdexcept>
-#include <thread>
 #include <string>
+#include <thread>
 
 #include <sys/mman.h>
 
@@ -18,6 +18,7 @@ namespace cube3::mesh {
 namespace {
 
 // Faces in VTK's order (outward for a positively oriented cell) and the unique edges.
+// clang-format off
 const CellShape kTetra{4, 4, 6,
                        {{{0, 1, 3, -1}, {1, 2, 3, -1}, {2, 0, 3, -1}, {0, 2, 1, -1}}},
                        {{{0, 1}, {1, 2}, {2, 0}, {0, 3}, {1, 3}, {2, 3}}}};
@@ -31,6 +32,7 @@ const CellShape kHexahedron{
     8, 6, 12,
     {{{0, 4, 7, 3}, {1, 2, 6, 5}, {0, 1, 5, 4}, {3, 7, 6, 2}, {0, 3, 2, 1}, {4, 5, 6, 7}}},
     {{{0, 1}, {1, 2}, {2, 3}, {3, 0}, {4, 5}, {5, 6}, {6, 7}, {7, 4}, {0, 4}, {1, 5}, {2, 6}, {3, 7}}}};
+// clang-format on
 
 double signed_tet_volume(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
   return dot(cross(b - a, c - a), d - a) / 6.0;
@@ -57,8 +59,7 @@ Mesh::Mesh(View<double> points, View<double> scalars, View<uint8_t> types, View<
   if (scalars.size() != np)
     throw std::invalid_argument("scalars has " + std::to_string(scalars.size()) + " values; expected one per point (" +
                                 std::to_string(np) + ")");
-  if (offsets.size() != types.size() + 1)
-    throw std::invalid_argument("offsets must have n_cells + 1 entries");
+  if (offsets.size() != types.size() + 1) throw std::invalid_argument("offsets must have n_cells + 1 entries");
   if (np >= size_t(std::numeric_limits<int32_t>::max()))
     throw std::invalid_argument("too many points (" + std::to_string(np) + ")");
   points_.resize(np);
@@ -81,8 +82,9 @@ Mesh::Mesh(View<double> points, View<double> scalars, View<uint8_t> types, View<
                                   " (supported: tetra 10, hexahedron 12, wedge 13, pyramid 14)");
     const int want = cell_shape(CellType(types_[c])).n_points;
     if (offsets_[c + 1] - offsets_[c] != want)
-      throw std::invalid_argument("cell " + std::to_string(c) + " has " + std::to_string(offsets_[c + 1] - offsets_[c]) +
-                                  " points; its type needs " + std::to_string(want));
+      throw std::invalid_argument("cell " + std::to_string(c) + " has " +
+                                  std::to_string(offsets_[c + 1] - offsets_[c]) + " points; its type needs " +
+                                  std::to_string(want));
   }
   conn_.resize(connectivity.size());
   for (size_t i = 0; i < connectivity.size(); ++i) {
@@ -333,28 +335,28 @@ const FaceAdjacency& Mesh::adjacency() const {
     });
     auto centre = [&](size_t c) { return cen[c]; };
     par(ni, [&](size_t b, size_t e) {
-    for (size_t i = b; i < e; ++i) {
-      const int32_t sa = A->interior[i];
-      const size_t ca = size_t(A->cell_of_slot[size_t(sa)]);
-      const size_t cb = size_t(A->cell_of_slot[size_t(A->partner[size_t(sa)])]);
-      const CellShape& sh = cell_shape(type(ca));
-      const auto& fv = sh.faces[size_t(sa - A->slot_begin[ca])];
-      if (fv[3] >= 0) continue;  // a quadrilateral: oriented per view
-      const int32_t* g = cell_points(ca);
-      const Vec3 a = points_[size_t(g[fv[0]])], b = points_[size_t(g[fv[1]])], c = points_[size_t(g[fv[2]])];
-      Vec3 nrm = cross(b - a, c - a);
-      const double nn = norm(nrm);
-      const double lim = 1e-9 * nn * std::sqrt(nn);
-      const double sa_ = dot(nrm, centre(ca) - a), sb_ = dot(nrm, centre(cb) - a);
-      if (!(nn > 0) || !(std::abs(sa_) > lim) || !(std::abs(sb_) > lim) || (sa_ > 0) == (sb_ > 0)) {
-        A->kind[i] = FaceAdjacency::kFlat;
-        continue;
+      for (size_t i = b; i < e; ++i) {
+        const int32_t sa = A->interior[i];
+        const size_t ca = size_t(A->cell_of_slot[size_t(sa)]);
+        const size_t cb = size_t(A->cell_of_slot[size_t(A->partner[size_t(sa)])]);
+        const CellShape& sh = cell_shape(type(ca));
+        const auto& fv = sh.faces[size_t(sa - A->slot_begin[ca])];
+        if (fv[3] >= 0) continue;  // a quadrilateral: oriented per view
+        const int32_t* g = cell_points(ca);
+        const Vec3 a = points_[size_t(g[fv[0]])], b = points_[size_t(g[fv[1]])], c = points_[size_t(g[fv[2]])];
+        Vec3 nrm = cross(b - a, c - a);
+        const double nn = norm(nrm);
+        const double lim = 1e-9 * nn * std::sqrt(nn);
+        const double sa_ = dot(nrm, centre(ca) - a), sb_ = dot(nrm, centre(cb) - a);
+        if (!(nn > 0) || !(std::abs(sa_) > lim) || !(std::abs(sb_) > lim) || (sa_ > 0) == (sb_ > 0)) {
+          A->kind[i] = FaceAdjacency::kFlat;
+          continue;
+        }
+        if (sa_ > 0) nrm = -1.0 * nrm;  // from a's cell towards b's
+        nrm = (1.0 / nn) * nrm;
+        A->kind[i] = FaceAdjacency::kTriangle;
+        A->plane[i] = {nrm.x, nrm.y, nrm.z, dot(nrm, a)};
       }
-      if (sa_ > 0) nrm = -1.0 * nrm;  // from a's cell towards b's
-      nrm = (1.0 / nn) * nrm;
-      A->kind[i] = FaceAdjacency::kTriangle;
-      A->plane[i] = {nrm.x, nrm.y, nrm.z, dot(nrm, a)};
-    }
     });
     A->ms_build = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     adj_cache_->adj = std::move(A);

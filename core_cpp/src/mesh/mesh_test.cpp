@@ -96,7 +96,7 @@ TEST(ScreenSpace, FocalPointAtTheImageCentreAndZTowardsTheEye) {
   ASSERT_TRUE(ss.project({0, 0, 1}, b));
   EXPECT_NEAR(a.x, 32, 1e-12);
   EXPECT_NEAR(a.y, 16, 1e-12);
-  EXPECT_GT(b.z, a.z);  // nearer the eye
+  EXPECT_GT(b.z, a.z);                     // nearer the eye
   EXPECT_FALSE(ss.project({0, 0, 6}, a));  // behind the camera
 }
 
@@ -127,9 +127,9 @@ TEST(VisibilitySort, StackedBoxesThroughTheirSharedFaces) {
   Built b;
   for (int k = 0; k < 4; ++k)
     for (auto [x, y] : std::vector<std::array<double, 2>>{{0, 0}, {1, 0}, {1, 1}, {0, 1}}) b.point(x, y, k);
-  b.cell(12, {4, 5, 6, 7, 8, 9, 10, 11});   // middle
+  b.cell(12, {4, 5, 6, 7, 8, 9, 10, 11});      // middle
   b.cell(12, {8, 9, 10, 11, 12, 13, 14, 15});  // top (nearest the eye at +z)
-  b.cell(12, {0, 1, 2, 3, 4, 5, 6, 7});      // bottom
+  b.cell(12, {0, 1, 2, 3, 4, 5, 6, 7});        // bottom
   const Mesh m = b.make();
   const FaceAdjacency& A = m.adjacency();
   EXPECT_EQ(A.interior.size(), 2u);
@@ -219,7 +219,8 @@ TEST(ProjectedTetrahedra, FloatKernelsMatchTheDoublePath) {
     Camera cam;
     const double az = 2 * M_PI * U(rng), el = U(rng) - 0.5;
     cam.focal_point = {0.5, 0.5, 0.5};
-    cam.position = {0.5 + 3 * std::cos(az) * std::cos(el), 0.5 + 3 * std::sin(el), 0.5 + 3 * std::sin(az) * std::cos(el)};
+    cam.position = {0.5 + 3 * std::cos(az) * std::cos(el), 0.5 + 3 * std::sin(el),
+                    0.5 + 3 * std::sin(az) * std::cos(el)};
     cam.parallel_projection = view % 2 == 1;
     cam.parallel_scale = 0.9;
     TransferFunction tf;

@@ -27,7 +27,7 @@ using Clock = std::chrono::steady_clock;
 double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
 constexpr double kExpMax = raster::kExpMax;
-constexpr int kTab2 = 512;     // 2D opacity table side
+constexpr int kTab2 = 512;  // 2D opacity table side
 
 struct LutEntry {
   float r, g, b, tau;
@@ -35,8 +35,8 @@ struct LutEntry {
 
 struct Tables {
   std::vector<LutEntry> lut;
-  std::vector<float> ab;           // interleaved: 1 - e^-x, (1 - e^-x)/x - e^-x
-  std::vector<float> tab2;         // 1 - exp(-tau l) over (tau, l)
+  std::vector<float> ab;    // interleaved: 1 - e^-x, (1 - e^-x)/x - e^-x
+  std::vector<float> tab2;  // 1 - exp(-tau l) over (tau, l)
   double tau_max = 0, l_max = 1;
   float inv_tau_max = 0, inv_l_max = 1;
   bool constant_tau = false;
@@ -69,8 +69,7 @@ struct Tables {
       tab2.resize(size_t(kTab2) * kTab2);
       for (int i = 0; i < kTab2; ++i)
         for (int j = 0; j < kTab2; ++j)
-          tab2[size_t(i) * kTab2 + j] =
-              float(-std::expm1(-(tau_max * i / (kTab2 - 1)) * (l_max * j / (kTab2 - 1))));
+          tab2[size_t(i) * kTab2 + j] = float(-std::expm1(-(tau_max * i / (kTab2 - 1)) * (l_max * j / (kTab2 - 1))));
     }
   }
 
@@ -540,7 +539,7 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
   const size_t ntiles = size_t(ntx) * nty;
   // Every tetrahedron set up once (raster::TetRec, in drawing order), with its tiles.
   const MeshKernel kernel = mesh_kernel();
-  HugeArray<TetRec> rec(seq.size());  // not zeroed: every one is set up
+  HugeArray<TetRec> rec(seq.size());             // not zeroed: every one is set up
   std::vector<int32_t> tile_of(seq.size() * 2);  // packed tile range: (tx0 | tx1 << 16), (ty0 | ty1 << 16)
   std::vector<int64_t> cls_count(2 * size_t(pool.size()), 0);
   pool.parallel_for(seq.size(), 16384, [&](size_t b, size_t e, int w) {
@@ -622,12 +621,19 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
   const raster::Tabs tabs = T.tabs();
   std::vector<int64_t> frag(size_t(pool.size()), 0);
   pool.parallel_for(ntiles, 1, [&](size_t b, size_t e, int w) {
-    std::vector<float> buf(size_t(kTile) * kRow * 4), rk(size_t(kTile) * kTile + 8, 1.0f);  // + 8: an 8-pixel run from any column
+    std::vector<float> buf(size_t(kTile) * kRow * 4),
+        rk(size_t(kTile) * kTile + 8, 1.0f);  // + 8: an 8-pixel run from any column
     for (size_t tile = b; tile < e; ++tile) {
       std::fill(buf.begin(), buf.end(), 0.0f);
       const int tx = int(tile % size_t(ntx)), ty = int(tile / size_t(ntx));
-      TileCtx C{ss, T, tx * kTile, ty * kTile, std::min(width, (tx + 1) * kTile), std::min(height, (ty + 1) * kTile),
-                buf.data(), rk.data()};
+      TileCtx C{ss,
+                T,
+                tx * kTile,
+                ty * kTile,
+                std::min(width, (tx + 1) * kTile),
+                std::min(height, (ty + 1) * kTile),
+                buf.data(),
+                rk.data()};
       if (ss.perspective)
         for (int y = C.y0; y < C.y1; ++y)
           for (int x = C.x0; x < C.x1; ++x)
@@ -639,7 +645,8 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
         const TetRec& r = rec[i];
         if (r.kind == raster::kFloat) {
           if (simd) C.fragments += raster::draw_avx2(RT, tabs, r, ss.perspective);
-          else if (ss.perspective) C.fragments += T.constant_tau ? draw_rec<true, true>(C, r) : draw_rec<true, false>(C, r);
+          else if (ss.perspective)
+            C.fragments += T.constant_tau ? draw_rec<true, true>(C, r) : draw_rec<true, false>(C, r);
           else C.fragments += T.constant_tau ? draw_rec<false, true>(C, r) : draw_rec<false, false>(C, r);
           continue;
         }
@@ -651,8 +658,8 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
       }
       frag[size_t(w)] += C.fragments;
       for (int y = C.y0; y < C.y1; ++y)
-        std::copy(buf.begin() + size_t(y - C.y0) * kRow * 4, buf.begin() + (size_t(y - C.y0) * kRow + (C.x1 - C.x0)) * 4,
-                  rgba + (size_t(y) * width + C.x0) * 4);
+        std::copy(buf.begin() + size_t(y - C.y0) * kRow * 4,
+                  buf.begin() + (size_t(y - C.y0) * kRow + (C.x1 - C.x0)) * 4, rgba + (size_t(y) * width + C.x0) * 4);
     }
   });
   for (size_t w = 0; w < frag.size(); ++w) st.fragments += frag[w];

@@ -9,10 +9,10 @@
 
 namespace cube3::mesh::raster {
 
-constexpr int kTile = 32;              // tile side in pixels
-constexpr int kRow = kTile + 8;        // buffer row stride in pixels: an 8-pixel run from any column fits
-constexpr int kLut = 4096;             // transfer-function samples over u in [0, 1]
-constexpr int kExp = 8192;             // 1D tables over x = tau l in [0, kExpMax]
+constexpr int kTile = 32;        // tile side in pixels
+constexpr int kRow = kTile + 8;  // buffer row stride in pixels: an 8-pixel run from any column fits
+constexpr int kLut = 4096;       // transfer-function samples over u in [0, 1]
+constexpr int kExp = 8192;       // 1D tables over x = tau l in [0, kExpMax]
 constexpr float kExpMax = 40.0f;
 
 // One tetrahedron, set up once: its 4 face planes z = c0 + cx i + cy j (screen Z minus

@@ -3,11 +3,11 @@
 #include "cube3/mesh_sort.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <atomic>
 #include <mutex>
 #include <stdexcept>
 
@@ -24,7 +24,9 @@ struct Face {
   double a, b, c, delta;
   double d;
 };
-inline double eval(const Face& F, const Vec3& p) { return double(F.a) * p.x + double(F.b) * p.y + double(F.c) * p.z + F.d; }
+inline double eval(const Face& F, const Vec3& p) {
+  return double(F.a) * p.x + double(F.b) * p.y + double(F.c) * p.z + F.d;
+}
 // +1 front-facing (normal towards the eye), -1 back-facing, 0 edge-on or degenerate.
 inline int facing(const Face& F) { return F.c > 1e-6f ? 1 : (F.c < -1e-6f ? -1 : 0); }
 
@@ -204,7 +206,7 @@ bool projections_overlap(const Poly& A, const Poly& B, const Tol& tol) {
 // Per-rank data of the list H.
 struct Box {
   double x0, x1, y0, y1, rear, front;  // screen extents and Z range
-  int32_t bx0, by0;                     // first bin column and row
+  int32_t bx0, by0;                    // first bin column and row
 };
 struct ListH {
   std::vector<int64_t> id;
@@ -649,7 +651,6 @@ std::vector<int64_t> nns_sort(const Mesh& m, const Camera& camera, ThreadPool& p
   return out;
 }
 
-
 // ---------------------------------------------------------------------------------
 // SortMethod::Adjacency. Two convex cells sharing a face lie on opposite sides of its
 // plane, so the one on the eye's side is in front along every ray crossing both: each
@@ -717,10 +718,10 @@ int centre_side(const Vec3& n, const Vec3& fc, const Vec3& cen) {
   return s > 0 ? 1 : -1;
 }
 
-constexpr int8_t kFront = 1;   // the neighbour is in front of the cell: cell -> neighbour
-constexpr int8_t kBack = -1;   // the neighbour is behind: neighbour -> cell
-constexpr int8_t kBound = 2;   // no (valid) neighbour: a boundary face
-constexpr int8_t kAmbig = 3;   // shared but undecided: a boundary face facing both ways
+constexpr int8_t kFront = 1;  // the neighbour is in front of the cell: cell -> neighbour
+constexpr int8_t kBack = -1;  // the neighbour is behind: neighbour -> cell
+constexpr int8_t kBound = 2;  // no (valid) neighbour: a boundary face
+constexpr int8_t kAmbig = 3;  // shared but undecided: a boundary face facing both ways
 
 std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st, int width,
                                     int height) {
@@ -1084,8 +1085,8 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
 
 }  // namespace
 
-std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st,
-                                     int width, int height, SortMethod method) {
+std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st, int width,
+                                     int height, SortMethod method) {
   st = SortStats{};
   camera.validate();
   if (m.n_cells() == 0) return {};

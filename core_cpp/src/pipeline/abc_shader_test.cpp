@@ -46,7 +46,8 @@ TEST(AbcShader, LightLutMatchesPhong) {
     lut.shade(rgb, g, L);
     const double nl = std::abs(dot(g, L)) / norm(g);
     for (int c = 0; c < 3; ++c) {
-      const double want = std::clamp((0.3 + 0.3 * c) * (s.ambient + s.diffuse * nl) + s.specular * std::pow(nl, s.specular_power), 0.0, 1.0);
+      const double want = std::clamp(
+          (0.3 + 0.3 * c) * (s.ambient + s.diffuse * nl) + s.specular * std::pow(nl, s.specular_power), 0.0, 1.0);
       ASSERT_NEAR(rgb[c], want, 2e-5);
     }
   }

@@ -38,8 +38,8 @@ class BeamAverager {
   // The averaged, scaled beam: each word the rounded mean of its inputs.
   const uint16_t* finish();
 
-  uint64_t averaged_beams() const { return averaged_; }   // beams written to the 2DSB
-  uint64_t input_beams() const { return inputs_; }        // beams that went into them
+  uint64_t averaged_beams() const { return averaged_; }  // beams written to the 2DSB
+  uint64_t input_beams() const { return inputs_; }       // beams that went into them
 
  private:
   int k_ = 1, len_ = 0, out_len_ = 0, beams_ = 0;

@@ -10,8 +10,7 @@ namespace cube3::sim {
 
 ConeSample vcu(VcuOp op, const ConeSample& L, const ConeSample& R, double w) {
   switch (op) {
-    case VcuOp::FirstOpaque:
-      return L.opaque ? L : R;
+    case VcuOp::FirstOpaque: return L.opaque ? L : R;
     case VcuOp::Max:
       if (!L.valid) return R;
       if (!R.valid) return L;
@@ -43,7 +42,8 @@ ConeSample vcu(VcuOp op, const ConeSample& L, const ConeSample& R, double w) {
 }
 
 RayProjectionCone::RayProjectionCone(int leaves) : n_(leaves) {
-  if (leaves < 1) throw std::invalid_argument("RayProjectionCone: leaves = " + std::to_string(leaves) + " must be >= 1");
+  if (leaves < 1)
+    throw std::invalid_argument("RayProjectionCone: leaves = " + std::to_string(leaves) + " must be >= 1");
   N_ = 1;
   while (N_ < n_) N_ *= 2;
   leaf_.resize(n_);

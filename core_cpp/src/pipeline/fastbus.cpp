@@ -10,8 +10,8 @@ namespace cube3::sim {
 
 FastBus::FastBus(int n, int m) : n_(n), m_(m) {
   if (m < 1 || n < 1 || n % m)
-    throw std::invalid_argument("FastBus: n = " + std::to_string(n) + " must be a positive multiple of m = " +
-                                std::to_string(m));
+    throw std::invalid_argument("FastBus: n = " + std::to_string(n) +
+                                " must be a positive multiple of m = " + std::to_string(m));
 }
 
 void FastBus::transfer(const uint16_t* beam, int len, int k0, SkewedBuffer& dst, int row, int shift) {

@@ -104,8 +104,7 @@ struct Pipeline {
   Vec3 position(const RayGeo& g, double k) const { return g.o + (g.tb + k * rs.dt) * g.d; }
   Vec3 index_of(const Vec3& p) const {
     Vec3 g;
-    for (int i = 0; i < 3; ++i)
-      g[i] = std::clamp((p[i] - desc.origin[i]) / desc.spacing[i], 0.0, double(dims[i] - 1));
+    for (int i = 0; i < 3; ++i) g[i] = std::clamp((p[i] - desc.origin[i]) / desc.spacing[i], 0.0, double(dims[i] - 1));
     return g;
   }
 
@@ -350,7 +349,10 @@ struct Pipeline {
         const Vec3 p = position(g, k);
         bool clipped = false;
         for (const auto& cp : P.clip_planes)
-          if (dot(cp.normal, p - cp.origin) < 0) { clipped = true; break; }
+          if (dot(cp.normal, p - cp.origin) < 0) {
+            clipped = true;
+            break;
+          }
         if (clipped) continue;  // discarded at the leaf
         ++leaf_samples;
         const int word = s.w[size_t(a) * s.K + (k - s.klo)];
@@ -467,8 +469,21 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
     auto run_span = [&](size_t j) {
       auto w = std::make_unique<Worker>(Worker{CFB::Port{}, FastBus(cfb.modules(), 16), BeamAverager{},
                                                RayProjectionCone(cfb.modules()), Tally{}, 0, 0, 1});
-      Pipeline pl{cfb, w->port, desc, P, rs, trilin, lut, light.get(), -1.0 * cam.direction(), w->bus, w->averager,
-                  w->cone, {desc.nx, desc.ny, desc.nz}, cfb.modules(), geo};
+      Pipeline pl{cfb,
+                  w->port,
+                  desc,
+                  P,
+                  rs,
+                  trilin,
+                  lut,
+                  light.get(),
+                  -1.0 * cam.direction(),
+                  w->bus,
+                  w->averager,
+                  w->cone,
+                  {desc.nx, desc.ny, desc.nz},
+                  cfb.modules(),
+                  geo};
       pl.lut_gradient_max = P.tf.gradient_max;
       pl.need_grad = need_grad;
       pl.sa = sa, pl.sk = sk;
@@ -487,8 +502,7 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
       pool->parallel_for(size_t(spans), 1, [&](size_t b, size_t e, int) {
         for (size_t j = b; j < e; ++j) run_span(j);
       });
-    else
-      run_span(0);
+    else run_span(0);
     for (const auto& w : workers) {
       total += w->own;
       leaf_samples += w->leaf_samples, rays += w->rays, vcu_ops += w->cone.vcu_operations();

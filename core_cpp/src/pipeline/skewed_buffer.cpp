@@ -7,8 +7,9 @@
 namespace cube3::sim {
 
 SkewedBuffer::SkewedBuffer(int n, int width) : n_(n), w_(width) {
-  if (n < 1 || width < n) throw std::invalid_argument("SkewedBuffer: need n >= 1 and width >= n, got n = " +
-                                                      std::to_string(n) + ", width = " + std::to_string(width));
+  if (n < 1 || width < n)
+    throw std::invalid_argument("SkewedBuffer: need n >= 1 and width >= n, got n = " + std::to_string(n) +
+                                ", width = " + std::to_string(width));
   mem_.assign(n, std::vector<uint16_t>(size_t(width), 0));
   valid_.assign(n, std::vector<uint8_t>(size_t(width), 0));
   stamp_.assign(n, 0);
@@ -32,9 +33,8 @@ void SkewedBuffer::use_module(int k) {
 
 void SkewedBuffer::write_row(int j, int i0, const uint16_t* words, int len) {
   if (j < 0 || j >= n_ || i0 < 0 || len < 0 || len > n_ || i0 + len > w_)
-    throw std::out_of_range("2DSB::write_row: row " + std::to_string(j) + ", columns " + std::to_string(i0) +
-                            " + " + std::to_string(len) + " outside " + std::to_string(w_) + " x " +
-                            std::to_string(n_));
+    throw std::out_of_range("2DSB::write_row: row " + std::to_string(j) + ", columns " + std::to_string(i0) + " + " +
+                            std::to_string(len) + " outside " + std::to_string(w_) + " x " + std::to_string(n_));
   begin_access();
   for (int t = 0; t < len; ++t) {
     const int i = i0 + t, k = module_of(i, j, n_);
@@ -47,8 +47,8 @@ void SkewedBuffer::write_row(int j, int i0, const uint16_t* words, int len) {
 
 void SkewedBuffer::read_column(int i, int j0, int len, uint16_t* out) {
   if (i < 0 || i >= w_ || j0 < 0 || len < 0 || len > n_ || j0 + len > n_)
-    throw std::out_of_range("2DSB::read_column: column " + std::to_string(i) + " rows " + std::to_string(j0) +
-                            " + " + std::to_string(len));
+    throw std::out_of_range("2DSB::read_column: column " + std::to_string(i) + " rows " + std::to_string(j0) + " + " +
+                            std::to_string(len));
   begin_access();
   for (int t = 0; t < len; ++t) {
     const int j = j0 + t, k = module_of(i, j, n_);

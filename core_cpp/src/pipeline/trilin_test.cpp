@@ -30,7 +30,8 @@ TEST(Trilin, WithinTheDerivedBoundOfExactInterpolation) {
     uint16_t lo = 65535, hi = 0;
     for (auto& p : cube)
       for (auto& r : p)
-        for (auto& v : r) v = uint16_t(base + (spread ? rng() % (spread + 1) : 0)), lo = std::min(lo, v), hi = std::max(hi, v);
+        for (auto& v : r)
+          v = uint16_t(base + (spread ? rng() % (spread + 1) : 0)), lo = std::min(lo, v), hi = std::max(hi, v);
     const double a = std::uniform_real_distribution<double>(0, 127.0 / 128)(rng);
     const double b = std::uniform_real_distribution<double>(0, 127.0 / 128)(rng);
     const double c = std::uniform_real_distribution<double>(0, 127.0 / 128)(rng);

@@ -6,8 +6,7 @@
 
 namespace cube3 {
 
-CameraRays::CameraRays(const Camera& camera, int width, int height)
-    : cam_(camera), w_(width), h_(height) {
+CameraRays::CameraRays(const Camera& camera, int width, int height) : cam_(camera), w_(width), h_(height) {
   d_ = normalize(cam_.focal_point - cam_.position);
   r_ = normalize(cross(d_, cam_.view_up));
   u_ = cross(r_, d_);
@@ -25,12 +24,9 @@ Ray CameraRays::ray(double row, double col) const {
   return {cam_.position, normalize(d_ + tan_half_ * sx * r_ + tan_half_ * sy * u_)};
 }
 
-double CameraRays::pixel_world_size() const {
-  return cam_.parallel_projection ? 2.0 * cam_.parallel_scale / h_ : 0.0;
-}
+double CameraRays::pixel_world_size() const { return cam_.parallel_projection ? 2.0 * cam_.parallel_scale / h_ : 0.0; }
 
-bool intersect_box(const Ray& ray, const Vec3& lo, const Vec3& hi, double& t0, double& t1,
-                   const Vec3& tol) {
+bool intersect_box(const Ray& ray, const Vec3& lo, const Vec3& hi, double& t0, double& t1, const Vec3& tol) {
   t0 = -std::numeric_limits<double>::infinity();
   t1 = std::numeric_limits<double>::infinity();
   for (int a = 0; a < 3; ++a) {

@@ -93,8 +93,9 @@ BusMap bus_channel_map(int n, int m, int beam_length, int k0, int dest_offset) {
 }
 
 void bus_channel_map_into(BusMap& map, int n, int m, int beam_length, int k0, int dest_offset) {
-  if (m < 1 || n < 1 || n % m) throw std::invalid_argument("bus_channel_map: n = " + std::to_string(n) +
-                                                           " must be a positive multiple of m = " + std::to_string(m));
+  if (m < 1 || n < 1 || n % m)
+    throw std::invalid_argument("bus_channel_map: n = " + std::to_string(n) +
+                                " must be a positive multiple of m = " + std::to_string(m));
   if (beam_length < 0 || beam_length > n) throw std::invalid_argument("bus_channel_map: beam_length out of range");
   map.n = n, map.m = m, map.channels = n / m;
   map.src.assign(size_t(n), -1);

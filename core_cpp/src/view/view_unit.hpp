@@ -107,18 +107,18 @@ FrameTransfers count_parallel_frame(int nx, int ny, int nz, const Vec3& dir_inde
 // integer coordinates, world = origin + spacing * index.
 struct RaySet {
   Axes ax;
-  int sign = 1;            // rays travel towards +c (1) or -c (-1)
+  int sign = 1;  // rays travel towards +c (1) or -c (-1)
   bool parallel = true;
-  double c_ref = 0;        // base plane (index units along c)
-  double c_far = 0;        // the volume's far face along c (where a fan is widest)
-  double h = 1;            // lattice spacing on the base plane (index units)
-  double a0 = 0, b0 = 0;   // lattice origin: ray (alpha, beta) crosses (a0 + alpha h, b0 + beta h)
-  int na = 0, nb = 0;      // lattice size
-  double dt = 1;           // sample step along rays (world units)
-  Vec3 cam_pos, cam_dir;   // world
-  Vec3 origin, spacing;    // volume geometry
-  Vec3 eye_index;          // perspective: the eye (cam_pos) in index space
-  std::vector<int> pixels; // pixel indices (row * width + col) this set renders
+  double c_ref = 0;         // base plane (index units along c)
+  double c_far = 0;         // the volume's far face along c (where a fan is widest)
+  double h = 1;             // lattice spacing on the base plane (index units)
+  double a0 = 0, b0 = 0;    // lattice origin: ray (alpha, beta) crosses (a0 + alpha h, b0 + beta h)
+  int na = 0, nb = 0;       // lattice size
+  double dt = 1;            // sample step along rays (world units)
+  Vec3 cam_pos, cam_dir;    // world
+  Vec3 origin, spacing;     // volume geometry
+  Vec3 eye_index;           // perspective: the eye (cam_pos) in index space
+  std::vector<int> pixels;  // pixel indices (row * width + col) this set renders
 
   // Distance between neighbouring lattice rays (index units, along a and along b) where
   // they cross slice c: h for a parallel set, h * (c - e_c) / (c_ref - e_c) for a fan

@@ -28,15 +28,12 @@ std::shared_ptr<std::byte[]> allocate(size_t bytes) {
 #ifdef MADV_HUGEPAGE
   if (align == kHugePage) (void)madvise(p, bytes, MADV_HUGEPAGE);
 #endif
-  return std::shared_ptr<std::byte[]>(static_cast<std::byte*>(p), [align](std::byte* q) {
-    ::operator delete[](q, std::align_val_t(align));
-  });
+  return std::shared_ptr<std::byte[]>(static_cast<std::byte*>(p),
+                                      [align](std::byte* q) { ::operator delete[](q, std::align_val_t(align)); });
 }
 
 // Only the volume holds this state (no render's snapshot, no caller's buffer).
-bool unshared(const std::shared_ptr<VolumeData>& d) {
-  return d && d.use_count() == 1 && d->storage.use_count() == 1;
-}
+bool unshared(const std::shared_ptr<VolumeData>& d) { return d && d.use_count() == 1 && d->storage.use_count() == 1; }
 
 // Copies box `b` from src to dst (both full volumes of desc).
 void copy_box(const VolumeDesc& d, const std::byte* src, std::byte* dst, const Box& b) {
@@ -60,12 +57,12 @@ void subtract_box(const Box& a, const Box& b, std::vector<Box>& out) {
   auto keep = [&out](const Box& q) {
     if (!q.empty()) out.push_back(q);
   };
-  keep(Box{a.x0, a.y0, a.z0, a.x1, a.y1, i.z0});          // below the overlap in z
-  keep(Box{a.x0, a.y0, i.z1, a.x1, a.y1, a.z1});          // above it
-  keep(Box{a.x0, a.y0, i.z0, a.x1, i.y0, i.z1});          // in its z range: before it in y
-  keep(Box{a.x0, i.y1, i.z0, a.x1, a.y1, i.z1});          // after it in y
-  keep(Box{a.x0, i.y0, i.z0, i.x0, i.y1, i.z1});          // in its z and y range: before it in x
-  keep(Box{i.x1, i.y0, i.z0, a.x1, i.y1, i.z1});          // after it in x
+  keep(Box{a.x0, a.y0, a.z0, a.x1, a.y1, i.z0});  // below the overlap in z
+  keep(Box{a.x0, a.y0, i.z1, a.x1, a.y1, a.z1});  // above it
+  keep(Box{a.x0, a.y0, i.z0, a.x1, i.y0, i.z1});  // in its z range: before it in y
+  keep(Box{a.x0, i.y1, i.z0, a.x1, a.y1, i.z1});  // after it in y
+  keep(Box{a.x0, i.y0, i.z0, i.x0, i.y1, i.z1});  // in its z and y range: before it in x
+  keep(Box{i.x1, i.y0, i.z0, a.x1, i.y1, i.z1});  // after it in x
 }
 
 }  // namespace
@@ -78,8 +75,8 @@ void VolumeDesc::validate() const {
   }
   if (double(nx) * ny * nz * dtype_size(dtype) > double(kMaxVolumeBytes)) {
     std::ostringstream m;
-    m << "volume of " << nz << " x " << ny << " x " << nx << " " << dtype_name(dtype)
-      << " exceeds the device limit of " << (kMaxVolumeBytes >> 30) << " GiB";
+    m << "volume of " << nz << " x " << ny << " x " << nx << " " << dtype_name(dtype) << " exceeds the device limit of "
+      << (kMaxVolumeBytes >> 30) << " GiB";
     throw std::invalid_argument(m.str());
   }
   for (int i = 0; i < 3; ++i)
@@ -160,28 +157,25 @@ void Volume::write(const void* data, size_t bytes) {
 void Volume::write_slab(int z0, int nz, const void* data, size_t bytes) {
   if (z0 < 0 || nz <= 0 || z0 + nz > desc_.nz) {
     std::ostringstream m;
-    m << "slab z0 = " << z0 << ", nz = " << nz << " is outside the volume's " << desc_.nz
-      << " cross-sections";
+    m << "slab z0 = " << z0 << ", nz = " << nz << " is outside the volume's " << desc_.nz << " cross-sections";
     throw std::invalid_argument(m.str());
   }
   write_brick(Box{0, 0, z0, desc_.nx, desc_.ny, z0 + nz}, data, bytes);
 }
 
 void Volume::write_brick(const Box& b, const void* data, size_t bytes) {
-  if (b.x0 < 0 || b.y0 < 0 || b.z0 < 0 || b.x1 > desc_.nx || b.y1 > desc_.ny || b.z1 > desc_.nz ||
-      b.empty()) {
+  if (b.x0 < 0 || b.y0 < 0 || b.z0 < 0 || b.x1 > desc_.nx || b.y1 > desc_.ny || b.z1 > desc_.nz || b.empty()) {
     std::ostringstream m;
-    m << "brick [" << b.x0 << ":" << b.x1 << ", " << b.y0 << ":" << b.y1 << ", " << b.z0 << ":"
-      << b.z1 << "] is empty or outside the volume (" << desc_.nx << ", " << desc_.ny << ", "
-      << desc_.nz << ")";
+    m << "brick [" << b.x0 << ":" << b.x1 << ", " << b.y0 << ":" << b.y1 << ", " << b.z0 << ":" << b.z1
+      << "] is empty or outside the volume (" << desc_.nx << ", " << desc_.ny << ", " << desc_.nz << ")";
     throw std::invalid_argument(m.str());
   }
   const size_t es = dtype_size(desc_.dtype);
   const size_t bw = size_t(b.x1 - b.x0), bh = size_t(b.y1 - b.y0), bd = size_t(b.z1 - b.z0);
   if (bytes != bw * bh * bd * es) {
     std::ostringstream m;
-    m << "brick of " << bd << " x " << bh << " x " << bw << " " << dtype_name(desc_.dtype)
-      << " needs " << bw * bh * bd * es << " bytes, got " << bytes;
+    m << "brick of " << bd << " x " << bh << " x " << bw << " " << dtype_name(desc_.dtype) << " needs "
+      << bw * bh * bd * es << " bytes, got " << bytes;
     throw std::invalid_argument(m.str());
   }
   std::unique_lock<std::mutex> lock(mu_);

@@ -163,12 +163,12 @@ TEST(Volume, CommittedBuffersMatchAModelMixedWithBrickWrites) {
     state = state * 1664525u + 1013904223u;
     return int((state >> 8) % uint32_t(k));
   };
-  std::vector<std::shared_ptr<const VolumeData>> held;                      // renders
+  std::vector<std::shared_ptr<const VolumeData>> held;                               // renders
   std::vector<std::pair<std::shared_ptr<std::byte[]>, std::vector<uint16_t>>> kept;  // callers' buffers
   uint16_t value = 1;
   for (int round = 0; round < 300; ++round) {
     auto before = v.snapshot();
-    if (rnd(2) == 0) {  // a whole step through take_buffer / commit_buffer
+    if (rnd(2) == 0) {    // a whole step through take_buffer / commit_buffer
       if (rnd(4) == 0) {  // a brick written but superseded: commit_buffer drops it
         std::vector<uint16_t> one(1, 60000);
         v.write_brick(Box{0, 0, 0, 1, 1, 1}, one.data(), 2);
