@@ -121,3 +121,30 @@ def test_background_and_colour_names():
     assert image_io.parse_color("26,26,51") == pytest.approx((26 / 255, 26 / 255, 0.2))
     with pytest.raises(ValueError, match="colour 'nope'"):
         image_io.parse_color("nope")
+
+
+def test_transfer_function_from_vtk_points_and_objects():
+    """Points in data units, as VTK writes them (lists or the VTK function objects), carry over:
+    the same samples as VTK's own evaluation, over the same range."""
+    import vtk
+
+    from cube3 import TransferFunction
+
+    color = [(-1000.0, 0.0, 0.0, 0.0), (200.0, 0.9, 0.5, 0.3), (1500.0, 1.0, 1.0, 0.9)]
+    opacity = [(-1000.0, 0.0), (100.0, 0.05), (1500.0, 0.8)]
+    ctf, otf = vtk.vtkColorTransferFunction(), vtk.vtkPiecewiseFunction()
+    for x, r, g, b in color:
+        ctf.AddRGBPoint(x, r, g, b)
+    for x, a in opacity:
+        otf.AddPoint(x, a)
+    for tf in (TransferFunction.from_vtk(color, opacity), TransferFunction.from_vtk(ctf, otf)):
+        assert tf.range == (-1000.0, 1500.0)
+        rng = np.random.default_rng()
+        values = rng.uniform(-1000, 1500, 64)
+        rgb, a = tf.eval((values - tf.range[0]) / (tf.range[1] - tf.range[0]))
+        assert np.allclose(rgb, [ctf.GetColor(v) for v in values], atol=1e-6)
+        assert np.allclose(a, [otf.GetValue(v) for v in values], atol=1e-6)
+    with pytest.raises(ValueError, match="span no range"):
+        TransferFunction.from_vtk([(5, 0, 0, 0)], [(5, 1)])
+    with pytest.raises(TypeError, match="in data units or a VTK function"):
+        TransferFunction.from_vtk(3, opacity)

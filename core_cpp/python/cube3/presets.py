@@ -51,14 +51,7 @@ class Preset:
 
 def _absolute(color, opacity) -> TransferFunction:
     """Points in data units (e.g. HU) -> a TransferFunction over their own range."""
-    xs = [p[0] for p in color] + [p[0] for p in opacity]
-    lo, hi = min(xs), max(xs)
-
-    def norm(x):
-        return (x - lo) / (hi - lo)
-
-    return TransferFunction(color=[(norm(x), r, g, b) for x, r, g, b in color],
-                            opacity=[(norm(x), a) for x, a in opacity], range=(lo, hi))
+    return TransferFunction.from_vtk(color, opacity)
 
 
 def _relative(color, opacity, data) -> TransferFunction:

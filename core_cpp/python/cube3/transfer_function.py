@@ -48,6 +48,25 @@ class TransferFunction:
         """Linear grey colour, constant opacity: MIP of it is the normalised max."""
         return cls(color=[(0, 0, 0, 0), (1, 1, 1, 1)], opacity=[(0, opacity), (1, opacity)], range=range)
 
+    @classmethod
+    def from_vtk(cls, color, opacity) -> TransferFunction:
+        """A function given as VTK writes it: points in data units, as the nodes of a
+        vtkColorTransferFunction (x, r, g, b) and a vtkPiecewiseFunction (x, a), or those
+        objects themselves (ParaView's, 3D Slicer's). The range spans every point's x, and the
+        points are normalised over it, so the picture is the one VTK draws of the same data."""
+        color_pts = _vtk_nodes(color, 4, "color")
+        opacity_pts = _vtk_nodes(opacity, 2, "opacity")
+        xs = [p[0] for p in color_pts] + [p[0] for p in opacity_pts]
+        lo, hi = min(xs), max(xs)
+        if not hi > lo:
+            raise ValueError(f"transfer_function: the points span no range (every x is {lo:g})")
+
+        def norm(x: float) -> float:
+            return (x - lo) / (hi - lo)
+
+        return cls(color=[(norm(x), r, g, b) for x, r, g, b in color_pts],
+                   opacity=[(norm(x), a) for x, a in opacity_pts], range=(lo, hi))
+
     def eval(self, u):
         """Exact (r, g, b, a) at normalised scalars u (float64), clamped at the end points."""
         u = np.asarray(u, dtype=np.float64)
@@ -60,3 +79,22 @@ class TransferFunction:
         if not hi > lo:
             hi = lo + 1.0
         return float(lo), float(hi)
+
+
+def _vtk_nodes(points, ncols: int, name: str) -> list[tuple[float, ...]]:
+    """Rows of `ncols` numbers from a list, or from a VTK function's nodes (GetNodeValue)."""
+    if hasattr(points, "GetSize") and hasattr(points, "GetNodeValue"):
+        rows = []
+        for i in range(points.GetSize()):
+            node = [0.0] * (6 if ncols == 4 else 4)  # (x, r, g, b, midpoint, sharpness) / (x, a, ...)
+            points.GetNodeValue(i, node)
+            rows.append(tuple(float(v) for v in node[:ncols]))
+    else:
+        try:
+            rows = [tuple(float(v) for v in p) for p in points]
+        except (TypeError, ValueError):
+            raise TypeError(f"transfer_function.{name} must be ({'x, r, g, b' if ncols == 4 else 'x, a'}) points "
+                            f"in data units or a VTK function, got {points!r}") from None
+    if not rows or any(len(r) != ncols for r in rows):
+        raise ValueError(f"transfer_function.{name} must be a non-empty list of {ncols}-tuples in data units")
+    return rows
