@@ -1,15 +1,6 @@
 """The asyncio client: AsyncClient (sessions, uploads, Render, StreamFrames, Acquire).
 
-    async with AsyncClient("127.0.0.1:50051") as c:
-        info = await c.upload_volume("head", array)
-        frame = await c.render("head", camera, 512, 512, mode="mip", encoding="jpeg")
-        async with c.stream("head", camera, 512, 512) as s:
-            async for frame in s:            # latest wins: never a backlog
-                await s.set_camera(camera.orbit(5))
-
-    with Client("127.0.0.1:50051") as c:     # blocking, for scripts and CLIs
-        frame = c.render("shell", camera, 256, 256)
-        image = frame.image()                # decoded numpy array
+(usage: the cube3_client package docstring).
 
 Every unary call has a deadline (timeout=, default 30 s); keepalive settings match the
 server's (see cube3_server.config); token= sends 'authorization: Bearer TOKEN'.
