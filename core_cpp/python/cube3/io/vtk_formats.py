@@ -70,6 +70,11 @@ def _check_nrrd_header(path: str) -> None:
             raise VolumeFileError(f"{path}: NRRD header line {line[:60]!r} is not 'field: value'")
         if value.startswith("="):
             continue  # a key:=value pair (free-form metadata)
+        if not value.startswith(" "):
+            # The NRRD format separates a field from its value with ': ' exactly; vtkNrrdReader
+            # crashes on 'dimension:<TAB>3' (a fuzzed header, seed 2570993405), so refuse it here.
+            raise VolumeFileError(f"{path}: NRRD header line {line[:60]!r} is not 'field: value' "
+                                  "(NRRD separates a field from its value with ': ')")
         fields[key.strip().lower()] = value.strip()
     else:
         raise VolumeFileError(f"{path}: NRRD header does not end (no blank line in its first 64 KiB)")
