@@ -6,6 +6,10 @@ from __future__ import annotations
 import json
 import os
 
+from cube3.vocabulary import DEFAULT_IMAGE_SIZE
+
+DEFAULT_SIZE = "{}x{}".format(*DEFAULT_IMAGE_SIZE)
+
 
 def parse_size(text: str, limit: int | None = None, where: str = "an image") -> tuple[int, int]:
     """--size WIDTHxHEIGHT, each side in 1..limit (the device's MAX_IMAGE_SIDE by default)."""
@@ -72,6 +76,16 @@ def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, o
         fields.update(overrides)
     cam = Camera(**fields)
     return cam.orbit(azimuth, elevation) if (azimuth or elevation) else cam
+
+
+def scalar_range(args) -> tuple[float, float] | None:
+    """--range LO HI, checked (None when not given)."""
+    if not args.range:
+        return None
+    lo, hi = args.range
+    if not hi > lo:
+        raise ValueError(f"--range {lo:g} {hi:g} must be increasing")
+    return (float(lo), float(hi))
 
 
 def add_camera_args(group, azimuth: float = 0.0, elevation: float = 0.0) -> None:

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cube3_wire.names import FORMAT_NAMES
+from cube3_wire.names import FORMATS
 from cube3_wire.v1 import render_pb2 as pb
 
 
@@ -30,7 +30,7 @@ class Frame:
 
     @classmethod
     def from_message(cls, m: pb.Frame) -> Frame:
-        return cls(m.sequence, m.time_step, m.width, m.height, FORMAT_NAMES.get(m.format, str(m.format)), m.data,
+        return cls(m.sequence, m.time_step, m.width, m.height, FORMATS.get(m.format, str(m.format)), m.data,
                    m.render_ms, m.encode_ms, m.interactive, m.quality, m.params_generation)
 
     def image(self) -> np.ndarray:

@@ -73,23 +73,20 @@ def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_fu
         if not (msg.HasField("range_lo") and msg.HasField("range_hi")):
             raise InvalidArgument(f"{field}: set both range_lo and range_hi, or neither")
         rng = (msg.range_lo, msg.range_hi)
-    try:
-        if msg.preset:
-            if msg.color or msg.opacity:
-                raise InvalidArgument(f"{field}: give a preset or points, not both")
-            if msg.preset not in presets.PRESETS:
-                raise InvalidArgument(f"{field}.preset = {msg.preset!r} is not one of {', '.join(presets.PRESETS)}")
-            return presets.PresetRef(msg.preset, rng)
-        default = presets.DEFAULT_WIRE_FUNCTION
+    if msg.preset:
         if msg.color or msg.opacity:
-            color = [(p.x, p.r, p.g, p.b) for p in msg.color] or default.color
-            opacity = [(p.x, p.a) for p in msg.opacity] or default.opacity
-        else:
-            color, opacity = default.color, default.opacity
+            raise InvalidArgument(f"{field}: give a preset or points, not both")
+        if msg.preset not in presets.PRESETS:
+            raise InvalidArgument(f"{field}.preset = {msg.preset!r} is not one of {', '.join(presets.PRESETS)}")
+        if rng is not None and not rng[1] > rng[0]:
+            raise InvalidArgument(f"{field}: range ({rng[0]}, {rng[1]}) must be increasing")
+        return presets.PresetRef(msg.preset, rng)
+    default = presets.DEFAULT_WIRE_FUNCTION
+    color = [(p.x, p.r, p.g, p.b) for p in msg.color] or default.color
+    opacity = [(p.x, p.a) for p in msg.opacity] or default.opacity
+    try:
         return cube3.TransferFunction(color=color, opacity=opacity, range=rng)
     except (ValueError, TypeError) as exc:
-        if isinstance(exc, InvalidArgument):
-            raise
         raise InvalidArgument(f"{field}: {exc}") from None
 
 
@@ -177,3 +174,11 @@ def shape_of(field: str, dims, dtype_enum: int, dtype_field: str):
     dt = enum_value(dtype_field, dtype_enum, DTYPES, pb.DType)
     nx, ny, nz = dims
     return (nz, ny, nx), dt, nx * ny * nz * dt.itemsize
+
+
+def dataset_bounds(info: pb.DatasetInfo) -> tuple[float, float, float, float, float, float]:
+    """(xmin, xmax, ymin, ymax, zmin, zmax) of a dataset from its DatasetInfo, as cube3.Volume.bounds."""
+    nx, ny, nz = info.dims
+    o = list(info.origin) or [0.0, 0.0, 0.0]
+    s = list(info.spacing) or [1.0, 1.0, 1.0]
+    return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))

@@ -34,10 +34,8 @@ DTYPE_ENUM_BY_NAME: dict[str, pb.DType] = _table(pb.DType, "DTYPE_", voc.DTYPES)
 MODES = {v: k for k, v in MODE_ENUM.items()} | {pb.MODE_UNSPECIFIED: voc.DEFAULT_MODE}
 GRADIENTS = {v: k for k, v in GRADIENT_ENUM.items()} | {pb.GRADIENT_UNSPECIFIED: voc.DEFAULT_GRADIENT}
 FORMATS = {v: k for k, v in FORMAT_ENUM.items()} | {pb.FORMAT_UNSPECIFIED: voc.DEFAULT_ENCODING}
-FORMAT_NAMES = FORMATS
 POLICIES = {v: k for k, v in POLICY_ENUM.items()}
 
 # Voxel types on the wire are little-endian.
 DTYPES = {DTYPE_ENUM_BY_NAME[n]: np.dtype(n).newbyteorder("<") for n in voc.DTYPES}
-DTYPE_ENUM = {np.dtype(n): DTYPE_ENUM_BY_NAME[n] for n in voc.DTYPES} | {
-    np.dtype(n).newbyteorder("<"): DTYPE_ENUM_BY_NAME[n] for n in voc.DTYPES}
+DTYPE_ENUM = {dt: enum for enum, dt in DTYPES.items()}

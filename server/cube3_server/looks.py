@@ -15,14 +15,19 @@ import weakref
 import numpy as np
 
 import cube3
-from cube3.presets import PresetRef
+from cube3.mesh import Mesh
+from cube3.presets import PresetRef, get
+
+_NO_DATA = np.zeros(1, np.float32)
 
 
 def _data_of(target) -> np.ndarray:
-    """The voxels a preset looks at: a device volume's committed state; for an MPI group's
-    volume or a mesh (no voxels on this host), samples spanning the scalar range."""
+    """The values a preset looks at: a device volume's committed state (a copy), a mesh's point
+    scalars; for an MPI group's volume (no voxels on this host), samples spanning its range."""
     if isinstance(target, cube3.Volume):
         return target.to_numpy()
+    if isinstance(target, Mesh):
+        return target.scalars
     lo, hi = (float(v) for v in target.scalar_range)
     return np.linspace(lo, hi if hi > lo else lo + 1.0, 201, dtype=np.float32)
 
@@ -34,6 +39,8 @@ class PresetResolver:
         self._cache: collections.OrderedDict = collections.OrderedDict()
 
     def resolve(self, target, ref: PresetRef) -> cube3.TransferFunction:
+        if not get(ref.name).uses_data:  # fixed points: no copy of the volume, one entry for all
+            return ref.resolve(_NO_DATA)
         key = (id(target), int(getattr(target, "version", 0)), ref)
         with self._lock:
             hit = self._cache.get(key)

@@ -31,7 +31,7 @@ def register(sub) -> None:
     from cube3 import vocabulary as voc
     from cube3.presets import PRESETS
 
-    from ..options import add_camera_args
+    from ..options import DEFAULT_SIZE, add_camera_args
 
     p = sub.add_parser("scan", help="simulated acquisition device feeding time steps",
                        description="Stream time steps of a 4D dataset to a server, like a scanner; prints the "
@@ -62,7 +62,7 @@ def register(sub) -> None:
     v.add_argument("--format", choices=["png", "exr"], default="png", help="files written to --output")
     v.add_argument("--encoding", choices=voc.ENCODINGS, default=None,
                    help="wire encoding (default: png, or exr_half for --format exr)")
-    v.add_argument("--size", default="512x512", help="WIDTHxHEIGHT")
+    v.add_argument("--size", default=DEFAULT_SIZE, help=f"WIDTHxHEIGHT (default {DEFAULT_SIZE})")
     v.add_argument("--mode", default=voc.DEFAULT_MODE, choices=voc.MODES, help="VCU operation (default composite)")
     v.add_argument("--preset", default=None, choices=sorted(PRESETS),
                    help="transfer function preset, resolved by the server against the dataset (default: "
@@ -186,6 +186,7 @@ def run_view(args) -> int:
     import numpy as np
 
     from cube3 import presets, vocabulary as voc
+    from cube3_wire.decode import dataset_bounds
 
     from ..options import make_camera, parse_size
 
@@ -203,9 +204,7 @@ def run_view(args) -> int:
         c.wait_ready(args.connect_timeout)
         print(f"cube3 view: waiting up to {args.wait:g} s for dataset {args.dataset!r} on {args.server}", flush=True)
         info = c.get_dataset(args.dataset, wait=args.wait)
-        nx, ny, nz = info.dims
-        sp, o = info.spacing, info.origin
-        bounds = (o[0], o[0] + sp[0] * (nx - 1), o[1], o[1] + sp[1] * (ny - 1), o[2], o[2] + sp[2] * (nz - 1))
+        bounds = dataset_bounds(info)
         cam = make_camera(bounds, args)
         stats = []
         pending = {}  # generation -> time the camera was sent
@@ -291,8 +290,9 @@ def render_remote(args) -> int:
 
     from cube3 import presets, vocabulary as voc
     from cube3.image_io import over_background, parse_color, write_image
+    from cube3_wire.decode import dataset_bounds
 
-    from ..options import check_output, make_camera, parse_size
+    from ..options import check_output, make_camera, parse_size, scalar_range
 
     check_remote_options(args)
     width, height = parse_size(args.size, limit=voc.MAX_WIRE_IMAGE_SIDE, where="a server's frame")
@@ -302,9 +302,7 @@ def render_remote(args) -> int:
     preset = presets.get(preset_name)
     mode = args.mode or preset.mode
     shading = preset.shading if args.shading is None else args.shading
-    if args.range and not args.range[1] > args.range[0]:
-        raise ValueError(f"--range {args.range[0]:g} {args.range[1]:g} must be increasing")
-    tf = presets.PresetRef(preset_name, tuple(args.range) if args.range else None)
+    tf = presets.PresetRef(preset_name, scalar_range(args))
     try:
         step = None if str(args.time) in ("", "0", "live") else int(args.time)
     except ValueError:
@@ -314,9 +312,7 @@ def render_remote(args) -> int:
     with connect(args) as c:
         c.wait_ready(30)
         info = c.get_dataset(args.input)
-        nx, ny, nz = info.dims
-        sp, o = info.spacing, info.origin
-        bounds = (o[0], o[0] + sp[0] * (nx - 1), o[1], o[1] + sp[1] * (ny - 1), o[2], o[2] + sp[2] * (nz - 1))
+        bounds = dataset_bounds(info)
         cam = make_camera(bounds, args)
         f = c.render(args.input, cam, width, height, mode=mode, transfer_function=tf, shading=shading,
                      time_step=step, encoding="exr_float" if exr else "rgba8")

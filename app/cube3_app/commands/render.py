@@ -10,7 +10,7 @@ import argparse
 import os
 import sys
 
-from ..options import add_camera_args, check_output, make_camera, parse_size
+from ..options import DEFAULT_SIZE, add_camera_args, check_output, make_camera, parse_size, scalar_range
 
 EXIT_OK, EXIT_USAGE, EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
@@ -61,7 +61,7 @@ def register(sub) -> None:
                       help="composite over a colour (black, white, slate, #rrggbb, r,g,b); default: "
                            "transparent (PNG/TIFF alpha, EXR premultiplied)")
     look.add_argument("--engine", default=DEFAULT_ENGINE, choices=ENGINES, help="embedded device engine")
-    look.add_argument("--size", default="512x512", help="WIDTHxHEIGHT (default 512x512)")
+    look.add_argument("--size", default=DEFAULT_SIZE, help=f"WIDTHxHEIGHT (default {DEFAULT_SIZE})")
     add_camera_args(p.add_argument_group("camera"))
     data = p.add_argument_group("data")
     data.add_argument("--dims", help="raw files: NXxNYxNZ")
@@ -108,7 +108,6 @@ def load_input(args):
 def choose_look(vf, data, args):
     """(transfer function, mode, shading, label values or None, label colours or None)."""
     from cube3 import presets
-    from cube3.transfer_function import TransferFunction
 
     preset = presets.get(args.preset) if args.preset else presets.default_for(data, vf.labels, args.mode)
     colours = presets.read_label_colours(args.label_colors) if args.label_colors else None
@@ -124,11 +123,7 @@ def choose_look(vf, data, args):
         mode, shading = preset.mode, preset.shading
     else:
         tf, mode, shading = preset.apply(data)
-    if args.range:
-        lo, hi = args.range
-        if not hi > lo:
-            raise ValueError(f"--range {lo:g} {hi:g} must be increasing")
-        tf = TransferFunction(color=tf.color, opacity=tf.opacity, range=(lo, hi))
+    tf = presets.with_range(tf, scalar_range(args))
     mode = args.mode or mode
     shading = shading if args.shading is None else args.shading
     return tf, mode, shading, labels, colours, preset.name
@@ -318,10 +313,7 @@ def render_mesh(mf, args, width: int, height: int) -> int:
     cam = make_camera(mesh.bounds, args)
     b = mesh.bounds
     if args.preset:
-        lo, hi = mesh.scalar_range
-        values = np.asarray(mf.grid.point_data[mesh.scalars_name]) if mesh.scalars_name in mf.grid.point_data \
-            else np.linspace(lo, hi, 201)
-        tf = presets.PresetRef(args.preset).resolve(values)
+        tf = presets.PresetRef(args.preset).resolve(mesh.scalars)
         if tf.table2d is not None:
             raise ValueError(f"--preset {args.preset}: its 2D table needs gradients, which meshes do not have")
         preset_name = args.preset
@@ -331,11 +323,7 @@ def render_mesh(mf, args, width: int, height: int) -> int:
         tf = TransferFunction(color=[(0, 0.1, 0.2, 0.9), (0.5, 0.9, 0.9, 0.2), (1, 0.9, 0.1, 0.1)],
                               opacity=[(0, 0.0), (1, float(1 - np.exp(-2.5 / diag)))])
         preset_name = "mesh default"
-    if args.range:
-        lo, hi = args.range
-        if not hi > lo:
-            raise ValueError(f"--range {lo:g} {hi:g} must be increasing")
-        tf = TransferFunction(color=tf.color, opacity=tf.opacity, range=(lo, hi))
+    tf = presets.with_range(tf, scalar_range(args))
     img = dev.render_mesh(mesh, cam, width, height, transfer_function=tf)
     if background is not None:
         img = over_background(img, background)

@@ -14,6 +14,8 @@ import grpc
 from aiohttp import WSMsgType, web
 
 from cube3 import presets, vocabulary
+from cube3.vocabulary import DEFAULT_IMAGE_SIZE
+from cube3_wire.decode import dataset_bounds
 
 log = logging.getLogger("cube3.web")
 STATIC = Path(__file__).resolve().parent / "static"
@@ -29,8 +31,8 @@ class View:
     azimuth: float = 30.0
     elevation: float = 20.0
     zoom: float = 1.0
-    width: int = 512
-    height: int = 512
+    width: int = DEFAULT_IMAGE_SIZE[0]
+    height: int = DEFAULT_IMAGE_SIZE[1]
     mode: str = "composite"
     preset: str = "mr-brain"
 
@@ -58,13 +60,6 @@ class View:
         if self.preset not in WEB_PRESETS:
             raise ValueError(f"preset = {self.preset!r} is not one of {', '.join(WEB_PRESETS)}")
         return changed
-
-
-def dataset_bounds(info) -> tuple[float, ...]:
-    nx, ny, nz = info.dims
-    o = list(info.origin) or [0.0, 0.0, 0.0]
-    s = list(info.spacing) or [1.0, 1.0, 1.0]
-    return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))
 
 
 def camera_for(info, view: View):
@@ -218,12 +213,6 @@ def page_view(bridge: Bridge, query) -> None:
     if encoding not in PAGE_ENCODINGS:
         raise ValueError(f"encoding = {encoding!r} is not one of {', '.join(PAGE_ENCODINGS)}")
     bridge.encoding = encoding
-    for key in ("width", "height"):
-        if key in update:
-            try:
-                update[key] = int(update[key])
-            except ValueError:
-                raise ValueError(f"{key} = {update[key]!r} is not an int") from None
     bridge.view.update(update)
 
 

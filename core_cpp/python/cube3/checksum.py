@@ -11,8 +11,3 @@ def copy_crc32c(dst: np.ndarray, src) -> int:
     """Copy the bytes of `src` (a bytes-like object) into `dst` (a C-contiguous array of the
     same byte size) and return their CRC-32C."""
     return int(_core.copy_crc32c(dst.data, src))
-
-
-def crc32c(data, crc: int = 0) -> int:
-    """CRC-32C of a bytes-like object, continuing from `crc`."""
-    return int(_core.crc32c(data, crc))

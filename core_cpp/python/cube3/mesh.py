@@ -57,6 +57,11 @@ class Mesh:
     scalar_range = property(lambda self: tuple(self._core.scalar_range))
     bounds = property(lambda self: tuple(self._core.bounds))
 
+    @property
+    def scalars(self) -> np.ndarray:
+        """The point scalars the mesh is drawn with (what a preset is resolved against)."""
+        return self._core.all_scalars()
+
     def tetrahedra(self):
         """The split: (points (m, 3), scalars (m,), tets (k, 4), tet_offsets (n_cells + 1,))."""
         c = self._core

@@ -41,6 +41,7 @@ class Preset:
     mode: str
     shading: bool
     build: Callable[[np.ndarray], TransferFunction]
+    uses_data: bool = True  # False: the points are fixed (HU, or the volume's range); data unread
 
     def apply(self, data: np.ndarray, spacing=(1.0, 1.0, 1.0)) -> tuple[TransferFunction, str, bool]:
         """(transfer function for these data, the preset's mode, whether it wants shading)."""
@@ -222,15 +223,20 @@ def read_label_colours(path) -> dict:
 
 
 PRESETS: dict[str, Preset] = {p.name: p for p in (
-    Preset("ct-bone", "CT in HU: bone opaque ivory, soft tissue faint (3D Slicer CT-Bone)", "composite", True, ct_bone),
-    Preset("ct-skin", "CT in HU: the skin surface (air/skin at -500 HU), shaded", "composite", True, ct_skin),
+    Preset("ct-bone", "CT in HU: bone opaque ivory, soft tissue faint (3D Slicer CT-Bone)", "composite", True, ct_bone,
+           uses_data=False),
+    Preset("ct-skin", "CT in HU: the skin surface (air/skin at -500 HU), shaded", "composite", True, ct_skin,
+           uses_data=False),
     Preset("mr-brain", "MR (any scale): tissue by brightness, percentile-relative", "composite", True, mr_brain),
     Preset("mip-grey", "maximum intensity projection, linear grey over the data range", "mip", False, mip_grey),
     Preset("labels", "label volume: one colour per label, label 0 clear (colour segmentation)", "composite",
            True, labels),
-    Preset("grey", "linear grey, opaque, over the volume's scalar range", "composite", False, grey),
-    Preset("ramp", "linear grey, opacity rising to 0.5 over the volume's scalar range", "composite", False, ramp),
-    Preset("hot", "black-red-yellow-white heat colours over the volume's scalar range", "composite", False, hot),
+    Preset("grey", "linear grey, opaque, over the volume's scalar range", "composite", False, grey,
+           uses_data=False),
+    Preset("ramp", "linear grey, opacity rising to 0.5 over the volume's scalar range", "composite", False, ramp,
+           uses_data=False),
+    Preset("hot", "black-red-yellow-white heat colours over the volume's scalar range", "composite", False, hot,
+           uses_data=False),
 )}
 
 # The transfer function a wire request with neither a preset nor points gets.
@@ -248,7 +254,13 @@ class PresetRef:
 
     def resolve(self, data: np.ndarray, spacing=(1.0, 1.0, 1.0)) -> TransferFunction:
         tf, _, _ = get(self.name).apply(data, spacing=spacing)
-        return tf if self.range is None else replace(tf, range=tuple(self.range))
+        return with_range(tf, self.range)
+
+
+def with_range(tf: TransferFunction, scalar_range) -> TransferFunction:
+    """tf over another scalar range (--range, TransferFunction.range_lo/hi on the wire); its
+    points and 2D table unchanged. None keeps tf as it is."""
+    return tf if scalar_range is None else replace(tf, range=tuple(scalar_range))
 
 
 def get(name: str) -> Preset:
