@@ -19,7 +19,7 @@ system:
 $(VENV_ABS)/.deps: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q "scikit-build-core>=0.10" "pybind11>=2.13" "grpcio-tools>=1.66" \
+	$(PIP) install -q "scikit-build-core>=0.10" "pybind11==3.1.0" "grpcio-tools>=1.66" \
 	  $$($(PY) scripts/deps.py)
 	touch $@
 
