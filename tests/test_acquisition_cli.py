@@ -25,7 +25,7 @@ def test_viewer_waits_for_the_scanner_and_saves_frames(srv, tmp_path, kind):
     out = tmp_path / "frames"
     view = cube3("view", "--server", srv.address, "--dataset", f"sim-{kind}", "--frames", "4", "--size", "64x48",
                  "--output", str(out), "--mode", "mip", "--preset", "grey", "--wait", "60")
-    scan = cube3("scan", "--server", srv.address, "--dataset", f"sim-{kind}", "--simulate", kind, "--size", "32",
+    scan = cube3("scan", "--server", srv.address, "--dataset", f"sim-{kind}", "--simulate", kind, "--dims", "32",
                  "--steps", "12", "--rate", "20", "--slabs", "3")
     s_out, s_err = scan.communicate(timeout=120)
     v_out, v_err = view.communicate(timeout=120)
@@ -80,7 +80,7 @@ def test_render_one_frame_from_the_server(srv, tmp_path):
 
 def test_scan_to_a_dead_server_is_a_clear_error():
     r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "scan", "--server", "127.0.0.1:1", "--dataset", "x",
-                        "--simulate", "heart", "--size", "8", "--steps", "1", "--connect-timeout", "2"],
+                        "--simulate", "heart", "--dims", "8", "--steps", "1", "--connect-timeout", "2"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 3 and "did not answer" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
@@ -94,7 +94,7 @@ def test_sigkill_of_the_scanner_process_mid_stream_keeps_only_whole_steps(srv):
     import cube3_client.simulate as sim
     from cube3_client import Client
 
-    scan = cube3("scan", "--server", srv.address, "--dataset", "killed", "--simulate", "blobs", "--size", "48",
+    scan = cube3("scan", "--server", srv.address, "--dataset", "killed", "--simulate", "blobs", "--dims", "48",
                  "--steps", "100000", "--rate", "0", "--slabs", "6", "--quiet")
     with Client(srv.address) as c:
         c.get_dataset("killed", wait=60)

@@ -66,6 +66,19 @@ def test_not_a_mesh(dev, tmp_path):
         dev.load_mesh(empty)
 
 
+def test_files_that_are_not_meshes_never_reach_vtk(dev, tmp_path):
+    """A damaged .nrrd header (this one made vtkNrrdReader segfault) or an image file given as a
+    mesh is refused by name, before any VTK reader opens it."""
+    bad = tmp_path / "bad.nrrd"
+    bad.write_bytes(b"NRRD0004\ndimension:\t3\ntype: uint8\n\n")
+    with pytest.raises(MeshError, match=r"bad.nrrd: not a .vtu file"):
+        dev.load_mesh(bad)
+    image = tmp_path / "image.vtk"
+    pv.ImageData(dimensions=(3, 3, 3)).save(image)
+    with pytest.raises(MeshError, match="without UNSTRUCTURED_GRID"):
+        dev.load_mesh(image)
+
+
 def test_a_file_round_trip(dev, tmp_path):
     rng, _ = mc.new_rng()
     g = mc.mixed_cells(rng, 2)

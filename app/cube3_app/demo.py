@@ -49,7 +49,7 @@ def main() -> int:
                 print(f"built-in dataset 'shell': one frame by Render, {f.width}x{f.height}, "
                       f"render {f.render_ms:.1f} ms -> {out / 'shell.png'}", flush=True)
                 scanner = subprocess.Popen([sys.executable, "-m", "cube3_app.cli", "scan", "--server", address,
-                                            "--dataset", "heart", "--simulate", "heart", "--size", "96",
+                                            "--dataset", "heart", "--simulate", "heart", "--dims", "96",
                                             "--steps", "40", "--rate", "10", "--slabs", "4", "--quiet"])
                 info = c.get_dataset("heart", wait=20)
                 print(f"viewer: dataset 'heart' appeared ({'x'.join(map(str, info.dims))}), streaming", flush=True)

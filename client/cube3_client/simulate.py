@@ -97,5 +97,5 @@ def series(kind: str, n: int):
     if kind not in KINDS:
         raise ValueError(f"--simulate {kind!r} is not one of {', '.join(KINDS)}")
     if not 4 <= n <= 1024:
-        raise ValueError(f"--size {n} must be in 4..1024")
+        raise ValueError(f"a simulated series has 4..1024 voxels per side, not {n} (cube3 scan --dims)")
     return {"heart": Heart, "blobs": Blobs, "crack": Crack}[kind](n)

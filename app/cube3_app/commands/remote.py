@@ -8,7 +8,7 @@ import sys
 import time
 
 SCAN_EXAMPLE = """examples:
-  cube3 scan --server 127.0.0.1:50051 --dataset live --simulate heart --size 128 --steps 20 --rate 5
+  cube3 scan --server 127.0.0.1:50051 --dataset live --simulate heart --dims 128 --steps 20 --rate 5
   cube3 scan --server 127.0.0.1:50051 --dataset flow --simulate blobs --slabs 8 --rate 0   # as fast as possible
   cube3 scan --server 127.0.0.1:50051 --dataset ct4d --file series.nii.gz --slabs 8
   cube3 scan --server 127.0.0.1:50051 --dataset steps --file steps_folder/      # a folder of VTK images
@@ -42,7 +42,8 @@ def register(sub) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--simulate", choices=["heart", "blobs", "crack"], help="procedural time series")
     src.add_argument("--file", help="4D file to replay (4D NIfTI, a folder of VTK images, ...)")
-    p.add_argument("--size", type=int, default=128, help="voxels per side of a simulated series (default 128)")
+    p.add_argument("--dims", default="128", metavar="N",
+                   help="voxels of a simulated series: N (a cube) or NxNxN, as --dims elsewhere (default 128)")
     p.add_argument("--steps", type=int, default=None, help="steps to send (default 20; files: all their steps)")
     p.add_argument("--rate", type=float, default=5.0, help="steps per second (0: as fast as the server takes them)")
     p.add_argument("--slabs", type=int, default=1, help="send each step as K slabs of cross-sections")
@@ -111,10 +112,14 @@ def scan_source(args):
     import numpy as np
 
     if args.simulate:
+        from cube3.io import parse_dims
         from cube3_client.simulate import VMAX, series
 
-        gen = series(args.simulate, args.size)
-        n = args.size
+        nx, ny, nz = parse_dims(args.dims)
+        if not nx == ny == nz:
+            raise ValueError(f"--dims {args.dims!r}: a simulated series is a cube, N or NxNxN")
+        n = nx
+        gen = series(args.simulate, n)
         return (n, n, n), np.uint16, (0.0, float(VMAX)), None, None, args.steps or 20, gen
     from cube3.io import MeshFile, load
 

@@ -29,6 +29,9 @@ def read_unstructured(path: str, error: type[ValueError] = VolumeFileError,
     reader's message as `describe` gives it; cube3.mesh.read_grid passes MeshError and str)."""
     import pyvista as pv
 
+    if not is_mesh_file(path):  # other formats never reach VTK's readers unchecked (cube3.io.load does that)
+        kind = "a legacy .vtk file without UNSTRUCTURED_GRID" if path.lower().endswith(".vtk") else "not a .vtu file"
+        raise error(f"{path}: {kind}; a mesh is a .vtu, or a legacy .vtk holding an UNSTRUCTURED_GRID")
     try:
         ds = pv.read(path)
     except Exception as exc:  # the readers raise many types
