@@ -44,6 +44,6 @@ if(CUBE3_BUILD_PYTHON)
     install(TARGETS _core LIBRARY DESTINATION cube3)
     install(DIRECTORY ${CUBE3_PYGEN}/cube3_wire/v1 DESTINATION cube3_wire)
     install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/bench/ DESTINATION cube3_bench
-            FILES_MATCHING PATTERN "*.py" PATTERN "__pycache__" EXCLUDE PATTERN "results" EXCLUDE)
+            FILES_MATCHING PATTERN "*.py" PATTERN "py.typed" PATTERN "__pycache__" EXCLUDE PATTERN "results" EXCLUDE)
   endif()
 endif()

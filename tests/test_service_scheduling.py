@@ -12,7 +12,7 @@ import pytest
 
 import cube3
 from cube3_server import rendering as R
-from cube3_wire.decode import View
+from cube3_wire.types import View
 
 
 class FakeClock:

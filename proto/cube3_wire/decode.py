@@ -8,14 +8,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any, TypeVar
+
+import numpy as np
 
 import cube3
 from cube3 import presets, vocabulary as voc
 
 from .errors import InvalidField as InvalidArgument
 from .names import DTYPES, FORMATS, GRADIENTS, MODES
+from .types import MeshCells, MeshSpec, UploadSpec, View
 from .v1 import render_pb2 as pb
 
 T = TypeVar("T")
@@ -88,24 +90,6 @@ def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_fu
         return cube3.TransferFunction(color=color, opacity=opacity, range=rng)
     except (ValueError, TypeError) as exc:
         raise InvalidArgument(f"{field}: {exc}") from None
-
-
-@dataclass(frozen=True)
-class View:
-    """Validated render parameters: keyword arguments for cube3.Device.render plus the encoding."""
-
-    camera: cube3.Camera
-    width: int
-    height: int
-    kwargs: dict
-    format: str
-    quality: int
-
-    def scaled(self, scale: float, quality: int) -> View:
-        """The reduced frame rendered while the view changes."""
-        w, h = max(1, round(self.width * scale)), max(1, round(self.height * scale))
-        q = min(self.quality, quality) if self.format == "jpeg" else self.quality
-        return View(self.camera, w, h, self.kwargs, self.format, q)
 
 
 def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: str = "params") -> View:
@@ -182,3 +166,43 @@ def dataset_bounds(info: pb.DatasetInfo) -> tuple[float, float, float, float, fl
     o = list(info.origin) or [0.0, 0.0, 0.0]
     s = list(info.spacing) or [1.0, 1.0, 1.0]
     return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))
+
+
+def scalar_range(msg, field: str) -> tuple[float, float] | None:
+    """A message's optional scalar_min/max: both or neither, finite and increasing."""
+    if msg.HasField("scalar_min") != msg.HasField("scalar_max"):
+        raise InvalidArgument(f"{field}: set both scalar_min and scalar_max, or neither")
+    if not msg.HasField("scalar_min"):
+        return None
+    lo, hi = finite(f"{field}.scalar_min/max", [msg.scalar_min, msg.scalar_max])
+    if not hi > lo:
+        raise InvalidArgument(f"{field}: scalar_max = {hi} must be > scalar_min = {lo}")
+    return lo, hi
+
+
+def upload_header(msg: pb.UploadHeader, field: str = "header") -> UploadSpec:
+    name = dataset_name(f"{field}.name", msg.name)
+    shape, dtype, total = shape_of(f"{field}.dims", msg.dims, msg.dtype, f"{field}.dtype")
+    if msg.total_bytes != total:
+        nx, ny, nz = msg.dims
+        raise InvalidArgument(f"{field}.total_bytes = {msg.total_bytes} does not match dims ({nx}, {ny}, {nz}) "
+                              f"x {dtype.itemsize} bytes = {total}")
+    return UploadSpec(name, shape, dtype, total, msg.crc32c, vec3(f"{field}.spacing", msg.spacing, (1.0, 1.0, 1.0)),
+                      vec3(f"{field}.origin", msg.origin, (0.0, 0.0, 0.0)), scalar_range(msg, field))
+
+
+MESH_SUFFIXES = {pb.MESH_FORMAT_VTU: ".vtu", pb.MESH_FORMAT_VTK: ".vtk", pb.MESH_FORMAT_ARRAYS: None}
+
+
+def mesh_header(msg: pb.MeshHeader, field: str = "header") -> MeshSpec:
+    name = dataset_name(f"{field}.name", msg.name)
+    suffix = enum_value(f"{field}.format", msg.format, MESH_SUFFIXES, pb.MeshFormat)
+    cells = None
+    if suffix is None:
+        a = msg.arrays
+        pts = np.asarray(a.points, np.float64)
+        if pts.size == 0 or pts.size % 3:
+            raise InvalidArgument(f"{field}.arrays.points has {pts.size} values; expected 3 per point")
+        cells = MeshCells(pts.reshape(-1, 3), np.asarray(a.cell_types, np.uint8), np.asarray(a.offsets, np.int64),
+                          np.asarray(a.connectivity, np.int64), np.asarray(a.scalars, np.float64), a.ByteSize())
+    return MeshSpec(name, suffix, msg.total_bytes, msg.crc32c, msg.scalars or None, cells)

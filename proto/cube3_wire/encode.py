@@ -1,10 +1,12 @@
-"""Plain cube3 types and keyword arguments -> wire messages (the inverse of cube3_wire.decode)."""
+"""Plain cube3 types and keyword arguments -> wire messages (the inverse of cube3_wire.decode):
+what clients send, and the server's replies made from its plain types (cube3_wire.types)."""
 from __future__ import annotations
 
 import cube3
 from cube3 import presets, vocabulary as voc
 
-from .names import FORMAT_ENUM, GRADIENT_ENUM, MODE_ENUM
+from .names import DTYPE_ENUM, FORMAT_ENUM, GRADIENT_ENUM, MODE_ENUM
+from .types import DatasetSummary, Rendered
 from .v1 import render_pb2 as pb
 
 
@@ -61,3 +63,17 @@ def render_params(camera, width: int, height: int, *, mode: str = voc.DEFAULT_MO
     for o, n in clip_planes or ():
         msg.clip_planes.add(origin=list(o), normal=list(n))
     return msg
+
+
+def dataset_info(d: DatasetSummary) -> pb.DatasetInfo:
+    lo, hi = d.scalar_range
+    return pb.DatasetInfo(name=d.name, dims=list(d.dims or ()), dtype=DTYPE_ENUM[d.dtype] if d.dtype else pb.DTYPE_UNSPECIFIED,
+                          spacing=list(d.spacing), origin=list(d.origin), scalar_min=lo, scalar_max=hi,
+                          time_series=d.time_series, recorded_steps=d.recorded_steps, live_step=d.live_step,
+                          mesh=d.mesh, n_cells=d.n_cells, n_points=d.n_points, bounds=list(d.bounds))
+
+
+def frame(r: Rendered, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0) -> pb.Frame:
+    return pb.Frame(sequence=sequence, time_step=step, width=r.width, height=r.height, format=FORMAT_ENUM[r.format],
+                    data=r.data, render_ms=r.render_ms, encode_ms=r.encode_ms, interactive=interactive,
+                    quality=r.quality, params_generation=generation)

@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from cube3.checksum import copy_crc32c
-from cube3_wire import decode as P
+from cube3_wire import decode as P, encode as E
 from cube3_wire.v1 import acquisition_pb2 as apb
 
 from .datasets import Dataset
@@ -72,7 +72,7 @@ class Ingest:
         recv = loop.create_task(self._receive(it, store_q))
         store = loop.create_task(self._store(store_q, out_q))
         try:
-            info = self.ds.info() if self.ds is not None else None
+            info = E.dataset_info(self.ds.info()) if self.ds is not None else None
             yield apb.AcquireResponse(ready=apb.AcquireReady(dataset=info, next_step=next_step))
             while True:
                 item = await out_q.get()
@@ -102,11 +102,7 @@ class Ingest:
         self.block_timeout = st.block_timeout_s or 2.0
         if not (math.isfinite(self.block_timeout) and 0 < self.block_timeout <= 600):
             raise InvalidArgument(f"start.block_timeout_s = {st.block_timeout_s} must be in [0, 600]")
-        self.scalar_range = None
-        if st.HasField("scalar_min") or st.HasField("scalar_max"):
-            from .datasets import scalar_range_of
-
-            self.scalar_range = scalar_range_of(st, None, "start")
+        self.scalar_range = P.scalar_range(st, "start")
         self.section_bytes = self.shape[1] * self.shape[2] * self.dtype.itemsize
 
     def _check_append(self, ds: Dataset) -> None:

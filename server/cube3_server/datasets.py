@@ -18,9 +18,7 @@ import google_crc32c
 import numpy as np
 
 import cube3
-from cube3_wire import decode as P
-from cube3_wire.names import DTYPE_ENUM
-from cube3_wire.v1 import render_pb2 as pb
+from cube3_wire.types import DatasetSummary, MeshCells, MeshSpec, UploadSpec
 
 from .errors import AlreadyExists, FailedPrecondition, InvalidArgument, NotFound, PermissionDenied, ResourceExhausted
 
@@ -111,14 +109,12 @@ class Dataset:
     def viewers(self) -> int:
         return len(self._listeners)
 
-    def info(self) -> pb.DatasetInfo:
+    def info(self) -> DatasetSummary:
         nz, ny, nx = self.volume.shape
-        lo, hi = self.volume.scalar_range
         steps = self.recorder.steps() if self.recorder is not None else []
-        return pb.DatasetInfo(name=self.name, dims=[nx, ny, nz], dtype=DTYPE_ENUM[self.volume.dtype],
-                              spacing=list(self.volume.spacing), origin=list(self.volume.origin),
-                              scalar_min=lo, scalar_max=hi, time_series=self.time_series,
-                              recorded_steps=steps, live_step=self.live_step)
+        return DatasetSummary(self.name, tuple(self.volume.scalar_range), dims=(nx, ny, nz), dtype=self.volume.dtype,
+                              spacing=tuple(self.volume.spacing), origin=tuple(self.volume.origin),
+                              time_series=self.time_series, recorded_steps=list(steps), live_step=self.live_step)
 
 
 class MeshDataset(Dataset):
@@ -144,10 +140,9 @@ class MeshDataset(Dataset):
     def commit_step(self, step, data, device_buffer=False):
         raise InvalidArgument(f"dataset {self.name!r} is a mesh; it takes no time steps")
 
-    def info(self) -> pb.DatasetInfo:
-        return pb.DatasetInfo(name=self.name, mesh=True, n_cells=self.mesh.n_cells, n_points=self.mesh.n_points,
-                              bounds=list(self.mesh.bounds), scalar_min=self.mesh.scalar_range[0],
-                              scalar_max=self.mesh.scalar_range[1], live_step=-1)
+    def info(self) -> DatasetSummary:
+        return DatasetSummary(self.name, tuple(self.mesh.scalar_range), mesh=True, n_cells=self.mesh.n_cells,
+                              n_points=self.mesh.n_points, bounds=tuple(self.mesh.bounds))
 
 
 class DatasetRegistry:
@@ -210,27 +205,18 @@ class DatasetRegistry:
 class Upload:
     """The voxel bytes of an UploadVolume stream, checked as they arrive."""
 
-    header: pb.UploadHeader
+    spec: UploadSpec
     max_chunk: int
-    # Set by __post_init__ from the header:
-    shape: tuple = field(init=False)
-    dtype: np.dtype = field(init=False)
-    total: int = field(init=False)
     buf: bytearray = field(init=False, repr=False)
     received: int = 0
     crc: int = 0
 
     def __post_init__(self):
-        h = self.header
-        P.dataset_name("header.name", h.name)
-        self.shape, self.dtype, self.total = P.shape_of("header.dims", h.dims, h.dtype, "header.dtype")
-        if h.total_bytes != self.total:
-            nx, ny, nz = h.dims
-            raise InvalidArgument(f"header.total_bytes = {h.total_bytes} does not match dims ({nx}, {ny}, {nz}) "
-                                  f"x {self.dtype.itemsize} bytes = {self.total}")
-        P.vec3("header.spacing", h.spacing, (1.0, 1.0, 1.0))
-        P.vec3("header.origin", h.origin, (0.0, 0.0, 0.0))
-        self.buf = bytearray(self.total)
+        self.buf = bytearray(self.spec.total_bytes)
+
+    @property
+    def total(self) -> int:
+        return self.spec.total_bytes
 
     def add(self, chunk: bytes) -> None:
         if len(chunk) > self.max_chunk:
@@ -245,57 +231,50 @@ class Upload:
     def finish(self) -> np.ndarray:
         if self.received != self.total:
             raise InvalidArgument(f"upload ended after {self.received} of header.total_bytes = {self.total} bytes")
-        if self.crc != self.header.crc32c:
-            raise InvalidArgument(f"header.crc32c = {self.header.crc32c:#010x} but the bytes have CRC-32C "
+        if self.crc != self.spec.crc32c:
+            raise InvalidArgument(f"header.crc32c = {self.spec.crc32c:#010x} but the bytes have CRC-32C "
                                   f"{self.crc:#010x}; nothing was kept")
-        return np.frombuffer(self.buf, dtype=self.dtype).reshape(self.shape)
+        return np.frombuffer(self.buf, dtype=self.spec.dtype).reshape(self.spec.shape)
 
 
 @dataclass
 class MeshUpload:
     """The file bytes of an UploadMesh stream (VTU / legacy VTK), checked as they arrive."""
 
-    header: pb.MeshHeader
+    spec: MeshSpec
     max_chunk: int
     max_bytes: int
     buf: bytearray = field(default_factory=bytearray, repr=False)
     crc: int = 0
 
     def __post_init__(self):
-        P.dataset_name("header.name", self.header.name)
-        if self.header.total_bytes > self.max_bytes:
-            raise ResourceExhausted(f"header.total_bytes = {self.header.total_bytes} exceeds the session's "
+        if self.spec.total_bytes > self.max_bytes:
+            raise ResourceExhausted(f"header.total_bytes = {self.spec.total_bytes} exceeds the session's "
                                     f"remaining {self.max_bytes} bytes")
 
     def add(self, chunk: bytes) -> None:
         if len(chunk) > self.max_chunk:
             raise InvalidArgument(f"chunk of {len(chunk)} bytes exceeds max_chunk_bytes = {self.max_chunk}")
-        if len(self.buf) + len(chunk) > self.header.total_bytes:
-            raise InvalidArgument(f"upload sends more than header.total_bytes = {self.header.total_bytes} bytes")
+        if len(self.buf) + len(chunk) > self.spec.total_bytes:
+            raise InvalidArgument(f"upload sends more than header.total_bytes = {self.spec.total_bytes} bytes")
         self.buf += chunk
         self.crc = google_crc32c.extend(self.crc, chunk)
 
     def finish(self) -> bytes:
-        if len(self.buf) != self.header.total_bytes:
+        if len(self.buf) != self.spec.total_bytes:
             raise InvalidArgument(f"upload ended after {len(self.buf)} of header.total_bytes = "
-                                  f"{self.header.total_bytes} bytes")
-        if self.crc != self.header.crc32c:
-            raise InvalidArgument(f"header.crc32c = {self.header.crc32c:#010x} but the bytes have CRC-32C "
+                                  f"{self.spec.total_bytes} bytes")
+        if self.crc != self.spec.crc32c:
+            raise InvalidArgument(f"header.crc32c = {self.spec.crc32c:#010x} but the bytes have CRC-32C "
                                   f"{self.crc:#010x}; nothing was kept")
         return bytes(self.buf)
 
 
-def grid_from_arrays(a: pb.MeshArrays):
+def grid_from_arrays(a: MeshCells):
     """A pyvista UnstructuredGrid from MeshArrays, with the sizes checked."""
     import pyvista as pv
 
-    pts = np.asarray(a.points, np.float64)
-    if pts.size == 0 or pts.size % 3:
-        raise InvalidArgument(f"arrays.points has {pts.size} values; expected 3 per point")
-    pts = pts.reshape(-1, 3)
-    types = np.asarray(a.cell_types, np.uint8)
-    offsets = np.asarray(a.offsets, np.int64)
-    conn = np.asarray(a.connectivity, np.int64)
+    pts, types, offsets, conn = a.points, a.cell_types, a.offsets, a.connectivity
     if offsets.size != types.size + 1 or types.size == 0:
         raise InvalidArgument(f"arrays.offsets has {offsets.size} values; expected len(cell_types) + 1 = "
                               f"{types.size + 1} (and at least one cell)")
@@ -307,22 +286,8 @@ def grid_from_arrays(a: pb.MeshArrays):
         raise InvalidArgument(f"arrays.scalars has {len(a.scalars)} values; expected one per point ({len(pts)})")
     cells = np.concatenate([np.concatenate([[e - b], conn[b:e]]) for b, e in itertools.pairwise(offsets)])
     grid = pv.UnstructuredGrid(cells.astype(np.int64), types, pts)
-    grid.point_data["scalars"] = np.asarray(a.scalars, np.float64)
+    grid.point_data["scalars"] = a.scalars
     return grid
-
-
-def scalar_range_of(msg, data: np.ndarray | None, prefix: str) -> tuple[float, float]:
-    """The message's scalar_min/max if set (both or neither), else the range of `data`."""
-    if msg.HasField("scalar_min") != msg.HasField("scalar_max"):
-        raise InvalidArgument(f"{prefix}: set both scalar_min and scalar_max, or neither")
-    if msg.HasField("scalar_min"):
-        lo, hi = P.finite(f"{prefix}.scalar_min/max", [msg.scalar_min, msg.scalar_max])
-        if not hi > lo:
-            raise InvalidArgument(f"{prefix}: scalar_max = {hi} must be > scalar_min = {lo}")
-        return lo, hi
-    if data is None:
-        raise InvalidArgument(f"{prefix}: set scalar_min and scalar_max")
-    return float(data.min()), float(data.max())
 
 
 def confine(root: Path | None, rel: str) -> Path:

@@ -15,7 +15,7 @@ import numpy as np
 
 import cube3
 from cube3_wire import decode as P
-from cube3_wire.v1 import render_pb2 as pb
+from cube3_wire.types import MeshSpec, Rendered, UploadSpec, View
 
 from .config import ServerConfig
 from .datasets import (
@@ -27,11 +27,10 @@ from .datasets import (
     builtin_shell,
     confine,
     grid_from_arrays,
-    scalar_range_of,
 )
 from .errors import InvalidArgument, NotFound
 from .recorder import COMPRESSIONS
-from .rendering import Rendered, Renderer
+from .rendering import Renderer
 from .sessions import Session, SessionManager
 
 log = logging.getLogger("cube3.host")
@@ -104,46 +103,41 @@ class Host:
         return self.sessions.get(session_id)
 
     # ------------------------------------------------------------ datasets
-    async def upload(self, header: pb.UploadHeader, chunks) -> Dataset:
+    async def upload(self, session_id: str, spec: UploadSpec, chunks) -> Dataset:
         """Device.load_volume(array) over the wire; nothing is kept unless every check passes."""
-        session = self.session(header.session_id)
-        up = Upload(header, self.limits.max_chunk_bytes)
-        self.datasets.check_free(header.name)
-        self.sessions.reserve(session, up.total, f"upload {header.name!r}")
+        session = self.session(session_id)
+        up = Upload(spec, self.limits.max_chunk_bytes)
+        self.datasets.check_free(spec.name)
+        self.sessions.reserve(session, up.total, f"upload {spec.name!r}")
         try:
             async for chunk in chunks:
                 up.add(chunk)
             data = up.finish()
-            lo_hi = scalar_range_of(header, data, "header")
-            spacing = P.vec3("header.spacing", header.spacing, (1.0, 1.0, 1.0))
-            origin = P.vec3("header.origin", header.origin, (0.0, 0.0, 0.0))
-            vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, spacing, origin, lo_hi)
-            ds = self.datasets.add(Dataset(header.name, vol, owner=session.id))
+            lo_hi = spec.scalar_range or (float(data.min()), float(data.max()))
+            vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, spec.spacing, spec.origin, lo_hi)
+            ds = self.datasets.add(Dataset(spec.name, vol, owner=session.id))
         except BaseException:
             self.sessions.release(session, up.total)
             raise
         session.datasets.add(ds.name)
         return ds
 
-    async def upload_mesh(self, header: pb.MeshHeader, chunks) -> Dataset:
+    async def upload_mesh(self, session_id: str, spec: MeshSpec, chunks) -> Dataset:
         """Device.load_mesh over the wire: .vtu/.vtk bytes (checked like volumes) or arrays."""
         import os
 
-        session = self.session(header.session_id)
-        self.datasets.check_free(header.name)
-        fmt = P.enum_value("header.format", header.format,
-                           {pb.MESH_FORMAT_VTU: ".vtu", pb.MESH_FORMAT_VTK: ".vtk", pb.MESH_FORMAT_ARRAYS: None},
-                           pb.MeshFormat)
-        scalars = header.scalars or None
-        if fmt is None:
-            P.dataset_name("header.name", header.name)
+        session = self.session(session_id)
+        self.datasets.check_free(spec.name)
+        scalars, fmt = spec.scalars, spec.suffix
+        if spec.cells is not None:
             async for _ in chunks:
                 raise InvalidArgument("MESH_FORMAT_ARRAYS takes no chunks")
-            grid = grid_from_arrays(header.arrays)
-            nbytes = header.arrays.ByteSize()
+            grid = grid_from_arrays(spec.cells)
+            nbytes = spec.cells.nbytes
             mesh = await asyncio.to_thread(self.renderer.loader.load_mesh, grid, scalars)
         else:
-            up = MeshUpload(header, self.limits.max_chunk_bytes,
+            assert fmt is not None, "a mesh spec without cells holds file bytes"
+            up = MeshUpload(spec, self.limits.max_chunk_bytes,
                             self.limits.max_session_bytes - session.bytes_held)
             async for chunk in chunks:
                 up.add(chunk)
@@ -156,8 +150,8 @@ class Host:
                 mesh = await asyncio.to_thread(self.renderer.loader.load_mesh, path, scalars)
             finally:
                 os.unlink(path)
-        self.sessions.reserve(session, nbytes, f"mesh {header.name!r}")
-        ds = self.datasets.add(MeshDataset(header.name, mesh, owner=session.id, nbytes=nbytes))
+        self.sessions.reserve(session, nbytes, f"mesh {spec.name!r}")
+        ds = self.datasets.add(MeshDataset(spec.name, mesh, owner=session.id, nbytes=nbytes))
         session.datasets.add(ds.name)
         return ds
 
@@ -218,7 +212,7 @@ class Host:
             self._step_cache.popitem(last=False)
         return vol, holder
 
-    async def render(self, session_id: str, name: str, view: P.View, step: int | None = None
+    async def render(self, session_id: str, name: str, view: View, step: int | None = None
                      ) -> tuple[Rendered, int]:
         self.session(session_id)
         ds = self.datasets.get(name)

@@ -16,16 +16,13 @@ import itertools
 import os
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 import cube3
 from cube3.frame_codec import encode
 from cube3.parallel.group import MPIDevice, MPIVolume
-from cube3_wire.decode import View
-from cube3_wire.names import FORMAT_ENUM
-from cube3_wire.v1 import render_pb2 as pb
+from cube3_wire.types import Rendered, View
 
 from .errors import InvalidArgument
 from .looks import PresetResolver
@@ -46,24 +43,6 @@ def check_cost(volume, view: View) -> None:
         raise InvalidArgument(f"params.sample_distance = {sd:g} needs {diagonal / sd:.3g} samples per ray across "
                               f"this volume's diagonal ({diagonal:g}); at most {MAX_SAMPLES_PER_RAY} "
                               f"(sample_distance >= {diagonal / MAX_SAMPLES_PER_RAY:.3g})")
-
-
-@dataclass
-class Rendered:
-    data: bytes
-    width: int
-    height: int
-    format: str
-    quality: int
-    version: int       # the volume version the device rendered (its snapshot at render time)
-    render_ms: float
-    encode_ms: float
-
-    def to_frame(self, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0) -> pb.Frame:
-        return pb.Frame(sequence=sequence, time_step=step, width=self.width, height=self.height,
-                        format=FORMAT_ENUM[self.format], data=self.data, render_ms=self.render_ms,
-                        encode_ms=self.encode_ms, interactive=interactive, quality=self.quality,
-                        params_generation=generation)
 
 
 INTERACTIVE, NORMAL, STILL = 0, 1, 2

@@ -12,7 +12,7 @@ import logging
 
 import grpc
 
-from cube3_wire import decode as P
+from cube3_wire import decode as P, encode as E
 from cube3_wire.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
 
 from .edge import first_message
@@ -99,13 +99,14 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
     @adapt
     async def UploadVolume(self, request_iterator, context):
         it, header = await first_message(request_iterator, "part", "header", "UploadVolume")
-        ds = await self.host.upload(header, _chunks(it, "UploadVolume"))
-        return ds.info()
+        ds = await self.host.upload(header.session_id, P.upload_header(header), _chunks(it, "UploadVolume"))
+        return E.dataset_info(ds.info())
 
     @adapt
     async def UploadMesh(self, request_iterator, context):
         it, header = await first_message(request_iterator, "part", "header", "UploadMesh")
-        return (await self.host.upload_mesh(header, _chunks(it, "UploadMesh"))).info()
+        ds = await self.host.upload_mesh(header.session_id, P.mesh_header(header), _chunks(it, "UploadMesh"))
+        return E.dataset_info(ds.info())
 
     @adapt
     async def SortCells(self, request, context):
@@ -115,25 +116,25 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
 
     @adapt
     async def LoadVolume(self, request, context):
-        return (await self.host.load_path(request.session_id, request.name, request.path)).info()
+        return E.dataset_info((await self.host.load_path(request.session_id, request.name, request.path)).info())
 
     @adapt
     async def GetDataset(self, request, context):
         if not request.wait_s >= 0:
             raise InvalidArgument(f"wait_s = {request.wait_s} must be >= 0")
-        return (await self.host.get_dataset(request.session_id, request.name, request.wait_s)).info()
+        return E.dataset_info((await self.host.get_dataset(request.session_id, request.name, request.wait_s)).info())
 
     @adapt
     async def ListDatasets(self, request, context):
         self.host.session(request.session_id)
-        return pb.ListDatasetsResponse(datasets=[d.info() for d in self.host.datasets])
+        return pb.ListDatasetsResponse(datasets=[E.dataset_info(d.info()) for d in self.host.datasets])
 
     @adapt
     async def Render(self, request, context):
         view = P.view(request.params, self.host.limits.max_image_side)
         step = request.time_step if request.HasField("time_step") else None
         r, shown = await self.host.render(request.session_id, request.dataset, view, step)
-        return r.to_frame(shown)
+        return E.frame(r, shown)
 
     @adapt
     async def StreamFrames(self, request_iterator, context):

@@ -16,7 +16,8 @@ import math
 import time
 
 import cube3
-from cube3_wire import decode as P
+from cube3_wire import decode as P, encode as E
+from cube3_wire.types import View
 from cube3_wire.v1 import render_pb2 as pb
 
 from . import rendering as R
@@ -91,7 +92,7 @@ class FrameStream:
         kind = msg.WhichOneof("msg")
         if kind == "camera":
             cam = P.camera(msg.camera, "camera")
-            self.view = P.View(cam, self.view.width, self.view.height, self.view.kwargs, self.view.format,
+            self.view = View(cam, self.view.width, self.view.height, self.view.kwargs, self.view.format,
                                self.view.quality)
         elif kind == "params":
             self.view = P.view(msg.params, self.host.limits.max_image_side)
@@ -193,7 +194,7 @@ class FrameStream:
             spacing = getattr(self.ds.volume, "spacing", None)  # None for a mesh
             if self.sd_scale != 1 and spacing is not None:
                 base = view.kwargs.get("sample_distance") or min(spacing)
-                view = P.View(view.camera, view.width, view.height,
+                view = View(view.camera, view.width, view.height,
                               {**view.kwargs, "sample_distance": base * self.sd_scale}, view.format, view.quality)
         return view, (generation, interactive)
 
@@ -244,4 +245,4 @@ class FrameStream:
                 version = r.version
             last_key = (generation, step is None, version, interactive)
             seq += 1
-            yield r.to_frame(shown, seq, interactive, generation)
+            yield E.frame(r, shown, seq, interactive, generation)
