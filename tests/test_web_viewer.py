@@ -221,24 +221,30 @@ def test_browser_shows_the_step_the_scanner_pushes(streaming_server, tmp_path):
 
 
 def test_bridge_checks_what_a_page_sends():
-    from cube3_app.web.bridge import View, camera_for, look_for
+    from cube3_app.web.bridge import PageVocabulary, View, camera_for, look_for
+    from cube3_wire import encode
     from cube3_wire.v1 import render_pb2 as pb
 
-    v = View()
+    words = PageVocabulary.of(encode.description(4096, "fast"))  # what Describe answers
+    v = View(words)
     assert v.update({"azimuth": 10, "elevation": 120, "zoom": 1e9}) == {"azimuth", "elevation", "zoom"}
     assert v.elevation == 89.0 and v.zoom == 50.0  # clamped: view_up never parallel, zoom bounded
     for bad, text in (({"mode": "nope"}, "mode = 'nope'"), ({"azimuth": "x"}, "azimuth = 'x'"),
                       ({"zoom": float("nan")}, "zoom = nan"), ({"preset": "nope"}, "preset = 'nope'")):
         with pytest.raises(ValueError, match=re.escape(text)):
-            View().update(bad)
+            View(words).update(bad)
+    # a mode without a preset takes the mode's default preset, as the CLI does
+    assert View(words).preset == "mr-brain" and View(words, mode="mip").preset == "mip-grey"
+    v = View(words)
+    assert v.update({"mode": "mip"}) == {"mode", "preset"} and v.preset == "mip-grey"
     info = pb.DatasetInfo(name="d", dims=[10, 20, 30], spacing=[1, 1, 2], origin=[0, 0, 0], scalar_min=0,
                           scalar_max=29)
-    cam = camera_for(info, View())
+    cam = camera_for(info, View(words))
     assert np.allclose(cam.focal_point, (4.5, 9.5, 29.0))
     from cube3 import presets
 
     for preset in ("mr-brain", "ct-bone", "mip-grey", "labels", "hot"):
-        look = look_for(info, View(preset=preset))
+        look = look_for(info, View(words, preset=preset))
         # the preset goes by name: the server resolves it against the dataset, as cube3 render does
         assert look["transfer_function"] == presets.PresetRef(preset)
         assert look["shading"] == presets.get(preset).shading
@@ -276,7 +282,7 @@ def test_a_token_server_needs_the_token_from_the_page():
                 try:
                     async with http.ws_connect(f"http://127.0.0.1:{port}/ws?dataset=shell{query}") as ws:
                         msg = await ws.receive_json(timeout=30)
-                        while msg["type"] == "status":
+                        while msg["type"] in ("status", "vocabulary", "datasets"):
                             msg = await ws.receive_json(timeout=30)
                         return msg
                 except aiohttp.WSServerHandshakeError as exc:
@@ -287,3 +293,38 @@ def test_a_token_server_needs_the_token_from_the_page():
         assert info["type"] == "info" and info["dataset"] == "shell", info
     finally:
         srv.stop()
+
+
+def test_a_page_gets_the_servers_vocabulary_and_dataset_list(web_server):
+    """The menus come from the server (Describe), and a page asking for a dataset that does not
+    exist is told which ones do (ListDatasets), then shows the dataset once it appears."""
+    import aiohttp
+
+    from cube3_client import Client
+    from cube3_wire import encode
+
+    async def page(name, until):
+        got = []
+        async with aiohttp.ClientSession() as http:
+            async with http.ws_connect(f"{web_server.web_url}ws?dataset={name}&mode=mip") as ws:
+                while not until(got):
+                    got.append(await ws.receive_json(timeout=30))
+        return got
+
+    msgs = asyncio.run(page("not-yet", lambda got: any(m["type"] == "datasets" for m in got)
+                            and any(m["type"] == "status" and "on this server" in m["text"] for m in got)))
+    vocab = next(m for m in msgs if m["type"] == "vocabulary")
+    described = encode.description(4096, "fast")
+    assert vocab["modes"] == [m.name for m in described.modes]
+    assert [p["name"] for p in vocab["presets"]] == [p.name for p in described.presets]
+    assert vocab["mode_presets"]["mip"] == "mip-grey"
+    listed = next(m for m in msgs if m["type"] == "datasets")["datasets"]
+    assert "shell" in [d["name"] for d in listed]
+    status = [m["text"] for m in msgs if m["type"] == "status"][-1]
+    assert "waiting for dataset 'not-yet'" in status and "shell" in status, status
+
+    with Client(web_server.address, client_name="late uploader") as c:
+        c.upload_volume("late", step_volume(0), scalar_range=(0, 1200))
+        msgs = asyncio.run(page("late", lambda got: any(m["type"] == "info" for m in got)))
+    info = next(m for m in msgs if m["type"] == "info")
+    assert info["dataset"] == "late" and info["dims"] == list(step_volume(0).shape[::-1])

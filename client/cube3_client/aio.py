@@ -145,6 +145,10 @@ class AsyncClient:
         return await self.render_stub.GetDataset(pb.GetDatasetRequest(session_id=sid, name=name, wait_s=wait),
                                                  timeout=self.timeout + wait, metadata=self._metadata)
 
+    async def describe(self) -> pb.DescribeResponse:
+        """The server's modes, presets, encodings and limits (no session needed)."""
+        return await self.render_stub.Describe(pb.DescribeRequest(), timeout=self.timeout, metadata=self._metadata)
+
     async def list_datasets(self) -> list[pb.DatasetInfo]:
         sid = await self.session()
         r = await self.render_stub.ListDatasets(pb.ListDatasetsRequest(session_id=sid), timeout=self.timeout,

@@ -87,6 +87,9 @@ class Client:
     def get_dataset(self, name, wait: float = 0.0) -> pb.DatasetInfo:
         return self._run(self._async.get_dataset(name, wait))
 
+    def describe(self) -> pb.DescribeResponse:
+        return self._run(self._async.describe())
+
     def list_datasets(self) -> list[pb.DatasetInfo]:
         return self._run(self._async.list_datasets())
 

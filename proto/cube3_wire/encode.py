@@ -77,3 +77,13 @@ def frame(r: Rendered, step: int, sequence: int = 1, interactive: bool = False, 
     return pb.Frame(sequence=sequence, time_step=step, width=r.width, height=r.height, format=FORMAT_ENUM[r.format],
                     data=r.data, render_ms=r.render_ms, encode_ms=r.encode_ms, interactive=interactive,
                     quality=r.quality, params_generation=generation)
+
+
+def description(max_image_side: int, engine: str) -> pb.DescribeResponse:
+    """Describe's answer: the vocabulary's modes, presets and encodings, and this server's limits."""
+    return pb.DescribeResponse(
+        modes=[pb.ModeInfo(mode=MODE_ENUM[m], name=m, default_preset=voc.default_preset(m)) for m in voc.MODES],
+        presets=[pb.PresetInfo(name=p.name, description=p.description, mode=p.mode, shading=p.shading,
+                               uses_data=p.uses_data) for p in presets.PRESETS.values()],
+        encodings=[pb.EncodingInfo(format=FORMAT_ENUM[e], name=e) for e in voc.ENCODINGS],
+        max_image_side=max_image_side, max_clip_planes=voc.MAX_CLIP_PLANES, engine=engine)

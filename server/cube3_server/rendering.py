@@ -195,6 +195,11 @@ class Renderer:
             self.group = MPIDevice(int(mpi))
             self.loader = _GroupLoader(self.group, local)
 
+    @property
+    def engine_name(self) -> str:
+        """The engine volumes render on: "fast", "sim", or "mpi:N" for a render group."""
+        return self.group.engine if self.group is not None else self.engine
+
     def _device(self) -> cube3.Device:
         dev = getattr(self._local, "device", None)
         if dev is None:

@@ -84,6 +84,10 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
         self.host = host
 
     @adapt
+    async def Describe(self, request, context):
+        return E.description(self.host.limits.max_image_side, self.host.renderer.engine_name)
+
+    @adapt
     async def OpenSession(self, request, context):
         s = self.host.open_session(request.client_name)
         lim = self.host.limits

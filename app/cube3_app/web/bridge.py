@@ -1,4 +1,8 @@
-"""aiohttp app: the page, and a WebSocket per page bridged to one StreamFrames call."""
+"""aiohttp app: the page, and a WebSocket per page bridged to one StreamFrames call.
+
+The bridge is a client of the service like any other (cube3_client.AsyncClient): the page's
+menus (modes, presets) come from the server's Describe, its dataset list from ListDatasets,
+and presets go to the server by name, which resolves them against the dataset."""
 from __future__ import annotations
 
 import asyncio
@@ -7,37 +11,58 @@ import json
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import grpc
 from aiohttp import WSMsgType, web
 
-from cube3 import presets, vocabulary
-from cube3.vocabulary import DEFAULT_IMAGE_SIZE
+from cube3.presets import PresetRef
+from cube3.vocabulary import DEFAULT_IMAGE_SIZE, DEFAULT_MODE
 from cube3_wire.decode import dataset_bounds
+from cube3_wire.v1 import render_pb2 as pb
 
 log = logging.getLogger("cube3.web")
 STATIC = Path(__file__).resolve().parent / "static"
-MODES = vocabulary.MODES
-WEB_PRESETS = tuple(presets.PRESETS)
 MAX_SIDE = 2048
+
+
+@dataclass(frozen=True)
+class PageVocabulary:
+    """The modes and presets the server offers (its Describe answer), as the page's menus."""
+
+    modes: dict[str, str]           # mode -> its default preset
+    presets: dict[str, pb.PresetInfo]
+
+    @classmethod
+    def of(cls, d: pb.DescribeResponse) -> PageVocabulary:
+        return cls({m.name: m.default_preset for m in d.modes}, {p.name: p for p in d.presets})
+
+    def message(self) -> dict:
+        return {"type": "vocabulary", "modes": list(self.modes), "mode_presets": self.modes,
+                "presets": [{"name": p.name, "description": p.description, "mode": p.mode}
+                            for p in self.presets.values()]}
 
 
 @dataclass
 class View:
     """What a page asks for; the camera is the data's framing orbited by azimuth/elevation."""
 
+    vocabulary: PageVocabulary = field(repr=False)
     azimuth: float = 30.0
     elevation: float = 20.0
     zoom: float = 1.0
     width: int = DEFAULT_IMAGE_SIZE[0]
     height: int = DEFAULT_IMAGE_SIZE[1]
-    mode: str = "composite"
-    preset: str = "mr-brain"
+    mode: str = DEFAULT_MODE
+    preset: str = ""  # empty: the mode's default preset
+
+    def __post_init__(self):
+        self.preset = self.preset or self.vocabulary.modes.get(self.mode, "")
 
     def update(self, msg: dict) -> set[str]:
-        """Apply a page message; return which fields changed. Bad values raise ValueError."""
+        """Apply a page message; return which fields changed. Bad values raise ValueError. A new
+        mode without a preset takes that mode's default preset, as the CLI does."""
         changed = set()
         for key, kind in (("azimuth", float), ("elevation", float), ("zoom", float), ("width", int),
                           ("height", int), ("mode", str), ("preset", str)):
@@ -55,10 +80,14 @@ class View:
         self.zoom = max(0.05, min(50.0, self.zoom))
         self.width = max(16, min(MAX_SIDE, self.width))
         self.height = max(16, min(MAX_SIDE, self.height))
-        if self.mode not in MODES:
-            raise ValueError(f"mode = {self.mode!r} is not one of {', '.join(MODES)}")
-        if self.preset not in WEB_PRESETS:
-            raise ValueError(f"preset = {self.preset!r} is not one of {', '.join(WEB_PRESETS)}")
+        modes, known = self.vocabulary.modes, self.vocabulary.presets
+        if self.mode not in modes:
+            raise ValueError(f"mode = {self.mode!r} is not one of {', '.join(modes)}")
+        if "mode" in changed and "preset" not in msg:
+            self.preset = modes[self.mode]
+            changed.add("preset")
+        if self.preset not in known:
+            raise ValueError(f"preset = {self.preset!r} is not one of {', '.join(known)}")
         return changed
 
 
@@ -72,14 +101,20 @@ def look_for(info, view: View) -> dict:
     """Render keyword arguments of the page's mode and preset: the preset goes by name, and the
     server resolves it against the dataset exactly as `cube3 render` resolves it against a file
     (its range, percentiles, label values; a label volume gets the 2D label table)."""
-    return {"mode": view.mode, "transfer_function": presets.PresetRef(view.preset),
-            "shading": presets.get(view.preset).shading}
+    return {"mode": view.mode, "transfer_function": PresetRef(view.preset),
+            "shading": view.vocabulary.presets[view.preset].shading}
 
 
 def info_message(info) -> dict:
     return {"type": "info", "dataset": info.name, "dims": list(info.dims), "time_series": info.time_series,
             "steps": list(info.recorded_steps), "live_step": info.live_step,
-            "range": [info.scalar_min, info.scalar_max], "modes": list(MODES), "presets": list(WEB_PRESETS)}
+            "range": [info.scalar_min, info.scalar_max]}
+
+
+def datasets_message(infos) -> dict:
+    return {"type": "datasets", "datasets": [
+        {"name": d.name, "mesh": d.mesh, "time_series": d.time_series,
+         "dims": list(d.dims), "steps": len(d.recorded_steps)} for d in sorted(infos, key=lambda d: d.name)]}
 
 
 class Bridge:
@@ -92,14 +127,21 @@ class Bridge:
         self.dataset = dataset
         self.client = AsyncClient(viewer.grpc_address, token=viewer.token, client_name="web viewer")
         self.viewer = viewer
-        self.view = View()
+        self.view: View | None = None
         self.encoding = "jpeg"  # the page's frames; ?encoding=png asks for lossless ones
-        self.info = None
+        self.info: pb.DatasetInfo | None = None
         self.stream = None
         self.steps: set[int] = set()
 
-    async def run(self) -> None:
+    async def run(self, query) -> None:
         try:
+            vocabulary = PageVocabulary.of(await self.client.describe())
+            await self.ws.send_json(vocabulary.message())
+            self.view = View(vocabulary)
+            try:
+                page_view(self, query)
+            except ValueError as exc:  # a bad value in the page's URL: said on the page, defaults kept
+                await self._error(f"URL: {exc}")
             await self.ws.send_json({"type": "status", "text": f"waiting for dataset {self.dataset!r}"})
             self.info = await self._wait_for_dataset()
             if self.info is None:
@@ -124,8 +166,18 @@ class Bridge:
                 await self.stream.close()
             await self.client.close()
 
-    async def _wait_for_dataset(self):
+    async def _wait_for_dataset(self) -> pb.DatasetInfo | None:
+        """The page's dataset once it exists; meanwhile the page gets the server's dataset list
+        (again whenever it changes), so a wrong name or a bare URL can pick another."""
+        listed = None
         while not self.ws.closed:
+            infos = await self.client.list_datasets()
+            names = sorted(d.name for d in infos)
+            if names != listed:
+                listed = names
+                await self.ws.send_json(datasets_message(infos))
+                await self.ws.send_json({"type": "status", "text": f"waiting for dataset {self.dataset!r} "
+                                                                  f"(on this server: {', '.join(names) or 'none'})"})
             try:
                 return await self.client.get_dataset(self.dataset, wait=2.0)
             except grpc.RpcError as exc:
@@ -247,12 +299,7 @@ class WebViewer:
         dataset = request.query.get("dataset", self.default_dataset)
         self.sockets.add(ws)
         try:
-            bridge = Bridge(self, ws, dataset)
-            try:
-                page_view(bridge, request.query)
-            except ValueError as exc:  # a bad value in the page's URL: said on the page, defaults kept
-                await bridge._error(f"URL: {exc}")
-            await bridge.run()
+            await Bridge(self, ws, dataset).run(request.query)
         finally:
             self.sockets.discard(ws)
             await ws.close()

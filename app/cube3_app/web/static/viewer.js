@@ -1,5 +1,6 @@
 // Cube-3 browser viewer: one WebSocket to the bridge (/ws), frames in, view updates out.
-// Drag orbits (azimuth / elevation), the wheel zooms; mode, preset and time step are menus.
+// Drag orbits (azimuth / elevation), the wheel zooms; dataset, mode, preset and time step are
+// menus, filled from what the server offers (its Describe and ListDatasets, via the bridge).
 // window.cube3 exposes the state for tests and curious people.
 "use strict";
 (function () {
@@ -11,7 +12,7 @@
   const num = (key, dflt) => (params.has(key) ? parseFloat(params.get(key)) : dflt);
   const view = {
     azimuth: num("azimuth", 30), elevation: num("elevation", 20), zoom: num("zoom", 1),
-    mode: params.get("mode") || "composite", preset: params.get("preset") || "mr-brain",
+    mode: params.get("mode") || "composite", preset: params.get("preset") || "",  // "": the mode's default
     width: parseInt(params.get("width") || size, 10), height: parseInt(params.get("height") || size, 10),
   };
   img.width = view.width; img.height = view.height;
@@ -45,11 +46,13 @@
   }
   requestAnimationFrame(flush);
 
-  function fillSelect(sel, values, current) {
+  function fillSelect(sel, values, current, titles) {
     sel.innerHTML = "";
     for (const v of values) {
       const o = document.createElement("option");
-      o.value = o.textContent = v; if (v === current) o.selected = true; sel.appendChild(o);
+      o.value = o.textContent = v; if (v === current) o.selected = true;
+      if (titles && titles[v]) o.title = titles[v];
+      sel.appendChild(o);
     }
   }
 
@@ -61,11 +64,19 @@
   ws.onmessage = (ev) => {
     if (typeof ev.data !== "string") { showFrame(ev.data); return; }
     const msg = JSON.parse(ev.data);
-    if (msg.type === "info") {
+    if (msg.type === "vocabulary") {
+      state.vocabulary = msg;
+      if (!state.view.preset) state.view.preset = msg.mode_presets[state.view.mode] || msg.presets[0].name;
+      fillSelect($("mode"), msg.modes, state.view.mode);
+      const titles = Object.fromEntries(msg.presets.map((p) => [p.name, `${p.description} (for ${p.mode})`]));
+      fillSelect($("preset"), msg.presets.map((p) => p.name), state.view.preset, titles);
+    } else if (msg.type === "datasets") {
+      state.datasets = msg.datasets;
+      const names = msg.datasets.map((d) => d.name);
+      fillSelect($("datasets"), names.includes(dataset) ? names : [""].concat(names), dataset);
+    } else if (msg.type === "info") {
       state.steps = msg.steps;
       if (state.frames === 0) $("status").textContent = msg.time_series && !msg.steps.length ? "waiting for the first step" : "";
-      fillSelect($("mode"), msg.modes, state.view.mode);
-      fillSelect($("preset"), msg.presets, state.view.preset);
       const t = $("time");
       t.max = Math.max(0, msg.steps.length - 1);
       t.disabled = msg.steps.length < 2;
@@ -126,6 +137,11 @@
     sendView();
   }, { passive: false });
   $("mode").addEventListener("change", (e) => { state.view.mode = e.target.value; sendView(); });
+  $("datasets").addEventListener("change", (e) => {   // another dataset: the same page, its name in the URL
+    if (!e.target.value) return;
+    const next = new URLSearchParams(params); next.set("dataset", e.target.value);
+    location.search = next.toString();
+  });
   $("preset").addEventListener("change", (e) => { state.view.preset = e.target.value; sendView(); });
   $("time").addEventListener("input", (e) => {
     $("live").checked = false;
