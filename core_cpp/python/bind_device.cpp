@@ -36,8 +36,7 @@ void bind_device(pyb::module_& m) {
           // std::optional, so the signature (and cube3/_core/__init__.pyi) says `CancelToken | None`.
           [](Device& dev, const Volume& vol, const RenderRequest& req,
              std::optional<std::shared_ptr<CancelToken>> cancel) {
-            req.validate();
-            RenderRequest r = req;
+            RenderRequest r = req;                        // Device::render checks it (once)
             r.cancel = cancel ? cancel->get() : nullptr;  // `cancel` holds the token alive for the render
             pyb::array_t<float> out({ssize_t(r.height), ssize_t(r.width), ssize_t(4)});
             float* p = out.mutable_data();

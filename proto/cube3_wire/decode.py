@@ -14,6 +14,7 @@ import numpy as np
 
 import cube3
 from cube3 import presets, vocabulary as voc
+from cube3._validate import renamed
 
 from .errors import InvalidField as InvalidArgument
 from .names import DTYPES, FORMATS, GRADIENTS, MODES
@@ -49,20 +50,14 @@ def vec3(field: str, values, default=None) -> tuple[float, float, float]:
 
 
 def camera(msg: pb.Camera, field: str = "params.camera") -> cube3.Camera:
-    pos = vec3(f"{field}.position", msg.position)
-    foc = vec3(f"{field}.focal_point", msg.focal_point)
-    up = vec3(f"{field}.view_up", msg.view_up)
-    for name in ("view_angle", "parallel_scale"):
-        v = getattr(msg, name)
-        if not math.isfinite(v):
-            raise InvalidArgument(f"{field}.{name} = {v} is not finite")
+    """Checked once, by cube3.Camera; its message names the field as the client wrote it."""
     try:
-        return cube3.Camera(position=pos, focal_point=foc, view_up=up,
-                            view_angle=msg.view_angle or voc.DEFAULT_VIEW_ANGLE,
+        return cube3.Camera(position=tuple(msg.position), focal_point=tuple(msg.focal_point),
+                            view_up=tuple(msg.view_up), view_angle=msg.view_angle or voc.DEFAULT_VIEW_ANGLE,
                             parallel_projection=msg.parallel_projection,
                             parallel_scale=msg.parallel_scale or voc.DEFAULT_PARALLEL_SCALE)
     except (ValueError, TypeError) as exc:
-        raise InvalidArgument(f"{field}: {exc}") from None
+        raise InvalidArgument(renamed(exc, "camera", field)) from None
 
 
 def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_function"

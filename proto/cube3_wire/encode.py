@@ -67,7 +67,8 @@ def render_params(camera, width: int, height: int, *, mode: str = voc.DEFAULT_MO
 
 def dataset_info(d: DatasetSummary) -> pb.DatasetInfo:
     lo, hi = d.scalar_range
-    return pb.DatasetInfo(name=d.name, dims=list(d.dims or ()), dtype=DTYPE_ENUM[d.dtype] if d.dtype else pb.DTYPE_UNSPECIFIED,
+    dtype = DTYPE_ENUM[d.dtype] if d.dtype is not None else pb.DTYPE_UNSPECIFIED
+    return pb.DatasetInfo(name=d.name, dims=list(d.dims or ()), dtype=dtype,
                           spacing=list(d.spacing), origin=list(d.origin), scalar_min=lo, scalar_max=hi,
                           time_series=d.time_series, recorded_steps=d.recorded_steps, live_step=d.live_step,
                           mesh=d.mesh, n_cells=d.n_cells, n_points=d.n_points, bounds=list(d.bounds))

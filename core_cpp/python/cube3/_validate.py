@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 
 import numpy as np
@@ -75,3 +76,10 @@ def one_of(name: str, value, choices: Sequence[str]) -> str:
     if value not in choices:
         raise ValueError(f"{name} = {value!r} is not one of {', '.join(map(repr, choices))}")
     return value
+
+
+def renamed(exc: Exception, name: str, as_written: str) -> str:
+    """An error's message with the argument `name` (and its dotted members) named as the caller
+    wrote it: a wire decoder turns "camera.position = ..." into "params.camera.position = ...",
+    so a value is checked once, by its constructor, and the message still names the field."""
+    return re.sub(rf"\b{re.escape(name)}(?=[.\s:]|$)", as_written, str(exc))

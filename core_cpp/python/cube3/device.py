@@ -116,6 +116,7 @@ class Device:
             raise ValueError(f"threads = {threads!r} must be a positive integer or None")
         self._core = _core.Device(engine, threads or 0)
         self.engine = engine
+        self._committed: tuple[tuple, _core.RenderRequest] | None = None
 
     @property
     def threads(self) -> int:
@@ -153,11 +154,22 @@ class Device:
         """
         if cancel is not None and not isinstance(cancel, CancelToken):
             raise TypeError(f"cancel must be a cube3.CancelToken, got {type(cancel).__name__}")
-        req = build_request(volume, camera, width, height, mode=mode, transfer_function=transfer_function,
-                            shading=shading, gradient=gradient, clip_planes=clip_planes,
-                            sample_distance=sample_distance, depth_cue_weight=depth_cue_weight,
-                            opaque_threshold=opaque_threshold, sample_box=sample_box, region=region,
-                            output=output)
+        # Committed parameters, as ANARI commits them: arguments that are the same objects (and
+        # equal numbers) as the last frame's reuse its checked register block, so steering with
+        # one camera and transfer function checks and converts nothing again.
+        args = (volume, getattr(volume, "scalar_range", None), camera, width, height, mode, transfer_function,
+                shading, gradient, clip_planes, sample_distance, depth_cue_weight, opaque_threshold, sample_box,
+                region, output)
+        last = self._committed
+        if last is not None and _same(last[0], args):
+            req = last[1]
+        else:
+            req = build_request(volume, camera, width, height, mode=mode, transfer_function=transfer_function,
+                                shading=shading, gradient=gradient, clip_planes=clip_planes,
+                                sample_distance=sample_distance, depth_cue_weight=depth_cue_weight,
+                                opaque_threshold=opaque_threshold, sample_box=sample_box, region=region,
+                                output=output)
+            self._committed = (args, req)
         return self._core.render(volume._core, req, cancel)
 
     def stats(self) -> dict:
@@ -211,6 +223,19 @@ class Device:
     def mesh_stats(self) -> dict:
         """Statistics of the last sort_cells / render_mesh: {"sort": {...}, "render": {...}}."""
         return dict(getattr(self, "_mesh_stats", {}))
+
+
+_VALUES = (int, float, str, bool, type(None))
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    """Render arguments that are the same: identical objects, or equal plain values (numbers,
+    names, tuples of them). The cache holds the last arguments, so an identity is never reused."""
+    return all(x is y or (type(x) is type(y) and _plain(x) and x == y) for x, y in zip(a, b, strict=True))
+
+
+def _plain(v) -> bool:
+    return isinstance(v, _VALUES) or (isinstance(v, tuple) and all(_plain(e) for e in v))
 
 
 def _check_mesh_args(mesh, camera) -> None:

@@ -42,6 +42,48 @@ int premarch_choice(int automatic) {
   return automatic;
 }
 
+// The classification LUTs and the specular table, unless the last frame's were built from the
+// same function, sample distance and specular power.
+void build_tables(Frame& f, const TransferFunction& tf, double specular_power) {
+  Frame::LutKey key{tf.color, tf.opacity, f.dt, specular_power};
+  if (f.lut_key_valid && f.lut_key == key) return;
+  f.lut_key_valid = false;
+  f.lut.assign(size_t(kLut + 1) * 4, 0.f);
+  for (int i = 0; i <= kLut; ++i) {
+    const double u = double(i) / kLut;
+    const auto c = tf.eval_color(u);
+    const double a = tf.eval_opacity(u);
+    float* e = &f.lut[size_t(i) * 4];
+    e[0] = float(c[0]), e[1] = float(c[1]), e[2] = float(c[2]);
+    e[3] = float(1.0 - std::pow(1.0 - a, f.dt));
+  }
+
+  f.lut_alpha.assign(kLut + 2, 0.f);
+  f.lut_rgb10.assign(kLut + 1, 0u);
+  for (int i = 0; i <= kLut; ++i) {
+    const float* e = &f.lut[size_t(i) * 4];
+    f.lut_alpha[i] = e[3];
+    uint32_t q[3];
+    for (int c = 0; c < 3; ++c) q[c] = uint32_t(std::lround(std::clamp(e[c], 0.f, 1.f) * 1023.f));
+    f.lut_rgb10[i] = q[0] | q[1] << 10 | q[2] << 20;
+  }
+  f.lut_alpha[kLut + 1] = f.lut_alpha[kLut];
+  f.lut_alpha2.assign(kLut + 1, 0u);
+  f.lut_argb.assign(kLut + 1, 0u);
+  for (int i = 0; i <= kLut; ++i) {
+    uint32_t a0, a1;
+    std::memcpy(&a0, &f.lut_alpha[i], 4);
+    std::memcpy(&a1, &f.lut_alpha[i + 1], 4);
+    f.lut_alpha2[i] = uint64_t(a0) | uint64_t(a1) << 32;
+    f.lut_argb[i] = uint64_t(a0) | uint64_t(f.lut_rgb10[i]) << 32;
+  }
+
+  f.spec.assign(kSpecLut + 1, 0.f);
+  for (int i = 0; i <= kSpecLut; ++i) f.spec[i] = float(std::pow(double(i) / kSpecLut, specular_power));
+  f.lut_key = std::move(key);
+  f.lut_key_valid = true;
+}
+
 }  // namespace
 
 void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const CameraRays& rays,
@@ -117,39 +159,8 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   f.opaque_threshold = float(P.opaque_threshold);
   f.depth_log2 = float(std::log2(P.depth_cue_weight) * f.dt);
 
-  f.lut.assign(size_t(kLut + 1) * 4, 0.f);
-  for (int i = 0; i <= kLut; ++i) {
-    const double u = double(i) / kLut;
-    const auto c = tf.eval_color(u);
-    const double a = tf.eval_opacity(u);
-    float* e = &f.lut[size_t(i) * 4];
-    e[0] = float(c[0]), e[1] = float(c[1]), e[2] = float(c[2]);
-    e[3] = float(1.0 - std::pow(1.0 - a, f.dt));
-  }
-
-  f.lut_alpha.assign(kLut + 2, 0.f);
-  f.lut_rgb10.assign(kLut + 1, 0u);
-  for (int i = 0; i <= kLut; ++i) {
-    const float* e = &f.lut[size_t(i) * 4];
-    f.lut_alpha[i] = e[3];
-    uint32_t q[3];
-    for (int c = 0; c < 3; ++c) q[c] = uint32_t(std::lround(std::clamp(e[c], 0.f, 1.f) * 1023.f));
-    f.lut_rgb10[i] = q[0] | q[1] << 10 | q[2] << 20;
-  }
-  f.lut_alpha[kLut + 1] = f.lut_alpha[kLut];
-  f.lut_alpha2.assign(kLut + 1, 0u);
-  f.lut_argb.assign(kLut + 1, 0u);
-  for (int i = 0; i <= kLut; ++i) {
-    uint32_t a0, a1;
-    std::memcpy(&a0, &f.lut_alpha[i], 4);
-    std::memcpy(&a1, &f.lut_alpha[i + 1], 4);
-    f.lut_alpha2[i] = uint64_t(a0) | uint64_t(a1) << 32;
-    f.lut_argb[i] = uint64_t(a0) | uint64_t(f.lut_rgb10[i]) << 32;
-  }
-
   f.ka = float(P.shading.ambient), f.kd = float(P.shading.diffuse), f.ks = float(P.shading.specular);
-  f.spec.assign(kSpecLut + 1, 0.f);
-  for (int i = 0; i <= kSpecLut; ++i) f.spec[i] = float(std::pow(double(i) / kSpecLut, P.shading.specular_power));
+  build_tables(f, tf, P.shading.specular_power);
   const Vec3 dir = rays.direction();
   f.view_dir[0] = float(dir.x), f.view_dir[1] = float(dir.y), f.view_dir[2] = float(dir.z);
 

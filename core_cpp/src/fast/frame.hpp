@@ -124,6 +124,20 @@ struct Frame {
   BrickKey brick_key;
   bool brick_key_valid = false;
 
+  // What the classification and specular tables were built from: a frame with the same
+  // transfer function, sample distance and specular power reuses them (the camera alone
+  // changes while steering, and rebuilding 4097 entries with a pow each cost ~0.5 ms).
+  struct LutKey {
+    std::vector<std::array<double, 4>> color;
+    std::vector<std::array<double, 2>> opacity;
+    double dt = 0, specular_power = 0;
+    bool operator==(const LutKey& o) const {
+      return dt == o.dt && specular_power == o.specular_power && color == o.color && opacity == o.opacity;
+    }
+  };
+  LutKey lut_key;
+  bool lut_key_valid = false;
+
   size_t bytes() const {  // memory held by the tables
     // clang-format off
     return (lut.capacity() + lut_alpha.capacity() + spec.capacity() + umax.capacity() + umin.capacity() +
