@@ -22,6 +22,7 @@ DEMO_SECONDS = 40.0
 def start_server(record_dir: str) -> tuple[subprocess.Popen, int]:
     proc = subprocess.Popen([sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--drain", "0",
                              "--record-dir", record_dir], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert proc.stdout is not None, "stdout is a pipe"
     for line in proc.stdout:
         print("server:", line.rstrip(), flush=True)
         m = re.search(r"listening on [\d.]+:(\d+)", line)

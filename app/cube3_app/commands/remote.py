@@ -6,6 +6,10 @@ import os
 import pathlib
 import sys
 import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cube3_client import Frame
 
 SCAN_EXAMPLE = """examples:
   cube3 scan --server 127.0.0.1:50051 --dataset live --simulate heart --dims 128 --steps 20 --rate 5
@@ -211,8 +215,8 @@ def run_view(args) -> int:
         info = c.get_dataset(args.dataset, wait=args.wait)
         bounds = dataset_bounds(info)
         cam = make_camera(bounds, args)
-        stats = []
-        pending = {}  # generation -> time the camera was sent
+        stats: list[Frame] = []
+        pending: dict[int, float] = {}  # generation -> time the camera was sent
         latencies = []
         t_end = time.monotonic() + args.timeout
         with c.stream(args.dataset, cam, width, height, mode=args.mode,

@@ -11,14 +11,18 @@ import json
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import grpc
 from aiohttp import WSMsgType, web
 
 from cube3.presets import PresetRef
 from cube3.vocabulary import DEFAULT_IMAGE_SIZE, DEFAULT_MODE
+from cube3_client import AsyncClient
+from cube3_client.aio import FrameStream
 from cube3_wire.decode import dataset_bounds
 from cube3_wire.v1 import render_pb2 as pb
 
@@ -61,16 +65,25 @@ class View:
         self.preset = self.preset or self.vocabulary.modes.get(self.mode, "")
 
     def update(self, msg: dict) -> set[str]:
-        """Apply a page message; return which fields changed. Bad values raise ValueError. A new
-        mode without a preset takes that mode's default preset, as the CLI does."""
+        """Apply a page message; return which fields changed. Bad values raise ValueError and
+        change nothing. A new mode without a preset takes that mode's default preset, as the
+        CLI does."""
+        trial = replace(self)
+        changed = trial._apply(msg)
+        self.__dict__.update(vars(trial))
+        return changed
+
+    def _apply(self, msg: dict) -> set[str]:
         changed = set()
-        for key, kind in (("azimuth", float), ("elevation", float), ("zoom", float), ("width", int),
-                          ("height", int), ("mode", str), ("preset", str)):
+        kinds: tuple[tuple[str, Callable[[Any], Any]], ...] = (
+            ("azimuth", float), ("elevation", float), ("zoom", float), ("width", int), ("height", int),
+            ("mode", str), ("preset", str))
+        for key, kind in kinds:
             if key in msg:
                 try:
                     value = kind(msg[key])
                 except (TypeError, ValueError):
-                    raise ValueError(f"{key} = {msg[key]!r} is not a {kind.__name__}") from None
+                    raise ValueError(f"{key} = {msg[key]!r} is not a {getattr(kind, '__name__', kind)}") from None
                 if kind is float and not math.isfinite(value):
                     raise ValueError(f"{key} = {value} is not finite")
                 if value != getattr(self, key):
@@ -117,53 +130,58 @@ def datasets_message(infos) -> dict:
          "dims": list(d.dims), "steps": len(d.recorded_steps)} for d in sorted(infos, key=lambda d: d.name)]}
 
 
+@dataclass
+class Live:
+    """A page's view of one dataset, once the dataset exists and its stream has started."""
+
+    view: View
+    info: pb.DatasetInfo
+    stream: FrameStream
+    steps: set[int]
+
+
 class Bridge:
     """One page: its session, its StreamFrames call, the pump of frames to the socket."""
 
     def __init__(self, viewer: WebViewer, ws: web.WebSocketResponse, dataset: str):
-        from cube3_client import AsyncClient
-
         self.ws = ws
         self.dataset = dataset
         self.client = AsyncClient(viewer.grpc_address, token=viewer.token, client_name="web viewer")
         self.viewer = viewer
-        self.view: View | None = None
         self.encoding = "jpeg"  # the page's frames; ?encoding=png asks for lossless ones
-        self.info: pb.DatasetInfo | None = None
-        self.stream = None
-        self.steps: set[int] = set()
 
     async def run(self, query) -> None:
+        stream: FrameStream | None = None
         try:
             vocabulary = PageVocabulary.of(await self.client.describe())
             await self.ws.send_json(vocabulary.message())
-            self.view = View(vocabulary)
+            view = View(vocabulary)
             try:
-                page_view(self, query)
+                self.encoding = page_view(view, query, self.encoding)
             except ValueError as exc:  # a bad value in the page's URL: said on the page, defaults kept
                 await self._error(f"URL: {exc}")
             await self.ws.send_json({"type": "status", "text": f"waiting for dataset {self.dataset!r}"})
-            self.info = await self._wait_for_dataset()
-            if self.info is None:
+            info = await self._wait_for_dataset()
+            if info is None:
                 return
-            self.steps = set(self.info.recorded_steps)
-            await self.ws.send_json(info_message(self.info))
-            self.stream = self.client.stream(self.dataset, camera_for(self.info, self.view), self.view.width,
-                                             self.view.height, encoding=self.encoding, quality=90,
-                                             interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
-                                             wait=5.0, **look_for(self.info, self.view))
-            await self.stream.start()
-            pump = asyncio.get_running_loop().create_task(self._pump())
+            await self.ws.send_json(info_message(info))
+            stream = self.client.stream(self.dataset, camera_for(info, view), view.width, view.height,
+                                        encoding=self.encoding, quality=90,
+                                        interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
+                                        wait=5.0, **look_for(info, view))
+            await stream.start()
+            live = Live(view, info, stream, set(info.recorded_steps))
+            pump = asyncio.get_running_loop().create_task(self._pump(live))
             try:
-                await self._receive()
+                await self._receive(live)
             finally:
                 pump.cancel()
                 await asyncio.gather(pump, return_exceptions=True)
         except grpc.RpcError as exc:
             await self._error(f"server: {exc.code().name}: {exc.details()}")
         finally:
-            if self.stream is not None:
-                await self.stream.close()
+            if stream is not None:
+                await stream.close()
             await self.client.close()
 
     async def _wait_for_dataset(self) -> pb.DatasetInfo | None:
@@ -187,13 +205,13 @@ class Bridge:
                 await asyncio.sleep(0.5)
         return None
 
-    async def _pump(self) -> None:
+    async def _pump(self, live: Live) -> None:
         try:
-            async for frame in self.stream:
-                if frame.time_step >= 0 and frame.time_step not in self.steps:
-                    self.info = await self.client.get_dataset(self.dataset)
-                    self.steps = set(self.info.recorded_steps) | {frame.time_step}
-                    await self.ws.send_json(info_message(self.info))
+            async for frame in live.stream:
+                if frame.time_step >= 0 and frame.time_step not in live.steps:
+                    live.info = await self.client.get_dataset(self.dataset)
+                    live.steps = set(live.info.recorded_steps) | {frame.time_step}
+                    await self.ws.send_json(info_message(live.info))
                 await self.ws.send_json({
                     "type": "frame", "sequence": frame.sequence, "time_step": frame.time_step,
                     "width": frame.width, "height": frame.height, "format": frame.format,
@@ -206,7 +224,7 @@ class Bridge:
         except (ConnectionResetError, RuntimeError):  # the page went away mid-send
             pass
 
-    async def _receive(self) -> None:
+    async def _receive(self, live: Live) -> None:
         async for msg in self.ws:
             if msg.type != WSMsgType.TEXT:
                 continue
@@ -214,28 +232,28 @@ class Bridge:
                 data = json.loads(msg.data)
                 if not isinstance(data, dict):
                     raise ValueError("a message must be a JSON object")
-                await self._handle(data)
+                await self._handle(live, data)
             except ValueError as exc:
                 await self._error(str(exc))
 
-    async def _handle(self, data: dict) -> None:
+    async def _handle(self, live: Live, data: dict) -> None:
         kind = data.get("type")
         if kind == "view":
-            changed = self.view.update(data)
+            view = live.view
+            changed = view.update(data)
             if changed & {"mode", "preset", "width", "height"}:
-                gen = await self.stream.set_params(camera_for(self.info, self.view), self.view.width,
-                                                   self.view.height, encoding=self.encoding, quality=90,
-                                                   **look_for(self.info, self.view))
+                gen = await live.stream.set_params(camera_for(live.info, view), view.width, view.height,
+                                                   encoding=self.encoding, quality=90, **look_for(live.info, view))
             elif changed:
-                gen = await self.stream.set_camera(camera_for(self.info, self.view))
+                gen = await live.stream.set_camera(camera_for(live.info, view))
             else:
                 return
             await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen})
         elif kind == "time":
             if data.get("live"):
-                gen = await self.stream.follow_live()
+                gen = await live.stream.follow_live()
             else:
-                gen = await self.stream.seek(int(data["step"]))
+                gen = await live.stream.seek(int(data["step"]))
             await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen})
         else:
             raise ValueError(f"unknown message type {kind!r} (expected 'view' or 'time')")
@@ -252,20 +270,21 @@ class Bridge:
 PAGE_ENCODINGS = ("jpeg", "png")
 
 
-def page_view(bridge: Bridge, query) -> None:
+def page_view(view: View, query, encoding: str) -> str:
     """The first view of a page from its URL: ?size=PX (or width/height), azimuth, elevation,
-    zoom, mode, preset, encoding=jpeg|png (png: lossless frames, e.g. for a screenshot)."""
+    zoom, mode, preset, encoding=jpeg|png (png: lossless frames, e.g. for a screenshot);
+    returns the encoding."""
     update: dict = {}
     if "size" in query:
         update["width"] = update["height"] = query["size"]
     for key in ("width", "height", "azimuth", "elevation", "zoom", "mode", "preset"):
         if key in query:
             update[key] = query[key]
-    encoding = query.get("encoding", bridge.encoding)
+    encoding = query.get("encoding", encoding)
     if encoding not in PAGE_ENCODINGS:
         raise ValueError(f"encoding = {encoding!r} is not one of {', '.join(PAGE_ENCODINGS)}")
-    bridge.encoding = encoding
-    bridge.view.update(update)
+    view.update(update)
+    return encoding
 
 
 class WebViewer:
@@ -283,7 +302,7 @@ class WebViewer:
         self.sockets: set[web.WebSocketResponse] = set()
         self.app.on_shutdown.append(self._close_sockets)
 
-    async def index(self, request: web.Request) -> web.Response:
+    async def index(self, request: web.Request) -> web.StreamResponse:
         return web.FileResponse(STATIC / "index.html")
 
     async def health(self, request: web.Request) -> web.Response:
@@ -321,5 +340,7 @@ async def start_web_viewer(grpc_address: str, host: str = "127.0.0.1", port: int
     await runner.setup()
     site = web.TCPSite(runner, host, port)
     await site.start()
-    bound = site._server.sockets[0].getsockname()[1] if site._server and site._server.sockets else port
+    server = site._server
+    sockets = getattr(server, "sockets", None)
+    bound = sockets[0].getsockname()[1] if sockets else port
     return runner, bound
