@@ -14,9 +14,9 @@ pytestmark = pytest.mark.skipif(shutil.which("mpirun") is None, reason="OpenMPI 
 @pytest.fixture(scope="module")
 def group():
     pytest.importorskip("mpi4py")
-    from cube3.parallel.group import MPIDevice
+    from cube3_server.render_group import RenderGroup
 
-    with MPIDevice(4) as g:
+    with RenderGroup(4) as g:
         yield g
 
 
@@ -65,4 +65,11 @@ def test_bad_requests_leave_the_group_serving(group):
         vol.write(np.zeros((8, 8, 8), np.uint8))
     with pytest.raises(ValueError, match="output"):
         group.render(vol, cam, 8, 8, output="nope")
+    assert group.render(vol, cam, 8, 8).shape == (8, 8, 4)
+    with pytest.raises(ValueError, match="width = 99999 must be in 1..16384"):  # checked by every rank alike
+        group.render(vol, cam, 99999, 8)
+    gone = group.load_volume(np.zeros((4, 4, 4), np.uint8))
+    group.free(gone)
+    with pytest.raises(ValueError, match=f"volume {gone.id} is not held by the group"):
+        group.render(gone, cam, 8, 8)
     assert group.render(vol, cam, 8, 8).shape == (8, 8, 4)

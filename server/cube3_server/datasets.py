@@ -29,7 +29,7 @@ class Dataset:
     def __init__(self, name: str, volume: cube3.Volume, *, time_series: bool = False, owner: str | None = None,
                  step: int = -1, recorder=None):
         self.name = name
-        # A cube3.Volume, an MPI render group's MPIVolume (its methods less take_buffer and
+        # A cube3.Volume, an MPI render group's GroupVolume (its methods less take_buffer and
         # commit_buffer), or None for a MeshDataset.
         self.volume: Any = volume
         self.time_series = time_series

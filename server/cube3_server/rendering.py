@@ -21,11 +21,11 @@ import numpy as np
 
 import cube3
 from cube3.frame_codec import encode
-from cube3.parallel.group import MPIDevice, MPIVolume
 from cube3_wire.types import Rendered, View
 
 from .errors import InvalidArgument
 from .looks import PresetResolver
+from .render_group import GroupVolume, RenderGroup
 
 # Samples along one ray across the volume's diagonal: a bound on the cost of one frame, so
 # that a tiny sample_distance (1e-9) cannot hold a render worker for hours. 65536 samples
@@ -190,9 +190,9 @@ class Renderer:
         self._pool = PriorityPool(self.workers, "cube3-render", lanes=1)
         local = cube3.Device(engine=engine, threads=1)
         self.loader: cube3.Device | _GroupLoader = local  # makes volumes; never renders
-        self.group: MPIDevice | None = None
+        self.group: RenderGroup | None = None
         if mpi:  # volumes live on an MPI render group (sort-last); meshes stay on this host
-            self.group = MPIDevice(int(mpi))
+            self.group = RenderGroup(int(mpi))
             self.loader = _GroupLoader(self.group, local)
 
     @property
@@ -221,8 +221,8 @@ class Renderer:
                 self._pool.mark_cancellable(cancel)
             img = dev.render(target, view.camera, view.width, view.height, cancel=cancel, **kwargs)
             version = int(dev.stats().get("volume_version", target.version))
-        elif isinstance(target, MPIVolume):
-            assert self.group is not None, "an MPIVolume comes from this renderer's group"
+        elif isinstance(target, GroupVolume):
+            assert self.group is not None, "an GroupVolume comes from this renderer's group"
             img, version = self.group.render_with_version(target, view.camera, view.width, view.height, **kwargs)
         else:
             img = dev.render_mesh(target, view.camera, view.width, view.height,
@@ -246,11 +246,11 @@ class Renderer:
                 if cancel is not None and cancel.cancelled:
                     raise cube3.RenderCancelled("render cancelled")
                 v, tag = view()
-                if isinstance(target, (cube3.Volume, MPIVolume)):
+                if isinstance(target, (cube3.Volume, GroupVolume)):
                     check_cost(target, v)
                 return self.render_sync(target, v, cancel), tag
             return await self._pool.submit(priority, job)
-        if isinstance(target, (cube3.Volume, MPIVolume)):
+        if isinstance(target, (cube3.Volume, GroupVolume)):
             check_cost(target, view)
         return await self._pool.submit(priority, self.render_sync, target, view, cancel)
 

@@ -42,7 +42,7 @@ def check_volume_array(data, name: str = "data") -> np.ndarray:
 
 class VolumeGeometry:
     """What every volume handle shares: shape, dtype, spacing and origin give the bounds and
-    the checks of written data (cube3.Volume, and the MPI group's cube3.parallel.MPIVolume)."""
+    the checks of written data (cube3.Volume, and the MPI render group's cube3_server.render_group.GroupVolume)."""
 
     shape: tuple
     dtype: np.dtype
