@@ -152,6 +152,12 @@ def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
             assert first.max() > 120 and (first.max(axis=2) > 40).mean() > 0.02, "the view is blank"
             assert (first.max(axis=2) < 10).mean() > 0.3, "no background: the view is not a volume render"
             assert page.inner_text("#step") == "static"
+            # the menus come from the server: its datasets, its modes and presets (Describe)
+            names = page.eval_on_selector_all("#datasets option", "os => os.map(o => o.value)")
+            assert {"ball", "shell"} <= set(names), names
+            presets = page.eval_on_selector_all("#preset option", "os => os.map(o => o.value)")
+            assert "mr-brain" in presets and "labels" in presets, presets
+            assert page.eval_on_selector("#preset", "s => s.value") == "mr-brain"
 
             # drag to orbit: a new camera generation, a different picture
             box = page.locator("#view").bounding_box()
