@@ -6,6 +6,10 @@ stubs live in the wire package instead, so those imports are rewritten to cube3_
 The descriptors (file names, the package cube3.v1 on the wire) are unchanged.
 
     python scripts/gen_wire.py PROTO_ROOT OUT_DIR     # writes OUT_DIR/cube3_wire/v1/*.py[i]
+
+It also writes OUT_DIR/cube3_wire/v1/descriptors.binpb, the protos as a FileDescriptorSet with
+their comments (source info), which the server's reflection serves: the generated stubs drop
+the comments, and `grpcurl describe` shows what the descriptors carry.
 """
 from __future__ import annotations
 
@@ -25,6 +29,9 @@ def main(proto_root: str, out_dir: str) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         rc = protoc.main(["protoc", f"-I{root}", f"--python_out={tmp}", f"--pyi_out={tmp}",
                           f"--grpc_python_out={tmp}", *protos])
+        if rc == 0:
+            rc = protoc.main(["protoc", f"-I{root}", "--include_source_info",
+                              f"--descriptor_set_out={dest / 'descriptors.binpb'}", *protos])
         if rc != 0:
             print(f"gen_wire: protoc failed ({rc})", file=sys.stderr)
             return rc

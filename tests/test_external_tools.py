@@ -47,3 +47,65 @@ def test_grpc_health_probe_reports_not_serving_during_shutdown():
         assert outs and outs[-1][0] != 0 and "NOT_SERVING" in outs[-1][1], outs
     finally:
         srv.stop()
+
+
+def grpcurl(address: str, *args: str, data: str | None = None) -> subprocess.CompletedProcess:
+    cmd = [GRPCURL, "-plaintext", *(["-d", "@"] if data is not None else []), address, *args]
+    return subprocess.run(cmd, input=data, capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.skipif(GRPCURL is None, reason="grpcurl not installed (needs Go)")
+def test_grpcurl_describes_with_the_protos_comments(server):
+    """Reflection serves the protos with their comments (units, layouts, limits)."""
+    r = grpcurl(server.address, "describe", "cube3.v1.RenderService.StreamFrames")
+    assert r.returncode == 0, r.stderr
+    assert "half-closes" in r.stdout, r.stdout
+    r = grpcurl(server.address, "describe", "cube3.v1.UploadHeader")
+    assert r.returncode == 0 and "The first message of an UploadVolume stream" in r.stdout, r.stdout + r.stderr
+
+
+def test_reflection_v1_and_v1alpha_are_both_served(server):
+    import grpc
+    from grpc_reflection.v1alpha import reflection_pb2 as rpb
+
+    with grpc.insecure_channel(server.address) as ch:
+        for version in ("v1", "v1alpha"):
+            call = ch.stream_stream(f"/grpc.reflection.{version}.ServerReflection/ServerReflectionInfo",
+                                    request_serializer=rpb.ServerReflectionRequest.SerializeToString,
+                                    response_deserializer=rpb.ServerReflectionResponse.FromString)
+            (resp,) = list(call(iter([rpb.ServerReflectionRequest(list_services="")]), timeout=30))
+            names = {s.name for s in resp.list_services_response.service}
+            assert {"cube3.v1.RenderService", "grpc.reflection.v1.ServerReflection",
+                    "grpc.reflection.v1alpha.ServerReflection"} <= names, (version, names)
+
+
+@pytest.mark.skipif(GRPCURL is None, reason="grpcurl not installed (needs Go)")
+def test_grpcurl_health_check_and_list(server):
+    import json
+
+    r = grpcurl(server.address, "grpc.health.v1.Health/List", data="{}")
+    assert r.returncode == 0, r.stderr
+    statuses = json.loads(r.stdout)["statuses"]
+    assert statuses[""]["status"] == "SERVING" and statuses["cube3.v1.RenderService"]["status"] == "SERVING"
+    r = grpcurl(server.address, "grpc.health.v1.Health/Check", data='{"service": "cube3.v1.AcquisitionService"}')
+    assert r.returncode == 0 and "SERVING" in r.stdout, r.stdout + r.stderr
+
+
+@pytest.mark.skipif(GRPCURL is None, reason="grpcurl not installed (needs Go)")
+def test_grpcurl_stream_frames_ends_with_ok_on_half_close(server):
+    """grpcurl (Go) sends its messages, closes its side and reads to the end: the stream ends
+    with OK after the frames owed, instead of waiting forever."""
+    import json
+
+    r = grpcurl(server.address, "cube3.v1.RenderService/OpenSession", data='{"client_name": "grpcurl"}')
+    assert r.returncode == 0, r.stderr
+    sid = json.loads(r.stdout)["sessionId"]
+    params = {"camera": {"position": [0, 0, 200], "focalPoint": [31.5, 31.5, 31.5], "viewUp": [0, 1, 0]},
+              "width": 16, "height": 12, "encoding": {"format": "FORMAT_PNG"}}
+    turned = {"position": [200, 0, 0], "focalPoint": [31.5, 31.5, 31.5], "viewUp": [0, 1, 0]}
+    msgs = [{"start": {"sessionId": sid, "dataset": "shell", "params": params}}, {"camera": turned}]
+    r = grpcurl(server.address, "cube3.v1.RenderService/StreamFrames", data="\n".join(json.dumps(m) for m in msgs))
+    assert r.returncode == 0, r.stderr
+    frames = [json.loads(chunk) for chunk in r.stdout.replace("}\n{", "}\x00{").split("\x00") if chunk.strip()]
+    assert frames and frames[-1]["width"] == 16 and not frames[-1].get("interactive", False), frames
+    assert frames[-1].get("paramsGeneration") == "1", frames[-1]  # the update's full-quality frame came last

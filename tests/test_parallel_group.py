@@ -66,7 +66,7 @@ def test_bad_requests_leave_the_group_serving(group):
     with pytest.raises(ValueError, match="output"):
         group.render(vol, cam, 8, 8, output="nope")
     assert group.render(vol, cam, 8, 8).shape == (8, 8, 4)
-    with pytest.raises(ValueError, match="width = 99999 must be in 1..16384"):  # checked by every rank alike
+    with pytest.raises(ValueError, match=r"width = 99999 must be in 1\.\.16384"):  # checked by every rank alike
         group.render(vol, cam, 99999, 8)
     gone = group.load_volume(np.zeros((4, 4, 4), np.uint8))
     group.free(gone)

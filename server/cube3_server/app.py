@@ -7,13 +7,14 @@ import signal
 from pathlib import Path
 
 import grpc
-from grpc_health.v1 import health, health_pb2, health_pb2_grpc
-from grpc_reflection.v1alpha import reflection
+from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 from cube3_wire.v1 import acquisition_pb2, acquisition_pb2_grpc, render_pb2, render_pb2_grpc
 
+from . import reflection
 from .auth import BearerTokenInterceptor
 from .config import SERVER_KEEPALIVE_OPTIONS, ServerConfig
+from .health import Health
 from .host import Host
 from .servicers import AcquisitionServicer, RenderServicer
 from .wire import DecodeErrorInterceptor
@@ -29,7 +30,7 @@ SERVICE_NAMES = (
 class Server:
     """A running server: the grpc.aio server, its health servicer and bound port."""
 
-    def __init__(self, server: grpc.aio.Server, health_servicer: health.HealthServicer, port: int, host: Host):
+    def __init__(self, server: grpc.aio.Server, health_servicer: Health, port: int, host: Host):
         self.grpc = server
         self.health = health_servicer
         self.port = port
@@ -73,10 +74,9 @@ def create_server(address: str = "127.0.0.1:50051", config: ServerConfig | None 
     host = Host(config)
     render_pb2_grpc.add_RenderServiceServicer_to_server(RenderServicer(host), server)
     acquisition_pb2_grpc.add_AcquisitionServiceServicer_to_server(AcquisitionServicer(host), server)
-    health_servicer = health.aio.HealthServicer() if hasattr(health, "aio") else health.HealthServicer()
+    health_servicer = Health()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
-    names = SERVICE_NAMES + (health_pb2.DESCRIPTOR.services_by_name["Health"].full_name, reflection.SERVICE_NAME)
-    reflection.enable_server_reflection(names, server)
+    reflection.enable(server, SERVICE_NAMES + (health_pb2.DESCRIPTOR.services_by_name["Health"].full_name,))
     if config.tls_cert or config.tls_key:
         if not (config.tls_cert and config.tls_key):
             raise ValueError("TLS needs both --tls-cert and --tls-key")

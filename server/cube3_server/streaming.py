@@ -35,6 +35,7 @@ class FrameStream:
         self.following_live = True
         self.generation = 0
         self._error: BaseException | None = None
+        self._input_done = False     # the client half-closed: no more updates will come
         self._last_change = -math.inf
         # Time control: ("live",) | ("fixed", step) | ("play", first_pos, t0, rate, loop)
         self._time: tuple = ("live",)
@@ -82,6 +83,8 @@ class FrameStream:
             async for msg in it:
                 self._apply(msg)
                 self.wake.set()
+            self._input_done = True  # half-close: answer what is outstanding, then end with OK
+            self.wake.set()
         except asyncio.CancelledError:
             raise
         except BaseException as exc:  # a bad update ends the stream with its status
@@ -209,6 +212,8 @@ class FrameStream:
             interactive = self._interactive_now()
             version = self.ds.version if step is None else step
             key = (self.generation, step is None, version, interactive)
+            if key == last_key and self._input_done and not interactive:
+                return  # the last update's full-quality frame was sent: the stream ends with OK
             if key == last_key:
                 timeouts = [t for t in (self.still_s - since if interactive else None, self._next_tick())
                             if t is not None]
