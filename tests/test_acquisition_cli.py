@@ -119,7 +119,7 @@ def test_sigkill_of_the_scanner_process_mid_stream_keeps_only_whole_steps(srv):
 
         for _ in range(100):  # until the server has seen the killed stream end
             try:
-                with c.acquire("killed", (48, 48, 48), np.uint16) as acq:
+                with c.acquire("killed", (48, 48, 48), np.uint16, append=True) as acq:
                     assert acq.ready.next_step == steps[-1] + 1
                 break
             except grpc.RpcError as exc:

@@ -71,7 +71,7 @@ async def view_until(client, dataset, last_step, frames, width=N, height=N, stal
 async def scan(client, dataset, steps, slabs=4, policy="drop_oldest", start=0):
     acks = []
     acq = client.acquire(dataset, (N, N, N), np.uint8, scalar_range=(0, 255), back_pressure=policy,
-                         block_timeout=30)
+                         block_timeout=30, append=start > 0)
     ready = await acq.start()
     assert ready.next_step == start
     for s in range(start, start + steps):
@@ -91,7 +91,7 @@ def test_twenty_steps_two_viewers_every_frame_shows_its_step(rec_server):
             first = await scan(scanner, "live20", 1, policy="block")
             await asyncio.sleep(0.3)
             rest = []
-            acq = scanner.acquire("live20", (N, N, N), np.uint8, back_pressure="block", block_timeout=30)
+            acq = scanner.acquire("live20", (N, N, N), np.uint8, back_pressure="block", block_timeout=30, append=True)
             assert (await acq.start()).next_step == 1
             for s in range(1, 20):
                 await acq.send_step(s, step_volume(s), slabs=4)
@@ -124,7 +124,7 @@ def test_stalled_viewer_slows_neither_scanner_nor_other_viewer(rec_server):
             s = asyncio.create_task(view_until(slow, "stall", 19, fs, 512, 512, stall_after=1, stalled=stalled))
             while not fs or not fg:
                 await asyncio.sleep(0.05)
-            acq = scanner.acquire("stall", (N, N, N), np.uint8, back_pressure="block", block_timeout=30)
+            acq = scanner.acquire("stall", (N, N, N), np.uint8, back_pressure="block", block_timeout=30, append=True)
             assert (await acq.start()).next_step == 1
             for step in range(1, 20):
                 await acq.send_step(step, step_volume(step), slabs=2)
@@ -150,7 +150,7 @@ def test_killed_scanner_keeps_the_previous_step_and_discards_the_partial_one(rec
         async with AsyncClient(rec_server.address) as c:
             acks = await scan(c, "kill", 5)
             assert [a.step for a in acks] == list(range(5))
-            acq = c.acquire("kill", (N, N, N), np.uint8)
+            acq = c.acquire("kill", (N, N, N), np.uint8, append=True)
             assert (await acq.start()).next_step == 5
             await acq.send_slab(5, 0, step_volume(5)[: N // 2])  # half of step 5 ...
             await asyncio.sleep(0.5)

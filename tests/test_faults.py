@@ -95,7 +95,7 @@ def test_scanner_process_sigkilled_mid_step(tmp_path):
                 assert time.monotonic() < deadline, info
                 time.sleep(0.2)
             check_recording(srv.address, "killed", [0, 1, 2, 3])
-            with c.acquire("killed", (N, N, N), np.uint8) as acq:
+            with c.acquire("killed", (N, N, N), np.uint8, append=True) as acq:
                 assert acq.ready.next_step == 4
                 acq.send_step(4, step_volume(4))
                 assert [a.step for a in acq.finish()] == [4]
@@ -115,7 +115,7 @@ def test_server_sigkilled_during_acquisition_keeps_every_acked_step(tmp_path):
 
         async def scan_until_killed(srv, kill_after, recorded):
             async with AsyncClient(srv.address, timeout=10) as c:
-                acq = c.acquire("crash", (N, N, N), np.uint8, scalar_range=(0, 255))
+                acq = c.acquire("crash", (N, N, N), np.uint8, scalar_range=(0, 255), append=bool(recorded))
                 ready = await acq.start()
                 assert ready.next_step == (recorded[-1] + 1 if recorded else 0)
 
@@ -361,7 +361,7 @@ def test_read_only_recording_directory(tmp_path):
 
             async def more():
                 async with AsyncClient(srv.address, timeout=60) as c:
-                    acq = c.acquire("ro", (N, N, N), np.uint8)
+                    acq = c.acquire("ro", (N, N, N), np.uint8, append=True)
                     await acq.start()
                     await acq.send_step(3, step_volume(3))
                     with pytest.raises(grpc.RpcError) as e:

@@ -39,7 +39,7 @@ def push_steps(address: str, steps) -> None:
 
     async def run():
         async with AsyncClient(address, client_name="test scanner") as c:
-            async with c.acquire("live", (N, N, N), np.uint16, scalar_range=(0, 1200)) as acq:
+            async with c.acquire("live", (N, N, N), np.uint16, scalar_range=(0, 1200), append=True) as acq:
                 for t in steps:
                     await acq.send_step(t, step_volume(t))
                     ack = await acq.next_ack(timeout=30)

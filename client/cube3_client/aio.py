@@ -172,10 +172,12 @@ class AsyncClient:
         return FrameStream(self, dataset, render_params(camera, width, height, **params), wait, interaction)
 
     def acquire(self, dataset: str, shape, dtype, *, spacing=None, origin=None, scalar_range=None,
-                back_pressure: str = "drop_oldest", block_timeout: float = 0.0) -> Acquisition:
-        """An Acquire call: send steps (whole or as slabs), receive acknowledgements."""
+                back_pressure: str = "drop_oldest", block_timeout: float = 0.0, append: bool = False) -> Acquisition:
+        """An Acquire call: send steps (whole or as slabs), receive acknowledgements. append: add
+        steps to an existing series, from `ready.next_step` (without it an existing series is
+        refused with ALREADY_EXISTS)."""
         return Acquisition(self, dataset, shape, np.dtype(dtype), spacing, origin, scalar_range, back_pressure,
-                           block_timeout)
+                           block_timeout, append)
 
 
 class FrameStream:

@@ -25,6 +25,20 @@ class _LoopThread:
         return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
 
     def stop(self):
+        """Cancel what is still pending (a call's request pump after a refused Acquire, a reader),
+        then stop: closing a loop with live tasks printed asyncio's "Event loop is closed" and
+        "Task was destroyed but it is pending!" tracebacks at exit."""
+        async def cancel_the_rest():
+            rest = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+            for t in rest:
+                t.cancel()
+            await asyncio.gather(*rest, return_exceptions=True)
+            await self.loop.shutdown_asyncgens()
+
+        try:
+            self.run(cancel_the_rest(), timeout=5)
+        except (TimeoutError, RuntimeError):
+            pass  # a task that ignores cancellation: stop anyway
         self.loop.call_soon_threadsafe(self.loop.stop)
         self.thread.join(5)
         self.loop.close()

@@ -22,11 +22,12 @@ import numpy as np
 
 from cube3.checksum import copy_crc32c
 from cube3_wire import decode as P, encode as E
+from cube3_wire.types import DatasetSummary
 from cube3_wire.v1 import acquisition_pb2 as apb
 
 from .datasets import Dataset
 from .edge import first_message
-from .errors import FailedPrecondition, InvalidArgument
+from .errors import AlreadyExists, FailedPrecondition, InvalidArgument
 from .recorder import Recorder, aligned_empty, choose_compression, find_recordings, recording_path
 
 log = logging.getLogger("cube3.acquisition")
@@ -61,7 +62,7 @@ class Ingest:
         self._configure(start)
         self.ds = self.host.datasets.find(self.name)
         if self.ds is not None:
-            self._check_append(self.ds)
+            self._check_append(self.ds, start.append)
         next_step = self.ds.recorder.next_step() if self.ds is not None else 0
         self.next_step = next_step
         self.host.sessions.stream_started(self.session)
@@ -72,8 +73,8 @@ class Ingest:
         recv = loop.create_task(self._receive(it, store_q))
         store = loop.create_task(self._store(store_q, out_q))
         try:
-            info = E.dataset_info(self.ds.info()) if self.ds is not None else None
-            yield apb.AcquireResponse(ready=apb.AcquireReady(dataset=info, next_step=next_step))
+            summary = self.ds.info() if self.ds is not None else self._new_series()
+            yield apb.AcquireResponse(ready=apb.AcquireReady(dataset=E.dataset_info(summary), next_step=next_step))
             while True:
                 item = await out_q.get()
                 if item is _END:
@@ -105,12 +106,24 @@ class Ingest:
         self.scalar_range = P.scalar_range(st, "start")
         self.section_bytes = self.shape[1] * self.shape[2] * self.dtype.itemsize
 
-    def _check_append(self, ds: Dataset) -> None:
+    def _new_series(self) -> DatasetSummary:
+        """What AcquireReady says of a series this stream creates: its shape, no steps yet."""
+        nz, ny, nx = self.shape
+        return DatasetSummary(self.name, self.scalar_range or (0.0, 0.0), dims=(nx, ny, nz), dtype=self.dtype,
+                              spacing=self.spacing, origin=self.origin, time_series=True)
+
+    def _check_append(self, ds: Dataset, append: bool) -> None:
         if not ds.time_series or ds.recorder is None:
             raise FailedPrecondition(f"dataset {ds.name!r} exists and is not a time series")
+        if not append:
+            steps = ds.recorder.steps()
+            last = f"last step {steps[-1]}" if steps else "no steps yet"
+            raise AlreadyExists(f"time series {ds.name!r} exists ({last}); set start.append to add steps after "
+                                "it (cube3 scan --append), or pick another dataset name")
         if ds.volume.shape != self.shape or ds.volume.dtype != self.dtype:
-            raise FailedPrecondition(f"dataset {ds.name!r} is {ds.volume.shape} {ds.volume.dtype}; this series is "
-                                     f"{self.shape} {self.dtype}")
+            (dz, dy, dx), (sz, sy, sx) = ds.volume.shape, self.shape
+            raise FailedPrecondition(f"dataset {ds.name!r} is dims (nx, ny, nz) = ({dx}, {dy}, {dz}) "
+                                     f"{ds.volume.dtype}; this series is ({sx}, {sy}, {sz}) {self.dtype}")
         if ds.producer:
             raise FailedPrecondition(f"dataset {ds.name!r} already has a producer streaming to it")
 
@@ -150,18 +163,25 @@ class Ingest:
                     raise InvalidArgument("Acquire: only the first message may be a start")
                 s = msg.slab
                 if step is None or s.step != step:
-                    if s.step < self.next_step:
-                        raise InvalidArgument(f"slab.step = {s.step} is below the next acceptable step "
-                                              f"{self.next_step} (steps increase; recorded steps are final)")
+                    expected = self.next_step if step is None else step + 1
+                    if s.step != expected:
+                        raise InvalidArgument(f"slab.step = {s.step}: the next step of {self.name!r} is {expected} "
+                                              "(steps are consecutive from AcquireReady.next_step; recorded "
+                                              "steps are final)")
                     if step is not None:
                         self.discarded += 1
                         log.warning("%s: step %d incomplete (%d of %d cross-sections); discarded",
                                     self.name, step, int(covered.sum()), nz)
                     step, covered, t_first = s.step, np.zeros(nz, bool), time.perf_counter()
+                    self.next_step = step + 1  # if this step is discarded, its index stays a hole
                 if buf is None:  # a new step after a complete one (an incomplete one's buffer is reused)
                     buf, device_buffer = self._take_buffer()
                 if not s.z0 < s.z1 <= nz:
                     raise InvalidArgument(f"slab z0 = {s.z0}, z1 = {s.z1} must satisfy 0 <= z0 < z1 <= nz = {nz}")
+                if covered[s.z0:s.z1].any():
+                    z = s.z0 + int(np.argmax(covered[s.z0:s.z1]))
+                    raise InvalidArgument(f"slab of step {s.step}, z {s.z0}..{s.z1} overlaps cross-section {z}, "
+                                          "which this step already has (slabs must not overlap)")
                 data = s.data  # once: each access of a protobuf bytes field makes a copy
                 expect = (s.z1 - s.z0) * self.section_bytes
                 if len(data) != expect:
@@ -176,7 +196,6 @@ class Ingest:
                 if covered.all():
                     if self.dtype == np.float32 and not np.isfinite(buf).all():
                         raise InvalidArgument(f"step {step} contains NaN or infinite values")
-                    self.next_step = step + 1
                     await store_q.put((step, buf, device_buffer, (time.perf_counter() - t_first) * 1e3))
                     step = buf = None
             if step is not None:

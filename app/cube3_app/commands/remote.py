@@ -53,6 +53,8 @@ def register(sub) -> None:
     p.add_argument("--slabs", type=int, default=1, help="send each step as K slabs of cross-sections")
     p.add_argument("--policy", choices=voc.BACK_PRESSURE, default=voc.DEFAULT_BACK_PRESSURE,
                    help="back-pressure when viewers fall behind (default drop_oldest)")
+    p.add_argument("--append", action="store_true",
+                   help="add steps to an existing series (without it, an existing series is refused)")
     p.add_argument("--quiet", action="store_true", help="no line per acknowledged step")
     p.set_defaults(run=run_scan)
 
@@ -155,7 +157,7 @@ def run_scan(args) -> int:
     with connect(args) as c:
         c.wait_ready(args.connect_timeout)
         with c.acquire(args.dataset, shape, dtype, spacing=spacing, origin=origin, scalar_range=rng,
-                       back_pressure=args.policy) as acq:
+                       back_pressure=args.policy, append=args.append) as acq:
             first = acq.ready.next_step
             print(f"cube3 scan: {args.dataset} {shape[2]}x{shape[1]}x{shape[0]} {np.dtype(dtype).name}, "
                   f"{n_steps} steps from step {first}, {args.slabs} slab(s) each, "
