@@ -64,6 +64,27 @@ def test_render_of_an_upload_matches_numpy_max(client):
     assert frame.time_step == -1 and frame.sequence == 1 and frame.render_ms > 0
 
 
+def test_the_default_transfer_function_shows_something_in_every_mode(client):
+    """No transfer function on the wire: the mode's default preset, as every front end draws it
+    (mr-brain for composite: the shell with a clear background, never an opaque box)."""
+    from cube3 import vocabulary as voc
+
+    rng = np.random.default_rng()
+    z, y, x = np.mgrid[:24, :24, :24] / 23 - 0.5
+    noisy = (np.exp(-((np.sqrt(x * x + y * y + z * z) - 0.3) ** 2) / 0.003) * 50000
+             + rng.integers(3000, 4000, (24, 24, 24))).astype(np.uint16)  # the background is not the minimum
+    client.upload_volume("default-tf", noisy)
+    cam = cube3.Camera.framing((0, 23, 0, 23, 0, 23), azimuth=30, elevation=20)
+    for mode in voc.MODES:
+        got = client.render("default-tf", cam, 48, 48, mode=mode, encoding="rgba8").image()
+        named = client.render("default-tf", cam, 48, 48, mode=mode, encoding="rgba8",
+                              transfer_function=voc.default_preset(mode)).image()
+        assert np.array_equal(got, named), mode
+        if mode in ("composite", "first_opaque"):
+            assert got[..., 3].max() > 50, f"{mode}: nothing drawn"
+            assert (got[..., 3] < 5).mean() > 0.25, f"{mode}: the background is not clear"
+
+
 @pytest.mark.parametrize("encoding", ["rgba8", "png", "jpeg", "exr_float", "exr_half"])
 def test_every_encoding_decodes(client, encoding):
     cam = cube3.Camera.framing((0, 63, 0, 63, 0, 63), azimuth=20, elevation=10)
@@ -219,7 +240,7 @@ def test_grpcurl_renders_a_frame_through_reflection(srv):
         assert r.returncode == 0, r.stderr
         return json.loads(r.stdout)
 
-    sid = call("cube3.v1.RenderService/OpenSession", {"client_name": "grpcurl"})["session_id"]
+    sid = call("cube3.v1.RenderService/OpenSession", {"client_name": "grpcurl"})["sessionId"]  # proto3 JSON names
     frame = call("cube3.v1.RenderService/Render", {
         "session_id": sid, "dataset": "shell",
         "params": {"camera": {"position": [31.5, 31.5, 250], "focal_point": [31.5, 31.5, 31.5], "view_up": [0, 1, 0]},

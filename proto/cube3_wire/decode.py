@@ -60,11 +60,17 @@ def camera(msg: pb.Camera, field: str = "params.camera") -> cube3.Camera:
         raise InvalidArgument(renamed(exc, "camera", field)) from None
 
 
-def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_function"
-                      ) -> cube3.TransferFunction | presets.PresetRef:
+# Points given for one of colour and opacity only: the other is this linear ramp.
+GREY_RAMP = ((0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0))
+OPACITY_RAMP = ((0.0, 0.0), (1.0, 1.0))
+
+
+def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_function",
+                      mode: str = voc.DEFAULT_MODE) -> cube3.TransferFunction | presets.PresetRef:
     """Points -> a TransferFunction; a preset name -> a PresetRef that the server resolves
     against the dataset it draws (its range, percentiles, labels), as the embedded renderer
-    resolves it against the file; neither -> the vocabulary's default function."""
+    resolves it against the file; neither -> the mode's default preset (vocabulary.default_preset),
+    as every front end draws when none is named: never an opaque box."""
     rng = None
     if msg.HasField("range_lo") or msg.HasField("range_hi"):
         if not (msg.HasField("range_lo") and msg.HasField("range_hi")):
@@ -78,9 +84,12 @@ def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_fu
         if rng is not None and not rng[1] > rng[0]:
             raise InvalidArgument(f"{field}: range ({rng[0]}, {rng[1]}) must be increasing")
         return presets.PresetRef(msg.preset, rng)
-    default = presets.DEFAULT_WIRE_FUNCTION
-    color = [(p.x, p.r, p.g, p.b) for p in msg.color] or default.color
-    opacity = [(p.x, p.a) for p in msg.opacity] or default.opacity
+    if not msg.color and not msg.opacity:
+        if rng is not None and not rng[1] > rng[0]:
+            raise InvalidArgument(f"{field}: range ({rng[0]}, {rng[1]}) must be increasing")
+        return presets.PresetRef(voc.default_preset(mode), rng)
+    color = [(p.x, p.r, p.g, p.b) for p in msg.color] or GREY_RAMP
+    opacity = [(p.x, p.a) for p in msg.opacity] or OPACITY_RAMP
     try:
         return cube3.TransferFunction(color=color, opacity=opacity, range=rng)
     except (ValueError, TypeError) as exc:
@@ -101,7 +110,7 @@ def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: s
     quality = msg.encoding.quality or voc.DEFAULT_JPEG_QUALITY
     if not 1 <= quality <= 100:
         raise InvalidArgument(f"{field}.encoding.quality = {quality} must be in 1..100")
-    tf = transfer_function(msg.transfer_function, f"{field}.transfer_function")
+    tf = transfer_function(msg.transfer_function, f"{field}.transfer_function", mode)
     sh = msg.shading
     shading: bool | cube3.Shading = False
     if sh.enabled:

@@ -90,6 +90,13 @@ def mr_brain(data):
                      [(0, 0), (0.2, 0), (0.5, 0.08), (1, 0.4)], data)
 
 
+def surface(data):
+    # Opaque from the middle of the robust range up: first_opaque finds the first surface
+    # brighter than that, over a clear background.
+    return _relative([(0, 0.55, 0.5, 0.45), (0.5, 0.85, 0.8, 0.7), (1, 1, 0.97, 0.92)],
+                     [(0, 0), (0.45, 0), (0.5, 1), (1, 1)], data)
+
+
 def grey(data):
     # An opaque linear grey over the volume's own scalar range (range None: resolved by the device).
     return TransferFunction.grey_ramp()
@@ -229,6 +236,8 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
            uses_data=False),
     Preset("mr-brain", "MR (any scale): tissue by brightness, percentile-relative", "composite", True, mr_brain),
     Preset("mip-grey", "maximum intensity projection, linear grey over the data range", "mip", False, mip_grey),
+    Preset("surface", "the first surface brighter than the middle of the data's range, opaque, shaded "
+           "(first_opaque; percentile-relative)", "first_opaque", True, surface),
     Preset("labels", "label volume: one colour per label, label 0 clear (colour segmentation)", "composite",
            True, labels),
     Preset("grey", "linear grey, opaque, over the volume's scalar range", "composite", False, grey,
@@ -238,10 +247,6 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("hot", "black-red-yellow-white heat colours over the volume's scalar range", "composite", False, hot,
            uses_data=False),
 )}
-
-# The transfer function a wire request with neither a preset nor points gets.
-DEFAULT_WIRE_FUNCTION = grey(None)
-
 
 @dataclass(frozen=True)
 class PresetRef:

@@ -49,5 +49,8 @@ DEFAULT_BACK_PRESSURE = "drop_oldest"
 
 
 def default_preset(mode: str) -> str:
-    """The preset a front end uses when none is named: a grey ramp for projections, else mr-brain."""
-    return "mip-grey" if mode in PROJECTION_MODES else "mr-brain"
+    """The preset a front end uses when none is named: a grey ramp for projections, an opaque
+    surface for first_opaque (mr-brain's opacity never reaches its threshold), else mr-brain."""
+    if mode in PROJECTION_MODES:
+        return "mip-grey"
+    return "surface" if mode == "first_opaque" else "mr-brain"
