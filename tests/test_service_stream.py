@@ -38,7 +38,12 @@ def test_interactive_frames_then_a_full_quality_frame(server):
     asyncio.run(main())
 
 
-def test_bad_stream_update_ends_the_stream_with_its_status(server):
+def test_a_bad_stream_update_is_refused_and_the_stream_goes_on(server):
+    """A bad update is answered by an UpdateRefused naming the field; the stream keeps the state
+    before it and answers the next update; only a stream that cannot go on ends with a status."""
+    from cube3_wire.encode import camera_message
+    from cube3_wire.v1 import render_pb2 as pb
+
     async def main():
         async with AsyncClient(server.address) as c:
             cam = cube3.Camera.framing(BOUNDS)
@@ -46,10 +51,19 @@ def test_bad_stream_update_ends_the_stream_with_its_status(server):
             await s.start()
             await s.__anext__()
             await s.seek(3)  # 'shell' is not a time series
-            with pytest.raises(grpc.RpcError) as err:
-                async for _ in s:
-                    pass
-            assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+            nan = camera_message(cam)
+            nan.position[1] = float("nan")
+            await s._send(pb.StreamRequest(camera=nan))  # what a client without checks may send
+            good = await s.set_camera(cam.orbit(azimuth=40))
+            async for f in s:
+                if f.params_generation == good and not f.interactive:
+                    break
+            assert f.update_id == good and f.width == 16
+            assert [(r.update_id, r.generation, r.code) for r in s.refused] == [
+                (1, 1, grpc.StatusCode.INVALID_ARGUMENT.value[0]), (2, 2, grpc.StatusCode.INVALID_ARGUMENT.value[0])]
+            assert "not a recorded time series" in s.refused[0].message
+            assert "camera.position" in s.refused[1].message and "not finite" in s.refused[1].message
+            await s.close()
             with pytest.raises(grpc.RpcError) as err:
                 async for _ in c.stream("no-such", cam, 16, 16):
                     pass

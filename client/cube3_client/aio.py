@@ -193,6 +193,9 @@ class FrameStream:
         self._queue: asyncio.Queue = asyncio.Queue()
         self._call: grpc.aio.StreamStreamCall | None = None
         self.generation = 0  # updates sent so far; frames echo the one they answer
+        # Updates the server refused (pb.UpdateRefused: update_id, generation, code, message);
+        # the stream went on from the state before each. Every update's update_id is its generation.
+        self.refused: list[pb.UpdateRefused] = []
 
     async def __aenter__(self) -> FrameStream:
         await self.start()
@@ -211,6 +214,7 @@ class FrameStream:
 
     async def _send(self, msg: pb.StreamRequest) -> int:
         self.generation += 1
+        msg.update_id = self.generation
         await self._queue.put(msg)
         return self.generation
 
@@ -240,10 +244,13 @@ class FrameStream:
         if self._call is None:
             await self.start()
         assert self._call is not None, "start() opened the call"
-        msg = await self._call.read()
-        if msg is grpc.aio.EOF:
-            raise StopAsyncIteration
-        return Frame.from_message(msg)
+        while True:
+            msg = await self._call.read()
+            if msg is grpc.aio.EOF:
+                raise StopAsyncIteration
+            if not msg.HasField("refused"):
+                return Frame.from_message(msg)
+            self.refused.append(msg.refused)
 
     async def close(self) -> None:
         await self._queue.put(None)

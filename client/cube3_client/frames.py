@@ -26,12 +26,13 @@ class Frame:
     interactive: bool
     quality: int
     params_generation: int
+    update_id: int = 0  # the client's id of the update this frame shows (StreamFrames)
     received: float = field(default_factory=time.perf_counter)  # local perf_counter at arrival
 
     @classmethod
     def from_message(cls, m: pb.Frame) -> Frame:
         return cls(m.sequence, m.time_step, m.width, m.height, FORMATS.get(m.format, str(m.format)), m.data,
-                   m.render_ms, m.encode_ms, m.interactive, m.quality, m.params_generation)
+                   m.render_ms, m.encode_ms, m.interactive, m.quality, m.params_generation, m.update_id)
 
     def image(self) -> np.ndarray:
         """Decoded pixels: uint8 (h, w, 4) for rgba8/png, (h, w, 3) for jpeg, float32 (h, w, 4) for exr."""

@@ -74,10 +74,11 @@ def dataset_info(d: DatasetSummary) -> pb.DatasetInfo:
                           mesh=d.mesh, n_cells=d.n_cells, n_points=d.n_points, bounds=list(d.bounds))
 
 
-def frame(r: Rendered, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0) -> pb.Frame:
+def frame(r: Rendered, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0,
+          update_id: int = 0) -> pb.Frame:
     return pb.Frame(sequence=sequence, time_step=step, width=r.width, height=r.height, format=FORMAT_ENUM[r.format],
                     data=r.data, render_ms=r.render_ms, encode_ms=r.encode_ms, interactive=interactive,
-                    quality=r.quality, params_generation=generation)
+                    quality=r.quality, params_generation=generation, update_id=update_id)
 
 
 def description(max_image_side: int, engine: str) -> pb.DescribeResponse:

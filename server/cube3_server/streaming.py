@@ -15,6 +15,8 @@ import asyncio
 import math
 import time
 
+import grpc
+
 import cube3
 from cube3_wire import decode as P, encode as E
 from cube3_wire.types import View
@@ -22,7 +24,10 @@ from cube3_wire.v1 import render_pb2 as pb
 
 from . import rendering as R
 from .edge import first_message
-from .errors import InvalidArgument, NotFound
+from .errors import InvalidArgument, NotFound, status_of
+
+# Errors of one update that leave the stream going: the update is refused, the state stays.
+RECOVERABLE = (grpc.StatusCode.INVALID_ARGUMENT, grpc.StatusCode.NOT_FOUND, grpc.StatusCode.OUT_OF_RANGE)
 
 
 class FrameStream:
@@ -36,6 +41,8 @@ class FrameStream:
         self.generation = 0
         self._error: BaseException | None = None
         self._input_done = False     # the client half-closed: no more updates will come
+        self.update_id = 0           # the client's id of the newest update applied
+        self._refused: list[pb.UpdateRefused] = []  # refusals not sent yet
         self._last_change = -math.inf
         # Time control: ("live",) | ("fixed", step) | ("play", first_pos, t0, rate, loop)
         self._time: tuple = ("live",)
@@ -81,7 +88,15 @@ class FrameStream:
     async def _read(self, it) -> None:
         try:
             async for msg in it:
-                self._apply(msg)
+                try:
+                    self._apply(msg)
+                except Exception as exc:
+                    st = status_of(exc)
+                    if st is None or st[0] not in RECOVERABLE:
+                        raise
+                    self.generation += 1  # it counts, as the client counts what it sent
+                    self._refused.append(pb.UpdateRefused(update_id=msg.update_id, generation=self.generation,
+                                                          code=st[0].value[0], message=st[1]))
                 self.wake.set()
             self._input_done = True  # half-close: answer what is outstanding, then end with OK
             self.wake.set()
@@ -104,6 +119,7 @@ class FrameStream:
         else:
             raise InvalidArgument(f"StreamFrames: unexpected message {kind!r} after the start")
         self.generation += 1
+        self.update_id = msg.update_id
         if kind != "time":
             self._last_change = time.monotonic()
 
@@ -189,8 +205,8 @@ class FrameStream:
         return True
 
     def _current_view(self):
-        """(View, (generation, interactive)) as of now; called on a render worker thread."""
-        generation, view = self.generation, self.view
+        """(View, (generation, update_id, interactive)) as of now; called on a render worker thread."""
+        generation, update_id, view = self.generation, self.update_id, self.view
         interactive = self._interactive_now()
         if interactive:
             view = view.scaled(self.scale, self.inter_quality)
@@ -199,7 +215,7 @@ class FrameStream:
                 base = view.kwargs.get("sample_distance") or min(spacing)
                 view = View(view.camera, view.width, view.height,
                               {**view.kwargs, "sample_distance": base * self.sd_scale}, view.format, view.quality)
-        return view, (generation, interactive)
+        return view, (generation, update_id, interactive)
 
     async def _frames(self):
         seq = 0
@@ -207,6 +223,8 @@ class FrameStream:
         while True:
             if self._error is not None:
                 raise self._error
+            while self._refused:  # no image: `sequence` counts the frames that have one
+                yield pb.Frame(refused=self._refused.pop(0))
             step = self._step_now()
             since = time.monotonic() - self._last_change
             interactive = self._interactive_now()
@@ -239,7 +257,7 @@ class FrameStream:
                 if not still:
                     continue  # the view changed during a still frame: cancelled; steer now
             try:
-                r, (generation, interactive) = await job
+                r, (generation, update_id, interactive) = await job
             except cube3.RenderCancelled:  # not sent (only a cancelled token raises this)
                 continue
             shown = holder.step_of(r.version)
@@ -250,4 +268,4 @@ class FrameStream:
                 version = r.version
             last_key = (generation, step is None, version, interactive)
             seq += 1
-            yield E.frame(r, shown, seq, interactive, generation)
+            yield E.frame(r, shown, seq, interactive, generation, update_id)
