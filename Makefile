@@ -11,7 +11,7 @@ export GOBIN
 export PATH := $(GOBIN):$(VENV_ABS)/bin:$(PATH)
 JOBS ?= $(shell nproc)
 
-.PHONY: setup system venv tools ghz build cpp-format-check format cpp-test cpp-sanitize py-test py-lint stubs test reliability demo dev clean lint
+.PHONY: setup system venv tools node ghz build cpp-format-check format cpp-test cpp-sanitize py-test py-lint stubs test reliability demo dev clean lint
 
 system:
 	bash scripts/setup_system.sh
@@ -38,7 +38,14 @@ ghz: $(GOBIN)/ghz
 $(GOBIN)/ghz:
 	go install github.com/bojand/ghz/cmd/ghz@v0.120.0
 
-setup: system venv tools
+# The Node.js conformance client's packages (tests/node_conformance, versions in its
+# package-lock.json); node and npm come with the machine or Debian's nodejs (setup_system.sh).
+NODE_CONFORMANCE := tests/node_conformance
+node: $(NODE_CONFORMANCE)/node_modules/.package-lock.json
+$(NODE_CONFORMANCE)/node_modules/.package-lock.json: $(NODE_CONFORMANCE)/package-lock.json
+	cd $(NODE_CONFORMANCE) && npm ci --no-audit --no-fund --ignore-scripts
+
+setup: system venv tools node
 
 # Installs the project into the venv exactly as `pip install .` does (no source-tree imports).
 build: venv

@@ -7,6 +7,7 @@ command -v cmake >/dev/null || need+=(cmake)
 command -v ninja >/dev/null || need+=(ninja-build)
 command -v g++ >/dev/null || need+=(g++)
 command -v go >/dev/null || need+=(golang-go)
+command -v npm >/dev/null || need+=(nodejs npm)  # the Node.js conformance client (tests/node_conformance)
 python3 -c "import venv, ensurepip" 2>/dev/null || need+=(python3-venv)
 # Debian's Chromium: the browser viewer's end-to-end test drives it (playwright, never a downloaded browser).
 command -v chromium >/dev/null || need+=(chromium)
