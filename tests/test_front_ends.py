@@ -95,7 +95,7 @@ def test_every_front_end_draws_the_same_picture(tmp_path, case):
                                                           "".join(srv.lines)).group(1))
         with Client(srv.address, client_name="test uploader") as c:  # the dataset lives with this session
             c.wait_ready(20)
-            c.upload_volume(case, vf.data, spacing=vf.spacing, origin=vf.origin)
+            c.upload_volume(case, vf.data, spacing=vf.spacing, origin=vf.origin, publish=True)
             common = ["--preset", case, "--size", f"{W}x{H}", "--mode", "composite", *CAMERA]
             cube3_cmd("render", str(path), "-o", str(tmp_path / "local.png"), "-q", *common)
             cube3_cmd("render", case, "--server", srv.address, "-o", str(tmp_path / "remote.png"), "-q", *common)

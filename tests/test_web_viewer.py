@@ -143,7 +143,7 @@ def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
     from cube3_client import Client
 
     with Client(web_server.address, client_name="test uploader") as c:  # the dataset lives with this session
-        c.upload_volume("ball", step_volume(0), scalar_range=(0, 1200))
+        c.upload_volume("ball", step_volume(0), scalar_range=(0, 1200), publish=True)
         with browser_page(web_server.web_url + "?dataset=ball&size=256", tmp_path / "profile") as (page, _):
             wait_for(page, f"window.cube3.frames > 0 && {STILL}")
             first = screenshot(page)
@@ -330,7 +330,7 @@ def test_a_page_gets_the_servers_vocabulary_and_dataset_list(web_server):
     assert "waiting for dataset 'not-yet'" in status and "shell" in status, status
 
     with Client(web_server.address, client_name="late uploader") as c:
-        c.upload_volume("late", step_volume(0), scalar_range=(0, 1200))
+        c.upload_volume("late", step_volume(0), scalar_range=(0, 1200), publish=True)
         msgs = asyncio.run(page("late", lambda got: any(m["type"] == "info" for m in got)))
     info = next(m for m in msgs if m["type"] == "info")
     assert info["dataset"] == "late" and info["dims"] == list(step_volume(0).shape[::-1])

@@ -70,9 +70,10 @@ class AsyncClient:
     # ------------------------------------------------------------ datasets
     async def upload_volume(self, name: str, array: np.ndarray, spacing=None, origin=None, scalar_range=None,
                             chunk_bytes: int | None = None, crc32c: int | None = None,
-                            total_bytes: int | None = None) -> pb.DatasetInfo:
-        """Device.load_volume(array) on the server. crc32c/total_bytes override the computed
-        values (for tests of the server's checks)."""
+                            total_bytes: int | None = None, publish: bool = False) -> pb.DatasetInfo:
+        """Device.load_volume(array) on the server. publish: visible to every session and kept
+        when this client's session closes (else private to it). crc32c/total_bytes override the
+        computed values (for tests of the server's checks)."""
         sid = await self.session()
         arr = np.ascontiguousarray(array)
         if arr.ndim != 3 or arr.dtype.newbyteorder("<") not in DTYPE_ENUM:
@@ -83,7 +84,7 @@ class AsyncClient:
                               dtype=DTYPE_ENUM[arr.dtype.newbyteorder("<")],
                               spacing=list(spacing or ()), origin=list(origin or ()),
                               total_bytes=raw.nbytes if total_bytes is None else total_bytes,
-                              crc32c=google_crc32c.value(raw) if crc32c is None else crc32c)
+                              crc32c=google_crc32c.value(raw) if crc32c is None else crc32c, publish=publish)
         if scalar_range is not None:
             hdr.scalar_min, hdr.scalar_max = scalar_range
         step = chunk_bytes or (self.limits.max_chunk_bytes if self.limits else DEFAULT_CHUNK)
@@ -97,7 +98,7 @@ class AsyncClient:
                                                    metadata=self._metadata)
 
     async def upload_mesh(self, name: str, grid_or_path, scalars: str | None = None,
-                          chunk_bytes: int | None = None) -> pb.DatasetInfo:
+                          chunk_bytes: int | None = None, publish: bool = False) -> pb.DatasetInfo:
         """Device.load_mesh on the server: a .vtu/.vtk file or a pyvista UnstructuredGrid (sent as .vtu)."""
         import os
         import tempfile
@@ -116,7 +117,7 @@ class AsyncClient:
                     data = f.read()
             fmt = pb.MESH_FORMAT_VTU
         hdr = pb.MeshHeader(session_id=sid, name=name, format=fmt, total_bytes=len(data),
-                            crc32c=google_crc32c.value(data), scalars=scalars or "")
+                            crc32c=google_crc32c.value(data), scalars=scalars or "", publish=publish)
         step = chunk_bytes or (self.limits.max_chunk_bytes if self.limits else DEFAULT_CHUNK)
 
         def messages():
@@ -134,11 +135,24 @@ class AsyncClient:
                                              timeout=self.timeout, metadata=self._metadata)
         return np.asarray(r.cell_ids, np.int64)
 
-    async def load_volume(self, name: str, path: str) -> pb.DatasetInfo:
+    async def load_volume(self, name: str, path: str, publish: bool = False) -> pb.DatasetInfo:
         """Device.load_volume(path) for a file under the server's data root."""
         sid = await self.session()
-        return await self.render_stub.LoadVolume(pb.LoadVolumeRequest(session_id=sid, name=name, path=path),
+        return await self.render_stub.LoadVolume(pb.LoadVolumeRequest(session_id=sid, name=name, path=path,
+                                                                      publish=publish),
                                                  timeout=self.timeout, metadata=self._metadata)
+
+    async def delete_dataset(self, name: str) -> None:
+        """Free a dataset this client's session made (a time series with its recording)."""
+        sid = await self.session()
+        await self.render_stub.DeleteDataset(pb.DeleteDatasetRequest(session_id=sid, name=name),
+                                             timeout=self.timeout, metadata=self._metadata)
+
+    async def publish_dataset(self, name: str) -> pb.DatasetInfo:
+        """Make an upload of this session visible to every session and keep it after the session."""
+        sid = await self.session()
+        return await self.render_stub.PublishDataset(pb.PublishDatasetRequest(session_id=sid, name=name),
+                                                     timeout=self.timeout, metadata=self._metadata)
 
     async def get_dataset(self, name: str, wait: float = 0.0) -> pb.DatasetInfo:
         sid = await self.session()

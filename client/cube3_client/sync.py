@@ -95,11 +95,17 @@ class Client:
     def sort_cells(self, dataset, camera) -> np.ndarray:
         return self._run(self._async.sort_cells(dataset, camera))
 
-    def load_volume(self, name, path) -> pb.DatasetInfo:
-        return self._run(self._async.load_volume(name, path))
+    def load_volume(self, name, path, publish: bool = False) -> pb.DatasetInfo:
+        return self._run(self._async.load_volume(name, path, publish))
 
     def get_dataset(self, name, wait: float = 0.0) -> pb.DatasetInfo:
         return self._run(self._async.get_dataset(name, wait))
+
+    def delete_dataset(self, name: str) -> None:
+        return self._run(self._async.delete_dataset(name))
+
+    def publish_dataset(self, name: str) -> pb.DatasetInfo:
+        return self._run(self._async.publish_dataset(name))
 
     def describe(self) -> pb.DescribeResponse:
         return self._run(self._async.describe())

@@ -40,6 +40,7 @@ class UploadSpec:
     spacing: tuple[float, float, float]
     origin: tuple[float, float, float]
     scalar_range: tuple[float, float] | None  # None: the range of the data
+    publish: bool = False                      # visible to every session, and kept after this one
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,7 @@ class MeshSpec:
     crc32c: int
     scalars: str | None       # the point array to use (None: the first)
     cells: MeshCells | None   # for arrays
+    publish: bool = False
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,7 @@ class DatasetSummary:
     n_cells: int = 0
     n_points: int = 0
     bounds: tuple[float, ...] = ()
+    private: bool = False  # seen only by the session that uploaded it
 
 
 @dataclass

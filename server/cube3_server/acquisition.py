@@ -262,7 +262,8 @@ class Ingest:
                     # or the session would stay charged for a series it does not hold.
                     self.host.sessions.release(self.session, self.nbytes)
                     raise
-                ds = Dataset(self.name, vol, time_series=True, owner=self.session.id, step=step, recorder=rec)
+                ds = Dataset(self.name, vol, time_series=True, owner=self.session.id, step=step, recorder=rec,
+                             owner_principal=self.session.principal.name)
                 ds.producer = True
             finally:
                 self.host.datasets.unclaim(self.name)

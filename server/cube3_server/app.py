@@ -69,9 +69,9 @@ def create_server(address: str = "127.0.0.1:50051", config: ServerConfig | None 
         ("grpc.max_send_message_length", lim.max_image_side ** 2 * 16 + (1 << 20)),
         *SERVER_KEEPALIVE_OPTIONS,
     ]
-    interceptors = ([BearerTokenInterceptor(config.token)] if config.token else []) + [DecodeErrorInterceptor()]
-    server = grpc.aio.server(options=options, interceptors=interceptors)
     host = Host(config)
+    interceptors = [BearerTokenInterceptor(host.principals)] if host.principals.required else []
+    server = grpc.aio.server(options=options, interceptors=[*interceptors, DecodeErrorInterceptor()])
     render_pb2_grpc.add_RenderServiceServicer_to_server(RenderServicer(host), server)
     acquisition_pb2_grpc.add_AcquisitionServiceServicer_to_server(AcquisitionServicer(host), server)
     health_servicer = Health()

@@ -30,7 +30,8 @@ class ServerConfig:
     record_dir: Path | None = None     # where time series are recorded (None: a temporary folder)
     record_compression: str = "auto"   # recorder.COMPRESSIONS: auto (lz4 where the first step shrinks), lz4, none
     data_root: Path | None = None      # LoadVolume paths are confined to this folder
-    token: str | None = None           # bearer token required on every rpc but health
+    token: str | None = None           # bearer token required on every rpc but health (principal "admin")
+    token_file: Path | None = None     # TOKEN NAME ROLE per line: several principals (cube3_server.auth)
     tls_cert: Path | None = None
     tls_key: Path | None = None
     render_workers: int = 1            # devices rendering at once; each uses cores / workers threads

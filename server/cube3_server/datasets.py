@@ -27,8 +27,14 @@ class Dataset:
     """One dataset: its device volume, the step it shows, and who watches it."""
 
     def __init__(self, name: str, volume: cube3.Volume, *, time_series: bool = False, owner: str | None = None,
-                 step: int = -1, recorder=None):
+                 step: int = -1, recorder=None, published: bool = False, shared: bool = False,
+                 owner_principal: str | None = None):
         self.name = name
+        self.owner_principal = owner_principal  # the principal that made it (None: the server)
+        # Who sees it (visible_to): its owner session, or every session when it is the server's
+        # (owner None), a time series, published, or loaded from the data root (shared).
+        self.published = published
+        self.shared = shared
         # A cube3.Volume, an MPI render group's GroupVolume (its methods less take_buffer and
         # commit_buffer), or None for a MeshDataset.
         self.volume: Any = volume
@@ -44,6 +50,14 @@ class Dataset:
         self._rendered = asyncio.Event()
         self._seen: dict[int, int] = {}  # live version -> viewers that rendered it
         self.version = volume.version
+
+    @property
+    def private(self) -> bool:
+        """Seen only by the session that uploaded it, and freed with that session."""
+        return self.owner is not None and not (self.time_series or self.published or self.shared)
+
+    def visible_to(self, session_id: str | None) -> bool:
+        return session_id is None or not self.private or self.owner == session_id
 
     def step_of(self, version: int) -> int:
         with self._lock:
@@ -114,14 +128,18 @@ class Dataset:
         steps = self.recorder.steps() if self.recorder is not None else []
         return DatasetSummary(self.name, tuple(self.volume.scalar_range), dims=(nx, ny, nz), dtype=self.volume.dtype,
                               spacing=tuple(self.volume.spacing), origin=tuple(self.volume.origin),
-                              time_series=self.time_series, recorded_steps=list(steps), live_step=self.live_step)
+                              time_series=self.time_series, recorded_steps=list(steps), live_step=self.live_step,
+                              private=self.private)
 
 
 class MeshDataset(Dataset):
     """An unstructured grid (cube3 Mesh): rendered with projected tetrahedra, sorted with NNS."""
 
-    def __init__(self, name: str, mesh, *, owner: str | None = None, nbytes: int = 0):
+    def __init__(self, name: str, mesh, *, owner: str | None = None, nbytes: int = 0, published: bool = False,
+                 owner_principal: str | None = None):
         self.name = name
+        self.owner_principal = owner_principal
+        self.published, self.shared = published, False
         self.mesh = mesh
         self.volume = None
         self.time_series = False
@@ -142,7 +160,7 @@ class MeshDataset(Dataset):
 
     def info(self) -> DatasetSummary:
         return DatasetSummary(self.name, tuple(self.mesh.scalar_range), mesh=True, n_cells=self.mesh.n_cells,
-                              n_points=self.mesh.n_points, bounds=tuple(self.mesh.bounds))
+                              n_points=self.mesh.n_points, bounds=tuple(self.mesh.bounds), private=self.private)
 
 
 class DatasetRegistry:
@@ -175,19 +193,25 @@ class DatasetRegistry:
     def remove(self, name: str) -> Dataset | None:
         return self._datasets.pop(name, None)
 
-    def get(self, name: str) -> Dataset:
+    def get(self, name: str, session_id: str | None = None) -> Dataset:
+        """The dataset, if `session_id` may see it (None: the server itself); NOT_FOUND names
+        only the datasets that session can see."""
         ds = self._datasets.get(name)
-        if ds is None:
-            raise NotFound(f"dataset {name!r} does not exist (known: {', '.join(sorted(self._datasets)) or 'none'})")
+        if ds is None or not ds.visible_to(session_id):
+            known = ", ".join(sorted(d.name for d in self.visible(session_id))) or "none"
+            raise NotFound(f"dataset {name!r} does not exist (datasets you can see: {known})")
         return ds
 
     def find(self, name: str) -> Dataset | None:
         return self._datasets.get(name)
 
-    async def wait_for(self, name: str, timeout: float) -> Dataset:
+    def visible(self, session_id: str | None) -> list[Dataset]:
+        return [d for d in self._datasets.values() if d.visible_to(session_id)]
+
+    async def wait_for(self, name: str, timeout: float, session_id: str | None = None) -> Dataset:
         loop = asyncio.get_running_loop()
         deadline = loop.time() + max(0.0, timeout)
-        while name not in self._datasets:
+        while name not in self._datasets or not self._datasets[name].visible_to(session_id):
             left = deadline - loop.time()
             if left <= 0:
                 break
@@ -195,7 +219,7 @@ class DatasetRegistry:
                 await asyncio.wait_for(self._appeared.wait(), left)
             except asyncio.TimeoutError:
                 break
-        return self.get(name)
+        return self.get(name, session_id)
 
     def __iter__(self):
         return iter(list(self._datasets.values()))

@@ -17,6 +17,7 @@ import cube3
 from cube3_wire import decode as P
 from cube3_wire.types import MeshSpec, Rendered, UploadSpec, View
 
+from .auth import ANONYMOUS, Principal, Principals
 from .config import ServerConfig
 from .datasets import (
     Dataset,
@@ -28,7 +29,7 @@ from .datasets import (
     confine,
     grid_from_arrays,
 )
-from .errors import InvalidArgument, NotFound
+from .errors import FailedPrecondition, InvalidArgument, NotFound, PermissionDenied
 from .recorder import COMPRESSIONS
 from .rendering import Renderer
 from .sessions import Session, SessionManager
@@ -42,6 +43,9 @@ class Host:
         self.config = config
         self.limits = config.limits
         self.sessions = SessionManager(config.limits)
+        if config.token and config.token_file:
+            raise ValueError("give --token or --token-file, not both")
+        self.principals = Principals.read(config.token_file) if config.token_file else Principals.single(config.token)
         self.datasets = DatasetRegistry()
         self.renderer = Renderer(config.render_workers, config.engine, config.mpi)
         if config.record_dir is None:
@@ -86,14 +90,14 @@ class Host:
     def _free(self, s: Session) -> None:
         for name in list(s.datasets):
             ds = self.datasets.find(name)
-            if ds is not None and ds.owner == s.id and not ds.time_series:
+            if ds is not None and ds.owner == s.id and not (ds.time_series or ds.published):
                 self.datasets.remove(name)
         s.datasets.clear()
         log.info("session %s closed (%s)", s.id[:8], s.client_name)
 
     # ------------------------------------------------------------ sessions
-    def open_session(self, client_name: str) -> Session:
-        return self.sessions.open(client_name)
+    def open_session(self, client_name: str, principal: Principal = ANONYMOUS) -> Session:
+        return self.sessions.open(client_name, principal)
 
     def close_session(self, session_id: str) -> None:
         s = self.sessions.close(session_id)
@@ -115,7 +119,8 @@ class Host:
             data = up.finish()
             lo_hi = spec.scalar_range or (float(data.min()), float(data.max()))
             vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, spec.spacing, spec.origin, lo_hi)
-            ds = self.datasets.add(Dataset(spec.name, vol, owner=session.id))
+            ds = self.datasets.add(Dataset(spec.name, vol, owner=session.id, published=spec.publish,
+                                           owner_principal=session.principal.name))
         except BaseException:
             self.sessions.release(session, up.total)
             raise
@@ -151,18 +156,19 @@ class Host:
             finally:
                 os.unlink(path)
         self.sessions.reserve(session, nbytes, f"mesh {spec.name!r}")
-        ds = self.datasets.add(MeshDataset(spec.name, mesh, owner=session.id, nbytes=nbytes))
+        ds = self.datasets.add(MeshDataset(spec.name, mesh, owner=session.id, nbytes=nbytes, published=spec.publish,
+                                           owner_principal=session.principal.name))
         session.datasets.add(ds.name)
         return ds
 
     async def sort_cells(self, session_id: str, name: str, camera) -> tuple[np.ndarray, float]:
         self.session(session_id)
-        ds = self.datasets.get(name)
+        ds = self.datasets.get(name, session_id)
         if not isinstance(ds, MeshDataset):
             raise InvalidArgument(f"dataset {name!r} is a volume; SortCells takes a mesh")
         return await self.renderer.sort_cells(ds.mesh, camera)
 
-    async def load_path(self, session_id: str, name: str, path: str) -> Dataset:
+    async def load_path(self, session_id: str, name: str, path: str, publish: bool = False) -> Dataset:
         session = self.session(session_id)
         P.dataset_name("name", name)
         full = confine(self.config.data_root, path)
@@ -173,15 +179,55 @@ class Host:
             raise InvalidArgument(f"path {path!r}: {exc}") from None
         nbytes = int(np.prod(vol.shape)) * vol.dtype.itemsize
         self.sessions.reserve(session, nbytes, f"volume {path!r}")
-        ds = self.datasets.add(Dataset(name, vol, owner=session.id))
+        ds = self.datasets.add(Dataset(name, vol, owner=session.id, shared=True, published=publish,
+                                       owner_principal=session.principal.name))
         session.datasets.add(name)
         return ds
 
     async def get_dataset(self, session_id: str, name: str, wait_s: float = 0.0) -> Dataset:
         self.session(session_id)
         if not wait_s > 0:
-            return self.datasets.get(name)
-        return await self.datasets.wait_for(name, min(float(wait_s), self.limits.unary_deadline_s - 1))
+            return self.datasets.get(name, session_id)
+        return await self.datasets.wait_for(name, min(float(wait_s), self.limits.unary_deadline_s - 1), session_id)
+
+    def list_datasets(self, session_id: str) -> list[Dataset]:
+        self.session(session_id)
+        return sorted(self.datasets.visible(session_id), key=lambda d: d.name)
+
+    def _owned(self, session_id: str, name: str, what: str) -> Dataset:
+        """A dataset the session's principal made (an admin: any but the built-in one)."""
+        session = self.session(session_id)
+        ds = self.datasets.get(name, session_id)
+        who = session.principal
+        if name == BUILTIN:
+            raise PermissionDenied(f"dataset {name!r} is built into the server; no one may {what} it")
+        if ds.owner_principal != who.name and who.role != "admin":
+            owner = f"{ds.owner_principal}'s" if ds.owner_principal else "the server's (a reopened recording)"
+            raise PermissionDenied(f"dataset {name!r} is {owner}; {who.name} (role {who.role}) may {what} only "
+                                   "its own datasets")
+        return ds
+
+    async def delete_dataset(self, session_id: str, name: str) -> None:
+        """Free a dataset this session made; a time series' recording is deleted with it."""
+        ds = self._owned(session_id, name, "delete")
+        if ds.producer:
+            raise FailedPrecondition(f"dataset {name!r} has a producer streaming steps to it; end that first")
+        self.datasets.remove(name)
+        owner = self.sessions.find(ds.owner) if ds.owner else None
+        if owner is not None:  # the bytes go back to the session that holds them
+            owner.datasets.discard(name)
+            if not ds.time_series:
+                self.sessions.release(owner, ds.nbytes)
+        for key in [k for k in self._step_cache if k[0] == name]:
+            del self._step_cache[key]
+        if ds.recorder is not None:
+            await asyncio.to_thread(ds.recorder.delete)
+        log.info("dataset %s deleted by session %s", name, session_id[:8])
+
+    def publish_dataset(self, session_id: str, name: str) -> Dataset:
+        ds = self._owned(session_id, name, "publish")
+        ds.published = True
+        return ds
 
     # ------------------------------------------------------------ frames
     async def volume_for(self, ds: Dataset, step: int | None) -> tuple[object, Dataset]:
@@ -215,7 +261,7 @@ class Host:
     async def render(self, session_id: str, name: str, view: View, step: int | None = None
                      ) -> tuple[Rendered, int]:
         self.session(session_id)
-        ds = self.datasets.get(name)
+        ds = self.datasets.get(name, session_id)
         vol, holder = await self.volume_for(ds, step)
         out = await self.renderer.render(vol, view)
         return out, holder.step_of(out.version)

@@ -255,6 +255,15 @@ class Recorder:
         os.replace(tmp, self.path / MANIFEST)
         _fsync_path(self.path, directory=True)
 
+    def delete(self) -> None:
+        """Remove the recording from disk (DeleteDataset): the manifest first, so a crash halfway
+        leaves a folder find_recordings no longer reopens."""
+        import shutil
+
+        with self._lock:
+            (self.path / MANIFEST).unlink(missing_ok=True)
+            shutil.rmtree(self.path, ignore_errors=True)
+
     def read(self, step: int) -> np.ndarray:
         if not self.has(step):
             raise KeyError(f"step {step} is not recorded in {self.path}")

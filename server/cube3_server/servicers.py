@@ -15,6 +15,7 @@ import grpc
 from cube3_wire import decode as P, encode as E
 from cube3_wire.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
 
+from .auth import ANONYMOUS
 from .edge import first_message
 from .errors import InvalidArgument, status_of
 
@@ -89,7 +90,8 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
 
     @adapt
     async def OpenSession(self, request, context):
-        s = self.host.open_session(request.client_name)
+        principal = self.host.principals.of(context.invocation_metadata())
+        s = self.host.open_session(request.client_name, principal or ANONYMOUS)
         lim = self.host.limits
         return pb.OpenSessionResponse(session_id=s.id, limits=pb.SessionLimits(
             max_sessions=lim.max_sessions, max_bytes=lim.max_session_bytes, idle_timeout_s=lim.idle_timeout_s,
@@ -120,7 +122,8 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
 
     @adapt
     async def LoadVolume(self, request, context):
-        return E.dataset_info((await self.host.load_path(request.session_id, request.name, request.path)).info())
+        ds = await self.host.load_path(request.session_id, request.name, request.path, request.publish)
+        return E.dataset_info(ds.info())
 
     @adapt
     async def GetDataset(self, request, context):
@@ -130,8 +133,17 @@ class RenderServicer(render_pb2_grpc.RenderServiceServicer):
 
     @adapt
     async def ListDatasets(self, request, context):
-        self.host.session(request.session_id)
-        return pb.ListDatasetsResponse(datasets=[E.dataset_info(d.info()) for d in self.host.datasets])
+        return pb.ListDatasetsResponse(datasets=[E.dataset_info(d.info())
+                                                 for d in self.host.list_datasets(request.session_id)])
+
+    @adapt
+    async def DeleteDataset(self, request, context):
+        await self.host.delete_dataset(request.session_id, request.name)
+        return pb.DeleteDatasetResponse()
+
+    @adapt
+    async def PublishDataset(self, request, context):
+        return E.dataset_info(self.host.publish_dataset(request.session_id, request.name).info())
 
     @adapt
     async def Render(self, request, context):

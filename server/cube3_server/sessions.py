@@ -7,6 +7,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from .auth import ANONYMOUS, Principal
 from .config import Limits
 from .errors import NotFound, ResourceExhausted
 
@@ -20,6 +21,7 @@ class Session:
     bytes_held: int = 0
     datasets: set = field(default_factory=set)  # names of the datasets it uploaded
     active_streams: int = 0                     # a session with a live stream is never idle
+    principal: Principal = ANONYMOUS            # who opened it (cube3_server.auth)
 
 
 class SessionManager:
@@ -34,13 +36,13 @@ class SessionManager:
         self._expired: collections.OrderedDict[str, float] = collections.OrderedDict()
         self._just_expired: list[Session] = []
 
-    def open(self, client_name: str = "") -> Session:
+    def open(self, client_name: str = "", principal: Principal = ANONYMOUS) -> Session:
         with self._lock:
             self._expire_locked()
             if len(self._sessions) >= self.limits.max_sessions:
                 raise ResourceExhausted(f"max_sessions = {self.limits.max_sessions} sessions are open; "
                                         "close one or wait for an idle one to expire")
-            s = Session(secrets.token_hex(16), client_name[:200])
+            s = Session(secrets.token_hex(16), client_name[:200], principal=principal)
             self._sessions[s.id] = s
             return s
 
@@ -56,6 +58,10 @@ class SessionManager:
                 raise NotFound(f"session_id {session_id!r} is not an open session")
             s.last_used = self._clock()
             return s
+
+    def find(self, session_id: str) -> Session | None:
+        with self._lock:
+            return self._sessions.get(session_id)
 
     def close(self, session_id: str) -> Session:
         with self._lock:

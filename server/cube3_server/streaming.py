@@ -63,8 +63,8 @@ class FrameStream:
                                   "scale in (0, 1], quality in 1..100, still_ms >= 0 and sample_distance_scale "
                                   "in [1, 8]")
         wait = min(max(0.0, start.wait_s if math.isfinite(start.wait_s) else 0.0), 3600.0)
-        self.ds = await self.host.datasets.wait_for(start.dataset, wait) if wait else \
-            self.host.datasets.get(start.dataset)
+        self.ds = await self.host.datasets.wait_for(start.dataset, wait, session.id) if wait else \
+            self.host.datasets.get(start.dataset, session.id)
         self.host.sessions.stream_started(session)
         self.ds.listen(self)
         reader = asyncio.get_running_loop().create_task(self._read(it))

@@ -24,7 +24,7 @@ VIEW_EXAMPLE = """examples:
 """
 
 
-def _connection_args(p) -> None:
+def connection_args(p) -> None:
     p.add_argument("--server", default="127.0.0.1:50051", help="HOST:PORT")
     p.add_argument("--token", default=None, help="bearer token (or set CUBE3_TOKEN)")
     p.add_argument("--tls-ca", default=None, help="PEM root certificate: connect with TLS")
@@ -41,7 +41,7 @@ def register(sub) -> None:
                        description="Stream time steps of a 4D dataset to a server, like a scanner; prints the "
                                    "achieved volumes/s and MB/s.",
                        epilog=SCAN_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    _connection_args(p)
+    connection_args(p)
     p.add_argument("--dataset", required=True, help="dataset name on the server")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--simulate", choices=["heart", "blobs", "crack"], help="procedural time series")
@@ -62,7 +62,7 @@ def register(sub) -> None:
                        description="Stream frames of a dataset from a server; print fps and latency; save "
                                    "PNG or EXR sequences. Waits for the dataset to appear.",
                        epilog=VIEW_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    _connection_args(v)
+    connection_args(v)
     v.add_argument("--dataset", required=True)
     v.add_argument("--frames", type=int, default=30, help="frames to receive (default 30)")
     v.add_argument("--output", default=None, help="folder for the frames (frame_000001.png, ...)")

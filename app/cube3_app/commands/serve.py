@@ -32,6 +32,8 @@ def register(sub) -> None:
     p.add_argument("--data-root", default=None, help="LoadVolume paths are confined to this folder")
     p.add_argument("--token", default=None, help="require 'authorization: Bearer TOKEN' on every rpc but health "
                    "(or set CUBE3_TOKEN)")
+    p.add_argument("--token-file", default=None,
+                   help="principals: 'TOKEN NAME ROLE' per line, ROLE viewer, producer or admin (see docs/service.md)")
     p.add_argument("--tls-cert", default=None, help="PEM certificate chain (with --tls-key: serve TLS)")
     p.add_argument("--tls-key", default=None, help="PEM private key")
     p.add_argument("--max-sessions", type=int, default=64, help="sessions open at once (default 64)")
@@ -75,13 +77,18 @@ def run(args) -> int:
     config = ServerConfig(limits=limits, record_dir=Path(args.record_dir) if args.record_dir else None,
                           record_compression=args.record_compression,
                           data_root=Path(args.data_root) if args.data_root else None,
-                          token=args.token or os.environ.get("CUBE3_TOKEN") or None,
+                          token=None if args.token_file else (args.token or os.environ.get("CUBE3_TOKEN") or None),
+                          token_file=Path(args.token_file) if args.token_file else None,
                           tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers,
                           mpi=args.mpi)
     if args.mpi < 0:
         raise ValueError(f"--mpi {args.mpi} must be >= 0")
     if not 0 <= args.web_port <= 65535:
         raise ValueError(f"--web-port {args.web_port} must be in 0..65535")
+    if args.token_file and args.token:
+        raise ValueError("give --token or --token-file, not both")
+    if args.web and args.token_file:
+        raise ValueError("--web with --token-file is not supported yet (the viewer bridge holds one token)")
     if args.web and (args.tls_cert or args.tls_key):
         raise ValueError("--web with --tls-cert/--tls-key is not supported yet (the viewer bridge speaks plaintext "
                          "gRPC to the server)")
