@@ -2,6 +2,9 @@
 // written from proto/cube3/v1/*.proto and docs/service.md alone: no generated code, no Python.
 //
 //   node conformance.mjs --address HOST:PORT --protos PROTO_ROOT [--token TOKEN]
+//                        [--other-token TOKEN --viewer-token TOKEN]
+// (--token and --other-token: two producers; --viewer-token: a viewer; with them, the ownership
+// rules across principals are checked too.)
 //
 // Each case prints one line; the last line is a JSON summary (cases, frames, latencies, the
 // status code of every bad request). Exit code 0 only when every case passed.
@@ -314,6 +317,41 @@ await check("bad requests answer their status codes", async () => {
     acquireOnce({ ...start, append: true }, [{ step: 9, z0: 0, z1: 16, data }])));
   if (TOKEN) out.push(await refused("no bearer token", "UNAUTHENTICATED", unary(render, "Describe", {}, "")));
   return `${out.length} refusals`;
+});
+
+await check("ownership across two sessions and two principals", async () => {
+  const OTHER = args["other-token"], VIEWER = args["viewer-token"];
+  const other = (await unary(render, "OpenSession", { client_name: "node other" }, OTHER || TOKEN)).session_id;
+  const info = await upload(session, "node-private", bytes, crc32c(bytes));
+  assert(info.private, "an upload without publish is private");
+  const listed = await unary(render, "ListDatasets", { session_id: other }, OTHER || TOKEN);
+  assert(!listed.datasets.some((d) => d.name === "node-private"), "another session does not list it");
+  const hidden = await refused("another session's private dataset", "NOT_FOUND",
+    unary(render, "GetDataset", { session_id: other, name: "node-private" }, OTHER || TOKEN));
+  assert((hidden.match(/node-private/g) || []).length === 1, `the refusal names it only as asked: ${hidden}`);
+  const published = await unary(render, "PublishDataset", { session_id: session, name: "node-private" });
+  assert(!published.private, "published");
+  await unary(render, "GetDataset", { session_id: other, name: "node-private" }, OTHER || TOKEN);
+  if (OTHER) {
+    await refused("deleting another principal's dataset", "PERMISSION_DENIED",
+      unary(render, "DeleteDataset", { session_id: other, name: "node-private" }, OTHER));
+  }
+  await unary(render, "DeleteDataset", { session_id: session, name: "node-private" });
+  await refused("a deleted dataset", "NOT_FOUND", unary(render, "GetDataset", { session_id: session, name: "node-private" }));
+  await refused("deleting the built-in dataset", "PERMISSION_DENIED",
+    unary(render, "DeleteDataset", { session_id: session, name: "shell" }));
+  if (VIEWER) {
+    const vs = (await unary(render, "OpenSession", { client_name: "node viewer" }, VIEWER)).session_id;
+    await unary(render, "ListDatasets", { session_id: vs }, VIEWER);
+    await refused("a viewer uploading", "PERMISSION_DENIED", new Promise((resolve, reject) => {
+      const call = render.UploadVolume(meta(VIEWER), (err, r) => (err ? reject(err) : resolve(r)));
+      call.write({ header: { session_id: vs, name: "node-viewer-upload", dims: [1, 1, 1], dtype: "DTYPE_UINT8",
+        total_bytes: 1, crc32c: crc32c(Buffer.from([0])) } });
+      call.write({ chunk: Buffer.from([0]) });
+      call.end();
+    }));
+  }
+  return OTHER && VIEWER ? "two producers and a viewer" : "two sessions of one principal";
 });
 
 await unary(render, "CloseSession", { session_id: session }).catch(() => {});
