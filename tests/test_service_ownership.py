@@ -92,6 +92,17 @@ def test_roles_from_a_token_file(principals_server):
         assert code == grpc.StatusCode.PERMISSION_DENIED and "paul's" in details and "petra" in details, details
         ada.delete_dataset("pauls")
         assert "pauls" not in [d.name for d in paul.list_datasets()]
+        # a session id works only for the principal that opened it
+        from cube3_wire.v1 import render_pb2 as pb, render_pb2_grpc
+
+        with grpc.insecure_channel(address) as ch:
+            stub = render_pb2_grpc.RenderServiceStub(ch)
+            petras = petra.list_datasets() and petra._async.session_id
+            code, details = code_of(lambda: stub.ListDatasets(pb.ListDatasetsRequest(session_id=petras),
+                                                              metadata=[("authorization", "Bearer tok-prod-1")]))
+            assert code == grpc.StatusCode.NOT_FOUND and "not an open session of paul" in details, details
+            admin = [("authorization", "Bearer tok-admin")]
+            stub.ListDatasets(pb.ListDatasetsRequest(session_id=petras), metadata=admin)  # an admin may
     with Client(address, token="wrong") as nobody:
         assert code_of(lambda: nobody.list_datasets())[0] == grpc.StatusCode.UNAUTHENTICATED
 

@@ -14,6 +14,7 @@ Health is exempt (probes and load balancers carry no token).
 """
 from __future__ import annotations
 
+import contextvars
 import hmac
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +38,10 @@ class Principal:
 
 
 ANONYMOUS = Principal("anonymous", "admin")
+
+# The principal of the rpc being served (set by the servicers for each call; the host reads it
+# to refuse a session id that belongs to someone else). None: a direct caller of the host.
+CALLER: contextvars.ContextVar[Principal | None] = contextvars.ContextVar("cube3_caller", default=None)
 
 
 class Principals:

@@ -17,7 +17,7 @@ import cube3
 from cube3_wire import decode as P
 from cube3_wire.types import MeshSpec, Rendered, UploadSpec, View
 
-from .auth import ANONYMOUS, Principal, Principals
+from .auth import ANONYMOUS, CALLER, Principal, Principals
 from .config import ServerConfig
 from .datasets import (
     Dataset,
@@ -104,7 +104,12 @@ class Host:
         self._free(s)
 
     def session(self, session_id: str) -> Session:
-        return self.sessions.get(session_id)
+        """The open session, if the calling principal opened it (an admin: any)."""
+        s = self.sessions.get(session_id)
+        caller = CALLER.get()
+        if caller is not None and caller.name != s.principal.name and caller.role != "admin":
+            raise NotFound(f"session_id {session_id!r} is not an open session of {caller.name}")
+        return s
 
     # ------------------------------------------------------------ datasets
     async def upload(self, session_id: str, spec: UploadSpec, chunks) -> Dataset:

@@ -15,7 +15,7 @@ import grpc
 from cube3_wire import decode as P, encode as E
 from cube3_wire.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grpc
 
-from .auth import ANONYMOUS
+from .auth import ANONYMOUS, CALLER
 from .edge import first_message
 from .errors import InvalidArgument, status_of
 
@@ -43,6 +43,7 @@ def adapt(fn):
     if inspect.isasyncgenfunction(fn):
         @functools.wraps(fn)
         async def gen(self, request, context):
+            CALLER.set(self.host.principals.of(context.invocation_metadata()))
             try:
                 async for item in fn(self, request, context):
                     yield item
@@ -57,6 +58,7 @@ def adapt(fn):
 
     @functools.wraps(fn)
     async def unary(self, request, context):
+        CALLER.set(self.host.principals.of(context.invocation_metadata()))
         try:
             coro = fn(self, request, context)
             if bounded:
