@@ -250,3 +250,20 @@ def test_grpcurl_renders_a_frame_through_reflection(srv):
     pixels = np.frombuffer(base64.b64decode(frame["data"]), np.uint8).reshape(24, 32, 4)
     assert frame["width"] == 32 and frame["format"] == "FORMAT_RGBA8"
     assert pixels[12, 16, 0] > 100  # the shell's bright centre
+
+
+def test_checksum_fields_are_optional_and_zero_is_a_value(stub, client):
+    """Absent: not checked; present, 0 included: checked (one rule for every checksum field)."""
+    vol = np.full((4, 4, 4), 7, np.uint8)
+    client.list_datasets()  # the client's session is open
+    sid = client._async.session_id
+
+    def upload(name, **crc):
+        hdr = pb.UploadHeader(session_id=sid, name=name, dims=[4, 4, 4], dtype=pb.DTYPE_UINT8, total_bytes=64, **crc)
+        parts = [pb.UploadVolumeRequest(header=hdr), pb.UploadVolumeRequest(chunk=vol.tobytes())]
+        return stub.UploadVolume(iter(parts))
+
+    assert list(upload("no-crc").dims) == [4, 4, 4]
+    with pytest.raises(grpc.RpcError) as e:
+        upload("zero-crc", crc32c=0)
+    assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT and "header.crc32c = 0x00000000" in e.value.details()

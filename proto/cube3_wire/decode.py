@@ -191,7 +191,8 @@ def upload_header(msg: pb.UploadHeader, field: str = "header") -> UploadSpec:
         nx, ny, nz = msg.dims
         raise InvalidArgument(f"{field}.total_bytes = {msg.total_bytes} does not match dims ({nx}, {ny}, {nz}) "
                               f"x {dtype.itemsize} bytes = {total}")
-    return UploadSpec(name, shape, dtype, total, msg.crc32c, vec3(f"{field}.spacing", msg.spacing, (1.0, 1.0, 1.0)),
+    crc = msg.crc32c if msg.HasField("crc32c") else None
+    return UploadSpec(name, shape, dtype, total, crc, vec3(f"{field}.spacing", msg.spacing, (1.0, 1.0, 1.0)),
                       vec3(f"{field}.origin", msg.origin, (0.0, 0.0, 0.0)), scalar_range(msg, field), msg.publish)
 
 
@@ -209,4 +210,5 @@ def mesh_header(msg: pb.MeshHeader, field: str = "header") -> MeshSpec:
             raise InvalidArgument(f"{field}.arrays.points has {pts.size} values; expected 3 per point")
         cells = MeshCells(pts.reshape(-1, 3), np.asarray(a.cell_types, np.uint8), np.asarray(a.offsets, np.int64),
                           np.asarray(a.connectivity, np.int64), np.asarray(a.scalars, np.float64), a.ByteSize())
-    return MeshSpec(name, suffix, msg.total_bytes, msg.crc32c, msg.scalars or None, cells, msg.publish)
+    crc = msg.crc32c if msg.HasField("crc32c") else None
+    return MeshSpec(name, suffix, msg.total_bytes, crc, msg.scalars or None, cells, msg.publish)

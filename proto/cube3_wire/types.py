@@ -36,7 +36,7 @@ class UploadSpec:
     shape: tuple[int, int, int]  # (nz, ny, nx), the array's shape
     dtype: np.dtype
     total_bytes: int
-    crc32c: int
+    crc32c: int | None  # None: not checked
     spacing: tuple[float, float, float]
     origin: tuple[float, float, float]
     scalar_range: tuple[float, float] | None  # None: the range of the data
@@ -62,7 +62,7 @@ class MeshSpec:
     name: str
     suffix: str | None        # ".vtu" / ".vtk" for file bytes; None for arrays
     total_bytes: int
-    crc32c: int
+    crc32c: int | None        # None: not checked
     scalars: str | None       # the point array to use (None: the first)
     cells: MeshCells | None   # for arrays
     publish: bool = False

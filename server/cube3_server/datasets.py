@@ -255,7 +255,7 @@ class Upload:
     def finish(self) -> np.ndarray:
         if self.received != self.total:
             raise InvalidArgument(f"upload ended after {self.received} of header.total_bytes = {self.total} bytes")
-        if self.crc != self.spec.crc32c:
+        if self.spec.crc32c is not None and self.crc != self.spec.crc32c:
             raise InvalidArgument(f"header.crc32c = {self.spec.crc32c:#010x} but the bytes have CRC-32C "
                                   f"{self.crc:#010x}; nothing was kept")
         return np.frombuffer(self.buf, dtype=self.spec.dtype).reshape(self.spec.shape)
@@ -288,7 +288,7 @@ class MeshUpload:
         if len(self.buf) != self.spec.total_bytes:
             raise InvalidArgument(f"upload ended after {len(self.buf)} of header.total_bytes = "
                                   f"{self.spec.total_bytes} bytes")
-        if self.crc != self.spec.crc32c:
+        if self.spec.crc32c is not None and self.crc != self.spec.crc32c:
             raise InvalidArgument(f"header.crc32c = {self.spec.crc32c:#010x} but the bytes have CRC-32C "
                                   f"{self.crc:#010x}; nothing was kept")
         return bytes(self.buf)
