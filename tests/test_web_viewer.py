@@ -334,3 +334,47 @@ def test_a_page_gets_the_servers_vocabulary_and_dataset_list(web_server):
         msgs = asyncio.run(page("late", lambda got: any(m["type"] == "info" for m in got)))
     info = next(m for m in msgs if m["type"] == "info")
     assert info["dataset"] == "late" and info["dims"] == list(step_volume(0).shape[::-1])
+
+
+def test_the_websocket_refuses_other_origins_and_takes_the_token_from_a_header():
+    """A page of another site cannot open the viewer's WebSocket; the token may come in the
+    Authorization header or the subprotocol bearer.TOKEN instead of the URL."""
+    import aiohttp
+
+    srv = ServerProcess("--web", "--web-port", "0", "--token", "s3cret-token")
+    try:
+        port = re.search(r"web viewer on http://[\d.]+:(\d+)/", "".join(srv.lines)).group(1)
+        url = f"http://127.0.0.1:{port}/ws?dataset=shell"
+
+        async def attempt(**kw):
+            async with aiohttp.ClientSession() as http:
+                try:
+                    async with http.ws_connect(url, **kw) as ws:
+                        msg = await ws.receive_json(timeout=30)
+                        while msg["type"] in ("status", "vocabulary", "datasets"):
+                            msg = await ws.receive_json(timeout=30)
+                        return msg["type"], ws.protocol
+                except aiohttp.WSServerHandshakeError as exc:
+                    return exc.status
+        bearer = {"Authorization": "Bearer s3cret-token"}
+        assert asyncio.run(attempt(headers={**bearer, "Origin": "http://evil.example"})) == 403
+        assert asyncio.run(attempt(headers={**bearer, "Origin": f"http://127.0.0.1:{port}"}))[0] == "info"
+        assert asyncio.run(attempt(headers=bearer))[0] == "info"
+        assert asyncio.run(attempt(protocols=("cube3", "bearer.s3cret-token"))) == ("info", "cube3")
+        assert asyncio.run(attempt(protocols=("cube3", "bearer.wrong"))) == 401
+    finally:
+        srv.stop()
+
+
+def test_a_browser_page_sends_the_token_in_the_subprotocol_not_the_url(tmp_path):
+    srv = ServerProcess("--web", "--web-port", "0", "--token", "page-token")
+    try:
+        port = re.search(r"web viewer on http://[\d.]+:(\d+)/", "".join(srv.lines)).group(1)
+        with browser_page(f"http://127.0.0.1:{port}/?dataset=shell&size=64&token=page-token",
+                          tmp_path / "profile") as (page, _):
+            wait_for(page, f"window.cube3.frames > 0 && {STILL}")
+            assert "token" not in page.evaluate("location.search"), "the token stayed in the address bar"
+            page.reload()  # the tab keeps it for reloads
+            wait_for(page, f"window.cube3.frames > 0 && {STILL}")
+    finally:
+        srv.stop()

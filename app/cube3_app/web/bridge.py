@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 import grpc
 from aiohttp import WSMsgType, web
@@ -287,6 +288,19 @@ def page_view(view: View, query, encoding: str) -> str:
     return encoding
 
 
+PROTOCOL = "cube3"
+
+
+def page_token(request: web.Request) -> str:
+    auth = request.headers.get("Authorization", "")
+    if auth.startswith("Bearer "):
+        return auth[len("Bearer "):]
+    for p in request.headers.get("Sec-WebSocket-Protocol", "").split(","):
+        if p.strip().startswith("bearer."):
+            return p.strip()[len("bearer."):]
+    return request.query.get("token", "")
+
+
 class WebViewer:
     """The aiohttp application of the viewer, bridged to the gRPC server at grpc_address."""
 
@@ -309,11 +323,21 @@ class WebViewer:
         return web.Response(text="ok")
 
     async def websocket(self, request: web.Request) -> web.WebSocketResponse:
-        # A server that wants a bearer token gets the same from each page (?token=...): the
-        # bridge holds the token, so it must not hand the server to pages without it.
-        if self.token and not hmac.compare_digest(request.query.get("token", "").encode(), self.token.encode()):
-            raise web.HTTPUnauthorized(text="this viewer needs ?token=TOKEN (the server's bearer token)")
-        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 16)
+        # Only this viewer's own pages: a page on any other site could otherwise open
+        # ws://127.0.0.1:8080/ws in the user's browser and read the frames.
+        origin = request.headers.get("Origin")
+        if origin is not None and urlsplit(origin).netloc != request.host:
+            raise web.HTTPForbidden(text=f"WebSocket from another origin ({origin[:100]}) refused")
+        # A server that wants a bearer token gets the same from each page: the bridge holds the
+        # token, so it must not hand the server to pages without it. The token comes in the
+        # Authorization header (programs), the WebSocket subprotocol "bearer.TOKEN" (the page:
+        # browsers cannot set headers; URLs land in logs and history), or ?token= (older pages).
+        if self.token and not hmac.compare_digest(page_token(request).encode(), self.token.encode()):
+            raise web.HTTPUnauthorized(text="this viewer needs the server's bearer token (Authorization: Bearer "
+                                            "TOKEN, the subprotocol bearer.TOKEN, or ?token=TOKEN)")
+        offered = [p.strip() for p in request.headers.get("Sec-WebSocket-Protocol", "").split(",") if p.strip()]
+        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 16,
+                                   protocols=[PROTOCOL] if PROTOCOL in offered else ())
         await ws.prepare(request)
         dataset = request.query.get("dataset", self.default_dataset)
         self.sockets.add(ws)

@@ -29,7 +29,17 @@
   // encoding, token) go to the bridge as they are: it checks them and starts the view from them.
   const wsParams = new URLSearchParams(params);
   wsParams.set("dataset", dataset);
-  const ws = new WebSocket(`${proto}//${location.host}/ws?${wsParams.toString()}`);
+  // The token goes in the WebSocket subprotocol, not the URL (URLs land in logs and history):
+  // it is taken out of the address bar and kept for this tab (sessionStorage) for reloads.
+  const token = wsParams.get("token") || sessionStorage.getItem("cube3-token");
+  wsParams.delete("token");
+  if (params.has("token")) {
+    sessionStorage.setItem("cube3-token", params.get("token"));
+    const shown = new URLSearchParams(params); shown.delete("token");
+    history.replaceState(null, "", `${location.pathname}?${shown.toString()}`);
+  }
+  const ws = new WebSocket(`${proto}//${location.host}/ws?${wsParams.toString()}`,
+    token ? ["cube3", `bearer.${token}`] : ["cube3"]);
   ws.binaryType = "blob";
   $("dataset").textContent = dataset;
 
