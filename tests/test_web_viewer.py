@@ -378,3 +378,36 @@ def test_a_browser_page_sends_the_token_in_the_subprotocol_not_the_url(tmp_path)
             wait_for(page, f"window.cube3.frames > 0 && {STILL}")
     finally:
         srv.stop()
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl not installed")
+def test_the_viewer_works_with_a_tls_server(tmp_path):
+    """--web with --tls-cert/--tls-key: the page over HTTPS, the bridge over TLS to the server."""
+    import ssl
+    import subprocess
+
+    import aiohttp
+
+    key, cert = tmp_path / "key.pem", tmp_path / "cert.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out",
+                    str(cert), "-days", "1", "-subj", "/CN=localhost",
+                    "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"], check=True, capture_output=True)
+    srv = ServerProcess("--web", "--web-port", "0", "--tls-cert", str(cert), "--tls-key", str(key))
+    try:
+        port = re.search(r"web viewer on https://[\d.]+:(\d+)/", "".join(srv.lines)).group(1)
+        trust = ssl.create_default_context(cafile=str(cert))
+
+        async def attempt():
+            async with aiohttp.ClientSession() as http:
+                async with http.get(f"https://127.0.0.1:{port}/healthz", ssl=trust) as r:
+                    assert await r.text() == "ok"
+                async with http.ws_connect(f"wss://127.0.0.1:{port}/ws?dataset=shell", ssl=trust) as ws:
+                    msg = await ws.receive_json(timeout=30)
+                    while msg["type"] != "frame":
+                        assert msg["type"] != "error", msg
+                        msg = await ws.receive_json(timeout=30)
+                    return msg
+        frame = asyncio.run(attempt())
+        assert frame["width"] > 0
+    finally:
+        srv.stop()

@@ -89,21 +89,25 @@ def run(args) -> int:
         raise ValueError("give --token or --token-file, not both")
     if args.web and args.token_file:
         raise ValueError("--web with --token-file is not supported yet (the viewer bridge holds one token)")
-    if args.web and (args.tls_cert or args.tls_key):
-        raise ValueError("--web with --tls-cert/--tls-key is not supported yet (the viewer bridge speaks plaintext "
-                         "gRPC to the server)")
-    companions = [web_companion(args.web_host or args.host, args.web_port, config.token)] if args.web else []
+    companions = [web_companion(args.web_host or args.host, args.web_port, config.token, args.tls_cert,
+                                args.tls_key)] if args.web else []
     asyncio.run(serve(args.host, args.port, args.grace, args.drain, config, companions=companions))
     return 0
 
 
-def web_companion(host: str, port: int, token: str | None):
-    """The browser viewer on host:port, bridged to the server once it listens."""
+def web_companion(host: str, port: int, token: str | None, tls_cert: str | None = None,
+                  tls_key: str | None = None):
+    """The browser viewer on host:port, bridged to the server once it listens. With TLS the page
+    is served over HTTPS with the server's certificate, and the bridge connects to the server as
+    "localhost" (the name such a certificate is made for) trusting that certificate."""
 
     async def start(grpc_address: str):
         from ..web import start_web_viewer
 
-        runner, web_port = await start_web_viewer(grpc_address, host, port, token)
-        print(f"cube3 web viewer on http://{host}:{web_port}/", flush=True)
+        if tls_cert:
+            grpc_address = "localhost:" + grpc_address.rsplit(":", 1)[1]
+        runner, web_port = await start_web_viewer(grpc_address, host, port, token, tls_cert=tls_cert,
+                                                  tls_key=tls_key)
+        print(f"cube3 web viewer on {'https' if tls_cert else 'http'}://{host}:{web_port}/", flush=True)
         return runner.cleanup
     return start

@@ -147,7 +147,8 @@ class Bridge:
     def __init__(self, viewer: WebViewer, ws: web.WebSocketResponse, dataset: str):
         self.ws = ws
         self.dataset = dataset
-        self.client = AsyncClient(viewer.grpc_address, token=viewer.token, client_name="web viewer")
+        self.client = AsyncClient(viewer.grpc_address, token=viewer.token, client_name="web viewer",
+                                  root_certificates=viewer.root_certificates)
         self.viewer = viewer
         self.encoding = "jpeg"  # the page's frames; ?encoding=png asks for lossless ones
 
@@ -314,6 +315,7 @@ class WebViewer:
         self.app.router.add_get("/ws", self.websocket)
         self.app.router.add_static("/static/", STATIC)
         self.sockets: set[web.WebSocketResponse] = set()
+        self.root_certificates: bytes | None = None  # a TLS server's certificate, for the bridge's channel
         self.app.on_shutdown.append(self._close_sockets)
 
     async def index(self, request: web.Request) -> web.StreamResponse:
@@ -353,16 +355,32 @@ class WebViewer:
             await ws.close(code=1001, message=b"server shutting down")
 
 
-def create_app(grpc_address: str, token: str | None = None, default_dataset: str = "live") -> web.Application:
-    return WebViewer(grpc_address, token, default_dataset).app
+def create_app(grpc_address: str, token: str | None = None, default_dataset: str = "live",
+               root_certificates: bytes | None = None) -> web.Application:
+    viewer = WebViewer(grpc_address, token, default_dataset)
+    viewer.root_certificates = root_certificates
+    return viewer.app
 
 
 async def start_web_viewer(grpc_address: str, host: str = "127.0.0.1", port: int = 8080,
-                           token: str | None = None, default_dataset: str = "live"):
-    """Start the viewer on host:port (0 picks a free port); returns (runner, bound port)."""
-    runner = web.AppRunner(create_app(grpc_address, token, default_dataset), access_log=None)
+                           token: str | None = None, default_dataset: str = "live",
+                           tls_cert: str | Path | None = None, tls_key: str | Path | None = None):
+    """Start the viewer on host:port (0 picks a free port); returns (runner, bound port). With
+    tls_cert/tls_key the page is served over HTTPS and the bridge reaches a TLS server trusting
+    that certificate (the server's own)."""
+    import ssl
+
+    context = None
+    root = None
+    if tls_cert or tls_key:
+        if not (tls_cert and tls_key):
+            raise ValueError("TLS needs both a certificate and a key")
+        context = ssl.create_default_context(ssl.Purpose.CLIENT_AUTH)
+        context.load_cert_chain(str(tls_cert), str(tls_key))
+        root = Path(tls_cert).read_bytes()
+    runner = web.AppRunner(create_app(grpc_address, token, default_dataset, root), access_log=None)
     await runner.setup()
-    site = web.TCPSite(runner, host, port)
+    site = web.TCPSite(runner, host, port, ssl_context=context)
     await site.start()
     server = site._server
     sockets = getattr(server, "sockets", None)
