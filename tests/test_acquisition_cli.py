@@ -30,7 +30,7 @@ def test_viewer_waits_for_the_scanner_and_saves_frames(srv, tmp_path, kind):
     s_out, s_err = scan.communicate(timeout=120)
     v_out, v_err = view.communicate(timeout=120)
     assert scan.returncode == 0, s_out + s_err
-    assert "12 of 12 steps acknowledged" in s_out and "volumes/s" in s_out and "MB/s" in s_out
+    assert "12 of 12 steps recorded (12 acknowledged)" in s_out and "volumes/s" in s_out and "MB/s" in s_out
     assert view.returncode == 0, v_out + v_err
     assert "frames/s" in v_out
     files = sorted(out.glob("frame_*.png"))
@@ -53,7 +53,7 @@ def test_scan_replays_a_folder_of_vtk_images_and_view_writes_exr(srv, tmp_path):
     scan = cube3("scan", "--server", srv.address, "--dataset", "vtkseries", "--file", str(folder), "--rate", "0")
     s_out, s_err = scan.communicate(timeout=120)
     assert scan.returncode == 0, s_out + s_err
-    assert "3 of 3 steps acknowledged" in s_out
+    assert "3 of 3 steps recorded (3 acknowledged)" in s_out
     view = cube3("view", "--server", srv.address, "--dataset", "vtkseries", "--frames", "2", "--size", "32x32",
                  "--output", str(tmp_path / "exr"), "--format", "exr", "--orbit", "10")
     v_out, v_err = view.communicate(timeout=120)

@@ -99,7 +99,19 @@ class Acquisition:
             part = data[k:k + per].data.cast("B")
             z1 = z0 + k + part.nbytes // (ny * nx * self.dtype.itemsize)
             crc = google_crc32c.value(part) if checksum else None
-            await self._queue.put(encode_slab_request(step, z0 + k, z1, part, crc))
+            await self._put(encode_slab_request(step, z0 + k, z1, part, crc))
+
+    async def _put(self, msg) -> None:
+        """Queue a message for the wire; raises the call's error instead of waiting forever for
+        a call that has died (its queue is no longer read)."""
+        while True:
+            if self.error is not None:
+                raise self.error
+            try:
+                await asyncio.wait_for(self._queue.put(msg), 0.5)
+                return
+            except asyncio.TimeoutError:
+                continue
 
     async def send_step(self, step: int, volume: np.ndarray, slabs: int = 1) -> None:
         """A whole step, as `slabs` slabs of cross-sections (returns once queued for the wire)."""

@@ -53,6 +53,9 @@ def register(sub) -> None:
     p.add_argument("--slabs", type=int, default=1, help="send each step as K slabs of cross-sections")
     p.add_argument("--policy", choices=voc.BACK_PRESSURE, default=voc.DEFAULT_BACK_PRESSURE,
                    help="back-pressure when viewers fall behind (default drop_oldest)")
+    p.add_argument("--retry-for", type=float, default=60.0, metavar="S",
+                   help="when the server goes away, reconnect for up to S seconds and resend the steps it has not "
+                        "recorded (default 60; 0: give up at once)")
     p.add_argument("--append", action="store_true",
                    help="add steps to an existing series (without it, an existing series is refused)")
     p.add_argument("--quiet", action="store_true", help="no line per acknowledged step")
@@ -91,8 +94,13 @@ def rpc_errors(fn):
     def run(args) -> int:
         import grpc
 
+        from cube3_client.producer import ProducerGaveUp
+
         try:
             return fn(args)
+        except ProducerGaveUp as exc:
+            print(f"cube3 {args.command}: error: {exc}", file=sys.stderr)
+            return 3
         except grpc.RpcError as exc:
             code = exc.code().name if hasattr(exc, "code") and exc.code() else "ERROR"
             details = exc.details() if hasattr(exc, "details") else str(exc)
@@ -154,42 +162,38 @@ def run_scan(args) -> int:
     keep_freed_memory()  # before the client's threads start: no page faults per message (cube3.process)
 
     nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
-    with connect(args) as c:
-        c.wait_ready(args.connect_timeout)
-        with c.acquire(args.dataset, shape, dtype, spacing=spacing, origin=origin, scalar_range=rng,
-                       back_pressure=args.policy, append=args.append) as acq:
-            first = acq.ready.next_step
-            print(f"cube3 scan: {args.dataset} {shape[2]}x{shape[1]}x{shape[0]} {np.dtype(dtype).name}, "
-                  f"{n_steps} steps from step {first}, {args.slabs} slab(s) each, "
-                  f"rate {args.rate or 'max'}/s", flush=True)
-            t0 = time.perf_counter()
-            acked = 0
-            for i in range(n_steps):
-                if args.rate > 0:
-                    delay = t0 + i / args.rate - time.perf_counter()
-                    if delay > 0:
-                        time.sleep(delay)
-                acq.send_step(first + i, gen(i), slabs=args.slabs)
-                while (ack := _poll(acq)) is not None:
-                    acked += 1
-                    if not args.quiet:
-                        print(f"  step {ack.step} acknowledged (recorded in {ack.record_ms:.1f} ms)", flush=True)
-            for ack in acq.finish():
-                acked += 1
-                if not args.quiet:
-                    print(f"  step {ack.step} acknowledged (recorded in {ack.record_ms:.1f} ms)", flush=True)
-            dt = time.perf_counter() - t0
-    print(f"cube3 scan: {acked} of {n_steps} steps acknowledged in {dt:.2f} s: {n_steps / dt:.2f} volumes/s, "
-          f"{n_steps * nbytes / dt / 1e6:.1f} MB/s", flush=True)
-    return 0 if acked == n_steps else 1
+    from cube3_client.producer import Producer
 
+    def acknowledged(ack) -> None:
+        if not args.quiet:
+            print(f"  step {ack.step} acknowledged (recorded in {ack.record_ms:.1f} ms)", flush=True)
 
-def _poll(acq):
-    """An acknowledgement if one has arrived (never waits)."""
-    q = acq._inner.acks
-    if q.empty():
-        return None
-    return acq.next_ack(5)
+    def retrying(text: str) -> None:
+        print(f"cube3 scan: {text}", file=sys.stderr, flush=True)
+
+    with Producer(lambda: connect(args), args.dataset, shape, dtype, retry_for=args.retry_for, slabs=args.slabs,
+                  append=args.append, on_ack=acknowledged, on_retry=retrying, connect_timeout=args.connect_timeout,
+                  spacing=spacing, origin=origin, scalar_range=rng, back_pressure=args.policy) as producer:
+        first = producer.first
+        print(f"cube3 scan: {args.dataset} {shape[2]}x{shape[1]}x{shape[0]} {np.dtype(dtype).name}, "
+              f"{n_steps} steps from step {first}, {args.slabs} slab(s) each, "
+              f"rate {args.rate or 'max'}/s", flush=True)
+        t0 = time.perf_counter()
+        for i in range(n_steps):
+            if args.rate > 0:
+                delay = t0 + i / args.rate - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+            producer.send(first + i, gen(i))
+        acked = len(producer.finish())
+        dt = time.perf_counter() - t0
+    again = ""
+    if producer.reconnects:
+        again = (f" ({producer.reconnects} reconnect(s); {len(producer.recorded_unacked)} step(s) recorded as the "
+                 "server went away, their acks lost)")
+    print(f"cube3 scan: {producer.recorded} of {n_steps} steps recorded ({acked} acknowledged) in {dt:.2f} s: "
+          f"{n_steps / dt:.2f} volumes/s, {n_steps * nbytes / dt / 1e6:.1f} MB/s{again}", flush=True)
+    return 0 if producer.recorded == n_steps else 1
 
 
 @rpc_errors
