@@ -76,7 +76,7 @@ py-test:
 
 # Lint (ruff, settings in pyproject.toml) and type-check the installed packages (mypy reads the
 # generated gRPC stubs and cube3/_core/*.pyi from there, hence `build` first).
-MYPY_PACKAGES := -p cube3 -p cube3_wire -p cube3_client -p cube3_server -p cube3_app
+MYPY_PACKAGES := -p cube3 -p cube3_wire -p cube3_client -p cube3_server -p cube3_app -p cube3_bench
 py-lint: build
 	$(VENV_ABS)/bin/ruff check .
 	$(VENV_ABS)/bin/mypy $(MYPY_PACKAGES)

@@ -19,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Any
 
 import numpy as np
 
@@ -62,7 +63,7 @@ def composite_worker(argv) -> int:
                 direct_send(comm, img, order, "composite")
                 times.append(time.perf_counter() - t)
             worst = comm.reduce(float(np.median(times)), op=MPI.MAX, root=0)  # None off root
-            row[name] = worst * 1e3 if me == 0 else None
+            row[name] = worst * 1e3 if worst is not None else None
         if me == 0:
             rows.append(row)
     if comm.Get_rank() == 0:
@@ -90,7 +91,7 @@ def main(argv=None) -> int:
     r = np.sqrt(x * x + y * y + z * z)
     vol = (np.exp(-((r - 0.3) ** 2) / 0.004) * 50000 + 3000 * (np.sin(20 * x) + 1)).astype(np.uint16)
     del x, y, z, r
-    result = {"volume": [n, n, n], "image": [a.image, a.image], "cpus": os.cpu_count(),
+    result: dict[str, Any] = {"volume": [n, n, n], "image": [a.image, a.image], "cpus": os.cpu_count(),
               "load": os.getloadavg(), "scaling": [], "compositing": []}
     with tempfile.TemporaryDirectory() as tmp:
         src = os.path.join(tmp, "vol.npy")

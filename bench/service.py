@@ -39,6 +39,7 @@ class Server:
         cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--drain", "0", "--grace", "1",
                "--record-dir", record_dir, "--max-session-mb", "8192", *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        assert self.proc.stdout is not None, "stdout is a pipe"
         for line in self.proc.stdout:
             m = re.search(r"listening on [\d.]+:(\d+)", line)
             if m:
@@ -205,7 +206,7 @@ def local_render(data, bounds, size: int, views: int, vtk_ok: bool) -> dict:
         t0 = time.perf_counter()
         dev.render(vol, cam, size, size, transfer_function=tf)
         t.append((time.perf_counter() - t0) * 1e3)
-    out = {"device_ms_median": statistics.median(t)}
+    out: dict[str, float | str] = {"device_ms_median": statistics.median(t)}
     if vtk_ok:
         try:
             from cube3_bench.volume import VtkRenderer

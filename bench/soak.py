@@ -62,9 +62,11 @@ def start_server(record_dir: str) -> tuple[subprocess.Popen, str]:
     cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--host", "127.0.0.1", "--port", "0", "--grace", "2",
            "--drain", "0", "--record-dir", record_dir, "--max-sessions", "1024"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out = proc.stdout
+    assert out is not None, "stdout is a pipe"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
-        line = proc.stdout.readline()
+        line = out.readline()
         if not line:
             break
         m = re.search(r"listening on [\d.]+:(\d+)", line)
@@ -72,7 +74,7 @@ def start_server(record_dir: str) -> tuple[subprocess.Popen, str]:
             # Keep draining its log so the pipe never fills.
             import threading
 
-            threading.Thread(target=lambda: [None for _ in proc.stdout], daemon=True).start()
+            threading.Thread(target=lambda: [None for _ in out], daemon=True).start()
             return proc, f"127.0.0.1:{m.group(1)}"
     proc.kill()
     raise RuntimeError("the server did not start")
@@ -148,7 +150,7 @@ async def viewer(address, stats: Stats, stop: float, vid: int, dataset: str):
     async with AsyncClient(address, timeout=60, client_name=f"soak-v{vid}") as c:
         try:
             async with c.stream(dataset, camera(vid * 10), 96, 96, wait=60, mode="mip", encoding="jpeg") as s:
-                sent = {}
+                sent: dict[int, float] = {}
                 angle = vid * 10.0
                 async for f in s:
                     now = time.perf_counter()

@@ -18,13 +18,16 @@ cross-sections then rendering. JSON goes to bench/results/.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import resource
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -63,6 +66,11 @@ def sparse_volume(n: int, seed: int = 7) -> np.ndarray:
         sub = out[lo[2]:hi[2], lo[1]:hi[1], lo[0]:hi[0]]
         np.maximum(sub, v, out=sub)
     return out
+
+
+def unit_grid(make: Callable[[int], np.ndarray], n: int):
+    """(volume, spacing, origin) of a bench volume on the unit grid at the origin."""
+    return make(n), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
 
 
 def frog_volume():
@@ -114,7 +122,7 @@ class VtkRenderer:
         self.vtk = vtk
         img = pv.ImageData(dimensions=data.shape[::-1], spacing=spacing, origin=origin)
         img.point_data["v"] = data.ravel(order="C")
-        self.pl = pv.Plotter(off_screen=True, window_size=(size, size), lighting="none")
+        self.pl = pv.Plotter(off_screen=True, window_size=[size, size], lighting="none")
         self.pl.add_light(pv.Light(light_type="headlight"))
         self.pl.set_background("black")
         self.mapper = vtk.vtkFixedPointVolumeRayCastMapper()
@@ -154,8 +162,10 @@ class VtkRenderer:
         c.position, c.focal_point, c.up = cam.position, cam.focal_point, cam.view_up
         c.view_angle = cam.view_angle
         self.pl.renderer.ResetCameraClippingRange()
+        window = self.pl.ren_win
+        assert window is not None, "the plotter is open"
         t = time.perf_counter()
-        self.pl.ren_win.Render()
+        window.Render()
         return time.perf_counter() - t
 
     def image(self) -> np.ndarray:
@@ -189,13 +199,8 @@ class _LazyField(reference.Field):
 def psnr_vs_reference(dev, vol, data, spacing, origin, cam, size, kw, dt):
     """PSNR (RGBA) of ours against the float64 reference (cube3.reference) at a size x size image."""
     img = dev.render(vol, cam, size, size, **kw)
-    field = reference.Field
-    reference.Field = _LazyField
-    try:
-        ref = render_reference(data, cam, size, size, spacing=spacing, origin=origin, scalar_range=vol.scalar_range,
-                               sample_distance=dt, **kw)
-    finally:
-        reference.Field = field
+    ref = render_reference(data, cam, size, size, spacing=spacing, origin=origin, scalar_range=vol.scalar_range,
+                           sample_distance=dt, field=_LazyField, **kw)
     return psnr(img, ref)
 
 
@@ -309,7 +314,9 @@ def update_row(dev, vol, data, cams, size, tf):
         rebuilt.append(dev.stats().get("bricks_rebuilt"))
         dev.render(vol, cams[0], size, size, **kw)  # same state, nothing to rebuild
         t3 = time.perf_counter()
-        copy.append(t1 - t), first.append(t2 - t1), again.append(t3 - t2)
+        copy.append(t1 - t)
+        first.append(t2 - t1)
+        again.append(t3 - t2)
     return {"write_commit_ms": 1e3 * statistics.median(copy), "render_after_update_ms": 1e3 * statistics.median(first),
             "render_same_state_ms": 1e3 * statistics.median(again), "bricks_rebuilt": rebuilt[-1],
             "bricks": dev.stats().get("bricks")}
@@ -373,12 +380,13 @@ def main(argv=None) -> int:
     print(f"cube3 bench volume: image {args.size}^2, {args.views} views, {args.threads} threads, "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     print(HEADER)
-    rows, updates = [], {}
+    rows: list[dict] = []
+    updates: dict = {}
     vtk_ok = not args.no_vtk
-    datasets = []
+    datasets: list[tuple[str, Callable[[], Any], str]] = []
     for n in sides:
-        datasets.append((f"dense {n}^3", lambda n=n: (dense_volume(n), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)), "dense"))
-        datasets.append((f"sparse {n}^3", lambda n=n: (sparse_volume(n), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)), "sparse"))
+        datasets.append((f"dense {n}^3", functools.partial(unit_grid, dense_volume, n), "dense"))
+        datasets.append((f"sparse {n}^3", functools.partial(unit_grid, sparse_volume, n), "sparse"))
     if not args.no_frog:
         datasets.append(("frog_tissues", frog_volume, "labels"))
     for name, make, kind in datasets:

@@ -5,6 +5,8 @@ all rays advance together one sample at a time. Fine for test-sized volumes and 
 """
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 
 from .camera import Camera
@@ -53,11 +55,17 @@ def box_interval(origins, dirs, lo, hi, tol=0.0):
     return tmin.max(axis=-1), tmax.min(axis=-1)
 
 
+class Samples(Protocol):
+    """What Field reads its normalised voxels from: indexed like a (nz, ny, nx) float64 array."""
+
+    def __getitem__(self, index) -> np.ndarray: ...
+
+
 class Field:
     """Tri-linear field of (v - lo) / (hi - lo) over a (nz, ny, nx) array, clamped to the box."""
 
     def __init__(self, data: np.ndarray, spacing, origin, lo: float, hi: float):
-        self.u = (data.astype(np.float64) - lo) / (hi - lo)
+        self.u: Samples = (data.astype(np.float64) - lo) / (hi - lo)
         self.spacing = np.asarray(spacing, dtype=np.float64)
         self.origin = np.asarray(origin, dtype=np.float64)
         self.n = np.array(data.shape[::-1])  # (nx, ny, nz)
@@ -110,7 +118,7 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
                      scalar_range=None, shading: bool | Shading = False, clip_planes=(),
                      sample_distance: float | None = None, depth_cue_weight: float = 0.99,
                      opaque_threshold: float = 0.5, sample_box=None, region=None,
-                     output: str = "rgba") -> np.ndarray:
+                     output: str = "rgba", field: type[Field] = Field) -> np.ndarray:
     """Render (height, width, 4) float64 premultiplied RGBA exactly as docs/conventions.md says.
 
     sample_box = (lo, hi) places the samples as for a volume filling that box (default: this
@@ -131,7 +139,7 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
     sh = shading if isinstance(shading, Shading) else (Shading() if shading else None)
     spacing = np.asarray(spacing, dtype=np.float64)
     origin = np.asarray(origin, dtype=np.float64)
-    field = Field(data, spacing, origin, lo, hi)
+    f = field(data, spacing, origin, lo, hi)  # a subclass may read the voxels lazily (cube3_bench.volume)
     dt = float(sample_distance) if sample_distance else float(spacing.min())
     planes = parse_clip_planes(clip_planes)
 
@@ -166,21 +174,21 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
         idx, p = idx[keep], p[keep]
         if not len(idx):
             continue
-        u = np.clip(field(p), 0.0, 1.0)
+        u = np.clip(f(p), 0.0, 1.0)
         if mode in ("mip", "minip"):
             cur = best[idx]
             better = np.isnan(cur) | ((u > cur) if mode == "mip" else (u < cur))
             best[idx] = np.where(better, u, cur)
             continue
         if tf.table2d is not None:
-            rgb, a = _table2d(tf, u, np.linalg.norm(field.gradient(p), axis=-1) / tf.gradient_max)
+            rgb, a = _table2d(tf, u, np.linalg.norm(f.gradient(p), axis=-1) / tf.gradient_max)
         else:
             rgb, a = tf.eval(u)
         if mode == "first_opaque":
             sel = a >= opaque_threshold
             idx, p, rgb = idx[sel], p[sel], rgb[sel]
             if sh is not None and len(idx):
-                rgb = _shade(field, p, rgb, L, sh)
+                rgb = _shade(f, p, rgb, L, sh)
             C[idx] = rgb
             A[idx] = 1.0
             done[idx] = True
@@ -188,7 +196,7 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
         alpha = 1.0 - (1.0 - a) ** dt
         if mode == "composite":
             if sh is not None:
-                rgb = _shade(field, p, rgb, L, sh)
+                rgb = _shade(f, p, rgb, L, sh)
             w = (1.0 - A[idx]) * alpha
             C[idx] += w[:, None] * rgb
             A[idx] += w
