@@ -125,3 +125,22 @@ def test_sigkill_of_the_scanner_process_mid_stream_keeps_only_whole_steps(srv):
             except grpc.RpcError as exc:
                 assert exc.code() == grpc.StatusCode.FAILED_PRECONDITION, exc.details()
                 time.sleep(0.1)
+
+
+def test_view_of_a_static_dataset_ends_at_once_and_orbit_frames_are_full_size(srv, tmp_path):
+    """cube3 view on a static dataset: its one frame, then a clear end (it waited out --timeout
+    and said 'did not answer in time' before); with --orbit every saved frame has the size asked."""
+    import time
+
+    t = time.monotonic()
+    v = cube3("view", "--server", srv.address, "--dataset", "shell", "--frames", "5", "--size", "64x48")
+    out, err = v.communicate(timeout=60)
+    assert v.returncode == 0 and "a static dataset has one picture per camera" in err, out + err
+    assert time.monotonic() - t < 30
+    o = cube3("view", "--server", srv.address, "--dataset", "shell", "--frames", "4", "--size", "64x48",
+              "--orbit", "4", "--output", str(tmp_path / "orbit"))
+    out, err = o.communicate(timeout=60)
+    assert o.returncode == 0, out + err
+    frames = [line for line in out.splitlines() if line.startswith("frame ")]
+    assert len(frames) == 4 and all(" 64x48 " in line and "interactive" not in line for line in frames), out
+    assert len(list((tmp_path / "orbit").glob("frame_*.png"))) == 4

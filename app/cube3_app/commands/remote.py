@@ -225,14 +225,23 @@ def run_view(args) -> int:
         pending: dict[int, float] = {}  # generation -> time the camera was sent
         latencies = []
         t_end = time.monotonic() + args.timeout
+        # Every frame at the size asked for (the frames are saved): no reduced steering frames.
+        full_size = {"scale": 1.0, "sample_distance_scale": 1.0}
+        last_step = info.recorded_steps[-1] if info.recorded_steps else None
+        ended = None
         with c.stream(args.dataset, cam, width, height, mode=args.mode,
                       transfer_function=presets.PresetRef(preset_name), shading=preset.shading,
-                      encoding=encoding, wait=args.wait) as s:
+                      encoding=encoding, wait=args.wait, interaction=full_size) as s:
             if args.replay:
                 s.play(0, steps_per_second=10)
             t0 = None
             while len(stats) < args.frames and time.monotonic() < t_end:
-                f = s.next(max(1.0, t_end - time.monotonic()))
+                try:
+                    f = s.next(max(1.0, t_end - time.monotonic()))
+                except TimeoutError:
+                    ended = (f"no new frame before --timeout {args.timeout:g} s: the series is not growing "
+                             "(its producer stopped?)")
+                    break
                 t0 = t0 or f.received
                 stats.append(f)
                 if f.params_generation in pending:
@@ -248,6 +257,12 @@ def run_view(args) -> int:
                     cam = cam.orbit(azimuth=360.0 / args.orbit)
                     gen = s.set_camera(cam)
                     pending[gen] = time.perf_counter()
+                elif not info.time_series:
+                    ended = "a static dataset has one picture per camera (--orbit N turns the camera for more)"
+                    break
+                elif args.replay and f.time_step == last_step:
+                    ended = f"the replay reached the last recorded step, {last_step}"
+                    break
         if len(stats) > 1:
             span = stats[-1].received - stats[0].received
             fps = (len(stats) - 1) / span if span > 0 else float("inf")
@@ -260,9 +275,9 @@ def run_view(args) -> int:
                         f" p95 {np.percentile(lat, 95):.1f} ms")
             print(msg, flush=True)
     if len(stats) < args.frames:
-        print(f"cube3 view: only {len(stats)} of {args.frames} frames before --timeout {args.timeout:g} s",
+        print(f"cube3 view: {len(stats)} of {args.frames} frames: {ended or f'--timeout {args.timeout:g} s'}",
               file=sys.stderr)
-        return 1
+        return 0 if ended and "not growing" not in ended else 1
     return 0
 
 
