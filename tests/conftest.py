@@ -77,3 +77,12 @@ def channel(server):
     with grpc.insecure_channel(server.address) as ch:
         grpc.channel_ready_future(ch).result(timeout=20)
         yield ch
+
+
+def self_signed_certificate(folder: Path) -> tuple[Path, Path]:
+    """(key, certificate) PEM files for localhost and 127.0.0.1, made with openssl, valid a day."""
+    key, cert = folder / "key.pem", folder / "cert.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out",
+                    str(cert), "-days", "1", "-subj", "/CN=localhost",
+                    "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"], check=True, capture_output=True)
+    return key, cert

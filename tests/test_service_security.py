@@ -1,13 +1,12 @@
 """Bearer token (health exempt) and TLS with a certificate generated in the test."""
 import shutil
-import subprocess
 
 import grpc
 import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 import cube3
-from conftest import ServerProcess
+from conftest import ServerProcess, self_signed_certificate
 from cube3_client import Client
 
 
@@ -37,10 +36,7 @@ def test_bearer_token_is_required_except_for_health():
 
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl not installed")
 def test_tls_with_a_generated_certificate(tmp_path):
-    key, cert = tmp_path / "key.pem", tmp_path / "cert.pem"
-    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out",
-                    str(cert), "-days", "1", "-subj", "/CN=localhost",
-                    "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"], check=True, capture_output=True)
+    key, cert = self_signed_certificate(tmp_path)
     srv = ServerProcess("--tls-cert", str(cert), "--tls-key", str(key))
     try:
         with Client(f"localhost:{srv.port}", root_certificates=cert.read_bytes()) as c:

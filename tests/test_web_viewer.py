@@ -384,14 +384,12 @@ def test_a_browser_page_sends_the_token_in_the_subprotocol_not_the_url(tmp_path)
 def test_the_viewer_works_with_a_tls_server(tmp_path):
     """--web with --tls-cert/--tls-key: the page over HTTPS, the bridge over TLS to the server."""
     import ssl
-    import subprocess
 
     import aiohttp
 
-    key, cert = tmp_path / "key.pem", tmp_path / "cert.pem"
-    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out",
-                    str(cert), "-days", "1", "-subj", "/CN=localhost",
-                    "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"], check=True, capture_output=True)
+    from conftest import self_signed_certificate
+
+    key, cert = self_signed_certificate(tmp_path)
     srv = ServerProcess("--web", "--web-port", "0", "--tls-cert", str(cert), "--tls-key", str(key))
     try:
         port = re.search(r"web viewer on https://[\d.]+:(\d+)/", "".join(srv.lines)).group(1)
