@@ -148,3 +148,25 @@ def test_transfer_function_from_vtk_points_and_objects():
         TransferFunction.from_vtk([(5, 0, 0, 0)], [(5, 1)])
     with pytest.raises(TypeError, match="in data units or a VTK function"):
         TransferFunction.from_vtk(3, opacity)
+
+
+def test_mip_grey_leaves_no_opaque_box_and_keeps_the_grey():
+    """Over black the mip-grey picture is the opaque grey ramp's; its alpha follows the brightness,
+    so over a transparent background (PNG) the dark voxels of the box do not show."""
+    import cube3
+    from cube3 import presets
+
+    rng = np.random.default_rng()
+    z, y, x = np.mgrid[:32, :32, :32] / 31 - 0.5
+    data = (np.exp(-(x * x + y * y + z * z) / 0.02) * 50000 + rng.integers(0, 500, (32, 32, 32))).astype(np.uint16)
+    dev = cube3.Device(threads=1)
+    vol = dev.load_volume(data)
+    cam = cube3.Camera.framing(vol.bounds, azimuth=float(rng.uniform(0, 360)), elevation=20)
+    tf = presets.get("mip-grey").build(data)
+    img = dev.render(vol, cam, 48, 48, mode="mip", transfer_function=tf)
+    grey = cube3.TransferFunction.grey_ramp(range=tf.range)
+    opaque = dev.render(vol, cam, 48, 48, mode="mip", transfer_function=grey)
+    np.testing.assert_allclose(img[..., :3], opaque[..., :3], atol=2e-3)  # the same grey over black
+    inside = opaque[..., 3] > 0.5  # the volume's projected box
+    dark = inside & (img[..., 0] < 0.05)
+    assert dark.mean() > 0.1 and img[..., 3][dark].max() < 0.05, "the box's dark voxels are opaque"

@@ -112,8 +112,11 @@ def hot(data):
 
 
 def mip_grey(data):
+    # The brightness as opacity over white: over black the same grey as an opaque grey ramp,
+    # and over a transparent background (PNG) no opaque box of the volume's bounds.
     lo, hi = float(np.min(data)), float(np.max(data))
-    return TransferFunction.grey_ramp(range=(lo, hi if hi > lo else lo + 1.0))
+    return TransferFunction(color=[(0, 1, 1, 1), (1, 1, 1, 1)], opacity=[(0, 0), (1, 1)],
+                            range=(lo, hi if hi > lo else lo + 1.0))
 
 
 def labels(data, colours: dict | None = None, opacity: float = 1.0, spacing=(1.0, 1.0, 1.0)):
