@@ -43,7 +43,7 @@ def test_frog_tissues_bundled_with_pyvista():
     assert vf.labels, "frog_tissues.vti is recognised as a label volume"
     vals = io.label_values(vf.data)
     assert vals[0] == 0 and 10 < len(vals) <= 64
-    img = render_labels(vf.data, vf.spacing, size=(48, 32), elevation=-50)
+    img = render_labels(vf.data, vf.spacing, size=(48, 32), elevation=50)
     assert (img[..., 3] > 0.3).mean() > 0.05, "the frog is not visible"
     hues = {tuple(np.round(c / c.max(), 1)) for c in img[img[..., 3] > 0.5][:, :3] if c.max() > 0}
     assert len(hues) >= 3, "several tissues show in several colours"

@@ -16,7 +16,7 @@ EXIT_OK, EXIT_USAGE, EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
 EXAMPLE = """examples:
   cube3 render head.nii.gz -o out.png --preset mr-brain --azimuth 30 --elevation 10 --mode composite
-  cube3 render frog_tissues.vti -o frog.png --preset labels --colorbar --elevation -60
+  cube3 render frog_tissues.vti -o frog.png --preset labels --colorbar --elevation 60
   cube3 render ct_folder/ -o bone.png --preset ct-bone          # a DICOM series folder
   cube3 render scan.raw --dims 256x256x128 --dtype uint16 --spacing 0.5,0.5,1 -o scan.png
   cube3 render 'slices/z_%04d.tif' -o stack.exr --preset mip-grey   # numbered TIFF/PNG/EXR slices

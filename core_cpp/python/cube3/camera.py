@@ -92,6 +92,6 @@ def _orbit(back: np.ndarray, up: np.ndarray, azimuth: float, elevation: float):
     up = up / np.linalg.norm(up)
     back = _rotate(back, up, azimuth)
     right = np.cross(up, back)
-    back = _rotate(back, right, elevation)
+    back = _rotate(back, right, -elevation)  # positive: the camera rises, as vtkCamera.Elevation
     up = np.cross(back, right)
     return back / np.linalg.norm(back), up / np.linalg.norm(up)
