@@ -15,6 +15,9 @@ endif()
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 find_package(Threads REQUIRED)
+# Google Highway (Debian's libhwy-dev): the fast engine's SIMD kernels, one source for every
+# instruction set with runtime dispatch (src/fast/raycast_simd.cpp).
+find_package(hwy REQUIRED)
 
 set(CUBE3_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
 if(NOT CMAKE_SOURCE_DIR STREQUAL CMAKE_CURRENT_SOURCE_DIR)
@@ -48,7 +51,7 @@ endforeach()
 add_library(cube3core STATIC ${CUBE3_SOURCES})
 target_include_directories(cube3core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(cube3core PRIVATE ${CUBE3_WARNINGS})
-target_link_libraries(cube3core PUBLIC Threads::Threads)
+target_link_libraries(cube3core PUBLIC Threads::Threads hwy::hwy)
 
 if(CUBE3_BUILD_TESTS)
   enable_testing()

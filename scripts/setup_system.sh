@@ -11,6 +11,8 @@ python3 -c "import venv, ensurepip" 2>/dev/null || need+=(python3-venv)
 # Debian's Chromium: the browser viewer's end-to-end test drives it (playwright, never a downloaded browser).
 command -v chromium >/dev/null || need+=(chromium)
 [ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
+# Google Highway: the fast engine's SIMD kernels (one source for AVX2, AVX-512, NEON, SVE).
+[ -f /usr/include/hwy/highway.h ] || need+=(libhwy-dev)
 [ -n "$(ls /usr/lib/x86_64-linux-gnu/libgtest.a /usr/lib/*/libgtest.a 2>/dev/null)" ] || need+=(libgtest-dev)
 if [ ${#need[@]} -gt 0 ]; then
   SUDO=""

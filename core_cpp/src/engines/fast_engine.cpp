@@ -23,32 +23,27 @@
 #include "fast/brick_grid.hpp"
 #include "fast/exact_caster.hpp"
 #include "fast/frame.hpp"
+#include "fast/simd_kernels.hpp"
 
 namespace cube3 {
 namespace {
 
-constexpr int kTile = 16;  // a multiple of the AVX-512 kernel's 4 x 4 blocks
+constexpr int kTile = 16;  // 256 rays: the SIMD kernels' ray queue (Packet::kMaxRays)
 
-// Which kernel renders: CUBE3_FAST_KERNEL = auto (default: the widest the CPU and the
-// frame allow), avx512, avx2 or scalar (the portable kernel; tests run each). A SIMD
-// kernel the CPU or the frame does not allow falls back to the next narrower one.
-enum class Kernel { Auto, Avx512, Avx2, Scalar };
-Kernel kernel_choice() {
+// Which kernel renders: CUBE3_FAST_KERNEL = auto (default: the widest SIMD kernel the CPU
+// and the frame allow), avx512, avx2, sve2, sve, neon (fast/simd_kernels.hpp) or scalar (the
+// portable kernel; tests run each). A SIMD kernel the CPU does not have falls back to the next
+// narrower one the build has, and to the scalar kernel where there is none or the frame is not
+// covered.
+const char* const kKernelNames[] = {"avx512", "avx2", "sve2", "sve", "neon"};
+const fast::SimdKernel* kernel_choice() {  // nullptr: the scalar kernel
   const char* e = std::getenv("CUBE3_FAST_KERNEL");
-  if (!e || !*e || !std::strcmp(e, "auto")) return Kernel::Auto;
-  if (!std::strcmp(e, "avx512")) return Kernel::Avx512;
-  if (!std::strcmp(e, "avx2")) return Kernel::Avx2;
-  if (!std::strcmp(e, "scalar")) return Kernel::Scalar;
-  throw std::invalid_argument(std::string("CUBE3_FAST_KERNEL = '") + e + "' (expected auto, avx512, avx2 or scalar)");
-}
-bool cpu_has_avx512() {
-  static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
-                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq");
-  return ok;
-}
-bool cpu_has_avx2() {
-  static const bool ok = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return ok;
+  if (!e || !*e || !std::strcmp(e, "auto")) return fast::choose_simd_kernel(nullptr);
+  if (!std::strcmp(e, "scalar")) return nullptr;
+  for (const char* name : kKernelNames)
+    if (!std::strcmp(e, name)) return fast::choose_simd_kernel(name);
+  throw std::invalid_argument(std::string("CUBE3_FAST_KERNEL = '") + e +
+                              "' (expected auto, avx512, avx2, sve2, sve, neon or scalar)");
 }
 
 class FastEngine final : public Engine {
@@ -66,11 +61,9 @@ class FastEngine final : public Engine {
     const fast::BrickGrid& bricks = cache_.get(vol, pool_, counters);
     CameraRays rays(req.camera, req.width, req.height);
     fast::setup_frame(frame_, vol, req, rays, bricks);
-    const Kernel choice = kernel_choice();
-    const bool simd = choice != Kernel::Scalar && fast::simd_covers(frame_);
-    const bool wide = simd && choice != Kernel::Avx2 && cpu_has_avx512();
-    const bool narrow = simd && !wide && cpu_has_avx2();
-    auto kernel = wide ? fast::render_tile_avx512 : narrow ? fast::render_tile_avx2 : fast::render_tile_scalar;
+    const fast::SimdKernel* choice = kernel_choice();
+    const fast::SimdKernel* simd = fast::simd_covers(frame_) ? choice : nullptr;
+    const fast::TileKernel kernel = simd ? simd->run : fast::render_tile_scalar;
     const int tw = (req.width + kTile - 1) / kTile, th = (req.height + kTile - 1) / kTile;
     std::vector<double> samples(size_t(tw) * th, 0.0);
     std::atomic<size_t> tiles_done{0};
@@ -89,7 +82,7 @@ class FastEngine final : public Engine {
     counters["tiles_rendered"] = double(tiles_done.load());
     counters["rays"] = double(req.width) * req.height;
     counters["bricks"] = double(bricks.size());
-    counters["simd_lanes"] = wide ? 16 : narrow ? 8 : 1;
+    counters["simd_lanes"] = simd ? simd->lanes() : 1;
     if (frame_.bounded) counters["brick_path"] = 1;
     // Memory the engine holds beyond the volume: brick grids and this frame's tables.
     counters["engine_bytes"] = double(cache_.bytes() + frame_.bytes());

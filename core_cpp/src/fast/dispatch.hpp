@@ -25,22 +25,6 @@ double dispatch_mode(const Frame& f, int r0, int r1, int c0, int c1, float* rgba
   return 0;
 }
 
-// The SIMD kernels' tile entry, over their Packet<T, M, SHADE>: the modes simd_covers()
-// allows; the others are the scalar kernel's (never reached: dispatch checks coverage).
-template <template <class, Mode, bool> class Packet>
-struct PacketTile {
-  template <class T, Mode M, bool SHADE>
-  struct Of {
-    static double run(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
-      if constexpr (M == Mode::DepthCue || M == Mode::FirstOpaque) {
-        return 0;
-      } else {
-        return Packet<T, M, SHADE>(f).tile(r0, r1, c0, c1, rgba);
-      }
-    }
-  };
-};
-
 template <template <class, Mode, bool> class Tile>
 double dispatch(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
   switch (f.dtype) {

@@ -127,24 +127,13 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     e[3] = float(1.0 - std::pow(1.0 - a, f.dt));
   }
 
-  f.lut_alpha.assign(kLut + 2, 0.f);
-  f.lut_rgb10.assign(kLut + 1, 0u);
-  for (int i = 0; i <= kLut; ++i) {
-    const float* e = &f.lut[size_t(i) * 4];
-    f.lut_alpha[i] = e[3];
-    uint32_t q[3];
-    for (int c = 0; c < 3; ++c) q[c] = uint32_t(std::lround(std::clamp(e[c], 0.f, 1.f) * 1023.f));
-    f.lut_rgb10[i] = q[0] | q[1] << 10 | q[2] << 20;
-  }
-  f.lut_alpha[kLut + 1] = f.lut_alpha[kLut];
-  f.lut_alpha2.assign(kLut + 1, 0u);
   f.lut_argb.assign(kLut + 1, 0u);
   for (int i = 0; i <= kLut; ++i) {
-    uint32_t a0, a1;
-    std::memcpy(&a0, &f.lut_alpha[i], 4);
-    std::memcpy(&a1, &f.lut_alpha[i + 1], 4);
-    f.lut_alpha2[i] = uint64_t(a0) | uint64_t(a1) << 32;
-    f.lut_argb[i] = uint64_t(a0) | uint64_t(f.lut_rgb10[i]) << 32;
+    const float* e = &f.lut[size_t(i) * 4];
+    uint32_t q[3], a;
+    for (int c = 0; c < 3; ++c) q[c] = uint32_t(std::lround(std::clamp(e[c], 0.f, 1.f) * 1023.f));
+    std::memcpy(&a, &e[3], 4);
+    f.lut_argb[i] = uint64_t(a) | uint64_t(q[0] | q[1] << 10 | q[2] << 20) << 32;
   }
 
   f.ka = float(P.shading.ambient), f.kd = float(P.shading.diffuse), f.ks = float(P.shading.specular);

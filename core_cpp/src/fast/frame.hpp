@@ -73,13 +73,9 @@ struct Frame {
 
   // Classification: (r, g, b, alpha) per entry; alpha is step-corrected.
   std::vector<float> lut;
-  // The same for the SIMD kernels, split so that one gather reads one channel:
-  // lut_alpha is interpolated (opacity errors accumulate along the ray, colour errors
-  // do not: the weights sum to at most 1), lut_rgb10 is the nearest entry, 10 bits per channel.
-  std::vector<float> lut_alpha;      // kLut + 2 (one pad entry)
-  std::vector<uint64_t> lut_alpha2;  // kLut + 1: the bits of (lut_alpha[i], lut_alpha[i + 1])
-  std::vector<uint32_t> lut_rgb10;   // kLut + 1: r | g << 10 | b << 20
-  // Both in one table (AVX2 kernel): entry i = the bits of lut_alpha[i] | lut_rgb10[i] << 32,
+  // The same for the SIMD kernels: entry i = the bits of alpha_i | colour_i << 32 (alpha
+  // interpolated: opacity errors accumulate along the ray, colour errors do not, the weights
+  // sum to at most 1; colour the nearest entry, r | g << 10 | b << 20 at 10 bits per channel),
   // kLut + 1 entries, so one 128-bit read at entry i gives entries i and i + 1.
   std::vector<uint64_t> lut_argb;
 
@@ -97,7 +93,7 @@ struct Frame {
   // Coarse bricks of kCoarse^3 bricks, the same tables over their bricks (skip2 = all
   // skipped, umax2 / umin2 = max / min): a lane in a skipped brick whose coarse brick is
   // skipped too jumps past the coarse brick in one step (SIMD kernels).
-  // MIP / MinIP pre-march (AVX2 kernel): > 1 = each ray first takes every premarch-th sample,
+  // MIP / MinIP pre-march (SIMD kernels): > 1 = each ray first takes every premarch-th sample,
   // then all of them from that extremum on (same image, fewer samples where bricks are skipped
   // only for their extrema, as in dense volumes); 1 = a single march. CUBE3_FAST_PREMARCH =
   // auto (default: on when fewer than half the bricks are skippable from the first sample) | on | off.
@@ -126,10 +122,9 @@ struct Frame {
 
   size_t bytes() const {  // memory held by the tables
     // clang-format off
-    return (lut.capacity() + lut_alpha.capacity() + spec.capacity() + umax.capacity() + umin.capacity() +
-            umax2.capacity() + umin2.capacity()) * 4 +
-           lut_rgb10.capacity() * 4 + (lut_alpha2.capacity() + lut_argb.capacity()) * 8 +
-           skip.capacity() + skip2.capacity();
+    return (lut.capacity() + spec.capacity() + umax.capacity() + umin.capacity() + umax2.capacity() +
+            umin2.capacity()) * 4 +
+           lut_argb.capacity() * 8 + skip.capacity() + skip2.capacity();
     // clang-format on
   }
 };
@@ -142,14 +137,8 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
 // The portable kernel covers every mode and dtype.
 double render_tile_scalar(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
-// Whether the SIMD packet kernels handle this frame (mode, size); the CPU is the caller's
-// check. They cover composite, MIP, MinIP and x-ray; not sort-last brick frames.
+// Whether the SIMD kernels (fast/simd_kernels.hpp) handle this frame (mode, size); the CPU
+// is the caller's check. They cover composite, MIP, MinIP and x-ray; not sort-last brick frames.
 bool simd_covers(const Frame& f);
-
-// The AVX-512 kernel (raycast_avx512.cpp): 16 rays per packet, refilled from the tile.
-double render_tile_avx512(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
-
-// The AVX2 kernel (raycast_avx2.cpp): 8 rays per packet, for CPUs without AVX-512.
-double render_tile_avx2(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
 }  // namespace cube3::fast

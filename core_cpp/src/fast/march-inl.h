@@ -1,0 +1,396 @@
+// The fast engine's SIMD ray march, written once over Highway and compiled for every
+// instruction set by raycast_simd.cpp (AVX2, AVX-512, NEON, SVE). The rays of an image tile
+// march together, one lane each, every lane with its own sample index k, so a lane's samples
+// are exactly those of the scalar kernel (t0 + k dt): queue and refill, brick and
+// coarse-brick skipping, the MIP / MinIP pre-march, clip planes, early termination and the
+// pixel write are here; the per-mode pieces are fast/modes-inl.h, the per-ISA reads
+// fast/simd_reads-inl.h.
+#if defined(CUBE3_FAST_MARCH_INL_H_) == defined(HWY_TARGET_TOGGLE)
+#ifdef CUBE3_FAST_MARCH_INL_H_
+#undef CUBE3_FAST_MARCH_INL_H_
+#else
+#define CUBE3_FAST_MARCH_INL_H_
+#endif
+
+#include "fast/frame.hpp"
+#include "fast/modes-inl.h"
+#include "fast/simd_reads-inl.h"
+#include "hwy/cache_control.h"
+#include "hwy/highway.h"
+
+HWY_BEFORE_NAMESPACE();
+namespace cube3::fast::HWY_NAMESPACE {
+#if CUBE3_SIMD_TARGET
+
+constexpr int kPrefetch = 8;  // samples ahead
+
+template <class T, Mode MODE, bool SHADE>
+struct Packet {
+  const Frame& f;
+  Loader<T> ld;
+  explicit Packet(const Frame& fr) : f(fr), ld(fr) {}
+
+  static constexpr int kMaxRays = 16 * 16;
+
+  // Queues the ray of pixel (r, c) from its origin o, direction d and box entry / exit t0, t1
+  // (t0 >= 0, t1 >= t0): CameraRays' and the conventions' formulas in double.
+  void enqueue(int r, int c, const double* o, const double* d, double t0, double t1, int& n, float (*q_g0)[kMaxRays],
+               float (*q_dg)[kMaxRays], int* q_k, int* q_pix) const {
+    const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
+    q_k[n] = int(kf < 1e9 ? kf : 1e9);
+    q_pix[n] = r * f.width + c;
+    for (int a = 0; a < 3; ++a) {
+      q_g0[a][n] = float((o[a] + t0 * d[a] - f.origin[a]) * f.inv_spacing[a]);
+      q_dg[a][n] = float(d[a] * f.dt * f.inv_spacing[a]);
+    }
+    ++n;
+  }
+
+  // Set-up of the rays of row r from column c (up to c1), as many as the target has double
+  // lanes, in double precision: CameraRays' and intersect_box's arithmetic lane by lane. Rays
+  // parallel to a face or within the face tolerance of missing the box take the scalar set-up,
+  // which applies the tolerance. Frog 512^2 composite: the scalar set-up alone was 16% of the time.
+  template <class Scalar>
+  int enqueue_lanes(int r, int c, int c1, int& n, float (*q_g0)[kMaxRays], float (*q_dg)[kMaxRays], int* q_k,
+                    int* q_pix, Scalar& scalar) const {
+    const hn::ScalableTag<double> dd;
+    using VD = hn::Vec<decltype(dd)>;
+    const int nl = int(hn::Lanes(dd));
+    auto set = [&](double x) { return hn::Set(dd, x); };
+    const uint64_t valid = (uint64_t(2) << ((c1 - c < nl ? c1 - c : nl) - 1)) - 1;
+    const VD col = hn::Add(set(double(c)), hn::Iota(dd, 0.0));
+    const double sy = 1.0 - 2.0 * (double(r) + 0.5) / double(f.height);
+    const VD sx = hn::Mul(hn::Sub(hn::Div(hn::Mul(set(2.0), hn::Add(col, set(0.5))), set(double(f.width))), set(1.0)),
+                          set(f.aspect));
+    VD o[3], d[3];
+    if (f.parallel) {
+      const VD ssx = hn::Mul(set(f.parallel_scale), sx);
+      const double ssy = f.parallel_scale * sy;
+      for (int a = 0; a < 3; ++a) {
+        o[a] = hn::Add(hn::Add(set(f.cam_pos[a]), hn::Mul(ssx, set(f.cam_r[a]))), set(ssy * f.cam_u[a]));
+        d[a] = set(f.cam_d[a]);
+      }
+    } else {
+      const VD tsx = hn::Mul(set(f.tan_half), sx);
+      const double tsy = f.tan_half * sy;
+      for (int a = 0; a < 3; ++a) {
+        o[a] = set(f.cam_pos[a]);
+        d[a] = hn::Add(hn::Add(set(f.cam_d[a]), hn::Mul(tsx, set(f.cam_r[a]))), set(tsy * f.cam_u[a]));
+      }
+      const VD nn = hn::Sqrt(hn::Add(hn::Add(hn::Mul(d[0], d[0]), hn::Mul(d[1], d[1])), hn::Mul(d[2], d[2])));
+      const VD inv = hn::Div(set(1.0), nn);
+      for (int a = 0; a < 3; ++a) d[a] = hn::Mul(inv, d[a]);
+    }
+    VD t0 = set(-__builtin_inf()), t1 = set(__builtin_inf());
+    uint64_t odd = 0;
+    for (int a = 0; a < 3; ++a) {
+      odd |= bits(dd, hn::Eq(d[a], hn::Zero(dd)));
+      const VD ta = hn::Div(hn::Sub(set(f.box_lo[a]), o[a]), d[a]);
+      const VD tb = hn::Div(hn::Sub(set(f.box_hi[a]), o[a]), d[a]);
+      t0 = hn::Max(t0, hn::Min(ta, tb));
+      t1 = hn::Min(t1, hn::Max(ta, tb));
+    }
+    // Near misses (a gap within about the face tolerance) are decided by the scalar test.
+    const VD gap = hn::Sub(t0, t1);
+    const VD lim = hn::Mul(set(1e-5), hn::Add(set(1.0), hn::Abs(t0)));
+    odd |= bits(dd, hn::And(hn::Gt(gap, hn::Zero(dd)), hn::Le(gap, lim)));
+    odd &= valid;
+    t0 = hn::Max(t0, hn::Zero(dd));
+    const uint64_t hit = bits(dd, hn::Ge(t1, t0)) & valid & ~odd;
+    if (hit) {
+      HWY_ALIGN double so[3][kMaxLanes / 2], sd[3][kMaxLanes / 2], st0[kMaxLanes / 2], st1[kMaxLanes / 2];
+      for (int a = 0; a < 3; ++a) hn::Store(o[a], dd, so[a]), hn::Store(d[a], dd, sd[a]);
+      hn::Store(t0, dd, st0), hn::Store(t1, dd, st1);
+      for (uint64_t m = hit; m; m &= m - 1) {
+        const int l = __builtin_ctzll(m);
+        const double ol[3] = {so[0][l], so[1][l], so[2][l]}, dl[3] = {sd[0][l], sd[1][l], sd[2][l]};
+        enqueue(r, c + l, ol, dl, st0[l], st1[l], n, q_g0, q_dg, q_k, q_pix);
+      }
+    }
+    for (uint64_t m = odd; m; m &= m - 1) scalar(r, c + __builtin_ctzll(m));
+    return nl;
+  }
+
+  double tile(int r0, int r1, int c0, int c1, float* rgba) const {
+    const D d;
+    const DI di;
+    const size_t N = hn::Lanes(d);
+    // The tile's rays that meet the box, as a queue.
+    HWY_ALIGN float q_g0[3][kMaxRays], q_dg[3][kMaxRays];
+    HWY_ALIGN int q_k[kMaxRays], q_pix[kMaxRays];
+    int n = 0;
+    // The scalar set-up of one ray (conventions' box test with its face tolerance).
+    auto enqueue_scalar = [&](int r, int c) {
+      const Ray ray = f.rays->ray(double(r), double(c));
+      double t0, t1;
+      if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) return;
+      t0 = t0 > 0.0 ? t0 : 0.0;
+      if (t1 < t0) return;
+      const double o[3] = {ray.origin.x, ray.origin.y, ray.origin.z}, dr[3] = {ray.dir.x, ray.dir.y, ray.dir.z};
+      enqueue(r, c, o, dr, t0, t1, n, q_g0, q_dg, q_k, q_pix);
+    };
+    for (int r = r0; r < r1; ++r) {
+      __builtin_memset(rgba + (size_t(r) * f.width + c0) * 4, 0, sizeof(float) * 4 * size_t(c1 - c0));
+      for (int c = c0; c < c1;) c += enqueue_lanes(r, c, c1, n, q_g0, q_dg, q_k, q_pix, enqueue_scalar);
+    }
+
+    const V zero = hn::Zero(d), inf = hn::Set(d, __builtin_inff());
+    const VI izero = hn::Zero(di), ione = hn::Set(di, 1);
+    V GMAX[3];
+    VI CMAX[3];
+    for (int a = 0; a < 3; ++a) GMAX[a] = hn::Set(d, f.gmax[a]), CMAX[a] = hn::Set(di, f.cmax[a]);
+    const VI nbx = hn::Set(di, f.nb[0]), nby = hn::Set(di, f.nb[1]), ncbx = hn::Set(di, f.ncb[0]),
+             ncby = hn::Set(di, f.ncb[1]);
+    const VI py = hn::Set(di, int(f.pitch[1])), pz = hn::Set(di, int(f.pitch[2]));
+    const bool has_clip = !f.clip.empty();
+    constexpr bool extrema = ModeOps<MODE>::kExtremum;
+    const bool check_bricks = f.any_skip || extrema;
+    // MIP / MinIP with Frame::premarch: each ray is marched twice, first every premarch-th
+    // sample (a subset of the ray's samples), then every sample starting from the extremum of
+    // the first march, so that the second skips from the start the bricks that cannot beat it.
+    // The extremum over all the samples is the same (max and min do not depend on the order).
+    const int stride = extrema ? f.premarch : 1;
+    const int fine0 = stride > 1 ? 0 : -1;  // lanes start in the fine march (all ones) or not
+    // Shading reads whole x-rows (Loader::quad) where the loader has them and nx >= 4.
+    const bool use_quad = SHADE && Loader<T>::kQuad && f.n[0] >= 4;
+    const ModeOps<MODE> ops(f);
+    // Ended rays are written and their lanes refilled once half the lanes are free: fewer,
+    // more predictable branches for a few idle lanes (AVX-512, dense 512^3: about 5% less
+    // time than refilling at 1).
+    const int refill = int(N + 1) / 2;
+    const uint64_t all = N >= 64 ? ~uint64_t(0) : (uint64_t(1) << N) - 1;
+
+    // Lane state, in memory for the refill (scalar, per lane) and in registers for the march.
+    HWY_ALIGN float s_g0[3][kMaxLanes], s_dg[3][kMaxLanes], s_idg[3][kMaxLanes], s_c[3][kMaxLanes], s_a[kMaxLanes],
+        s_best[kMaxLanes];
+    HWY_ALIGN int32_t s_k[kMaxLanes], s_kk[kMaxLanes], s_pix[kMaxLanes], s_any[kMaxLanes], s_fine[kMaxLanes];
+    for (size_t l = 0; l < N; ++l) {
+      for (int a = 0; a < 3; ++a) s_g0[a][l] = 0.f, s_dg[a][l] = 1.f, s_idg[a][l] = 1.f, s_c[a][l] = 0.f;
+      s_a[l] = 0.f, s_best[l] = ops.best0, s_k[l] = -1, s_kk[l] = 0, s_pix[l] = 0, s_any[l] = 0, s_fine[l] = fine0;
+    }
+    V G0[3], DG[3], IDG[3];
+    VI K, k, fine;
+    Acc acc;
+    auto load = [&] {
+      for (int a = 0; a < 3; ++a) {
+        G0[a] = hn::Load(d, s_g0[a]), DG[a] = hn::Load(d, s_dg[a]), IDG[a] = hn::Load(d, s_idg[a]);
+        acc.C[a] = hn::Load(d, s_c[a]);
+      }
+      acc.A = hn::Load(d, s_a), acc.best = hn::Load(d, s_best);
+      acc.any = hn::MaskFromVec(hn::Load(di, s_any));
+      K = hn::Load(di, s_k), k = hn::Load(di, s_kk), fine = hn::Load(di, s_fine);
+    };
+    auto store = [&] {
+      for (int a = 0; a < 3; ++a) {
+        hn::Store(G0[a], d, s_g0[a]), hn::Store(DG[a], d, s_dg[a]), hn::Store(IDG[a], d, s_idg[a]);
+        hn::Store(acc.C[a], d, s_c[a]);
+      }
+      hn::Store(acc.A, d, s_a), hn::Store(acc.best, d, s_best);
+      hn::Store(hn::VecFromMask(di, acc.any), di, s_any);
+      hn::Store(K, di, s_k), hn::Store(k, di, s_kk), hn::Store(fine, di, s_fine);
+    };
+    // Writes the pixels of the lanes in `done` (state in memory).
+    auto write = [&](uint64_t done) {
+      for (uint64_t m = done; m; m &= m - 1) {
+        const int l = __builtin_ctzll(m);
+        const float c[3] = {s_c[0][l], s_c[1][l], s_c[2][l]};
+        ops.write(rgba + size_t(s_pix[l]) * 4, c, s_a[l], s_best[l], s_any[l] != 0);
+      }
+    };
+    load();
+    M live = hn::FirstN(di, 0);
+    uint64_t pending = 0;  // lanes whose ray ended and whose pixel is not written yet
+    int next = 0;
+    int64_t ns = 0;
+    for (unsigned pass = 0;; ++pass) {
+      const uint64_t free = ~bits(live) & all;
+      if (next < n && __builtin_popcountll(free) >= refill) {
+        store();
+        write(pending);
+        pending = 0;
+        for (uint64_t m = free; m; m &= m - 1) {
+          const int l = __builtin_ctzll(m);
+          if (next >= n) {  // nothing left to queue: the lane stays dead
+            s_k[l] = -1, s_kk[l] = 0;
+            continue;
+          }
+          for (int a = 0; a < 3; ++a) {
+            s_g0[a][l] = q_g0[a][next], s_dg[a][l] = q_dg[a][next], s_c[a][l] = 0.f;
+            const float ad = s_dg[a][l] < 0 ? -s_dg[a][l] : s_dg[a][l];
+            s_idg[a][l] = 1.f / ad;
+          }
+          s_k[l] = q_k[next], s_kk[l] = 0, s_pix[l] = q_pix[next];
+          s_a[l] = 0.f, s_best[l] = ops.best0, s_any[l] = 0, s_fine[l] = fine0;
+          ++next;
+        }
+        load();
+        live = hn::Gt(hn::Add(K, ione), k);  // k <= K
+      }
+      if (hn::AllFalse(di, live)) {
+        store();
+        write(pending);
+        break;
+      }
+      // Sample k of each lane: unclamped grid point gu, clamped g, cell ii, fractions fr.
+      auto position = [&](V kf, V (&gu)[3], V (&g)[3], VI (&ii)[3], V (&fr)[3]) {
+        for (int a = 0; a < 3; ++a) {
+          gu[a] = hn::MulAdd(kf, DG[a], G0[a]);
+          g[a] = hn::Min(hn::Max(gu[a], zero), GMAX[a]);
+          ii[a] = hn::Min(to_int(g[a]), CMAX[a]);
+          fr[a] = hn::Sub(g[a], hn::ConvertTo(d, ii[a]));
+        }
+      };
+      auto cell = [&](const VI (&ii)[3]) {  // element offset of the cell's first voxel
+        return hn::Add(hn::Add(ii[0], hn::Mul(ii[1], py)), hn::Mul(ii[2], pz));
+      };
+      const V kf = hn::ConvertTo(d, k);
+      V gu[3], g[3], fr[3];
+      VI ii[3];
+      M sk = hn::FirstN(di, 0);
+      position(kf, gu, g, ii, fr);
+      // Lanes in a skippable brick leave it (or its coarse brick) this pass. Testing again
+      // where they land within the same pass, so that more lanes sample together, measured
+      // no faster (dense 512^3 MIP; only 12% of the lane-passes are skips there).
+      if (check_bricks) {
+        const VI bx = hn::ShiftRight<kBrickShift>(ii[0]), by = hn::ShiftRight<kBrickShift>(ii[1]),
+                 bz = hn::ShiftRight<kBrickShift>(ii[2]);
+        HWY_ALIGN int32_t bi[kMaxLanes];
+        put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(bz, nby), by), nbx), bx));
+        sk = hn::And(live, ops.skippable(bi, acc, false));
+        if (!hn::AllFalse(di, sk)) {
+          // Lanes whose coarse brick is skipped too leave the coarse brick.
+          constexpr int cs = kBrickShift + kCoarseShift;
+          put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(hn::ShiftRight<cs>(ii[2]), ncby), hn::ShiftRight<cs>(ii[1])), ncbx),
+                          hn::ShiftRight<cs>(ii[0])));
+          const M sk2 = hn::And(sk, ops.skippable(bi, acc, true));
+          const VI cmask = hn::IfThenElse(sk2, hn::Set(di, -(1 << cs)), hn::Set(di, -kBrick));
+          const V size = hn::IfThenElse(hn::RebindMask(d, sk2), hn::Set(d, float(1 << cs)), hn::Set(d, float(kBrick)));
+          // Steps to the first sample outside the (coarse) brick (as the scalar kernel's exit_steps).
+          V s = inf;
+          for (int a = 0; a < 3; ++a) {
+            const V b0 = hn::ConvertTo(d, hn::And(ii[a], cmask));
+            const V up = hn::Mul(hn::Sub(hn::Add(b0, size), g[a]), IDG[a]);
+            const V dn = hn::Mul(hn::Sub(g[a], b0), IDG[a]);
+            s = hn::IfThenElse(hn::Gt(DG[a], zero), hn::Min(s, up), s);
+            s = hn::IfThenElse(hn::Lt(DG[a], zero), hn::Min(s, dn), s);
+          }
+          s = hn::Sub(hn::Min(s, hn::Set(d, 1e9f)), hn::Set(d, 1e-3f));
+          const VI st = hn::Add(to_int(hn::Floor(s)), ione);
+          k = hn::Add(k, hn::IfThenElseZero(sk, hn::Max(st, ione)));
+          // With a pre-march (dense volumes), prefetch the cells the skipping lanes land in (dense
+          // 512^3 MIP: 3-5% less time; sparse volumes, whose skips land in empty space: 6-10% more).
+          if (stride > 1) {
+            V gl[3], gc[3], fl[3];
+            VI il[3];
+            position(hn::ConvertTo(d, k), gl, gc, il, fl);
+            HWY_ALIGN int32_t idx[kMaxLanes];
+            put(idx, cell(il));
+            const T* vd = static_cast<const T*>(f.data);
+            for (uint64_t m = bits(sk); m; m &= m - 1) {
+              const T* q = vd + idx[__builtin_ctzll(m)];
+              hwy::Prefetch(q), hwy::Prefetch(q + f.stride[1]), hwy::Prefetch(q + f.stride[2]);
+              hwy::Prefetch(q + f.stride[1] + f.stride[2]);
+            }
+          }
+        }
+      }
+      // One sample per lane per pass: on Zen 3 the march is bound by the uop count, not by
+      // latency (two samples per pass measured 7% slower with AVX2).
+      const M s0 = hn::AndNot(sk, live);
+      k = hn::Add(k, hn::IfThenElseZero(s0, hn::IfThenElse(hn::MaskFromVec(fine), ione, hn::Set(di, stride))));
+      if (!hn::AllFalse(di, s0)) {
+        // Prefetch the cell kPrefetch samples ahead, every lane (a dead lane's cell is valid
+        // too): two of its four x-rows, the diagonal pair (y, z) and (y + 1, z + 1) on even
+        // passes, (y + 1, z) and (y, z + 1) on odd ones. A ray moves about one cell per sample,
+        // so the other two rows are those of the neighbouring cells, prefetched a pass before
+        // or after (half the prefetches of all four rows, the same time per sample).
+        const V ahead = hn::IfThenElse(hn::RebindMask(d, hn::MaskFromVec(fine)), hn::Set(d, float(kPrefetch)),
+                                       hn::Set(d, float(kPrefetch * stride)));
+        const V kp = hn::Min(hn::Add(kf, ahead), hn::ConvertTo(d, K));
+        V gup[3], gp[3], frp[3];
+        VI ip[3];
+        position(kp, gup, gp, ip, frp);
+        HWY_ALIGN int32_t idx[kMaxLanes];
+        put(idx, cell(ip));
+        const intptr_t oy = f.stride[1], oz = f.stride[2];
+        const bool odd = pass & 1;
+        // Element offsets of the rows, from the cell's first: the cell's two, then (shading)
+        // half the gradient's: y - 1 and y + 2 (at z0 or z1), z - 1 and z + 2 (at y0 or y1).
+        const intptr_t rows[6] = {odd ? oy : 0,        odd ? oz : oy + oz,
+                                  odd ? oz - oy : -oy, odd ? 2 * oy : 2 * oy + oz,
+                                  odd ? oy - oz : -oz, odd ? 2 * oz : oy + 2 * oz};
+        constexpr int nr = SHADE ? 6 : 2;
+        uintptr_t p[nr];  // as integers: a gradient row may lie outside the volume, which a prefetch ignores
+        for (int r = 0; r < nr; ++r)
+          p[r] = reinterpret_cast<uintptr_t>(f.data) + uintptr_t(rows[r] * intptr_t(sizeof(T)));
+        for (size_t l = 0; l < N; ++l) {
+          const uintptr_t o = uintptr_t(intptr_t(idx[l]) * intptr_t(sizeof(T)));
+          for (int r = 0; r < nr; ++r) hwy::Prefetch(reinterpret_cast<const char*>(p[r] + o));
+        }
+      }
+      auto clipped = [&](const V (&q)[3], M m) {
+        for (const auto& cp : f.clip) {
+          const V dv = hn::MulAdd(
+              q[0], hn::Set(d, float(cp.normal.x)),
+              hn::MulAdd(q[1], hn::Set(d, float(cp.normal.y)),
+                         hn::MulAdd(q[2], hn::Set(d, float(cp.normal.z)), hn::Set(d, float(cp.origin.x)))));
+          m = hn::And(m, hn::RebindMask(di, hn::Ge(dv, zero)));
+        }
+        return m;
+      };
+      // One sample at (cell ii, fractions fr) for the lanes in `sample`; returns the lanes it ended.
+      auto process = [&](M sample) -> M {
+        ns += int64_t(hn::CountTrue(di, sample));
+        const VI base = cell(ii);
+        Cell<SHADE> cl;
+        if (use_quad) {
+          const M first = hn::Eq(ii[0], izero), last = hn::Eq(ii[0], CMAX[0]);
+          VI q = hn::Sub(base, ione);
+          q = hn::IfThenElse(first, base, q);
+          q = hn::IfThenElse(last, hn::Sub(base, hn::Set(di, 2)), q);
+          HWY_ALIGN int32_t bi[kMaxLanes];
+          put(bi, q);
+          ld.quads(f, bi, first, last, !hn::AllFalse(di, hn::Or(first, last)), cl);
+        } else {
+          HWY_ALIGN int32_t bi[kMaxLanes];
+          put(bi, base);
+          ld.pairs(f, bi, cl);
+        }
+        const V v = cl.trilinear(fr);
+        const V u = hn::Min(hn::Max(hn::Mul(hn::Sub(v, hn::Set(d, f.lo)), hn::Set(d, f.inv)), zero), hn::Set(d, 1.f));
+        if constexpr (extrema) {
+          return ops.extremum(u, sample, acc);
+        } else {
+          typename ModeOps<MODE>::Class cls;
+          const M am = ops.classify(u, sample, cls);
+          if (hn::AllFalse(di, am)) return hn::FirstN(di, 0);
+          V rgb[3];
+          ops.colour(cls, rgb);
+          if constexpr (SHADE) Shader<T>(f, ld).shade(am, ii, fr, cl, use_quad, rgb);
+          return ops.accumulate(am, cls.alpha, rgb, acc);
+        }
+      };
+      const M sample0 = has_clip ? clipped(gu, s0) : s0;
+      const M done = hn::AllFalse(di, sample0) ? hn::FirstN(di, 0) : process(sample0);
+      const M on = hn::Gt(hn::Add(K, ione), k);  // k <= K
+      M restart = hn::FirstN(di, 0);
+      if (extrema) {  // lanes at the end of their coarse march start the fine one
+        restart = hn::AndNot(done, hn::AndNot(hn::MaskFromVec(fine), hn::AndNot(on, live)));
+        if (!hn::AllFalse(di, restart)) {
+          k = hn::IfThenZeroElse(restart, k);
+          fine = hn::Or(fine, hn::VecFromMask(di, restart));
+        }
+      }
+      const M still = hn::AndNot(done, hn::And(live, hn::Or(on, restart)));
+      pending |= bits(hn::AndNot(still, live));
+      live = still;
+    }
+    return double(ns);
+  }
+};
+
+#endif  // CUBE3_SIMD_TARGET
+}  // namespace cube3::fast::HWY_NAMESPACE
+HWY_AFTER_NAMESPACE();
+
+#endif  // CUBE3_FAST_MARCH_INL_H_
