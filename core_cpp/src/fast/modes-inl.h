@@ -40,7 +40,7 @@ struct ModeOps {
 
   // Lanes whose brick (coarse: coarse brick) bi cannot change their pixel: composite and
   // x-ray, maximum opacity 0 there; MIP, the brick's maximum <= the ray's so far; MinIP the mirror.
-  M skippable(const int32_t* bi, const Acc& acc, bool coarse) const {
+  HWY_INLINE M skippable(const int32_t* bi, const Acc& acc, bool coarse) const {
     if constexpr (MODE == Mode::Mip) {
       return le(floats((coarse ? f.umax2 : f.umax).data(), bi), acc.best);
     } else if constexpr (MODE == Mode::Minip) {
@@ -52,7 +52,7 @@ struct ModeOps {
   }
 
   // MIP / MinIP: the sample u enters the extremum; returns the lanes it ended (u at the end of the range).
-  M extremum(V u, M sample, Acc& acc) const {
+  HWY_INLINE M extremum(V u, M sample, Acc& acc) const {
     acc.any = hn::Or(acc.any, sample);
     const auto ms = hn::RebindMask(D(), sample);
     if constexpr (MODE == Mode::Mip) {
@@ -70,7 +70,7 @@ struct ModeOps {
     V alpha, t;
     VI q0, q1;
   };
-  M classify(V u, M sample, Class& cl) const {
+  HWY_INLINE M classify(V u, M sample, Class& cl) const {
     const D d;
     const V x = hn::Mul(u, hn::Set(d, float(kLut)));
     const VI li = hn::Min(to_int(x), hn::Set(DI(), kLut - 1));
@@ -82,7 +82,7 @@ struct ModeOps {
     cl.alpha = lerp(a0, a1, cl.t);
     return hn::And(sample, gt(cl.alpha, hn::Zero(d)));
   }
-  static void colour(const Class& cl, V (&rgb)[3]) {
+  static HWY_INLINE void colour(const Class& cl, V (&rgb)[3]) {
     const D d;
     const VI q = hn::IfThenElse(ge(cl.t, hn::Set(d, 0.5f)), cl.q1, cl.q0);  // the nearest entry's colour
     const VI m10 = hn::Set(DI(), 1023);
@@ -94,7 +94,7 @@ struct ModeOps {
 
   // Composite (front to back, early termination at kOpaque) and x-ray (weighted sum, done
   // once RGBA all clamp to 1): the sample of the lanes `am` enters; returns the lanes it ended.
-  M accumulate(M am, V alpha, const V (&rgb)[3], Acc& acc) const {
+  HWY_INLINE M accumulate(M am, V alpha, const V (&rgb)[3], Acc& acc) const {
     const D d;
     const V one = hn::Set(d, 1.f);
     const auto mf = hn::RebindMask(d, am);
@@ -136,7 +136,7 @@ struct Shader {
 
   // With quad reads (cl.xe) the x - 1 and x + 2 row values come from the cell's reads;
   // otherwise they are read here.
-  void gradient(const VI (&ii)[3], const V (&fr)[3], const Cell<true>& cl, bool quad, V (&G)[3]) const {
+  HWY_INLINE void gradient(const VI (&ii)[3], const V (&fr)[3], const Cell<true>& cl, bool quad, V (&G)[3]) const {
     const D d;
     const DI di;
     const VI ix = ii[0], iy = ii[1], iz = ii[2];
@@ -205,7 +205,7 @@ struct Shader {
     G[0] = gx, G[1] = gy, G[2] = gz;
   }
 
-  void shade(M m, const VI (&ii)[3], const V (&fr)[3], const Cell<true>& cl, bool quad, V (&rgb)[3]) const {
+  HWY_INLINE void shade(M m, const VI (&ii)[3], const V (&fr)[3], const Cell<true>& cl, bool quad, V (&rgb)[3]) const {
     const D d;
     V G[3];
     gradient(ii, fr, cl, quad, G);

@@ -15,6 +15,11 @@
 #define CUBE3_SIMD_TARGET (HWY_TARGET != HWY_SCALAR && HWY_TARGET != HWY_EMU128)
 #endif
 
+// For the march's lambdas (after the parameter list): inlined as Highway's HWY_INLINE functions.
+#ifndef CUBE3_INLINE
+#define CUBE3_INLINE __attribute__((always_inline))
+#endif
+
 #if defined(CUBE3_FAST_SIMD_READS_INL_H_) == defined(HWY_TARGET_TOGGLE)
 #ifdef CUBE3_FAST_SIMD_READS_INL_H_
 #undef CUBE3_FAST_SIMD_READS_INL_H_
