@@ -31,11 +31,11 @@ namespace {
 constexpr int kTile = 16;  // 256 rays: the SIMD kernels' ray queue (Packet::kMaxRays)
 
 // Which kernel renders: CUBE3_FAST_KERNEL = auto (default: the widest SIMD kernel the CPU
-// and the frame allow), avx512, avx2, sve2, sve, neon (fast/simd_kernels.hpp) or scalar (the
+// and the frame allow), avx512, avx2, neon (fast/simd_kernels.hpp) or scalar (the
 // portable kernel; tests run each). A SIMD kernel the CPU does not have falls back to the next
 // narrower one the build has, and to the scalar kernel where there is none or the frame is not
 // covered.
-const char* const kKernelNames[] = {"avx512", "avx2", "sve2", "sve", "neon"};
+const char* const kKernelNames[] = {"avx512", "avx2", "neon"};
 const fast::SimdKernel* kernel_choice() {  // nullptr: the scalar kernel
   const char* e = std::getenv("CUBE3_FAST_KERNEL");
   if (!e || !*e || !std::strcmp(e, "auto")) return fast::choose_simd_kernel(nullptr);
@@ -43,7 +43,7 @@ const fast::SimdKernel* kernel_choice() {  // nullptr: the scalar kernel
   for (const char* name : kKernelNames)
     if (!std::strcmp(e, name)) return fast::choose_simd_kernel(name);
   throw std::invalid_argument(std::string("CUBE3_FAST_KERNEL = '") + e +
-                              "' (expected auto, avx512, avx2, sve2, sve, neon or scalar)");
+                              "' (expected auto, avx512, avx2, neon or scalar)");
 }
 
 class FastEngine final : public Engine {

@@ -23,6 +23,7 @@ namespace cube3::fast::HWY_NAMESPACE {
 // A packet's accumulators: premultiplied colour and opacity (composite, x-ray), or the
 // extremum so far and whether the ray had a sample (MIP, MinIP).
 struct Acc {
+  HWY_INLINE Acc() {}  // compiled for the target (as Cell's)
   V C[3], A, best;
   M any;
 };
@@ -67,6 +68,7 @@ struct ModeOps {
   // Classification of u by Frame::lut_argb: opacity interpolated between the two entries
   // around u, colour the nearest entry. Returns the lanes of `sample` with opacity > 0.
   struct Class {
+    HWY_INLINE Class() {}  // compiled for the target (as Cell's)
     V alpha, t;
     VI q0, q1;
   };

@@ -1,11 +1,13 @@
 // The fast engine's SIMD kernels: the ray march of fast/march-inl.h compiled once per
 // instruction set by Google Highway (this file includes itself through hwy/foreach_target.h,
-// once per target), and the table of the targets built (fast/simd_kernels.hpp). SSSE3 and
-// SSE4 are not built: x86 CPUs without AVX2 take the scalar kernel.
+// once per target), and the table of the targets built (fast/simd_kernels.hpp). Not built:
+// SSSE3 and SSE4 (x86 CPUs without AVX2 take the scalar kernel) and SVE / SVE2, whose
+// vectors are sizeless types that cannot be array elements or members, as the march's lane
+// state and cell corners are (Arm CPUs with SVE have NEON, which runs the march there).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #ifndef HWY_DISABLED_TARGETS
-#define HWY_DISABLED_TARGETS (HWY_SSSE3 | HWY_SSE4)
+#define HWY_DISABLED_TARGETS (HWY_SSSE3 | HWY_SSE4 | HWY_SVE | HWY_SVE2 | HWY_SVE_256 | HWY_SVE2_128)
 #endif
 
 #include <cstring>
@@ -60,18 +62,6 @@ const std::vector<SimdKernel>& simd_kernels_built() {
 #endif
 #if HWY_TARGETS & HWY_AVX2
       {"avx2", HWY_AVX2, N_AVX2::render_tile, N_AVX2::lanes},
-#endif
-#if HWY_TARGETS & HWY_SVE2_128
-      {"sve2", HWY_SVE2_128, N_SVE2_128::render_tile, N_SVE2_128::lanes},
-#endif
-#if HWY_TARGETS & HWY_SVE_256
-      {"sve", HWY_SVE_256, N_SVE_256::render_tile, N_SVE_256::lanes},
-#endif
-#if HWY_TARGETS & HWY_SVE2
-      {"sve2", HWY_SVE2, N_SVE2::render_tile, N_SVE2::lanes},
-#endif
-#if HWY_TARGETS & HWY_SVE
-      {"sve", HWY_SVE, N_SVE::render_tile, N_SVE::lanes},
 #endif
 #if HWY_TARGETS & HWY_NEON
       {"neon", HWY_NEON, N_NEON::render_tile, N_NEON::lanes},

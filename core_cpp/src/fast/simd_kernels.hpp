@@ -1,6 +1,6 @@
 // The fast engine's SIMD kernels (fast/raycast_simd.cpp): one ray march (fast/march-inl.h)
 // compiled by Google Highway for every instruction set of the build's architecture
-// (x86: AVX2, AVX-512; Arm: NEON, SVE, SVE2), chosen at run time from what the CPU has.
+// (x86: AVX2, AVX-512; Arm: NEON), chosen at run time from what the CPU has.
 #pragma once
 
 #include <cstdint>
@@ -13,10 +13,10 @@ namespace cube3::fast {
 using TileKernel = double (*)(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
 struct SimdKernel {
-  const char* name;  // CUBE3_FAST_KERNEL's name for it: avx512, avx2, sve2, sve, neon
+  const char* name;  // CUBE3_FAST_KERNEL's name for it: avx512, avx2, neon
   int64_t target;    // its Highway target bit (HWY_AVX2, ...)
   TileKernel run;    // renders rows / columns [r0, r1) x [c0, c1); returns the samples taken
-  int (*lanes)();    // rays per packet on this CPU (SVE: the CPU's vector length)
+  int (*lanes)();    // rays per packet
 };
 
 // The kernels this build has, best first (a lower Highway target bit is a wider or newer ISA).

@@ -28,6 +28,9 @@ HWY_INLINE VI high16(VI w) {
 // also the row values at x - 1 and x + 2, xe[z][y][0 / 1] (clamped to the row).
 template <bool SHADE>
 struct Cell {
+  // Constructors written out, so that they are compiled for the target (NEON's implicit
+  // one would not be, and could not inline the vectors' constructors).
+  HWY_INLINE Cell() {}
   V c[2][2][2];
   V xe[2][2][2];  // used with SHADE only
   V trilinear(const V (&fr)[3]) const {
