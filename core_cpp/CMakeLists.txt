@@ -1,7 +1,8 @@
 # The device: the Cube-3 pipeline and the mesh renderer as one static library.
 # Sources are found by folder (src/<unit>/*.cpp); files ending in _test.cpp are
-# GoogleTest units, and files ending in _sse42.cpp / _avx2.cpp / _avx512.cpp are compiled for
-# that instruction set only and reached through runtime dispatch.
+# GoogleTest units, and files ending in _sse42.cpp / _avx2.cpp are compiled for that
+# instruction set only and reached through runtime dispatch (the fast engine's SIMD kernels
+# instead are compiled for every instruction set from one source by Google Highway).
 cmake_minimum_required(VERSION 3.20)
 if(CMAKE_SOURCE_DIR STREQUAL CMAKE_CURRENT_SOURCE_DIR)
   project(cube3core LANGUAGES CXX)  # built on its own for ctest
@@ -43,8 +44,6 @@ foreach(f ${CUBE3_ALL_SOURCES})
     set_source_files_properties(${f} PROPERTIES COMPILE_OPTIONS "-msse4.2")
   elseif(f MATCHES "_avx2\\.cpp$")
     set_source_files_properties(${f} PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma;-mf16c")
-  elseif(f MATCHES "_avx512\\.cpp$")
-    set_source_files_properties(${f} PROPERTIES COMPILE_OPTIONS "-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;-mfma;-mf16c")
   endif()
 endforeach()
 
