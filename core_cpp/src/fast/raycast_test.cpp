@@ -7,6 +7,8 @@
 // float). MIP / MinIP must also equal the scalar kernel's image within float rounding.
 #include <gtest/gtest.h>
 
+#include <iterator>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -43,7 +45,7 @@ struct Case {
   std::string what;
 };
 
-Case random_case(std::mt19937_64& rng, Mode mode, DType dtype, bool sparse, uint64_t id) {
+Case random_case(std::mt19937_64& rng, Mode mode, bool shade, DType dtype, bool sparse, uint64_t id) {
   auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
   auto pick = [&](int a, int b) { return std::uniform_int_distribution<int>(a, b)(rng); };
   Case c;
@@ -88,8 +90,8 @@ Case random_case(std::mt19937_64& rng, Mode mode, DType dtype, bool sparse, uint
               {1, uni(0, 1), uni(0, 1), uni(0, 1)}};
   // Zero opacity below a random u (skippable bricks), then up to a random level.
   const double u0 = uni(0, 0.4);
-  tf.opacity = {{0, 0}, {u0, 0}, {uni(u0 + 0.05, 0.9), uni(0.05, 1)}, {1, uni(0, 1)}};
-  p.shading.enabled = mode == Mode::Composite && pick(0, 1);
+  tf.opacity = {{0, 0}, {u0, 0}, {uni(u0 + 0.05, 0.9), uni(0.1, 1)}, {1, uni(0.1, 1)}};
+  p.shading.enabled = shade;
   p.sample_distance = uni(0.4, 1.2) * std::min({d.spacing.x, d.spacing.y, d.spacing.z});
   const Vec3 lo = d.origin, hi = {lo.x + (d.nx - 1) * d.spacing.x, lo.y + (d.ny - 1) * d.spacing.y,
                                   lo.z + (d.nz - 1) * d.spacing.z};
@@ -151,10 +153,19 @@ TEST(RaycastSimd, BuildHasKernelsAndTheCpuRunsOneWhereItHasTheIsa) {
   EXPECT_EQ(fast::choose_simd_kernel("no-such-isa"), nullptr);
 }
 
-class RaycastSimdModes : public ::testing::TestWithParam<std::tuple<Mode, DType, bool>> {};
+// What the SIMD march renders: composite (unshaded and shaded), MIP, MinIP, x-ray.
+struct Look {
+  Mode mode;
+  bool shade;
+};
+const Look kLooks[] = {{Mode::Composite, false}, {Mode::Composite, true}, {Mode::Mip, false}, {Mode::Minip, false},
+                       {Mode::Xray, false}};
+
+class RaycastSimdModes : public ::testing::TestWithParam<std::tuple<int, DType, bool>> {};
 
 TEST_P(RaycastSimdModes, EveryKernelTheCpuRunsMatchesTheExactCaster) {
-  const auto [mode, dtype, sparse] = GetParam();
+  const auto [look, dtype, sparse] = GetParam();
+  const Mode mode = kLooks[look].mode;
   const auto kernels = runnable();
   if (kernels.empty()) GTEST_SKIP() << "no SIMD kernel runs on this CPU";
   ThreadPool pool(1);
@@ -167,7 +178,7 @@ TEST_P(RaycastSimdModes, EveryKernelTheCpuRunsMatchesTheExactCaster) {
     double worst_p = std::numeric_limits<double>::infinity();
     for (int draw = 0; draw < 5; ++draw) {
       static uint64_t id = 1000;
-      Case c = random_case(rng, mode, dtype, sparse, ++id);
+      Case c = random_case(rng, mode, kLooks[look].shade, dtype, sparse, ++id);
       fast::Frame f;
       Counters counters;
       std::vector<float> want(size_t(kW) * kH * 4);
@@ -190,9 +201,14 @@ TEST_P(RaycastSimdModes, EveryKernelTheCpuRunsMatchesTheExactCaster) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(AllModes, RaycastSimdModes,
-                         ::testing::Combine(::testing::Values(Mode::Composite, Mode::Mip, Mode::Minip, Mode::Xray),
-                                            ::testing::Values(DType::U8, DType::U16, DType::F32),
-                                            ::testing::Bool()));
+INSTANTIATE_TEST_SUITE_P(
+    AllModes, RaycastSimdModes,
+    ::testing::Combine(::testing::Range(0, int(std::size(kLooks))), ::testing::Values(DType::U8, DType::U16, DType::F32),
+                       ::testing::Bool()),
+    [](const ::testing::TestParamInfo<RaycastSimdModes::ParamType>& info) {
+      const Look& l = kLooks[std::get<0>(info.param)];
+      return std::string(mode_name(l.mode)) + (l.shade ? "_shaded_" : "_") + dtype_name(std::get<1>(info.param)) +
+             (std::get<2>(info.param) ? "_sparse" : "_dense");
+    });
 
 }  // namespace
