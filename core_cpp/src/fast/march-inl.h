@@ -232,7 +232,7 @@ struct Packet {
         break;
       }
       // Sample k of each lane: unclamped grid point gu, clamped g, cell ii, fractions fr.
-      auto position = [&](V kf, V (&gu)[3], V (&g)[3], VI (&ii)[3], V (&fr)[3]) CUBE3_INLINE {
+      auto position = [&](V kf, V (&gu)[3], V (&g)[3], VI(&ii)[3], V (&fr)[3]) CUBE3_INLINE {
         for (int a = 0; a < 3; ++a) {
           gu[a] = hn::MulAdd(kf, DG[a], G0[a]);
           g[a] = hn::Min(hn::Max(gu[a], zero), GMAX[a]);
@@ -240,7 +240,7 @@ struct Packet {
           fr[a] = hn::Sub(g[a], hn::ConvertTo(d, ii[a]));
         }
       };
-      auto cell = [&](const VI (&ii)[3]) CUBE3_INLINE {  // element offset of the cell's first voxel
+      auto cell = [&](const VI(&ii)[3]) CUBE3_INLINE {  // element offset of the cell's first voxel
         return hn::Add(hn::Add(ii[0], hn::Mul(ii[1], py)), hn::Mul(ii[2], pz));
       };
       const V kf = hn::ConvertTo(d, k);
@@ -330,10 +330,10 @@ struct Packet {
       }
       auto clipped = [&](const V (&q)[3], M m) CUBE3_INLINE {
         for (const auto& cp : f.clip) {
-          const V dv = hn::MulAdd(
-              q[0], hn::Set(d, float(cp.normal.x)),
-              hn::MulAdd(q[1], hn::Set(d, float(cp.normal.y)),
-                         hn::MulAdd(q[2], hn::Set(d, float(cp.normal.z)), hn::Set(d, float(cp.origin.x)))));
+          const V dv =
+              hn::MulAdd(q[0], hn::Set(d, float(cp.normal.x)),
+                         hn::MulAdd(q[1], hn::Set(d, float(cp.normal.y)),
+                                    hn::MulAdd(q[2], hn::Set(d, float(cp.normal.z)), hn::Set(d, float(cp.origin.x)))));
           m = hn::And(m, hn::RebindMask(di, hn::Ge(dv, zero)));
         }
         return m;

@@ -21,6 +21,8 @@
 #define HWY_TARGET_INCLUDE "fast/raycast_simd.cpp"
 #include "hwy/foreach_target.h"  // IWYU pragma: keep
 #include "hwy/highway.h"
+
+// After Highway's headers: compiled once per target (foreach_target.h includes this file again).
 #include "fast/march-inl.h"
 
 HWY_BEFORE_NAMESPACE();

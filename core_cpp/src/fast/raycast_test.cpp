@@ -86,15 +86,16 @@ Case random_case(std::mt19937_64& rng, Mode mode, bool shade, DType dtype, bool 
   p.mode = mode;
   TransferFunction& tf = p.tf;
   tf.range_lo = dtype == DType::F32 ? -1 : 0, tf.range_hi = dtype == DType::F32 ? 2 : top;
-  tf.color = {{0, uni(0, 1), uni(0, 1), uni(0, 1)}, {uni(0.2, 0.8), uni(0, 1), uni(0, 1), uni(0, 1)},
+  tf.color = {{0, uni(0, 1), uni(0, 1), uni(0, 1)},
+              {uni(0.2, 0.8), uni(0, 1), uni(0, 1), uni(0, 1)},
               {1, uni(0, 1), uni(0, 1), uni(0, 1)}};
   // Zero opacity below a random u (skippable bricks), then up to a random level.
   const double u0 = uni(0, 0.4);
   tf.opacity = {{0, 0}, {u0, 0}, {uni(u0 + 0.05, 0.9), uni(0.1, 1)}, {1, uni(0.1, 1)}};
   p.shading.enabled = shade;
   p.sample_distance = uni(0.4, 1.2) * std::min({d.spacing.x, d.spacing.y, d.spacing.z});
-  const Vec3 lo = d.origin, hi = {lo.x + (d.nx - 1) * d.spacing.x, lo.y + (d.ny - 1) * d.spacing.y,
-                                  lo.z + (d.nz - 1) * d.spacing.z};
+  const Vec3 lo = d.origin,
+             hi = {lo.x + (d.nx - 1) * d.spacing.x, lo.y + (d.ny - 1) * d.spacing.y, lo.z + (d.nz - 1) * d.spacing.z};
   const Vec3 mid = 0.5 * (lo + hi);
   const double diag = std::sqrt((hi.x - lo.x) * (hi.x - lo.x) + (hi.y - lo.y) * (hi.y - lo.y) +
                                 (hi.z - lo.z) * (hi.z - lo.z));
@@ -141,7 +142,8 @@ std::vector<const fast::SimdKernel*> runnable() {
 
 TEST(RaycastSimd, BuildHasKernelsAndTheCpuRunsOneWhereItHasTheIsa) {
   EXPECT_FALSE(fast::simd_kernels_built().empty());
-  for (const auto& k : fast::simd_kernels_built()) std::printf("built: %s (%s)\n", k.name, fast::cpu_runs(k) ? "runs" : "not on this CPU");
+  for (const auto& k : fast::simd_kernels_built())
+    std::printf("built: %s (%s)\n", k.name, fast::cpu_runs(k) ? "runs" : "not on this CPU");
 #if defined(__x86_64__)
   if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
     ASSERT_NE(fast::choose_simd_kernel("avx2"), nullptr);
@@ -158,8 +160,8 @@ struct Look {
   Mode mode;
   bool shade;
 };
-const Look kLooks[] = {{Mode::Composite, false}, {Mode::Composite, true}, {Mode::Mip, false}, {Mode::Minip, false},
-                       {Mode::Xray, false}};
+const Look kLooks[] = {
+    {Mode::Composite, false}, {Mode::Composite, true}, {Mode::Mip, false}, {Mode::Minip, false}, {Mode::Xray, false}};
 
 class RaycastSimdModes : public ::testing::TestWithParam<std::tuple<int, DType, bool>> {};
 
@@ -196,19 +198,19 @@ TEST_P(RaycastSimdModes, EveryKernelTheCpuRunsMatchesTheExactCaster) {
     }
     std::sort(ps.begin(), ps.end());
     std::printf("%s: PSNR vs exact %.1f / %.1f / %.1f dB (min / median / max of 5)\n", k->name, ps[0], ps[2], ps[4]);
-    EXPECT_GE(ps[2], 45.0) << k->name << ": median PSNR of 5 draws; worst " << worst_p << " dB: " << worst
-                           << ", seed " << seed;
+    EXPECT_GE(ps[2], 45.0) << k->name << ": median PSNR of 5 draws; worst " << worst_p << " dB: " << worst << ", seed "
+                           << seed;
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    AllModes, RaycastSimdModes,
-    ::testing::Combine(::testing::Range(0, int(std::size(kLooks))), ::testing::Values(DType::U8, DType::U16, DType::F32),
-                       ::testing::Bool()),
-    [](const ::testing::TestParamInfo<RaycastSimdModes::ParamType>& info) {
-      const Look& l = kLooks[std::get<0>(info.param)];
-      return std::string(mode_name(l.mode)) + (l.shade ? "_shaded_" : "_") + dtype_name(std::get<1>(info.param)) +
-             (std::get<2>(info.param) ? "_sparse" : "_dense");
-    });
+INSTANTIATE_TEST_SUITE_P(AllModes, RaycastSimdModes,
+                         ::testing::Combine(::testing::Range(0, int(std::size(kLooks))),
+                                            ::testing::Values(DType::U8, DType::U16, DType::F32), ::testing::Bool()),
+                         [](const ::testing::TestParamInfo<RaycastSimdModes::ParamType>& info) {
+                           const Look& l = kLooks[std::get<0>(info.param)];
+                           return std::string(mode_name(l.mode)) + (l.shade ? "_shaded_" : "_") +
+                                  dtype_name(std::get<1>(info.param)) +
+                                  (std::get<2>(info.param) ? "_sparse" : "_dense");
+                         });
 
 }  // namespace

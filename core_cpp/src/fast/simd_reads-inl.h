@@ -54,7 +54,7 @@ constexpr size_t kMaxLanes = HWY_MAX_BYTES / 4;
 // the compiler from extracting them lane by lane, 2 uops each on Zen 3, instead).
 HWY_INLINE void put(int32_t* out, VI v) {
   hn::Store(v, DI(), out);
-  asm("" : "+m"(*reinterpret_cast<int32_t(*)[kMaxLanes]>(out)));
+  asm("" : "+m"(*reinterpret_cast<int32_t (*)[kMaxLanes]>(out)));
 }
 
 // Truncation to int of values known to fit (cell indices, table entries, step counts): the
@@ -81,9 +81,11 @@ template <class DX>
 HWY_INLINE uint64_t bits(DX dx, hn::Mask<DX> m) {
 #if HWY_TARGET == HWY_AVX2
   if constexpr (sizeof(hn::TFromD<DX>) == 8) {
-    return unsigned(_mm256_movemask_pd(_mm256_castsi256_pd(hn::BitCast(hn::RebindToSigned<DX>(), hn::VecFromMask(dx, m)).raw)));
+    return unsigned(
+        _mm256_movemask_pd(_mm256_castsi256_pd(hn::BitCast(hn::RebindToSigned<DX>(), hn::VecFromMask(dx, m)).raw)));
   } else {
-    return unsigned(_mm256_movemask_ps(_mm256_castsi256_ps(hn::BitCast(hn::RebindToSigned<DX>(), hn::VecFromMask(dx, m)).raw)));
+    return unsigned(
+        _mm256_movemask_ps(_mm256_castsi256_ps(hn::BitCast(hn::RebindToSigned<DX>(), hn::VecFromMask(dx, m)).raw)));
   }
 #elif HWY_TARGET == HWY_AVX3 || HWY_TARGET == HWY_AVX3_DL
   return uint64_t(m.raw);
