@@ -11,7 +11,7 @@ export GOBIN
 export PATH := $(GOBIN):$(VENV_ABS)/bin:$(PATH)
 JOBS ?= $(shell nproc)
 
-.PHONY: setup system venv tools ghz build cpp-format-check format cpp-test cpp-sanitize py-test py-lint stubs test reliability demo dev clean lint
+.PHONY: setup system venv tools ghz build cpp-format-check format cpp-test cpp-sanitize cpp-arm py-test py-lint stubs test reliability demo dev clean lint
 
 system:
 	bash scripts/setup_system.sh
@@ -64,6 +64,10 @@ cpp-sanitize:
 	cd build/asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
 	  ctest --output-on-failure -j $(JOBS)
 
+# The fast engine's SIMD kernels compiled for 64-bit Arm (NEON), which no x86 machine runs.
+cpp-arm:
+	bash scripts/check_arm_build.sh
+
 py-test:
 	cd tests && $(PY) -m pytest -q -p no:cacheprovider
 
@@ -82,7 +86,7 @@ stubs: build
 	rm -rf core_cpp/python/cube3/_core
 	cp -r build/stubs/cube3/_core core_cpp/python/cube3/_core
 
-test: setup cpp-format-check build py-lint cpp-test cpp-sanitize py-test
+test: setup cpp-format-check build py-lint cpp-test cpp-sanitize cpp-arm py-test
 
 # The heavier runs, not part of `make test` (README "Reliability"): 1000 fuzzed calls per rpc,
 # 400 corrupted files per reader format, the fault tests, a 5-minute soak and ghz on Render.

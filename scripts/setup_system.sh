@@ -13,6 +13,8 @@ command -v chromium >/dev/null || need+=(chromium)
 [ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
 # Google Highway: the fast engine's SIMD kernels (one source for AVX2, AVX-512, NEON, SVE).
 [ -f /usr/include/hwy/highway.h ] || need+=(libhwy-dev)
+# The Arm cross compiler: `make cpp-arm` compiles the NEON kernel that no x86 machine runs.
+command -v aarch64-linux-gnu-g++ >/dev/null || need+=(g++-aarch64-linux-gnu)
 [ -n "$(ls /usr/lib/x86_64-linux-gnu/libgtest.a /usr/lib/*/libgtest.a 2>/dev/null)" ] || need+=(libgtest-dev)
 if [ ${#need[@]} -gt 0 ]; then
   SUDO=""

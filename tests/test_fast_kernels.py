@@ -1,4 +1,4 @@
-"""The fast engine's kernels (portable scalar, AVX2 and AVX-512) against the float64 reference.
+"""The fast engine's kernels (portable scalar; AVX2, AVX-512, NEON: one source) against the float64 reference.
 
 CUBE3_FAST_KERNEL picks the kernel per render. Fresh random inputs each run; the bound is
 the one the engine states (BOUND_DB["fast"] in test_reference_agreement.py, 45 dB).
@@ -11,7 +11,7 @@ from cube3.reference import psnr, render_reference
 from draws import assert_draws
 from test_reference_agreement import BOUND_DB, MODES, random_camera, random_case, random_tf
 
-KERNELS = ["scalar", "avx2", "avx512"]
+KERNELS = ["scalar", "avx2", "avx512", "neon"]
 
 
 def bound(mode, shading):
@@ -29,7 +29,7 @@ def cpu_has(kernel):
     except OSError:
         return kernel == "scalar"
     return {"avx512": " avx512f" in flags and " avx512bw" in flags, "avx2": " avx2" in flags and " fma" in flags,
-            "scalar": True}[kernel]
+            "neon": " asimd" in flags, "scalar": True}[kernel]
 
 
 def check_used(dev, kernel, mode):
@@ -39,7 +39,7 @@ def check_used(dev, kernel, mode):
 
 
 def kernel_used(dev):
-    return {16: "avx512", 8: "avx2"}.get(dev.stats().get("simd_lanes"), "scalar")
+    return {16: "avx512", 8: "avx2", 4: "neon"}.get(dev.stats().get("simd_lanes"), "scalar")
 
 
 def blobs(rng, n):
@@ -216,7 +216,7 @@ def test_bad_kernel_name_is_a_clear_error(monkeypatch):
 @pytest.mark.parametrize("nx", [3, 4, 5, 23])
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
 def test_shaded_kernels_agree_with_each_other_and_the_reference(monkeypatch, nx, dtype):
-    """Shaded composite on thin and wide x extents: the AVX-512 kernel reads uint16 x-rows
+    """Shaded composite on thin and wide x extents: the SIMD kernels read uint16 x-rows
     whole (x - 1 .. x + 2 in one read, clamped at the faces x = 0 and x = nx - 2; nx < 4 takes
     the per-neighbour reads), the scalar kernel reads neighbour by neighbour."""
     rng = np.random.default_rng()
