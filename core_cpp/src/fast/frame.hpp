@@ -88,7 +88,7 @@ struct Frame {
   // (composite, weighted sums, first opaque); umax / umin for MIP / MinIP.
   int nb[3] = {0, 0, 0};
   bool any_skip = false;      // some brick is skipped (else the kernels need not look)
-  std::vector<uint8_t> skip;  // padded by 4 bytes so a 32-bit gather may read any entry
+  std::vector<uint8_t> skip;  // padded by 4 bytes so a 32-bit read may start at any entry
   std::vector<float> umax, umin;
   // Coarse bricks of kCoarse^3 bricks, the same tables over their bricks (skip2 = all
   // skipped, umax2 / umin2 = max / min): a lane in a skipped brick whose coarse brick is

@@ -1,5 +1,5 @@
 // The fast engine's SIMD ray march, written once over Highway and compiled for every
-// instruction set by raycast_simd.cpp (AVX2, AVX-512, NEON, SVE). The rays of an image tile
+// instruction set by raycast_simd.cpp (AVX2, AVX-512, NEON). The rays of an image tile
 // march together, one lane each, every lane with its own sample index k, so a lane's samples
 // are exactly those of the scalar kernel (t0 + k dt): queue and refill, brick and
 // coarse-brick skipping, the MIP / MinIP pre-march, clip planes, early termination and the
