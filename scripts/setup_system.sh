@@ -7,11 +7,12 @@ command -v cmake >/dev/null || need+=(cmake)
 command -v ninja >/dev/null || need+=(ninja-build)
 command -v g++ >/dev/null || need+=(g++)
 command -v go >/dev/null || need+=(golang-go)
+command -v npm >/dev/null || need+=(nodejs npm)  # the Node.js conformance client (tests/node_conformance)
 python3 -c "import venv, ensurepip" 2>/dev/null || need+=(python3-venv)
 # Debian's Chromium: the browser viewer's end-to-end test drives it (playwright, never a downloaded browser).
 command -v chromium >/dev/null || need+=(chromium)
 [ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
-# Google Highway: the fast engine's SIMD kernels (one source for AVX2, AVX-512, NEON, SVE).
+# Google Highway: the fast engine's SIMD kernels (one source for AVX2, AVX-512, NEON).
 [ -f /usr/include/hwy/highway.h ] || need+=(libhwy-dev)
 # The Arm cross compiler: `make cpp-arm` compiles the NEON kernel that no x86 machine runs.
 command -v aarch64-linux-gnu-g++ >/dev/null || need+=(g++-aarch64-linux-gnu)

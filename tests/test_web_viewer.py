@@ -39,7 +39,7 @@ def push_steps(address: str, steps) -> None:
 
     async def run():
         async with AsyncClient(address, client_name="test scanner") as c:
-            async with c.acquire("live", (N, N, N), np.uint16, scalar_range=(0, 1200)) as acq:
+            async with c.acquire("live", (N, N, N), np.uint16, scalar_range=(0, 1200), append=True) as acq:
                 for t in steps:
                     await acq.send_step(t, step_volume(t))
                     ack = await acq.next_ack(timeout=30)
@@ -143,7 +143,7 @@ def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
     from cube3_client import Client
 
     with Client(web_server.address, client_name="test uploader") as c:  # the dataset lives with this session
-        c.upload_volume("ball", step_volume(0), scalar_range=(0, 1200))
+        c.upload_volume("ball", step_volume(0), scalar_range=(0, 1200), publish=True)
         with browser_page(web_server.web_url + "?dataset=ball&size=256", tmp_path / "profile") as (page, _):
             wait_for(page, f"window.cube3.frames > 0 && {STILL}")
             first = screenshot(page)
@@ -152,6 +152,12 @@ def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
             assert first.max() > 120 and (first.max(axis=2) > 40).mean() > 0.02, "the view is blank"
             assert (first.max(axis=2) < 10).mean() > 0.3, "no background: the view is not a volume render"
             assert page.inner_text("#step") == "static"
+            # the menus come from the server: its datasets, its modes and presets (Describe)
+            names = page.eval_on_selector_all("#datasets option", "os => os.map(o => o.value)")
+            assert {"ball", "shell"} <= set(names), names
+            presets = page.eval_on_selector_all("#preset option", "os => os.map(o => o.value)")
+            assert "mr-brain" in presets and "labels" in presets, presets
+            assert page.eval_on_selector("#preset", "s => s.value") == "mr-brain"
 
             # drag to orbit: a new camera generation, a different picture
             box = page.locator("#view").bounding_box()
@@ -221,24 +227,30 @@ def test_browser_shows_the_step_the_scanner_pushes(streaming_server, tmp_path):
 
 
 def test_bridge_checks_what_a_page_sends():
-    from cube3_app.web.bridge import View, camera_for, look_for
+    from cube3_app.web.bridge import PageVocabulary, View, camera_for, look_for
+    from cube3_wire import encode
     from cube3_wire.v1 import render_pb2 as pb
 
-    v = View()
+    words = PageVocabulary.of(encode.description(4096, "fast"))  # what Describe answers
+    v = View(words)
     assert v.update({"azimuth": 10, "elevation": 120, "zoom": 1e9}) == {"azimuth", "elevation", "zoom"}
     assert v.elevation == 89.0 and v.zoom == 50.0  # clamped: view_up never parallel, zoom bounded
     for bad, text in (({"mode": "nope"}, "mode = 'nope'"), ({"azimuth": "x"}, "azimuth = 'x'"),
                       ({"zoom": float("nan")}, "zoom = nan"), ({"preset": "nope"}, "preset = 'nope'")):
         with pytest.raises(ValueError, match=re.escape(text)):
-            View().update(bad)
+            View(words).update(bad)
+    # a mode without a preset takes the mode's default preset, as the CLI does
+    assert View(words).preset == "mr-brain" and View(words, mode="mip").preset == "mip-grey"
+    v = View(words)
+    assert v.update({"mode": "mip"}) == {"mode", "preset"} and v.preset == "mip-grey"
     info = pb.DatasetInfo(name="d", dims=[10, 20, 30], spacing=[1, 1, 2], origin=[0, 0, 0], scalar_min=0,
                           scalar_max=29)
-    cam = camera_for(info, View())
+    cam = camera_for(info, View(words))
     assert np.allclose(cam.focal_point, (4.5, 9.5, 29.0))
     from cube3 import presets
 
     for preset in ("mr-brain", "ct-bone", "mip-grey", "labels", "hot"):
-        look = look_for(info, View(preset=preset))
+        look = look_for(info, View(words, preset=preset))
         # the preset goes by name: the server resolves it against the dataset, as cube3 render does
         assert look["transfer_function"] == presets.PresetRef(preset)
         assert look["shading"] == presets.get(preset).shading
@@ -276,7 +288,7 @@ def test_a_token_server_needs_the_token_from_the_page():
                 try:
                     async with http.ws_connect(f"http://127.0.0.1:{port}/ws?dataset=shell{query}") as ws:
                         msg = await ws.receive_json(timeout=30)
-                        while msg["type"] == "status":
+                        while msg["type"] in ("status", "vocabulary", "datasets"):
                             msg = await ws.receive_json(timeout=30)
                         return msg
                 except aiohttp.WSServerHandshakeError as exc:
@@ -285,5 +297,117 @@ def test_a_token_server_needs_the_token_from_the_page():
         assert asyncio.run(attempt("&token=wrong")) == 401
         info = asyncio.run(attempt("&token=s3cret-token"))
         assert info["type"] == "info" and info["dataset"] == "shell", info
+    finally:
+        srv.stop()
+
+
+def test_a_page_gets_the_servers_vocabulary_and_dataset_list(web_server):
+    """The menus come from the server (Describe), and a page asking for a dataset that does not
+    exist is told which ones do (ListDatasets), then shows the dataset once it appears."""
+    import aiohttp
+
+    from cube3_client import Client
+    from cube3_wire import encode
+
+    async def page(name, until):
+        got = []
+        async with aiohttp.ClientSession() as http:
+            async with http.ws_connect(f"{web_server.web_url}ws?dataset={name}&mode=mip") as ws:
+                while not until(got):
+                    got.append(await ws.receive_json(timeout=30))
+        return got
+
+    msgs = asyncio.run(page("not-yet", lambda got: any(m["type"] == "datasets" for m in got)
+                            and any(m["type"] == "status" and "on this server" in m["text"] for m in got)))
+    vocab = next(m for m in msgs if m["type"] == "vocabulary")
+    described = encode.description(4096, "fast")
+    assert vocab["modes"] == [m.name for m in described.modes]
+    assert [p["name"] for p in vocab["presets"]] == [p.name for p in described.presets]
+    assert vocab["mode_presets"]["mip"] == "mip-grey"
+    listed = next(m for m in msgs if m["type"] == "datasets")["datasets"]
+    assert "shell" in [d["name"] for d in listed]
+    status = [m["text"] for m in msgs if m["type"] == "status"][-1]
+    assert "waiting for dataset 'not-yet'" in status and "shell" in status, status
+
+    with Client(web_server.address, client_name="late uploader") as c:
+        c.upload_volume("late", step_volume(0), scalar_range=(0, 1200), publish=True)
+        msgs = asyncio.run(page("late", lambda got: any(m["type"] == "info" for m in got)))
+    info = next(m for m in msgs if m["type"] == "info")
+    assert info["dataset"] == "late" and info["dims"] == list(step_volume(0).shape[::-1])
+
+
+def test_the_websocket_refuses_other_origins_and_takes_the_token_from_a_header():
+    """A page of another site cannot open the viewer's WebSocket; the token may come in the
+    Authorization header or the subprotocol bearer.TOKEN instead of the URL."""
+    import aiohttp
+
+    srv = ServerProcess("--web", "--web-port", "0", "--token", "s3cret-token")
+    try:
+        port = re.search(r"web viewer on http://[\d.]+:(\d+)/", "".join(srv.lines)).group(1)
+        url = f"http://127.0.0.1:{port}/ws?dataset=shell"
+
+        async def attempt(**kw):
+            async with aiohttp.ClientSession() as http:
+                try:
+                    async with http.ws_connect(url, **kw) as ws:
+                        msg = await ws.receive_json(timeout=30)
+                        while msg["type"] in ("status", "vocabulary", "datasets"):
+                            msg = await ws.receive_json(timeout=30)
+                        return msg["type"], ws.protocol
+                except aiohttp.WSServerHandshakeError as exc:
+                    return exc.status
+        bearer = {"Authorization": "Bearer s3cret-token"}
+        assert asyncio.run(attempt(headers={**bearer, "Origin": "http://evil.example"})) == 403
+        assert asyncio.run(attempt(headers={**bearer, "Origin": f"http://127.0.0.1:{port}"}))[0] == "info"
+        assert asyncio.run(attempt(headers=bearer))[0] == "info"
+        assert asyncio.run(attempt(protocols=("cube3", "bearer.s3cret-token"))) == ("info", "cube3")
+        assert asyncio.run(attempt(protocols=("cube3", "bearer.wrong"))) == 401
+    finally:
+        srv.stop()
+
+
+def test_a_browser_page_sends_the_token_in_the_subprotocol_not_the_url(tmp_path):
+    srv = ServerProcess("--web", "--web-port", "0", "--token", "page-token")
+    try:
+        port = re.search(r"web viewer on http://[\d.]+:(\d+)/", "".join(srv.lines)).group(1)
+        with browser_page(f"http://127.0.0.1:{port}/?dataset=shell&size=64&token=page-token",
+                          tmp_path / "profile") as (page, _):
+            wait_for(page, f"window.cube3.frames > 0 && {STILL}")
+            assert "token" not in page.evaluate("location.search"), "the token stayed in the address bar"
+            page.reload()  # the tab keeps it for reloads
+            wait_for(page, f"window.cube3.frames > 0 && {STILL}")
+    finally:
+        srv.stop()
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl not installed")
+def test_the_viewer_works_with_a_tls_server(tmp_path):
+    """--web with --tls-cert/--tls-key: the page over HTTPS, the bridge over TLS to the server."""
+    import ssl
+    import subprocess
+
+    import aiohttp
+
+    key, cert = tmp_path / "key.pem", tmp_path / "cert.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out",
+                    str(cert), "-days", "1", "-subj", "/CN=localhost",
+                    "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"], check=True, capture_output=True)
+    srv = ServerProcess("--web", "--web-port", "0", "--tls-cert", str(cert), "--tls-key", str(key))
+    try:
+        port = re.search(r"web viewer on https://[\d.]+:(\d+)/", "".join(srv.lines)).group(1)
+        trust = ssl.create_default_context(cafile=str(cert))
+
+        async def attempt():
+            async with aiohttp.ClientSession() as http:
+                async with http.get(f"https://127.0.0.1:{port}/healthz", ssl=trust) as r:
+                    assert await r.text() == "ok"
+                async with http.ws_connect(f"wss://127.0.0.1:{port}/ws?dataset=shell", ssl=trust) as ws:
+                    msg = await ws.receive_json(timeout=30)
+                    while msg["type"] != "frame":
+                        assert msg["type"] != "error", msg
+                        msg = await ws.receive_json(timeout=30)
+                    return msg
+        frame = asyncio.run(attempt())
+        assert frame["width"] > 0
     finally:
         srv.stop()

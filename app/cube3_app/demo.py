@@ -22,6 +22,7 @@ DEMO_SECONDS = 40.0
 def start_server(record_dir: str) -> tuple[subprocess.Popen, int]:
     proc = subprocess.Popen([sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--drain", "0",
                              "--record-dir", record_dir], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert proc.stdout is not None, "stdout is a pipe"
     for line in proc.stdout:
         print("server:", line.rstrip(), flush=True)
         m = re.search(r"listening on [\d.]+:(\d+)", line)
@@ -49,7 +50,7 @@ def main() -> int:
                 print(f"built-in dataset 'shell': one frame by Render, {f.width}x{f.height}, "
                       f"render {f.render_ms:.1f} ms -> {out / 'shell.png'}", flush=True)
                 scanner = subprocess.Popen([sys.executable, "-m", "cube3_app.cli", "scan", "--server", address,
-                                            "--dataset", "heart", "--simulate", "heart", "--size", "96",
+                                            "--dataset", "heart", "--simulate", "heart", "--dims", "96",
                                             "--steps", "40", "--rate", "10", "--slabs", "4", "--quiet"])
                 info = c.get_dataset("heart", wait=20)
                 print(f"viewer: dataset 'heart' appeared ({'x'.join(map(str, info.dims))}), streaming", flush=True)

@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any, TypeVar
+
+import numpy as np
 
 import cube3
 from cube3 import presets, vocabulary as voc
+from cube3._validate import renamed
 
 from .errors import InvalidField as InvalidArgument
 from .names import DTYPES, FORMATS, GRADIENTS, MODES
+from .types import MeshCells, MeshSpec, UploadSpec, View
 from .v1 import render_pb2 as pb
 
 T = TypeVar("T")
@@ -47,27 +50,27 @@ def vec3(field: str, values, default=None) -> tuple[float, float, float]:
 
 
 def camera(msg: pb.Camera, field: str = "params.camera") -> cube3.Camera:
-    pos = vec3(f"{field}.position", msg.position)
-    foc = vec3(f"{field}.focal_point", msg.focal_point)
-    up = vec3(f"{field}.view_up", msg.view_up)
-    for name in ("view_angle", "parallel_scale"):
-        v = getattr(msg, name)
-        if not math.isfinite(v):
-            raise InvalidArgument(f"{field}.{name} = {v} is not finite")
+    """Checked once, by cube3.Camera; its message names the field as the client wrote it."""
     try:
-        return cube3.Camera(position=pos, focal_point=foc, view_up=up,
-                            view_angle=msg.view_angle or voc.DEFAULT_VIEW_ANGLE,
+        return cube3.Camera(position=tuple(msg.position), focal_point=tuple(msg.focal_point),
+                            view_up=tuple(msg.view_up), view_angle=msg.view_angle or voc.DEFAULT_VIEW_ANGLE,
                             parallel_projection=msg.parallel_projection,
                             parallel_scale=msg.parallel_scale or voc.DEFAULT_PARALLEL_SCALE)
     except (ValueError, TypeError) as exc:
-        raise InvalidArgument(f"{field}: {exc}") from None
+        raise InvalidArgument(renamed(exc, "camera", field)) from None
 
 
-def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_function"
-                      ) -> cube3.TransferFunction | presets.PresetRef:
+# Points given for one of colour and opacity only: the other is this linear ramp.
+GREY_RAMP = ((0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0))
+OPACITY_RAMP = ((0.0, 0.0), (1.0, 1.0))
+
+
+def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_function",
+                      mode: str = voc.DEFAULT_MODE) -> cube3.TransferFunction | presets.PresetRef:
     """Points -> a TransferFunction; a preset name -> a PresetRef that the server resolves
     against the dataset it draws (its range, percentiles, labels), as the embedded renderer
-    resolves it against the file; neither -> the vocabulary's default function."""
+    resolves it against the file; neither -> the mode's default preset (vocabulary.default_preset),
+    as every front end draws when none is named: never an opaque box."""
     rng = None
     if msg.HasField("range_lo") or msg.HasField("range_hi"):
         if not (msg.HasField("range_lo") and msg.HasField("range_hi")):
@@ -81,31 +84,16 @@ def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_fu
         if rng is not None and not rng[1] > rng[0]:
             raise InvalidArgument(f"{field}: range ({rng[0]}, {rng[1]}) must be increasing")
         return presets.PresetRef(msg.preset, rng)
-    default = presets.DEFAULT_WIRE_FUNCTION
-    color = [(p.x, p.r, p.g, p.b) for p in msg.color] or default.color
-    opacity = [(p.x, p.a) for p in msg.opacity] or default.opacity
+    if not msg.color and not msg.opacity:
+        if rng is not None and not rng[1] > rng[0]:
+            raise InvalidArgument(f"{field}: range ({rng[0]}, {rng[1]}) must be increasing")
+        return presets.PresetRef(voc.default_preset(mode), rng)
+    color = [(p.x, p.r, p.g, p.b) for p in msg.color] or GREY_RAMP
+    opacity = [(p.x, p.a) for p in msg.opacity] or OPACITY_RAMP
     try:
         return cube3.TransferFunction(color=color, opacity=opacity, range=rng)
     except (ValueError, TypeError) as exc:
         raise InvalidArgument(f"{field}: {exc}") from None
-
-
-@dataclass(frozen=True)
-class View:
-    """Validated render parameters: keyword arguments for cube3.Device.render plus the encoding."""
-
-    camera: cube3.Camera
-    width: int
-    height: int
-    kwargs: dict
-    format: str
-    quality: int
-
-    def scaled(self, scale: float, quality: int) -> View:
-        """The reduced frame rendered while the view changes."""
-        w, h = max(1, round(self.width * scale)), max(1, round(self.height * scale))
-        q = min(self.quality, quality) if self.format == "jpeg" else self.quality
-        return View(self.camera, w, h, self.kwargs, self.format, q)
 
 
 def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: str = "params") -> View:
@@ -122,7 +110,7 @@ def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: s
     quality = msg.encoding.quality or voc.DEFAULT_JPEG_QUALITY
     if not 1 <= quality <= 100:
         raise InvalidArgument(f"{field}.encoding.quality = {quality} must be in 1..100")
-    tf = transfer_function(msg.transfer_function, f"{field}.transfer_function")
+    tf = transfer_function(msg.transfer_function, f"{field}.transfer_function", mode)
     sh = msg.shading
     shading: bool | cube3.Shading = False
     if sh.enabled:
@@ -182,3 +170,45 @@ def dataset_bounds(info: pb.DatasetInfo) -> tuple[float, float, float, float, fl
     o = list(info.origin) or [0.0, 0.0, 0.0]
     s = list(info.spacing) or [1.0, 1.0, 1.0]
     return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))
+
+
+def scalar_range(msg, field: str) -> tuple[float, float] | None:
+    """A message's optional scalar_min/max: both or neither, finite and increasing."""
+    if msg.HasField("scalar_min") != msg.HasField("scalar_max"):
+        raise InvalidArgument(f"{field}: set both scalar_min and scalar_max, or neither")
+    if not msg.HasField("scalar_min"):
+        return None
+    lo, hi = finite(f"{field}.scalar_min/max", [msg.scalar_min, msg.scalar_max])
+    if not hi > lo:
+        raise InvalidArgument(f"{field}: scalar_max = {hi} must be > scalar_min = {lo}")
+    return lo, hi
+
+
+def upload_header(msg: pb.UploadHeader, field: str = "header") -> UploadSpec:
+    name = dataset_name(f"{field}.name", msg.name)
+    shape, dtype, total = shape_of(f"{field}.dims", msg.dims, msg.dtype, f"{field}.dtype")
+    if msg.total_bytes != total:
+        nx, ny, nz = msg.dims
+        raise InvalidArgument(f"{field}.total_bytes = {msg.total_bytes} does not match dims ({nx}, {ny}, {nz}) "
+                              f"x {dtype.itemsize} bytes = {total}")
+    crc = msg.crc32c if msg.HasField("crc32c") else None
+    return UploadSpec(name, shape, dtype, total, crc, vec3(f"{field}.spacing", msg.spacing, (1.0, 1.0, 1.0)),
+                      vec3(f"{field}.origin", msg.origin, (0.0, 0.0, 0.0)), scalar_range(msg, field), msg.publish)
+
+
+MESH_SUFFIXES = {pb.MESH_FORMAT_VTU: ".vtu", pb.MESH_FORMAT_VTK: ".vtk", pb.MESH_FORMAT_ARRAYS: None}
+
+
+def mesh_header(msg: pb.MeshHeader, field: str = "header") -> MeshSpec:
+    name = dataset_name(f"{field}.name", msg.name)
+    suffix = enum_value(f"{field}.format", msg.format, MESH_SUFFIXES, pb.MeshFormat)
+    cells = None
+    if suffix is None:
+        a = msg.arrays
+        pts = np.asarray(a.points, np.float64)
+        if pts.size == 0 or pts.size % 3:
+            raise InvalidArgument(f"{field}.arrays.points has {pts.size} values; expected 3 per point")
+        cells = MeshCells(pts.reshape(-1, 3), np.asarray(a.cell_types, np.uint8), np.asarray(a.offsets, np.int64),
+                          np.asarray(a.connectivity, np.int64), np.asarray(a.scalars, np.float64), a.ByteSize())
+    crc = msg.crc32c if msg.HasField("crc32c") else None
+    return MeshSpec(name, suffix, msg.total_bytes, crc, msg.scalars or None, cells, msg.publish)

@@ -18,9 +18,7 @@ import google_crc32c
 import numpy as np
 
 import cube3
-from cube3_wire import decode as P
-from cube3_wire.names import DTYPE_ENUM
-from cube3_wire.v1 import render_pb2 as pb
+from cube3_wire.types import DatasetSummary, MeshCells, MeshSpec, UploadSpec
 
 from .errors import AlreadyExists, FailedPrecondition, InvalidArgument, NotFound, PermissionDenied, ResourceExhausted
 
@@ -29,9 +27,15 @@ class Dataset:
     """One dataset: its device volume, the step it shows, and who watches it."""
 
     def __init__(self, name: str, volume: cube3.Volume, *, time_series: bool = False, owner: str | None = None,
-                 step: int = -1, recorder=None):
+                 step: int = -1, recorder=None, published: bool = False, shared: bool = False,
+                 owner_principal: str | None = None):
         self.name = name
-        # A cube3.Volume, an MPI render group's MPIVolume (its methods less take_buffer and
+        self.owner_principal = owner_principal  # the principal that made it (None: the server)
+        # Who sees it (visible_to): its owner session, or every session when it is the server's
+        # (owner None), a time series, published, or loaded from the data root (shared).
+        self.published = published
+        self.shared = shared
+        # A cube3.Volume, an MPI render group's GroupVolume (its methods less take_buffer and
         # commit_buffer), or None for a MeshDataset.
         self.volume: Any = volume
         self.time_series = time_series
@@ -46,6 +50,14 @@ class Dataset:
         self._rendered = asyncio.Event()
         self._seen: dict[int, int] = {}  # live version -> viewers that rendered it
         self.version = volume.version
+
+    @property
+    def private(self) -> bool:
+        """Seen only by the session that uploaded it, and freed with that session."""
+        return self.owner is not None and not (self.time_series or self.published or self.shared)
+
+    def visible_to(self, session_id: str | None) -> bool:
+        return session_id is None or not self.private or self.owner == session_id
 
     def step_of(self, version: int) -> int:
         with self._lock:
@@ -111,21 +123,23 @@ class Dataset:
     def viewers(self) -> int:
         return len(self._listeners)
 
-    def info(self) -> pb.DatasetInfo:
+    def info(self) -> DatasetSummary:
         nz, ny, nx = self.volume.shape
-        lo, hi = self.volume.scalar_range
         steps = self.recorder.steps() if self.recorder is not None else []
-        return pb.DatasetInfo(name=self.name, dims=[nx, ny, nz], dtype=DTYPE_ENUM[self.volume.dtype],
-                              spacing=list(self.volume.spacing), origin=list(self.volume.origin),
-                              scalar_min=lo, scalar_max=hi, time_series=self.time_series,
-                              recorded_steps=steps, live_step=self.live_step)
+        return DatasetSummary(self.name, tuple(self.volume.scalar_range), dims=(nx, ny, nz), dtype=self.volume.dtype,
+                              spacing=tuple(self.volume.spacing), origin=tuple(self.volume.origin),
+                              time_series=self.time_series, recorded_steps=list(steps), live_step=self.live_step,
+                              private=self.private)
 
 
 class MeshDataset(Dataset):
     """An unstructured grid (cube3 Mesh): rendered with projected tetrahedra, sorted with NNS."""
 
-    def __init__(self, name: str, mesh, *, owner: str | None = None, nbytes: int = 0):
+    def __init__(self, name: str, mesh, *, owner: str | None = None, nbytes: int = 0, published: bool = False,
+                 owner_principal: str | None = None):
         self.name = name
+        self.owner_principal = owner_principal
+        self.published, self.shared = published, False
         self.mesh = mesh
         self.volume = None
         self.time_series = False
@@ -144,10 +158,9 @@ class MeshDataset(Dataset):
     def commit_step(self, step, data, device_buffer=False):
         raise InvalidArgument(f"dataset {self.name!r} is a mesh; it takes no time steps")
 
-    def info(self) -> pb.DatasetInfo:
-        return pb.DatasetInfo(name=self.name, mesh=True, n_cells=self.mesh.n_cells, n_points=self.mesh.n_points,
-                              bounds=list(self.mesh.bounds), scalar_min=self.mesh.scalar_range[0],
-                              scalar_max=self.mesh.scalar_range[1], live_step=-1)
+    def info(self) -> DatasetSummary:
+        return DatasetSummary(self.name, tuple(self.mesh.scalar_range), mesh=True, n_cells=self.mesh.n_cells,
+                              n_points=self.mesh.n_points, bounds=tuple(self.mesh.bounds), private=self.private)
 
 
 class DatasetRegistry:
@@ -180,19 +193,25 @@ class DatasetRegistry:
     def remove(self, name: str) -> Dataset | None:
         return self._datasets.pop(name, None)
 
-    def get(self, name: str) -> Dataset:
+    def get(self, name: str, session_id: str | None = None) -> Dataset:
+        """The dataset, if `session_id` may see it (None: the server itself); NOT_FOUND names
+        only the datasets that session can see."""
         ds = self._datasets.get(name)
-        if ds is None:
-            raise NotFound(f"dataset {name!r} does not exist (known: {', '.join(sorted(self._datasets)) or 'none'})")
+        if ds is None or not ds.visible_to(session_id):
+            known = ", ".join(sorted(d.name for d in self.visible(session_id))) or "none"
+            raise NotFound(f"dataset {name!r} does not exist (datasets you can see: {known})")
         return ds
 
     def find(self, name: str) -> Dataset | None:
         return self._datasets.get(name)
 
-    async def wait_for(self, name: str, timeout: float) -> Dataset:
+    def visible(self, session_id: str | None) -> list[Dataset]:
+        return [d for d in self._datasets.values() if d.visible_to(session_id)]
+
+    async def wait_for(self, name: str, timeout: float, session_id: str | None = None) -> Dataset:
         loop = asyncio.get_running_loop()
         deadline = loop.time() + max(0.0, timeout)
-        while name not in self._datasets:
+        while name not in self._datasets or not self._datasets[name].visible_to(session_id):
             left = deadline - loop.time()
             if left <= 0:
                 break
@@ -200,7 +219,7 @@ class DatasetRegistry:
                 await asyncio.wait_for(self._appeared.wait(), left)
             except asyncio.TimeoutError:
                 break
-        return self.get(name)
+        return self.get(name, session_id)
 
     def __iter__(self):
         return iter(list(self._datasets.values()))
@@ -210,27 +229,18 @@ class DatasetRegistry:
 class Upload:
     """The voxel bytes of an UploadVolume stream, checked as they arrive."""
 
-    header: pb.UploadHeader
+    spec: UploadSpec
     max_chunk: int
-    # Set by __post_init__ from the header:
-    shape: tuple = field(init=False)
-    dtype: np.dtype = field(init=False)
-    total: int = field(init=False)
     buf: bytearray = field(init=False, repr=False)
     received: int = 0
     crc: int = 0
 
     def __post_init__(self):
-        h = self.header
-        P.dataset_name("header.name", h.name)
-        self.shape, self.dtype, self.total = P.shape_of("header.dims", h.dims, h.dtype, "header.dtype")
-        if h.total_bytes != self.total:
-            nx, ny, nz = h.dims
-            raise InvalidArgument(f"header.total_bytes = {h.total_bytes} does not match dims ({nx}, {ny}, {nz}) "
-                                  f"x {self.dtype.itemsize} bytes = {self.total}")
-        P.vec3("header.spacing", h.spacing, (1.0, 1.0, 1.0))
-        P.vec3("header.origin", h.origin, (0.0, 0.0, 0.0))
-        self.buf = bytearray(self.total)
+        self.buf = bytearray(self.spec.total_bytes)
+
+    @property
+    def total(self) -> int:
+        return self.spec.total_bytes
 
     def add(self, chunk: bytes) -> None:
         if len(chunk) > self.max_chunk:
@@ -245,57 +255,50 @@ class Upload:
     def finish(self) -> np.ndarray:
         if self.received != self.total:
             raise InvalidArgument(f"upload ended after {self.received} of header.total_bytes = {self.total} bytes")
-        if self.crc != self.header.crc32c:
-            raise InvalidArgument(f"header.crc32c = {self.header.crc32c:#010x} but the bytes have CRC-32C "
+        if self.spec.crc32c is not None and self.crc != self.spec.crc32c:
+            raise InvalidArgument(f"header.crc32c = {self.spec.crc32c:#010x} but the bytes have CRC-32C "
                                   f"{self.crc:#010x}; nothing was kept")
-        return np.frombuffer(self.buf, dtype=self.dtype).reshape(self.shape)
+        return np.frombuffer(self.buf, dtype=self.spec.dtype).reshape(self.spec.shape)
 
 
 @dataclass
 class MeshUpload:
     """The file bytes of an UploadMesh stream (VTU / legacy VTK), checked as they arrive."""
 
-    header: pb.MeshHeader
+    spec: MeshSpec
     max_chunk: int
     max_bytes: int
     buf: bytearray = field(default_factory=bytearray, repr=False)
     crc: int = 0
 
     def __post_init__(self):
-        P.dataset_name("header.name", self.header.name)
-        if self.header.total_bytes > self.max_bytes:
-            raise ResourceExhausted(f"header.total_bytes = {self.header.total_bytes} exceeds the session's "
+        if self.spec.total_bytes > self.max_bytes:
+            raise ResourceExhausted(f"header.total_bytes = {self.spec.total_bytes} exceeds the session's "
                                     f"remaining {self.max_bytes} bytes")
 
     def add(self, chunk: bytes) -> None:
         if len(chunk) > self.max_chunk:
             raise InvalidArgument(f"chunk of {len(chunk)} bytes exceeds max_chunk_bytes = {self.max_chunk}")
-        if len(self.buf) + len(chunk) > self.header.total_bytes:
-            raise InvalidArgument(f"upload sends more than header.total_bytes = {self.header.total_bytes} bytes")
+        if len(self.buf) + len(chunk) > self.spec.total_bytes:
+            raise InvalidArgument(f"upload sends more than header.total_bytes = {self.spec.total_bytes} bytes")
         self.buf += chunk
         self.crc = google_crc32c.extend(self.crc, chunk)
 
     def finish(self) -> bytes:
-        if len(self.buf) != self.header.total_bytes:
+        if len(self.buf) != self.spec.total_bytes:
             raise InvalidArgument(f"upload ended after {len(self.buf)} of header.total_bytes = "
-                                  f"{self.header.total_bytes} bytes")
-        if self.crc != self.header.crc32c:
-            raise InvalidArgument(f"header.crc32c = {self.header.crc32c:#010x} but the bytes have CRC-32C "
+                                  f"{self.spec.total_bytes} bytes")
+        if self.spec.crc32c is not None and self.crc != self.spec.crc32c:
+            raise InvalidArgument(f"header.crc32c = {self.spec.crc32c:#010x} but the bytes have CRC-32C "
                                   f"{self.crc:#010x}; nothing was kept")
         return bytes(self.buf)
 
 
-def grid_from_arrays(a: pb.MeshArrays):
+def grid_from_arrays(a: MeshCells):
     """A pyvista UnstructuredGrid from MeshArrays, with the sizes checked."""
     import pyvista as pv
 
-    pts = np.asarray(a.points, np.float64)
-    if pts.size == 0 or pts.size % 3:
-        raise InvalidArgument(f"arrays.points has {pts.size} values; expected 3 per point")
-    pts = pts.reshape(-1, 3)
-    types = np.asarray(a.cell_types, np.uint8)
-    offsets = np.asarray(a.offsets, np.int64)
-    conn = np.asarray(a.connectivity, np.int64)
+    pts, types, offsets, conn = a.points, a.cell_types, a.offsets, a.connectivity
     if offsets.size != types.size + 1 or types.size == 0:
         raise InvalidArgument(f"arrays.offsets has {offsets.size} values; expected len(cell_types) + 1 = "
                               f"{types.size + 1} (and at least one cell)")
@@ -307,22 +310,8 @@ def grid_from_arrays(a: pb.MeshArrays):
         raise InvalidArgument(f"arrays.scalars has {len(a.scalars)} values; expected one per point ({len(pts)})")
     cells = np.concatenate([np.concatenate([[e - b], conn[b:e]]) for b, e in itertools.pairwise(offsets)])
     grid = pv.UnstructuredGrid(cells.astype(np.int64), types, pts)
-    grid.point_data["scalars"] = np.asarray(a.scalars, np.float64)
+    grid.point_data["scalars"] = a.scalars
     return grid
-
-
-def scalar_range_of(msg, data: np.ndarray | None, prefix: str) -> tuple[float, float]:
-    """The message's scalar_min/max if set (both or neither), else the range of `data`."""
-    if msg.HasField("scalar_min") != msg.HasField("scalar_max"):
-        raise InvalidArgument(f"{prefix}: set both scalar_min and scalar_max, or neither")
-    if msg.HasField("scalar_min"):
-        lo, hi = P.finite(f"{prefix}.scalar_min/max", [msg.scalar_min, msg.scalar_max])
-        if not hi > lo:
-            raise InvalidArgument(f"{prefix}: scalar_max = {hi} must be > scalar_min = {lo}")
-        return lo, hi
-    if data is None:
-        raise InvalidArgument(f"{prefix}: set scalar_min and scalar_max")
-    return float(data.min()), float(data.max())
 
 
 def confine(root: Path | None, rel: str) -> Path:

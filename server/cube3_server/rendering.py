@@ -16,19 +16,16 @@ import itertools
 import os
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 import cube3
 from cube3.frame_codec import encode
-from cube3.parallel.group import MPIDevice, MPIVolume
-from cube3_wire.decode import View
-from cube3_wire.names import FORMAT_ENUM
-from cube3_wire.v1 import render_pb2 as pb
+from cube3_wire.types import Rendered, View
 
 from .errors import InvalidArgument
 from .looks import PresetResolver
+from .render_group import GroupVolume, RenderGroup
 
 # Samples along one ray across the volume's diagonal: a bound on the cost of one frame, so
 # that a tiny sample_distance (1e-9) cannot hold a render worker for hours. 65536 samples
@@ -46,24 +43,6 @@ def check_cost(volume, view: View) -> None:
         raise InvalidArgument(f"params.sample_distance = {sd:g} needs {diagonal / sd:.3g} samples per ray across "
                               f"this volume's diagonal ({diagonal:g}); at most {MAX_SAMPLES_PER_RAY} "
                               f"(sample_distance >= {diagonal / MAX_SAMPLES_PER_RAY:.3g})")
-
-
-@dataclass
-class Rendered:
-    data: bytes
-    width: int
-    height: int
-    format: str
-    quality: int
-    version: int       # the volume version the device rendered (its snapshot at render time)
-    render_ms: float
-    encode_ms: float
-
-    def to_frame(self, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0) -> pb.Frame:
-        return pb.Frame(sequence=sequence, time_step=step, width=self.width, height=self.height,
-                        format=FORMAT_ENUM[self.format], data=self.data, render_ms=self.render_ms,
-                        encode_ms=self.encode_ms, interactive=interactive, quality=self.quality,
-                        params_generation=generation)
 
 
 INTERACTIVE, NORMAL, STILL = 0, 1, 2
@@ -211,10 +190,15 @@ class Renderer:
         self._pool = PriorityPool(self.workers, "cube3-render", lanes=1)
         local = cube3.Device(engine=engine, threads=1)
         self.loader: cube3.Device | _GroupLoader = local  # makes volumes; never renders
-        self.group: MPIDevice | None = None
+        self.group: RenderGroup | None = None
         if mpi:  # volumes live on an MPI render group (sort-last); meshes stay on this host
-            self.group = MPIDevice(int(mpi))
+            self.group = RenderGroup(int(mpi))
             self.loader = _GroupLoader(self.group, local)
+
+    @property
+    def engine_name(self) -> str:
+        """The engine volumes render on: "fast", "sim", or "mpi:N" for a render group."""
+        return self.group.engine if self.group is not None else self.engine
 
     def _device(self) -> cube3.Device:
         dev = getattr(self._local, "device", None)
@@ -237,8 +221,8 @@ class Renderer:
                 self._pool.mark_cancellable(cancel)
             img = dev.render(target, view.camera, view.width, view.height, cancel=cancel, **kwargs)
             version = int(dev.stats().get("volume_version", target.version))
-        elif isinstance(target, MPIVolume):
-            assert self.group is not None, "an MPIVolume comes from this renderer's group"
+        elif isinstance(target, GroupVolume):
+            assert self.group is not None, "an GroupVolume comes from this renderer's group"
             img, version = self.group.render_with_version(target, view.camera, view.width, view.height, **kwargs)
         else:
             img = dev.render_mesh(target, view.camera, view.width, view.height,
@@ -262,11 +246,11 @@ class Renderer:
                 if cancel is not None and cancel.cancelled:
                     raise cube3.RenderCancelled("render cancelled")
                 v, tag = view()
-                if isinstance(target, (cube3.Volume, MPIVolume)):
+                if isinstance(target, (cube3.Volume, GroupVolume)):
                     check_cost(target, v)
                 return self.render_sync(target, v, cancel), tag
             return await self._pool.submit(priority, job)
-        if isinstance(target, (cube3.Volume, MPIVolume)):
+        if isinstance(target, (cube3.Volume, GroupVolume)):
             check_cost(target, view)
         return await self._pool.submit(priority, self.render_sync, target, view, cancel)
 

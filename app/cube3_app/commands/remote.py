@@ -6,9 +6,13 @@ import os
 import pathlib
 import sys
 import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cube3_client import Frame
 
 SCAN_EXAMPLE = """examples:
-  cube3 scan --server 127.0.0.1:50051 --dataset live --simulate heart --size 128 --steps 20 --rate 5
+  cube3 scan --server 127.0.0.1:50051 --dataset live --simulate heart --dims 128 --steps 20 --rate 5
   cube3 scan --server 127.0.0.1:50051 --dataset flow --simulate blobs --slabs 8 --rate 0   # as fast as possible
   cube3 scan --server 127.0.0.1:50051 --dataset ct4d --file series.nii.gz --slabs 8
   cube3 scan --server 127.0.0.1:50051 --dataset steps --file steps_folder/      # a folder of VTK images
@@ -20,7 +24,7 @@ VIEW_EXAMPLE = """examples:
 """
 
 
-def _connection_args(p) -> None:
+def connection_args(p) -> None:
     p.add_argument("--server", default="127.0.0.1:50051", help="HOST:PORT")
     p.add_argument("--token", default=None, help="bearer token (or set CUBE3_TOKEN)")
     p.add_argument("--tls-ca", default=None, help="PEM root certificate: connect with TLS")
@@ -37,17 +41,23 @@ def register(sub) -> None:
                        description="Stream time steps of a 4D dataset to a server, like a scanner; prints the "
                                    "achieved volumes/s and MB/s.",
                        epilog=SCAN_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    _connection_args(p)
+    connection_args(p)
     p.add_argument("--dataset", required=True, help="dataset name on the server")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--simulate", choices=["heart", "blobs", "crack"], help="procedural time series")
     src.add_argument("--file", help="4D file to replay (4D NIfTI, a folder of VTK images, ...)")
-    p.add_argument("--size", type=int, default=128, help="voxels per side of a simulated series (default 128)")
+    p.add_argument("--dims", default="128", metavar="N",
+                   help="voxels of a simulated series: N (a cube) or NxNxN, as --dims elsewhere (default 128)")
     p.add_argument("--steps", type=int, default=None, help="steps to send (default 20; files: all their steps)")
     p.add_argument("--rate", type=float, default=5.0, help="steps per second (0: as fast as the server takes them)")
     p.add_argument("--slabs", type=int, default=1, help="send each step as K slabs of cross-sections")
     p.add_argument("--policy", choices=voc.BACK_PRESSURE, default=voc.DEFAULT_BACK_PRESSURE,
                    help="back-pressure when viewers fall behind (default drop_oldest)")
+    p.add_argument("--retry-for", type=float, default=60.0, metavar="S",
+                   help="when the server goes away, reconnect for up to S seconds and resend the steps it has not "
+                        "recorded (default 60; 0: give up at once)")
+    p.add_argument("--append", action="store_true",
+                   help="add steps to an existing series (without it, an existing series is refused)")
     p.add_argument("--quiet", action="store_true", help="no line per acknowledged step")
     p.set_defaults(run=run_scan)
 
@@ -55,7 +65,7 @@ def register(sub) -> None:
                        description="Stream frames of a dataset from a server; print fps and latency; save "
                                    "PNG or EXR sequences. Waits for the dataset to appear.",
                        epilog=VIEW_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    _connection_args(v)
+    connection_args(v)
     v.add_argument("--dataset", required=True)
     v.add_argument("--frames", type=int, default=30, help="frames to receive (default 30)")
     v.add_argument("--output", default=None, help="folder for the frames (frame_000001.png, ...)")
@@ -84,8 +94,13 @@ def rpc_errors(fn):
     def run(args) -> int:
         import grpc
 
+        from cube3_client.producer import ProducerGaveUp
+
         try:
             return fn(args)
+        except ProducerGaveUp as exc:
+            print(f"cube3 {args.command}: error: {exc}", file=sys.stderr)
+            return 3
         except grpc.RpcError as exc:
             code = exc.code().name if hasattr(exc, "code") and exc.code() else "ERROR"
             details = exc.details() if hasattr(exc, "details") else str(exc)
@@ -111,10 +126,14 @@ def scan_source(args):
     import numpy as np
 
     if args.simulate:
+        from cube3.io import parse_dims
         from cube3_client.simulate import VMAX, series
 
-        gen = series(args.simulate, args.size)
-        n = args.size
+        nx, ny, nz = parse_dims(args.dims)
+        if not nx == ny == nz:
+            raise ValueError(f"--dims {args.dims!r}: a simulated series is a cube, N or NxNxN")
+        n = nx
+        gen = series(args.simulate, n)
         return (n, n, n), np.uint16, (0.0, float(VMAX)), None, None, args.steps or 20, gen
     from cube3.io import MeshFile, load
 
@@ -143,42 +162,38 @@ def run_scan(args) -> int:
     keep_freed_memory()  # before the client's threads start: no page faults per message (cube3.process)
 
     nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
-    with connect(args) as c:
-        c.wait_ready(args.connect_timeout)
-        with c.acquire(args.dataset, shape, dtype, spacing=spacing, origin=origin, scalar_range=rng,
-                       back_pressure=args.policy) as acq:
-            first = acq.ready.next_step
-            print(f"cube3 scan: {args.dataset} {shape[2]}x{shape[1]}x{shape[0]} {np.dtype(dtype).name}, "
-                  f"{n_steps} steps from step {first}, {args.slabs} slab(s) each, "
-                  f"rate {args.rate or 'max'}/s", flush=True)
-            t0 = time.perf_counter()
-            acked = 0
-            for i in range(n_steps):
-                if args.rate > 0:
-                    delay = t0 + i / args.rate - time.perf_counter()
-                    if delay > 0:
-                        time.sleep(delay)
-                acq.send_step(first + i, gen(i), slabs=args.slabs)
-                while (ack := _poll(acq)) is not None:
-                    acked += 1
-                    if not args.quiet:
-                        print(f"  step {ack.step} acknowledged (recorded in {ack.record_ms:.1f} ms)", flush=True)
-            for ack in acq.finish():
-                acked += 1
-                if not args.quiet:
-                    print(f"  step {ack.step} acknowledged (recorded in {ack.record_ms:.1f} ms)", flush=True)
-            dt = time.perf_counter() - t0
-    print(f"cube3 scan: {acked} of {n_steps} steps acknowledged in {dt:.2f} s: {n_steps / dt:.2f} volumes/s, "
-          f"{n_steps * nbytes / dt / 1e6:.1f} MB/s", flush=True)
-    return 0 if acked == n_steps else 1
+    from cube3_client.producer import Producer
 
+    def acknowledged(ack) -> None:
+        if not args.quiet:
+            print(f"  step {ack.step} acknowledged (recorded in {ack.record_ms:.1f} ms)", flush=True)
 
-def _poll(acq):
-    """An acknowledgement if one has arrived (never waits)."""
-    q = acq._inner.acks
-    if q.empty():
-        return None
-    return acq.next_ack(5)
+    def retrying(text: str) -> None:
+        print(f"cube3 scan: {text}", file=sys.stderr, flush=True)
+
+    with Producer(lambda: connect(args), args.dataset, shape, dtype, retry_for=args.retry_for, slabs=args.slabs,
+                  append=args.append, on_ack=acknowledged, on_retry=retrying, connect_timeout=args.connect_timeout,
+                  spacing=spacing, origin=origin, scalar_range=rng, back_pressure=args.policy) as producer:
+        first = producer.first
+        print(f"cube3 scan: {args.dataset} {shape[2]}x{shape[1]}x{shape[0]} {np.dtype(dtype).name}, "
+              f"{n_steps} steps from step {first}, {args.slabs} slab(s) each, "
+              f"rate {args.rate or 'max'}/s", flush=True)
+        t0 = time.perf_counter()
+        for i in range(n_steps):
+            if args.rate > 0:
+                delay = t0 + i / args.rate - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+            producer.send(first + i, gen(i))
+        acked = len(producer.finish())
+        dt = time.perf_counter() - t0
+    again = ""
+    if producer.reconnects:
+        again = (f" ({producer.reconnects} reconnect(s); {len(producer.recorded_unacked)} step(s) recorded as the "
+                 "server went away, their acks lost)")
+    print(f"cube3 scan: {producer.recorded} of {n_steps} steps recorded ({acked} acknowledged) in {dt:.2f} s: "
+          f"{n_steps / dt:.2f} volumes/s, {n_steps * nbytes / dt / 1e6:.1f} MB/s{again}", flush=True)
+    return 0 if producer.recorded == n_steps else 1
 
 
 @rpc_errors
@@ -206,8 +221,8 @@ def run_view(args) -> int:
         info = c.get_dataset(args.dataset, wait=args.wait)
         bounds = dataset_bounds(info)
         cam = make_camera(bounds, args)
-        stats = []
-        pending = {}  # generation -> time the camera was sent
+        stats: list[Frame] = []
+        pending: dict[int, float] = {}  # generation -> time the camera was sent
         latencies = []
         t_end = time.monotonic() + args.timeout
         with c.stream(args.dataset, cam, width, height, mode=args.mode,

@@ -1,4 +1,8 @@
-"""aiohttp app: the page, and a WebSocket per page bridged to one StreamFrames call."""
+"""aiohttp app: the page, and a WebSocket per page bridged to one StreamFrames call.
+
+The bridge is a client of the service like any other (cube3_client.AsyncClient): the page's
+menus (modes, presets) come from the server's Describe, its dataset list from ListDatasets,
+and presets go to the server by name, which resolves them against the dataset."""
 from __future__ import annotations
 
 import asyncio
@@ -7,45 +11,80 @@ import json
 import logging
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
 
 import grpc
 from aiohttp import WSMsgType, web
 
-from cube3 import presets, vocabulary
-from cube3.vocabulary import DEFAULT_IMAGE_SIZE
+from cube3.presets import PresetRef
+from cube3.vocabulary import DEFAULT_IMAGE_SIZE, DEFAULT_MODE
+from cube3_client import AsyncClient
+from cube3_client.aio import FrameStream
 from cube3_wire.decode import dataset_bounds
+from cube3_wire.v1 import render_pb2 as pb
 
 log = logging.getLogger("cube3.web")
 STATIC = Path(__file__).resolve().parent / "static"
-MODES = vocabulary.MODES
-WEB_PRESETS = tuple(presets.PRESETS)
 MAX_SIDE = 2048
+
+
+@dataclass(frozen=True)
+class PageVocabulary:
+    """The modes and presets the server offers (its Describe answer), as the page's menus."""
+
+    modes: dict[str, str]           # mode -> its default preset
+    presets: dict[str, pb.PresetInfo]
+
+    @classmethod
+    def of(cls, d: pb.DescribeResponse) -> PageVocabulary:
+        return cls({m.name: m.default_preset for m in d.modes}, {p.name: p for p in d.presets})
+
+    def message(self) -> dict:
+        return {"type": "vocabulary", "modes": list(self.modes), "mode_presets": self.modes,
+                "presets": [{"name": p.name, "description": p.description, "mode": p.mode}
+                            for p in self.presets.values()]}
 
 
 @dataclass
 class View:
     """What a page asks for; the camera is the data's framing orbited by azimuth/elevation."""
 
+    vocabulary: PageVocabulary = field(repr=False)
     azimuth: float = 30.0
     elevation: float = 20.0
     zoom: float = 1.0
     width: int = DEFAULT_IMAGE_SIZE[0]
     height: int = DEFAULT_IMAGE_SIZE[1]
-    mode: str = "composite"
-    preset: str = "mr-brain"
+    mode: str = DEFAULT_MODE
+    preset: str = ""  # empty: the mode's default preset
+
+    def __post_init__(self):
+        self.preset = self.preset or self.vocabulary.modes.get(self.mode, "")
 
     def update(self, msg: dict) -> set[str]:
-        """Apply a page message; return which fields changed. Bad values raise ValueError."""
+        """Apply a page message; return which fields changed. Bad values raise ValueError and
+        change nothing. A new mode without a preset takes that mode's default preset, as the
+        CLI does."""
+        trial = replace(self)
+        changed = trial._apply(msg)
+        self.__dict__.update(vars(trial))
+        return changed
+
+    def _apply(self, msg: dict) -> set[str]:
         changed = set()
-        for key, kind in (("azimuth", float), ("elevation", float), ("zoom", float), ("width", int),
-                          ("height", int), ("mode", str), ("preset", str)):
+        kinds: tuple[tuple[str, Callable[[Any], Any]], ...] = (
+            ("azimuth", float), ("elevation", float), ("zoom", float), ("width", int), ("height", int),
+            ("mode", str), ("preset", str))
+        for key, kind in kinds:
             if key in msg:
                 try:
                     value = kind(msg[key])
                 except (TypeError, ValueError):
-                    raise ValueError(f"{key} = {msg[key]!r} is not a {kind.__name__}") from None
+                    raise ValueError(f"{key} = {msg[key]!r} is not a {getattr(kind, '__name__', kind)}") from None
                 if kind is float and not math.isfinite(value):
                     raise ValueError(f"{key} = {value} is not finite")
                 if value != getattr(self, key):
@@ -55,10 +94,14 @@ class View:
         self.zoom = max(0.05, min(50.0, self.zoom))
         self.width = max(16, min(MAX_SIDE, self.width))
         self.height = max(16, min(MAX_SIDE, self.height))
-        if self.mode not in MODES:
-            raise ValueError(f"mode = {self.mode!r} is not one of {', '.join(MODES)}")
-        if self.preset not in WEB_PRESETS:
-            raise ValueError(f"preset = {self.preset!r} is not one of {', '.join(WEB_PRESETS)}")
+        modes, known = self.vocabulary.modes, self.vocabulary.presets
+        if self.mode not in modes:
+            raise ValueError(f"mode = {self.mode!r} is not one of {', '.join(modes)}")
+        if "mode" in changed and "preset" not in msg:
+            self.preset = modes[self.mode]
+            changed.add("preset")
+        if self.preset not in known:
+            raise ValueError(f"preset = {self.preset!r} is not one of {', '.join(known)}")
         return changed
 
 
@@ -72,60 +115,89 @@ def look_for(info, view: View) -> dict:
     """Render keyword arguments of the page's mode and preset: the preset goes by name, and the
     server resolves it against the dataset exactly as `cube3 render` resolves it against a file
     (its range, percentiles, label values; a label volume gets the 2D label table)."""
-    return {"mode": view.mode, "transfer_function": presets.PresetRef(view.preset),
-            "shading": presets.get(view.preset).shading}
+    return {"mode": view.mode, "transfer_function": PresetRef(view.preset),
+            "shading": view.vocabulary.presets[view.preset].shading}
 
 
 def info_message(info) -> dict:
     return {"type": "info", "dataset": info.name, "dims": list(info.dims), "time_series": info.time_series,
             "steps": list(info.recorded_steps), "live_step": info.live_step,
-            "range": [info.scalar_min, info.scalar_max], "modes": list(MODES), "presets": list(WEB_PRESETS)}
+            "range": [info.scalar_min, info.scalar_max]}
+
+
+def datasets_message(infos) -> dict:
+    return {"type": "datasets", "datasets": [
+        {"name": d.name, "mesh": d.mesh, "time_series": d.time_series,
+         "dims": list(d.dims), "steps": len(d.recorded_steps)} for d in sorted(infos, key=lambda d: d.name)]}
+
+
+@dataclass
+class Live:
+    """A page's view of one dataset, once the dataset exists and its stream has started."""
+
+    view: View
+    info: pb.DatasetInfo
+    stream: FrameStream
+    steps: set[int]
 
 
 class Bridge:
     """One page: its session, its StreamFrames call, the pump of frames to the socket."""
 
     def __init__(self, viewer: WebViewer, ws: web.WebSocketResponse, dataset: str):
-        from cube3_client import AsyncClient
-
         self.ws = ws
         self.dataset = dataset
-        self.client = AsyncClient(viewer.grpc_address, token=viewer.token, client_name="web viewer")
+        self.client = AsyncClient(viewer.grpc_address, token=viewer.token, client_name="web viewer",
+                                  root_certificates=viewer.root_certificates)
         self.viewer = viewer
-        self.view = View()
         self.encoding = "jpeg"  # the page's frames; ?encoding=png asks for lossless ones
-        self.info = None
-        self.stream = None
-        self.steps: set[int] = set()
 
-    async def run(self) -> None:
+    async def run(self, query) -> None:
+        stream: FrameStream | None = None
         try:
-            await self.ws.send_json({"type": "status", "text": f"waiting for dataset {self.dataset!r}"})
-            self.info = await self._wait_for_dataset()
-            if self.info is None:
-                return
-            self.steps = set(self.info.recorded_steps)
-            await self.ws.send_json(info_message(self.info))
-            self.stream = self.client.stream(self.dataset, camera_for(self.info, self.view), self.view.width,
-                                             self.view.height, encoding=self.encoding, quality=90,
-                                             interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
-                                             wait=5.0, **look_for(self.info, self.view))
-            await self.stream.start()
-            pump = asyncio.get_running_loop().create_task(self._pump())
+            vocabulary = PageVocabulary.of(await self.client.describe())
+            await self.ws.send_json(vocabulary.message())
+            view = View(vocabulary)
             try:
-                await self._receive()
+                self.encoding = page_view(view, query, self.encoding)
+            except ValueError as exc:  # a bad value in the page's URL: said on the page, defaults kept
+                await self._error(f"URL: {exc}")
+            await self.ws.send_json({"type": "status", "text": f"waiting for dataset {self.dataset!r}"})
+            info = await self._wait_for_dataset()
+            if info is None:
+                return
+            await self.ws.send_json(info_message(info))
+            stream = self.client.stream(self.dataset, camera_for(info, view), view.width, view.height,
+                                        encoding=self.encoding, quality=90,
+                                        interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
+                                        wait=5.0, **look_for(info, view))
+            await stream.start()
+            live = Live(view, info, stream, set(info.recorded_steps))
+            pump = asyncio.get_running_loop().create_task(self._pump(live))
+            try:
+                await self._receive(live)
             finally:
                 pump.cancel()
                 await asyncio.gather(pump, return_exceptions=True)
         except grpc.RpcError as exc:
             await self._error(f"server: {exc.code().name}: {exc.details()}")
         finally:
-            if self.stream is not None:
-                await self.stream.close()
+            if stream is not None:
+                await stream.close()
             await self.client.close()
 
-    async def _wait_for_dataset(self):
+    async def _wait_for_dataset(self) -> pb.DatasetInfo | None:
+        """The page's dataset once it exists; meanwhile the page gets the server's dataset list
+        (again whenever it changes), so a wrong name or a bare URL can pick another."""
+        listed = None
         while not self.ws.closed:
+            infos = await self.client.list_datasets()
+            names = sorted(d.name for d in infos)
+            if names != listed:
+                listed = names
+                await self.ws.send_json(datasets_message(infos))
+                await self.ws.send_json({"type": "status", "text": f"waiting for dataset {self.dataset!r} "
+                                                                  f"(on this server: {', '.join(names) or 'none'})"})
             try:
                 return await self.client.get_dataset(self.dataset, wait=2.0)
             except grpc.RpcError as exc:
@@ -135,13 +207,13 @@ class Bridge:
                 await asyncio.sleep(0.5)
         return None
 
-    async def _pump(self) -> None:
+    async def _pump(self, live: Live) -> None:
         try:
-            async for frame in self.stream:
-                if frame.time_step >= 0 and frame.time_step not in self.steps:
-                    self.info = await self.client.get_dataset(self.dataset)
-                    self.steps = set(self.info.recorded_steps) | {frame.time_step}
-                    await self.ws.send_json(info_message(self.info))
+            async for frame in live.stream:
+                if frame.time_step >= 0 and frame.time_step not in live.steps:
+                    live.info = await self.client.get_dataset(self.dataset)
+                    live.steps = set(live.info.recorded_steps) | {frame.time_step}
+                    await self.ws.send_json(info_message(live.info))
                 await self.ws.send_json({
                     "type": "frame", "sequence": frame.sequence, "time_step": frame.time_step,
                     "width": frame.width, "height": frame.height, "format": frame.format,
@@ -154,7 +226,7 @@ class Bridge:
         except (ConnectionResetError, RuntimeError):  # the page went away mid-send
             pass
 
-    async def _receive(self) -> None:
+    async def _receive(self, live: Live) -> None:
         async for msg in self.ws:
             if msg.type != WSMsgType.TEXT:
                 continue
@@ -162,28 +234,28 @@ class Bridge:
                 data = json.loads(msg.data)
                 if not isinstance(data, dict):
                     raise ValueError("a message must be a JSON object")
-                await self._handle(data)
+                await self._handle(live, data)
             except ValueError as exc:
                 await self._error(str(exc))
 
-    async def _handle(self, data: dict) -> None:
+    async def _handle(self, live: Live, data: dict) -> None:
         kind = data.get("type")
         if kind == "view":
-            changed = self.view.update(data)
+            view = live.view
+            changed = view.update(data)
             if changed & {"mode", "preset", "width", "height"}:
-                gen = await self.stream.set_params(camera_for(self.info, self.view), self.view.width,
-                                                   self.view.height, encoding=self.encoding, quality=90,
-                                                   **look_for(self.info, self.view))
+                gen = await live.stream.set_params(camera_for(live.info, view), view.width, view.height,
+                                                   encoding=self.encoding, quality=90, **look_for(live.info, view))
             elif changed:
-                gen = await self.stream.set_camera(camera_for(self.info, self.view))
+                gen = await live.stream.set_camera(camera_for(live.info, view))
             else:
                 return
             await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen})
         elif kind == "time":
             if data.get("live"):
-                gen = await self.stream.follow_live()
+                gen = await live.stream.follow_live()
             else:
-                gen = await self.stream.seek(int(data["step"]))
+                gen = await live.stream.seek(int(data["step"]))
             await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen})
         else:
             raise ValueError(f"unknown message type {kind!r} (expected 'view' or 'time')")
@@ -200,20 +272,34 @@ class Bridge:
 PAGE_ENCODINGS = ("jpeg", "png")
 
 
-def page_view(bridge: Bridge, query) -> None:
+def page_view(view: View, query, encoding: str) -> str:
     """The first view of a page from its URL: ?size=PX (or width/height), azimuth, elevation,
-    zoom, mode, preset, encoding=jpeg|png (png: lossless frames, e.g. for a screenshot)."""
+    zoom, mode, preset, encoding=jpeg|png (png: lossless frames, e.g. for a screenshot);
+    returns the encoding."""
     update: dict = {}
     if "size" in query:
         update["width"] = update["height"] = query["size"]
     for key in ("width", "height", "azimuth", "elevation", "zoom", "mode", "preset"):
         if key in query:
             update[key] = query[key]
-    encoding = query.get("encoding", bridge.encoding)
+    encoding = query.get("encoding", encoding)
     if encoding not in PAGE_ENCODINGS:
         raise ValueError(f"encoding = {encoding!r} is not one of {', '.join(PAGE_ENCODINGS)}")
-    bridge.encoding = encoding
-    bridge.view.update(update)
+    view.update(update)
+    return encoding
+
+
+PROTOCOL = "cube3"
+
+
+def page_token(request: web.Request) -> str:
+    auth = request.headers.get("Authorization", "")
+    if auth.startswith("Bearer "):
+        return auth[len("Bearer "):]
+    for p in request.headers.get("Sec-WebSocket-Protocol", "").split(","):
+        if p.strip().startswith("bearer."):
+            return p.strip()[len("bearer."):]
+    return request.query.get("token", "")
 
 
 class WebViewer:
@@ -229,30 +315,36 @@ class WebViewer:
         self.app.router.add_get("/ws", self.websocket)
         self.app.router.add_static("/static/", STATIC)
         self.sockets: set[web.WebSocketResponse] = set()
+        self.root_certificates: bytes | None = None  # a TLS server's certificate, for the bridge's channel
         self.app.on_shutdown.append(self._close_sockets)
 
-    async def index(self, request: web.Request) -> web.Response:
+    async def index(self, request: web.Request) -> web.StreamResponse:
         return web.FileResponse(STATIC / "index.html")
 
     async def health(self, request: web.Request) -> web.Response:
         return web.Response(text="ok")
 
     async def websocket(self, request: web.Request) -> web.WebSocketResponse:
-        # A server that wants a bearer token gets the same from each page (?token=...): the
-        # bridge holds the token, so it must not hand the server to pages without it.
-        if self.token and not hmac.compare_digest(request.query.get("token", "").encode(), self.token.encode()):
-            raise web.HTTPUnauthorized(text="this viewer needs ?token=TOKEN (the server's bearer token)")
-        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 16)
+        # Only this viewer's own pages: a page on any other site could otherwise open
+        # ws://127.0.0.1:8080/ws in the user's browser and read the frames.
+        origin = request.headers.get("Origin")
+        if origin is not None and urlsplit(origin).netloc != request.host:
+            raise web.HTTPForbidden(text=f"WebSocket from another origin ({origin[:100]}) refused")
+        # A server that wants a bearer token gets the same from each page: the bridge holds the
+        # token, so it must not hand the server to pages without it. The token comes in the
+        # Authorization header (programs), the WebSocket subprotocol "bearer.TOKEN" (the page:
+        # browsers cannot set headers; URLs land in logs and history), or ?token= (older pages).
+        if self.token and not hmac.compare_digest(page_token(request).encode(), self.token.encode()):
+            raise web.HTTPUnauthorized(text="this viewer needs the server's bearer token (Authorization: Bearer "
+                                            "TOKEN, the subprotocol bearer.TOKEN, or ?token=TOKEN)")
+        offered = [p.strip() for p in request.headers.get("Sec-WebSocket-Protocol", "").split(",") if p.strip()]
+        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 16,
+                                   protocols=[PROTOCOL] if PROTOCOL in offered else ())
         await ws.prepare(request)
         dataset = request.query.get("dataset", self.default_dataset)
         self.sockets.add(ws)
         try:
-            bridge = Bridge(self, ws, dataset)
-            try:
-                page_view(bridge, request.query)
-            except ValueError as exc:  # a bad value in the page's URL: said on the page, defaults kept
-                await bridge._error(f"URL: {exc}")
-            await bridge.run()
+            await Bridge(self, ws, dataset).run(request.query)
         finally:
             self.sockets.discard(ws)
             await ws.close()
@@ -263,16 +355,34 @@ class WebViewer:
             await ws.close(code=1001, message=b"server shutting down")
 
 
-def create_app(grpc_address: str, token: str | None = None, default_dataset: str = "live") -> web.Application:
-    return WebViewer(grpc_address, token, default_dataset).app
+def create_app(grpc_address: str, token: str | None = None, default_dataset: str = "live",
+               root_certificates: bytes | None = None) -> web.Application:
+    viewer = WebViewer(grpc_address, token, default_dataset)
+    viewer.root_certificates = root_certificates
+    return viewer.app
 
 
 async def start_web_viewer(grpc_address: str, host: str = "127.0.0.1", port: int = 8080,
-                           token: str | None = None, default_dataset: str = "live"):
-    """Start the viewer on host:port (0 picks a free port); returns (runner, bound port)."""
-    runner = web.AppRunner(create_app(grpc_address, token, default_dataset), access_log=None)
+                           token: str | None = None, default_dataset: str = "live",
+                           tls_cert: str | Path | None = None, tls_key: str | Path | None = None):
+    """Start the viewer on host:port (0 picks a free port); returns (runner, bound port). With
+    tls_cert/tls_key the page is served over HTTPS and the bridge reaches a TLS server trusting
+    that certificate (the server's own)."""
+    import ssl
+
+    context = None
+    root = None
+    if tls_cert or tls_key:
+        if not (tls_cert and tls_key):
+            raise ValueError("TLS needs both a certificate and a key")
+        context = ssl.create_default_context(ssl.Purpose.CLIENT_AUTH)
+        context.load_cert_chain(str(tls_cert), str(tls_key))
+        root = Path(tls_cert).read_bytes()
+    runner = web.AppRunner(create_app(grpc_address, token, default_dataset, root), access_log=None)
     await runner.setup()
-    site = web.TCPSite(runner, host, port)
+    site = web.TCPSite(runner, host, port, ssl_context=context)
     await site.start()
-    bound = site._server.sockets[0].getsockname()[1] if site._server and site._server.sockets else port
+    server = site._server
+    sockets = getattr(server, "sockets", None)
+    bound = sockets[0].getsockname()[1] if sockets else port
     return runner, bound
