@@ -58,24 +58,13 @@ void build_tables(Frame& f, const TransferFunction& tf, double specular_power) {
     e[3] = float(1.0 - std::pow(1.0 - a, f.dt));
   }
 
-  f.lut_alpha.assign(kLut + 2, 0.f);
-  f.lut_rgb10.assign(kLut + 1, 0u);
-  for (int i = 0; i <= kLut; ++i) {
-    const float* e = &f.lut[size_t(i) * 4];
-    f.lut_alpha[i] = e[3];
-    uint32_t q[3];
-    for (int c = 0; c < 3; ++c) q[c] = uint32_t(std::lround(std::clamp(e[c], 0.f, 1.f) * 1023.f));
-    f.lut_rgb10[i] = q[0] | q[1] << 10 | q[2] << 20;
-  }
-  f.lut_alpha[kLut + 1] = f.lut_alpha[kLut];
-  f.lut_alpha2.assign(kLut + 1, 0u);
   f.lut_argb.assign(kLut + 1, 0u);
   for (int i = 0; i <= kLut; ++i) {
-    uint32_t a0, a1;
-    std::memcpy(&a0, &f.lut_alpha[i], 4);
-    std::memcpy(&a1, &f.lut_alpha[i + 1], 4);
-    f.lut_alpha2[i] = uint64_t(a0) | uint64_t(a1) << 32;
-    f.lut_argb[i] = uint64_t(a0) | uint64_t(f.lut_rgb10[i]) << 32;
+    const float* e = &f.lut[size_t(i) * 4];
+    uint32_t q[3], a;
+    for (int c = 0; c < 3; ++c) q[c] = uint32_t(std::lround(std::clamp(e[c], 0.f, 1.f) * 1023.f));
+    std::memcpy(&a, &e[3], 4);
+    f.lut_argb[i] = uint64_t(a) | uint64_t(q[0] | q[1] << 10 | q[2] << 20) << 32;
   }
 
   f.spec.assign(kSpecLut + 1, 0.f);
@@ -228,7 +217,7 @@ bool simd_covers(const Frame& f) {
   const int64_t voxels = int64_t(f.n[0]) * f.n[1] * f.n[2];
   const bool mode_ok = f.mode == Mode::Composite || f.mode == Mode::Mip || f.mode == Mode::Minip ||
                        f.mode == Mode::Xray;
-  // 32-bit gather indices (in elements), x pairs need nx >= 2, uint8 reads 4 bytes.
+  // 32-bit lane offsets (in elements), x pairs need nx >= 2, uint8 reads 4 bytes.
   // Sort-last brick frames (lattice, region, extremum output) are the scalar kernel's.
   return mode_ok && !f.bounded && f.n[0] >= 2 && voxels >= 4 && voxels < (int64_t(1) << 31) - 8;
 }
