@@ -109,3 +109,15 @@ def test_grpcurl_stream_frames_ends_with_ok_on_half_close(server):
     frames = [json.loads(chunk) for chunk in r.stdout.replace("}\n{", "}\x00{").split("\x00") if chunk.strip()]
     assert frames and frames[-1]["width"] == 16 and not frames[-1].get("interactive", False), frames
     assert frames[-1].get("paramsGeneration") == "1", frames[-1]  # the update's full-quality frame came last
+
+
+def test_health_watch_reports_serving(server):
+    import grpc
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+    with grpc.insecure_channel(server.address) as ch:
+        stream = health_pb2_grpc.HealthStub(ch).Watch(health_pb2.HealthCheckRequest(service="cube3.v1.RenderService"),
+                                                      timeout=30)
+        first = next(stream)
+        assert first.status == health_pb2.HealthCheckResponse.SERVING
+        stream.cancel()
