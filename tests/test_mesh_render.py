@@ -115,6 +115,26 @@ def test_cube3_render_a_vtu_file(tmp_path):
     assert img[24, 32, 3] > 0.2 and img[0, 0, 3] < 0.05
 
 
+def test_cube3_render_a_mesh_orbit(tmp_path):
+    """--orbit N for a mesh: N frames, each sorted for its camera, to a movie or a sequence."""
+    from cube3.image_io import read_image
+
+    rng, _ = mc.new_rng()
+    path = tmp_path / "mesh.vtu"
+    mc.delaunay(rng, 200).save(path)
+
+    def render(out, *extra):
+        return subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", str(path), "-o", str(out),
+                               "--size", "48x32", "--orbit", "4", *extra], capture_output=True, text=True, timeout=120)
+    r = render(tmp_path / "seq" / "f_%02d.png", "--background", "black")
+    assert r.returncode == 0 and "4 frames" in r.stdout, r.stdout + r.stderr
+    frames = [read_image(tmp_path / "seq" / f"f_{k:02d}.png") for k in range(4)]
+    assert all(f.shape == (32, 48, 4) for f in frames)
+    assert max(float(abs(f[..., :3].astype(float) - frames[0][..., :3]).max()) for f in frames[1:]) > 0.05
+    r = render(tmp_path / "orbit.mp4")
+    assert r.returncode == 0 and (tmp_path / "orbit.mp4").stat().st_size > 0, r.stderr
+
+
 @pytest.mark.parametrize("split", [False, True])
 def test_rays_inside_shared_faces_count_once(dev, split):
     """An axis-aligned grid of hexahedra (or their tetrahedra) seen face on in parallel

@@ -281,19 +281,19 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
 
 
 def render_mesh(mf, args, width: int, height: int) -> int:
-    """Unstructured grids go to the mesh renderer (cube3.mesh: sort + projected tetrahedra):
-    one picture, with the preset (resolved against the mesh's point scalars), --range,
-    --background and the camera options; what meshes cannot do is refused, saying why."""
+    """Unstructured grids go to the mesh renderer (cube3.mesh: sort + projected tetrahedra): one
+    picture, or an orbit (--orbit N: a movie or a numbered sequence, each frame sorted for its
+    camera), with the preset (resolved against the mesh's point scalars), --range, --background,
+    --colorbar and the camera options; what meshes cannot do is refused, saying why."""
     import time
 
     import numpy as np
 
     from cube3 import Device, presets
-    from cube3.image_io import over_background, parse_color, write_image
+    from cube3.image_io import MovieWriter, over_background, parse_color, sequence_path, write_image
     from cube3.transfer_function import TransferFunction
 
-    for name, why in (("orbit", "--orbit: meshes render one picture (no movie of a mesh yet)"),
-                      ("mpi", "--mpi: the MPI render group renders volumes, not meshes"),
+    for name, why in (("mpi", "--mpi: the MPI render group renders volumes, not meshes"),
                       ("label_colors", "--label-colors: a mesh has no label volume")):
         if getattr(args, name):
             raise ValueError(why)
@@ -305,7 +305,10 @@ def render_mesh(mf, args, width: int, height: int) -> int:
         raise ValueError("--shading: projected tetrahedra carry no gradients to shade with")
     if args.engine != "fast":
         raise ValueError("--engine sim: the sim engine renders volumes; meshes have one renderer")
-    check_output(args.output, 1)
+    if args.orbit < 0:
+        raise ValueError(f"--orbit {args.orbit} must be >= 0")
+    n_frames = max(args.orbit, 1)
+    kind = check_output(args.output, n_frames)
     background = parse_color(args.background) if args.background else None
     t0 = time.perf_counter()
     dev = Device(engine="fast")
@@ -324,13 +327,26 @@ def render_mesh(mf, args, width: int, height: int) -> int:
                               opacity=[(0, 0.0), (1, float(1 - np.exp(-2.5 / diag)))])
         preset_name = "mesh default"
     tf = presets.with_range(tf, scalar_range(args))
-    img = dev.render_mesh(mesh, cam, width, height, transfer_function=tf)
-    if background is not None:
-        img = over_background(img, background)
-    if args.colorbar:
-        img = presets.colorbar(img, tf, mesh.scalar_range)
-    write_image(args.output, img)
+    movie = MovieWriter(args.output, fps=args.fps) if kind == "movie" else None
+    with progress(args.quiet or n_frames == 1, n_frames, f"rendering {n_frames} frames") as bar:
+        for k in range(n_frames):
+            view = cam.orbit(360.0 * k / n_frames, 0.0) if k else cam
+            img = dev.render_mesh(mesh, view, width, height, transfer_function=tf)
+            if background is not None:
+                img = over_background(img, background)
+            if args.colorbar:
+                img = presets.colorbar(img, tf, mesh.scalar_range)
+            if movie is not None:
+                movie.append(img)
+            else:
+                path = sequence_path(args.output, k) if kind == "sequence" else args.output
+                os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+                write_image(path, img)
+            bar.advance(1)
+    if movie is not None:
+        movie.close()
     if not args.quiet:
-        print(f"wrote {args.output} ({width}x{height}, mesh of {mesh.n_cells} cells, scalars {mesh.scalars_name!r}, "
-              f"preset {preset_name}, {time.perf_counter() - t0:.2f} s)")
+        what = f"{n_frames} frames, " if n_frames > 1 else ""
+        print(f"wrote {args.output} ({what}{width}x{height}, mesh of {mesh.n_cells} cells, scalars "
+              f"{mesh.scalars_name!r}, preset {preset_name}, {time.perf_counter() - t0:.2f} s)")
     return 0
