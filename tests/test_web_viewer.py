@@ -194,6 +194,16 @@ def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
                 wait_for(page, f"window.cube3.lastFrame.generation > {gen} && {STILL}")
                 assert np.abs(screenshot(page) - before).max() > 30, f"{select} {value} did not change the picture"
 
+            # window / level: a narrower range brightens the picture
+            gen = page.evaluate("window.cube3.lastFrame.generation")
+            before = screenshot(page)
+            page.fill("#lo", "0")
+            page.fill("#hi", "300")
+            page.dispatch_event("#hi", "change")
+            wait_for(page, f"window.cube3.lastFrame.generation > {gen} && {STILL}")
+            narrowed = screenshot(page)
+            assert narrowed.mean() > before.mean() + 5, "a narrower window did not brighten the picture"
+
 
 def push_or_skip(address: str, steps) -> None:
     import grpc
@@ -249,6 +259,14 @@ def test_bridge_checks_what_a_page_sends():
     assert np.allclose(cam.focal_point, (4.5, 9.5, 29.0))
     from cube3 import presets
 
+    # window / level: the range the preset maps, sent by name with the preset
+    v = View(words)
+    assert v.update({"window": [100, 900]}) == {"window"}
+    assert look_for(info, v)["transfer_function"] == presets.PresetRef("mr-brain", (100.0, 900.0))
+    assert v.update({"window": None}) == {"window"} and look_for(info, v)["transfer_function"].range is None
+    for bad in ([5, 5], [1, "x"], [float("nan"), 2], 3):
+        with pytest.raises(ValueError, match="window"):
+            View(words).update({"window": bad})
     for preset in ("mr-brain", "ct-bone", "mip-grey", "labels", "hot"):
         look = look_for(info, View(words, preset=preset))
         # the preset goes by name: the server resolves it against the dataset, as cube3 render does

@@ -61,6 +61,9 @@ class View:
     height: int = DEFAULT_IMAGE_SIZE[1]
     mode: str = DEFAULT_MODE
     preset: str = ""  # empty: the mode's default preset
+    # The window: the scalar range the preset maps (as --range, TransferFunction.range_lo/hi);
+    # None: the preset's own, resolved against the data.
+    window: tuple[float, float] | None = None
 
     def __post_init__(self):
         self.preset = self.preset or self.vocabulary.modes.get(self.mode, "")
@@ -90,6 +93,11 @@ class View:
                 if value != getattr(self, key):
                     setattr(self, key, value)
                     changed.add(key)
+        if "window" in msg:
+            window = _window(msg["window"])
+            if window != self.window:
+                self.window = window
+                changed.add("window")
         self.elevation = max(-89.0, min(89.0, self.elevation))  # view_up never parallel to the view
         self.zoom = max(0.05, min(50.0, self.zoom))
         self.width = max(16, min(MAX_SIDE, self.width))
@@ -105,6 +113,19 @@ class View:
         return changed
 
 
+def _window(value) -> tuple[float, float] | None:
+    """A page's window: [lo, hi] with lo < hi, finite; null for the preset's own range."""
+    if value is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"window = {value!r} must be [lo, hi] or null") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        raise ValueError(f"window = [{lo}, {hi}] must be finite with lo < hi")
+    return lo, hi
+
+
 def camera_for(info, view: View):
     from ..options import orbit_camera
 
@@ -115,7 +136,7 @@ def look_for(info, view: View) -> dict:
     """Render keyword arguments of the page's mode and preset: the preset goes by name, and the
     server resolves it against the dataset exactly as `cube3 render` resolves it against a file
     (its range, percentiles, label values; a label volume gets the 2D label table)."""
-    return {"mode": view.mode, "transfer_function": PresetRef(view.preset),
+    return {"mode": view.mode, "transfer_function": PresetRef(view.preset, view.window),
             "shading": view.vocabulary.presets[view.preset].shading}
 
 
@@ -243,7 +264,7 @@ class Bridge:
         if kind == "view":
             view = live.view
             changed = view.update(data)
-            if changed & {"mode", "preset", "width", "height"}:
+            if changed & {"mode", "preset", "width", "height", "window"}:
                 gen = await live.stream.set_params(camera_for(live.info, view), view.width, view.height,
                                                    encoding=self.encoding, quality=90, **look_for(live.info, view))
             elif changed:

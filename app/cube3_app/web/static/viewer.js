@@ -92,6 +92,7 @@
       t.disabled = msg.steps.length < 2;
       if ($("live").checked) t.value = t.max;
       $("dataset").textContent = `${msg.dataset} ${msg.dims.join("×")}` + (msg.time_series ? ` · ${msg.steps.length} steps` : "");
+      if ($("lo").value === "" && $("hi").value === "") { $("lo").placeholder = msg.range[0]; $("hi").placeholder = msg.range[1]; }
     } else if (msg.type === "frame") {
       pendingHeader = msg;
     } else if (msg.type === "ack") {
@@ -153,6 +154,14 @@
     location.search = next.toString();
   });
   $("preset").addEventListener("change", (e) => { state.view.preset = e.target.value; sendView(); });
+  // Window / level: the range the preset maps; both ends set, lo < hi, or the preset's own.
+  function sendWindow() {
+    const lo = parseFloat($("lo").value), hi = parseFloat($("hi").value);
+    if (Number.isFinite(lo) && Number.isFinite(hi) && hi > lo) { state.view.window = [lo, hi]; sendView(); }
+  }
+  $("lo").addEventListener("change", sendWindow);
+  $("hi").addEventListener("change", sendWindow);
+  $("window-reset").addEventListener("click", () => { $("lo").value = $("hi").value = ""; state.view.window = null; sendView(); });
   $("time").addEventListener("input", (e) => {
     $("live").checked = false;
     const step = state.steps[parseInt(e.target.value, 10)];
