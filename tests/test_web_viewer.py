@@ -163,6 +163,7 @@ def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
             box = page.locator("#view").bounding_box()
             cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
             frames_before = page.evaluate("window.cube3.frames")
+            axes_before = page.evaluate("window.cube3.axes")
             page.mouse.move(cx, cy)
             page.mouse.down()
             for k in range(1, 11):
@@ -170,6 +171,7 @@ def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
             page.mouse.up()
             wait_for(page, f"window.cube3.frames > {frames_before} && window.cube3.view.azimuth < -20 "
                            f"&& window.cube3.lastFrame.generation > 0 && {STILL}")
+            assert axes_before and page.evaluate("window.cube3.axes") != axes_before, "the marker did not turn"
             turned = screenshot(page)
             page.screenshot(path=str(tmp_path / "page_orbit.png"))
             diff = np.abs(turned - first).max(axis=2)
@@ -257,8 +259,14 @@ def test_bridge_checks_what_a_page_sends():
                           scalar_max=29)
     cam = camera_for(info, View(words))
     assert np.allclose(cam.focal_point, (4.5, 9.5, 29.0))
-    from cube3 import presets
+    # the orientation marker: where the world axes point on the screen for the server's camera
+    from cube3 import Camera, presets
+    from cube3_app.web.bridge import screen_axes
 
+    front = Camera(position=(0, 0, 10), focal_point=(0, 0, 0), view_up=(0, 1, 0))
+    assert screen_axes(front) == [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]
+    side = Camera(position=(10, 0, 0), focal_point=(0, 0, 0), view_up=(0, 1, 0))  # x points at the viewer
+    assert screen_axes(side) == [[0.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]
     # window / level: the range the preset maps, sent by name with the preset
     v = View(words)
     assert v.update({"window": [100, 900]}) == {"window"}

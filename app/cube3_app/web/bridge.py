@@ -126,6 +126,19 @@ def _window(value) -> tuple[float, float] | None:
     return lo, hi
 
 
+def screen_axes(camera) -> list[list[float]]:
+    """Where the world's x, y and z axes point on the screen (right, up) for this camera: the
+    page draws them as the orientation marker, from the camera the server renders with."""
+    import numpy as np
+
+    back = -camera.direction
+    up = np.asarray(camera.view_up, dtype=np.float64)
+    up = up - np.dot(up, back) * back
+    up /= np.linalg.norm(up)
+    right = np.cross(up, back)
+    return [[round(float(right[i]), 4), round(float(up[i]), 4)] for i in range(3)]
+
+
 def camera_for(info, view: View):
     from ..options import orbit_camera
 
@@ -187,7 +200,7 @@ class Bridge:
             info = await self._wait_for_dataset()
             if info is None:
                 return
-            await self.ws.send_json(info_message(info))
+            await self.ws.send_json({**info_message(info), "axes": screen_axes(camera_for(info, view))})
             stream = self.client.stream(self.dataset, camera_for(info, view), view.width, view.height,
                                         encoding=self.encoding, quality=90,
                                         interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
@@ -271,7 +284,8 @@ class Bridge:
                 gen = await live.stream.set_camera(camera_for(live.info, view))
             else:
                 return
-            await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen})
+            await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen,
+                                     "axes": screen_axes(camera_for(live.info, view))})
         elif kind == "time":
             if data.get("live"):
                 gen = await live.stream.follow_live()

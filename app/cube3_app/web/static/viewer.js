@@ -66,6 +66,22 @@
     }
   }
 
+  // Orientation marker: the world axes as the server's camera sees them (the bridge sends where
+  // x, y and z point on the screen with each view it applies).
+  function drawAxes(axes) {
+    const c = $("axes"), g = c.getContext("2d"), r = c.width / 2 - 12;
+    g.clearRect(0, 0, c.width, c.height);
+    const names = ["x", "y", "z"], colours = ["#e55", "#5d5", "#58f"];
+    g.lineWidth = 2; g.font = "11px system-ui, sans-serif";
+    for (let i = 0; i < 3; i++) {
+      const [dx, dy] = axes[i], x = c.width / 2 + dx * r, y = c.height / 2 - dy * r;
+      g.strokeStyle = g.fillStyle = colours[i];
+      g.beginPath(); g.moveTo(c.width / 2, c.height / 2); g.lineTo(x, y); g.stroke();
+      g.fillText(names[i], x + (dx >= 0 ? 2 : -9), y + (dy >= 0 ? -2 : 10));
+    }
+    state.axes = axes;
+  }
+
   ws.onopen = () => { state.status = "waiting for data"; $("status").textContent = state.status; };
   ws.onclose = (ev) => {
     state.status = "disconnected";
@@ -85,6 +101,7 @@
       const names = msg.datasets.map((d) => d.name);
       fillSelect($("datasets"), names.includes(dataset) ? names : [""].concat(names), dataset);
     } else if (msg.type === "info") {
+      if (msg.axes) drawAxes(msg.axes);
       state.steps = msg.steps;
       if (state.frames === 0) $("status").textContent = msg.time_series && !msg.steps.length ? "waiting for the first step" : "";
       const t = $("time");
@@ -96,6 +113,7 @@
     } else if (msg.type === "frame") {
       pendingHeader = msg;
     } else if (msg.type === "ack") {
+      if (msg.axes) drawAxes(msg.axes);
       if (sentAt.has(msg.id)) { genSent.set(msg.generation, sentAt.get(msg.id)); sentAt.delete(msg.id); }
     } else if (msg.type === "status") {
       $("status").textContent = msg.text;
