@@ -435,3 +435,22 @@ def test_the_viewer_works_with_a_tls_server(tmp_path):
         assert frame["width"] > 0
     finally:
         srv.stop()
+
+
+def test_a_headless_screenshot_with_a_virtual_clock_shows_a_frame(web_server, tmp_path):
+    """chromium --headless --virtual-time-budget --screenshot URL: the page's first view comes as
+    one HTTP fetch (/frame), which the virtual clock waits for (it does not for a WebSocket)."""
+    import subprocess
+
+    from cube3.image_io import read_image
+
+    shot = tmp_path / "shot.png"
+    r = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", f"--user-data-dir={tmp_path / 'p'}",
+                        "--virtual-time-budget=8000", "--window-size=700,650", f"--screenshot={shot}",
+                        web_server.web_url + "?dataset=shell&size=256"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and shot.exists(), r.stderr[-2000:]
+    img = read_image(shot)
+    view = img[150:390, 230:470, :3].astype(float) * (255 if img.dtype.kind == "f" else 1)  # the 256^2 view
+    assert view.max() > 100 and (view.max(axis=2) > 60).mean() > 0.05, "the screenshot shows no frame"
+    with urllib.request.urlopen(web_server.web_url + "frame?dataset=shell&size=32&encoding=png", timeout=30) as f:
+        assert f.headers["Content-Type"] == "image/png" and f.read(4) == b"\x89PNG"

@@ -348,6 +348,7 @@ class WebViewer:
         self.app.router.add_get("/", self.index)
         self.app.router.add_get("/healthz", self.health)
         self.app.router.add_get("/ws", self.websocket)
+        self.app.router.add_get("/frame", self.first_frame)
         self.app.router.add_static("/static/", STATIC)
         self.sockets: set[web.WebSocketResponse] = set()
         self.root_certificates: bytes | None = None  # a TLS server's certificate, for the bridge's channel
@@ -358,6 +359,33 @@ class WebViewer:
 
     async def health(self, request: web.Request) -> web.Response:
         return web.Response(text="ok")
+
+    async def first_frame(self, request: web.Request) -> web.Response:
+        """One still frame of the page's first view, over plain HTTP (the query of /ws). The page
+        shows it while its stream starts; a headless browser taking a screenshot with a virtual
+        clock (--virtual-time-budget) waits for a fetch, which it does not for a WebSocket."""
+        if self.token and not hmac.compare_digest(page_token(request).encode(), self.token.encode()):
+            raise web.HTTPUnauthorized(text="this viewer needs the server's bearer token")
+        client = AsyncClient(self.grpc_address, token=self.token, client_name="web viewer frame",
+                             root_certificates=self.root_certificates)
+        try:
+            view = View(PageVocabulary.of(await client.describe()))
+            try:
+                encoding = page_view(view, request.query, "jpeg")
+            except ValueError as exc:
+                raise web.HTTPBadRequest(text=f"URL: {exc}") from None
+            name = request.query.get("dataset", self.default_dataset)
+            try:
+                info = await client.get_dataset(name, wait=10.0)
+                frame = await client.render(name, camera_for(info, view), view.width, view.height, encoding=encoding,
+                                            quality=90, **look_for(info, view))
+            except grpc.RpcError as exc:
+                status = 404 if exc.code() == grpc.StatusCode.NOT_FOUND else 502
+                return web.Response(status=status, text=f"server: {exc.code().name}: {exc.details()}")
+            return web.Response(body=frame.data, content_type="image/png" if encoding == "png" else "image/jpeg",
+                                headers={"Cache-Control": "no-store", "X-Time-Step": str(frame.time_step)})
+        finally:
+            await client.close()
 
     async def websocket(self, request: web.Request) -> web.WebSocketResponse:
         # Only this viewer's own pages: a page on any other site could otherwise open

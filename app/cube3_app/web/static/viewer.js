@@ -40,6 +40,12 @@
   }
   const ws = new WebSocket(`${proto}//${location.host}/ws?${wsParams.toString()}`,
     token ? ["cube3", `bearer.${token}`] : ["cube3"]);
+  // The first view as one HTTP fetch, shown until the stream's first frame: a headless browser
+  // with a virtual clock (--virtual-time-budget) waits for a fetch, not for a WebSocket.
+  fetch(`/frame?${wsParams.toString()}`, token ? { headers: { Authorization: `Bearer ${token}` } } : {})
+    .then((r) => (r.ok ? r.blob() : null))
+    .then((b) => { if (b && state.frames === 0 && !img.src) { img.src = URL.createObjectURL(b); state.firstFrame = true; } })
+    .catch(() => {});
   ws.binaryType = "blob";
   $("dataset").textContent = dataset;
 
