@@ -122,6 +122,10 @@ class Acquisition:
         for z0, z1 in itertools.pairwise(bounds):
             await self.send_slab(step, int(z0), volume[z0:z1])
 
+    def ack_ready(self) -> bool:
+        """An acknowledgement (or the end of the stream) has arrived: next_ack() would not wait."""
+        return not self.acks.empty()
+
     async def next_ack(self, timeout: float | None = None) -> apb.StepAck | None:
         """The next acknowledgement, or None once the stream has ended (see .error)."""
         ack = await asyncio.wait_for(self.acks.get(), timeout)

@@ -114,12 +114,11 @@ class Producer:
     # ------------------------------------------------------------ steps
     def _take_acks(self, wait: bool = False) -> None:
         while True:
-            q = self._call._inner.acks
-            if q.empty() and not wait:
+            if not wait and not self._call.ack_ready():
                 return
             ack = self._call.next_ack(None if wait else 5)
             if ack is None:
-                err = self._call._inner.error
+                err = self._call.error
                 if err is not None:
                     raise err
                 return

@@ -221,9 +221,6 @@ class DatasetRegistry:
                 break
         return self.get(name, session_id)
 
-    def __iter__(self):
-        return iter(list(self._datasets.values()))
-
 
 @dataclass
 class Upload:

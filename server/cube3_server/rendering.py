@@ -222,7 +222,7 @@ class Renderer:
             img = dev.render(target, view.camera, view.width, view.height, cancel=cancel, **kwargs)
             version = int(dev.stats().get("volume_version", target.version))
         elif isinstance(target, GroupVolume):
-            assert self.group is not None, "an GroupVolume comes from this renderer's group"
+            assert self.group is not None, "a GroupVolume comes from this renderer's group"
             img, version = self.group.render_with_version(target, view.camera, view.width, view.height, **kwargs)
         else:
             img = dev.render_mesh(target, view.camera, view.width, view.height,

@@ -77,7 +77,7 @@ def run(args) -> int:
     config = ServerConfig(limits=limits, record_dir=Path(args.record_dir) if args.record_dir else None,
                           record_compression=args.record_compression,
                           data_root=Path(args.data_root) if args.data_root else None,
-                          token=None if args.token_file else (args.token or os.environ.get("CUBE3_TOKEN") or None),
+                          token=args.token or (None if args.token_file else os.environ.get("CUBE3_TOKEN") or None),
                           token_file=Path(args.token_file) if args.token_file else None,
                           tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers,
                           mpi=args.mpi)
@@ -85,8 +85,6 @@ def run(args) -> int:
         raise ValueError(f"--mpi {args.mpi} must be >= 0")
     if not 0 <= args.web_port <= 65535:
         raise ValueError(f"--web-port {args.web_port} must be in 0..65535")
-    if args.token_file and args.token:
-        raise ValueError("give --token or --token-file, not both")
     if args.web and args.token_file:
         raise ValueError("--web with --token-file is not supported yet (the viewer bridge holds one token)")
     companions = [web_companion(args.web_host or args.host, args.web_port, config.token, args.tls_cert,

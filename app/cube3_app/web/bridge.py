@@ -360,12 +360,16 @@ class WebViewer:
     async def health(self, request: web.Request) -> web.Response:
         return web.Response(text="ok")
 
+    def _check_token(self, request: web.Request) -> None:
+        if self.token and not hmac.compare_digest(page_token(request).encode(), self.token.encode()):
+            raise web.HTTPUnauthorized(text="this viewer needs the server's bearer token (Authorization: Bearer "
+                                            "TOKEN, the subprotocol bearer.TOKEN, or ?token=TOKEN)")
+
     async def first_frame(self, request: web.Request) -> web.Response:
         """One still frame of the page's first view, over plain HTTP (the query of /ws). The page
         shows it while its stream starts; a headless browser taking a screenshot with a virtual
         clock (--virtual-time-budget) waits for a fetch, which it does not for a WebSocket."""
-        if self.token and not hmac.compare_digest(page_token(request).encode(), self.token.encode()):
-            raise web.HTTPUnauthorized(text="this viewer needs the server's bearer token")
+        self._check_token(request)
         client = AsyncClient(self.grpc_address, token=self.token, client_name="web viewer frame",
                              root_certificates=self.root_certificates)
         try:
@@ -397,9 +401,7 @@ class WebViewer:
         # token, so it must not hand the server to pages without it. The token comes in the
         # Authorization header (programs), the WebSocket subprotocol "bearer.TOKEN" (the page:
         # browsers cannot set headers; URLs land in logs and history), or ?token= (older pages).
-        if self.token and not hmac.compare_digest(page_token(request).encode(), self.token.encode()):
-            raise web.HTTPUnauthorized(text="this viewer needs the server's bearer token (Authorization: Bearer "
-                                            "TOKEN, the subprotocol bearer.TOKEN, or ?token=TOKEN)")
+        self._check_token(request)
         offered = [p.strip() for p in request.headers.get("Sec-WebSocket-Protocol", "").split(",") if p.strip()]
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 16,
                                    protocols=[PROTOCOL] if PROTOCOL in offered else ())
