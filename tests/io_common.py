@@ -23,17 +23,18 @@ def blob(dtype=np.uint16, rng=None) -> np.ndarray:
     return (v * top).astype(dtype)
 
 
-def render(data, spacing=(1, 1, 1), origin=(0, 0, 0), mode="mip", size=(40, 32)):
+def render(data, spacing=(1, 1, 1), origin=(0, 0, 0), mode="mip", size=(40, 32), direction=None):
     dev = cube3.Device()
-    vol = dev.load_volume(np.ascontiguousarray(data), spacing=spacing, origin=origin)
+    vol = dev.load_volume(np.ascontiguousarray(data), spacing=spacing, origin=origin, direction=direction)
     cam = cube3.Camera.framing(vol.bounds, azimuth=30, elevation=20)
     return dev.render(vol, cam, size[0], size[1], mode=mode,
                       transfer_function=cube3.TransferFunction.grey_ramp(range=vol.scalar_range))
 
 
-def assert_renders_like(vf, expected: np.ndarray, spacing=(1, 1, 1), origin=(0, 0, 0), atol=0.0):
-    """The file's voxels equal `expected` (after the device dtype), the grid is as written, and a
-    render of the loaded volume equals the render of the array (not blank)."""
+def assert_renders_like(vf, expected: np.ndarray, spacing=(1, 1, 1), origin=(0, 0, 0), atol=0.0, direction=None):
+    """The file's voxels equal `expected` (after the device dtype), the grid is as written (in
+    RAS world space: cube3.orientation), and a render of the loaded volume equals the render of
+    the array (not blank)."""
     from cube3.io import VolumeFile
 
     assert isinstance(vf, VolumeFile), vf
@@ -42,7 +43,9 @@ def assert_renders_like(vf, expected: np.ndarray, spacing=(1, 1, 1), origin=(0, 
     np.testing.assert_allclose(got.astype(np.float64), expected.astype(np.float64), atol=atol, rtol=0)
     np.testing.assert_allclose(vf.spacing, spacing, rtol=1e-6)
     np.testing.assert_allclose(vf.origin, origin, rtol=1e-6, atol=1e-9)
-    a = render(got, vf.spacing, vf.origin)
-    b = render(expected.astype(got.dtype), spacing, origin)
+    np.testing.assert_allclose(np.reshape(vf.direction, (3, 3)), np.eye(3) if direction is None else direction,
+                               atol=1e-9)
+    a = render(got, vf.spacing, vf.origin, direction=vf.direction)
+    b = render(expected.astype(got.dtype), spacing, origin, direction=direction)
     assert a[..., 3].max() > 0.5, "the render is blank"
     np.testing.assert_allclose(a, b, atol=1e-5)

@@ -41,7 +41,8 @@ def test_camera_override_and_framing(head, tmp_path):
     # the framing camera, spelled out with VTK values, gives the same picture
     import cube3 as c3
 
-    cam = c3.Camera.framing((0, NX - 1, 0, NY - 1, 0, 1.5 * (NZ - 1)))
+    # (a NIfTI is patient data, RAS: its default view is from the front, anterior)
+    cam = c3.Camera.framing((0, NX - 1, 0, NY - 1, 0, 1.5 * (NZ - 1)), view="anterior")
     spec = json.dumps({"position": cam.position, "focal_point": cam.focal_point, "view_up": cam.view_up})
     r = cube3("render", head, "-o", b, "--size", "32x32", "--preset", "mip-grey", "--camera", spec)
     assert r.returncode == 0, r.stderr

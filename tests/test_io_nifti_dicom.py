@@ -83,8 +83,10 @@ def test_dicom_series_folder_sorted_and_rescaled_to_hu(tmp_path, ext):
     hu = (blob(np.float32) * 2000 - 1000).round().astype(np.float32)  # -1000 .. 1000 HU
     write_dicom_series(tmp_path / "ct", hu, ext=ext)
     vf = io.load(tmp_path / "ct")
-    assert vf.format == "dicom" and vf.shape == (NZ, NY, NX)
-    assert_renders_like(vf, hu, SPACING, ORIGIN)
+    assert vf.format == "dicom" and vf.shape == (NZ, NY, NX) and vf.patient_frame == "RAS"
+    # DICOM's patient coordinates are LPS; world space is RAS (x and y turned round)
+    lps_to_ras = np.diag([-1.0, -1.0, 1.0])
+    assert_renders_like(vf, hu, SPACING, tuple(lps_to_ras @ ORIGIN), direction=lps_to_ras)
     one = io.load(next((tmp_path / "ct").iterdir()))  # one slice file opens its series
     assert one.shape == (NZ, NY, NX)
 

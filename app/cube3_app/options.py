@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 
+from cube3.orientation import VIEWS, default_view
 from cube3.vocabulary import DEFAULT_IMAGE_SIZE
 
 DEFAULT_SIZE = "{}x{}".format(*DEFAULT_IMAGE_SIZE)
@@ -57,25 +58,22 @@ def parse_camera(spec: str) -> dict:
     return values
 
 
-def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, overrides: dict | None = None):
-    """The data's framing (ParaView's reset camera), zoomed (perspective: vtkCamera.Dolly;
-    parallel: a smaller parallel_scale), VTK-style overrides applied, then orbited."""
+def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, overrides: dict | None = None,
+                 view: str | None = None, roll: float = 0.0):
+    """The data's framing from an anatomical view (vtkRenderer.ResetCamera), VTK-style overrides
+    applied, then vtkCamera.Azimuth, Elevation, Roll and Zoom, in that order."""
     from dataclasses import asdict
-
-    import numpy as np
 
     from cube3.camera import Camera
 
     if not zoom > 0:
         raise ValueError(f"--zoom {zoom} must be positive")
-    fields = asdict(Camera.framing(bounds, zoom=zoom, parallel=parallel))
-    if not parallel:
-        foc = np.asarray(fields["focal_point"])
-        fields["position"] = tuple(foc + (np.asarray(fields["position"]) - foc) / zoom)
+    cam = Camera.framing(bounds, view=view, parallel=parallel)
     if overrides:
-        fields.update(overrides)
-    cam = Camera(**fields)
-    return cam.orbit(azimuth, elevation) if (azimuth or elevation) else cam
+        cam = Camera(**{**asdict(cam), **overrides})
+    if azimuth or elevation:
+        cam = cam.orbit(azimuth, elevation)
+    return cam.rolled(roll).zoomed(zoom)
 
 
 def scalar_range(args) -> tuple[float, float] | None:
@@ -94,17 +92,26 @@ def add_camera_args(group, azimuth: float = 0.0, elevation: float = 0.0) -> None
                        help=f"degrees about the view-up axis, as vtkCamera.Azimuth (default {azimuth:g})")
     group.add_argument("--elevation", type=float, default=elevation,
                        help=f"degrees about the right axis, as vtkCamera.Elevation (default {elevation:g})")
-    group.add_argument("--zoom", type=float, default=1.0, help="> 1 moves closer (default 1)")
+    group.add_argument("--roll", type=float, default=0.0,
+                       help="degrees about the view direction, as vtkCamera.Roll (default 0)")
+    group.add_argument("--zoom", type=float, default=1.0,
+                       help="> 1 sees closer, as vtkCamera.Zoom: a narrower view angle (default 1)")
+    group.add_argument("--view", choices=tuple(VIEWS), default=None,
+                       help="start from this anatomical view (RAS world: superior up for the four side views, "
+                            "anterior up from above or below); default: anterior for data in a patient frame, "
+                            "else looking down -z with +y up as VTK's reset camera")
     group.add_argument("--parallel", action="store_true", help="parallel projection")
     group.add_argument("--camera", metavar="SPEC",
                        help="VTK camera values overriding the framing: 'position=x,y,z focal_point=x,y,z "
                             "view_up=x,y,z view_angle=30 parallel_scale=S' or JSON, or a .json file")
 
 
-def make_camera(bounds, args):
-    """Auto framing from the bounds, --camera overrides, then --azimuth/--elevation."""
+def make_camera(bounds, args, patient_frame: str | None = None):
+    """The framing from --view (or the data's default view), --camera overrides, then
+    --azimuth/--elevation/--roll/--zoom."""
+    view = args.view or default_view(patient_frame)
     return orbit_camera(bounds, args.azimuth, args.elevation, args.zoom, args.parallel,
-                        parse_camera(args.camera) if args.camera else None)
+                        parse_camera(args.camera) if args.camera else None, view=view, roll=args.roll)
 
 
 def check_output(path: str, n_frames: int) -> str:

@@ -70,10 +70,12 @@ class AsyncClient:
     # ------------------------------------------------------------ datasets
     async def upload_volume(self, name: str, array: np.ndarray, spacing=None, origin=None, scalar_range=None,
                             chunk_bytes: int | None = None, crc32c: int | None = None,
-                            total_bytes: int | None = None, publish: bool = False) -> pb.DatasetInfo:
+                            total_bytes: int | None = None, publish: bool = False, direction=None,
+                            patient_frame: str = "") -> pb.DatasetInfo:
         """Device.load_volume(array) on the server. publish: visible to every session and kept
-        when this client's session closes (else private to it). crc32c/total_bytes override the
-        computed values (for tests of the server's checks)."""
+        when this client's session closes (else private to it). direction: 9 numbers (row-major)
+        or a 3x3, and patient_frame "RAS" for patient data (a cube3.io VolumeFile's own).
+        crc32c/total_bytes override the computed values (for tests of the server's checks)."""
         sid = await self.session()
         arr = np.ascontiguousarray(array)
         if arr.ndim != 3 or arr.dtype.newbyteorder("<") not in DTYPE_ENUM:
@@ -84,7 +86,9 @@ class AsyncClient:
                               dtype=DTYPE_ENUM[arr.dtype.newbyteorder("<")],
                               spacing=list(spacing or ()), origin=list(origin or ()),
                               total_bytes=raw.nbytes if total_bytes is None else total_bytes,
-                              crc32c=google_crc32c.value(raw) if crc32c is None else crc32c, publish=publish)
+                              crc32c=google_crc32c.value(raw) if crc32c is None else crc32c, publish=publish,
+                              direction=[] if direction is None else np.asarray(direction, float).reshape(-1).tolist(),
+                              patient_frame=patient_frame)
         if scalar_range is not None:
             hdr.scalar_min, hdr.scalar_max = scalar_range
         step = chunk_bytes or (self.limits.max_chunk_bytes if self.limits else DEFAULT_CHUNK)

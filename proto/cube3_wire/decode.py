@@ -13,7 +13,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 import cube3
-from cube3 import presets, vocabulary as voc
+from cube3 import orientation, presets, vocabulary as voc
 from cube3._validate import renamed
 
 from .errors import InvalidField as InvalidArgument
@@ -164,12 +164,32 @@ def shape_of(field: str, dims, dtype_enum: int, dtype_field: str):
     return (nz, ny, nx), dt, nx * ny * nz * dt.itemsize
 
 
-def dataset_bounds(info: pb.DatasetInfo) -> tuple[float, float, float, float, float, float]:
-    """(xmin, xmax, ymin, ymax, zmin, zmax) of a dataset from its DatasetInfo, as cube3.Volume.bounds."""
+def dataset_bounds(info: pb.DatasetInfo) -> tuple[float, ...]:
+    """(xmin, xmax, ymin, ymax, zmin, zmax) of a dataset from its DatasetInfo, as cube3.Volume.bounds
+    (the world box around an oriented volume's corners)."""
+    if info.mesh:
+        return tuple(info.bounds)
     nx, ny, nz = info.dims
     o = list(info.origin) or [0.0, 0.0, 0.0]
     s = list(info.spacing) or [1.0, 1.0, 1.0]
-    return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))
+    return orientation.world_bounds((nz, ny, nx), s, o, list(info.direction) or None)
+
+
+def direction(values, field: str) -> tuple[float, ...] | None:
+    """A direction matrix field (9 numbers, row-major, orthonormal; empty: None = identity)."""
+    if not len(values):
+        return None
+    try:
+        return orientation.as_tuple(orientation.direction_matrix(list(values), field))
+    except ValueError as exc:
+        raise InvalidArgument(str(exc)) from None
+
+
+def patient_frame(value: str, field: str) -> str:
+    if value not in ("", orientation.PATIENT_FRAME):
+        raise InvalidArgument(f"{field} = {value!r} must be {orientation.PATIENT_FRAME!r} (world space is RAS) "
+                              "or empty (no patient frame)")
+    return value
 
 
 def scalar_range(msg, field: str) -> tuple[float, float] | None:
@@ -193,7 +213,9 @@ def upload_header(msg: pb.UploadHeader, field: str = "header") -> UploadSpec:
                               f"x {dtype.itemsize} bytes = {total}")
     crc = msg.crc32c if msg.HasField("crc32c") else None
     return UploadSpec(name, shape, dtype, total, crc, vec3(f"{field}.spacing", msg.spacing, (1.0, 1.0, 1.0)),
-                      vec3(f"{field}.origin", msg.origin, (0.0, 0.0, 0.0)), scalar_range(msg, field), msg.publish)
+                      vec3(f"{field}.origin", msg.origin, (0.0, 0.0, 0.0)), scalar_range(msg, field), msg.publish,
+                      direction(msg.direction, f"{field}.direction"),
+                      patient_frame(msg.patient_frame, f"{field}.patient_frame"))
 
 
 MESH_SUFFIXES = {pb.MESH_FORMAT_VTU: ".vtu", pb.MESH_FORMAT_VTK: ".vtk", pb.MESH_FORMAT_ARRAYS: None}

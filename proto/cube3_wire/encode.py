@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import cube3
 from cube3 import presets, vocabulary as voc
+from cube3.orientation import is_identity
 
 from .names import DTYPE_ENUM, FORMAT_ENUM, GRADIENT_ENUM, MODE_ENUM
 from .types import DatasetSummary, Rendered
@@ -72,7 +73,8 @@ def dataset_info(d: DatasetSummary) -> pb.DatasetInfo:
                           spacing=list(d.spacing), origin=list(d.origin), scalar_min=lo, scalar_max=hi,
                           time_series=d.time_series, recorded_steps=d.recorded_steps, live_step=d.live_step,
                           mesh=d.mesh, n_cells=d.n_cells, n_points=d.n_points, bounds=list(d.bounds),
-                          private=d.private)
+                          private=d.private, direction=[] if is_identity(d.direction or None) else list(d.direction),
+                          patient_frame=d.patient_frame)
 
 
 def frame(r: Rendered, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0,

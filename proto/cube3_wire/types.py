@@ -41,6 +41,8 @@ class UploadSpec:
     origin: tuple[float, float, float]
     scalar_range: tuple[float, float] | None  # None: the range of the data
     publish: bool = False                      # visible to every session, and kept after this one
+    direction: tuple[float, ...] | None = None  # 9 numbers, row-major, orthonormal (None: identity)
+    patient_frame: str = ""                    # "RAS" or ""
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,8 @@ class DatasetSummary:
     n_points: int = 0
     bounds: tuple[float, ...] = ()
     private: bool = False  # seen only by the session that uploaded it
+    direction: tuple[float, ...] = ()  # 9 numbers, row-major (empty: identity)
+    patient_frame: str = ""
 
 
 @dataclass

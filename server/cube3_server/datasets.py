@@ -28,8 +28,9 @@ class Dataset:
 
     def __init__(self, name: str, volume: cube3.Volume, *, time_series: bool = False, owner: str | None = None,
                  step: int = -1, recorder=None, published: bool = False, shared: bool = False,
-                 owner_principal: str | None = None):
+                 owner_principal: str | None = None, patient_frame: str = ""):
         self.name = name
+        self.patient_frame = patient_frame  # "RAS" when world space is the patient's (the volume's direction maps to it)
         self.owner_principal = owner_principal  # the principal that made it (None: the server)
         # Who sees it (visible_to): its owner session, or every session when it is the server's
         # (owner None), a time series, published, or loaded from the data root (shared).
@@ -129,7 +130,8 @@ class Dataset:
         return DatasetSummary(self.name, tuple(self.volume.scalar_range), dims=(nx, ny, nz), dtype=self.volume.dtype,
                               spacing=tuple(self.volume.spacing), origin=tuple(self.volume.origin),
                               time_series=self.time_series, recorded_steps=list(steps), live_step=self.live_step,
-                              private=self.private)
+                              private=self.private, direction=tuple(self.volume.direction),
+                              patient_frame=self.patient_frame)
 
 
 class MeshDataset(Dataset):

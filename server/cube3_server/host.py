@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 import cube3
+from cube3.io import read_volume_file
 from cube3_wire import decode as P
 from cube3_wire.types import MeshSpec, Rendered, UploadSpec, View
 
@@ -123,9 +124,10 @@ class Host:
                 up.add(chunk)
             data = up.finish()
             lo_hi = spec.scalar_range or (float(data.min()), float(data.max()))
-            vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, spec.spacing, spec.origin, lo_hi)
+            vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, spec.spacing, spec.origin, lo_hi,
+                                          direction=spec.direction)
             ds = self.datasets.add(Dataset(spec.name, vol, owner=session.id, published=spec.publish,
-                                           owner_principal=session.principal.name))
+                                           owner_principal=session.principal.name, patient_frame=spec.patient_frame))
         except BaseException:
             self.sessions.release(session, up.total)
             raise
@@ -179,13 +181,15 @@ class Host:
         full = confine(self.config.data_root, path)
         self.datasets.check_free(name)
         try:
-            vol = await asyncio.to_thread(self.renderer.loader.load_volume, str(full))
+            vf = await asyncio.to_thread(read_volume_file, str(full))
+            vol = await asyncio.to_thread(self.renderer.loader.load_volume, vf.data, vf.spacing, vf.origin,
+                                          direction=vf.direction)
         except (ValueError, TypeError, OSError) as exc:
             raise InvalidArgument(f"path {path!r}: {exc}") from None
         nbytes = int(np.prod(vol.shape)) * vol.dtype.itemsize
         self.sessions.reserve(session, nbytes, f"volume {path!r}")
         ds = self.datasets.add(Dataset(name, vol, owner=session.id, shared=True, published=publish,
-                                       owner_principal=session.principal.name))
+                                       owner_principal=session.principal.name, patient_frame=vf.patient_frame))
         session.datasets.add(name)
         return ds
 
@@ -256,7 +260,7 @@ class Host:
                            f"(recorded: {ds.recorder.describe_steps()})")
         data = await asyncio.to_thread(ds.recorder.read, step)
         vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, ds.volume.spacing,
-                                      ds.volume.origin, ds.volume.scalar_range)
+                                      ds.volume.origin, ds.volume.scalar_range, direction=ds.volume.direction)
         holder = Dataset(f"{ds.name}@{step}", vol, time_series=True, step=int(step))
         self._step_cache[key] = (vol, holder)
         while len(self._step_cache) > 4:

@@ -21,7 +21,8 @@ import google_crc32c
 import numpy as np
 
 from cube3 import Camera, TransferFunction
-from cube3.device import VolumeGeometry, check_volume_array
+from cube3 import orientation
+from cube3.device import VolumeGeometry, check_volume_array, parse_clip_planes
 from cube3.presets import with_range
 from cube3_wire import encode, framing
 from cube3_wire.names import DTYPE_ENUM
@@ -34,12 +35,14 @@ RENDER_ARGS = ("shading", "gradient", "clip_planes", "sample_distance", "depth_c
 
 class GroupVolume(VolumeGeometry):
     """A volume held by the render group, brick by brick: cube3.Volume's write, write_slab and
-    commit (not take_buffer / commit_buffer, which hand out device memory)."""
+    commit (not take_buffer / commit_buffer, which hand out device memory). The ranks hold it
+    axis-aligned in its own frame (cube3.orientation); direction and the world origin are here."""
 
-    def __init__(self, group: RenderGroup, vid: int, shape, dtype, spacing, origin, scalar_range):
+    def __init__(self, group: RenderGroup, vid: int, shape, dtype, spacing, origin, scalar_range, direction):
         self._group, self.id = group, vid
         self.shape, self.dtype = tuple(shape), np.dtype(dtype)
         self.spacing, self.origin = tuple(spacing), tuple(origin)
+        self.direction = orientation.as_tuple(direction)
         self.scalar_range = tuple(scalar_range)
         self.version = 1
 
@@ -109,13 +112,16 @@ class RenderGroup:
             raise RuntimeError(reply.failed)
         return reply, data
 
-    def load_volume(self, array, spacing=None, origin=None, scalar_range=None) -> GroupVolume:
+    def load_volume(self, array, spacing=None, origin=None, scalar_range=None, direction=None) -> GroupVolume:
         if isinstance(array, (str, os.PathLike)):
-            from cube3.io import read_volume
+            from cube3.io import read_volume_file
 
-            array, fs, fo = read_volume(array)
-            spacing = fs if spacing is None else spacing
-            origin = fo if origin is None else origin
+            vf = read_volume_file(array)
+            array = vf.data
+            spacing = vf.spacing if spacing is None else spacing
+            origin = vf.origin if origin is None else origin
+            direction = vf.direction if direction is None else direction
+        d = orientation.direction_matrix(direction)
         data = check_volume_array(array)
         spacing = tuple(float(v) for v in (spacing or (1.0, 1.0, 1.0)))
         origin = tuple(float(v) for v in (origin or (0.0, 0.0, 0.0)))
@@ -127,9 +133,10 @@ class RenderGroup:
         nz, ny, nx = data.shape
         raw = data.data.cast("B")
         header = pb.UploadHeader(name=f"v{vid}", dims=[nx, ny, nz], dtype=DTYPE_ENUM[data.dtype], spacing=spacing,
-                                 origin=origin, total_bytes=raw.nbytes, crc32c=google_crc32c.value(raw))
+                                 origin=orientation.point_in_volume_frame(origin, d), total_bytes=raw.nbytes,
+                                 crc32c=google_crc32c.value(raw))
         self._call(gpb.GroupRequest(volume=vid, load=header), raw)
-        return GroupVolume(self, vid, data.shape, data.dtype, spacing, origin, scalar_range)
+        return GroupVolume(self, vid, data.shape, data.dtype, spacing, origin, scalar_range, d)
 
     def free(self, volume: GroupVolume) -> None:
         self._call(gpb.GroupRequest(volume=volume.id, free=True))
@@ -151,10 +158,14 @@ class RenderGroup:
         if tf.table2d is not None:
             raise ValueError("transfer_function: 2D tables are not supported by the MPI render group yet")
         tf = with_range(tf, tf.resolved_range(volume.scalar_range))
+        mirrored = False
+        if volume.oriented:  # the ranks render in the volume's own frame (cube3.orientation)
+            camera, kw["clip_planes"], mirrored = orientation.view_in_volume_frame(
+                volume.direction, camera, parse_clip_planes(kw.get("clip_planes", ())))
         params = encode.render_params(camera, width, height, mode=mode, transfer_function=tf, **kw)
         reply, data = self._call(gpb.GroupRequest(volume=volume.id, render=pb.RenderRequest(params=params)))
         img = np.frombuffer(data, dtype=np.float32).reshape(height, width, 4).copy()
-        return img, int(reply.version)
+        return (orientation.mirror(img) if mirrored else img), int(reply.version)
 
     def stats(self) -> dict:
         return {"ranks": float(self.nranks)}

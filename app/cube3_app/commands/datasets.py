@@ -50,7 +50,8 @@ def run_upload(args) -> int:
                 raise ValueError(f"{args.file}: a series of {source.n_steps} steps; send it with "
                                  f"cube3 scan --file {args.file} --dataset {args.dataset}")
             info = c.upload_volume(args.dataset, source.data, spacing=source.spacing, origin=source.origin,
-                                   publish=args.publish)
+                                   publish=args.publish, direction=source.direction,
+                                   patient_frame=source.patient_frame)
             what = f"{'x'.join(map(str, info.dims))} volume"
     kept = "published: every session sees it" if args.publish else \
         "private: it was freed when this command ended (use --publish to keep it)"

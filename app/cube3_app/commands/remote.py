@@ -220,7 +220,7 @@ def run_view(args) -> int:
         print(f"cube3 view: waiting up to {args.wait:g} s for dataset {args.dataset!r} on {args.server}", flush=True)
         info = c.get_dataset(args.dataset, wait=args.wait)
         bounds = dataset_bounds(info)
-        cam = make_camera(bounds, args)
+        cam = make_camera(bounds, args, info.patient_frame)
         stats: list[Frame] = []
         pending: dict[int, float] = {}  # generation -> time the camera was sent
         latencies = []
@@ -343,7 +343,7 @@ def render_remote(args) -> int:
         c.wait_ready(30)
         info = c.get_dataset(args.input)
         bounds = dataset_bounds(info)
-        cam = make_camera(bounds, args)
+        cam = make_camera(bounds, args, info.patient_frame)
         f = c.render(args.input, cam, width, height, mode=mode, transfer_function=tf, shading=shading,
                      time_step=step, encoding="exr_float" if exr else "rgba8")
     img = f.image()

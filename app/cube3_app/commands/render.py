@@ -222,8 +222,8 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
     data0 = vf.step(frames_plan[0][0])
     tf, mode, shading, labels, colours, preset_name = choose_look(vf, data0, args)
     dev = Device(engine=args.engine)
-    vol = dev.load_volume(data0, spacing=vf.spacing, origin=vf.origin)
-    base = make_camera(vf.bounds, args)
+    vol = dev.load_volume(data0, spacing=vf.spacing, origin=vf.origin, direction=vf.direction)
+    base = make_camera(vf.bounds, args, vf.patient_frame)
     shown_step = frames_plan[0][0]
     movie = MovieWriter(args.output, fps=args.fps) if kind == "movie" else None
     t0 = time.perf_counter()

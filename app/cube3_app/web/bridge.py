@@ -140,9 +140,12 @@ def screen_axes(camera) -> list[list[float]]:
 
 
 def camera_for(info, view: View):
+    from cube3.orientation import default_view
+
     from ..options import orbit_camera
 
-    return orbit_camera(dataset_bounds(info), view.azimuth, view.elevation, view.zoom)
+    return orbit_camera(dataset_bounds(info), view.azimuth, view.elevation, view.zoom,
+                        view=default_view(info.patient_frame))
 
 
 def look_for(info, view: View) -> dict:

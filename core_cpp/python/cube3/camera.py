@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -50,25 +50,28 @@ class Camera:
         return d / np.linalg.norm(d)
 
     @classmethod
-    def framing(cls, bounds, *, azimuth: float = 0.0, elevation: float = 0.0, zoom: float = 1.0,
-                parallel: bool = False, view_angle: float = 30.0) -> Camera:
-        """Frame a box as ParaView's reset-camera does, looking down -z, then orbit.
+    def framing(cls, bounds, *, view: str | None = None, azimuth: float = 0.0, elevation: float = 0.0,
+                roll: float = 0.0, zoom: float = 1.0, parallel: bool = False, view_angle: float = 30.0) -> Camera:
+        """Frame a box as vtkRenderer.ResetCamera does, then vtkCamera.Azimuth, Elevation, Roll, Zoom.
 
-        bounds = (xmin, xmax, ymin, ymax, zmin, zmax). azimuth rotates about view_up,
-        elevation about the right axis (degrees), as vtkCamera.Azimuth/Elevation.
+        bounds = (xmin, xmax, ymin, ymax, zmin, zmax). view: one of cube3.orientation.VIEWS
+        (anterior, posterior, left, right, superior, inferior in RAS world space) to start
+        from; None starts as VTK's default camera does, looking down -z with +y up. azimuth
+        turns about view_up, elevation about the right axis, roll about the view direction
+        (degrees); zoom > 1 narrows the view angle (parallel: the parallel scale), as
+        vtkCamera.Zoom.
         """
         b = np.asarray(bounds, dtype=np.float64).reshape(6)
         if not np.all(np.isfinite(b)):
             raise ValueError(f"bounds = {tuple(b.tolist())} is not finite")
         center = np.array([(b[0] + b[1]) / 2, (b[2] + b[3]) / 2, (b[4] + b[5]) / 2])
         radius = 0.5 * float(np.linalg.norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]])) or 0.5
-        zoom = V.finite_number("zoom", zoom, lo=0, lo_open=True)
         dist = radius / math.sin(math.radians(view_angle) / 2)
-        back = np.array([0.0, 0.0, 1.0])
-        up = np.array([0.0, 1.0, 0.0])
+        back, up = (np.array(v) for v in _start_view(view))
         back, up = _orbit(back, up, azimuth, elevation)
-        return cls(position=tuple(center + dist * back), focal_point=tuple(center), view_up=tuple(up),
-                   view_angle=view_angle, parallel_projection=parallel, parallel_scale=radius / zoom)
+        cam = cls(position=tuple(center + dist * back), focal_point=tuple(center), view_up=tuple(up),
+                  view_angle=view_angle, parallel_projection=parallel, parallel_scale=radius)
+        return cam.rolled(roll).zoomed(zoom)
 
     def orbit(self, azimuth: float = 0.0, elevation: float = 0.0) -> Camera:
         """A copy rotated about the focal point (vtkCamera.Azimuth then Elevation)."""
@@ -76,9 +79,34 @@ class Camera:
         off = np.asarray(self.position) - foc
         dist = float(np.linalg.norm(off))
         back, up = _orbit(off / dist, np.asarray(self.view_up, dtype=np.float64), azimuth, elevation)
-        return Camera(position=tuple(foc + dist * back), focal_point=self.focal_point, view_up=tuple(up),
-                      view_angle=self.view_angle, parallel_projection=self.parallel_projection,
-                      parallel_scale=self.parallel_scale)
+        return replace(self, position=tuple(foc + dist * back), view_up=tuple(up))
+
+    def rolled(self, degrees: float) -> Camera:
+        """A copy with view_up turned about the view direction (vtkCamera.Roll)."""
+        degrees = V.finite_number("roll", degrees)
+        if not degrees:
+            return self
+        return replace(self, view_up=tuple(_rotate(np.asarray(self.view_up, dtype=np.float64), self.direction, degrees)))
+
+    def zoomed(self, factor: float) -> Camera:
+        """A copy seeing factor times closer (vtkCamera.Zoom): the view angle divided by factor,
+        or for a parallel projection the parallel scale."""
+        factor = V.finite_number("zoom", factor, lo=0, lo_open=True)
+        if factor == 1.0:
+            return self
+        if self.parallel_projection:
+            return replace(self, parallel_scale=self.parallel_scale / factor)
+        return replace(self, view_angle=self.view_angle / factor)
+
+
+def _start_view(view: str | None):
+    if view is None:
+        return (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)
+    from .orientation import VIEWS
+
+    if view not in VIEWS:
+        raise ValueError(f"view = {view!r} is not one of {', '.join(VIEWS)}")
+    return VIEWS[view]
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, deg: float) -> np.ndarray:

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import _core, _validate as V
+from . import _core, _validate as V, orientation
 from .camera import Camera
 from .shading import Shading
 from .transfer_function import TransferFunction
@@ -41,19 +41,25 @@ def check_volume_array(data, name: str = "data") -> np.ndarray:
 
 
 class VolumeGeometry:
-    """What every volume handle shares: shape, dtype, spacing and origin give the bounds and
-    the checks of written data (cube3.Volume, and the MPI render group's cube3_server.render_group.GroupVolume)."""
+    """What every volume handle shares: shape, dtype, spacing, origin and direction give the
+    world bounds and the checks of written data (cube3.Volume, and the MPI render group's
+    cube3_server.render_group.GroupVolume). Voxel (i, j, k) is at world point
+    origin + direction @ (spacing * (i, j, k)) (cube3.orientation)."""
 
     shape: tuple
     dtype: np.dtype
     spacing: tuple
     origin: tuple
+    direction: tuple = orientation.as_tuple(orientation.IDENTITY)
 
     @property
     def bounds(self) -> tuple[float, ...]:
-        nz, ny, nx = self.shape
-        o, s = self.origin, self.spacing
-        return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))
+        """World bounds (xmin, xmax, ymin, ymax, zmin, zmax) of the voxel centres."""
+        return orientation.world_bounds(self.shape, self.spacing, self.origin, self.direction)
+
+    @property
+    def oriented(self) -> bool:
+        return not orientation.is_identity(self.direction)
 
     def _check(self, data, name):
         data = check_volume_array(data, name)
@@ -65,14 +71,18 @@ class VolumeGeometry:
 class Volume(VolumeGeometry):
     """A volume on the device: double-buffered, so writes show only at commit()."""
 
-    def __init__(self, core: _core.Volume, scalar_range: tuple[float, float]):
+    def __init__(self, core: _core.Volume, scalar_range: tuple[float, float], direction=None, origin=None):
+        """core holds the voxels axis-aligned in the volume's own frame (its origin is the world
+        origin times direction^T); direction and the world origin are kept here."""
         self._core = core
         self.scalar_range = scalar_range
+        self.direction = orientation.as_tuple(orientation.IDENTITY if direction is None else direction)
+        self._origin = tuple(core.origin) if origin is None else tuple(origin)
 
     shape = property(lambda self: self._core.shape)
     dtype = property(lambda self: np.dtype(self._core.dtype))
     spacing = property(lambda self: tuple(self._core.spacing))
-    origin = property(lambda self: tuple(self._core.origin))
+    origin = property(lambda self: self._origin)
     version = property(lambda self: self._core.version)
 
     def write(self, data: np.ndarray) -> None:
@@ -122,23 +132,30 @@ class Device:
     def threads(self) -> int:
         return self._core.threads
 
-    def load_volume(self, array_or_path, spacing=None, origin=None, scalar_range=None) -> Volume:
-        """Put a volume on the device: a (nz, ny, nx) uint8/uint16/float32 array, or a file path."""
-        if isinstance(array_or_path, (str, os.PathLike)):
-            from .io import read_volume
+    def load_volume(self, array_or_path, spacing=None, origin=None, scalar_range=None, direction=None) -> Volume:
+        """Put a volume on the device: a (nz, ny, nx) uint8/uint16/float32 array, or a file path.
 
-            data, file_spacing, file_origin = read_volume(array_or_path)
-            spacing = file_spacing if spacing is None else spacing
-            origin = file_origin if origin is None else origin
+        direction: the 3x3 orthonormal matrix (or 9 numbers, row-major) whose columns are the
+        world directions of the x, y, z index axes (cube3.orientation); a file gives its own.
+        """
+        if isinstance(array_or_path, (str, os.PathLike)):
+            from .io import read_volume_file
+
+            vf = read_volume_file(array_or_path)
+            data = vf.data
+            spacing = vf.spacing if spacing is None else spacing
+            origin = vf.origin if origin is None else origin
+            direction = vf.direction if direction is None else direction
         else:
             data = array_or_path
         data = check_volume_array(data)
         spacing = V.positive_vec3("spacing", (1.0, 1.0, 1.0) if spacing is None else spacing)
         origin = V.vec3("origin", (0.0, 0.0, 0.0) if origin is None else origin)
+        d = orientation.direction_matrix(direction)
         if scalar_range is None:
             scalar_range = (float(data.min()), float(data.max()))
-        core = _core.Volume(data, spacing, origin)
-        return Volume(core, (float(scalar_range[0]), float(scalar_range[1])))
+        core = _core.Volume(data, spacing, orientation.point_in_volume_frame(origin, d))
+        return Volume(core, (float(scalar_range[0]), float(scalar_range[1])), direction=d, origin=origin)
 
     def render(self, volume: Volume, camera: Camera, width: int, height: int, *, mode: str = "composite",
                transfer_function: TransferFunction | None = None, shading: bool | Shading = False,
@@ -162,15 +179,21 @@ class Device:
                 region, output)
         last = self._committed
         if last is not None and _same(last[0], args):
-            req = last[1]
+            req, mirrored = last[1]
         else:
+            mirrored = False
+            if isinstance(volume, Volume) and volume.oriented and isinstance(camera, Camera):
+                # Rays into the volume's own frame (cube3.orientation); sample_box and region are in it already.
+                camera, clip_planes, mirrored = orientation.view_in_volume_frame(
+                    volume.direction, camera, parse_clip_planes(clip_planes))
             req = build_request(volume, camera, width, height, mode=mode, transfer_function=transfer_function,
                                 shading=shading, gradient=gradient, clip_planes=clip_planes,
                                 sample_distance=sample_distance, depth_cue_weight=depth_cue_weight,
                                 opaque_threshold=opaque_threshold, sample_box=sample_box, region=region,
                                 output=output)
-            self._committed = (args, req)
-        return self._core.render(volume._core, req, cancel)
+            self._committed = (args, (req, mirrored))
+        img = self._core.render(volume._core, req, cancel)
+        return orientation.mirror(img) if mirrored else img
 
     def stats(self) -> dict:
         """Counters of the last frame (samples, rays, bus transfers, ...)."""

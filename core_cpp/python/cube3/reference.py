@@ -11,6 +11,7 @@ import numpy as np
 
 from .camera import Camera
 from .device import MODES, Shading, check_volume_array, parse_clip_planes
+from .orientation import direction_matrix, is_identity
 from .transfer_function import TransferFunction
 
 
@@ -118,7 +119,7 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
                      scalar_range=None, shading: bool | Shading = False, clip_planes=(),
                      sample_distance: float | None = None, depth_cue_weight: float = 0.99,
                      opaque_threshold: float = 0.5, sample_box=None, region=None,
-                     output: str = "rgba", field: type[Field] = Field) -> np.ndarray:
+                     output: str = "rgba", field: type[Field] = Field, direction=None) -> np.ndarray:
     """Render (height, width, 4) float64 premultiplied RGBA exactly as docs/conventions.md says.
 
     sample_box = (lo, hi) places the samples as for a volume filling that box (default: this
@@ -126,6 +127,9 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
     render one brick of a larger volume on the whole volume's sample lattice (sort-last).
     output="extremum" (mip/minip only) returns (u*, u*, u*, 1) where a ray has samples, so
     partial images of bricks can be combined by max/min before the transfer function.
+    direction: the volume's 3x3 direction matrix (cube3.orientation; voxel (i, j, k) at
+    origin + direction @ (spacing * (i, j, k))): each world ray is mapped into the volume's
+    frame (sample_box and region are in that frame).
     """
     if output not in ("rgba", "extremum") or (output == "extremum" and mode not in ("mip", "minip")):
         raise ValueError(f"output = {output!r} must be 'rgba', or 'extremum' with mode mip/minip")
@@ -145,6 +149,14 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
 
     o, d = pixel_rays(camera, width, height)
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    L = -camera.direction
+    if not is_identity(direction):
+        # World points p map to D^T p (a rigid motion: distances, hence samples, are kept); row vectors times D.
+        dm = direction_matrix(direction)
+        o, d, L = o @ dm, d @ dm, L @ dm
+        f.origin = dm.T @ origin
+        origin = f.origin
+        planes = [(np.asarray(po) @ dm, np.asarray(pn) @ dm) for po, pn in planes]
     box_lo, box_hi = origin, origin + spacing * (np.array(data.shape[::-1]) - 1)
     if sample_box is not None:
         box_lo, box_hi = (np.asarray(b, dtype=np.float64) for b in sample_box)
@@ -153,7 +165,6 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
     hit = t1 >= t0
     nsamp = np.zeros(len(t0), dtype=np.int64)
     nsamp[hit] = np.floor((t1[hit] - t0[hit]) / dt + 1e-9).astype(np.int64) + 1
-    L = -camera.direction
 
     n = o.shape[0]
     C = np.zeros((n, 3))

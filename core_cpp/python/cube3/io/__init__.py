@@ -23,8 +23,12 @@ imported when a file of that format is read.
 Conventions (docs/conventions.md): arrays are (nz, ny, nx), x fastest; voxel (i, j, k) at
 origin + spacing * (i, j, k). Image slices are flipped so that image row 0 is the largest y,
 as VTK's image readers do, so a front view (looking down -z, y up) shows the slice upright.
-NIfTI and DICOM grids are taken in voxel order with their spacing and origin; a rotation in
-the affine / orientation is not applied (as vtkNIFTIImageReader leaves it to the caller).
+Orientation (cube3.orientation): a VolumeFile keeps the file's direction matrix beside spacing
+and origin, in RAS world space for patient data (patient_frame "RAS"): NIfTI's sform/qform
+(ITK's rule: the sform unless it is sheared), DICOM's ImageOrientationPatient and slice
+positions (LPS), NRRD's space / space directions / space origin (read by pynrrd), MetaImage's
+TransformMatrix / Offset (LPS) and vtkImageData's direction matrix (.vti, no patient frame).
+Grids stay in voxel order: nothing is resampled.
 """
 from __future__ import annotations
 
@@ -33,7 +37,7 @@ from collections.abc import Sequence
 # The format tables (*_EXTS, RAW_DTYPES, NRRD_*, LABEL_NAME) stay public names of cube3.io,
 # as they were, though not in __all__.
 from .cli_parse import parse_dims, parse_vec3
-from .dispatch import VOLUME_EXTS, load, read_volume  # noqa: F401
+from .dispatch import VOLUME_EXTS, load, read_volume, read_volume_file  # noqa: F401
 from .image_stack import IMAGE_EXTS  # noqa: F401
 from .mesh_file import MESH_EXTS, is_mesh_file  # noqa: F401
 from .nifti import NIFTI_EXTS  # noqa: F401
@@ -42,4 +46,4 @@ from .types import LABEL_NAME, MeshFile, VolumeFile, VolumeFileError, label_valu
 from .vtk_formats import NRRD_ENCODINGS, NRRD_TYPES, VTK_EXTS  # noqa: F401
 
 __all__: Sequence[str] = ("MeshFile", "RawLayout", "VolumeFile", "VolumeFileError", "is_mesh_file", "label_values",
-                          "load", "parse_dims", "parse_vec3", "read_volume")
+                          "load", "parse_dims", "parse_vec3", "read_volume", "read_volume_file")

@@ -5,7 +5,7 @@ import os
 
 import numpy as np
 
-from .types import VolumeFile, VolumeFileError, _device_array, _short, _single
+from .types import LPS_TO_RAS, VolumeFile, VolumeFileError, _device_array, _short, _single, oriented_geometry
 
 
 def _is_dicom_file(path: str) -> bool:
@@ -39,11 +39,13 @@ def _dicom(folder: str) -> VolumeFile:
     if len(slices) < 2:
         raise VolumeFileError(f"{folder}: the DICOM series has {len(slices)} slice; a volume needs 2 or more")
     ds0 = slices[0][1]
+    iop: np.ndarray | None = None
     try:
         iop = np.asarray(ds0.ImageOrientationPatient, dtype=float)
         normal = np.cross(iop[:3], iop[3:])
         keys = [float(np.dot(normal, np.asarray(ds.ImagePositionPatient, float))) for _, ds in slices]
     except AttributeError:
+        iop = None
         keys = [float(getattr(ds, "InstanceNumber", i)) for i, (_, ds) in enumerate(slices)]
     order = np.argsort(keys)
     slices = [slices[i] for i in order]
@@ -69,4 +71,11 @@ def _dicom(folder: str) -> VolumeFile:
     # DICOM rows run down the patient's column direction: row r is at y = r * spacing (no flip).
     vol = _device_array(folder, np.stack(planes))
     origin = tuple(float(v) for v in getattr(slices[0][1], "ImagePositionPatient", (0, 0, 0)))
-    return _single(folder, vol, (psp[1], psp[0], abs(sz)), origin, str(getattr(ds0, "Modality", "")) or None, "dicom")
+    name = str(getattr(ds0, "Modality", "")) or None
+    if iop is None:
+        return _single(folder, vol, (psp[1], psp[0], abs(sz)), origin, name, "dicom")
+    # ImageOrientationPatient: the patient (LPS) directions of a row (x) and a column (y); the
+    # slices go along their cross product (z), sorted above. World space is RAS (cube3.orientation).
+    steps = np.column_stack([iop[:3] * psp[1], iop[3:] * psp[0], normal / np.linalg.norm(normal) * abs(sz)])
+    spacing, origin, direction, frame = oriented_geometry(folder, steps, origin, LPS_TO_RAS)
+    return _single(folder, vol, spacing, origin, name, "dicom", direction, frame)

@@ -15,7 +15,7 @@ from .mesh_file import _mesh, is_mesh_file
 from .nifti import NIFTI_EXTS, _nifti
 from .raw import RAW_DTYPES, RAW_EXTS, RawLayout, _raw
 from .types import MeshFile, VolumeFile, VolumeFileError, _vec3
-from .vtk_formats import VTK_EXTS, _check_nrrd_header, _check_vti_extent, _pyvista
+from .vtk_formats import VTK_EXTS, _check_nrrd_header, _check_vti_extent, _nrrd_oriented, _pyvista
 
 VOLUME_EXTS = VTK_EXTS + NIFTI_EXTS + RAW_EXTS
 
@@ -40,12 +40,19 @@ def load(path, *, raw: RawLayout | None = None, spacing=None, origin=None,
 
 
 def read_volume(path, raw: RawLayout | None = None) -> tuple[np.ndarray, tuple, tuple]:
-    """Return (array (nz, ny, nx), spacing, origin) of a file's first (or only) time step."""
+    """Return (array (nz, ny, nx), spacing, origin) of a file's first (or only) time step
+    (read_volume_file gives its direction and patient frame too)."""
+    vf = read_volume_file(path, raw)
+    return vf.data, vf.spacing, vf.origin
+
+
+def read_volume_file(path, raw: RawLayout | None = None) -> VolumeFile:
+    """load(), refusing a mesh: a VolumeFile."""
     vf = load(path, raw=raw)
     if isinstance(vf, MeshFile):
         raise VolumeFileError(f"{vf.path}: holds an unstructured mesh, not a regular volume; "
                               "load it with Device.load_mesh")
-    return vf.data, vf.spacing, vf.origin
+    return vf
 
 
 def _dispatch(path: str, raw: RawLayout | None, scalars: str | None):
@@ -76,7 +83,9 @@ def _dispatch(path: str, raw: RawLayout | None, scalars: str | None):
     if is_mesh_file(path):
         return _mesh(path)
     if low.endswith((".nrrd", ".nhdr")):
-        _check_nrrd_header(path)
+        fields = _check_nrrd_header(path)
+        if "space" in fields or "space directions" in fields:
+            return _nrrd_oriented(path, fields, scalars)
     if low.endswith(".vti"):
         _check_vti_extent(path)
     return _pyvista(path, scalars)
@@ -152,7 +161,8 @@ def _series(path: str, files: list[str], raw, scalars) -> VolumeFile:
 
     steps = [lambda: first.data] + [reader(f) for f in files[1:]]
     return VolumeFile(path, first.shape, first.dtype, first.spacing, first.origin, steps,
-                      first.scalar_name, first.labels, f"series of {first.format}", list(files))
+                      first.scalar_name, first.labels, f"series of {first.format}", list(files),
+                      direction=first.direction, patient_frame=first.patient_frame)
 
 
 def _numbered_siblings(path: str) -> list[str]:

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..orientation import IDENTITY, as_tuple, world_bounds
+
 LABEL_NAME = re.compile(r"label|tissue|segment|mask|parcel|atlas", re.IGNORECASE)
 
 
@@ -41,6 +43,11 @@ class VolumeFile:
     format: str = ""
     step_names: list[str] = field(default_factory=list)
     _first: np.ndarray | None = None
+    # Voxel (i, j, k) is at origin + direction @ (spacing * (i, j, k)) (cube3.orientation): the
+    # 9 numbers of the 3x3 direction matrix, row-major. patient_frame is "RAS" when the file
+    # places the data in a patient's frame (world +x right, +y anterior, +z superior), else "".
+    direction: tuple[float, ...] = as_tuple(IDENTITY)
+    patient_frame: str = ""
 
     @property
     def n_steps(self) -> int:
@@ -66,9 +73,8 @@ class VolumeFile:
 
     @property
     def bounds(self) -> tuple[float, ...]:
-        nz, ny, nx = self.shape
-        o, s = self.origin, self.spacing
-        return (o[0], o[0] + s[0] * (nx - 1), o[1], o[1] + s[1] * (ny - 1), o[2], o[2] + s[2] * (nz - 1))
+        """World bounds (xmin, xmax, ymin, ymax, zmin, zmax) of the voxel centres."""
+        return world_bounds(self.shape, self.spacing, self.origin, self.direction)
 
 
 @dataclass
@@ -87,12 +93,44 @@ def label_values(data: np.ndarray, limit: int = 256) -> np.ndarray | None:
     return vals if vals.size <= limit else None
 
 
-def _single(path, vol, spacing, origin, name, fmt) -> VolumeFile:
+def _single(path, vol, spacing, origin, name, fmt, direction=None, patient_frame: str = "") -> VolumeFile:
     spacing = _vec3(path, "spacing", spacing, positive=True)
     origin = _vec3(path, "origin", origin)
     named = LABEL_NAME.search(name or "") or LABEL_NAME.search(os.path.basename(os.path.normpath(path)))
     labels = bool(named) and vol.dtype != np.float32 and label_values(vol) is not None
-    return VolumeFile(path, vol.shape, vol.dtype, spacing, origin, [lambda: vol], name, labels, fmt, _first=vol)
+    return VolumeFile(path, vol.shape, vol.dtype, spacing, origin, [lambda: vol], name, labels, fmt, _first=vol,
+                      direction=as_tuple(IDENTITY if direction is None else direction), patient_frame=patient_frame)
+
+
+# Patient frames as files name them, and the matrix that takes their coordinates to RAS world space.
+LPS_TO_RAS = np.diag([-1.0, -1.0, 1.0])
+_FRAME_FLIPS = {"R": 1.0, "L": -1.0, "A": 1.0, "P": -1.0, "S": 1.0, "I": -1.0}
+
+
+def to_ras(frame: str) -> np.ndarray | None:
+    """The matrix taking coordinates of a patient frame ('LPS', 'RAS', 'LAS', NRRD's
+    'left-posterior-superior' ...) to RAS, or None when `frame` names none."""
+    words = frame.strip().lower().split("-")
+    letters = "".join(w[0] for w in words) if len(words) == 3 else frame.strip().lower()
+    letters = letters.upper()
+    axes = ("RL", "AP", "SI")
+    if len(letters) != 3 or any(letters[k] not in axes[k] for k in range(3)):
+        return None
+    return np.diag([_FRAME_FLIPS[c] for c in letters])
+
+
+def oriented_geometry(path, matrix, origin, frame_to_ras) -> tuple[tuple, tuple, np.ndarray, str]:
+    """(spacing, origin, direction, patient_frame) in RAS world space from an index-to-world 3x3
+    matrix (columns = one index step along x, y, z) and origin in a file's own frame."""
+    from ..orientation import PATIENT_FRAME, split_affine
+
+    flip = np.eye(3) if frame_to_ras is None else frame_to_ras
+    try:
+        spacing, direction = split_affine(flip @ np.asarray(matrix, dtype=np.float64).reshape(3, 3))
+    except ValueError as exc:
+        raise VolumeFileError(f"{path}: {exc}") from None
+    o = flip @ np.asarray(origin, dtype=np.float64).reshape(3)
+    return spacing, _vec3(path, "origin", o), direction, PATIENT_FRAME if frame_to_ras is not None else ""
 
 
 def _device_array(path: str, vol: np.ndarray) -> np.ndarray:

@@ -11,7 +11,8 @@ import re
 
 import numpy as np
 
-from .types import MeshFile, VolumeFile, VolumeFileError, _device_array, _short, _single
+from .types import (LPS_TO_RAS, MeshFile, VolumeFile, VolumeFileError, _device_array, _short, _single,
+                    oriented_geometry, to_ras)
 
 VTK_EXTS = (".vti", ".vtk", ".vtr", ".nrrd", ".nhdr", ".mha", ".mhd")
 
@@ -35,7 +36,80 @@ def _pyvista(path: str, scalars: str | None):
     name, arr = _point_scalars(path, ds, scalars)
     nx, ny, nz = ds.dimensions
     vol = _device_array(path, arr.reshape(nz, ny, nx))
-    return _single(path, vol, ds.spacing, ds.origin, name, os.path.splitext(path)[1].lstrip(".").lower())
+    fmt = os.path.splitext(path)[1].lstrip(".").lower()
+    if fmt in ("mha", "mhd"):
+        geometry = _metaimage_geometry(path)
+        if geometry is not None:
+            return _single(path, vol, *geometry[:2], name, fmt, *geometry[2:])
+    # vtkImageData's direction matrix (VTK keeps no patient frame): columns are the axes' directions.
+    direction = np.asarray(getattr(ds, "direction_matrix", np.eye(3)), dtype=np.float64)
+    spacing, origin = ds.spacing, ds.origin
+    if not np.array_equal(direction, np.eye(3)):
+        spacing, origin, direction, _ = oriented_geometry(path, direction * np.asarray(spacing), origin, None)
+    return _single(path, vol, spacing, origin, name, fmt, direction)
+
+
+def _metaimage_geometry(path: str):
+    """(spacing, origin, direction, patient_frame) of a MetaImage (.mha/.mhd) header that has a
+    TransformMatrix, else None. MetaIO lists the direction of each axis in turn (ITK's direction
+    matrix column by column; VTK's reader takes them as rows). A file with an AnatomicalOrientation
+    code (ITK writes one, e.g. RAI) is in ITK's LPS patient frame, which becomes RAS world space;
+    VTK's writer says '???': no patient frame, and the coordinates are taken as they are."""
+    with open(path, "rb") as f:
+        head = f.read(65536)
+    fields = {}
+    for line in head.split(b"\n"):
+        key, sep, value = line.decode("latin-1").partition("=")
+        if not sep:
+            continue
+        key = key.strip().lower()
+        fields[key] = value.strip()
+        if key == "elementdatafile":
+            break
+    matrix = next((fields[k] for k in ("transformmatrix", "rotation", "orientation") if k in fields), None)
+    code = fields.get("anatomicalorientation", "").upper()
+    anatomical = len(code) == 3 and sorted(code) != sorted("???") and all(
+        sum(c in pair for c in code) == 1 for pair in ("RL", "AP", "SI"))
+    if matrix is None and not anatomical:
+        return None
+    try:
+        axes = np.asarray([float(v) for v in (matrix or "1 0 0 0 1 0 0 0 1").split()]).reshape(3, 3)
+        spacing = [float(v) for v in fields.get("elementspacing", fields.get("elementsize", "1 1 1")).split()]
+        origin = [float(v) for v in next((fields[k] for k in ("offset", "origin", "position") if k in fields),
+                                         "0 0 0").split()]
+    except ValueError:
+        raise VolumeFileError(f"{path}: MetaImage TransformMatrix / ElementSpacing / Offset are not 9, 3 and 3 "
+                              "numbers") from None
+    if len(spacing) != 3 or len(origin) != 3:
+        raise VolumeFileError(f"{path}: MetaImage ElementSpacing {spacing} / Offset {origin} are not 3 numbers each")
+    return oriented_geometry(path, axes.T * np.asarray(spacing), origin, LPS_TO_RAS if anatomical else None)
+
+
+def _nrrd_oriented(path: str, fields: dict, scalars: str | None) -> VolumeFile:
+    """A NRRD file in a patient or world space (its `space` and `space directions` fields),
+    read by pynrrd, the format's own library: vtkNrrdReader misreads such files (it takes the
+    first axis for components). `space directions` gives each axis' step as a vector."""
+    try:
+        import nrrd
+    except ImportError as exc:
+        raise VolumeFileError(f"{path}: reading an oriented NRRD needs pynrrd (pip install pynrrd)") from exc
+    try:
+        data, header = nrrd.read(path, index_order="C")
+    except Exception as exc:  # pynrrd raises NRRDError, ValueError, OSError, ...
+        raise VolumeFileError(f"{path}: cannot be read as NRRD ({_short(exc)})") from exc
+    if data.ndim != 3:
+        raise VolumeFileError(f"{path}: NRRD data has {data.ndim} axes {data.shape[::-1]}; a volume has 3")
+    dirs = header.get("space directions")
+    frame = to_ras(str(header.get("space", "")))
+    if dirs is None:
+        dirs = np.diag([float(v) for v in header.get("spacings", (1.0, 1.0, 1.0))])
+    dirs = np.asarray(dirs, dtype=np.float64)
+    if dirs.shape != (3, 3) or not np.all(np.isfinite(dirs)):
+        raise VolumeFileError(f"{path}: NRRD space directions {dirs.tolist()} are not three 3D vectors")
+    origin = np.asarray(header.get("space origin", (0.0, 0.0, 0.0)), dtype=np.float64)
+    spacing, origin_ras, direction, patient = oriented_geometry(path, dirs.T, origin, frame)
+    vol = _device_array(path, data)
+    return _single(path, vol, spacing, origin_ras, scalars, "nrrd", direction, patient)
 
 
 NRRD_TYPES = {"int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "float", "double",
@@ -47,7 +121,7 @@ NRRD_TYPES = {"int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "u
 NRRD_ENCODINGS = {"raw", "txt", "text", "ascii", "hex", "gz", "gzip", "bz2", "bzip2"}
 
 
-def _check_nrrd_header(path: str) -> None:
+def _check_nrrd_header(path: str) -> dict:
     """The fields vtkNrrdReader trusts, checked first: it aborts the process on a non-numeric
     `dimension` and loops forever when `dimension`/`sizes` are missing (found by
     tests/test_fuzz_readers.py), so a damaged header must not reach it."""
@@ -94,6 +168,7 @@ def _check_nrrd_header(path: str) -> None:
     if not 1 <= dim <= 16 or len(sizes) != dim or min(sizes) < 1:
         raise VolumeFileError(f"{path}: NRRD dimension {dim} with sizes {sizes}: expected that many sizes, "
                               "each >= 1")
+    return fields
 
 
 def _check_vti_extent(path: str) -> None:

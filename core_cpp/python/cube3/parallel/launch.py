@@ -13,6 +13,7 @@ import tempfile
 
 import numpy as np
 
+from .. import orientation
 from ..device import Shading
 from .mpi_render import run_mpirun
 
@@ -26,11 +27,15 @@ def render_file_mpi(nranks: int, vf, step: int, volume, camera, width: int, heig
         raise ValueError("--mpi: 2D transfer-function tables are not supported over MPI yet")
     if isinstance(shading, Shading):
         shading = {k: getattr(shading, k) for k in ("ambient", "diffuse", "specular", "specular_power")}
+    origin, mirrored = volume.origin, False
+    if volume.oriented:  # the ranks render in the volume's own frame, as the device does (cube3.orientation)
+        camera, mirrored = orientation.camera_in_volume_frame(camera, volume.direction)
+        origin = orientation.point_in_volume_frame(origin, volume.direction)
     spec = {"camera": {k: getattr(camera, k) for k in ("position", "focal_point", "view_up", "view_angle",
                                                          "parallel_projection", "parallel_scale")},
             "transfer_function": {"color": tf.color.tolist(), "opacity": tf.opacity.tolist(), "range": tf.range},
             "scalar_range": list(volume.scalar_range), "mode": mode, "width": int(width), "height": int(height),
-            "shading": shading, "spacing": list(volume.spacing), "origin": list(volume.origin)}
+            "shading": shading, "spacing": list(volume.spacing), "origin": list(origin)}
     with tempfile.TemporaryDirectory(prefix="cube3-mpi-") as tmp:
         extra: list[str] = []
         src = os.fspath(vf.path)
@@ -44,4 +49,5 @@ def render_file_mpi(nranks: int, vf, step: int, volume, camera, width: int, heig
             np.save(src, vf.step(step))
         out = os.path.join(tmp, "frame.npy")
         run_mpirun(nranks, src, out, spec, extra_args=extra)
-        return np.load(out)
+        img = np.load(out)
+        return orientation.mirror(img) if mirrored else img

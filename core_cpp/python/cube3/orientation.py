@@ -1,0 +1,164 @@
+"""Oriented volumes: a direction matrix beside origin and spacing, as ITK and vtkImageData keep.
+
+A voxel at index (i, j, k) sits at world point   p = origin + D @ (spacing * (i, j, k)),
+D a 3x3 orthonormal matrix whose columns are the world directions of the x, y and z index
+axes (a rotation, or a rotation and a mirror when det D = -1). World space is RAS for patient
+data, as in 3D Slicer: +x towards the patient's right, +y anterior, +z superior; readers
+convert LPS formats (DICOM, NRRD in an LPS space, MetaImage) to it (docs/conventions.md).
+
+The device renders an oriented volume without resampling: the camera is taken into the
+volume's own frame (world points times D^T, a rigid motion that keeps every distance, so
+sample spacing, opacity correction and headlight shading do not change) where the volume is
+axis-aligned, and a mirrored D mirrors the image back. The float64 reference maps each ray
+itself (cube3.reference), so the two are tested against each other.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .camera import Camera
+
+IDENTITY = np.eye(3)
+ORTHONORMAL_TOL = 1e-4  # largest |D^T D - I| entry accepted (files store directions in ~7 digits)
+
+# The patient frame of world space, for data that has one (cube3.io's VolumeFile.patient_frame).
+PATIENT_FRAME = "RAS"
+
+# Anatomical views as 3D Slicer's view buttons: (towards the camera from the focal point, view-up),
+# in RAS. The four side views have superior up; the views from above and below have anterior up.
+VIEWS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "anterior": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+    "posterior": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+    "left": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "right": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "superior": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+    "inferior": ((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
+}
+# With no --view: anterior for data in a patient frame; otherwise VTK's reset camera, which looks
+# down -z with +y up (the same as "superior").
+DEFAULT_PATIENT_VIEW = "anterior"
+
+
+def default_view(patient_frame: str | None) -> str:
+    return DEFAULT_PATIENT_VIEW if patient_frame else "superior"
+
+
+def direction_matrix(value, name: str = "direction") -> np.ndarray:
+    """A checked direction: 9 numbers (row-major) or a 3x3; orthonormal to ORTHONORMAL_TOL.
+
+    Returned as the nearest exactly orthonormal matrix (float64), so rendering with it is a
+    rigid motion. A sheared grid (axes not at right angles, e.g. a CT gantry tilt) or axes of
+    other than unit length are refused with the angle or length that is wrong.
+    """
+    if value is None:
+        return IDENTITY.copy()
+    try:
+        d = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r} is not 9 numbers") from None
+    if d.size != 9:
+        raise ValueError(f"{name} has {d.size} numbers; a direction matrix has 9 (3x3, row-major)")
+    d = d.reshape(3, 3)
+    if not np.all(np.isfinite(d)):
+        raise ValueError(f"{name} = {d.tolist()} is not finite")
+    lengths = np.linalg.norm(d, axis=0)
+    for a in range(3):
+        if abs(lengths[a] - 1.0) > ORTHONORMAL_TOL:
+            raise ValueError(f"{name}: the direction of axis {'xyz'[a]} {tuple(d[:, a].tolist())} has length "
+                             f"{lengths[a]:.6g}, not 1 (the voxel size belongs in spacing)")
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        c = float(np.dot(d[:, a], d[:, b]))
+        if abs(c) > ORTHONORMAL_TOL:
+            angle = math.degrees(math.acos(max(-1.0, min(1.0, c / (lengths[a] * lengths[b])))))
+            raise ValueError(f"{name}: axes {'xyz'[a]} and {'xyz'[b]} meet at {angle:.3f} degrees, not 90: a sheared "
+                             "grid (such as a CT gantry tilt) is not supported; resample it onto a rectangular grid")
+    u, _, vt = np.linalg.svd(d)
+    return u @ vt
+
+
+def split_affine(matrix, name: str = "affine") -> tuple[tuple[float, float, float], np.ndarray]:
+    """Spacing (the column lengths) and direction (the unit columns) of a 3x3 index-to-world
+    matrix (the upper-left block of a NIfTI affine, NRRD's space directions as columns)."""
+    m = np.asarray(matrix, dtype=np.float64).reshape(3, 3)
+    lengths = np.linalg.norm(m, axis=0)
+    if not np.all(np.isfinite(m)) or not np.all(lengths > 0):
+        raise ValueError(f"{name} {m.tolist()} has an axis of zero or non-finite length")
+    return (float(lengths[0]), float(lengths[1]), float(lengths[2])), direction_matrix(m / lengths, name)
+
+
+def is_identity(direction) -> bool:
+    return direction is None or bool(np.array_equal(np.asarray(direction, dtype=np.float64).reshape(3, 3), IDENTITY))
+
+
+def as_tuple(direction) -> tuple[float, ...]:
+    """The 9 numbers of a direction, row-major (the wire's and the JSON's form)."""
+    return tuple(float(v) for v in np.asarray(direction, dtype=np.float64).reshape(9))
+
+
+def world_bounds(shape, spacing, origin, direction=None) -> tuple[float, ...]:
+    """(xmin, xmax, ymin, ymax, zmin, zmax) in world space of the voxel centres' box, shape
+    (nz, ny, nx); for an oriented volume the axis-aligned box around its eight corners."""
+    nz, ny, nx = shape
+    extent = np.array([spacing[0] * (nx - 1), spacing[1] * (ny - 1), spacing[2] * (nz - 1)], dtype=np.float64)
+    o = np.asarray(origin, dtype=np.float64)
+    if is_identity(direction):
+        hi = o + extent
+        return (o[0], hi[0], o[1], hi[1], o[2], hi[2])
+    d = np.asarray(direction, dtype=np.float64).reshape(3, 3)
+    corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.float64) * extent
+    pts = o + corners @ d.T
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]), float(lo[2]), float(hi[2]))
+
+
+def to_volume_frame(direction) -> np.ndarray:
+    """The linear map from world space into the volume's own (axis-aligned) frame: D^T."""
+    return np.asarray(direction, dtype=np.float64).reshape(3, 3).T
+
+
+def camera_in_volume_frame(camera: Camera, direction) -> tuple[Camera, bool]:
+    """The camera as the volume's own frame sees it, and whether the image must be mirrored
+    left-right (a direction with det -1 turns the camera's right vector round)."""
+    m = to_volume_frame(direction)
+    moved = Camera(position=tuple(m @ np.asarray(camera.position)), focal_point=tuple(m @ np.asarray(camera.focal_point)),
+                   view_up=tuple(m @ np.asarray(camera.view_up)), view_angle=camera.view_angle,
+                   parallel_projection=camera.parallel_projection, parallel_scale=camera.parallel_scale)
+    return moved, bool(np.linalg.det(m) < 0)
+
+
+def point_in_volume_frame(point, direction) -> tuple[float, float, float]:
+    p = to_volume_frame(direction) @ np.asarray(point, dtype=np.float64)
+    return (float(p[0]), float(p[1]), float(p[2]))
+
+
+def planes_in_volume_frame(planes, direction) -> list[tuple[tuple, tuple]]:
+    """Clip planes given as (origin, normal) in world space, moved into the volume's frame."""
+    return [(point_in_volume_frame(o, direction), point_in_volume_frame(n, direction)) for o, n in planes]
+
+
+def mirror(image: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(image[:, ::-1])
+
+
+def view_in_volume_frame(direction, camera: Camera, clip_planes) -> tuple[Camera, list[tuple[tuple, tuple]], bool]:
+    """What a render of an oriented volume asks of the axis-aligned renderer: the camera and the
+    clip planes (parsed (origin, normal) pairs) in the volume's frame, and whether to mirror the
+    image it returns (orientation.mirror)."""
+    cam, mirrored = camera_in_volume_frame(camera, direction)
+    return cam, planes_in_volume_frame(clip_planes, direction), mirrored
+
+
+def anatomical_labels(direction, patient_frame: str | None) -> str:
+    """The three letters of the anatomical directions the index axes x, y, z point to most
+    ("RAS", "LPI", ...), or "" without a patient frame (for messages and the viewer)."""
+    if not patient_frame:
+        return ""
+    d = np.asarray(IDENTITY if direction is None else direction, dtype=np.float64).reshape(3, 3)
+    out = ""
+    for a in range(3):
+        col = d[:, a]
+        k = int(np.argmax(np.abs(col)))
+        out += ("RAS" if col[k] > 0 else "LPI")[k]
+    return out
