@@ -38,7 +38,7 @@ def test_the_cli_camera_is_vtks_reset_camera_then_azimuth_elevation_roll_zoom(vi
     """--view, --azimuth, --elevation, --roll, --zoom (cube3_app.options.orbit_camera, what every
     command and the browser viewer use) against a real vtkRenderer.ResetCamera(bounds) and
     vtkCamera.Azimuth / Elevation / OrthogonalizeViewUp / Roll / Zoom, to 1e-9."""
-    from cube3.orientation import VIEWS
+    from cube3.camera import VIEWS
     from cube3_app.options import orbit_camera
 
     rng = np.random.default_rng()

@@ -8,6 +8,7 @@ import pytest
 
 import cube3
 from cube3 import io, orientation
+from cube3.camera import default_view
 from cube3.reference import psnr, render_reference
 
 SHAPE_XYZ = (26, 22, 18)        # (nx, ny, nz) of the RAS original
@@ -125,13 +126,13 @@ def test_the_default_view_of_patient_data_is_anterior_and_orbits_turn_about_supe
     from cube3_app.options import orbit_camera
 
     vf = read(ras_image(), tmp_path, "ras")
-    cam = orbit_camera(vf.bounds, view=orientation.default_view(vf.patient_frame))
+    cam = orbit_camera(vf.bounds, view=default_view(vf.patient_frame))
     np.testing.assert_allclose(cam.direction, (0, -1, 0), atol=1e-12)  # looking from the front, backwards
     np.testing.assert_allclose(cam.view_up, (0, 0, 1), atol=1e-12)
     turned = cam.orbit(azimuth=90)  # a turntable: the camera stays level, superior stays up
     np.testing.assert_allclose(turned.view_up, (0, 0, 1), atol=1e-12)
     assert abs(turned.position[2] - cam.position[2]) < 1e-9
-    assert orientation.default_view("") == "superior"  # data without a patient frame: VTK's reset camera
+    assert default_view("") == "superior"  # data without a patient frame: VTK's reset camera
 
 
 def test_a_sheared_direction_is_refused_naming_the_angle():

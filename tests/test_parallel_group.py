@@ -73,3 +73,23 @@ def test_bad_requests_leave_the_group_serving(group):
     with pytest.raises(ValueError, match=f"volume {gone.id} is not held by the group"):
         group.render(gone, cam, 8, 8)
     assert group.render(vol, cam, 8, 8).shape == (8, 8, 4)
+
+
+def test_group_renders_an_oriented_volume_like_the_device(group, tmp_path):
+    """An oblique, mirrored volume (cube3.orientation): the ranks hold it in its own frame, the
+    group turns the camera and clip planes into it, and mirrors back, as cube3.Device does."""
+    from test_orientation import oblique, ras_image, read, stored_as
+
+    vf = read(oblique(stored_as(ras_image(), "LPI")), tmp_path, "oblique")
+    vol = group.load_volume(vf.data, spacing=vf.spacing, origin=vf.origin, direction=vf.direction)
+    dev = Device()
+    mine = dev.load_volume(vf.data, spacing=vf.spacing, origin=vf.origin, direction=vf.direction)
+    np.testing.assert_allclose(vol.bounds, mine.bounds)
+    cam = Camera.framing(vol.bounds, view="anterior", azimuth=30, elevation=10)
+    tf = TransferFunction(color=[(0, 1, 0.2, 0), (1, 0, 0.3, 1)], opacity=[(0, 0), (1, 0.5)])
+    planes = [((0.0, 0.0, 5.0), (0.2, 0.1, -1.0))]
+    for mode in ("composite", "mip"):
+        img = group.render(vol, cam, 40, 32, mode=mode, transfer_function=tf, clip_planes=planes)
+        one = dev.render(mine, cam, 40, 32, mode=mode, transfer_function=tf, clip_planes=planes)
+        assert one[..., 3].max() > 0.02
+        np.testing.assert_allclose(img, one, atol=1e-4 if mode == "composite" else 0)  # sort-last blends in float

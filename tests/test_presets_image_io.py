@@ -48,7 +48,8 @@ def test_mr_and_mip_presets_follow_the_data_scale():
     tf, mode, _ = presets.get("mr-brain").apply(data)
     assert mode == "composite" and 0 <= tf.range[0] < 100 and 2900 < tf.range[1] <= 3000
     tf, mode, shading = presets.get("mip-grey").apply(data)
-    assert mode == "mip" and not shading and tf.range == (float(data.min()), float(data.max()))
+    # windowed by percentiles as mr-brain is (issue 15: a T1 MIP over the full range was nearly white)
+    assert mode == "mip" and not shading and tf.range == presets.robust_range(data)
     with pytest.raises(ValueError, match="preset 'nope' is not one of"):
         presets.get("nope")
 
@@ -170,3 +171,25 @@ def test_mip_grey_leaves_no_opaque_box_and_keeps_the_grey():
     inside = opaque[..., 3] > 0.5  # the volume's projected box
     dark = inside & (img[..., 0] < 0.05)
     assert dark.mean() > 0.1 and img[..., 3][dark].max() < 0.05, "the box's dark voxels are opaque"
+
+
+def test_a_mip_is_windowed_by_percentiles_unless_a_range_is_given():
+    """A T1-like head with a few very bright voxels (vessels): over the full range the MIP is a dim
+    grey; windowed by percentiles it spans the grey levels, and the background stays clear."""
+    import cube3
+
+    rng = np.random.default_rng()
+    z, y, x = np.mgrid[:40, :40, :40] / 39.0 - 0.5
+    head = (x ** 2 + y ** 2 + z ** 2 < 0.2) * (400 + 300 * (x + 0.5)) + rng.random((40, 40, 40)) * 20
+    head[rng.integers(0, 40, 30), rng.integers(0, 40, 30), rng.integers(0, 40, 30)] = 20000.0  # outliers
+    data = head.astype(np.float32)
+    dev = cube3.Device()
+    vol = dev.load_volume(data)
+    cam = cube3.Camera.framing(vol.bounds)
+    tf, mode, _ = presets.get("mip-grey").apply(data)
+    img = dev.render(vol, cam, 64, 64, mode=mode, transfer_function=tf)
+    full = dev.render(vol, cam, 64, 64, mode=mode, transfer_function=presets.with_range(tf, vol.scalar_range))
+    inside = img[..., 3] > 0.05
+    assert img[0, 0, 3] == 0.0, "the background (the data's minimum) is clear"
+    assert np.ptp(img[..., 0][inside]) > 0.5, "the window spans the head's grey levels"
+    assert np.median(full[..., 0][inside]) < 0.1 < np.median(img[..., 0][inside])

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import os
 
-from cube3.orientation import VIEWS, default_view
+from cube3.camera import VIEWS, default_view
 from cube3.vocabulary import DEFAULT_IMAGE_SIZE
 
 DEFAULT_SIZE = "{}x{}".format(*DEFAULT_IMAGE_SIZE)
@@ -77,13 +77,31 @@ def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, o
 
 
 def scalar_range(args) -> tuple[float, float] | None:
-    """--range LO HI, checked (None when not given)."""
+    """--range LO HI, or --window W --level L (the radiologists' words for the same thing:
+    LO = L - W/2, HI = L + W/2), checked (None when neither is given)."""
+    window, level = getattr(args, "window", None), getattr(args, "level", None)
+    if (window is None) != (level is None):
+        raise ValueError("--window and --level go together (the range is LEVEL - WINDOW/2 .. LEVEL + WINDOW/2)")
+    if window is not None:
+        if args.range:
+            raise ValueError("--range and --window/--level say the same thing; give one of them")
+        if not window > 0:
+            raise ValueError(f"--window {window:g} must be positive")
+        return (float(level - window / 2), float(level + window / 2))
     if not args.range:
         return None
     lo, hi = args.range
     if not hi > lo:
         raise ValueError(f"--range {lo:g} {hi:g} must be increasing")
     return (float(lo), float(hi))
+
+
+def add_range_args(group) -> None:
+    """--range LO HI and its alias --window W --level L (render, render --server, view)."""
+    group.add_argument("--range", nargs=2, type=float, metavar=("LO", "HI"),
+                       help="the data range the preset maps (default: the preset's own, e.g. percentiles)")
+    group.add_argument("--window", type=float, metavar="W", help="window width, with --level: --range L-W/2 L+W/2")
+    group.add_argument("--level", type=float, metavar="L", help="window centre, with --window")
 
 
 def add_camera_args(group, azimuth: float = 0.0, elevation: float = 0.0) -> None:

@@ -27,7 +27,7 @@ class Acquisition:
     """One Acquire call: `ready` tells where the series stands; send_step() each step."""
 
     def __init__(self, client: AsyncClient, dataset, shape, dtype, spacing, origin, scalar_range, back_pressure,
-                 block_timeout, append: bool = False):
+                 block_timeout, append: bool = False, direction=None, patient_frame: str = ""):
         if back_pressure not in POLICY_ENUM:
             raise ValueError(f"back_pressure = {back_pressure!r} is not one of {', '.join(POLICY_ENUM)}")
         if len(shape) != 3:
@@ -39,7 +39,9 @@ class Acquisition:
         self._start = apb.AcquireStart(dataset=dataset, dims=[nx, ny, nz], dtype=DTYPE_ENUM[self.dtype],
                                        spacing=list(spacing or ()), origin=list(origin or ()),
                                        back_pressure=POLICY_ENUM[back_pressure], block_timeout_s=block_timeout,
-                                       append=bool(append))
+                                       append=bool(append), patient_frame=patient_frame,
+                                       direction=[] if direction is None else
+                                       np.asarray(direction, float).reshape(-1).tolist())
         if scalar_range is not None:
             self._start.scalar_min, self._start.scalar_max = scalar_range
         self._queue: asyncio.Queue = asyncio.Queue(maxsize=8)  # bounded: the producer waits for the wire

@@ -190,12 +190,13 @@ class AsyncClient:
         return FrameStream(self, dataset, render_params(camera, width, height, **params), wait, interaction)
 
     def acquire(self, dataset: str, shape, dtype, *, spacing=None, origin=None, scalar_range=None,
-                back_pressure: str = "drop_oldest", block_timeout: float = 0.0, append: bool = False) -> Acquisition:
+                back_pressure: str = "drop_oldest", block_timeout: float = 0.0, append: bool = False,
+                direction=None, patient_frame: str = "") -> Acquisition:
         """An Acquire call: send steps (whole or as slabs), receive acknowledgements. append: add
         steps to an existing series, from `ready.next_step` (without it an existing series is
-        refused with ALREADY_EXISTS)."""
+        refused with ALREADY_EXISTS). direction / patient_frame: as upload_volume's."""
         return Acquisition(self, dataset, shape, np.dtype(dtype), spacing, origin, scalar_range, back_pressure,
-                           block_timeout, append)
+                           block_timeout, append, direction, patient_frame)
 
 
 class FrameStream:

@@ -42,8 +42,9 @@ def reopen_recordings(record_dir, loader) -> list[Dataset]:
             rec = Recorder.open(path)
             steps = rec.steps()
             data = rec.read(steps[-1]) if steps else np.zeros(rec.shape, rec.dtype)
-            vol = loader.load_volume(data, rec.spacing, rec.origin, rec.scalar_range)
-            out.append(Dataset(rec.name, vol, time_series=True, step=steps[-1] if steps else -1, recorder=rec))
+            vol = loader.load_volume(data, rec.spacing, rec.origin, rec.scalar_range, direction=rec.direction)
+            out.append(Dataset(rec.name, vol, time_series=True, step=steps[-1] if steps else -1, recorder=rec,
+                               patient_frame=rec.patient_frame))
         except Exception as exc:  # one damaged recording must not stop the server
             log.error("cannot reopen recording %s: %s", path, exc)
     return out
@@ -97,6 +98,8 @@ class Ingest:
         if min(self.spacing) <= 0:
             raise InvalidArgument(f"start.spacing = {self.spacing} must be positive")
         self.origin = P.vec3("start.origin", st.origin, (0.0, 0.0, 0.0))
+        self.direction = P.direction(st.direction, "start.direction")
+        self.patient_frame = P.patient_frame(st.patient_frame, "start.patient_frame")
         self.policy = P.enum_value("start.back_pressure", st.back_pressure,
                                    {apb.BACK_PRESSURE_UNSPECIFIED: "drop_oldest", apb.DROP_OLDEST: "drop_oldest",
                                     apb.BLOCK: "block"}, apb.BackPressure)
@@ -110,7 +113,8 @@ class Ingest:
         """What AcquireReady says of a series this stream creates: its shape, no steps yet."""
         nz, ny, nx = self.shape
         return DatasetSummary(self.name, self.scalar_range or (0.0, 0.0), dims=(nx, ny, nz), dtype=self.dtype,
-                              spacing=self.spacing, origin=self.origin, time_series=True)
+                              spacing=self.spacing, origin=self.origin, time_series=True,
+                              direction=self.direction or (), patient_frame=self.patient_frame)
 
     def _check_append(self, ds: Dataset, append: bool) -> None:
         if not ds.time_series or ds.recorder is None:
@@ -253,17 +257,17 @@ class Ingest:
                 try:
                     compression = await asyncio.to_thread(choose_compression, self.host.record_compression, buf)
                     rec = await asyncio.to_thread(Recorder.create, path, self.shape, self.dtype, self.spacing,
-                                                  self.origin, rng, compression)
+                                                  self.origin, rng, compression, self.direction, self.patient_frame)
                     await asyncio.to_thread(rec.write, step, buf)
                     vol = await asyncio.to_thread(self.host.renderer.loader.load_volume, buf, self.spacing,
-                                                  self.origin, rng)
+                                                  self.origin, rng, direction=self.direction)
                 except BaseException:
                     # No dataset came of it (read-only or full disk, a bad volume): give the bytes back,
                     # or the session would stay charged for a series it does not hold.
                     self.host.sessions.release(self.session, self.nbytes)
                     raise
                 ds = Dataset(self.name, vol, time_series=True, owner=self.session.id, step=step, recorder=rec,
-                             owner_principal=self.session.principal.name)
+                             owner_principal=self.session.principal.name, patient_frame=self.patient_frame)
                 ds.producer = True
             finally:
                 self.host.datasets.unclaim(self.name)

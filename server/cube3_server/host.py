@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 import cube3
+from cube3 import orientation, phantoms
 from cube3.io import read_volume_file
 from cube3_wire import decode as P
 from cube3_wire.types import MeshSpec, Rendered, UploadSpec, View
@@ -36,7 +37,9 @@ from .rendering import Renderer
 from .sessions import Session, SessionManager
 
 log = logging.getLogger("cube3.host")
-BUILTIN = "shell"
+BUILTIN = "shell"  # built-in datasets, never deleted: a test fixture, and the default to look at
+BUILTIN_HEAD = "head"  # a 3D Shepp-Logan head in RAS (cube3.phantoms): turning it shows
+BUILTINS = (BUILTIN_HEAD, BUILTIN)
 
 
 class Host:
@@ -66,6 +69,9 @@ class Host:
     async def start(self) -> None:
         vol = self.renderer.loader.load_volume(builtin_shell(), scalar_range=(0.0, 1.0))
         self.datasets.add(Dataset(BUILTIN, vol))
+        spacing, origin = phantoms.head_geometry()
+        head = self.renderer.loader.load_volume(phantoms.shepp_logan(), spacing, origin, (0.0, 1.0))
+        self.datasets.add(Dataset(BUILTIN_HEAD, head, patient_frame=orientation.PATIENT_FRAME))
         from .acquisition import reopen_recordings
 
         for ds in await asyncio.to_thread(reopen_recordings, self.record_dir, self.renderer.loader):
@@ -208,7 +214,7 @@ class Host:
         session = self.session(session_id)
         ds = self.datasets.get(name, session_id)
         who = session.principal
-        if name == BUILTIN:
+        if name in BUILTINS:
             raise PermissionDenied(f"dataset {name!r} is built into the server; no one may {what} it")
         if ds.owner_principal != who.name and who.role != "admin":
             owner = f"{ds.owner_principal}'s" if ds.owner_principal else "the server's (a reopened recording)"

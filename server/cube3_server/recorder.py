@@ -135,6 +135,8 @@ class Recorder:
         self.scalar_range = tuple(attrs["scalar_range"])
         self.spacing = tuple(attrs["spacing"])
         self.origin = tuple(attrs["origin"])
+        self.direction = tuple(attrs["direction"]) if attrs.get("direction") else None
+        self.patient_frame = str(attrs.get("patient_frame", ""))
 
     @property
     def name(self) -> str:
@@ -149,7 +151,8 @@ class Recorder:
         return np.dtype(self._array.dtype)
 
     @classmethod
-    def create(cls, path: Path, shape, dtype, spacing, origin, scalar_range, compression: str = "none") -> Recorder:
+    def create(cls, path: Path, shape, dtype, spacing, origin, scalar_range, compression: str = "none",
+               direction=None, patient_frame: str = "") -> Recorder:
         """A new, empty recording. compression: one of COMPRESSIONS but 'auto' (choose_compression
         decides that)."""
         import zarr
@@ -168,7 +171,9 @@ class Recorder:
             "datasets": [{"path": "0", "coordinateTransformations": [
                 {"type": "scale", "scale": [1.0, 1.0, sz, sy, sx]},
                 {"type": "translation", "translation": [0.0, 0.0, oz, oy, ox]}]}]}]}
-        cube3 = {"scalar_range": list(scalar_range), "spacing": list(spacing), "origin": list(origin)}
+        # (OME-Zarr 0.5 has no rotation; cube3's own attributes keep the direction matrix, row-major.)
+        cube3 = {"scalar_range": list(scalar_range), "spacing": list(spacing), "origin": list(origin),
+                 "direction": list(direction) if direction is not None else [], "patient_frame": patient_frame}
         group = zarr.create_group(store=str(path), zarr_format=3, overwrite=True,
                                   attributes={"ome": ome, "cube3": cube3})
         array = group.create_array("0", shape=(0, 1, nz, ny, nx), chunks=(1, 1, nz, ny, nx),

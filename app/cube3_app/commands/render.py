@@ -10,7 +10,8 @@ import argparse
 import os
 import sys
 
-from ..options import DEFAULT_SIZE, add_camera_args, check_output, make_camera, parse_size, scalar_range
+from ..options import (DEFAULT_SIZE, add_camera_args, add_range_args, check_output, make_camera, parse_size,
+                       scalar_range)
 
 EXIT_OK, EXIT_USAGE, EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
@@ -53,8 +54,7 @@ def register(sub) -> None:
     look.add_argument("--mode", default=None, choices=MODES, help="VCU operation (default: the preset's)")
     look.add_argument("--shading", dest="shading", action="store_true", default=None, help="Phong shading on")
     look.add_argument("--no-shading", dest="shading", action="store_false", help="shading off")
-    look.add_argument("--range", nargs=2, type=float, metavar=("LO", "HI"),
-                      help="scalar range the transfer function spans (overrides the preset's)")
+    add_range_args(look)
     look.add_argument("--label-colors", metavar="FILE", help="label colours: lines 'value r g b [a]' or JSON")
     look.add_argument("--colorbar", action="store_true", help="draw a colour bar at the right")
     look.add_argument("--background", metavar="COLOUR",

@@ -140,7 +140,7 @@ def screen_axes(camera) -> list[list[float]]:
 
 
 def camera_for(info, view: View):
-    from cube3.orientation import default_view
+    from cube3.camera import default_view
 
     from ..options import orbit_camera
 

@@ -8,6 +8,25 @@ import numpy as np
 
 from . import _validate as V
 
+# Anatomical views as 3D Slicer's view buttons: (towards the camera from the focal point, view-up),
+# in RAS. The four side views have superior up; the views from above and below have anterior up.
+VIEWS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "anterior": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+    "posterior": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+    "left": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "right": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "superior": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+    "inferior": ((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
+}
+# With no --view: anterior for data in a patient frame; otherwise VTK's reset camera, which looks
+# down -z with +y up (the same as "superior").
+DEFAULT_PATIENT_VIEW = "anterior"
+
+
+def default_view(patient_frame: str | None) -> str:
+    """The view a camera starts from: anterior for data in a patient frame (cube3.orientation)."""
+    return DEFAULT_PATIENT_VIEW if patient_frame else "superior"
+
 
 @dataclass(frozen=True)
 class Camera:
@@ -54,7 +73,7 @@ class Camera:
                 roll: float = 0.0, zoom: float = 1.0, parallel: bool = False, view_angle: float = 30.0) -> Camera:
         """Frame a box as vtkRenderer.ResetCamera does, then vtkCamera.Azimuth, Elevation, Roll, Zoom.
 
-        bounds = (xmin, xmax, ymin, ymax, zmin, zmax). view: one of cube3.orientation.VIEWS
+        bounds = (xmin, xmax, ymin, ymax, zmin, zmax). view: one of VIEWS
         (anterior, posterior, left, right, superior, inferior in RAS world space) to start
         from; None starts as VTK's default camera does, looking down -z with +y up. azimuth
         turns about view_up, elevation about the right axis, roll about the view direction
@@ -102,8 +121,6 @@ class Camera:
 def _start_view(view: str | None):
     if view is None:
         return (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)
-    from .orientation import VIEWS
-
     if view not in VIEWS:
         raise ValueError(f"view = {view!r} is not one of {', '.join(VIEWS)}")
     return VIEWS[view]

@@ -26,25 +26,6 @@ ORTHONORMAL_TOL = 1e-4  # largest |D^T D - I| entry accepted (files store direct
 # The patient frame of world space, for data that has one (cube3.io's VolumeFile.patient_frame).
 PATIENT_FRAME = "RAS"
 
-# Anatomical views as 3D Slicer's view buttons: (towards the camera from the focal point, view-up),
-# in RAS. The four side views have superior up; the views from above and below have anterior up.
-VIEWS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
-    "anterior": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
-    "posterior": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
-    "left": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
-    "right": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
-    "superior": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
-    "inferior": ((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
-}
-# With no --view: anterior for data in a patient frame; otherwise VTK's reset camera, which looks
-# down -z with +y up (the same as "superior").
-DEFAULT_PATIENT_VIEW = "anterior"
-
-
-def default_view(patient_frame: str | None) -> str:
-    return DEFAULT_PATIENT_VIEW if patient_frame else "superior"
-
-
 def direction_matrix(value, name: str = "direction") -> np.ndarray:
     """A checked direction: 9 numbers (row-major) or a 3x3; orthonormal to ORTHONORMAL_TOL.
 

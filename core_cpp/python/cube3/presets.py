@@ -113,10 +113,12 @@ def hot(data):
 
 def mip_grey(data):
     # The brightness as opacity over white: over black the same grey as an opaque grey ramp,
-    # and over a transparent background (PNG) no opaque box of the volume's bounds.
-    lo, hi = float(np.min(data)), float(np.max(data))
+    # and over a transparent background (PNG) no opaque box of the volume's bounds (opacity 0
+    # at the bottom of the window). Windowed by percentiles as mr-brain is, so that a few
+    # bright voxels (vessels, fat, the skull) do not make the rest of a MIP dark, nor a wide
+    # range of dim ones make it white.
     return TransferFunction(color=[(0, 1, 1, 1), (1, 1, 1, 1)], opacity=[(0, 0), (1, 1)],
-                            range=(lo, hi if hi > lo else lo + 1.0))
+                            range=robust_range(data))
 
 
 def labels(data, colours: dict | None = None, opacity: float = 1.0, spacing=(1.0, 1.0, 1.0)):
@@ -238,7 +240,8 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("ct-skin", "CT in HU: the skin surface (air/skin at -500 HU), shaded", "composite", True, ct_skin,
            uses_data=False),
     Preset("mr-brain", "MR (any scale): tissue by brightness, percentile-relative", "composite", True, mr_brain),
-    Preset("mip-grey", "maximum intensity projection, linear grey over the data range", "mip", False, mip_grey),
+    Preset("mip-grey", "maximum intensity projection, linear grey over the 1st..99.5th percentile", "mip", False,
+           mip_grey),
     Preset("surface", "the first surface brighter than the middle of the data's range, opaque, shaded "
            "(first_opaque; percentile-relative)", "first_opaque", True, surface),
     Preset("labels", "label volume: one colour per label, label 0 clear (colour segmentation)", "composite",
