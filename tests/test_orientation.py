@@ -74,8 +74,8 @@ def render(vf, engine: str, camera: cube3.Camera, mode: str = "composite") -> np
 def _tf(mode: str) -> cube3.TransferFunction:
     if mode == "mip":
         return cube3.TransferFunction.grey_ramp(range=(0.0, 60000.0))
-    return cube3.TransferFunction(color=[(0, 0.9, 0.8, 0.7), (1, 1.0, 1.0, 1.0)], opacity=[(0, 0), (0.3, 0.05), (1, 0.6)],
-                                  range=(0.0, 60000.0))
+    return cube3.TransferFunction(color=[(0, 0.9, 0.8, 0.7), (1, 1.0, 1.0, 1.0)],
+                                  opacity=[(0, 0), (0.3, 0.05), (1, 0.6)], range=(0.0, 60000.0))
 
 
 @pytest.mark.parametrize("engine", ["fast", "sim"])

@@ -30,7 +30,7 @@ class Dataset:
                  step: int = -1, recorder=None, published: bool = False, shared: bool = False,
                  owner_principal: str | None = None, patient_frame: str = ""):
         self.name = name
-        self.patient_frame = patient_frame  # "RAS" when world space is the patient's (the volume's direction maps to it)
+        self.patient_frame = patient_frame  # "RAS" when world space is the patient's (cube3.orientation)
         self.owner_principal = owner_principal  # the principal that made it (None: the server)
         # Who sees it (visible_to): its owner session, or every session when it is the server's
         # (owner None), a time series, published, or loaded from the data root (shared).

@@ -20,8 +20,7 @@ import threading
 import google_crc32c
 import numpy as np
 
-from cube3 import Camera, TransferFunction
-from cube3 import orientation
+from cube3 import Camera, TransferFunction, orientation
 from cube3.device import VolumeGeometry, check_volume_array, parse_clip_planes
 from cube3.presets import with_range
 from cube3_wire import encode, framing

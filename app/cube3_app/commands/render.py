@@ -10,8 +10,7 @@ import argparse
 import os
 import sys
 
-from ..options import (DEFAULT_SIZE, add_camera_args, add_range_args, check_output, make_camera, parse_size,
-                       scalar_range)
+from ..options import DEFAULT_SIZE, add_camera_args, add_range_args, check_output, make_camera, parse_size, scalar_range
 
 EXIT_OK, EXIT_USAGE, EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 

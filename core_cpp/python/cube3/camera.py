@@ -105,7 +105,8 @@ class Camera:
         degrees = V.finite_number("roll", degrees)
         if not degrees:
             return self
-        return replace(self, view_up=tuple(_rotate(np.asarray(self.view_up, dtype=np.float64), self.direction, degrees)))
+        up = _rotate(np.asarray(self.view_up, dtype=np.float64), self.direction, degrees)
+        return replace(self, view_up=tuple(up))
 
     def zoomed(self, factor: float) -> Camera:
         """A copy seeing factor times closer (vtkCamera.Zoom): the view angle divided by factor,

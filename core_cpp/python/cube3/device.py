@@ -126,7 +126,7 @@ class Device:
             raise ValueError(f"threads = {threads!r} must be a positive integer or None")
         self._core = _core.Device(engine, threads or 0)
         self.engine = engine
-        self._committed: tuple[tuple, _core.RenderRequest] | None = None
+        self._committed: tuple[tuple, tuple[_core.RenderRequest, bool]] | None = None  # (args, (request, mirror))
 
     @property
     def threads(self) -> int:

@@ -15,6 +15,7 @@ itself (cube3.reference), so the two are tested against each other.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -103,9 +104,9 @@ def camera_in_volume_frame(camera: Camera, direction) -> tuple[Camera, bool]:
     """The camera as the volume's own frame sees it, and whether the image must be mirrored
     left-right (a direction with det -1 turns the camera's right vector round)."""
     m = to_volume_frame(direction)
-    moved = Camera(position=tuple(m @ np.asarray(camera.position)), focal_point=tuple(m @ np.asarray(camera.focal_point)),
-                   view_up=tuple(m @ np.asarray(camera.view_up)), view_angle=camera.view_angle,
-                   parallel_projection=camera.parallel_projection, parallel_scale=camera.parallel_scale)
+    moved = replace(camera, position=tuple(m @ np.asarray(camera.position)),
+                    focal_point=tuple(m @ np.asarray(camera.focal_point)),
+                    view_up=tuple(m @ np.asarray(camera.view_up)))
     return moved, bool(np.linalg.det(m) < 0)
 
 

@@ -6,7 +6,16 @@ from typing import Any
 
 import numpy as np
 
-from .types import LABEL_NAME, VolumeFile, VolumeFileError, _device_array, _short, _vec3, label_values, oriented_geometry
+from .types import (
+    LABEL_NAME,
+    VolumeFile,
+    VolumeFileError,
+    _device_array,
+    _short,
+    _vec3,
+    label_values,
+    oriented_geometry,
+)
 
 NIFTI_EXTS = (".nii", ".nii.gz")
 

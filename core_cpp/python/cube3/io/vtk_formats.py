@@ -11,8 +11,17 @@ import re
 
 import numpy as np
 
-from .types import (LPS_TO_RAS, MeshFile, VolumeFile, VolumeFileError, _device_array, _short, _single,
-                    oriented_geometry, to_ras)
+from .types import (
+    LPS_TO_RAS,
+    MeshFile,
+    VolumeFile,
+    VolumeFileError,
+    _device_array,
+    _short,
+    _single,
+    oriented_geometry,
+    to_ras,
+)
 
 VTK_EXTS = (".vti", ".vtk", ".vtr", ".nrrd", ".nhdr", ".mha", ".mhd")
 
@@ -40,7 +49,8 @@ def _pyvista(path: str, scalars: str | None):
     if fmt in ("mha", "mhd"):
         geometry = _metaimage_geometry(path)
         if geometry is not None:
-            return _single(path, vol, *geometry[:2], name, fmt, *geometry[2:])
+            spacing, origin, direction, frame = geometry
+            return _single(path, vol, spacing, origin, name, fmt, direction, frame)
     # vtkImageData's direction matrix (VTK keeps no patient frame): columns are the axes' directions.
     direction = np.asarray(getattr(ds, "direction_matrix", np.eye(3)), dtype=np.float64)
     spacing, origin = ds.spacing, ds.origin
