@@ -9,6 +9,21 @@ import os
 from cube3.vocabulary import DEFAULT_IMAGE_SIZE
 
 DEFAULT_SIZE = "{}x{}".format(*DEFAULT_IMAGE_SIZE)
+DEFAULT_SERVER = "127.0.0.1:50051"
+SERVER_HELP = f"HOST:PORT (default $CUBE3_SERVER, else {DEFAULT_SERVER})"
+
+
+def default_server() -> str:
+    """The address commands talk to and `cube3 serve` listens on: $CUBE3_SERVER or 127.0.0.1:50051."""
+    return os.environ.get("CUBE3_SERVER") or DEFAULT_SERVER
+
+
+def split_address(text: str, option: str = "--server") -> tuple[str, int]:
+    """HOST:PORT, the port in 0..65535 (checked before connecting)."""
+    host, sep, port = text.rpartition(":")
+    if not (sep and host and port.isdigit() and int(port) <= 65535):
+        raise ValueError(f"{option} {text!r} must be HOST:PORT, e.g. {DEFAULT_SERVER}")
+    return host, int(port)
 
 
 def parse_size(text: str, limit: int | None = None, where: str = "an image") -> tuple[int, int]:

@@ -50,6 +50,7 @@ class Producer:
         self._client: Client | None = None
         self._acq: SyncAcquisition | None = None
         self.first = 0
+        self.ready = None  # the server's AcquireReady on the first connection (the series, its recording)
 
     # ------------------------------------------------------------ connection
     @property
@@ -59,7 +60,8 @@ class Producer:
 
     def __enter__(self) -> Producer:
         self._open(self._append, self.connect_timeout)
-        self.first = self._call.ready.next_step
+        self.ready = self._call.ready
+        self.first = self.ready.next_step
         return self
 
     def __exit__(self, *exc) -> None:

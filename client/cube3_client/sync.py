@@ -3,6 +3,7 @@ scripts and command lines; SyncStream and SyncAcquisition wrap its stream and ac
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import threading
 
 import numpy as np
@@ -144,6 +145,7 @@ class _SyncWrap:
 
 class SyncStream(_SyncWrap):
     _methods = ("start", "set_camera", "set_params", "follow_live", "seek", "play", "pause", "close")
+    _pending: concurrent.futures.Future | None = None  # next()'s frame still on its way
 
     def __enter__(self):
         self._lt.run(self._inner.start())
@@ -162,7 +164,16 @@ class SyncStream(_SyncWrap):
             raise StopIteration from None
 
     def next(self, timeout: float | None = None) -> Frame:
-        return self._lt.run(self._inner.__anext__(), timeout)
+        """The next frame; TimeoutError after `timeout` seconds, and the frame still on its way
+        is the one a later next() returns (none is lost to a short timeout)."""
+        if self._pending is None:
+            self._pending = asyncio.run_coroutine_threadsafe(self._inner.__anext__(), self._lt.loop)
+        pending = self._pending
+        try:
+            return pending.result(timeout)
+        finally:
+            if pending.done():
+                self._pending = None
 
 
 class SyncAcquisition(_SyncWrap):

@@ -72,7 +72,7 @@ def dataset_info(d: DatasetSummary) -> pb.DatasetInfo:
                           spacing=list(d.spacing), origin=list(d.origin), scalar_min=lo, scalar_max=hi,
                           time_series=d.time_series, recorded_steps=d.recorded_steps, live_step=d.live_step,
                           mesh=d.mesh, n_cells=d.n_cells, n_points=d.n_points, bounds=list(d.bounds),
-                          private=d.private)
+                          private=d.private, producing=d.producing)
 
 
 def frame(r: Rendered, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0,

@@ -86,6 +86,7 @@ class DatasetSummary:
     n_points: int = 0
     bounds: tuple[float, ...] = ()
     private: bool = False  # seen only by the session that uploaded it
+    producing: bool = False  # a time series with a producer streaming steps to it now
 
 
 @dataclass

@@ -74,7 +74,10 @@ class Ingest:
         store = loop.create_task(self._store(store_q, out_q))
         try:
             summary = self.ds.info() if self.ds is not None else self._new_series()
-            yield apb.AcquireResponse(ready=apb.AcquireReady(dataset=E.dataset_info(summary), next_step=next_step))
+            ready = apb.AcquireReady(dataset=E.dataset_info(summary), next_step=next_step,
+                                     recording=str(recording_path(self.host.record_dir, self.name).resolve()),
+                                     recording_temporary=self.host.record_temporary)
+            yield apb.AcquireResponse(ready=ready)
             while True:
                 item = await out_q.get()
                 if item is _END:
@@ -110,7 +113,7 @@ class Ingest:
         """What AcquireReady says of a series this stream creates: its shape, no steps yet."""
         nz, ny, nx = self.shape
         return DatasetSummary(self.name, self.scalar_range or (0.0, 0.0), dims=(nx, ny, nz), dtype=self.dtype,
-                              spacing=self.spacing, origin=self.origin, time_series=True)
+                              spacing=self.spacing, origin=self.origin, time_series=True, producing=True)
 
     def _check_append(self, ds: Dataset, append: bool) -> None:
         if not ds.time_series or ds.recorder is None:

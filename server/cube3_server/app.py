@@ -103,6 +103,8 @@ async def serve(host: str = "127.0.0.1", port: int = 50051, grace: float = 5.0, 
     local = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
     stoppers = [await start(f"{local}:{srv.port}") for start in companions]
     print(f"cube3 server listening on {host}:{srv.port}", flush=True)
+    kept = "a temporary folder, deleted at shutdown" if srv.host.record_temporary else "kept after shutdown"
+    print(f"cube3 server recording time series in {srv.host.record_dir.resolve()} ({kept})", flush=True)
     await stop.wait()
     for stop_companion in reversed(stoppers):
         await stop_companion()

@@ -129,7 +129,7 @@ class Dataset:
         return DatasetSummary(self.name, tuple(self.volume.scalar_range), dims=(nx, ny, nz), dtype=self.volume.dtype,
                               spacing=tuple(self.volume.spacing), origin=tuple(self.volume.origin),
                               time_series=self.time_series, recorded_steps=list(steps), live_step=self.live_step,
-                              private=self.private)
+                              private=self.private, producing=self.producer)
 
 
 class MeshDataset(Dataset):

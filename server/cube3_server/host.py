@@ -48,6 +48,7 @@ class Host:
         self.principals = Principals.read(config.token_file) if config.token_file else Principals.single(config.token)
         self.datasets = DatasetRegistry()
         self.renderer = Renderer(config.render_workers, config.engine, config.mpi)
+        self.record_temporary = config.record_dir is None  # deleted at shutdown
         if config.record_dir is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="cube3-recordings-")
             config.record_dir = Path(self._tmp.name)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .remote import connect, connection_args, rpc_errors
+from .remote import check_connection_args, connection_args, reach
 
 UPLOAD_EXAMPLE = """examples:
   cube3 upload head.nii.gz --server 127.0.0.1:50051 --dataset head --publish
@@ -33,22 +33,22 @@ def register(sub) -> None:
     d.set_defaults(run=run_datasets)
 
 
-@rpc_errors
 def run_upload(args) -> int:
     from cube3.io import MeshFile, load
 
+    check_connection_args(args)
     source = load(args.file)
-    with connect(args) as c:
-        c.wait_ready(args.connect_timeout)
+    if not isinstance(source, MeshFile):
+        if args.scalars:
+            raise ValueError("--scalars is for meshes; a volume has one scalar per voxel")
+        if source.n_steps > 1:
+            raise ValueError(f"{args.file}: a series of {source.n_steps} steps; send it with "
+                             f"cube3 scan --file {args.file} --dataset {args.dataset}")
+    with reach(args) as c:
         if isinstance(source, MeshFile):
             info = c.upload_mesh(args.dataset, args.file, scalars=args.scalars, publish=args.publish)
             what = f"mesh of {info.n_cells} cells"
         else:
-            if args.scalars:
-                raise ValueError("--scalars is for meshes; a volume has one scalar per voxel")
-            if source.n_steps > 1:
-                raise ValueError(f"{args.file}: a series of {source.n_steps} steps; send it with "
-                                 f"cube3 scan --file {args.file} --dataset {args.dataset}")
             info = c.upload_volume(args.dataset, source.data, spacing=source.spacing, origin=source.origin,
                                    publish=args.publish)
             what = f"{'x'.join(map(str, info.dims))} volume"
@@ -68,10 +68,9 @@ def describe(d) -> str:
     return f"{d.name:24s} {kind}{'  (private)' if d.private else ''}"
 
 
-@rpc_errors
 def run_datasets(args) -> int:
-    with connect(args) as c:
-        c.wait_ready(args.connect_timeout)
+    check_connection_args(args)
+    with reach(args) as c:
         if args.delete:
             for name in args.delete:
                 c.delete_dataset(name)

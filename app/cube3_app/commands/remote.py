@@ -8,6 +8,8 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
+from ..exits import INCOMPLETE, OK, NoAnswer
+
 if TYPE_CHECKING:
     from cube3_client import Frame
 
@@ -24,11 +26,27 @@ VIEW_EXAMPLE = """examples:
 """
 
 
+CONNECT_TIMEOUT = 3.0
+
+
 def connection_args(p) -> None:
-    p.add_argument("--server", default="127.0.0.1:50051", help="HOST:PORT")
+    from ..options import SERVER_HELP, default_server
+
+    p.add_argument("--server", default=default_server(), help=SERVER_HELP)
     p.add_argument("--token", default=None, help="bearer token (or set CUBE3_TOKEN)")
     p.add_argument("--tls-ca", default=None, help="PEM root certificate: connect with TLS")
-    p.add_argument("--connect-timeout", type=float, default=30.0, help="seconds to wait for the server (default 30)")
+    p.add_argument("--connect-timeout", type=float, default=CONNECT_TIMEOUT,
+                   help=f"seconds to wait for the server to answer (default {CONNECT_TIMEOUT:g})")
+
+
+def check_connection_args(args) -> None:
+    """--server and --connect-timeout, checked before connecting."""
+    from ..options import split_address
+
+    split_address(args.server)
+    timeout = getattr(args, "connect_timeout", CONNECT_TIMEOUT)
+    if not timeout > 0:
+        raise ValueError(f"--connect-timeout {timeout:g} must be > 0")
 
 
 def register(sub) -> None:
@@ -38,8 +56,9 @@ def register(sub) -> None:
     from ..options import DEFAULT_SIZE, add_camera_args
 
     p = sub.add_parser("scan", help="simulated acquisition device feeding time steps",
-                       description="Stream time steps of a 4D dataset to a server, like a scanner; prints the "
-                                   "achieved volumes/s and MB/s.",
+                       description="Stream time steps of a 4D dataset to a server, like a scanner; shows a "
+                                   "progress bar of the recorded steps, then the achieved volumes/s and MB/s and "
+                                   "where the server records the series.",
                        epilog=SCAN_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
     connection_args(p)
     p.add_argument("--dataset", required=True, help="dataset name on the server")
@@ -58,7 +77,7 @@ def register(sub) -> None:
                         "recorded (default 60; 0: give up at once)")
     p.add_argument("--append", action="store_true",
                    help="add steps to an existing series (without it, an existing series is refused)")
-    p.add_argument("--quiet", action="store_true", help="no line per acknowledged step")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (the summary stays)")
     p.set_defaults(run=run_scan)
 
     v = sub.add_parser("view", help="stream frames from a server and save them",
@@ -67,7 +86,9 @@ def register(sub) -> None:
                        epilog=VIEW_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
     connection_args(v)
     v.add_argument("--dataset", required=True)
-    v.add_argument("--frames", type=int, default=30, help="frames to receive (default 30)")
+    v.add_argument("--frames", type=int, default=30,
+                   help="frames to receive (default 30); fewer when the dataset has no more to show: a static "
+                        "dataset's one picture (without --orbit), a series' last step once its producer finished")
     v.add_argument("--output", default=None, help="folder for the frames (frame_000001.png, ...)")
     v.add_argument("--format", choices=["png", "exr"], default="png", help="files written to --output")
     v.add_argument("--encoding", choices=voc.ENCODINGS, default=None,
@@ -82,34 +103,9 @@ def register(sub) -> None:
     add_camera_args(v.add_argument_group("camera"), azimuth=30.0, elevation=20.0)
     v.add_argument("--replay", action="store_true", help="play the recorded steps from the first")
     v.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the dataset (default 60)")
-    v.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
+    v.add_argument("--timeout", type=float, default=120.0,
+                   help="seconds to wait for the next frame before giving up (exit 7; default 120)")
     v.set_defaults(run=run_view)
-
-
-def rpc_errors(fn):
-    """A failed call is a one-line error naming the status, never a traceback."""
-    import functools
-
-    @functools.wraps(fn)
-    def run(args) -> int:
-        import grpc
-
-        from cube3_client.producer import ProducerGaveUp
-
-        try:
-            return fn(args)
-        except ProducerGaveUp as exc:
-            print(f"cube3 {args.command}: error: {exc}", file=sys.stderr)
-            return 3
-        except grpc.RpcError as exc:
-            code = exc.code().name if hasattr(exc, "code") and exc.code() else "ERROR"
-            details = exc.details() if hasattr(exc, "details") else str(exc)
-            print(f"cube3 {args.command}: error from {args.server}: {code}: {details}", file=sys.stderr)
-            return 3
-        except TimeoutError:
-            print(f"cube3 {args.command}: error: {args.server} did not answer in time", file=sys.stderr)
-            return 3
-    return run
 
 
 def connect(args):
@@ -119,6 +115,21 @@ def connect(args):
     ca = pathlib.Path(ca_path).read_bytes() if ca_path else None
     token = getattr(args, "token", None) or os.environ.get("CUBE3_TOKEN") or None
     return Client(args.server, token=token, root_certificates=ca)
+
+
+def reach(args):
+    """A client of --server that answered within --connect-timeout, or CannotConnect."""
+    from ..exits import CannotConnect
+
+    timeout = getattr(args, "connect_timeout", CONNECT_TIMEOUT)
+    client = connect(args)
+    try:
+        client.wait_ready(timeout)
+    except TimeoutError:
+        client.close()
+        raise CannotConnect(f"cannot connect to {args.server} — is `cube3 serve` running? (no answer within "
+                            f"--connect-timeout {timeout:g} s)") from None
+    return client
 
 
 def scan_source(args):
@@ -147,33 +158,46 @@ def scan_source(args):
         (lambda t: vf.step(t % vf.n_steps))
 
 
-@rpc_errors
-def run_scan(args) -> int:
+def check_scan_args(args) -> None:
+    check_connection_args(args)
     for name in ("steps", "slabs"):
         if getattr(args, name) is not None and getattr(args, name) < 1:
             raise ValueError(f"--{name} {getattr(args, name)} must be >= 1")
     if not args.rate >= 0:
         raise ValueError(f"--rate {args.rate} must be >= 0")
+    if not args.retry_for >= 0:
+        raise ValueError(f"--retry-for {args.retry_for} must be >= 0")
+
+
+def recording_note(ready) -> str:
+    """Where the server records the series, as AcquireReady says."""
+    if not ready.recording:
+        return ""
+    kept = "a temporary folder, deleted when the server stops" if ready.recording_temporary else "kept"
+    return f"; on the server in {ready.recording} ({kept})"
+
+
+def run_scan(args) -> int:
+    check_scan_args(args)
     shape, dtype, rng, spacing, origin, n_steps, gen = scan_source(args)
     import numpy as np
 
     from cube3.process import keep_freed_memory
-
-    keep_freed_memory()  # before the client's threads start: no page faults per message (cube3.process)
-
-    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
     from cube3_client.producer import Producer
 
-    def acknowledged(ack) -> None:
-        if not args.quiet:
-            print(f"  step {ack.step} acknowledged (recorded in {ack.record_ms:.1f} ms)", flush=True)
+    from .render import progress
+
+    keep_freed_memory()  # before the client's threads start: no page faults per message (cube3.process)
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
 
     def retrying(text: str) -> None:
         print(f"cube3 scan: {text}", file=sys.stderr, flush=True)
 
-    with Producer(lambda: connect(args), args.dataset, shape, dtype, retry_for=args.retry_for, slabs=args.slabs,
-                  append=args.append, on_ack=acknowledged, on_retry=retrying, connect_timeout=args.connect_timeout,
-                  spacing=spacing, origin=origin, scalar_range=rng, back_pressure=args.policy) as producer:
+    with progress(args.quiet, n_steps, "steps recorded") as bar, \
+            Producer(lambda: reach(args), args.dataset, shape, dtype, retry_for=args.retry_for, slabs=args.slabs,
+                     append=args.append, on_ack=lambda ack: bar.advance(1), on_retry=retrying,
+                     connect_timeout=args.connect_timeout, spacing=spacing, origin=origin, scalar_range=rng,
+                     back_pressure=args.policy) as producer:
         first = producer.first
         print(f"cube3 scan: {args.dataset} {shape[2]}x{shape[1]}x{shape[0]} {np.dtype(dtype).name}, "
               f"{n_steps} steps from step {first}, {args.slabs} slab(s) each, "
@@ -192,58 +216,118 @@ def run_scan(args) -> int:
         again = (f" ({producer.reconnects} reconnect(s); {len(producer.recorded_unacked)} step(s) recorded as the "
                  "server went away, their acks lost)")
     print(f"cube3 scan: {producer.recorded} of {n_steps} steps recorded ({acked} acknowledged) in {dt:.2f} s: "
-          f"{n_steps / dt:.2f} volumes/s, {n_steps * nbytes / dt / 1e6:.1f} MB/s{again}", flush=True)
-    return 0 if producer.recorded == n_steps else 1
+          f"{n_steps / dt:.2f} volumes/s, {n_steps * nbytes / dt / 1e6:.1f} MB/s{again}"
+          f"{recording_note(producer.ready)}", flush=True)
+    return OK if producer.recorded == n_steps else INCOMPLETE
 
 
-@rpc_errors
+def check_view_args(args) -> tuple[int, int]:
+    """Every argument of `cube3 view`, before connecting; returns (width, height)."""
+    from cube3 import vocabulary as voc
+
+    from ..options import parse_camera, parse_size
+
+    check_connection_args(args)
+    size = parse_size(args.size, limit=voc.MAX_WIRE_IMAGE_SIDE, where="a server's frame")
+    if args.frames < 1:
+        raise ValueError(f"--frames {args.frames} must be >= 1")
+    if args.orbit < 0:
+        raise ValueError(f"--orbit {args.orbit} must be >= 0")
+    if not args.wait >= 0:
+        raise ValueError(f"--wait {args.wait:g} must be >= 0")
+    if not args.timeout > 0:
+        raise ValueError(f"--timeout {args.timeout:g} must be > 0")
+    if not args.zoom > 0:
+        raise ValueError(f"--zoom {args.zoom:g} must be positive")
+    if args.camera:
+        parse_camera(args.camera)
+    return size
+
+
+def next_frame(s, args, series_ended) -> Frame | None:
+    """The stream's next frame, or None once series_ended() (asked about every second while
+    waiting); NoAnswer when none came within --timeout."""
+    deadline = time.monotonic() + args.timeout
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise NoAnswer(f"no frame within --timeout {args.timeout:g} s from {args.server} (dataset "
+                           f"{args.dataset!r}: a series whose producer stopped, or a server too busy?)")
+        try:
+            return s.next(min(left, 1.0))
+        except TimeoutError:
+            if series_ended():
+                return None
+
+
 def run_view(args) -> int:
+    """Frames of a dataset until --frames, or until it has no more to show: a static dataset's
+    picture (or its orbit's frames), a replay's last recorded step, a live series' every step
+    (a step the live stream skipped is asked for by seeking to it) until its producer finishes."""
     import numpy as np
 
     from cube3 import presets, vocabulary as voc
     from cube3_wire.decode import dataset_bounds
 
-    from ..options import make_camera, parse_size
+    from ..exits import CannotWrite
+    from ..options import make_camera
 
-    width, height = parse_size(args.size, limit=voc.MAX_WIRE_IMAGE_SIDE, where="a server's frame")
-    if args.orbit < 0:
-        raise ValueError(f"--orbit {args.orbit} must be >= 0")
+    width, height = check_view_args(args)
     preset_name = args.preset or voc.default_preset(args.mode)
     preset = presets.get(preset_name)
-    if args.frames < 1:
-        raise ValueError(f"--frames {args.frames} must be >= 1")
     encoding = args.encoding or ("exr_half" if args.format == "exr" else "png")
     if args.output:
-        os.makedirs(args.output, exist_ok=True)
-    with connect(args) as c:
-        c.wait_ready(args.connect_timeout)
+        try:
+            os.makedirs(args.output, exist_ok=True)
+        except OSError as exc:
+            raise CannotWrite(f"--output {args.output}: {exc}") from None
+    with reach(args) as c:
         print(f"cube3 view: waiting up to {args.wait:g} s for dataset {args.dataset!r} on {args.server}", flush=True)
         info = c.get_dataset(args.dataset, wait=args.wait)
-        bounds = dataset_bounds(info)
-        cam = make_camera(bounds, args)
+        cam = make_camera(dataset_bounds(info), args)
         stats: list[Frame] = []
+        shown: set[int] = set()  # the steps of a live series shown so far
         pending: dict[int, float] = {}  # generation -> time the camera was sent
         latencies = []
-        t_end = time.monotonic() + args.timeout
         # Every frame at the size asked for (the frames are saved): no reduced steering frames.
         full_size = {"scale": 1.0, "sample_distance_scale": 1.0}
         last_step = info.recorded_steps[-1] if info.recorded_steps else None
+        live_series = info.time_series and not (args.orbit or args.replay)
         ended = None
+        following = True  # the stream follows the live step (else it shows a step sought)
+
+        def unseen() -> tuple[list[int], bool]:
+            """The recorded steps from the first one shown on that are not shown yet, in order,
+            and whether a producer is still adding steps."""
+            now = c.get_dataset(args.dataset)
+            first = min(shown, default=None)
+            return [k for k in now.recorded_steps if first is not None and k >= first and k not in shown], \
+                now.producing
+
+        def series_ended() -> bool:
+            missing, producing = unseen()
+            return live_series and bool(shown) and not missing and not producing
+
         with c.stream(args.dataset, cam, width, height, mode=args.mode,
                       transfer_function=presets.PresetRef(preset_name), shading=preset.shading,
                       encoding=encoding, wait=args.wait, interaction=full_size) as s:
             if args.replay:
                 s.play(0, steps_per_second=10)
-            t0 = None
-            while len(stats) < args.frames and time.monotonic() < t_end:
-                try:
-                    f = s.next(max(1.0, t_end - time.monotonic()))
-                except TimeoutError:
-                    ended = (f"no new frame before --timeout {args.timeout:g} s: the series is not growing "
-                             "(its producer stopped?)")
+            while len(stats) < args.frames:
+                f = next_frame(s, args, series_ended)
+                if f is None:
+                    ended = f"the series ended (its producer finished) at step {max(shown)}"
                     break
-                t0 = t0 or f.received
+                if live_series and f.time_step in shown:
+                    continue  # following live again after a seek: a step already shown
+                if live_series and shown:
+                    missing = [k for k in unseen()[0] if k < f.time_step]
+                    if missing:  # the live stream skipped steps: show them first, in order
+                        s.seek(missing[0])
+                        following = False
+                        continue
                 stats.append(f)
+                shown.add(f.time_step)
                 if f.params_generation in pending:
                     latencies.append((f.received - pending.pop(f.params_generation)) * 1e3)
                     pending = {g: t for g, t in pending.items() if g > f.params_generation}
@@ -251,8 +335,7 @@ def run_view(args) -> int:
                 print(f"frame {f.sequence:5d}  step {f.time_step:5d}  {f.width}x{f.height} {f.format} {kind:11s} "
                       f"render {f.render_ms:6.1f} ms  encode {f.encode_ms:5.1f} ms", flush=True)
                 if args.output:
-                    ext = ".exr" if args.format == "exr" else ".png"
-                    f.save(os.path.join(args.output, f"frame_{f.sequence:06d}{ext}"))
+                    save(f, os.path.join(args.output, f"frame_{f.sequence:06d}.{args.format}"))
                 if args.orbit:
                     cam = cam.orbit(azimuth=360.0 / args.orbit)
                     gen = s.set_camera(cam)
@@ -263,6 +346,8 @@ def run_view(args) -> int:
                 elif args.replay and f.time_step == last_step:
                     ended = f"the replay reached the last recorded step, {last_step}"
                     break
+                elif live_series:
+                    following = show_next_step(s, unseen()[0], following)
         if len(stats) > 1:
             span = stats[-1].received - stats[0].received
             fps = (len(stats) - 1) / span if span > 0 else float("inf")
@@ -274,11 +359,30 @@ def run_view(args) -> int:
                 msg += (f", camera->frame latency p50 {np.percentile(lat, 50):.1f} ms"
                         f" p95 {np.percentile(lat, 95):.1f} ms")
             print(msg, flush=True)
-    if len(stats) < args.frames:
-        print(f"cube3 view: {len(stats)} of {args.frames} frames: {ended or f'--timeout {args.timeout:g} s'}",
-              file=sys.stderr)
-        return 0 if ended and "not growing" not in ended else 1
-    return 0
+    if ended:
+        print(f"cube3 view: {len(stats)} of {args.frames} frames: {ended}", file=sys.stderr)
+    return OK
+
+
+def save(f: Frame, path: str) -> None:
+    from ..exits import CannotWrite
+
+    try:
+        f.save(path)
+    except OSError as exc:
+        raise CannotWrite(f"{path}: {exc}") from None
+
+
+def show_next_step(s, missing: list[int], following: bool) -> bool:
+    """After a frame of a live series: seek to the first recorded step not shown yet (the live
+    stream shows only the latest), or follow the live step again when none is missing.
+    Returns whether the stream now follows the live step."""
+    if missing:
+        s.seek(missing[0])
+        return False
+    if not following:
+        s.follow_live()
+    return True
 
 
 # Options of `cube3 render` that need the file or the embedded device: with --server they are
@@ -307,7 +411,6 @@ def check_remote_options(args) -> None:
         raise ValueError("--time all with --server: stream the steps with `cube3 view --replay` instead")
 
 
-@rpc_errors
 def render_remote(args) -> int:
     """`cube3 render --server HOST:PORT DATASET -o out.png`: one frame of a server's dataset,
     drawn as `cube3 render FILE` draws the file: the same preset (resolved by the server against
@@ -322,10 +425,16 @@ def render_remote(args) -> int:
     from cube3.image_io import over_background, parse_color, write_image
     from cube3_wire.decode import dataset_bounds
 
-    from ..options import check_output, make_camera, parse_size, scalar_range
+    from ..exits import CannotWrite
+    from ..options import check_output, make_camera, parse_camera, parse_size, scalar_range
 
     check_remote_options(args)
+    check_connection_args(args)
     width, height = parse_size(args.size, limit=voc.MAX_WIRE_IMAGE_SIDE, where="a server's frame")
+    if not args.zoom > 0:
+        raise ValueError(f"--zoom {args.zoom:g} must be positive")
+    if args.camera:
+        parse_camera(args.camera)
     check_output(args.output, 1)
     background = parse_color(args.background) if args.background else None
     preset_name = args.preset or voc.default_preset(args.mode or "")
@@ -339,8 +448,7 @@ def render_remote(args) -> int:
         raise ValueError(f"--time {args.time!r} must be a step number") from None
     exr = os.path.splitext(args.output)[1].lower() == ".exr"
     t0 = time.perf_counter()
-    with connect(args) as c:
-        c.wait_ready(30)
+    with reach(args) as c:
         info = c.get_dataset(args.input)
         bounds = dataset_bounds(info)
         cam = make_camera(bounds, args)
@@ -350,7 +458,10 @@ def render_remote(args) -> int:
     img = img.astype(np.float32) if exr else img.astype(np.float32) / 255.0
     if background is not None:
         img = over_background(img, background)
-    write_image(args.output, img)
+    try:
+        write_image(args.output, img)
+    except OSError as exc:
+        raise CannotWrite(f"{args.output}: {exc}") from None
     if not args.quiet:
         print(f"wrote {args.output} (1 frame, {width}x{height}, {mode}, preset {preset_name}, step {f.time_step}, "
               f"from {args.server}: render {f.render_ms:.1f} ms, encode {f.encode_ms:.1f} ms, "

@@ -1,8 +1,7 @@
 """`cube3 render FILE -o out.png`: pictures of a file on the embedded device (no server).
 
-One image, a numbered sequence, or a movie of an orbit or of a 4D playback. Exit codes:
-0 done, 2 bad command line or argument value, 3 the input cannot be read, 4 the output cannot
-be written, 130 interrupted.
+One image, a numbered sequence, or a movie of an orbit or of a 4D playback. Exit codes: those
+of every subcommand (cube3_app.exits).
 """
 from __future__ import annotations
 
@@ -12,7 +11,7 @@ import sys
 
 from ..options import DEFAULT_SIZE, add_camera_args, check_output, make_camera, parse_size, scalar_range
 
-EXIT_OK, EXIT_USAGE, EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+from ..exits import OK, TABLE, CannotWrite
 
 EXAMPLE = """examples:
   cube3 render head.nii.gz -o out.png --preset mr-brain --azimuth 30 --elevation 10 --mode composite
@@ -28,9 +27,9 @@ EXAMPLE = """examples:
 
 inputs: .vti .vtk .vtr .nrrd .nhdr .mha .mhd .nii .nii.gz, DICOM folders, multi-page TIFF,
   numbered PNG/TIFF/EXR slices, raw (--dims/--dtype), folders of steps (4D).
-outputs: .png .tif .exr .jpg, patterns with %%04d or ####, .mp4 .gif.
-exit codes: 0 done, 2 bad arguments, 3 input unreadable, 4 output not writable, 130 interrupted.
-"""
+outputs: .png .tif .exr .jpg, patterns with %04d or ####, .mp4 .gif.
+
+""" + TABLE
 
 
 def register(sub) -> None:
@@ -180,38 +179,26 @@ def progress(quiet: bool, total: int, what: str):
 
 
 def run(args) -> int:
+    """Errors go to cube3_app.exits (one exit code per kind); OSError here is the output's."""
     from cube3 import io
 
-    def fail(code, msg):
-        print(f"cube3 render: error: {msg}", file=sys.stderr)
-        return code
+    if args.server:
+        from .remote import render_remote
 
+        return render_remote(args)
+    width, height = parse_size(args.size)
+    vf = load_input(args)
     try:
-        if args.server:
-            from .remote import render_remote
-
-            return render_remote(args)
-        width, height = parse_size(args.size)
-        try:
-            vf = load_input(args)
-        except io.VolumeFileError as exc:
-            return fail(EXIT_INPUT, exc)
         if isinstance(vf, io.MeshFile):
             return render_mesh(vf, args, width, height)
         frames_plan = plan_frames(vf, args)
         kind = check_output(args.output, len(frames_plan))
-        return render_volume(vf, args, width, height, frames_plan, kind, fail)
-    except io.VolumeFileError as exc:
-        return fail(EXIT_INPUT, exc)
-    except (ValueError, TypeError) as exc:
-        return fail(EXIT_USAGE, exc)
+        return render_volume(vf, args, width, height, frames_plan, kind)
     except OSError as exc:
-        return fail(EXIT_OUTPUT, f"{args.output}: {exc}")
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+        raise CannotWrite(f"{args.output}: {exc}") from None
 
 
-def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
+def render_volume(vf, args, width, height, frames_plan, kind) -> int:
     import time
 
     from cube3 import Device
@@ -258,14 +245,14 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
                         write_image(path, img)
                         written.append(path)
                 except (ValueError, OSError) as exc:
-                    return fail(EXIT_OUTPUT, exc)
+                    raise CannotWrite(str(exc)) from None
                 bar.advance(1)
         if movie is not None:
             closed = True
             try:
                 movie.close()
             except (ValueError, OSError) as exc:
-                return fail(EXIT_OUTPUT, exc)
+                raise CannotWrite(str(exc)) from None
     finally:
         if movie is not None and not closed:
             movie.__exit__(RuntimeError, None, None)  # stop ffmpeg, keep the error
@@ -277,7 +264,7 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
               f"{mode}, preset {preset_name}, "
               f"engine {args.engine}, {vf.format} {vf.shape[2]}x{vf.shape[1]}x{vf.shape[0]}{steps}, "
               f"{dt:.2f} s)")
-    return EXIT_OK
+    return OK
 
 
 def render_mesh(mf, args, width: int, height: int) -> int:

@@ -2,29 +2,57 @@
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 
 from cube3_server.recorder import COMPRESSIONS
 
+from ..options import default_server, split_address
+
 EXAMPLE = """examples:
-  cube3 serve                         listen on 127.0.0.1:50051
+  cube3 serve                         listen on 127.0.0.1:50051 (or $CUBE3_SERVER)
   cube3 serve --port 0                pick a free port and print it
   cube3 serve --host 0.0.0.0 --port 6000 --grace 10
   cube3 serve --web                   also serve the browser viewer on http://127.0.0.1:8080/
   cube3 serve --web --web-port 9000   the viewer on another port (0 picks a free one)
+  cube3 serve --record-dir scans/     record time series into ./scans (kept)
+  cube3 serve --record-dir temp       record into a temporary folder, deleted at shutdown
+
+Time series are recorded (OME-Zarr, one folder per dataset) into --record-dir, by default
+$XDG_DATA_HOME/cube3/recordings (~/.local/share/cube3/recordings when XDG_DATA_HOME is unset),
+and reopened when the server starts again; the server prints the folder when it starts.
 """
+TEMPORARY = "temp"
+
+
+def default_record_dir() -> Path:
+    """$XDG_DATA_HOME/cube3/recordings, ~/.local/share/cube3/recordings without XDG_DATA_HOME."""
+    base = os.environ.get("XDG_DATA_HOME") or os.path.join(os.path.expanduser("~"), ".local", "share")
+    return Path(base) / "cube3" / "recordings"
+
+
+def record_dir(choice: str | None) -> Path | None:
+    """--record-dir: a folder (kept), 'temp' (None: the server's temporary folder), or the default."""
+    if choice == TEMPORARY:
+        return None
+    return Path(choice) if choice else default_record_dir()
 
 
 def register(sub) -> None:
     p = sub.add_parser("serve", help="run the gRPC render server",
                        description="Run the Cube-3 gRPC render server (health + reflection included).",
                        epilog=EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1, localhost only)")
-    p.add_argument("--port", type=int, default=50051, help="port (default 50051; 0 picks a free port)")
+    p.add_argument("--host", default=None,
+                   help="address to bind (default: the host of $CUBE3_SERVER, else 127.0.0.1, localhost only)")
+    p.add_argument("--port", type=int, default=None,
+                   help="port (default: the port of $CUBE3_SERVER, else 50051; 0 picks a free port)")
     p.add_argument("--grace", type=float, default=5.0, help="seconds in-flight calls get at shutdown")
     p.add_argument("--drain", type=float, default=1.0,
                    help="seconds health reports NOT_SERVING before the listener closes (default 1)")
-    p.add_argument("--record-dir", default=None,
-                   help="folder for time-series recordings (OME-Zarr); reopened at start (default: a temporary folder)")
+    p.add_argument("--record-dir", default=None, metavar="DIR",
+                   help="folder for time-series recordings (OME-Zarr), kept and reopened at start (default "
+                        "$XDG_DATA_HOME/cube3/recordings, or ~/.local/share/cube3/recordings); 'temp': a temporary "
+                        "folder, deleted at shutdown")
     p.add_argument("--record-compression", choices=COMPRESSIONS, default="auto",
                    help="how recorded steps are stored: Blosc LZ4 with byte shuffle (lz4) or without (lz4-noshuffle), "
                    "raw (none), or auto (the default): LZ4 only where a sample of a series' first step shrinks "
@@ -44,16 +72,22 @@ def register(sub) -> None:
     p.add_argument("--mpi", type=int, default=0, metavar="N",
                    help="render volumes on N local MPI ranks (sort-last; needs OpenMPI + mpi4py)")
     p.add_argument("--web", action="store_true", help="also serve the browser viewer (HTTP + WebSocket)")
-    p.add_argument("--web-port", type=int, default=8080, help="viewer port (default 8080; 0 picks a free port)")
+    p.add_argument("--web-port", type=int, default=None,
+                   help="viewer port (default $CUBE3_WEB_PORT, else 8080; 0 picks a free port)")
     p.add_argument("--web-host", default=None, help="viewer address (default: the same as --host)")
     p.set_defaults(run=run)
+
+
+def web_port_default() -> int:
+    text = os.environ.get("CUBE3_WEB_PORT") or "8080"
+    if not text.isdigit():
+        raise ValueError(f"$CUBE3_WEB_PORT {text!r} must be a port number")
+    return int(text)
 
 
 def run(args) -> int:
     import asyncio
     import logging
-    import os
-    from pathlib import Path
 
     from cube3.process import keep_freed_memory
 
@@ -62,8 +96,11 @@ def run(args) -> int:
     from cube3_server.config import Limits, MiB, ServerConfig
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    if not 0 <= args.port <= 65535:
-        raise ValueError(f"--port {args.port} must be in 0..65535")
+    env_host, env_port = split_address(default_server(), "$CUBE3_SERVER")
+    host = env_host if args.host is None else args.host
+    port = env_port if args.port is None else args.port
+    if not 0 <= port <= 65535:
+        raise ValueError(f"--port {port} must be in 0..65535")
     if not 1 <= args.chunk_mb <= 16:
         raise ValueError(f"--chunk-mb {args.chunk_mb} must be in 1..16")
     for name in ("max_sessions", "render_workers"):
@@ -74,7 +111,7 @@ def run(args) -> int:
             raise ValueError(f"--{name.replace('_', '-')} {getattr(args, name)} must be > 0")
     limits = Limits(max_sessions=args.max_sessions, max_session_bytes=int(args.max_session_mb * MiB),
                     idle_timeout_s=args.idle_timeout, max_chunk_bytes=int(args.chunk_mb * MiB))
-    config = ServerConfig(limits=limits, record_dir=Path(args.record_dir) if args.record_dir else None,
+    config = ServerConfig(limits=limits, record_dir=record_dir(args.record_dir),
                           record_compression=args.record_compression,
                           data_root=Path(args.data_root) if args.data_root else None,
                           token=args.token or (None if args.token_file else os.environ.get("CUBE3_TOKEN") or None),
@@ -83,13 +120,14 @@ def run(args) -> int:
                           mpi=args.mpi)
     if args.mpi < 0:
         raise ValueError(f"--mpi {args.mpi} must be >= 0")
-    if not 0 <= args.web_port <= 65535:
-        raise ValueError(f"--web-port {args.web_port} must be in 0..65535")
+    web_port = args.web_port if args.web_port is not None else web_port_default()
+    if not 0 <= web_port <= 65535:
+        raise ValueError(f"--web-port {web_port} must be in 0..65535")
     if args.web and args.token_file:
         raise ValueError("--web with --token-file is not supported yet (the viewer bridge holds one token)")
-    companions = [web_companion(args.web_host or args.host, args.web_port, config.token, args.tls_cert,
+    companions = [web_companion(args.web_host or host, web_port, config.token, args.tls_cert,
                                 args.tls_key)] if args.web else []
-    asyncio.run(serve(args.host, args.port, args.grace, args.drain, config, companions=companions))
+    asyncio.run(serve(host, port, args.grace, args.drain, config, companions=companions))
     return 0
 
 
