@@ -7,6 +7,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -14,6 +15,11 @@ import grpc
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+# `cube3 serve` records into $XDG_DATA_HOME/cube3/recordings unless told otherwise: the servers
+# the tests start (and the commands they run) use a folder of their own, not the user's.
+_DATA_HOME = tempfile.TemporaryDirectory(prefix="cube3-tests-xdg-")
+os.environ["XDG_DATA_HOME"] = _DATA_HOME.name
 
 
 def find_tool(*names: str) -> str | None:
@@ -31,10 +37,13 @@ def find_tool(*names: str) -> str | None:
 
 
 class ServerProcess:
-    """`cube3 serve --port 0` in a subprocess; the port is read from its first line."""
+    """`cube3 serve --port 0` in a subprocess; the port is read from its first line. It records
+    into a temporary folder unless `extra` has a --record-dir."""
 
     def __init__(self, *extra: str):
-        cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--grace", "2", "--drain", "0", *extra]
+        record = () if "--record-dir" in extra else ("--record-dir", "temp")
+        cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--grace", "2", "--drain", "0",
+               *record, *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         deadline = time.monotonic() + 60

@@ -93,6 +93,24 @@ def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, o
     return cam.orbit(azimuth, elevation) if (azimuth or elevation) else cam
 
 
+def check_mpi(ranks: int) -> None:
+    """--mpi N: N >= 0, and what N ranks need is installed, checked before mpirun starts them
+    (else each rank printed its own ImportError traceback)."""
+    import shutil
+
+    if ranks < 0:
+        raise ValueError(f"--mpi {ranks} must be a positive number of ranks (0: no MPI)")
+    if ranks == 0:
+        return
+    if shutil.which("mpirun") is None:
+        raise ValueError(f"--mpi {ranks} needs OpenMPI's mpirun (Debian: apt-get install openmpi-bin "
+                         "libopenmpi-dev)")
+    try:
+        import mpi4py  # noqa: F401  (the package only: MPI itself starts in the ranks)
+    except ImportError:
+        raise ValueError(f"--mpi {ranks} needs mpi4py: install the mpi extra: pip install 'cube3[mpi]'") from None
+
+
 def scalar_range(args) -> tuple[float, float] | None:
     """--range LO HI, checked (None when not given)."""
     if not args.range:

@@ -20,6 +20,8 @@ import grpc
 import numpy as np
 
 if TYPE_CHECKING:
+    from cube3_wire.v1 import acquisition_pb2 as apb
+
     from .sync import Client, SyncAcquisition
 
 # The call failed because the server is not there (killed, restarting, the network): retry.
@@ -50,7 +52,7 @@ class Producer:
         self._client: Client | None = None
         self._acq: SyncAcquisition | None = None
         self.first = 0
-        self.ready = None  # the server's AcquireReady on the first connection (the series, its recording)
+        self.ready: apb.AcquireReady | None = None  # the server's AcquireReady on the first connection (the series, its recording)
 
     # ------------------------------------------------------------ connection
     @property
@@ -60,8 +62,9 @@ class Producer:
 
     def __enter__(self) -> Producer:
         self._open(self._append, self.connect_timeout)
-        self.ready = self._call.ready
-        self.first = self.ready.next_step
+        self.ready = ready = self._call.ready
+        assert ready is not None, "start() has read AcquireReady"
+        self.first = ready.next_step
         return self
 
     def __exit__(self, *exc) -> None:

@@ -9,9 +9,10 @@ import argparse
 import os
 import sys
 
-from ..options import DEFAULT_SIZE, add_camera_args, check_output, make_camera, parse_size, scalar_range
-
 from ..exits import OK, TABLE, CannotWrite
+from ..options import DEFAULT_SIZE, add_camera_args, check_mpi, check_output, make_camera, parse_size, scalar_range
+
+DEFAULT_FPS = 24.0
 
 EXAMPLE = """examples:
   cube3 render head.nii.gz -o out.png --preset mr-brain --azimuth 30 --elevation 10 --mode composite
@@ -78,9 +79,21 @@ def register(sub) -> None:
                    help="render on N local MPI ranks (sort-last, cube3.parallel); the same picture")
     anim = p.add_argument_group("animation")
     anim.add_argument("--orbit", type=int, default=0, metavar="N", help="N frames of a 360-degree orbit")
-    anim.add_argument("--fps", type=float, default=24.0, help="movie frame rate (default 24)")
+    anim.add_argument("--fps", type=float, default=None,
+                      help=f"movie frame rate (default: a --time all playback's own, one frame per time step of "
+                           f"the series, as a 4D NIfTI's header gives it (pixdim[4], the TR); else {DEFAULT_FPS:g}, "
+                           "as for orbits and folders of steps, which carry no time)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and summary")
     p.set_defaults(run=run)
+
+
+def movie_fps(args, time_step_s: float | None = None) -> float:
+    """--fps, else one frame per time step of the series (time_step_s seconds), else 24."""
+    if args.fps is not None:
+        if not args.fps > 0:
+            raise ValueError(f"--fps {args.fps:g} must be positive")
+        return args.fps
+    return 1.0 / time_step_s if time_step_s else DEFAULT_FPS
 
 
 def raw_layout(args):
@@ -96,8 +109,7 @@ def raw_layout(args):
 def load_input(args):
     from cube3 import io
 
-    if args.mpi < 0:
-        raise ValueError(f"--mpi {args.mpi} must be a positive number of ranks")
+    check_mpi(args.mpi)
     raw = raw_layout(args)
     spacing = io.parse_vec3("--spacing", args.spacing) if args.spacing else None
     origin = io.parse_vec3("--origin", args.origin) if args.origin else None
@@ -212,7 +224,9 @@ def render_volume(vf, args, width, height, frames_plan, kind) -> int:
     vol = dev.load_volume(data0, spacing=vf.spacing, origin=vf.origin)
     base = make_camera(vf.bounds, args)
     shown_step = frames_plan[0][0]
-    movie = MovieWriter(args.output, fps=args.fps) if kind == "movie" else None
+    playback = args.time == "all" and not args.orbit
+    movie = MovieWriter(args.output, fps=movie_fps(args, vf.time_step_s if playback else None)) \
+        if kind == "movie" else None
     t0 = time.perf_counter()
     written = []
     closed = False
@@ -314,7 +328,7 @@ def render_mesh(mf, args, width: int, height: int) -> int:
                               opacity=[(0, 0.0), (1, float(1 - np.exp(-2.5 / diag)))])
         preset_name = "mesh default"
     tf = presets.with_range(tf, scalar_range(args))
-    movie = MovieWriter(args.output, fps=args.fps) if kind == "movie" else None
+    movie = MovieWriter(args.output, fps=movie_fps(args)) if kind == "movie" else None
     with progress(args.quiet or n_frames == 1, n_frames, f"rendering {n_frames} frames") as bar:
         for k in range(n_frames):
             view = cam.orbit(360.0 * k / n_frames, 0.0) if k else cam

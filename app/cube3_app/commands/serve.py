@@ -7,7 +7,7 @@ from pathlib import Path
 
 from cube3_server.recorder import COMPRESSIONS
 
-from ..options import default_server, split_address
+from ..options import check_mpi, default_server, split_address
 
 EXAMPLE = """examples:
   cube3 serve                         listen on 127.0.0.1:50051 (or $CUBE3_SERVER)
@@ -118,8 +118,7 @@ def run(args) -> int:
                           token_file=Path(args.token_file) if args.token_file else None,
                           tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers,
                           mpi=args.mpi)
-    if args.mpi < 0:
-        raise ValueError(f"--mpi {args.mpi} must be >= 0")
+    check_mpi(args.mpi)
     web_port = args.web_port if args.web_port is not None else web_port_default()
     if not 0 <= web_port <= 65535:
         raise ValueError(f"--web-port {web_port} must be in 0..65535")

@@ -9,6 +9,35 @@ import numpy as np
 from .types import LABEL_NAME, VolumeFile, VolumeFileError, _device_array, _short, _vec3, label_values
 
 NIFTI_EXTS = (".nii", ".nii.gz")
+TIME_UNITS = {"sec": 1.0, "msec": 1e-3, "usec": 1e-6, "unknown": 1.0}  # xyzt_units -> seconds
+
+
+def _time_step(header) -> float | None:
+    """A 4D file's step in seconds: pixdim[4] in its xyzt_units (unknown: seconds, as nibabel
+    writes it); None when the header gives none (0) or the unit is not a time (Hz, ppm)."""
+    zooms = header.get_zooms()
+    scale = TIME_UNITS.get(header.get_xyzt_units()[1])
+    if len(zooms) < 4 or scale is None or not float(zooms[3]) > 0:
+        return None
+    return float(zooms[3]) * scale
+
+
+def _check_complete(path: str, img, shape) -> None:
+    """A series whose last bytes are missing is refused when it is opened: its first steps read
+    well, so without this a render of step 0 of a cut-off download said nothing."""
+    import gzip
+
+    need = int(img.header.get_data_offset()) + int(np.prod(img.shape)) * img.get_data_dtype().itemsize
+    try:
+        with (gzip.open if path.lower().endswith(".gz") else open)(path, "rb") as f:
+            f.seek(need - 1)
+            complete = len(f.read(1)) == 1
+    except (OSError, EOFError):
+        complete = False
+    if not complete:
+        dims = "x".join(str(s) for s in shape)
+        raise VolumeFileError(f"{path}: truncated: its header's {dims} {img.get_data_dtype()} voxels need {need} "
+                              "bytes (uncompressed), and the file ends before that: its last steps are missing")
 
 
 def _nifti(path: str) -> VolumeFile:
@@ -35,6 +64,8 @@ def _nifti(path: str) -> VolumeFile:
     origin = _vec3(path, "origin", affine[:3, 3])
     intent = str(img.header.get_intent()[0]).lower() if hasattr(img.header, "get_intent") else ""
     n_steps = shape[3] if len(shape) == 4 else 1
+    if n_steps > 1:
+        _check_complete(path, img, shape)
 
     def step(t):
         def read():
@@ -49,6 +80,7 @@ def _nifti(path: str) -> VolumeFile:
     steps = [step(t) for t in range(n_steps)]
     first = steps[0]()
     vf = VolumeFile(path, first.shape, first.dtype, spacing, origin, steps, None,
-                    "label" in intent, "nifti" + ("-4d" if n_steps > 1 else ""), _first=first)
+                    "label" in intent, "nifti" + ("-4d" if n_steps > 1 else ""),
+                    time_step_s=_time_step(img.header) if n_steps > 1 else None, _first=first)
     vf.labels = vf.labels or (bool(LABEL_NAME.search(os.path.basename(path))) and label_values(first) is not None)
     return vf

@@ -26,7 +26,8 @@ class VolumeFile:
     """A volume read from disk: one or more time steps on one grid.
 
     steps[t]() returns step t as a (nz, ny, nx) uint8/uint16/float32 array (read on demand,
-    so a long 4D folder is not held in memory at once). `labels` says the scalars look like a
+    so a long 4D folder is not held in memory at once); time_step_s is the time between steps
+    when the file records it. `labels` says the scalars look like a
     label (segmentation) volume: integer values named like labels, or from a label file.
     """
 
@@ -40,6 +41,7 @@ class VolumeFile:
     labels: bool = False
     format: str = ""
     step_names: list[str] = field(default_factory=list)
+    time_step_s: float | None = None  # seconds between steps when the file says (NIfTI: the TR), else None
     _first: np.ndarray | None = None
 
     @property
