@@ -52,7 +52,7 @@ class Producer:
         self._client: Client | None = None
         self._acq: SyncAcquisition | None = None
         self.first = 0
-        self.ready: apb.AcquireReady | None = None  # the server's AcquireReady on the first connection (the series, its recording)
+        self.ready: apb.AcquireReady | None = None  # AcquireReady of the first connection (series, recording)
 
     # ------------------------------------------------------------ connection
     @property
