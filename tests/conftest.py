@@ -37,11 +37,12 @@ def find_tool(*names: str) -> str | None:
 
 
 class ServerProcess:
-    """`cube3 serve --port 0` in a subprocess; the port is read from its first line. It records
-    into a temporary folder unless `extra` has a --record-dir."""
+    """`cube3 serve --port 0` in a subprocess; the port is read from its first lines, and the
+    folder it records in (`recordings`) from the next. It records into a temporary folder
+    (--record-dir temp) unless `extra` has a --record-dir or default_recording is set."""
 
-    def __init__(self, *extra: str):
-        record = () if "--record-dir" in extra else ("--record-dir", "temp")
+    def __init__(self, *extra: str, default_recording: bool = False):
+        record = () if "--record-dir" in extra or default_recording else ("--record-dir", "temp")
         cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--grace", "2", "--drain", "0",
                *record, *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -56,11 +57,13 @@ class ServerProcess:
             m = re.search(r"listening on [\d.]+:(\d+)", line)
             if m:
                 self.port = int(m.group(1))
+                self.lines.append(self.proc.stdout.readline())
                 break
         if self.port is None:
             self.proc.kill()
             raise RuntimeError("server did not start:\n" + "".join(self.lines) + self.proc.stdout.read())
         self.address = f"127.0.0.1:{self.port}"
+        self.recordings = self.lines[-1].split("recording time series in ", 1)[-1].rsplit(" (", 1)[0]
 
     def stop(self, sig=signal.SIGTERM, timeout: float = 20.0) -> int:
         if self.proc.poll() is None:

@@ -75,14 +75,14 @@ def test_render_one_frame_from_the_server(srv, tmp_path):
     assert img.shape[:2] == (30, 40) and img.max() > 0.5
     r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", "--server", srv.address, "no-such", "-o",
                         str(out)], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 3 and "NOT_FOUND" in r.stderr
+    assert r.returncode == 5 and "NOT_FOUND" in r.stderr  # 5: the server refused
 
 
 def test_scan_to_a_dead_server_is_a_clear_error():
     r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "scan", "--server", "127.0.0.1:1", "--dataset", "x",
                         "--simulate", "heart", "--dims", "8", "--steps", "1", "--connect-timeout", "2"],
                        capture_output=True, text=True, timeout=120)
-    assert r.returncode == 3 and "did not answer" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert r.returncode == 6 and "cannot connect to 127.0.0.1:1" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_sigkill_of_the_scanner_process_mid_stream_keeps_only_whole_steps(srv):

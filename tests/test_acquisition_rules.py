@@ -87,7 +87,7 @@ def test_cube3_scan_appends_only_with_append(server):
                                "--rate", "0", "--quiet", *extra], capture_output=True, text=True, timeout=120)
     assert scan().returncode == 0
     r = scan()
-    assert r.returncode == 3 and "ALREADY_EXISTS" in r.stderr and "last step 1" in r.stderr, r.stderr
+    assert r.returncode == 5 and "ALREADY_EXISTS" in r.stderr and "last step 1" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
     r = scan("--append")
     assert r.returncode == 0, r.stderr

@@ -66,7 +66,7 @@ def test_cube3_scan_gives_up_with_a_message_when_no_server_comes_back(tmp_path):
             c.get_dataset("lost", wait=60)
         srv.stop(signal.SIGKILL)
         out, err = scan.communicate(timeout=120)
-        assert scan.returncode == 3, out + err
+        assert scan.returncode == 6, out + err  # 6: the server cannot be reached
         assert "no server took the series 'lost' again within 3 s" in err, err
         assert "Traceback" not in err, err
     finally:

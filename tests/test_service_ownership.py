@@ -133,4 +133,4 @@ def test_cube3_upload_and_datasets(server, tmp_path):
     r = cube3("datasets", "--delete", "from-cli")
     assert r.returncode == 0 and "deleted from-cli" in r.stdout, r.stdout + r.stderr
     r = cube3("datasets", "--delete", "shell")
-    assert r.returncode == 3 and "PERMISSION_DENIED" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert r.returncode == 5 and "PERMISSION_DENIED" in r.stderr and "Traceback" not in r.stderr, r.stderr

@@ -283,6 +283,9 @@ def run_view(args) -> int:
             raise CannotWrite(f"--output {args.output}: {exc}") from None
     with reach(args) as c:
         print(f"cube3 view: waiting up to {args.wait:g} s for dataset {args.dataset!r} on {args.server}", flush=True)
+        # A series that appears while the viewer waits is shown from its first step, one that
+        # exists already from the live step on.
+        watched_from_start = not exists(c, args.dataset)
         info = c.get_dataset(args.dataset, wait=args.wait)
         cam = make_camera(dataset_bounds(info), args)
         stats: list[Frame] = []
@@ -300,7 +303,7 @@ def run_view(args) -> int:
             """The recorded steps from the first one shown on that are not shown yet, in order,
             and whether a producer is still adding steps."""
             now = c.get_dataset(args.dataset)
-            first = min(shown, default=None)
+            first = min(now.recorded_steps, default=None) if watched_from_start else min(shown, default=None)
             return [k for k in now.recorded_steps if first is not None and k >= first and k not in shown], \
                 now.producing
 
@@ -320,7 +323,7 @@ def run_view(args) -> int:
                     break
                 if live_series and f.time_step in shown:
                     continue  # following live again after a seek: a step already shown
-                if live_series and shown:
+                if live_series and (shown or watched_from_start):
                     missing = [k for k in unseen()[0] if k < f.time_step]
                     if missing:  # the live stream skipped steps: show them first, in order
                         s.seek(missing[0])
@@ -362,6 +365,18 @@ def run_view(args) -> int:
     if ended:
         print(f"cube3 view: {len(stats)} of {args.frames} frames: {ended}", file=sys.stderr)
     return OK
+
+
+def exists(c, name: str) -> bool:
+    import grpc
+
+    try:
+        c.get_dataset(name)
+    except grpc.RpcError as exc:
+        if exc.code() != grpc.StatusCode.NOT_FOUND:
+            raise
+        return False
+    return True
 
 
 def save(f: Frame, path: str) -> None:
