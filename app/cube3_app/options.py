@@ -10,6 +10,21 @@ from cube3.camera import VIEWS, default_view
 from cube3.vocabulary import DEFAULT_IMAGE_SIZE
 
 DEFAULT_SIZE = "{}x{}".format(*DEFAULT_IMAGE_SIZE)
+DEFAULT_SERVER = "127.0.0.1:50051"
+SERVER_HELP = f"HOST:PORT (default $CUBE3_SERVER, else {DEFAULT_SERVER})"
+
+
+def default_server() -> str:
+    """The address commands talk to and `cube3 serve` listens on: $CUBE3_SERVER or 127.0.0.1:50051."""
+    return os.environ.get("CUBE3_SERVER") or DEFAULT_SERVER
+
+
+def split_address(text: str, option: str = "--server") -> tuple[str, int]:
+    """HOST:PORT, the port in 0..65535 (checked before connecting)."""
+    host, sep, port = text.rpartition(":")
+    if not (sep and host and port.isdigit() and int(port) <= 65535):
+        raise ValueError(f"{option} {text!r} must be HOST:PORT, e.g. {DEFAULT_SERVER}")
+    return host, int(port)
 
 
 def parse_size(text: str, limit: int | None = None, where: str = "an image") -> tuple[int, int]:
@@ -74,6 +89,24 @@ def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, o
     if azimuth or elevation:
         cam = cam.orbit(azimuth, elevation)
     return cam.rolled(roll).zoomed(zoom)
+
+
+def check_mpi(ranks: int) -> None:
+    """--mpi N: N >= 0, and what N ranks need is installed, checked before mpirun starts them
+    (else each rank printed its own ImportError traceback)."""
+    import shutil
+
+    if ranks < 0:
+        raise ValueError(f"--mpi {ranks} must be a positive number of ranks (0: no MPI)")
+    if ranks == 0:
+        return
+    if shutil.which("mpirun") is None:
+        raise ValueError(f"--mpi {ranks} needs OpenMPI's mpirun (Debian: apt-get install openmpi-bin "
+                         "libopenmpi-dev)")
+    try:
+        import mpi4py  # noqa: F401  (the package only: MPI itself starts in the ranks)
+    except ImportError:
+        raise ValueError(f"--mpi {ranks} needs mpi4py: install the mpi extra: pip install 'cube3[mpi]'") from None
 
 
 def scalar_range(args) -> tuple[float, float] | None:

@@ -20,6 +20,8 @@ import grpc
 import numpy as np
 
 if TYPE_CHECKING:
+    from cube3_wire.v1 import acquisition_pb2 as apb
+
     from .sync import Client, SyncAcquisition
 
 # The call failed because the server is not there (killed, restarting, the network): retry.
@@ -50,6 +52,7 @@ class Producer:
         self._client: Client | None = None
         self._acq: SyncAcquisition | None = None
         self.first = 0
+        self.ready: apb.AcquireReady | None = None  # AcquireReady of the first connection (series, recording)
 
     # ------------------------------------------------------------ connection
     @property
@@ -59,7 +62,9 @@ class Producer:
 
     def __enter__(self) -> Producer:
         self._open(self._append, self.connect_timeout)
-        self.first = self._call.ready.next_step
+        self.ready = ready = self._call.ready
+        assert ready is not None, "start() has read AcquireReady"
+        self.first = ready.next_step
         return self
 
     def __exit__(self, *exc) -> None:

@@ -74,7 +74,7 @@ def dataset_info(d: DatasetSummary) -> pb.DatasetInfo:
                           time_series=d.time_series, recorded_steps=d.recorded_steps, live_step=d.live_step,
                           mesh=d.mesh, n_cells=d.n_cells, n_points=d.n_points, bounds=list(d.bounds),
                           private=d.private, direction=[] if is_identity(d.direction or None) else list(d.direction),
-                          patient_frame=d.patient_frame)
+                          patient_frame=d.patient_frame, producing=d.producing)
 
 
 def frame(r: Rendered, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0,

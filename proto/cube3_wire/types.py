@@ -90,6 +90,7 @@ class DatasetSummary:
     private: bool = False  # seen only by the session that uploaded it
     direction: tuple[float, ...] = ()  # 9 numbers, row-major (empty: identity)
     patient_frame: str = ""
+    producing: bool = False  # a time series with a producer streaming steps to it now
 
 
 @dataclass

@@ -130,7 +130,7 @@ class Dataset:
         return DatasetSummary(self.name, tuple(self.volume.scalar_range), dims=(nx, ny, nz), dtype=self.volume.dtype,
                               spacing=tuple(self.volume.spacing), origin=tuple(self.volume.origin),
                               time_series=self.time_series, recorded_steps=list(steps), live_step=self.live_step,
-                              private=self.private, direction=tuple(self.volume.direction),
+                              private=self.private, producing=self.producer, direction=tuple(self.volume.direction),
                               patient_frame=self.patient_frame)
 
 

@@ -1,8 +1,7 @@
 """`cube3 render FILE -o out.png`: pictures of a file on the embedded device (no server).
 
-One image, a numbered sequence, or a movie of an orbit or of a 4D playback. Exit codes:
-0 done, 2 bad command line or argument value, 3 the input cannot be read, 4 the output cannot
-be written, 130 interrupted.
+One image, a numbered sequence, or a movie of an orbit or of a 4D playback. Exit codes: those
+of every subcommand (cube3_app.exits).
 """
 from __future__ import annotations
 
@@ -10,9 +9,19 @@ import argparse
 import os
 import sys
 
-from ..options import DEFAULT_SIZE, add_camera_args, add_range_args, check_output, make_camera, parse_size, scalar_range
+from ..exits import OK, TABLE, CannotWrite
+from ..options import (
+    DEFAULT_SIZE,
+    add_camera_args,
+    add_range_args,
+    check_mpi,
+    check_output,
+    make_camera,
+    parse_size,
+    scalar_range,
+)
 
-EXIT_OK, EXIT_USAGE, EXIT_INPUT, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+DEFAULT_FPS = 24.0
 
 EXAMPLE = """examples:
   cube3 render head.nii.gz -o out.png --preset mr-brain --azimuth 30 --elevation 10 --mode composite
@@ -28,9 +37,9 @@ EXAMPLE = """examples:
 
 inputs: .vti .vtk .vtr .nrrd .nhdr .mha .mhd .nii .nii.gz, DICOM folders, multi-page TIFF,
   numbered PNG/TIFF/EXR slices, raw (--dims/--dtype), folders of steps (4D).
-outputs: .png .tif .exr .jpg, patterns with %%04d or ####, .mp4 .gif.
-exit codes: 0 done, 2 bad arguments, 3 input unreadable, 4 output not writable, 130 interrupted.
-"""
+outputs: .png .tif .exr .jpg, patterns with %04d or ####, .mp4 .gif.
+
+""" + TABLE
 
 
 def register(sub) -> None:
@@ -78,9 +87,21 @@ def register(sub) -> None:
                    help="render on N local MPI ranks (sort-last, cube3.parallel); the same picture")
     anim = p.add_argument_group("animation")
     anim.add_argument("--orbit", type=int, default=0, metavar="N", help="N frames of a 360-degree orbit")
-    anim.add_argument("--fps", type=float, default=24.0, help="movie frame rate (default 24)")
+    anim.add_argument("--fps", type=float, default=None,
+                      help=f"movie frame rate (default: a --time all playback's own, one frame per time step of "
+                           f"the series, as a 4D NIfTI's header gives it (pixdim[4], the TR); else {DEFAULT_FPS:g}, "
+                           "as for orbits and folders of steps, which carry no time)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and summary")
     p.set_defaults(run=run)
+
+
+def movie_fps(args, time_step_s: float | None = None) -> float:
+    """--fps, else one frame per time step of the series (time_step_s seconds), else 24."""
+    if args.fps is not None:
+        if not args.fps > 0:
+            raise ValueError(f"--fps {args.fps:g} must be positive")
+        return args.fps
+    return 1.0 / time_step_s if time_step_s else DEFAULT_FPS
 
 
 def raw_layout(args):
@@ -96,8 +117,7 @@ def raw_layout(args):
 def load_input(args):
     from cube3 import io
 
-    if args.mpi < 0:
-        raise ValueError(f"--mpi {args.mpi} must be a positive number of ranks")
+    check_mpi(args.mpi)
     raw = raw_layout(args)
     spacing = io.parse_vec3("--spacing", args.spacing) if args.spacing else None
     origin = io.parse_vec3("--origin", args.origin) if args.origin else None
@@ -179,38 +199,26 @@ def progress(quiet: bool, total: int, what: str):
 
 
 def run(args) -> int:
+    """Errors go to cube3_app.exits (one exit code per kind); OSError here is the output's."""
     from cube3 import io
 
-    def fail(code, msg):
-        print(f"cube3 render: error: {msg}", file=sys.stderr)
-        return code
+    if args.server:
+        from .remote import render_remote
 
+        return render_remote(args)
+    width, height = parse_size(args.size)
+    vf = load_input(args)
     try:
-        if args.server:
-            from .remote import render_remote
-
-            return render_remote(args)
-        width, height = parse_size(args.size)
-        try:
-            vf = load_input(args)
-        except io.VolumeFileError as exc:
-            return fail(EXIT_INPUT, exc)
         if isinstance(vf, io.MeshFile):
             return render_mesh(vf, args, width, height)
         frames_plan = plan_frames(vf, args)
         kind = check_output(args.output, len(frames_plan))
-        return render_volume(vf, args, width, height, frames_plan, kind, fail)
-    except io.VolumeFileError as exc:
-        return fail(EXIT_INPUT, exc)
-    except (ValueError, TypeError) as exc:
-        return fail(EXIT_USAGE, exc)
+        return render_volume(vf, args, width, height, frames_plan, kind)
     except OSError as exc:
-        return fail(EXIT_OUTPUT, f"{args.output}: {exc}")
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+        raise CannotWrite(f"{args.output}: {exc}") from None
 
 
-def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
+def render_volume(vf, args, width, height, frames_plan, kind) -> int:
     import time
 
     from cube3 import Device
@@ -224,7 +232,9 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
     vol = dev.load_volume(data0, spacing=vf.spacing, origin=vf.origin, direction=vf.direction)
     base = make_camera(vf.bounds, args, vf.patient_frame)
     shown_step = frames_plan[0][0]
-    movie = MovieWriter(args.output, fps=args.fps) if kind == "movie" else None
+    playback = args.time == "all" and not args.orbit
+    movie = MovieWriter(args.output, fps=movie_fps(args, vf.time_step_s if playback else None)) \
+        if kind == "movie" else None
     t0 = time.perf_counter()
     written = []
     closed = False
@@ -257,14 +267,14 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
                         write_image(path, img)
                         written.append(path)
                 except (ValueError, OSError) as exc:
-                    return fail(EXIT_OUTPUT, exc)
+                    raise CannotWrite(str(exc)) from None
                 bar.advance(1)
         if movie is not None:
             closed = True
             try:
                 movie.close()
             except (ValueError, OSError) as exc:
-                return fail(EXIT_OUTPUT, exc)
+                raise CannotWrite(str(exc)) from None
     finally:
         if movie is not None and not closed:
             movie.__exit__(RuntimeError, None, None)  # stop ffmpeg, keep the error
@@ -276,7 +286,7 @@ def render_volume(vf, args, width, height, frames_plan, kind, fail) -> int:
               f"{mode}, preset {preset_name}, "
               f"engine {args.engine}, {vf.format} {vf.shape[2]}x{vf.shape[1]}x{vf.shape[0]}{steps}, "
               f"{dt:.2f} s)")
-    return EXIT_OK
+    return OK
 
 
 def render_mesh(mf, args, width: int, height: int) -> int:
@@ -326,7 +336,7 @@ def render_mesh(mf, args, width: int, height: int) -> int:
                               opacity=[(0, 0.0), (1, float(1 - np.exp(-2.5 / diag)))])
         preset_name = "mesh default"
     tf = presets.with_range(tf, scalar_range(args))
-    movie = MovieWriter(args.output, fps=args.fps) if kind == "movie" else None
+    movie = MovieWriter(args.output, fps=movie_fps(args)) if kind == "movie" else None
     with progress(args.quiet or n_frames == 1, n_frames, f"rendering {n_frames} frames") as bar:
         for k in range(n_frames):
             view = cam.orbit(360.0 * k / n_frames, 0.0) if k else cam

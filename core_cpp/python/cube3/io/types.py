@@ -28,7 +28,8 @@ class VolumeFile:
     """A volume read from disk: one or more time steps on one grid.
 
     steps[t]() returns step t as a (nz, ny, nx) uint8/uint16/float32 array (read on demand,
-    so a long 4D folder is not held in memory at once). `labels` says the scalars look like a
+    so a long 4D folder is not held in memory at once); time_step_s is the time between steps
+    when the file records it. `labels` says the scalars look like a
     label (segmentation) volume: integer values named like labels, or from a label file.
     """
 
@@ -42,6 +43,7 @@ class VolumeFile:
     labels: bool = False
     format: str = ""
     step_names: list[str] = field(default_factory=list)
+    time_step_s: float | None = None  # seconds between steps when the file says (NIfTI: the TR), else None
     _first: np.ndarray | None = None
     # Voxel (i, j, k) is at origin + direction @ (spacing * (i, j, k)) (cube3.orientation): the
     # 9 numbers of the 3x3 direction matrix, row-major. patient_frame is "RAS" when the file
