@@ -42,7 +42,10 @@ class _LoopThread:
             pass  # a task that ignores cancellation: stop anyway
         self.loop.call_soon_threadsafe(self.loop.stop)
         self.thread.join(5)
-        self.loop.close()
+        # Stopped, not closed: gRPC's completion-queue poller may still hand this loop an event of
+        # a call the server broke off (a server restart under a Producer), and a closed loop
+        # printed "Exception in callback PollerCompletionQueue._handle_events ... Event loop is
+        # closed". The stopped loop takes the callback and never runs it; it goes with the Client.
 
 
 class Client:

@@ -87,7 +87,7 @@ def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_fu
     if not msg.color and not msg.opacity:
         if rng is not None and not rng[1] > rng[0]:
             raise InvalidArgument(f"{field}: range ({rng[0]}, {rng[1]}) must be increasing")
-        return presets.PresetRef(voc.default_preset(mode), rng)
+        return presets.PresetRef(voc.default_preset(mode), rng, default=True)
     color = [(p.x, p.r, p.g, p.b) for p in msg.color] or GREY_RAMP
     opacity = [(p.x, p.a) for p in msg.opacity] or OPACITY_RAMP
     try:

@@ -39,6 +39,11 @@ class PresetResolver:
         self._cache: collections.OrderedDict = collections.OrderedDict()
 
     def resolve(self, target, ref: PresetRef) -> cube3.TransferFunction:
+        extent = None
+        if isinstance(target, Mesh):
+            ref = ref.for_mesh()
+            b = target.bounds
+            extent = float(np.linalg.norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]])) or 1.0
         if not get(ref.name).uses_data:  # fixed points: no copy of the volume, one entry for all
             return ref.resolve(_NO_DATA)
         key = (id(target), int(getattr(target, "version", 0)), ref)
@@ -48,7 +53,7 @@ class PresetResolver:
                 self._cache.move_to_end(key)
                 return hit[1]
         spacing = getattr(target, "spacing", (1.0, 1.0, 1.0))
-        tf = ref.resolve(_data_of(target), spacing=spacing)
+        tf = ref.resolve(_data_of(target), spacing=spacing, extent=extent)
         with self._lock:
             self._cache[key] = (weakref.ref(target), tf)
             while len(self._cache) > self._size:

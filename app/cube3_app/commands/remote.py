@@ -186,7 +186,7 @@ def run_scan(args) -> int:
     from cube3.process import keep_freed_memory
     from cube3_client.producer import Producer
 
-    from .render import progress
+    from ..progress import progress
 
     keep_freed_memory()  # before the client's threads start: no page faults per message (cube3.process)
     nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize

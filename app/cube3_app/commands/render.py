@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
 from ..exits import OK, TABLE, CannotWrite
 from ..options import (
@@ -20,6 +19,7 @@ from ..options import (
     parse_size,
     scalar_range,
 )
+from ..progress import progress
 
 DEFAULT_FPS = 24.0
 
@@ -65,6 +65,8 @@ def register(sub) -> None:
     add_range_args(look)
     look.add_argument("--label-colors", metavar="FILE", help="label colours: lines 'value r g b [a]' or JSON")
     look.add_argument("--colorbar", action="store_true", help="draw a colour bar at the right")
+    look.add_argument("--annotate", action="store_true",
+                      help="draw the file name, the time step and a scale bar (in the data's units) on each frame")
     look.add_argument("--background", metavar="COLOUR",
                       help="composite over a colour (black, white, slate, #rrggbb, r,g,b); default: "
                            "transparent (PNG/TIFF alpha, EXR premultiplied)")
@@ -170,34 +172,6 @@ def plan_frames(vf, args):
     return [(t, 0.0) for t in steps]
 
 
-def progress(quiet: bool, total: int, what: str):
-    """A rich progress bar on stderr when it is a terminal (and more than one frame)."""
-    import contextlib
-
-    if quiet or total < 2 or not sys.stderr.isatty():
-        class Null:
-            def advance(self, *_):
-                pass
-        return contextlib.nullcontext(Null())
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    class Bar:
-        def __enter__(self):
-            self.p = Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                              console=Console(stderr=True), transient=True)
-            self.p.__enter__()
-            self.task = self.p.add_task(what, total=total)
-            return self
-
-        def advance(self, n=1):
-            self.p.advance(self.task, n)
-
-        def __exit__(self, *exc):
-            return self.p.__exit__(*exc)
-    return Bar()
-
-
 def run(args) -> int:
     """Errors go to cube3_app.exits (one exit code per kind); OSError here is the output's."""
     from cube3 import io
@@ -222,6 +196,7 @@ def render_volume(vf, args, width, height, frames_plan, kind) -> int:
     import time
 
     from cube3 import Device
+    from cube3.annotate import annotate
     from cube3.image_io import MovieWriter, over_background, parse_color, sequence_path, write_image
     from cube3.presets import colorbar
 
@@ -257,6 +232,8 @@ def render_volume(vf, args, width, height, frames_plan, kind) -> int:
                     img = over_background(img, background)
                 if args.colorbar:
                     img = colorbar(img, tf, vol.scalar_range, label_values=labels, colours=colours)
+                if args.annotate:
+                    img = annotate(img, annotation_lines(vf, step), cam, vf.units)
                 try:
                     if movie is not None:
                         movie.append(img)
@@ -289,6 +266,15 @@ def render_volume(vf, args, width, height, frames_plan, kind) -> int:
     return OK
 
 
+def annotation_lines(vf, step: int) -> list[str]:
+    """--annotate's text: the file, and for a series the step (and its time when the file says)."""
+    lines = [os.path.basename(os.path.normpath(vf.path))]
+    if vf.n_steps > 1:
+        when = f", t = {step * vf.time_step_s:g} s" if vf.time_step_s else ""
+        lines.append(f"step {step} of {vf.n_steps}{when}")
+    return lines
+
+
 def render_mesh(mf, args, width: int, height: int) -> int:
     """Unstructured grids go to the mesh renderer (cube3.mesh: sort + projected tetrahedra): one
     picture, or an orbit (--orbit N: a movie or a numbered sequence, each frame sorted for its
@@ -299,8 +285,8 @@ def render_mesh(mf, args, width: int, height: int) -> int:
     import numpy as np
 
     from cube3 import Device, presets
+    from cube3.annotate import annotate
     from cube3.image_io import MovieWriter, over_background, parse_color, sequence_path, write_image
-    from cube3.transfer_function import TransferFunction
 
     for name, why in (("mpi", "--mpi: the MPI render group renders volumes, not meshes"),
                       ("label_colors", "--label-colors: a mesh has no label volume")):
@@ -324,17 +310,12 @@ def render_mesh(mf, args, width: int, height: int) -> int:
     mesh = dev.load_mesh(mf.grid, scalars=args.scalars)
     cam = make_camera(mesh.bounds, args)
     b = mesh.bounds
-    if args.preset:
-        tf = presets.PresetRef(args.preset).resolve(mesh.scalars)
-        if tf.table2d is not None:
-            raise ValueError(f"--preset {args.preset}: its 2D table needs gradients, which meshes do not have")
-        preset_name = args.preset
-    else:
-        diag = float(np.linalg.norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]])) or 1.0
-        # About 2.5 optical depths across the mesh's diagonal at the top of the scalar range.
-        tf = TransferFunction(color=[(0, 0.1, 0.2, 0.9), (0.5, 0.9, 0.9, 0.2), (1, 0.9, 0.1, 0.1)],
-                              opacity=[(0, 0.0), (1, float(1 - np.exp(-2.5 / diag)))])
-        preset_name = "mesh default"
+    diag = float(np.linalg.norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]])) or 1.0
+    ref = presets.PresetRef(args.preset) if args.preset else presets.PresetRef("", default=True).for_mesh()
+    tf = ref.resolve(mesh.scalars, extent=diag)
+    if tf.table2d is not None:
+        raise ValueError(f"--preset {args.preset}: its 2D table needs gradients, which meshes do not have")
+    preset_name = ref.name
     tf = presets.with_range(tf, scalar_range(args))
     movie = MovieWriter(args.output, fps=movie_fps(args)) if kind == "movie" else None
     with progress(args.quiet or n_frames == 1, n_frames, f"rendering {n_frames} frames") as bar:
@@ -345,6 +326,8 @@ def render_mesh(mf, args, width: int, height: int) -> int:
                 img = over_background(img, background)
             if args.colorbar:
                 img = presets.colorbar(img, tf, mesh.scalar_range)
+            if args.annotate:
+                img = annotate(img, [os.path.basename(os.path.normpath(mf.path))], view)
             if movie is not None:
                 movie.append(img)
             else:

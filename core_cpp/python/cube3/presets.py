@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .transfer_function import TransferFunction
-from .vocabulary import default_preset
+from .vocabulary import DEFAULT_MESH_PRESET, default_preset
 
 # 20 distinguishable colours (Tableau 20 order), cycled for more labels.
 PALETTE = np.array([
@@ -43,10 +43,16 @@ class Preset:
     build: Callable[[np.ndarray], TransferFunction]
     uses_data: bool = True  # False: the points are fixed (HU, or the volume's range); data unread
 
-    def apply(self, data: np.ndarray, spacing=(1.0, 1.0, 1.0)) -> tuple[TransferFunction, str, bool]:
-        """(transfer function for these data, the preset's mode, whether it wants shading)."""
+    def apply(self, data: np.ndarray, spacing=(1.0, 1.0, 1.0), extent: float | None = None
+              ) -> tuple[TransferFunction, str, bool]:
+        """(transfer function for these data, the preset's mode, whether it wants shading).
+        extent: the object's size (its bounds' diagonal; default: a volume's, from data's shape
+        and spacing), for presets whose opacity is relative to it (bands; a mesh passes its own)."""
         if self.name == "labels":
             return labels(data, spacing=spacing), self.mode, self.shading
+        if self.name == "bands":
+            size = extent if extent is not None else volume_extent(np.shape(data), spacing)
+            return bands(np.asarray(data), size), self.mode, self.shading
         return self.build(np.asarray(data)), self.mode, self.shading
 
 
@@ -119,6 +125,33 @@ def mip_grey(data):
     # range of dim ones make it white.
     return TransferFunction(color=[(0, 1, 1, 1), (1, 1, 1, 1)], opacity=[(0, 0), (1, 1)],
                             range=robust_range(data))
+
+
+# matplotlib's viridis at five stops (perceptually uniform, readable in grey and by the colour-blind)
+VIRIDIS = [(0.0, 0.267, 0.005, 0.329), (0.25, 0.229, 0.322, 0.546), (0.5, 0.128, 0.567, 0.551),
+           (0.75, 0.369, 0.789, 0.383), (1.0, 0.993, 0.906, 0.144)]
+
+
+def bands(data, extent: float, n: int = 5, width: float = 0.07, base: float = 0.1) -> TransferFunction:
+    """viridis over the data's range, opacity in n translucent iso-bands over a faint base, so
+    a field's structure shows in depth and the inside stays visible: the default look of a mesh.
+    Opacity is per unit length relative to the object's size `extent` (its bounds' diagonal):
+    crossing the whole object through nothing but a band's value gives 20 optical depths,
+    through the base alone 2."""
+    lo, hi = float(np.min(data)), float(np.max(data))
+    depth = 20.0 / max(float(extent), 1e-12)
+    points = [(0.0, base)]
+    for i in range(n):
+        c = (i + 0.5) / n
+        points += [(c - width, base), (c, 1.0), (c + width, base)]
+    points.append((1.0, base))
+    opacity = [(x, float(1.0 - np.exp(-a * depth))) for x, a in points]
+    return TransferFunction(color=VIRIDIS, opacity=opacity, range=(lo, hi if hi > lo else lo + 1.0))
+
+
+def volume_extent(shape, spacing) -> float:
+    """The diagonal of a (nz, ny, nx) volume's box in world units."""
+    return float(np.linalg.norm([(n - 1) * s for n, s in zip(shape[::-1], spacing, strict=True)])) or 1.0
 
 
 def labels(data, colours: dict | None = None, opacity: float = 1.0, spacing=(1.0, 1.0, 1.0)):
@@ -244,6 +277,8 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
            mip_grey),
     Preset("surface", "the first surface brighter than the middle of the data's range, opaque, shaded "
            "(first_opaque; percentile-relative)", "first_opaque", True, surface),
+    Preset("bands", "viridis with five translucent iso-bands, opacity relative to the object's size: the inside "
+           "shows (the default for meshes)", "composite", False, lambda data: bands(data, 1.0)),
     Preset("labels", "label volume: one colour per label, label 0 clear (colour segmentation)", "composite",
            True, labels),
     Preset("grey", "linear grey, opaque, over the volume's scalar range", "composite", False, grey,
@@ -262,10 +297,15 @@ class PresetRef:
 
     name: str
     range: tuple | None = None
+    default: bool = False  # no transfer function was given: a mesh gets DEFAULT_MESH_PRESET instead
 
-    def resolve(self, data: np.ndarray, spacing=(1.0, 1.0, 1.0)) -> TransferFunction:
-        tf, _, _ = get(self.name).apply(data, spacing=spacing)
+    def resolve(self, data: np.ndarray, spacing=(1.0, 1.0, 1.0), extent: float | None = None) -> TransferFunction:
+        tf, _, _ = get(self.name).apply(data, spacing=spacing, extent=extent)
         return with_range(tf, self.range)
+
+    def for_mesh(self) -> PresetRef:
+        """The preset a mesh is drawn with: the mesh default when none was named."""
+        return replace(self, name=DEFAULT_MESH_PRESET, default=False) if self.default else self
 
 
 def with_range(tf: TransferFunction, scalar_range) -> TransferFunction:

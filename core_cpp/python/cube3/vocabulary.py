@@ -48,6 +48,11 @@ BACK_PRESSURE = ("drop_oldest", "block")
 DEFAULT_BACK_PRESSURE = "drop_oldest"
 
 
+# The preset a mesh is drawn with when none is named (cube3.presets.bands): a colour map with
+# translucent iso-bands, so that a field's structure shows and the inside stays visible.
+DEFAULT_MESH_PRESET = "bands"
+
+
 def default_preset(mode: str) -> str:
     """The preset a front end uses when none is named: a grey ramp for projections, an opaque
     surface for first_opaque (mr-brain's opacity never reaches its threshold), else mr-brain."""

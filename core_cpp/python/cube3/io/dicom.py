@@ -78,4 +78,6 @@ def _dicom(folder: str) -> VolumeFile:
     # slices go along their cross product (z), sorted above. World space is RAS (cube3.orientation).
     steps = np.column_stack([iop[:3] * psp[1], iop[3:] * psp[0], normal / np.linalg.norm(normal) * abs(sz)])
     spacing, origin, direction, frame = oriented_geometry(folder, steps, origin, LPS_TO_RAS)
-    return _single(folder, vol, spacing, origin, name, "dicom", direction, frame)
+    vf = _single(folder, vol, spacing, origin, name, "dicom", direction, frame)
+    vf.units = "mm"  # DICOM's patient coordinates are in mm
+    return vf

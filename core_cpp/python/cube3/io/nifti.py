@@ -21,6 +21,11 @@ NIFTI_EXTS = (".nii", ".nii.gz")
 TIME_UNITS = {"sec": 1.0, "msec": 1e-3, "usec": 1e-6, "unknown": 1.0}  # xyzt_units -> seconds
 
 
+def _space_units(header) -> str:
+    unit = str(header.get_xyzt_units()[0]) if hasattr(header, "get_xyzt_units") else "unknown"
+    return {"mm": "mm", "micron": "um", "meter": "m"}.get(unit, "")
+
+
 def _time_step(header) -> float | None:
     """A 4D file's step in seconds: pixdim[4] in its xyzt_units (unknown: seconds, as nibabel
     writes it); None when the header gives none (0) or the unit is not a time (Hz, ppm)."""
@@ -95,7 +100,7 @@ def _nifti(path: str) -> VolumeFile:
                     "label" in intent, "nifti" + ("-4d" if n_steps > 1 else ""),
                     time_step_s=_time_step(img.header) if n_steps > 1 else None, _first=first,
                     direction=tuple(np.asarray(np.eye(3) if direction is None else direction).reshape(9)),
-                    patient_frame=frame)
+                    patient_frame=frame, units=_space_units(img.header))
     vf.labels = vf.labels or (bool(LABEL_NAME.search(os.path.basename(path))) and label_values(first) is not None)
     return vf
 

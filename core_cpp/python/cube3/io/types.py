@@ -50,6 +50,7 @@ class VolumeFile:
     # places the data in a patient's frame (world +x right, +y anterior, +z superior), else "".
     direction: tuple[float, ...] = as_tuple(IDENTITY)
     patient_frame: str = ""
+    units: str = ""  # of spacing and origin, when the file says ("mm", "um", ...)
 
     @property
     def n_steps(self) -> int:

@@ -119,7 +119,10 @@ def _nrrd_oriented(path: str, fields: dict, scalars: str | None) -> VolumeFile:
     origin = np.asarray(header.get("space origin", (0.0, 0.0, 0.0)), dtype=np.float64)
     spacing, origin_ras, direction, patient = oriented_geometry(path, dirs.T, origin, frame)
     vol = _device_array(path, data)
-    return _single(path, vol, spacing, origin_ras, scalars, "nrrd", direction, patient)
+    vf = _single(path, vol, spacing, origin_ras, scalars, "nrrd", direction, patient)
+    units = header.get("space units")
+    vf.units = str(units[0]) if units is not None and len(units) else ""
+    return vf
 
 
 NRRD_TYPES = {"int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "float", "double",
