@@ -3,6 +3,7 @@ scripts and command lines; SyncStream and SyncAcquisition wrap its stream and ac
 from __future__ import annotations
 
 import asyncio
+import atexit
 import concurrent.futures
 import threading
 
@@ -42,10 +43,20 @@ class _LoopThread:
             pass  # a task that ignores cancellation: stop anyway
         self.loop.call_soon_threadsafe(self.loop.stop)
         self.thread.join(5)
-        # Stopped, not closed: gRPC's completion-queue poller may still hand this loop an event of
-        # a call the server broke off (a server restart under a Producer), and a closed loop
-        # printed "Exception in callback PollerCompletionQueue._handle_events ... Event loop is
-        # closed". The stopped loop takes the callback and never runs it; it goes with the Client.
+        # Stopped now, closed at exit: gRPC's completion-queue poller may still hand this loop an
+        # event of a call the server broke off (a server restart under a Producer), and a loop
+        # closed at once printed "Exception in callback PollerCompletionQueue._handle_events ...
+        # Event loop is closed". A stopped loop takes such a callback and never runs it.
+        _STOPPED_LOOPS.append(self.loop)
+
+
+_STOPPED_LOOPS: list[asyncio.AbstractEventLoop] = []
+
+
+@atexit.register
+def _close_stopped_loops() -> None:
+    while _STOPPED_LOOPS:
+        _STOPPED_LOOPS.pop().close()
 
 
 class Client:
