@@ -27,10 +27,14 @@ def anatomy() -> np.ndarray:
     return (v / v.max() * 60000).astype(np.uint16)
 
 
-def ras_image() -> nib.Nifti1Image:
+def ras_image(smooth: bool = False) -> nib.Nifti1Image:
+    """smooth: edges blurred over a voxel or two, so gradients (shading) are defined everywhere."""
+    from cube3.phantoms import _smooth
+
     affine = np.diag([*SPACING, 1.0])
     affine[:3, 3] = ORIGIN
-    return nib.Nifti1Image(anatomy(), affine)
+    data = anatomy()
+    return nib.Nifti1Image(_smooth(data.astype(np.float64), 1.5).astype(np.uint16) if smooth else data, affine)
 
 
 def stored_as(img: nib.Nifti1Image, codes: str) -> nib.Nifti1Image:
@@ -64,16 +68,19 @@ def world_camera(view: str = "anterior") -> cube3.Camera:
     return cube3.Camera.framing(bounds, view=view, azimuth=25.0, elevation=15.0)
 
 
-def render(vf, engine: str, camera: cube3.Camera, mode: str = "composite") -> np.ndarray:
+def render(vf, engine: str, camera: cube3.Camera, mode: str = "composite", shading: bool = False) -> np.ndarray:
     dev = cube3.Device(engine=engine)
     vol = dev.load_volume(vf.data, spacing=vf.spacing, origin=vf.origin, direction=vf.direction,
                           scalar_range=(0.0, 60000.0))
-    return dev.render(vol, camera, *SIZE, mode=mode, transfer_function=_tf(mode))
+    return dev.render(vol, camera, *SIZE, mode=mode, transfer_function=_tf(mode), shading=shading)
 
 
 def _tf(mode: str) -> cube3.TransferFunction:
-    if mode == "mip":
+    if mode in ("mip", "minip", "xray"):
         return cube3.TransferFunction.grey_ramp(range=(0.0, 60000.0))
+    if mode == "first_opaque":  # opaque from a third of the range up: the first surface there
+        return cube3.TransferFunction(color=[(0, 0.9, 0.8, 0.7), (1, 1.0, 1.0, 1.0)],
+                                      opacity=[(0, 0), (0.3, 0), (0.35, 1), (1, 1)], range=(0.0, 60000.0))
     return cube3.TransferFunction(color=[(0, 0.9, 0.8, 0.7), (1, 1.0, 1.0, 1.0)],
                                   opacity=[(0, 0), (0.3, 0.05), (1, 0.6)], range=(0.0, 60000.0))
 
@@ -92,6 +99,18 @@ def test_one_anatomy_in_any_voxel_order_renders_the_same_picture(tmp_path, engin
         a, b = render(ras, engine, cam, mode), render(other, engine, cam, mode)
         assert a[..., 3].max() > 0.3, "the render is blank"
         assert psnr(a, b) >= 40.0, (codes, mode, psnr(a, b))
+
+
+@pytest.mark.parametrize("mode", ["first_opaque", "minip", "xray", "depth_cue", "shaded"])
+def test_every_mode_renders_an_oblique_mirrored_volume_as_the_reference(tmp_path, mode):
+    vf = read(oblique(stored_as(ras_image(smooth=True), "PIR")), tmp_path, "oblique")
+    shading, mode = (True, "composite") if mode == "shaded" else (False, mode)
+    cam = world_camera("right")
+    got = render(vf, "fast", cam, mode, shading)
+    ref = render_reference(vf.data, cam, *SIZE, spacing=vf.spacing, origin=vf.origin, direction=vf.direction,
+                           mode=mode, transfer_function=_tf(mode), scalar_range=(0.0, 60000.0), shading=shading)
+    assert ref[..., 3].max() > 0.05
+    assert psnr(got, ref) >= 40.0, (mode, shading, psnr(got, ref))
 
 
 @pytest.mark.parametrize("engine", ["fast", "sim"])
