@@ -188,13 +188,15 @@ def test_browser_orbit_zoom_and_mode(streaming_server, tmp_path):
             zoomed = screenshot(page)
             assert (zoomed.max(axis=2) > 40).mean() > 1.3 * (turned.max(axis=2) > 40).mean(), "zoom did not enlarge"
 
-            # the mode and preset menus
-            for select, value in (("#mode", "mip"), ("#preset", "mip-grey")):
+            # the mode and preset menus; a new mode takes its default preset, as the CLI does
+            for select, value in (("#mode", "mip"), ("#preset", "hot"), ("#preset", "mip-grey")):
                 gen = page.evaluate("window.cube3.lastFrame.generation")
                 before = screenshot(page)
                 page.select_option(select, value)
                 wait_for(page, f"window.cube3.lastFrame.generation > {gen} && {STILL}")
                 assert np.abs(screenshot(page) - before).max() > 30, f"{select} {value} did not change the picture"
+                if select == "#mode":
+                    assert page.eval_on_selector("#preset", "s => s.value") == "mip-grey"
 
             # window / level: a narrower range brightens the picture
             gen = page.evaluate("window.cube3.lastFrame.generation")
@@ -344,7 +346,7 @@ def test_a_page_gets_the_servers_vocabulary_and_dataset_list(web_server):
         return got
 
     msgs = asyncio.run(page("not-yet", lambda got: any(m["type"] == "datasets" for m in got)
-                            and any(m["type"] == "status" and "on this server" in m["text"] for m in got)))
+                            and any(m["type"] == "status" and m.get("missing") for m in got)))
     vocab = next(m for m in msgs if m["type"] == "vocabulary")
     described = encode.description(4096, "fast")
     assert vocab["modes"] == [m.name for m in described.modes]
@@ -353,7 +355,8 @@ def test_a_page_gets_the_servers_vocabulary_and_dataset_list(web_server):
     listed = next(m for m in msgs if m["type"] == "datasets")["datasets"]
     assert "shell" in [d["name"] for d in listed]
     status = [m["text"] for m in msgs if m["type"] == "status"][-1]
-    assert "waiting for dataset 'not-yet'" in status and "shell" in status, status
+    assert status.startswith("no dataset 'not-yet' on this server (it has: ") and "shell" in status, status
+    assert "pick one from the menu" in status, status
 
     with Client(web_server.address, client_name="late uploader") as c:
         c.upload_volume("late", step_volume(0), scalar_range=(0, 1200), publish=True)

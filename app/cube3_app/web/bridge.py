@@ -1,12 +1,16 @@
 """aiohttp app: the page, and a WebSocket per page bridged to one StreamFrames call.
 
 The bridge is a client of the service like any other (cube3_client.AsyncClient): the page's
-menus (modes, presets) come from the server's Describe, its dataset list from ListDatasets,
-and presets go to the server by name, which resolves them against the dataset."""
+menus (modes, presets) come from the server's Describe, its colour maps from cube3.presets,
+its dataset list from ListDatasets. A preset goes to the server by name, which resolves it
+against the dataset; a colour map goes as explicit points over the window with the page's
+opacity ramp. When the server goes away (restarts), the bridge says "reconnecting" to the page
+and starts over with a new channel and the page's view, until the server answers again."""
 from __future__ import annotations
 
 import asyncio
 import hmac
+import itertools
 import json
 import logging
 import math
@@ -20,8 +24,9 @@ from urllib.parse import urlsplit
 import grpc
 from aiohttp import WSMsgType, web
 
+from cube3 import presets
 from cube3.presets import PresetRef
-from cube3.vocabulary import DEFAULT_IMAGE_SIZE, DEFAULT_MODE
+from cube3.vocabulary import DEFAULT_IMAGE_SIZE, DEFAULT_MODE, PROJECTION_MODES
 from cube3_client import AsyncClient
 from cube3_client.aio import FrameStream
 from cube3_wire.decode import dataset_bounds
@@ -30,6 +35,12 @@ from cube3_wire.v1 import render_pb2 as pb
 log = logging.getLogger("cube3.web")
 STATIC = Path(__file__).resolve().parent / "static"
 MAX_SIDE = 2048
+# Play's rate when neither the page (?fps=) nor the arrivals of the series' steps give one.
+DEFAULT_PLAY_FPS = 5.0
+# Errors after which the bridge reconnects (the server restarting or going away) rather than
+# telling the page and stopping.
+TRANSIENT = (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED, grpc.StatusCode.ABORTED,
+             grpc.StatusCode.DEADLINE_EXCEEDED)
 
 
 @dataclass(frozen=True)
@@ -46,7 +57,15 @@ class PageVocabulary:
     def message(self) -> dict:
         return {"type": "vocabulary", "modes": list(self.modes), "mode_presets": self.modes,
                 "presets": [{"name": p.name, "description": p.description, "mode": p.mode}
-                            for p in self.presets.values()]}
+                            for p in self.presets.values()],
+                "colormaps": list(presets.COLORMAPS),
+                "default_opacity": {m: list(default_opacity(m)) for m in self.modes}}
+
+
+def default_opacity(mode: str) -> tuple[float, float]:
+    """A colour map's opacity ramp when the page sets none: up to 1 for the projections (their
+    brightness is the opacity over the background, as mip-grey's), else the 'ramp' preset's 0.5."""
+    return (0.0, 1.0) if mode in PROJECTION_MODES else (0.0, 0.5)
 
 
 @dataclass
@@ -64,6 +83,11 @@ class View:
     # The window: the scalar range the preset maps (as --range, TransferFunction.range_lo/hi);
     # None: the preset's own, resolved against the data.
     window: tuple[float, float] | None = None
+    # A colour map of cube3.presets.COLORMAPS over the window, its opacity a ramp from
+    # opacity[0] at the window's low end to opacity[1] at its high end (None: default_opacity).
+    # "": the preset's own colours and opacity.
+    colormap: str = ""
+    opacity: tuple[float, float] | None = None
 
     def __post_init__(self):
         self.preset = self.preset or self.vocabulary.modes.get(self.mode, "")
@@ -81,7 +105,7 @@ class View:
         changed = set()
         kinds: tuple[tuple[str, Callable[[Any], Any]], ...] = (
             ("azimuth", float), ("elevation", float), ("zoom", float), ("width", int), ("height", int),
-            ("mode", str), ("preset", str))
+            ("mode", str), ("preset", str), ("colormap", str))
         for key, kind in kinds:
             if key in msg:
                 try:
@@ -93,11 +117,12 @@ class View:
                 if value != getattr(self, key):
                     setattr(self, key, value)
                     changed.add(key)
-        if "window" in msg:
-            window = _window(msg["window"])
-            if window != self.window:
-                self.window = window
-                changed.add("window")
+        for key, check in (("window", _window), ("opacity", _opacity)):
+            if key in msg:
+                value = check(msg[key])
+                if value != getattr(self, key):
+                    setattr(self, key, value)
+                    changed.add(key)
         self.elevation = max(-89.0, min(89.0, self.elevation))  # view_up never parallel to the view
         self.zoom = max(0.05, min(50.0, self.zoom))
         self.width = max(16, min(MAX_SIDE, self.width))
@@ -110,7 +135,17 @@ class View:
             changed.add("preset")
         if self.preset not in known:
             raise ValueError(f"preset = {self.preset!r} is not one of {', '.join(known)}")
+        if self.colormap and self.colormap not in presets.COLORMAPS:
+            raise ValueError(f"colormap = {self.colormap!r} is not one of {', '.join(presets.COLORMAPS)} "
+                             f"(or empty: the preset's own colours)")
         return changed
+
+    def transfer_function(self):
+        """What the server is asked to draw with: the preset by name (with the window as its
+        range), or the colour map's points over the window with the opacity ramp."""
+        if not self.colormap:
+            return PresetRef(self.preset, self.window)
+        return presets.colormap(self.colormap, self.window, self.opacity or default_opacity(self.mode))
 
 
 def _window(value) -> tuple[float, float] | None:
@@ -123,6 +158,20 @@ def _window(value) -> tuple[float, float] | None:
         raise ValueError(f"window = {value!r} must be [lo, hi] or null") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
         raise ValueError(f"window = [{lo}, {hi}] must be finite with lo < hi")
+    return lo, hi
+
+
+def _opacity(value) -> tuple[float, float] | None:
+    """A page's opacity ramp: [at the window's low end, at its high end], each in [0, 1]; null
+    for the colour map's default."""
+    if value is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"opacity = {value!r} must be [low, high] or null") from None
+    if not (0.0 <= lo <= 1.0 and 0.0 <= hi <= 1.0):
+        raise ValueError(f"opacity = [{lo}, {hi}] must be two numbers in [0, 1]")
     return lo, hi
 
 
@@ -139,24 +188,43 @@ def screen_axes(camera) -> list[list[float]]:
     return [[round(float(right[i]), 4), round(float(up[i]), 4)] for i in range(3)]
 
 
+def patient_frame(info) -> str:
+    """The dataset's patient frame ("RAS": world x, y, z = Right, Anterior, Superior), "" for
+    data without one (a DatasetInfo from before the field, too)."""
+    return getattr(info, "patient_frame", "") or ""
+
+
 def camera_for(info, view: View):
+    """The data's framing orbited by the page's azimuth (about the view-up axis: a turntable)
+    and elevation. Patient data start from the anterior view with superior up (3D Slicer's A
+    view), so the turntable turns about the patient's head-foot axis; other data from the front
+    (looking down -z, y up), turning about y."""
     from ..options import orbit_camera
 
-    return orbit_camera(dataset_bounds(info), view.azimuth, view.elevation, view.zoom)
+    bounds = dataset_bounds(info)
+    if patient_frame(info) != "RAS":
+        return orbit_camera(bounds, view.azimuth, view.elevation, view.zoom)
+    import numpy as np
+
+    front = orbit_camera(bounds, 0.0, 0.0, view.zoom)
+    focal = np.asarray(front.focal_point)
+    dist = float(np.linalg.norm(np.asarray(front.position) - focal))
+    anterior = replace(front, position=tuple(focal + (0.0, dist, 0.0)), view_up=(0.0, 0.0, 1.0))
+    return anterior.orbit(view.azimuth, view.elevation)
 
 
 def look_for(info, view: View) -> dict:
     """Render keyword arguments of the page's mode and preset: the preset goes by name, and the
     server resolves it against the dataset exactly as `cube3 render` resolves it against a file
     (its range, percentiles, label values; a label volume gets the 2D label table)."""
-    return {"mode": view.mode, "transfer_function": PresetRef(view.preset, view.window),
+    return {"mode": view.mode, "transfer_function": view.transfer_function(),
             "shading": view.vocabulary.presets[view.preset].shading}
 
 
 def info_message(info) -> dict:
     return {"type": "info", "dataset": info.name, "dims": list(info.dims), "time_series": info.time_series,
             "steps": list(info.recorded_steps), "live_step": info.live_step,
-            "range": [info.scalar_min, info.scalar_max]}
+            "range": [info.scalar_min, info.scalar_max], "patient_frame": patient_frame(info)}
 
 
 def datasets_message(infos) -> dict:
@@ -175,99 +243,186 @@ class Live:
     steps: set[int]
 
 
+@dataclass
+class TimeState:
+    """What the page asked of time, kept across reconnects: follow the live step, stay on a
+    recorded step, or play the recorded steps."""
+
+    live: bool = True
+    step: int | None = None
+    playing: bool = False
+    fps: float | None = None  # the page's own rate (?fps=), else the series' (play_rate)
+
+
+def play_rate(arrivals: list[float], asked: float | None) -> tuple[float, str]:
+    """Play's steps per second and where it comes from: the page's (?fps=), else the rate the
+    series' steps arrived at while this page watched (the acquisition's own rate; the server
+    does not say a series' time step), else DEFAULT_PLAY_FPS."""
+    if asked:
+        return asked, "the page's fps"
+    gaps = sorted(b - a for a, b in itertools.pairwise(arrivals) if b > a)
+    if gaps:
+        return min(100.0, 1.0 / gaps[len(gaps) // 2]), "the rate the steps arrived at"
+    return DEFAULT_PLAY_FPS, "the default"
+
+
 class Bridge:
-    """One page: its session, its StreamFrames call, the pump of frames to the socket."""
+    """One page: its session, its StreamFrames call, the pump of frames to the socket. When the
+    server goes away it reconnects (a new channel, the page's current view) until it answers."""
 
     def __init__(self, viewer: WebViewer, ws: web.WebSocketResponse, dataset: str):
         self.ws = ws
         self.dataset = dataset
-        self.client = AsyncClient(viewer.grpc_address, token=viewer.token, client_name="web viewer",
-                                  root_certificates=viewer.root_certificates)
         self.viewer = viewer
+        self.client = self._new_client()
         self.encoding = "jpeg"  # the page's frames; ?encoding=png asks for lossless ones
+        self.view: View | None = None
+        self.time = TimeState()
+        self.arrivals: list[float] = []  # when new steps of the series first showed (monotonic s)
+        self.inbox: asyncio.Queue[dict | None] = asyncio.Queue()  # the page's messages; None: it left
+        self.retry_s = 0.5
+
+    def _new_client(self) -> AsyncClient:
+        v = self.viewer
+        return AsyncClient(v.grpc_address, token=v.token, client_name="web viewer",
+                           root_certificates=v.root_certificates)
 
     async def run(self, query) -> None:
-        stream: FrameStream | None = None
+        reader = asyncio.get_running_loop().create_task(self._read_socket())
         try:
-            vocabulary = PageVocabulary.of(await self.client.describe())
-            await self.ws.send_json(vocabulary.message())
-            view = View(vocabulary)
+            while not self.ws.closed:
+                try:
+                    if await self._session(query):
+                        return
+                    why = "the server ended the stream"
+                except grpc.RpcError as exc:
+                    if exc.code() not in TRANSIENT:
+                        await self._error(f"server: {exc.code().name}: {exc.details()}")
+                        return
+                    why = f"{exc.code().name}: {exc.details()}"
+                await self._send({"type": "status", "reconnecting": True,
+                                  "text": f"reconnecting to the server {self.viewer.grpc_address}… ({why})"})
+                await self.client.close()
+                self.client = self._new_client()
+                await asyncio.sleep(self.retry_s)
+                self.retry_s = min(5.0, self.retry_s * 2)
+        finally:
+            reader.cancel()
+            await asyncio.gather(reader, return_exceptions=True)
+            await self.client.close()
+
+    async def _read_socket(self) -> None:
+        """The page's messages into the inbox, for whichever session is running (none while
+        reconnecting: they wait there); None when the page goes away."""
+        try:
+            async for msg in self.ws:
+                if msg.type != WSMsgType.TEXT:
+                    continue
+                try:
+                    data = json.loads(msg.data)
+                except ValueError:
+                    data = None
+                await self.inbox.put(data if isinstance(data, dict) else {"type": "not a JSON object"})
+        finally:
+            await self.inbox.put(None)
+
+    async def _session(self, query) -> bool:
+        """One connection to the server: the menus, the dataset, its stream until the page goes
+        away (True) or the stream ends (False; its errors are raised)."""
+        vocabulary = PageVocabulary.of(await self.client.describe())
+        self.retry_s = 0.5  # the server answers
+        await self._send(vocabulary.message())
+        if self.view is None:
+            self.view = View(vocabulary)
             try:
-                self.encoding = page_view(view, query, self.encoding)
+                self.encoding = page_view(self.view, query, self.encoding)
             except ValueError as exc:  # a bad value in the page's URL: said on the page, defaults kept
                 await self._error(f"URL: {exc}")
-            await self.ws.send_json({"type": "status", "text": f"waiting for dataset {self.dataset!r}"})
-            info = await self._wait_for_dataset()
-            if info is None:
-                return
-            await self.ws.send_json({**info_message(info), "axes": screen_axes(camera_for(info, view))})
-            stream = self.client.stream(self.dataset, camera_for(info, view), view.width, view.height,
-                                        encoding=self.encoding, quality=90,
-                                        interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
-                                        wait=5.0, **look_for(info, view))
+            if query.get("fps"):
+                self.time.fps = _fps(query["fps"])
+        else:
+            self.view.vocabulary = vocabulary
+        view = self.view
+        await self._send({"type": "status", "text": f"waiting for dataset {self.dataset!r}"})
+        info = await self._wait_for_dataset()
+        if info is None:
+            return True
+        await self._send({**info_message(info), "axes": screen_axes(camera_for(info, view))})
+        stream = self.client.stream(self.dataset, camera_for(info, view), view.width, view.height,
+                                    encoding=self.encoding, quality=90,
+                                    interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
+                                    wait=5.0, **look_for(info, view))
+        tasks: list[asyncio.Task] = []
+        try:
             await stream.start()
             live = Live(view, info, stream, set(info.recorded_steps))
-            pump = asyncio.get_running_loop().create_task(self._pump(live))
-            try:
-                await self._receive(live)
-            finally:
-                pump.cancel()
-                await asyncio.gather(pump, return_exceptions=True)
-        except grpc.RpcError as exc:
-            await self._error(f"server: {exc.code().name}: {exc.details()}")
+            await self._restore_time(live)
+            loop = asyncio.get_running_loop()
+            pump, handler = loop.create_task(self._pump(live)), loop.create_task(self._receive(live))
+            tasks = [pump, handler]
+            done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
-            if stream is not None:
-                await stream.close()
-            await self.client.close()
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+            await stream.close()
+        if handler in done:
+            handler.result()
+            return True
+        pump.result()  # the stream's error, if it failed
+        return self.ws.closed
 
     async def _wait_for_dataset(self) -> pb.DatasetInfo | None:
         """The page's dataset once it exists; meanwhile the page gets the server's dataset list
-        (again whenever it changes), so a wrong name or a bare URL can pick another."""
+        (again whenever it changes) and a message that the name is not there, so a wrong name
+        or a bare URL can pick another."""
         listed = None
         while not self.ws.closed:
             infos = await self.client.list_datasets()
             names = sorted(d.name for d in infos)
             if names != listed:
                 listed = names
-                await self.ws.send_json(datasets_message(infos))
-                await self.ws.send_json({"type": "status", "text": f"waiting for dataset {self.dataset!r} "
-                                                                  f"(on this server: {', '.join(names) or 'none'})"})
+                await self._send(datasets_message(infos))
+                if self.dataset in names:
+                    return await self.client.get_dataset(self.dataset)
+                await self._send({"type": "status", "missing": True, "text":
+                                  f"no dataset {self.dataset!r} on this server (it has: {', '.join(names) or 'none'}): "
+                                  f"pick one from the menu, or wait here for it to appear"})
             try:
                 return await self.client.get_dataset(self.dataset, wait=2.0)
             except grpc.RpcError as exc:
-                if exc.code() not in (grpc.StatusCode.NOT_FOUND, grpc.StatusCode.DEADLINE_EXCEEDED,
-                                      grpc.StatusCode.UNAVAILABLE):
+                if exc.code() not in (grpc.StatusCode.NOT_FOUND, grpc.StatusCode.DEADLINE_EXCEEDED):
                     raise
                 await asyncio.sleep(0.5)
         return None
+
+    async def _restore_time(self, live: Live) -> None:
+        """After a reconnect, the step or the play the page had asked for."""
+        if self.time.playing:
+            await self._play(live, self.time.step)
+        elif not self.time.live and self.time.step is not None and self.time.step in live.steps:
+            await live.stream.seek(self.time.step)
 
     async def _pump(self, live: Live) -> None:
         try:
             async for frame in live.stream:
                 if frame.time_step >= 0 and frame.time_step not in live.steps:
+                    self.arrivals = [*self.arrivals[-20:], time.monotonic()]
                     live.info = await self.client.get_dataset(self.dataset)
                     live.steps = set(live.info.recorded_steps) | {frame.time_step}
-                    await self.ws.send_json(info_message(live.info))
-                await self.ws.send_json({
+                    await self._send(info_message(live.info))
+                await self._send({
                     "type": "frame", "sequence": frame.sequence, "time_step": frame.time_step,
                     "width": frame.width, "height": frame.height, "format": frame.format,
                     "render_ms": frame.render_ms, "encode_ms": frame.encode_ms, "interactive": frame.interactive,
                     "generation": frame.params_generation, "sent": time.time() * 1000.0})
                 await self.ws.send_bytes(frame.data)
-        except grpc.RpcError as exc:
-            if exc.code() != grpc.StatusCode.CANCELLED:
-                await self._error(f"server: {exc.code().name}: {exc.details()}")
         except (ConnectionResetError, RuntimeError):  # the page went away mid-send
             pass
 
     async def _receive(self, live: Live) -> None:
-        async for msg in self.ws:
-            if msg.type != WSMsgType.TEXT:
-                continue
+        while (data := await self.inbox.get()) is not None:
             try:
-                data = json.loads(msg.data)
-                if not isinstance(data, dict):
-                    raise ValueError("a message must be a JSON object")
                 await self._handle(live, data)
             except ValueError as exc:
                 await self._error(str(exc))
@@ -277,46 +432,93 @@ class Bridge:
         if kind == "view":
             view = live.view
             changed = view.update(data)
-            if changed & {"mode", "preset", "width", "height", "window"}:
+            if changed & {"mode", "preset", "width", "height", "window", "colormap", "opacity"}:
                 gen = await live.stream.set_params(camera_for(live.info, view), view.width, view.height,
                                                    encoding=self.encoding, quality=90, **look_for(live.info, view))
             elif changed:
                 gen = await live.stream.set_camera(camera_for(live.info, view))
             else:
                 return
-            await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen,
-                                     "axes": screen_axes(camera_for(live.info, view))})
+            await self._send({"type": "ack", "id": data.get("id"), "generation": gen,
+                              "axes": screen_axes(camera_for(live.info, view))})
         elif kind == "time":
-            if data.get("live"):
-                gen = await live.stream.follow_live()
-            else:
-                gen = await live.stream.seek(int(data["step"]))
-            await self.ws.send_json({"type": "ack", "id": data.get("id"), "generation": gen})
+            await self._send({"type": "ack", "id": data.get("id"), **await self._time(live, data)})
         else:
             raise ValueError(f"unknown message type {kind!r} (expected 'view' or 'time')")
 
-    async def _error(self, text: str) -> None:
-        log.info("web viewer: %s", text)
+    async def _time(self, live: Live, data: dict) -> dict:
+        """A page's time message: {live: true}, {step: N}, {play: true, step: N}, {pause: true}."""
+        step = data.get("step")
+        if step is not None:
+            try:
+                step = int(step)
+            except (TypeError, ValueError):
+                raise ValueError(f"step = {step!r} is not an integer") from None
+        if data.get("live"):
+            self.time = replace(self.time, live=True, playing=False)
+            return {"generation": await live.stream.follow_live()}
+        if data.get("play"):
+            if not live.info.time_series or len(live.steps) < 2:
+                raise ValueError(f"dataset {self.dataset!r} has no recorded steps to play")
+            return await self._play(live, step)
+        if data.get("pause"):
+            self.time = replace(self.time, live=False, playing=False)
+            return {"generation": await live.stream.pause()}
+        if step is None:
+            raise ValueError("a time message needs live, play, pause or step")
+        self.time = replace(self.time, live=False, playing=False, step=step)
+        return {"generation": await live.stream.seek(step)}
+
+    async def _play(self, live: Live, step: int | None) -> dict:
+        """Play the recorded steps from `step` (the first if none) in a loop, at play_rate."""
+        fps, source = play_rate(self.arrivals, self.time.fps)
+        self.time = replace(self.time, live=False, playing=True, step=step)
+        gen = await live.stream.play(start=step or 0, steps_per_second=fps, loop=True)
+        return {"generation": gen, "fps": fps, "fps_source": source}
+
+    async def _send(self, msg: dict) -> None:
         if not self.ws.closed:
             try:
-                await self.ws.send_json({"type": "error", "text": text})
-            except (ConnectionResetError, RuntimeError):
+                await self.ws.send_json(msg)
+            except (ConnectionResetError, RuntimeError):  # the page went away
                 pass
+
+    async def _error(self, text: str) -> None:
+        log.info("web viewer: %s", text)
+        await self._send({"type": "error", "text": text})
+
+
+def _fps(value) -> float:
+    try:
+        fps = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"fps = {value!r} is not a number") from None
+    if not (math.isfinite(fps) and 0 < fps <= 100):
+        raise ValueError(f"fps = {fps} must be in (0, 100]")
+    return fps
 
 
 PAGE_ENCODINGS = ("jpeg", "png")
 
 
+def _pair(text: str) -> list[str]:
+    return [t for t in text.replace(" ", "").split(",") if t] if text else []
+
+
 def page_view(view: View, query, encoding: str) -> str:
-    """The first view of a page from its URL: ?size=PX (or width/height), azimuth, elevation,
-    zoom, mode, preset, encoding=jpeg|png (png: lossless frames, e.g. for a screenshot);
-    returns the encoding."""
+    """The first view of a page from its URL (also the query of /frame): ?size=PX (or
+    width/height), azimuth, elevation, zoom, mode, preset, window=LO,HI, colormap=NAME,
+    opacity=LOW,HIGH, encoding=jpeg|png (png: lossless frames, e.g. for a screenshot); returns
+    the encoding."""
     update: dict = {}
     if "size" in query:
         update["width"] = update["height"] = query["size"]
-    for key in ("width", "height", "azimuth", "elevation", "zoom", "mode", "preset"):
+    for key in ("width", "height", "azimuth", "elevation", "zoom", "mode", "preset", "colormap"):
         if key in query:
             update[key] = query[key]
+    for key in ("window", "opacity"):
+        if query.get(key):
+            update[key] = _pair(query[key])
     encoding = query.get("encoding", encoding)
     if encoding not in PAGE_ENCODINGS:
         raise ValueError(f"encoding = {encoding!r} is not one of {', '.join(PAGE_ENCODINGS)}")
@@ -366,9 +568,11 @@ class WebViewer:
                                             "TOKEN, the subprotocol bearer.TOKEN, or ?token=TOKEN)")
 
     async def first_frame(self, request: web.Request) -> web.Response:
-        """One still frame of the page's first view, over plain HTTP (the query of /ws). The page
-        shows it while its stream starts; a headless browser taking a screenshot with a virtual
-        clock (--virtual-time-budget) waits for a fetch, which it does not for a WebSocket."""
+        """One still frame of a view, over plain HTTP (the query of /ws, and step=N for a
+        recorded step). The page shows its first view this way while its stream starts (a
+        headless browser taking a screenshot with a virtual clock, --virtual-time-budget, waits
+        for a fetch, which it does not for a WebSocket), and its screenshot button fetches the
+        full-size PNG still of the current view (encoding=png)."""
         self._check_token(request)
         client = AsyncClient(self.grpc_address, token=self.token, client_name="web viewer frame",
                              root_certificates=self.root_certificates)
@@ -380,9 +584,13 @@ class WebViewer:
                 raise web.HTTPBadRequest(text=f"URL: {exc}") from None
             name = request.query.get("dataset", self.default_dataset)
             try:
+                step = int(request.query["step"]) if request.query.get("step") else None
+            except ValueError:
+                raise web.HTTPBadRequest(text=f"URL: step = {request.query['step']!r} is not an integer") from None
+            try:
                 info = await client.get_dataset(name, wait=10.0)
                 frame = await client.render(name, camera_for(info, view), view.width, view.height, encoding=encoding,
-                                            quality=90, **look_for(info, view))
+                                            quality=90, time_step=step, **look_for(info, view))
             except grpc.RpcError as exc:
                 status = 404 if exc.code() == grpc.StatusCode.NOT_FOUND else 502
                 return web.Response(status=status, text=f"server: {exc.code().name}: {exc.details()}")

@@ -25,6 +25,34 @@ import numpy as np
 from .transfer_function import TransferFunction
 from .vocabulary import default_preset
 
+# Colour maps a front end offers over a window (the browser viewer's menu), as colour points
+# (x, r, g, b) over x in [0, 1]; colormap() makes a transfer function of one. viridis, magma,
+# bone and coolwarm are matplotlib's, sampled at nine points.
+COLORMAPS: dict[str, tuple[tuple[float, float, float, float], ...]] = {
+    "grey": ((0, 0, 0, 0), (1, 1, 1, 1)),
+    "hot": ((0, 0, 0, 0), (0.4, 0.9, 0.1, 0), (0.8, 1, 0.9, 0), (1, 1, 1, 1)),
+    "viridis": ((0, .267, .005, .329), (.125, .279, .175, .483), (.25, .23, .322, .546), (.375, .173, .449, .558),
+                (.5, .128, .567, .551), (.625, .158, .684, .502), (.75, .369, .789, .383),
+                (.875, .678, .864, .19), (1, .993, .906, .144)),
+    "magma": ((0, .001, 0, .014), (.125, .113, .065, .277), (.25, .317, .072, .485), (.375, .513, .148, .508),
+              (.5, .716, .215, .475), (.625, .904, .32, .388), (.75, .987, .536, .382), (.875, .997, .77, .535),
+              (1, .987, .991, .75)),
+    "bone": ((0, 0, 0, 0), (.375, .329, .333, .454), (.75, .662, .784, .784), (1, 1, 1, 1)),
+    "coolwarm": ((0, .23, .299, .754), (.25, .554, .69, .996), (.5, .867, .864, .863), (.75, .957, .598, .477),
+                 (1, .706, .016, .15)),
+}
+
+
+def colormap(name: str, scalar_range=None, opacity=(0.0, 0.5)) -> TransferFunction:
+    """The colour map `name` over scalar_range (None: the volume's range), its opacity a linear
+    ramp from opacity[0] at the range's low end to opacity[1] at its high end (clamped beyond)."""
+    if name not in COLORMAPS:
+        raise ValueError(f"colour map {name!r} is not one of {', '.join(COLORMAPS)}")
+    lo, hi = opacity
+    return TransferFunction(color=COLORMAPS[name], opacity=[(0, lo), (1, hi)],
+                            range=None if scalar_range is None else tuple(scalar_range))
+
+
 # 20 distinguishable colours (Tableau 20 order), cycled for more labels.
 PALETTE = np.array([
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
@@ -107,8 +135,7 @@ def ramp(data):
 
 
 def hot(data):
-    return TransferFunction(color=[(0, 0, 0, 0), (0.4, 0.9, 0.1, 0), (0.8, 1, 0.9, 0), (1, 1, 1, 1)],
-                            opacity=[(0, 0), (1, 0.6)])
+    return TransferFunction(color=COLORMAPS["hot"], opacity=[(0, 0), (1, 0.6)])
 
 
 def mip_grey(data):
