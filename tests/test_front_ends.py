@@ -1,6 +1,6 @@
 """Every front end draws the same picture: one dataset, one preset, one camera, through
 `cube3 render FILE` (the embedded device), `cube3 render --server`, `cube3 view` and the browser
-viewer (Debian's Chromium, the page's "save frame" button), all lossless at the same size; every
+viewer (Debian's Chromium, the page's "screenshot" button), all lossless at the same size; every
 pair agrees to PSNR >= 45 dB. The presets are resolved from the data on each side (mr-brain:
 percentiles; labels: the 2D label table the wire does not carry), so this checks that the
 server resolves a named preset exactly as the command does."""
@@ -59,7 +59,7 @@ def cube3_cmd(*args: str) -> str:
 
 
 def browser_frame(web_url: str, dataset: str, preset: str, out_dir) -> np.ndarray:
-    """The still frame the page shows, saved by its "save frame" button (PNG, as the server sent it)."""
+    """The still frame of the page's view, saved by its "screenshot" button (the full-size PNG still)."""
     from test_web_viewer import CHROMIUM, STILL, browser_page, wait_for
 
     if CHROMIUM is None:
@@ -69,7 +69,7 @@ def browser_frame(web_url: str, dataset: str, preset: str, out_dir) -> np.ndarra
     with browser_page(url, out_dir / "profile") as (page, _errors):
         wait_for(page, f"window.cube3.frames > 0 && {STILL} && window.cube3.lastFrame.width === {W}")
         with page.expect_download() as dl:
-            page.click("#save")
+            page.click("#screenshot")
         path = out_dir / "browser.png"
         dl.value.save_as(str(path))
     return read(path)

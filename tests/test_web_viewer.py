@@ -457,3 +457,70 @@ def test_a_headless_screenshot_with_a_virtual_clock_shows_a_frame(web_server, tm
     assert view.max() > 100 and (view.max(axis=2) > 60).mean() > 0.05, "the screenshot shows no frame"
     with urllib.request.urlopen(web_server.web_url + "frame?dataset=shell&size=32&encoding=png", timeout=30) as f:
         assert f.headers["Content-Type"] == "image/png" and f.read(4) == b"\x89PNG"
+
+
+def test_the_bridge_builds_colour_maps_opacity_ramps_play_rates_and_patient_views():
+    from cube3 import presets
+    from cube3_app.web.bridge import (
+        DEFAULT_PLAY_FPS,
+        PageVocabulary,
+        View,
+        camera_for,
+        look_for,
+        page_view,
+        play_rate,
+        screen_axes,
+    )
+    from cube3_wire import encode
+    from cube3_wire.v1 import render_pb2 as pb
+
+    words = PageVocabulary.of(encode.description(4096, "fast"))
+    assert words.message()["colormaps"] == list(presets.COLORMAPS)  # the one list, given to the page
+    info = pb.DatasetInfo(name="d", dims=[10, 20, 30], spacing=[1, 1, 2], origin=[0, 0, 0], scalar_min=0,
+                          scalar_max=29)
+    # a colour map: its points over the window, the opacity a ramp between the window's ends
+    v = View(words)
+    assert v.update({"colormap": "viridis", "window": [100, 900], "opacity": [0.1, 0.7]}) == {
+        "colormap", "window", "opacity"}
+    tf = look_for(info, v)["transfer_function"]
+    assert tf.range == (100.0, 900.0) and tf.opacity.tolist() == [[0, 0.1], [1, 0.7]]
+    assert np.allclose(tf.color, presets.COLORMAPS["viridis"])
+    assert look_for(info, v)["shading"] == presets.get("mr-brain").shading  # the preset's shading stays
+    v.update({"opacity": None, "window": None})
+    tf = look_for(info, v)["transfer_function"]
+    assert tf.range is None and tf.opacity.tolist() == [[0, 0], [1, 0.5]]  # the data's range, the default ramp
+    assert View(words, mode="mip", colormap="hot").transfer_function().opacity.tolist() == [[0, 0], [1, 1]]
+    assert v.update({"colormap": ""}) == {"colormap"} and look_for(info, v)["transfer_function"] == \
+        presets.PresetRef("mr-brain")  # "": the preset's own colours again
+    for bad, text in (({"colormap": "jet"}, "colormap = 'jet' is not one of grey, hot, viridis"),
+                      ({"opacity": [0, 2]}, "opacity = [0.0, 2.0] must be two numbers in [0, 1]"),
+                      ({"opacity": "x"}, "opacity = 'x' must be")):
+        with pytest.raises(ValueError, match=re.escape(text)):
+            View(words).update(bad)
+    # the URL (and /frame's query) says the same: window=LO,HI, colormap, opacity=LOW,HIGH
+    v = View(words)
+    assert page_view(v, {"window": "5,50", "colormap": "bone", "opacity": "0, 0.9", "encoding": "png"}, "jpeg") == "png"
+    assert (v.window, v.colormap, v.opacity) == ((5.0, 50.0), "bone", (0.0, 0.9))
+    # play: the page's fps, else the rate the steps arrived at, else the default
+    assert play_rate([0.0, 0.5, 1.0], 3.0) == (3.0, "the page's fps")
+    assert play_rate([0.0, 0.5, 1.0, 1.6], None) == (2.0, "the rate the steps arrived at")
+    assert play_rate([7.0], None) == (DEFAULT_PLAY_FPS, "the default")
+
+    # patient data (DatasetInfo.patient_frame, read with getattr until it lands): the anterior
+    # view, superior up, the turntable about the head-foot axis; the page labels R/A/S
+    class Patient:
+        patient_frame = "RAS"
+
+        def __getattr__(self, name):
+            return getattr(info, name)
+
+    front = camera_for(Patient(), View(words, azimuth=0, elevation=0))
+    assert np.allclose(front.direction, (0, -1, 0)) and np.allclose(front.view_up, (0, 0, 1))
+    assert screen_axes(front) == [[-1.0, 0.0], [0.0, 0.0], [0.0, 1.0]]  # the patient's right on the left
+    turned = camera_for(Patient(), View(words, azimuth=90, elevation=0))
+    assert np.allclose(turned.view_up, (0, 0, 1)) and abs(turned.direction[2]) < 1e-9  # a turntable
+    from cube3_app.web.bridge import info_message
+    assert info_message(Patient())["patient_frame"] == "RAS" and info_message(info)["patient_frame"] == ""
+    # other data: the front (y up), and the turntable keeps y upright on the screen
+    for az in (0, 70, 200):
+        assert screen_axes(camera_for(info, View(words, azimuth=az, elevation=25)))[1][0] == 0.0
