@@ -7,6 +7,7 @@ keep working when the server is killed and started again on the same port."""
 from __future__ import annotations
 
 import io as _io
+import json
 import re
 import signal
 import socket
@@ -160,6 +161,35 @@ def test_a_wrong_dataset_name_says_so(viewer_server, tmp_path):
         assert names[0] == "" and "shell" in names, names
         assert page.evaluate("window.cube3.frames") == 0
         assert not page.evaluate("window.cube3.firstFrame"), "a frame for a dataset that does not exist"
+
+
+def test_patient_data_get_anatomical_labels_on_the_marker(viewer_server, tmp_path):
+    """A dataset whose info says patient_frame "RAS" (world x, y, z = Right, Anterior, Superior)
+    gets R/L, A/P, S/I on the marker instead of x, y, z. Until DatasetInfo carries the field,
+    the bridge's info message is given it on its way to the page (a routed WebSocket)."""
+    def as_patient(route):
+        server = route.connect_to_server()
+
+        def to_page(message):
+            if isinstance(message, str) and json.loads(message)["type"] == "info":
+                message = json.dumps({**json.loads(message), "patient_frame": "RAS"})
+            route.send(message)
+        server.on_message(to_page)
+
+    def route(page):
+        page.route_web_socket(re.compile(r"/ws\?"), as_patient)
+
+    url = viewer_server.web_url + "?dataset=shell&size=96"
+    with browser_page(url, tmp_path / "profile", before=route) as (page, _):
+        wait_for(page, f"window.cube3.frames > 0 && {STILL} && window.cube3.patientFrame === 'RAS'")
+        assert page.evaluate("window.cube3.axisLabels") == [["R", "L"], ["A", "P"], ["S", "I"]]
+        assert "Anterior" in page.get_attribute("#axes", "title")
+        # the marker's pixels: red (R and L) on both sides of the centre
+        png = page.locator("#axes").screenshot()
+        from PIL import Image
+
+        marker = np.asarray(Image.open(_io.BytesIO(png)).convert("RGB")).astype(np.int16)
+        assert ((marker[..., 0] - marker[..., 1]) > 80).sum() > 10, "no red axis drawn"
 
 
 def test_play_and_pause_a_recorded_series(viewer_server, tmp_path):

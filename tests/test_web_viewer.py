@@ -113,9 +113,10 @@ def test_page_and_health_are_served(web_server):
 
 
 @contextlib.contextmanager
-def browser_page(url: str, profile):
+def browser_page(url: str, profile, before=None):
     """Debian's Chromium, headless, a fresh profile (playwright's persistent context passes it as
-    --user-data-dir); yields (page, page errors)."""
+    --user-data-dir); before(page), if given, runs before the page opens (e.g. to route its
+    WebSocket); yields (page, page errors)."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
@@ -127,6 +128,8 @@ def browser_page(url: str, profile):
             page = browser.pages[0] if browser.pages else browser.new_page()
             errors: list[str] = []
             page.on("pageerror", lambda e: errors.append(str(e)))
+            if before is not None:
+                before(page)
             page.goto(url)
             yield page, errors
             assert not errors, errors
@@ -452,8 +455,15 @@ def test_a_headless_screenshot_with_a_virtual_clock_shows_a_frame(web_server, tm
                         "--virtual-time-budget=8000", "--window-size=700,650", f"--screenshot={shot}",
                         web_server.web_url + "?dataset=shell&size=256"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and shot.exists(), r.stderr[-2000:]
-    img = read_image(shot)
-    view = img[150:390, 230:470, :3].astype(float) * (255 if img.dtype.kind == "f" else 1)  # the 256^2 view
+    img = read_image(shot)[..., :3].astype(float)
+    img *= 255 if read_image(shot).dtype.kind == "f" else 1
+    # the 256^2 view: where the page is black (the view's background; the page's is grey), as the
+    # header above it wraps to as many lines as the window's width needs
+    black = img.max(axis=2) < 4
+    ys, xs = np.nonzero(black.sum(axis=1) > 100)[0], np.nonzero(black.sum(axis=0) > 100)[0]
+    assert ys.size and xs.size, "no view on the page"
+    view = img[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
+    assert abs(view.shape[0] - 256) <= 2 and abs(view.shape[1] - 256) <= 2, view.shape
     assert view.max() > 100 and (view.max(axis=2) > 60).mean() > 0.05, "the screenshot shows no frame"
     with urllib.request.urlopen(web_server.web_url + "frame?dataset=shell&size=32&encoding=png", timeout=30) as f:
         assert f.headers["Content-Type"] == "image/png" and f.read(4) == b"\x89PNG"
