@@ -148,31 +148,32 @@ class View:
         return presets.colormap(self.colormap, self.window, self.opacity or default_opacity(self.mode))
 
 
-def _window(value) -> tuple[float, float] | None:
-    """A page's window: [lo, hi] with lo < hi, finite; null for the preset's own range."""
+def _two_numbers(key: str, value, form: str) -> tuple[float, float] | None:
+    """A page's pair of numbers (a JSON list of two); None for null."""
     if value is None:
         return None
     try:
-        lo, hi = (float(v) for v in value)
+        a, b = (float(v) for v in value)
     except (TypeError, ValueError):
-        raise ValueError(f"window = {value!r} must be [lo, hi] or null") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
-        raise ValueError(f"window = [{lo}, {hi}] must be finite with lo < hi")
-    return lo, hi
+        raise ValueError(f"{key} = {value!r} must be {form} or null") from None
+    return a, b
+
+
+def _window(value) -> tuple[float, float] | None:
+    """A page's window: [lo, hi] with lo < hi, finite; null for the preset's own range."""
+    pair = _two_numbers("window", value, "[lo, hi]")
+    if pair is not None and not (math.isfinite(pair[0]) and math.isfinite(pair[1]) and pair[1] > pair[0]):
+        raise ValueError(f"window = [{pair[0]}, {pair[1]}] must be finite with lo < hi")
+    return pair
 
 
 def _opacity(value) -> tuple[float, float] | None:
     """A page's opacity ramp: [at the window's low end, at its high end], each in [0, 1]; null
     for the colour map's default."""
-    if value is None:
-        return None
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"opacity = {value!r} must be [low, high] or null") from None
-    if not (0.0 <= lo <= 1.0 and 0.0 <= hi <= 1.0):
-        raise ValueError(f"opacity = [{lo}, {hi}] must be two numbers in [0, 1]")
-    return lo, hi
+    pair = _two_numbers("opacity", value, "[low, high]")
+    if pair is not None and not all(0.0 <= v <= 1.0 for v in pair):
+        raise ValueError(f"opacity = [{pair[0]}, {pair[1]}] must be two numbers in [0, 1]")
+    return pair
 
 
 def screen_axes(camera) -> list[list[float]]:
