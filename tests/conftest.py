@@ -7,6 +7,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -14,6 +15,11 @@ import grpc
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+# `cube3 serve` records into $XDG_DATA_HOME/cube3/recordings unless told otherwise: the servers
+# the tests start (and the commands they run) use a folder of their own, not the user's.
+_DATA_HOME = tempfile.TemporaryDirectory(prefix="cube3-tests-xdg-")
+os.environ["XDG_DATA_HOME"] = _DATA_HOME.name
 
 
 def find_tool(*names: str) -> str | None:
@@ -31,10 +37,14 @@ def find_tool(*names: str) -> str | None:
 
 
 class ServerProcess:
-    """`cube3 serve --port 0` in a subprocess; the port is read from its first line."""
+    """`cube3 serve --port 0` in a subprocess; the port is read from its first lines, and the
+    folder it records in (`recordings`) from the next. It records into a temporary folder
+    (--record-dir temp) unless `extra` has a --record-dir or default_recording is set."""
 
-    def __init__(self, *extra: str):
-        cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--grace", "2", "--drain", "0", *extra]
+    def __init__(self, *extra: str, default_recording: bool = False):
+        record = () if "--record-dir" in extra or default_recording else ("--record-dir", "temp")
+        cmd = [sys.executable, "-m", "cube3_app.cli", "serve", "--port", "0", "--grace", "2", "--drain", "0",
+               *record, *extra]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         deadline = time.monotonic() + 60
@@ -47,11 +57,13 @@ class ServerProcess:
             m = re.search(r"listening on [\d.]+:(\d+)", line)
             if m:
                 self.port = int(m.group(1))
+                self.lines.append(self.proc.stdout.readline())
                 break
         if self.port is None:
             self.proc.kill()
             raise RuntimeError("server did not start:\n" + "".join(self.lines) + self.proc.stdout.read())
         self.address = f"127.0.0.1:{self.port}"
+        self.recordings = self.lines[-1].split("recording time series in ", 1)[-1].rsplit(" (", 1)[0]
 
     def stop(self, sig=signal.SIGTERM, timeout: float = 20.0) -> int:
         if self.proc.poll() is None:

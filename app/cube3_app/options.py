@@ -6,9 +6,25 @@ from __future__ import annotations
 import json
 import os
 
+from cube3.camera import VIEWS, default_view
 from cube3.vocabulary import DEFAULT_IMAGE_SIZE
 
 DEFAULT_SIZE = "{}x{}".format(*DEFAULT_IMAGE_SIZE)
+DEFAULT_SERVER = "127.0.0.1:50051"
+SERVER_HELP = f"HOST:PORT (default $CUBE3_SERVER, else {DEFAULT_SERVER})"
+
+
+def default_server() -> str:
+    """The address commands talk to and `cube3 serve` listens on: $CUBE3_SERVER or 127.0.0.1:50051."""
+    return os.environ.get("CUBE3_SERVER") or DEFAULT_SERVER
+
+
+def split_address(text: str, option: str = "--server") -> tuple[str, int]:
+    """HOST:PORT, the port in 0..65535 (checked before connecting)."""
+    host, sep, port = text.rpartition(":")
+    if not (sep and host and port.isdigit() and int(port) <= 65535):
+        raise ValueError(f"{option} {text!r} must be HOST:PORT, e.g. {DEFAULT_SERVER}")
+    return host, int(port)
 
 
 def parse_size(text: str, limit: int | None = None, where: str = "an image") -> tuple[int, int]:
@@ -57,29 +73,54 @@ def parse_camera(spec: str) -> dict:
     return values
 
 
-def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, overrides: dict | None = None):
-    """The data's framing (ParaView's reset camera), zoomed (perspective: vtkCamera.Dolly;
-    parallel: a smaller parallel_scale), VTK-style overrides applied, then orbited."""
+def orbit_camera(bounds, azimuth=0.0, elevation=0.0, zoom=1.0, parallel=False, overrides: dict | None = None,
+                 view: str | None = None, roll: float = 0.0):
+    """The data's framing from an anatomical view (vtkRenderer.ResetCamera), VTK-style overrides
+    applied, then vtkCamera.Azimuth, Elevation, Roll and Zoom, in that order."""
     from dataclasses import asdict
-
-    import numpy as np
 
     from cube3.camera import Camera
 
     if not zoom > 0:
         raise ValueError(f"--zoom {zoom} must be positive")
-    fields = asdict(Camera.framing(bounds, zoom=zoom, parallel=parallel))
-    if not parallel:
-        foc = np.asarray(fields["focal_point"])
-        fields["position"] = tuple(foc + (np.asarray(fields["position"]) - foc) / zoom)
+    cam = Camera.framing(bounds, view=view, parallel=parallel)
     if overrides:
-        fields.update(overrides)
-    cam = Camera(**fields)
-    return cam.orbit(azimuth, elevation) if (azimuth or elevation) else cam
+        cam = Camera(**{**asdict(cam), **overrides})
+    if azimuth or elevation:
+        cam = cam.orbit(azimuth, elevation)
+    return cam.rolled(roll).zoomed(zoom)
+
+
+def check_mpi(ranks: int) -> None:
+    """--mpi N: N >= 0, and what N ranks need is installed, checked before mpirun starts them
+    (else each rank printed its own ImportError traceback)."""
+    import shutil
+
+    if ranks < 0:
+        raise ValueError(f"--mpi {ranks} must be a positive number of ranks (0: no MPI)")
+    if ranks == 0:
+        return
+    if shutil.which("mpirun") is None:
+        raise ValueError(f"--mpi {ranks} needs OpenMPI's mpirun (Debian: apt-get install openmpi-bin "
+                         "libopenmpi-dev)")
+    try:
+        import mpi4py  # noqa: F401  (the package only: MPI itself starts in the ranks)
+    except ImportError:
+        raise ValueError(f"--mpi {ranks} needs mpi4py: install the mpi extra: pip install 'cube3[mpi]'") from None
 
 
 def scalar_range(args) -> tuple[float, float] | None:
-    """--range LO HI, checked (None when not given)."""
+    """--range LO HI, or --window W --level L (the radiologists' words for the same thing:
+    LO = L - W/2, HI = L + W/2), checked (None when neither is given)."""
+    window, level = getattr(args, "window", None), getattr(args, "level", None)
+    if (window is None) != (level is None):
+        raise ValueError("--window and --level go together (the range is LEVEL - WINDOW/2 .. LEVEL + WINDOW/2)")
+    if window is not None:
+        if args.range:
+            raise ValueError("--range and --window/--level say the same thing; give one of them")
+        if not window > 0:
+            raise ValueError(f"--window {window:g} must be positive")
+        return (float(level - window / 2), float(level + window / 2))
     if not args.range:
         return None
     lo, hi = args.range
@@ -88,23 +129,40 @@ def scalar_range(args) -> tuple[float, float] | None:
     return (float(lo), float(hi))
 
 
+def add_range_args(group) -> None:
+    """--range LO HI and its alias --window W --level L (render, render --server, view)."""
+    group.add_argument("--range", nargs=2, type=float, metavar=("LO", "HI"),
+                       help="the data range the preset maps (default: the preset's own, e.g. percentiles)")
+    group.add_argument("--window", type=float, metavar="W", help="window width, with --level: --range L-W/2 L+W/2")
+    group.add_argument("--level", type=float, metavar="L", help="window centre, with --window")
+
+
 def add_camera_args(group, azimuth: float = 0.0, elevation: float = 0.0) -> None:
     """The camera options, one meaning in every command (render, render --server, view)."""
     group.add_argument("--azimuth", type=float, default=azimuth,
                        help=f"degrees about the view-up axis, as vtkCamera.Azimuth (default {azimuth:g})")
     group.add_argument("--elevation", type=float, default=elevation,
                        help=f"degrees about the right axis, as vtkCamera.Elevation (default {elevation:g})")
-    group.add_argument("--zoom", type=float, default=1.0, help="> 1 moves closer (default 1)")
+    group.add_argument("--roll", type=float, default=0.0,
+                       help="degrees about the view direction, as vtkCamera.Roll (default 0)")
+    group.add_argument("--zoom", type=float, default=1.0,
+                       help="> 1 sees closer, as vtkCamera.Zoom: a narrower view angle (default 1)")
+    group.add_argument("--view", choices=tuple(VIEWS), default=None,
+                       help="start from this anatomical view (RAS world: superior up for the four side views, "
+                            "anterior up from above or below); default: anterior for data in a patient frame, "
+                            "else looking down -z with +y up as VTK's reset camera")
     group.add_argument("--parallel", action="store_true", help="parallel projection")
     group.add_argument("--camera", metavar="SPEC",
                        help="VTK camera values overriding the framing: 'position=x,y,z focal_point=x,y,z "
                             "view_up=x,y,z view_angle=30 parallel_scale=S' or JSON, or a .json file")
 
 
-def make_camera(bounds, args):
-    """Auto framing from the bounds, --camera overrides, then --azimuth/--elevation."""
+def make_camera(bounds, args, patient_frame: str | None = None):
+    """The framing from --view (or the data's default view), --camera overrides, then
+    --azimuth/--elevation/--roll/--zoom."""
+    view = args.view or default_view(patient_frame)
     return orbit_camera(bounds, args.azimuth, args.elevation, args.zoom, args.parallel,
-                        parse_camera(args.camera) if args.camera else None)
+                        parse_camera(args.camera) if args.camera else None, view=view, roll=args.roll)
 
 
 def check_output(path: str, n_frames: int) -> str:

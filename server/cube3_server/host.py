@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 import cube3
+from cube3 import orientation, phantoms
+from cube3.io import read_volume_file
 from cube3_wire import decode as P
 from cube3_wire.types import MeshSpec, Rendered, UploadSpec, View
 
@@ -35,7 +37,9 @@ from .rendering import Renderer
 from .sessions import Session, SessionManager
 
 log = logging.getLogger("cube3.host")
-BUILTIN = "shell"
+BUILTIN = "shell"  # built-in datasets, never deleted: a test fixture, and the default to look at
+BUILTIN_HEAD = "head"  # a 3D Shepp-Logan head in RAS (cube3.phantoms): turning it shows
+BUILTINS = (BUILTIN_HEAD, BUILTIN)
 
 
 class Host:
@@ -48,6 +52,7 @@ class Host:
         self.principals = Principals.read(config.token_file) if config.token_file else Principals.single(config.token)
         self.datasets = DatasetRegistry()
         self.renderer = Renderer(config.render_workers, config.engine, config.mpi)
+        self.record_temporary = config.record_dir is None  # deleted at shutdown
         if config.record_dir is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="cube3-recordings-")
             config.record_dir = Path(self._tmp.name)
@@ -65,6 +70,9 @@ class Host:
     async def start(self) -> None:
         vol = self.renderer.loader.load_volume(builtin_shell(), scalar_range=(0.0, 1.0))
         self.datasets.add(Dataset(BUILTIN, vol))
+        spacing, origin = phantoms.head_geometry()
+        head = self.renderer.loader.load_volume(phantoms.shepp_logan(), spacing, origin, (0.0, 1.0))
+        self.datasets.add(Dataset(BUILTIN_HEAD, head, patient_frame=orientation.PATIENT_FRAME))
         from .acquisition import reopen_recordings
 
         for ds in await asyncio.to_thread(reopen_recordings, self.record_dir, self.renderer.loader):
@@ -123,9 +131,10 @@ class Host:
                 up.add(chunk)
             data = up.finish()
             lo_hi = spec.scalar_range or (float(data.min()), float(data.max()))
-            vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, spec.spacing, spec.origin, lo_hi)
+            vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, spec.spacing, spec.origin, lo_hi,
+                                          direction=spec.direction)
             ds = self.datasets.add(Dataset(spec.name, vol, owner=session.id, published=spec.publish,
-                                           owner_principal=session.principal.name))
+                                           owner_principal=session.principal.name, patient_frame=spec.patient_frame))
         except BaseException:
             self.sessions.release(session, up.total)
             raise
@@ -179,13 +188,15 @@ class Host:
         full = confine(self.config.data_root, path)
         self.datasets.check_free(name)
         try:
-            vol = await asyncio.to_thread(self.renderer.loader.load_volume, str(full))
+            vf = await asyncio.to_thread(read_volume_file, str(full))
+            vol = await asyncio.to_thread(self.renderer.loader.load_volume, vf.data, vf.spacing, vf.origin,
+                                          direction=vf.direction)
         except (ValueError, TypeError, OSError) as exc:
             raise InvalidArgument(f"path {path!r}: {exc}") from None
         nbytes = int(np.prod(vol.shape)) * vol.dtype.itemsize
         self.sessions.reserve(session, nbytes, f"volume {path!r}")
         ds = self.datasets.add(Dataset(name, vol, owner=session.id, shared=True, published=publish,
-                                       owner_principal=session.principal.name))
+                                       owner_principal=session.principal.name, patient_frame=vf.patient_frame))
         session.datasets.add(name)
         return ds
 
@@ -204,7 +215,7 @@ class Host:
         session = self.session(session_id)
         ds = self.datasets.get(name, session_id)
         who = session.principal
-        if name == BUILTIN:
+        if name in BUILTINS:
             raise PermissionDenied(f"dataset {name!r} is built into the server; no one may {what} it")
         if ds.owner_principal != who.name and who.role != "admin":
             owner = f"{ds.owner_principal}'s" if ds.owner_principal else "the server's (a reopened recording)"
@@ -256,7 +267,7 @@ class Host:
                            f"(recorded: {ds.recorder.describe_steps()})")
         data = await asyncio.to_thread(ds.recorder.read, step)
         vol = await asyncio.to_thread(self.renderer.loader.load_volume, data, ds.volume.spacing,
-                                      ds.volume.origin, ds.volume.scalar_range)
+                                      ds.volume.origin, ds.volume.scalar_range, direction=ds.volume.direction)
         holder = Dataset(f"{ds.name}@{step}", vol, time_series=True, step=int(step))
         self._step_cache[key] = (vol, holder)
         while len(self._step_cache) > 4:

@@ -198,20 +198,14 @@ def patient_frame(info) -> str:
 def camera_for(info, view: View):
     """The data's framing orbited by the page's azimuth (about the view-up axis: a turntable)
     and elevation. Patient data start from the anterior view with superior up (3D Slicer's A
-    view), so the turntable turns about the patient's head-foot axis; other data from the front
-    (looking down -z, y up), turning about y."""
+    view, cube3.camera.default_view), so the turntable turns about the patient's head-foot axis;
+    other data from the front (looking down -z, y up), turning about y."""
+    from cube3.camera import default_view
+
     from ..options import orbit_camera
 
-    bounds = dataset_bounds(info)
-    if patient_frame(info) != "RAS":
-        return orbit_camera(bounds, view.azimuth, view.elevation, view.zoom)
-    import numpy as np
-
-    front = orbit_camera(bounds, 0.0, 0.0, view.zoom)
-    focal = np.asarray(front.focal_point)
-    dist = float(np.linalg.norm(np.asarray(front.position) - focal))
-    anterior = replace(front, position=tuple(focal + (0.0, dist, 0.0)), view_up=(0.0, 0.0, 1.0))
-    return anterior.orbit(view.azimuth, view.elevation)
+    return orbit_camera(dataset_bounds(info), view.azimuth, view.elevation, view.zoom,
+                        view=default_view(patient_frame(info)))
 
 
 def look_for(info, view: View) -> dict:

@@ -6,9 +6,52 @@ from typing import Any
 
 import numpy as np
 
-from .types import LABEL_NAME, VolumeFile, VolumeFileError, _device_array, _short, _vec3, label_values
+from .types import (
+    LABEL_NAME,
+    VolumeFile,
+    VolumeFileError,
+    _device_array,
+    _short,
+    _vec3,
+    label_values,
+    oriented_geometry,
+)
 
 NIFTI_EXTS = (".nii", ".nii.gz")
+TIME_UNITS = {"sec": 1.0, "msec": 1e-3, "usec": 1e-6, "unknown": 1.0}  # xyzt_units -> seconds
+
+
+def _space_units(header) -> str:
+    unit = str(header.get_xyzt_units()[0]) if hasattr(header, "get_xyzt_units") else "unknown"
+    return {"mm": "mm", "micron": "um", "meter": "m"}.get(unit, "")
+
+
+def _time_step(header) -> float | None:
+    """A 4D file's step in seconds: pixdim[4] in its xyzt_units (unknown: seconds, as nibabel
+    writes it); None when the header gives none (0) or the unit is not a time (Hz, ppm)."""
+    zooms = header.get_zooms()
+    scale = TIME_UNITS.get(header.get_xyzt_units()[1])
+    if len(zooms) < 4 or scale is None or not float(zooms[3]) > 0:
+        return None
+    return float(zooms[3]) * scale
+
+
+def _check_complete(path: str, img, shape) -> None:
+    """A series whose last bytes are missing is refused when it is opened: its first steps read
+    well, so without this a render of step 0 of a cut-off download said nothing."""
+    import gzip
+
+    need = int(img.header.get_data_offset()) + int(np.prod(img.shape)) * img.get_data_dtype().itemsize
+    try:
+        with (gzip.open if path.lower().endswith(".gz") else open)(path, "rb") as f:
+            f.seek(need - 1)
+            complete = len(f.read(1)) == 1
+    except (OSError, EOFError):
+        complete = False
+    if not complete:
+        dims = "x".join(str(s) for s in shape)
+        raise VolumeFileError(f"{path}: truncated: its header's {dims} {img.get_data_dtype()} voxels need {need} "
+                              "bytes (uncompressed), and the file ends before that: its last steps are missing")
 
 
 def _nifti(path: str) -> VolumeFile:
@@ -22,7 +65,7 @@ def _nifti(path: str) -> VolumeFile:
         dataobj = img.dataobj
         shape = tuple(int(s) for s in img.shape)
         zooms = img.header.get_zooms()
-        affine = img.affine
+        affine = _affine(img)
     except Exception as exc:
         raise VolumeFileError(f"{path}: cannot be read as NIfTI ({_short(exc)})") from exc
     while len(shape) > 3 and shape[-1] == 1:
@@ -31,10 +74,15 @@ def _nifti(path: str) -> VolumeFile:
         shape = shape + (1,)
     if len(shape) not in (3, 4):
         raise VolumeFileError(f"{path}: has {len(shape)} dimensions {shape}; expected 3 (a volume) or 4 (a series)")
-    spacing = _vec3(path, "spacing", [abs(float(z)) or 1.0 for z in zooms[:3]], positive=True)
-    origin = _vec3(path, "origin", affine[:3, 3])
+    if affine is None:  # no patient frame (NIfTI's method 1): the voxel sizes alone, no rotation
+        spacing = _vec3(path, "spacing", [abs(float(z)) or 1.0 for z in zooms[:3]], positive=True)
+        origin, direction, frame = (0.0, 0.0, 0.0), None, ""
+    else:  # NIfTI's world space is RAS already
+        spacing, origin, direction, frame = oriented_geometry(path, affine[:3, :3], affine[:3, 3], np.eye(3))
     intent = str(img.header.get_intent()[0]).lower() if hasattr(img.header, "get_intent") else ""
     n_steps = shape[3] if len(shape) == 4 else 1
+    if n_steps > 1:
+        _check_complete(path, img, shape)
 
     def step(t):
         def read():
@@ -49,6 +97,32 @@ def _nifti(path: str) -> VolumeFile:
     steps = [step(t) for t in range(n_steps)]
     first = steps[0]()
     vf = VolumeFile(path, first.shape, first.dtype, spacing, origin, steps, None,
-                    "label" in intent, "nifti" + ("-4d" if n_steps > 1 else ""), _first=first)
+                    "label" in intent, "nifti" + ("-4d" if n_steps > 1 else ""),
+                    time_step_s=_time_step(img.header) if n_steps > 1 else None, _first=first,
+                    direction=tuple(np.asarray(np.eye(3) if direction is None else direction).reshape(9)),
+                    patient_frame=frame, units=_space_units(img.header))
     vf.labels = vf.labels or (bool(LABEL_NAME.search(os.path.basename(path))) and label_values(first) is not None)
     return vf
+
+
+def _affine(img) -> np.ndarray | None:
+    """The voxel-to-RAS affine by ITK's rule: the sform when its code is set and it is a rigid
+    motion with scaling, else the qform (always rigid) when its code is set, else None (no
+    patient frame). nibabel's img.affine would take a sheared sform, which cannot be rendered
+    without resampling, and invents a mirrored x for a file with neither."""
+    from ..orientation import split_affine
+
+    hdr = img.header
+    sform, scode = hdr.get_sform(coded=True)
+    if sform is not None and int(scode) > 0:
+        try:
+            split_affine(sform[:3, :3])
+            return np.asarray(sform, dtype=np.float64)
+        except ValueError:
+            pass
+    qform, qcode = hdr.get_qform(coded=True)
+    if qform is not None and int(qcode) > 0:
+        return np.asarray(qform, dtype=np.float64)
+    if sform is not None and int(scode) > 0:
+        return np.asarray(sform, dtype=np.float64)  # sheared, and no qform: oriented_geometry says so
+    return None
