@@ -12,6 +12,12 @@ Measures (issue 6 targets in brackets):
               anchor) gives the ratios
   viewers     frames/s delivered to 1, 4 and 16 concurrent orbiting viewers (same volume, 512^2 JPEG)
   ghz         github.com/bojand/ghz load run against Render (64^3 'shell', 256^2 JPEG)
+  fps         issue 18, a target frame rate: a continuous orbit (the next update as soon as each
+              frame arrives) of a dense 512^3 uint16 volume at 512^2 [>= 30 frames/s received,
+              update -> frame p95 <= 50 ms, the still after the orbit stops PSNR >= 45 dB against a
+              unary Render within 500 ms of the last update]; dense 256^3 [>= 60 frames/s]; the
+              1.17M-tet mesh [>= 10 frames/s]; a live 256^3 series acquired at 10 steps/s while
+              one viewer orbits; 4 viewers orbiting the 512^3 [each >= 10 frames/s]
 Prints a table; writes JSON to bench/results/service-<time>.json. --quick: fewer steps/frames.
 """
 from __future__ import annotations
@@ -221,6 +227,175 @@ def local_render(data, bounds, size: int, views: int, vtk_ok: bool) -> dict:
     return out
 
 
+# ----------------------------------------------------------------------------- fps (issue 18)
+def dense_volume(n: int) -> np.ndarray:
+    """A volume with no empty space: smooth waves along each axis over the whole uint16 range."""
+    x = np.linspace(0, 6 * np.pi, n, dtype=np.float32)
+    a, b, c = np.sin(x), np.cos(1.3 * x), np.sin(0.7 * x + 1)
+    v = np.empty((n, n, n), np.float32)
+    np.add(a[:, None, None], b[None, :, None], out=v)
+    v += c[None, None, :]
+    v *= 65535 / 6.0
+    v += 32767.5
+    return v.astype(np.uint16)
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
+    return float("inf") if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
+
+
+async def orbit(address: str, dataset: str, bounds, size: int, updates: int, target_fps: float,
+                live: bool = False, tf=None, k: int = 0) -> dict:
+    """A continuous orbit: the next camera update as soon as each frame arrives, `updates` of
+    them; then the view stops and the full-quality still (PNG) is awaited and compared with a
+    unary Render of the same view."""
+    import cube3
+    from cube3_client import AsyncClient
+    from cube3_client.stats import by_level
+
+    cam = cube3.Camera.framing(bounds, azimuth=30 + 10 * k, elevation=20)
+    params = dict(encoding="png", transfer_function=tf if tf is not None else look())
+    sent: dict[int, float] = {}
+    frames = []
+    async with AsyncClient(address, timeout=300) as c:
+        async with c.stream(dataset, cam, size, size, target_fps=target_fps, **params) as s:
+            await s.__anext__()
+            gen = 0
+            t0 = time.perf_counter()
+            async for f in s:
+                frames.append(f)
+                if gen and f.params_generation < gen:
+                    continue  # a frame of an earlier view (a live step): no new update for it
+                if gen == updates:
+                    if f.level is not None and f.level.stage >= 2 and f.params_generation == gen:
+                        break  # the still frame of the last view
+                    continue
+                cam = cam.orbit(azimuth=2)
+                gen = await s.set_camera(cam)
+                sent[gen] = time.perf_counter()
+            still = frames[-1]
+        ref = None if live else await c.render(dataset, cam, size, size, **params)
+    orbit_frames = [f for f in frames if f.interactive]
+    last_inter = max((f.received for f in orbit_frames), default=t0)
+    lat = [(f.received - sent[u]) * 1e3 for f in frames for u in f.update_ids if u in sent]
+    out = {"dataset": dataset, "size": size, "updates": updates, "target_fps": target_fps,
+           "frames": len(orbit_frames), "frames_per_s": len(orbit_frames) / max(1e-9, last_inter - t0),
+           "p50_ms": pct(lat, 50), "p95_ms": pct(lat, 95),
+           "still_ms_after_last_update": (still.received - sent[updates]) * 1e3,
+           "still_stage": still.level.name if still.level else "?",
+           "interactive_width_median": statistics.median(f.width for f in orbit_frames) if orbit_frames else 0,
+           "interactive_kB_median": statistics.median(len(f.data) for f in orbit_frames) / 1e3 if orbit_frames else 0,
+           "still_kB": len(still.data) / 1e3, "still_render_ms": still.render_ms, "still_encode_ms": still.encode_ms,
+           "levels": by_level(frames, sent)}
+    if ref is not None:
+        out["still_psnr_db"] = psnr(still.image()[..., :4], ref.image()[..., :4])
+    return out
+
+
+async def orbit_live(address: str, size: int, updates: int, n: int = 256, rate: float = 10.0) -> dict:
+    """One viewer orbits a live series while a producer acquires n^3 steps at `rate` steps/s."""
+    from cube3_client import AsyncClient
+    from cube3_client.simulate import Heart
+
+    gen = Heart(n)
+    vols = [gen(t) for t in range(4)]
+    stop = asyncio.Event()
+    sent_steps = []
+
+    async def produce(acq):
+        step = 1
+        t_next = time.perf_counter()
+        while not stop.is_set():
+            await acq.send_step(step, vols[step % 4])
+            sent_steps.append(step)
+            step += 1
+            t_next += 1 / rate
+            await asyncio.sleep(max(0.0, t_next - time.perf_counter()))
+
+    async with AsyncClient(address, timeout=120) as c:
+        acq = c.acquire("live256", vols[0].shape, np.uint16, scalar_range=(0, 65535))
+        await acq.start()
+        await acq.send_step(0, vols[0])
+        await acq.next_ack()
+        prod = asyncio.ensure_future(produce(acq))
+        t0 = time.perf_counter()
+        try:
+            r = await orbit(address, "live256", (0, n - 1, 0, n - 1, 0, n - 1), size, updates, 30, live=True)
+        finally:
+            stop.set()
+            await prod
+            acks = await acq.finish()
+        dt = time.perf_counter() - t0
+    r["steps_acquired_per_s"] = len(sent_steps) / dt
+    r["steps_acked"] = len(acks)
+    return r
+
+
+async def orbit_many(address: str, dataset: str, bounds, size: int, updates: int, viewers_n: int) -> list[dict]:
+    return list(await asyncio.gather(*(orbit(address, dataset, bounds, size, updates, 30, k=k)
+                                       for k in range(viewers_n))))
+
+
+def fps_part(srv_address: str, q: bool, row, res: dict) -> None:
+    from cube3_client import Client
+
+    owner = Client(srv_address, timeout=600)  # its session keeps the uploads alive
+    out = res.setdefault("fps", {})
+    updates = 60 if q else 200
+
+    def report(name: str, r: dict, fps_target: float, still: bool = True):
+        out[name] = r
+        row(f"{name}: frames/s received (target_fps {r['target_fps']:g})",
+            f"{r['frames_per_s']:.1f} ({r['frames']} frames, median {r['interactive_width_median']:.0f} px)",
+            f">= {fps_target:g}", r["frames_per_s"] >= fps_target)
+        row("  update -> frame p50 / p95", f"{r['p50_ms']:.1f} / {r['p95_ms']:.1f} ms",
+            "p95 <= 50 ms" if name.startswith("512") else "", r["p95_ms"] <= 50 if name.startswith("512") else None)
+        if still:
+            ok = r.get("still_psnr_db", 0) >= 45 and r["still_ms_after_last_update"] <= 500
+            row(f"  still ({r['still_stage']}) after the orbit: PSNR, ms after last update",
+                f"{r.get('still_psnr_db', float('nan')):.1f} dB, {r['still_ms_after_last_update']:.0f} ms",
+                ">= 45 dB, <= 500 ms", ok if name.startswith("512") else None)
+        row("  bytes interactive (median) / still; still render + encode",
+            f"{r['interactive_kB_median']:.1f} / {r['still_kB']:.1f} kB; {r['still_render_ms']:.0f} + "
+            f"{r['still_encode_ms']:.1f} ms", "encode <= 10 ms", r["still_encode_ms"] <= 10)
+
+    for n, target, fps_target in ((512, 30, 30), (256, 60, 60)):
+        owner.upload_volume(f"dense{n}", dense_volume(n), scalar_range=(0, 65535))
+        bounds = (0, n - 1, 0, n - 1, 0, n - 1)
+        r = asyncio.run(orbit(srv_address, f"dense{n}", bounds, 512, updates, target))
+        report(f"{n}^3 dense uint16, 512^2", r, fps_target)
+    bounds512 = (0, 511, 0, 511, 0, 511)
+    many = asyncio.run(orbit_many(srv_address, "dense512", bounds512, 512, updates // 2, 4))
+    out["512_four_viewers"] = many
+    low = min(r["frames_per_s"] for r in many)
+    row("4 viewers orbiting 512^3: frames/s each (min; all)",
+        f"{low:.1f}; " + " ".join(f"{r['frames_per_s']:.1f}" for r in many), ">= 10 each", low >= 10)
+    row("  update -> frame p95 (worst viewer)", f"{max(r['p95_ms'] for r in many):.1f} ms", "", None)
+    for name in ("dense512", "dense256"):  # room for the live series
+        owner.delete_dataset(name)
+    live = asyncio.run(orbit_live(srv_address, 512, updates))
+    out["live256"] = live
+    row("live 256^3 series at 10 steps/s + 1 orbiting viewer: frames/s",
+        f"{live['frames_per_s']:.1f} (steps {live['steps_acquired_per_s']:.1f}/s)", ">= 30", live["frames_per_s"] >= 30)
+    row("  update -> frame p50 / p95", f"{live['p50_ms']:.1f} / {live['p95_ms']:.1f} ms", "", None)
+    try:
+        import cube3
+        from cube3_bench.mesh import COLOR, opacity_per_unit, tet_grid
+
+        grid = tet_grid(1_170_000)
+        info = owner.upload_mesh("mesh117", grid)
+        a = opacity_per_unit()
+        tf = cube3.TransferFunction(color=[(0.0, *COLOR[0][1:]), (1.0, *COLOR[1][1:])], opacity=[(0, a), (1, a)])
+        mb = tuple(info.bounds)
+        r = asyncio.run(orbit(srv_address, "mesh117", mb, 512, 10 if q else 30, 30, tf=tf))
+        report(f"mesh {info.n_cells / 1e6:.2f}M cells, 512^2", r, 10)
+    except Exception as exc:  # report, do not hide: the mesh part is 'if feasible'
+        out["mesh_error"] = repr(exc)
+        row("mesh 1.17M tets", f"failed: {exc!r}"[:34], ">= 10", False)
+    owner.close()
+
+
 # ----------------------------------------------------------------------------- ghz
 def find_ghz() -> str | None:
     repo = Path(__file__).resolve().parents[1]
@@ -301,8 +476,8 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="fewer steps, updates and seconds")
     p.add_argument("--no-vtk", action="store_true", help="skip the VTK anchor")
     p.add_argument("--no-ghz", action="store_true", help="skip the ghz load run")
-    p.add_argument("--parts", default="ingest,latency,viewers,ghz",
-                   help="comma-separated subset of ingest,latency,viewers,ghz (default: all)")
+    p.add_argument("--parts", default="ingest,latency,viewers,ghz,fps",
+                   help="comma-separated subset of ingest,latency,viewers,ghz,fps (default: all)")
     from cube3_server.recorder import COMPRESSIONS
 
     p.add_argument("--record-compression", choices=COMPRESSIONS, default="auto",
@@ -313,7 +488,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     q = args.quick
     parts = set(args.parts.split(","))
-    unknown = parts - {"ingest", "latency", "viewers", "ghz"}
+    unknown = parts - {"ingest", "latency", "viewers", "ghz", "fps"}
     if unknown:
         p.error(f"--parts {args.parts!r}: unknown part(s) {', '.join(sorted(unknown))}")
     if "ghz" not in parts:
@@ -357,65 +532,73 @@ def main(argv=None) -> int:
                 srv.stop()
     res["ingest"] = ingest_res
 
-    n, size = 256, 512
-    data = Heart(n)(3)
-    bounds = (0, n - 1, 0, n - 1, 0, n - 1)
-    with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-") as rec:
-        srv = Server(rec)
-        try:
-            from cube3_client import Client
+    if "fps" in parts:
+        with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-") as rec:
+            srv = Server(rec)
+            try:
+                fps_part(srv.address, q, row, res)
+            finally:
+                srv.stop()
+    if parts & {"latency", "viewers"} or not args.no_ghz:
+        n, size = 256, 512
+        data = Heart(n)(3)
+        bounds = (0, n - 1, 0, n - 1, 0, n - 1)
+        with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-") as rec:
+            srv = Server(rec)
+            try:
+                from cube3_client import Client
 
-            owner = Client(srv.address, timeout=120)  # its session keeps the upload alive
-            owner.upload_volume("vol256", data, scalar_range=(0, 65535))
+                owner = Client(srv.address, timeout=120)  # its session keeps the upload alive
+                owner.upload_volume("vol256", data, scalar_range=(0, 65535))
 
-            if "latency" in parts:
-                ilat = asyncio.run(latency(srv.address, "vol256", bounds, size, 20 if q else 80))
-                res["latency_interactive"] = ilat
-                row("camera -> frame, 256^3, 512^2 JPEG, steering: p50 / p95",
-                    f"{ilat['p50_ms']:.1f} / {ilat['p95_ms']:.1f} ms", "p95 <= 50 ms", ilat["p95_ms"] <= 50)
-                row(f"  (frames while steering: {ilat['frame_width_median']:.0f}^2 q50) render / encode",
-                    f"{ilat['render_ms_median']:.1f} / {ilat['encode_ms_median']:.1f} ms", "", None)
-                plat = asyncio.run(latency(srv.address, "vol256", bounds, size, 10 if q else 40, None, True))
-                res["latency_after_pause"] = plat
-                row(f"  same, each update landing in a still frame ({plat['landed']}/{plat['updates']} "
-                    f"did; still {plat['still_render_ms_median']:.0f} ms): p50/p95",
-                    f"{plat['p50_ms']:.1f} / {plat['p95_ms']:.1f} ms", "", None)
-                lat = asyncio.run(latency(srv.address, "vol256", bounds, size, 15 if q else 60, FULL))
-                loc = local_render(data, bounds, size, 3 if q else 8, not args.no_vtk)
-                lat.update(loc)
-                res["latency"] = lat
-                row("camera -> frame, full 512^2 q85 every frame: p50/p95",
-                    f"{lat['p50_ms']:.1f} / {lat['p95_ms']:.1f} ms", "", None)
-                row("  of which server render / encode (median)",
-                    f"{lat['render_ms_median']:.1f} / {lat['encode_ms_median']:.1f} ms", "", None)
-                row("  same frame in-process cube3.Device (median)", f"{loc['device_ms_median']:.1f} ms", "", None)
-                if "vtk_ms_median" in loc:
-                    row("  same frame VTK FixedPointVolumeRayCast (median)",
-                        f"{loc['vtk_ms_median']:.1f} ms (p50 ratio {lat['p50_ms'] / loc['vtk_ms_median']:.2f})", "",
-                        None)
-                elif "vtk_error" in loc:
-                    row("  VTK anchor", "failed: " + loc["vtk_error"][:30], "", None)
-            if "viewers" in parts:
-                vres = []
-                for count in (1, 4, 16):
-                    v = asyncio.run(viewers(srv.address, "vol256", bounds, size, count, 3.0 if q else 8.0))
-                    vres.append(v)
-                    row(f"frames/s to {count} orbiting viewer(s), 512^2 JPEG",
-                        f"{v['frames_per_s_total']:.1f} total, {v['frames_per_s_min_viewer']:.2f} min/viewer", "report",
-                        None)
-                res["viewers"] = vres
-            if not args.no_ghz:
-                g = ghz_run(srv.address, 100 if q else 400, 4)
-                res["ghz"] = g
-                if "error" in g:
-                    row("ghz Render (64^3 shell, 256^2 JPEG)", "not run: " + g["error"][:60], "report", None)
-                else:
-                    row(f"ghz Render 64^3 shell 256^2 JPEG, n={g['requests']} c={g['concurrency']}",
-                        f"{g['rps']:.1f} req/s, p50 {g['p50_ms']:.1f} p99 {g['p99_ms']:.1f} ms", "report", None)
-                    row("  ghz status codes", json.dumps(g["status"]), "", None)
-            owner.close()
-        finally:
-            srv.stop()
+                if "latency" in parts:
+                    ilat = asyncio.run(latency(srv.address, "vol256", bounds, size, 20 if q else 80))
+                    res["latency_interactive"] = ilat
+                    row("camera -> frame, 256^3, 512^2 JPEG, steering: p50 / p95",
+                        f"{ilat['p50_ms']:.1f} / {ilat['p95_ms']:.1f} ms", "p95 <= 50 ms", ilat["p95_ms"] <= 50)
+                    row(f"  (frames while steering: {ilat['frame_width_median']:.0f}^2 q50) render / encode",
+                        f"{ilat['render_ms_median']:.1f} / {ilat['encode_ms_median']:.1f} ms", "", None)
+                    plat = asyncio.run(latency(srv.address, "vol256", bounds, size, 10 if q else 40, None, True))
+                    res["latency_after_pause"] = plat
+                    row(f"  same, each update landing in a still frame ({plat['landed']}/{plat['updates']} "
+                        f"did; still {plat['still_render_ms_median']:.0f} ms): p50/p95",
+                        f"{plat['p50_ms']:.1f} / {plat['p95_ms']:.1f} ms", "", None)
+                    lat = asyncio.run(latency(srv.address, "vol256", bounds, size, 15 if q else 60, FULL))
+                    loc = local_render(data, bounds, size, 3 if q else 8, not args.no_vtk)
+                    lat.update(loc)
+                    res["latency"] = lat
+                    row("camera -> frame, full 512^2 q85 every frame: p50/p95",
+                        f"{lat['p50_ms']:.1f} / {lat['p95_ms']:.1f} ms", "", None)
+                    row("  of which server render / encode (median)",
+                        f"{lat['render_ms_median']:.1f} / {lat['encode_ms_median']:.1f} ms", "", None)
+                    row("  same frame in-process cube3.Device (median)", f"{loc['device_ms_median']:.1f} ms", "", None)
+                    if "vtk_ms_median" in loc:
+                        row("  same frame VTK FixedPointVolumeRayCast (median)",
+                            f"{loc['vtk_ms_median']:.1f} ms (p50 ratio {lat['p50_ms'] / loc['vtk_ms_median']:.2f})", "",
+                            None)
+                    elif "vtk_error" in loc:
+                        row("  VTK anchor", "failed: " + loc["vtk_error"][:30], "", None)
+                if "viewers" in parts:
+                    vres = []
+                    for count in (1, 4, 16):
+                        v = asyncio.run(viewers(srv.address, "vol256", bounds, size, count, 3.0 if q else 8.0))
+                        vres.append(v)
+                        row(f"frames/s to {count} orbiting viewer(s), 512^2 JPEG",
+                            f"{v['frames_per_s_total']:.1f} total, {v['frames_per_s_min_viewer']:.2f} min/viewer",
+                            "report", None)
+                    res["viewers"] = vres
+                if not args.no_ghz:
+                    g = ghz_run(srv.address, 100 if q else 400, 4)
+                    res["ghz"] = g
+                    if "error" in g:
+                        row("ghz Render (64^3 shell, 256^2 JPEG)", "not run: " + g["error"][:60], "report", None)
+                    else:
+                        row(f"ghz Render 64^3 shell 256^2 JPEG, n={g['requests']} c={g['concurrency']}",
+                            f"{g['rps']:.1f} req/s, p50 {g['p50_ms']:.1f} p99 {g['p99_ms']:.1f} ms", "report", None)
+                        row("  ghz status codes", json.dumps(g["status"]), "", None)
+                owner.close()
+            finally:
+                srv.stop()
     res["rows"] = rows
     res["load_after"] = os.getloadavg()
     out = Path(args.out) if args.out else RESULTS / f"service-{time.strftime('%Y%m%d-%H%M%S')}.json"

@@ -15,7 +15,7 @@ def test_interactive_frames_then_a_full_quality_frame(server):
         async with AsyncClient(server.address) as c:
             cam = cube3.Camera.framing(BOUNDS, elevation=10)
             async with c.stream("shell", cam, 64, 48, encoding="jpeg", quality=90, transfer_function="ramp",
-                                interaction={"scale": 0.5, "quality": 40, "still_ms": 300}) as s:
+                                target_fps=0, interaction={"scale": 0.5, "quality": 40, "still_ms": 300}) as s:
                 first = await s.__anext__()
                 assert (first.width, first.height, first.interactive, first.quality) == (64, 48, False, 90)
                 for k in range(1, 6):
@@ -77,7 +77,7 @@ def test_no_repeated_still_frame_when_reducing_changes_nothing(server):
     async def main():
         async with AsyncClient(server.address) as c:
             cam = cube3.Camera.framing(BOUNDS)
-            async with c.stream("shell", cam, 32, 32, encoding="jpeg", quality=80,
+            async with c.stream("shell", cam, 32, 32, encoding="jpeg", quality=80, target_fps=0,
                                 interaction={"scale": 1.0, "quality": 80, "still_ms": 50}) as s:
                 await s.__anext__()
                 for k in range(3):
@@ -103,7 +103,7 @@ def test_updates_during_still_frames_are_answered_by_steering_frames(server):
             cam = cube3.Camera.framing(BOUNDS, elevation=10)
             async with c.stream("shell", cam, 384, 384, encoding="jpeg", quality=90, transfer_function="ramp",
                                 sample_distance=0.25,  # a slow still frame, so updates tend to land in it
-                                interaction={"scale": 0.25, "quality": 40, "still_ms": 100}) as s:
+                                target_fps=0, interaction={"scale": 0.25, "quality": 40, "still_ms": 100}) as s:
                 frames = [await s.__anext__()]
                 for k in range(1, 9):
                     gen = await s.set_camera(cam.orbit(azimuth=7 * k))

@@ -181,9 +181,13 @@ class AsyncClient:
         return Frame.from_message(await self.render_stub.Render(req, timeout=self.timeout, metadata=self._metadata))
 
     def stream(self, dataset: str, camera, width: int, height: int, *, wait: float = 0.0,
-               interaction: dict | None = None, **params) -> FrameStream:
-        """A StreamFrames call: iterate frames; steer with set_camera/set_params/seek/play/pause."""
-        return FrameStream(self, dataset, render_params(camera, width, height, **params), wait, interaction)
+               interaction: dict | None = None, target_fps: float | None = None, **params) -> FrameStream:
+        """A StreamFrames call: iterate frames; steer with set_camera/set_params/seek/play/pause.
+        target_fps: frames per second the server holds while the view changes (None: the
+        server's default, 30; 0: off, reduced frames at interaction's fixed scale and quality).
+        interaction: scale, quality, still_ms, sample_distance_scale, min_width, still_supersample."""
+        return FrameStream(self, dataset, render_params(camera, width, height, **params), wait, interaction,
+                           target_fps)
 
     def acquire(self, dataset: str, shape, dtype, *, spacing=None, origin=None, scalar_range=None,
                 back_pressure: str = "drop_oldest", block_timeout: float = 0.0, append: bool = False) -> Acquisition:
@@ -198,8 +202,9 @@ class FrameStream:
     """One StreamFrames call. Async iterator of Frame; at most one frame is in flight."""
 
     def __init__(self, client: AsyncClient, dataset: str, params: pb.RenderParams, wait: float,
-                 interaction: dict | None):
+                 interaction: dict | None, target_fps: float | None = None):
         self._client = client
+        self._target_fps = target_fps
         self._dataset = dataset
         self._params = params
         self._wait = wait
@@ -220,9 +225,11 @@ class FrameStream:
 
     async def start(self) -> None:
         sid = await self._client.session()
-        await self._queue.put(pb.StreamRequest(start=pb.StreamStart(
-            session_id=sid, dataset=self._dataset, params=self._params, interaction=self._interaction,
-            wait_s=self._wait)))
+        start = pb.StreamStart(session_id=sid, dataset=self._dataset, params=self._params,
+                               interaction=self._interaction, wait_s=self._wait)
+        if self._target_fps is not None:
+            start.target_fps = self._target_fps
+        await self._queue.put(pb.StreamRequest(start=start))
 
         self._call = self._client.render_stub.StreamFrames(drain(self._queue), metadata=self._client._metadata)
 

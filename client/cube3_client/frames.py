@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cube3_wire.names import FORMATS
+from cube3_wire.types import FrameLevel
 from cube3_wire.v1 import render_pb2 as pb
 
 
@@ -28,11 +29,19 @@ class Frame:
     params_generation: int
     update_id: int = 0  # the client's id of the update this frame shows (StreamFrames)
     received: float = field(default_factory=time.perf_counter)  # local perf_counter at arrival
+    # StreamFrames: the stage and reduction of this frame (None for Render), and the update_ids
+    # of every update it is the first to show (updates merged while a frame rendered).
+    level: FrameLevel | None = None
+    update_ids: tuple[int, ...] = ()
 
     @classmethod
     def from_message(cls, m: pb.Frame) -> Frame:
+        lv = m.level if m.HasField("level") else None
+        level = None if lv is None else FrameLevel(lv.stage, lv.image_scale, lv.sample_distance_scale, lv.quality,
+                                                   lv.supersample, lv.rung, lv.rungs)
         return cls(m.sequence, m.time_step, m.width, m.height, FORMATS.get(m.format, str(m.format)), m.data,
-                   m.render_ms, m.encode_ms, m.interactive, m.quality, m.params_generation, m.update_id)
+                   m.render_ms, m.encode_ms, m.interactive, m.quality, m.params_generation, m.update_id,
+                   level=level, update_ids=tuple(m.update_ids))
 
     def image(self) -> np.ndarray:
         """Decoded pixels: uint8 (h, w, 4) for rgba8/png, (h, w, 3) for jpeg, float32 (h, w, 4) for exr."""

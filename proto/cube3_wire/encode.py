@@ -2,11 +2,13 @@
 what clients send, and the server's replies made from its plain types (cube3_wire.types)."""
 from __future__ import annotations
 
+from typing import cast
+
 import cube3
 from cube3 import presets, vocabulary as voc
 
 from .names import DTYPE_ENUM, FORMAT_ENUM, GRADIENT_ENUM, MODE_ENUM
-from .types import DatasetSummary, Rendered
+from .types import DatasetSummary, FrameLevel, Rendered
 from .v1 import render_pb2 as pb
 
 
@@ -76,10 +78,17 @@ def dataset_info(d: DatasetSummary) -> pb.DatasetInfo:
 
 
 def frame(r: Rendered, step: int, sequence: int = 1, interactive: bool = False, generation: int = 0,
-          update_id: int = 0) -> pb.Frame:
-    return pb.Frame(sequence=sequence, time_step=step, width=r.width, height=r.height, format=FORMAT_ENUM[r.format],
-                    data=r.data, render_ms=r.render_ms, encode_ms=r.encode_ms, interactive=interactive,
-                    quality=r.quality, params_generation=generation, update_id=update_id)
+          update_id: int = 0, level: FrameLevel | None = None, update_ids=()) -> pb.Frame:
+    msg = pb.Frame(sequence=sequence, time_step=step, width=r.width, height=r.height, format=FORMAT_ENUM[r.format],
+                   data=r.data, render_ms=r.render_ms, encode_ms=r.encode_ms, interactive=interactive,
+                   quality=r.quality, params_generation=generation, update_id=update_id, update_ids=list(update_ids))
+    if level is not None:
+        stage = cast(pb.FrameLevel.Stage, level.stage)
+        msg.level.CopyFrom(pb.FrameLevel(stage=stage, rung=level.rung, rungs=level.rungs,
+                                         image_scale=level.image_scale,
+                                         sample_distance_scale=level.sample_distance_scale, quality=level.quality,
+                                         supersample=level.supersample))
+    return msg
 
 
 def description(max_image_side: int, engine: str) -> pb.DescribeResponse:

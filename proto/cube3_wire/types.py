@@ -3,6 +3,7 @@ cube3_wire.encode turns into a reply. The server's host takes and returns these 
 cube3 types inside them); only the servicers see protobuf."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,12 +21,41 @@ class View:
     kwargs: dict
     format: str
     quality: int
+    supersample: int = 1  # rays per pixel side: rendered at supersample x the size, box-filtered down
 
     def scaled(self, scale: float, quality: int) -> View:
         """The reduced frame rendered while the view changes."""
         w, h = max(1, round(self.width * scale)), max(1, round(self.height * scale))
         q = min(self.quality, quality) if self.format == "jpeg" else self.quality
         return View(self.camera, w, h, self.kwargs, self.format, q)
+
+    def replace(self, **changes) -> View:
+        return dataclasses.replace(self, **changes)
+
+
+STAGES = {1: "interactive", 2: "full", 3: "supersampled"}  # FrameLevel.Stage
+
+
+@dataclass(frozen=True)
+class FrameLevel:
+    """How a StreamFrames frame was reduced or refined (Frame.level)."""
+
+    stage: int                  # 1 interactive, 2 full, 3 supersampled (FrameLevel.Stage)
+    image_scale: float = 1.0
+    sample_distance_scale: float = 1.0
+    quality: int = 0            # JPEG quality; 0 for lossless encodings
+    supersample: int = 1
+    rung: int = 0               # the controller's rung (0 finest) ...
+    rungs: int = 0              # ... of this many (0: no target frame rate)
+
+    @property
+    def name(self) -> str:
+        """A short label: 'interactive 0.71x sd 2 q 62', 'full', 'supersampled 2x'."""
+        stage = STAGES.get(self.stage, f"stage {self.stage}")
+        if self.stage == 1:
+            q = f" q {self.quality}" if self.quality else ""
+            return f"{stage} {self.image_scale:.2f}x sd {self.sample_distance_scale:g}{q}"
+        return f"{stage} {self.supersample}x" if self.stage == 3 else stage
 
 
 @dataclass(frozen=True)

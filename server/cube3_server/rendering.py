@@ -215,19 +215,22 @@ class Renderer:
         dev = self._device()
         t0 = time.perf_counter()
         kwargs = self.presets.kwargs(target, view.kwargs)
+        k = max(1, int(view.supersample))
+        w, h = view.width * k, view.height * k
         if isinstance(target, cube3.Volume):
             tf = kwargs.get("transfer_function")
             if cancel is not None and self.engine == "fast" and getattr(tf, "table2d", None) is None:
                 self._pool.mark_cancellable(cancel)
-            img = dev.render(target, view.camera, view.width, view.height, cancel=cancel, **kwargs)
+            img = dev.render(target, view.camera, w, h, cancel=cancel, **kwargs)
             version = int(dev.stats().get("volume_version", target.version))
         elif isinstance(target, GroupVolume):
             assert self.group is not None, "a GroupVolume comes from this renderer's group"
-            img, version = self.group.render_with_version(target, view.camera, view.width, view.height, **kwargs)
+            img, version = self.group.render_with_version(target, view.camera, w, h, **kwargs)
         else:
-            img = dev.render_mesh(target, view.camera, view.width, view.height,
-                                  transfer_function=kwargs["transfer_function"])
+            img = dev.render_mesh(target, view.camera, w, h, transfer_function=kwargs["transfer_function"])
             version = 0
+        if k > 1:  # box filter of premultiplied RGBA: the mean of k x k rays per pixel
+            img = np.asarray(img, np.float32).reshape(view.height, k, view.width, k, 4).mean(axis=(1, 3))
         t1 = time.perf_counter()
         if cancel is not None and cancel.cancelled:
             raise cube3.RenderCancelled("render cancelled")

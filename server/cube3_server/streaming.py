@@ -8,6 +8,12 @@ frames are reduced (Interaction.scale, JPEG quality); `still_ms` after the last 
 full-quality frame follows, as ParaView and trame do. A camera or parameter update that
 arrives while the still frame renders cancels it (cube3.CancelToken): the device stops
 between tiles, the frame is never sent and the worker renders the update.
+
+With a target frame rate (StreamStart.target_fps, 30 unless set; 0: off) the reduction of each
+interactive frame is chosen by a frame_rate.FrameRateController from the measured cost of the
+frames before. When the view stops, frames are refined stage by stage (full, then supersampled
+if asked), each cancelled like the still frame. Updates that arrive while a frame renders are
+merged into the next frame, which lists their update_ids.
 """
 from __future__ import annotations
 
@@ -19,15 +25,21 @@ import grpc
 
 import cube3
 from cube3_wire import decode as P, encode as E
-from cube3_wire.types import View
+from cube3_wire.types import FrameLevel, View
 from cube3_wire.v1 import render_pb2 as pb
 
-from . import rendering as R
+from . import frame_rate as F, rendering as R
 from .edge import first_message
 from .errors import InvalidArgument, NotFound, status_of
 
 # Errors of one update that leave the stream going: the update is refused, the state stays.
 RECOVERABLE = (grpc.StatusCode.INVALID_ARGUMENT, grpc.StatusCode.NOT_FOUND, grpc.StatusCode.OUT_OF_RANGE)
+
+# FrameLevel.Stage: a stream's frames of one view come in this order.
+INTERACTIVE, FULL, SUPERSAMPLED = 1, 2, 3
+DEFAULT_TARGET_FPS = 30.0
+MAX_TARGET_FPS = 240.0
+MAX_SUPERSAMPLE = 4
 
 
 class FrameStream:
@@ -44,6 +56,10 @@ class FrameStream:
         self.update_id = 0           # the client's id of the newest update applied
         self._refused: list[pb.UpdateRefused] = []  # refusals not sent yet
         self._last_change = -math.inf
+        self._updates: list[tuple[int, int]] = []  # (generation, update_id) applied, not yet shown
+        self._shown_generation = 0                 # the newest generation a sent frame showed
+        self.rate: F.FrameRateController | None = None
+        self._rate_key: tuple | None = None        # what the controller's ladder was made for
         # Time control: ("live",) | ("fixed", step) | ("play", first_pos, t0, rate, loop)
         self._time: tuple = ("live",)
 
@@ -62,6 +78,18 @@ class FrameStream:
                                   f"{ia.still_ms}, sample_distance_scale {ia.sample_distance_scale}) must have "
                                   "scale in (0, 1], quality in 1..100, still_ms >= 0 and sample_distance_scale "
                                   "in [1, 8]")
+        self.target_fps = start.target_fps if start.HasField("target_fps") else DEFAULT_TARGET_FPS
+        if not (math.isfinite(self.target_fps) and 0 <= self.target_fps <= MAX_TARGET_FPS):
+            raise InvalidArgument(f"start.target_fps = {start.target_fps} must be in [0, {MAX_TARGET_FPS:g}] "
+                                  "(0: no target)")
+        if ia.min_width > self.view.width:
+            raise InvalidArgument(f"start.interaction.min_width = {ia.min_width} must be at most the frame's "
+                                  f"width, {self.view.width}")
+        self.min_width = ia.min_width
+        self.supersample = ia.still_supersample or 1
+        if self.supersample > MAX_SUPERSAMPLE:
+            raise InvalidArgument(f"start.interaction.still_supersample = {ia.still_supersample} must be in "
+                                  f"0..{MAX_SUPERSAMPLE}")
         wait = min(max(0.0, start.wait_s if math.isfinite(start.wait_s) else 0.0), 3600.0)
         self.ds = await self.host.datasets.wait_for(start.dataset, wait, session.id) if wait else \
             self.host.datasets.get(start.dataset, session.id)
@@ -120,6 +148,7 @@ class FrameStream:
             raise InvalidArgument(f"StreamFrames: unexpected message {kind!r} after the start")
         self.generation += 1
         self.update_id = msg.update_id
+        self._updates.append((self.generation, msg.update_id))
         if kind != "time":
             self._last_change = time.monotonic()
 
@@ -180,14 +209,38 @@ class FrameStream:
     # ------------------------------------------------------------ output
     def _interactive_now(self) -> bool:
         # Reduced frames only when reducing changes something (else the still frame would repeat it).
-        reduces = self.scale < 1 or self.sd_scale > 1 or (self.view.format == "jpeg"
-                                                          and self.inter_quality < self.view.quality)
+        reduces = self.target_fps > 0 or self.scale < 1 or self.sd_scale > 1 or (
+            self.view.format == "jpeg" and self.inter_quality < self.view.quality)
         return reduces and time.monotonic() - self._last_change < self.still_s
 
-    async def _still_or_steer(self, job: asyncio.Future, token) -> bool:
-        """Wait for a still frame's render; False (the render cancelled and the job dropped) if
-        the view changes meanwhile: the device stops between tiles and the worker renders the
-        steering frame at once instead of after the still frame nobody wants any more."""
+    def _supersample(self) -> int:
+        """The still_supersample that fits the server's largest image (1: no supersampled stage)."""
+        side = max(self.view.width, self.view.height)
+        return max(1, min(self.supersample, self.host.limits.max_image_side // side))
+
+    def _controller(self) -> F.FrameRateController | None:
+        """The level controller for the current view (a new ladder when the width or encoding changed)."""
+        if self.target_fps <= 0:
+            return None
+        v = self.view
+        sampled = getattr(self.ds.volume, "spacing", None) is not None  # a mesh has no sample distance
+        key = (v.width, v.quality if v.format == "jpeg" else 0, sampled)
+        if key != self._rate_key:
+            top = min(80, v.quality) if v.format == "jpeg" else 80
+            rungs = F.ladder(v.width, self.min_width or max(1, v.width // 4), top, min(top, self.inter_quality),
+                             sampled)
+            old = self.rate.level if self.rate is not None else F.Rung(self.scale, self.sd_scale, 0)
+            self.rate = F.FrameRateController(self.target_fps, rungs,
+                                              F.start_rung(rungs, old.scale, old.sd_scale if sampled else 1.0))
+            self._rate_key = key
+        return self.rate
+
+    async def _still_or_steer(self, job: asyncio.Future, token, stage: int) -> bool:
+        """Wait for a refinement frame's render; False (the render cancelled and the job dropped)
+        if an update arrives meanwhile that makes the view interactive (any update, for a
+        supersampled frame; a full frame that no reduced frame could replace is finished): the
+        device stops between tiles and the worker renders the steering frame at once instead of
+        after the refinement nobody wants any more."""
         submitted = self.generation
         while not job.done():
             self.wake.clear()
@@ -196,30 +249,67 @@ class FrameStream:
                 await asyncio.wait({job, waiter}, return_when=asyncio.FIRST_COMPLETED)
             finally:
                 waiter.cancel()
-            if not job.done() and (self._error is not None
-                                   or (self.generation != submitted and self._interactive_now())):
+            if not job.done() and (self._error is not None or (self.generation != submitted and (
+                    stage == SUPERSAMPLED or self._interactive_now()))):
                 token.cancel()  # the device stops between tiles; the frame is never sent
                 job.cancel()
                 self.wake.set()
                 return False
         return True
 
-    def _current_view(self):
-        """(View, (generation, update_id, interactive)) as of now; called on a render worker thread."""
-        generation, update_id, view = self.generation, self.update_id, self.view
-        interactive = self._interactive_now()
+    def _view_at(self, stage: int, rate: F.FrameRateController | None):
+        """(View, FrameLevel, rung) of a frame of `stage` for the current view."""
+        view = self.view
+        if stage == FULL:
+            return view, FrameLevel(FULL, quality=_jpeg_quality(view)), None
+        if stage == SUPERSAMPLED:
+            k = self._supersample()
+            level = FrameLevel(SUPERSAMPLED, quality=_jpeg_quality(view), supersample=k)
+            return view.replace(supersample=k), level, None
+        spacing = getattr(self.ds.volume, "spacing", None)  # None for a mesh
+        if rate is not None:
+            rung = rate.rung
+            lv = rate.rungs[rung]
+            w, h = max(1, round(view.width * lv.scale)), max(1, round(view.height * lv.scale))
+            # Interactive frames move as JPEG whatever the still frames' encoding.
+            view, _scale, sd, rung_of = View(view.camera, w, h, view.kwargs, "jpeg", lv.quality), lv.scale, \
+                lv.sd_scale, (rung, len(rate.rungs))
+        else:
+            view, _scale, sd, rung_of = view.scaled(self.scale, self.inter_quality), self.scale, self.sd_scale, (0, 0)
+        if spacing is None:
+            sd = 1.0
+        elif sd != 1:
+            base = view.kwargs.get("sample_distance") or min(spacing)
+            view = view.replace(kwargs={**view.kwargs, "sample_distance": base * sd})
+        level = FrameLevel(INTERACTIVE, view.width / self.view.width, sd, _jpeg_quality(view), 1, *rung_of)
+        return view, level, rung_of[0] if rate is not None else None
+
+    def _current_view(self, stage: int, rate: F.FrameRateController | None):
+        """(View, tag) as of now; called on a render worker thread when it takes the job."""
+        generation, update_id = self.generation, self.update_id
+        view, level, rung = self._view_at(stage, rate)
+        return view, (generation, update_id, level, rung)
+
+    def _next_stage(self, key, last_key, last_stage, interactive: bool) -> int | None:
+        """The stage of the next frame for state `key`, or None when nothing is owed."""
         if interactive:
-            view = view.scaled(self.scale, self.inter_quality)
-            spacing = getattr(self.ds.volume, "spacing", None)  # None for a mesh
-            if self.sd_scale != 1 and spacing is not None:
-                base = view.kwargs.get("sample_distance") or min(spacing)
-                view = View(view.camera, view.width, view.height,
-                              {**view.kwargs, "sample_distance": base * self.sd_scale}, view.format, view.quality)
-        return view, (generation, update_id, interactive)
+            return INTERACTIVE if key != last_key or last_stage != INTERACTIVE else None
+        if key != last_key or last_stage == INTERACTIVE:
+            return FULL
+        if last_stage == FULL and self._supersample() > 1:
+            return SUPERSAMPLED
+        return None
+
+    def _answered(self, generation: int) -> list[int]:
+        """The update_ids a frame showing `generation` is the first to show."""
+        ids = [u for g, u in self._updates if self._shown_generation < g <= generation and u]
+        self._updates = [(g, u) for g, u in self._updates if g > generation]
+        self._shown_generation = max(self._shown_generation, generation)
+        return ids
 
     async def _frames(self):
         seq = 0
-        last_key = None
+        last_key, last_stage = None, None
         while True:
             if self._error is not None:
                 raise self._error
@@ -229,10 +319,11 @@ class FrameStream:
             since = time.monotonic() - self._last_change
             interactive = self._interactive_now()
             version = self.ds.version if step is None else step
-            key = (self.generation, step is None, version, interactive)
-            if key == last_key and self._input_done and not interactive:
-                return  # the last update's full-quality frame was sent: the stream ends with OK
-            if key == last_key:
+            key = (self.generation, step is None, version)
+            stage = self._next_stage(key, last_key, last_stage, interactive)
+            if stage is None:
+                if self._input_done and not interactive:
+                    return  # the last update's refinements were sent: the stream ends with OK
                 timeouts = [t for t in (self.still_s - since if interactive else None, self._next_tick())
                             if t is not None]
                 self.wake.clear()
@@ -244,28 +335,38 @@ class FrameStream:
             vol, holder = await self.host.volume_for(self.ds, step)
             # The view is read when a render worker takes the job: an update that arrived while
             # the job waited in the queue is in this frame already (latest wins in the queue too).
-            token = None if interactive else cube3.CancelToken()
+            rate = self._controller() if stage == INTERACTIVE else None
+            token = None if stage == INTERACTIVE else cube3.CancelToken()
+            t_submit = time.perf_counter()
             job = asyncio.ensure_future(self.host.renderer.render(
-                vol, self._current_view, R.INTERACTIVE if interactive else R.STILL, cancel=token))
+                vol, lambda st=stage, rt=rate: self._current_view(st, rt),
+                R.INTERACTIVE if stage == INTERACTIVE else R.STILL, cancel=token))
             if token is not None:
                 try:
-                    still = await self._still_or_steer(job, token)
+                    done = await self._still_or_steer(job, token, stage)
                 except BaseException:  # the stream ends (the viewer left): stop the render too
                     token.cancel()
                     job.cancel()
                     raise
-                if not still:
-                    continue  # the view changed during a still frame: cancelled; steer now
+                if not done:
+                    continue  # the view changed during a refinement: cancelled; steer now
             try:
-                r, (generation, update_id, interactive) = await job
+                r, (generation, update_id, level, rung) = await job
             except cube3.RenderCancelled:  # not sent (only a cancelled token raises this)
                 continue
+            if rate is not None and rung is not None:
+                rate.observe(rung, time.perf_counter() - t_submit)
             shown = holder.step_of(r.version)
             if step is None:
                 first_of_version = r.version != self.rendered_version
                 self.rendered_version = r.version
                 self.ds.rendered(r.version if first_of_version else None)
                 version = r.version
-            last_key = (generation, step is None, version, interactive)
+            last_key, last_stage = (generation, step is None, version), stage
             seq += 1
-            yield E.frame(r, shown, seq, interactive, generation, update_id)
+            yield E.frame(r, shown, seq, stage == INTERACTIVE, generation, update_id, level,
+                          self._answered(generation))
+
+
+def _jpeg_quality(view: View) -> int:
+    return view.quality if view.format == "jpeg" else 0

@@ -79,6 +79,9 @@ def register(sub) -> None:
                         "mip-grey for --mode mip/minip/xray, else mr-brain, as cube3 render)")
     v.add_argument("--orbit", type=int, default=0, metavar="N",
                    help="turn the camera through a 360-degree orbit in N frames, as cube3 render --orbit N")
+    v.add_argument("--target-fps", type=float, default=None, metavar="N",
+                   help="let the server reduce frames while the view changes to hold N frames/s (with --orbit), "
+                        "and print fps, latency and bytes per level at the end (default: every frame full size)")
     add_camera_args(v.add_argument_group("camera"), azimuth=30.0, elevation=20.0)
     v.add_argument("--replay", action="store_true", help="play the recorded steps from the first")
     v.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the dataset (default 60)")
@@ -229,9 +232,11 @@ def run_view(args) -> int:
         full_size = {"scale": 1.0, "sample_distance_scale": 1.0}
         last_step = info.recorded_steps[-1] if info.recorded_steps else None
         ended = None
+        sent: dict[int, float] = {}  # update_id -> perf_counter when sent (--target-fps report)
         with c.stream(args.dataset, cam, width, height, mode=args.mode,
                       transfer_function=presets.PresetRef(preset_name), shading=preset.shading,
-                      encoding=encoding, wait=args.wait, interaction=full_size) as s:
+                      encoding=encoding, wait=args.wait, target_fps=args.target_fps or 0,
+                      interaction=full_size if args.target_fps is None else {}) as s:
             if args.replay:
                 s.play(0, steps_per_second=10)
             t0 = None
@@ -256,7 +261,7 @@ def run_view(args) -> int:
                 if args.orbit:
                     cam = cam.orbit(azimuth=360.0 / args.orbit)
                     gen = s.set_camera(cam)
-                    pending[gen] = time.perf_counter()
+                    pending[gen] = sent[gen] = time.perf_counter()
                 elif not info.time_series:
                     ended = "a static dataset has one picture per camera (--orbit N turns the camera for more)"
                     break
@@ -274,6 +279,11 @@ def run_view(args) -> int:
                 msg += (f", camera->frame latency p50 {np.percentile(lat, 50):.1f} ms"
                         f" p95 {np.percentile(lat, 95):.1f} ms")
             print(msg, flush=True)
+            if args.target_fps is not None:
+                from cube3_client.stats import by_level, format_levels
+
+                print(f"cube3 view: per level (target {args.target_fps:g} frames/s)\n"
+                      f"{format_levels(by_level(stats, sent))}", flush=True)
     if len(stats) < args.frames:
         print(f"cube3 view: {len(stats)} of {args.frames} frames: {ended or f'--timeout {args.timeout:g} s'}",
               file=sys.stderr)

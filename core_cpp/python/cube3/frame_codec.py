@@ -1,14 +1,20 @@
-"""Frame encoders through OpenImageIO: premultiplied float RGBA -> RGBA8, PNG, JPEG, EXR.
+"""Frame encoders: premultiplied float RGBA -> RGBA8, PNG, JPEG, EXR.
 
-OIIO's Python binding writes files only, so each encode goes through a private file in
-a memory-backed folder (/dev/shm when there is one) that is read back and removed.
+PNG is written here (numpy + zlib: the Up filter on every row, deflate level 1): a rendered
+512^2 frame took 9 ms (91 kB) where OIIO's writer at its compression level 3 took 57 ms (86 kB),
+both measured at load average 8 on 2 cores;
+JPEG and EXR go through OpenImageIO, whose Python binding writes files only, so each encode
+goes through a private file in a memory-backed folder (/dev/shm when there is one) that is read
+back and removed. Every PNG decodes with any reader (OIIO's included).
 """
 from __future__ import annotations
 
 import itertools
 import os
+import struct
 import tempfile
 import threading
+import zlib
 
 import numpy as np
 
@@ -36,6 +42,8 @@ def encode(frame: np.ndarray, fmt: str, quality: int = 90) -> bytes:
         return to_rgba8(frame).tobytes()
     if fmt not in _EXT:
         raise ValueError(f"format {fmt!r} is not one of {', '.join(FORMATS)}")
+    if fmt == "png":
+        return encode_png(straight_rgba8(frame))
     import OpenImageIO as oiio
 
     h, w, _ = frame.shape
@@ -43,15 +51,10 @@ def encode(frame: np.ndarray, fmt: str, quality: int = 90) -> bytes:
         pixels = np.ascontiguousarray(frame, dtype=np.float32)
         spec = oiio.ImageSpec(w, h, 4, oiio.HALF if fmt == "exr_half" else oiio.FLOAT)
         spec.attribute("compression", "zip")
-    else:
-        pixels = to_rgba8(frame)
-        if fmt == "jpeg":
-            pixels = np.ascontiguousarray(pixels[..., :3])
-        spec = oiio.ImageSpec(w, h, pixels.shape[2], oiio.UINT8)
-        if fmt == "jpeg":
-            spec.attribute("Compression", f"jpeg:{int(quality)}")
-        else:
-            spec.attribute("png:compressionLevel", 3)
+    else:  # jpeg
+        pixels = np.ascontiguousarray(to_rgba8(frame)[..., :3])
+        spec = oiio.ImageSpec(w, h, 3, oiio.UINT8)
+        spec.attribute("Compression", f"jpeg:{int(quality)}")
     path = os.path.join(_scratch(), f"{os.getpid()}-{next(_counter)}{_EXT[fmt]}")
     out = oiio.ImageOutput.create(path)
     try:
@@ -65,6 +68,43 @@ def encode(frame: np.ndarray, fmt: str, quality: int = 90) -> bytes:
             os.unlink(path)
         except FileNotFoundError:
             pass
+
+
+PNG_LEVEL = 1  # zlib level: 1 took 9 ms, 3 took 21 ms, for 91 against 79 kB (the frame above)
+
+
+def _chunk(kind: bytes, body: bytes) -> bytes:
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(body, zlib.crc32(kind)))
+
+
+def straight_rgba8(frame: np.ndarray) -> np.ndarray:
+    """(h, w, 4) float premultiplied RGBA -> uint8 straight (unassociated) alpha, as PNG stores it."""
+    f = np.asarray(frame, np.float32)
+    a = np.clip(f[..., 3:4], 0.0, 1.0)
+    out = np.empty(f.shape, np.uint8)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rgb = np.where(a > 0, f[..., :3] / a, 0.0)
+    np.multiply(np.clip(rgb, 0.0, 1.0), 255.0, out=rgb)
+    rgb += 0.5
+    out[..., :3] = rgb
+    out[..., 3:] = a * 255.0 + 0.5
+    return out
+
+
+def encode_png(rgba: np.ndarray, level: int = PNG_LEVEL) -> bytes:
+    """An 8-bit RGBA PNG of an (h, w, 4) uint8 array (straight alpha), every row Up-filtered
+    (the difference to the row above: rendered frames are smooth vertically and mostly empty)."""
+    if rgba.dtype != np.uint8 or rgba.ndim != 3 or rgba.shape[2] != 4:
+        raise ValueError(f"encode_png needs an (h, w, 4) uint8 array, not {rgba.dtype} {rgba.shape}")
+    h, w, _ = rgba.shape
+    rows = np.ascontiguousarray(rgba).reshape(h, w * 4)
+    raw = np.empty((h, 1 + w * 4), np.uint8)
+    raw[:, 0] = 2  # filter type Up (row 0: the row above is zeros, so it is the row itself)
+    raw[0, 1:] = rows[0]
+    np.subtract(rows[1:], rows[:-1], out=raw[1:, 1:])  # modulo 256, as PNG defines it
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)  # 8 bits, RGBA, deflate, adaptive filters, no interlace
+    return b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", zlib.compress(raw.data, level)) + \
+        _chunk(b"IEND", b"")
 
 
 def decode(data: bytes, fmt: str, width: int, height: int) -> np.ndarray:
