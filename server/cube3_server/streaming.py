@@ -40,6 +40,8 @@ INTERACTIVE, FULL, SUPERSAMPLED = 1, 2, 3
 DEFAULT_TARGET_FPS = 30.0
 MAX_TARGET_FPS = 240.0
 MAX_SUPERSAMPLE = 4
+# With a target frame rate, interactive frames of these stream encodings are sent as JPEG.
+JPEG_WHILE_STEERING = ("png", "jpeg")
 
 
 class FrameStream:
@@ -224,7 +226,7 @@ class FrameStream:
             return None
         v = self.view
         sampled = getattr(self.ds.volume, "spacing", None) is not None  # a mesh has no sample distance
-        key = (v.width, v.quality if v.format == "jpeg" else 0, sampled)
+        key = (v.width, v.format, v.quality, sampled)
         if key != self._rate_key:
             top = min(80, v.quality) if v.format == "jpeg" else 80
             rungs = F.ladder(v.width, self.min_width or max(1, v.width // 4), top, min(top, self.inter_quality),
@@ -271,11 +273,13 @@ class FrameStream:
             rung = rate.rung
             lv = rate.rungs[rung]
             w, h = max(1, round(view.width * lv.scale)), max(1, round(view.height * lv.scale))
-            # Interactive frames move as JPEG whatever the still frames' encoding.
-            view, _scale, sd, rung_of = View(view.camera, w, h, view.kwargs, "jpeg", lv.quality), lv.scale, \
-                lv.sd_scale, (rung, len(rate.rungs))
+            # Interactive frames of an image stream (PNG or JPEG) move as JPEG; raw RGBA8 and EXR
+            # streams keep their format (their clients may have no JPEG decoder, or need floats).
+            fmt = "jpeg" if view.format in JPEG_WHILE_STEERING else view.format
+            view = View(view.camera, w, h, view.kwargs, fmt, lv.quality if fmt == "jpeg" else view.quality)
+            sd, rung_of = lv.sd_scale, (rung, len(rate.rungs))
         else:
-            view, _scale, sd, rung_of = view.scaled(self.scale, self.inter_quality), self.scale, self.sd_scale, (0, 0)
+            view, sd, rung_of = view.scaled(self.scale, self.inter_quality), self.sd_scale, (0, 0)
         if spacing is None:
             sd = 1.0
         elif sd != 1:
