@@ -261,8 +261,10 @@ async def orbit(address: str, dataset: str, bounds, size: int, updates: int, tar
     async with AsyncClient(address, timeout=300) as c:
         async with c.stream(dataset, cam, size, size, target_fps=target_fps, **params) as s:
             await s.__anext__()
-            gen = 0
             t0 = time.perf_counter()
+            cam = cam.orbit(azimuth=2)
+            gen = await s.set_camera(cam)
+            sent[gen] = t0
             async for f in s:
                 frames.append(f)
                 if gen and f.params_generation < gen:
@@ -361,7 +363,7 @@ def fps_part(srv_address: str, q: bool, row, res: dict) -> None:
             f"{r['still_encode_ms']:.1f} ms", "encode <= 10 ms", r["still_encode_ms"] <= 10)
 
     for n, target, fps_target in ((512, 30, 30), (256, 60, 60)):
-        owner.upload_volume(f"dense{n}", dense_volume(n), scalar_range=(0, 65535))
+        owner.upload_volume(f"dense{n}", dense_volume(n), scalar_range=(0, 65535), publish=True)
         bounds = (0, n - 1, 0, n - 1, 0, n - 1)
         r = asyncio.run(orbit(srv_address, f"dense{n}", bounds, 512, updates, target))
         report(f"{n}^3 dense uint16, 512^2", r, fps_target)
@@ -384,7 +386,7 @@ def fps_part(srv_address: str, q: bool, row, res: dict) -> None:
         from cube3_bench.mesh import COLOR, opacity_per_unit, tet_grid
 
         grid = tet_grid(1_170_000)
-        info = owner.upload_mesh("mesh117", grid)
+        info = owner.upload_mesh("mesh117", grid, publish=True)
         a = opacity_per_unit()
         tf = cube3.TransferFunction(color=[(0.0, *COLOR[0][1:]), (1.0, *COLOR[1][1:])], opacity=[(0, a), (1, a)])
         mb = tuple(info.bounds)
