@@ -275,3 +275,34 @@ def test_the_bridge_reconnects_when_the_server_behind_it_restarts(tmp_path):
         proc.wait(20)
         proc.stdout.close()
         srv.stop()
+
+
+def test_a_drag_gets_reduced_frames_at_the_target_rate_and_the_release_a_full_one(viewer_server, tmp_path):
+    """?target_fps= reaches the server's level controller: while the user drags, the frames are
+    reduced (each says its level, which the page shows); when the mouse stops, a full frame."""
+    from cube3_client import Client
+
+    rng = np.random.default_rng()
+    dense = (rng.random((96, 96, 96)) * 60000).astype(np.uint16)  # costly: every sample counts
+    with Client(viewer_server.address, client_name="test uploader") as c:
+        c.upload_volume("dense", dense, publish=True)
+        url = viewer_server.web_url + "?dataset=dense&size=320&target_fps=240"
+        with browser_page(url, tmp_path / "profile") as (page, _):
+            wait_for(page, f"window.cube3.frames > 0 && {STILL}")
+            assert page.evaluate("window.cube3.lastFrame.level.stage") == "full"
+            box = page.locator("#view").bounding_box()
+            cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+            levels = []
+            page.mouse.move(cx - 80, cy)
+            page.mouse.down()
+            for k in range(1, 25):
+                page.mouse.move(cx - 80 + 7 * k, cy)
+                page.wait_for_timeout(30)
+                levels.append(page.evaluate("window.cube3.lastFrame.level"))
+            page.mouse.up()
+            reduced = [lv for lv in levels if lv and lv["stage"] == "interactive"]
+            assert reduced, levels
+            assert min(lv["image_scale"] for lv in reduced) < 1.0, reduced
+            wait_for(page, f"{STILL} && window.cube3.lastFrame.level.stage === 'full'")
+            assert page.evaluate("window.cube3.lastFrame.width") == 320
+            assert "full" in page.inner_text("#stats")

@@ -75,6 +75,8 @@ def register(sub) -> None:
     p.add_argument("--web-port", type=int, default=None,
                    help="viewer port (default $CUBE3_WEB_PORT, else 8080; 0 picks a free port)")
     p.add_argument("--web-host", default=None, help="viewer address (default: the same as --host)")
+    p.add_argument("--web-target-fps", type=float, default=30.0, metavar="N",
+                   help="frames/s the viewer's streams hold while a page is dragged (default 30; 0: off)")
     p.set_defaults(run=run)
 
 
@@ -124,14 +126,18 @@ def run(args) -> int:
         raise ValueError(f"--web-port {web_port} must be in 0..65535")
     if args.web and args.token_file:
         raise ValueError("--web with --token-file is not supported yet (the viewer bridge holds one token)")
-    companions = [web_companion(args.web_host or host, web_port, config.token, args.tls_cert,
-                                args.tls_key)] if args.web else []
+    companions = []
+    if args.web:
+        from ..web.bridge import check_target_fps
+
+        companions.append(web_companion(args.web_host or host, web_port, config.token, args.tls_cert, args.tls_key,
+                                        check_target_fps(args.web_target_fps)))
     asyncio.run(serve(host, port, args.grace, args.drain, config, companions=companions))
     return 0
 
 
 def web_companion(host: str, port: int, token: str | None, tls_cert: str | None = None,
-                  tls_key: str | None = None):
+                  tls_key: str | None = None, target_fps: float = 30.0):
     """The browser viewer on host:port, bridged to the server once it listens. With TLS the page
     is served over HTTPS with the server's certificate, and the bridge connects to the server as
     "localhost" (the name such a certificate is made for) trusting that certificate."""
@@ -142,7 +148,7 @@ def web_companion(host: str, port: int, token: str | None, tls_cert: str | None 
         if tls_cert:
             grpc_address = "localhost:" + grpc_address.rsplit(":", 1)[1]
         runner, web_port = await start_web_viewer(grpc_address, host, port, token, tls_cert=tls_cert,
-                                                  tls_key=tls_key)
+                                                  tls_key=tls_key, target_fps=target_fps)
         print(f"cube3 web viewer on {'https' if tls_cert else 'http'}://{host}:{web_port}/", flush=True)
         return runner.cleanup
     return start

@@ -15,6 +15,9 @@ def main(argv=None) -> int:
     p.add_argument("--host", default="127.0.0.1", help="address the page is served on (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 picks a free port)")
     p.add_argument("--dataset", default="live", help="dataset a page shows when its URL names none")
+    p.add_argument("--target-fps", type=float, default=30.0, metavar="N",
+                   help="frames/s a page's stream holds while it is dragged, the server lowering the level "
+                        "(default 30; 0: fixed half-size frames; a page's ?target_fps= overrides)")
     args = p.parse_args(argv)
 
     async def run():
@@ -25,7 +28,8 @@ def main(argv=None) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, stop.set)
         runner, port = await start_web_viewer(args.server, args.host, args.port,
-                                              os.environ.get("CUBE3_TOKEN") or None, args.dataset)
+                                              os.environ.get("CUBE3_TOKEN") or None, args.dataset,
+                                              target_fps=args.target_fps)
         print(f"cube3 web viewer on http://{args.host}:{port}/ (server {args.server})", flush=True)
         await stop.wait()
         await runner.cleanup()

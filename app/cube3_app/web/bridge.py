@@ -271,6 +271,7 @@ class Bridge:
         self.viewer = viewer
         self.client = self._new_client()
         self.encoding = "jpeg"  # the page's frames; ?encoding=png asks for lossless ones
+        self.target_fps = viewer.target_fps  # ?target_fps= overrides
         self.view: View | None = None
         self.time = TimeState()
         self.arrivals: list[float] = []  # when new steps of the series first showed (monotonic s)
@@ -335,6 +336,11 @@ class Bridge:
                 await self._error(f"URL: {exc}")
             if query.get("fps"):
                 self.time.fps = _fps(query["fps"])
+            if query.get("target_fps"):
+                try:
+                    self.target_fps = check_target_fps(float(query["target_fps"]))
+                except ValueError as exc:
+                    await self._error(f"URL: {exc}")
         else:
             self.view.vocabulary = vocabulary
         view = self.view
@@ -346,7 +352,7 @@ class Bridge:
         stream = self.client.stream(self.dataset, camera_for(info, view), view.width, view.height,
                                     encoding=self.encoding, quality=90,
                                     interaction={"scale": 0.5, "quality": 60, "still_ms": 150},
-                                    wait=5.0, **look_for(info, view))
+                                    target_fps=self.target_fps, wait=5.0, **look_for(info, view))
         tasks: list[asyncio.Task] = []
         try:
             await stream.start()
@@ -410,7 +416,8 @@ class Bridge:
                     "type": "frame", "sequence": frame.sequence, "time_step": frame.time_step,
                     "width": frame.width, "height": frame.height, "format": frame.format,
                     "render_ms": frame.render_ms, "encode_ms": frame.encode_ms, "interactive": frame.interactive,
-                    "generation": frame.params_generation, "sent": time.time() * 1000.0})
+                    "generation": frame.params_generation, "sent": time.time() * 1000.0,
+                    "level": level_message(frame.level)})
                 await self.ws.send_bytes(frame.data)
         except (ConnectionResetError, RuntimeError):  # the page went away mid-send
             pass
@@ -500,6 +507,24 @@ def _pair(text: str) -> list[str]:
     return [t for t in text.replace(" ", "").split(",") if t] if text else []
 
 
+DEFAULT_TARGET_FPS = 30.0  # the service's own default (StreamStart.target_fps)
+
+
+def check_target_fps(fps: float) -> float:
+    if not 0 <= fps <= 240:
+        raise ValueError(f"target_fps = {fps:g} must be in 0..240 (0: no target, fixed reduced frames)")
+    return float(fps)
+
+
+def level_message(level) -> dict | None:
+    """A frame's level (cube3_client.FrameLevel) for the page: its stage and reduction."""
+    if level is None:
+        return None
+    stage = {1: "interactive", 2: "full", 3: "supersampled"}.get(int(level.stage), "")
+    return {"stage": stage, "image_scale": level.image_scale, "sample_distance_scale": level.sample_distance_scale,
+            "quality": level.quality, "rung": level.rung, "rungs": level.rungs}
+
+
 def page_view(view: View, query, encoding: str) -> str:
     """The first view of a page from its URL (also the query of /frame): ?size=PX (or
     width/height), azimuth, elevation, zoom, mode, preset, window=LO,HI, colormap=NAME,
@@ -537,8 +562,10 @@ def page_token(request: web.Request) -> str:
 class WebViewer:
     """The aiohttp application of the viewer, bridged to the gRPC server at grpc_address."""
 
-    def __init__(self, grpc_address: str, token: str | None = None, default_dataset: str = "live"):
+    def __init__(self, grpc_address: str, token: str | None = None, default_dataset: str = "live",
+                 target_fps: float = DEFAULT_TARGET_FPS):
         self.grpc_address = grpc_address
+        self.target_fps = target_fps  # what a page's stream holds while it is dragged (?target_fps= overrides)
         self.token = token
         self.default_dataset = default_dataset
         self.app = web.Application()
@@ -624,15 +651,16 @@ class WebViewer:
 
 
 def create_app(grpc_address: str, token: str | None = None, default_dataset: str = "live",
-               root_certificates: bytes | None = None) -> web.Application:
-    viewer = WebViewer(grpc_address, token, default_dataset)
+               root_certificates: bytes | None = None, target_fps: float = DEFAULT_TARGET_FPS) -> web.Application:
+    viewer = WebViewer(grpc_address, token, default_dataset, target_fps)
     viewer.root_certificates = root_certificates
     return viewer.app
 
 
 async def start_web_viewer(grpc_address: str, host: str = "127.0.0.1", port: int = 8080,
                            token: str | None = None, default_dataset: str = "live",
-                           tls_cert: str | Path | None = None, tls_key: str | Path | None = None):
+                           tls_cert: str | Path | None = None, tls_key: str | Path | None = None,
+                           target_fps: float = DEFAULT_TARGET_FPS):
     """Start the viewer on host:port (0 picks a free port); returns (runner, bound port). With
     tls_cert/tls_key the page is served over HTTPS and the bridge reaches a TLS server trusting
     that certificate (the server's own)."""
@@ -646,7 +674,8 @@ async def start_web_viewer(grpc_address: str, host: str = "127.0.0.1", port: int
         context = ssl.create_default_context(ssl.Purpose.CLIENT_AUTH)
         context.load_cert_chain(str(tls_cert), str(tls_key))
         root = Path(tls_cert).read_bytes()
-    runner = web.AppRunner(create_app(grpc_address, token, default_dataset, root), access_log=None)
+    runner = web.AppRunner(create_app(grpc_address, token, default_dataset, root, check_target_fps(target_fps)),
+                           access_log=None)
     await runner.setup()
     site = web.TCPSite(runner, host, port, ssl_context=context)
     await site.start()

@@ -198,9 +198,20 @@
       for (const g of genSent.keys()) if (g <= h.generation) genSent.delete(g);
     }
     $("stats").textContent = `fps ${state.fps.toFixed(1)} · latency ${state.latencyMs === null ? "-" : state.latencyMs.toFixed(0)} ms` +
-      ` · render ${h.render_ms.toFixed(0)} ms · ${h.width}×${h.height}${h.interactive ? " (interactive)" : ""}`;
+      ` · render ${h.render_ms.toFixed(0)} ms · ${h.width}×${h.height} · ${levelText(h.level, h.interactive)}`;
     $("step").textContent = h.time_step >= 0 ? `step ${h.time_step}` : "static";
     if (($("live").checked || state.playing) && state.steps.length) $("time").value = Math.max(0, state.steps.indexOf(h.time_step));
+  }
+
+  // The frame's level, as the server chose it to hold the target frame rate while dragging:
+  // "interactive 0.59× · samples ×2 · q60", then "full" and "supersampled" when the view stops.
+  function levelText(level, interactive) {
+    if (!level || !level.stage) return interactive ? "interactive" : "full";
+    if (level.stage !== "interactive") return level.stage;
+    const parts = [`interactive ${level.image_scale.toFixed(2)}×`];
+    if (level.sample_distance_scale > 1) parts.push(`samples ×${level.sample_distance_scale.toFixed(1)}`);
+    if (level.quality) parts.push(`q${level.quality}`);
+    return parts.join(" · ");
   }
 
   // Time: follow the live step, stay on the slider's step, or play the recorded steps (at the
