@@ -43,7 +43,10 @@ namespace cube3::mesh {
 struct MeshRenderStats {
   int64_t tets = 0, tets_drawn = 0, tets_behind_camera = 0, class1 = 0, class2 = 0, fragments = 0;
   bool constant_tau = false;
-  double ms_transform = 0, ms_bin = 0, ms_raster = 0, ms_total = 0;
+  double ms_transform = 0;
+  double ms_setup = 0;  // the drawing sequence and the tetrahedra's once-per-frame setup
+  double ms_bin = 0;    // the tiles' lists
+  double ms_raster = 0, ms_total = 0;
 };
 
 // Renders into rgba (height * width * 4 floats, premultiplied, row 0 at the top),

@@ -1,0 +1,446 @@
+// SortMethod::Adjacency (docs/mesh.md). Two convex cells sharing a face lie on opposite
+// sides of its plane, so the one on the eye's side is in front along every ray crossing
+// both: each shared face gives an exact edge of the visibility graph (as in Williams'
+// MPVO). Along a ray, consecutive cells either share the face the ray crosses, or the
+// ray leaves the mesh between them: it exits P through a boundary face of P facing the
+// eye and enters Q through a boundary face of Q facing away from it. So the shared faces
+// plus the pairs (P with a front-facing boundary face, Q with a back-facing one) whose
+// projections overlap order every ray's cells, and only those pairs need the paper's
+// tests. A shared face whose plane cannot decide (the eye in its plane within round-
+// off, a flat or warped cell) counts as a boundary face facing both ways for both
+// cells. The graph is then sorted topologically; a cycle is found by tagging (walking
+// to predecessors not yet emitted until a tagged cell comes back) and broken by the
+// paper's rule.
+#include <algorithm>
+#include <limits>
+#include <stdexcept>
+
+#include "mesh/clock.hpp"
+#include "mesh/sort_stages.hpp"
+
+namespace cube3::mesh::detail {
+namespace {
+
+constexpr int8_t kFront = 1;  // the neighbour is in front of the cell: cell -> neighbour
+constexpr int8_t kBack = -1;  // the neighbour is behind: neighbour -> cell
+constexpr int8_t kBound = 2;  // no (valid) neighbour: a boundary face
+constexpr int8_t kAmbig = 3;  // shared but undecided: a boundary face facing both ways
+
+// Roles of a cell (bits): a boundary face facing the eye (a P), one facing away (a Q).
+constexpr uint8_t kRoleP = 1, kRoleQ = 2;
+
+using Edge = std::pair<int32_t, int32_t>;  // (before, after), cell ids
+
+Vec3 cell_centre(const Mesh& m, size_t c) {
+  const auto& wp = m.all_points();
+  const int32_t* g = m.cell_points(c);
+  Vec3 s{0, 0, 0};
+  for (int i = 0; i < m.cell_size(c); ++i) s = s + wp[size_t(g[i])];
+  return (1.0 / m.cell_size(c)) * s;
+}
+
+// The world points of the face in slot `slot`; returns their count (3 or 4).
+int face_points(const Mesh& m, const FaceAdjacency& A, int32_t slot, Vec3 v[4]) {
+  const auto& wp = m.all_points();
+  const size_t c = size_t(A.cell_of_slot[size_t(slot)]);
+  const CellShape& sh = cell_shape(m.type(c));
+  const auto& fv = sh.faces[size_t(slot - A.slot_begin[c])];
+  const int32_t* g = m.cell_points(c);
+  const int k = fv[3] < 0 ? 3 : 4;
+  for (int i = 0; i < k; ++i) v[i] = wp[size_t(g[fv[size_t(i)]])];
+  return k;
+}
+
+// Cells wholly in front of the camera (valid); the others are appended to out. Returns
+// whether every point is in front.
+bool valid_cells(const Mesh& m, const std::vector<uint8_t>& ok, ThreadPool& pool, std::vector<uint8_t>& valid,
+                 std::vector<int64_t>& out) {
+  const size_t n = m.n_cells();
+  valid.assign(n, 1);
+  const bool all_valid = std::all_of(ok.begin(), ok.end(), [](uint8_t o) { return o != 0; });
+  if (all_valid) return true;
+  pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
+    for (size_t c = b; c < e; ++c) {
+      const int32_t* g = m.cell_points(c);
+      bool v = true;
+      for (int i = 0; i < m.cell_size(c); ++i) v = v && ok[size_t(g[i])];
+      valid[c] = v;
+    }
+  });
+  for (size_t c = 0; c < n; ++c)
+    if (!valid[c]) out.push_back(int64_t(c));
+  return false;
+}
+
+// The eye's side of a shared triangle's plane (unit normal from slot a's cell to b's):
+// +1, -1, or 0 within round-off.
+int eye_side_of_plane(const FaceAdjacency::Plane& F, const ScreenSpace& ss, double eye_norm) {
+  double o, lim;
+  if (ss.perspective) {
+    o = F.nx * ss.eye.x + F.ny * ss.eye.y + F.nz * ss.eye.z - F.d;
+    lim = 1e-10 * (eye_norm + std::abs(F.d));
+  } else {
+    o = -(F.nx * ss.d.x + F.ny * ss.d.y + F.nz * ss.d.z);
+    lim = 1e-10;
+  }
+  return o > lim ? 1 : (o < -lim ? -1 : 0);
+}
+
+// The facing of every slot of a shared face (kFront, kBack or kAmbig; kBound stays for
+// boundary faces and faces shared with an invalid cell). Returns the undecided faces.
+int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss,
+                            const std::vector<uint8_t>& valid, bool all_valid, ThreadPool& pool,
+                            std::vector<int8_t>& facing) {
+  facing.assign(A.cell_of_slot.size(), kBound);
+  const double eye_norm = norm(ss.eye);
+  std::vector<int64_t> undecided(size_t(pool.size()), 0);
+  pool.parallel_for(A.interior.size(), 16384, [&](size_t b, size_t e, int w) {
+    for (size_t i = b; i < e; ++i) {
+      const int32_t sa = A.interior[i], sb = A.partner[size_t(sa)];
+      const uint8_t kind = A.kind[i];
+      if (kind == FaceAdjacency::kTriangle && all_valid) {  // the common case
+        const int o = eye_side_of_plane(A.plane[i], ss, eye_norm);
+        if (o > 0) facing[size_t(sa)] = kFront, facing[size_t(sb)] = kBack;
+        else if (o < 0) facing[size_t(sa)] = kBack, facing[size_t(sb)] = kFront;
+        else facing[size_t(sa)] = facing[size_t(sb)] = kAmbig, ++undecided[size_t(w)];
+        continue;
+      }
+      const int32_t ca = A.cell_of_slot[size_t(sa)], cb = A.cell_of_slot[size_t(sb)];
+      if (!valid[size_t(ca)] || !valid[size_t(cb)]) continue;  // kBound for the valid one
+      if (kind == FaceAdjacency::kFlat) {
+        facing[size_t(sa)] = facing[size_t(sb)] = kAmbig, ++undecided[size_t(w)];
+        continue;
+      }
+      Vec3 v[4], nrm, fc;
+      const int k = face_points(m, A, sa, v);
+      face_frame(v, k, nrm, fc);
+      const int ea = centre_side(nrm, fc, cell_centre(m, size_t(ca)));
+      const int eb = centre_side(nrm, fc, cell_centre(m, size_t(cb)));
+      const int es = (ea != 0 && eb == -ea) ? eye_side(v, k, nrm, ss) : 0;
+      if (es == 0) {
+        facing[size_t(sa)] = facing[size_t(sb)] = kAmbig;
+        ++undecided[size_t(w)];
+        continue;
+      }
+      const bool b_front = (es > 0) == (ea < 0);  // the eye on b's side
+      facing[size_t(sa)] = b_front ? kFront : kBack;
+      facing[size_t(sb)] = b_front ? kBack : kFront;
+    }
+  });
+  int64_t total = 0;
+  for (int64_t u : undecided) total += u;
+  return total;
+}
+
+// Per valid cell: its role (kRoleP / kRoleQ bits from its boundary faces; both for an
+// undecided face) and its count of predecessors through shared faces.
+void cell_roles(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, const std::vector<uint8_t>& valid,
+                const std::vector<int8_t>& facing, ThreadPool& pool, std::vector<uint8_t>& role,
+                std::vector<int32_t>& indeg) {
+  const size_t n = m.n_cells();
+  role.assign(n, 0);
+  indeg.assign(n, 0);
+  pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
+    for (size_t c = b; c < e; ++c) {
+      if (!valid[c]) continue;
+      int deg = 0;
+      uint8_t r = 0;
+      for (int32_t s = A.slot_begin[c]; s < A.slot_begin[c + 1]; ++s) {
+        const int8_t f = facing[size_t(s)];
+        if (f == kBack) ++deg;
+        else if (f == kAmbig) r = kRoleP | kRoleQ;
+        else if (f == kBound && r != (kRoleP | kRoleQ)) {
+          Vec3 v[4], nrm, fc;
+          const int k = face_points(m, A, s, v);
+          face_frame(v, k, nrm, fc);
+          const int ec = centre_side(nrm, fc, cell_centre(m, c));
+          const int es = ec != 0 ? eye_side(v, k, nrm, ss) : 0;
+          if (es == 0) r = kRoleP | kRoleQ;
+          else r |= ((es > 0) == (ec < 0)) ? kRoleP : kRoleQ;  // the eye outside: facing it
+        }
+      }
+      indeg[c] = deg;
+      role[c] = r;
+    }
+  });
+}
+
+// The tested cells (valid, with a role) as a list, with their boxes and extent.
+ListH tested_cells(const Mesh& m, const std::vector<uint8_t>& valid, const std::vector<uint8_t>& role,
+                   const std::vector<Vec3>& sp, Extent& X) {
+  ListH H;
+  for (size_t c = 0; c < m.n_cells(); ++c)
+    if (valid[c] && role[c]) H.id.push_back(int64_t(c));
+  H.b.resize(H.id.size());
+  for (size_t r = 0; r < H.id.size(); ++r) {
+    H.b[r] = cell_box(m, size_t(H.id[r]), sp);
+    X.add(H.b[r]);
+  }
+  return H;
+}
+
+// Every P (a tested cell facing the eye through a boundary face) against the Qs in its
+// bins (the ones facing away), in parallel: the edges of the visibility graph between
+// tested cells.
+std::vector<Edge> test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester,
+                                      const std::vector<uint8_t>& role, ThreadPool& pool, SortStats& st) {
+  const int nw = pool.size();
+  const Tol& tol = tester.tol;
+  std::vector<std::vector<Edge>> wedges(static_cast<size_t>(nw));
+  std::vector<SortStats> tstats(static_cast<size_t>(nw));
+  pool.parallel_for(H.id.size(), 256, [&](size_t b, size_t e, int w) {
+    auto& E = wedges[size_t(w)];
+    SortStats& s = tstats[size_t(w)];
+    Poly P, Q;
+    for (size_t i = b; i < e; ++i) {
+      const int32_t p = int32_t(i);
+      const int32_t cp = int32_t(H.id[i]);
+      if (!(role[size_t(cp)] & kRoleP)) continue;
+      tester.load(p, P);
+      const Box& bp = H.b[i];
+      const int xa = B.bx(bp.x0), ya = B.by(bp.y0);
+      B.for_bins(bp, [&](size_t bin, int x, int y) {
+        for (int64_t j = B.start[bin]; j < B.start[bin + 1]; ++j) {
+          const int32_t q = B.rank[size_t(j)];
+          if (q == p) continue;
+          const Box& bq = H.b[size_t(q)];
+          if (!Bins::first_shared(xa, ya, bq, x, y)) continue;  // count the pair once
+          const int32_t cq = int32_t(H.id[size_t(q)]);
+          // Q wholly behind P: Q is not entered in front of P's exit face.
+          if (!(bp.rear < bq.front - tol.z)) continue;
+          // P wholly behind Q: P goes first if their extents overlap.
+          if (!(bq.rear < bp.front - tol.z)) {
+            if (x_extents_apart(bp, bq, tol) || y_extents_apart(bp, bq, tol)) continue;
+            tester.load(q, Q);
+            if (!projections_overlap(P, Q, tol)) continue;
+            E.emplace_back(cp, cq);
+            ++s.z_edges;
+            continue;
+          }
+          ++s.candidate_pairs;
+          bool ql = false;
+          int which;
+          const Verdict v = tester.run(p, P, q, Q, ql, which);
+          // An edge only where the projections share area (so that some ray crosses
+          // both): a separating plane (tests 3, 4) or a touching edge orders any two
+          // cells, also two no ray crosses, and such an order can close a false cycle
+          // with the others (two cells sharing an edge are apart from both sides of
+          // the planes through it).
+          if (v != kFail) {
+            ++s.decided[which - 1];
+            if (v == kBehind && projections_overlap(P, Q, tol)) E.emplace_back(cp, cq), ++s.test_edges;
+            continue;
+          }
+          ++s.failed;
+          if (!projections_overlap(P, Q, tol)) continue;
+          ++s.reverse_tests;
+          bool pl = true;
+          const Verdict rv2 = tester.run(q, Q, p, P, pl, which);
+          if (rv2 == kSeparate) continue;
+          E.emplace_back(cq, cp), ++s.test_edges;  // Q behind P (or neither: a cycle)
+          if (rv2 == kFail) E.emplace_back(cp, cq), ++s.test_edges;
+        }
+      });
+    }
+  });
+  add_pair_counts(tstats, st);
+  std::vector<Edge> edges;
+  for (auto& E : wedges) edges.insert(edges.end(), E.begin(), E.end());
+  return edges;
+}
+
+// The topological sort (Kahn) of the shared faces' edges and the tested pairs' edges;
+// when it stalls, a cycle found by tagging and broken by the paper's rule.
+class TopologicalWalk {
+ public:
+  TopologicalWalk(const Mesh& m, const FaceAdjacency& A, const std::vector<Vec3>& sp, const std::vector<int8_t>& facing,
+                  const std::vector<uint8_t>& role, const std::vector<uint8_t>& valid, std::vector<int32_t>& indeg,
+                  const std::vector<Edge>& edges, SortStats& st, std::vector<int64_t>& out)
+      : m_(m),
+        A_(A),
+        sp_(sp),
+        facing_(facing),
+        role_(role),
+        indeg_(indeg),
+        st_(st),
+        out_(out),
+        emitted_(m.n_cells(), 0),
+        tagged_(m.n_cells(), 0) {
+    const size_t n = m.n_cells();
+    index_edges(edges, n);
+    for (size_t c = 0; c < n; ++c) emitted_[c] = !valid[c];
+    for (size_t c = n; c-- > 0;)
+      if (valid[c] && indeg_[c] == 0) stack_.push_back(int32_t(c));
+  }
+
+  void run() {
+    const size_t n = m_.n_cells();
+    while (out_.size() < n) {
+      while (!stack_.empty()) {
+        const int32_t c = stack_.back();
+        stack_.pop_back();
+        emit(c);
+      }
+      if (out_.size() >= n) break;
+      break_cycle();
+    }
+  }
+
+ private:
+  // The tested pairs' edges by cell: successors (obeg, osucc) and predecessors (ibeg,
+  // ipred); each counted in its target's indeg.
+  void index_edges(const std::vector<Edge>& edges, size_t n) {
+    obeg_.assign(n + 1, 0), ibeg_.assign(n + 1, 0);
+    for (const auto& e : edges) ++obeg_[size_t(e.first) + 1], ++ibeg_[size_t(e.second) + 1];
+    for (size_t c = 0; c < n; ++c) obeg_[c + 1] += obeg_[c], ibeg_[c + 1] += ibeg_[c];
+    osucc_.resize(edges.size()), ipred_.resize(edges.size());
+    std::vector<int32_t> fo(obeg_.begin(), obeg_.end() - 1), fi(ibeg_.begin(), ibeg_.end() - 1);
+    for (const auto& e : edges) {
+      osucc_[size_t(fo[size_t(e.first)]++)] = e.second;
+      ipred_[size_t(fi[size_t(e.second)]++)] = e.first;
+      ++indeg_[size_t(e.second)];
+    }
+  }
+
+  // A cell goes on the stack once, when its count of predecessors left reaches 0; a
+  // cell emitted to break a cycle gets a count that never does.
+  void release(int32_t d) {
+    if (--indeg_[size_t(d)] == 0) stack_.push_back(d);
+  }
+  void emit(int32_t c) {
+    emitted_[size_t(c)] = 1;
+    out_.push_back(c);
+    for (int32_t s = A_.slot_begin[size_t(c)]; s < A_.slot_begin[size_t(c) + 1]; ++s)
+      if (facing_[size_t(s)] == kFront) release(A_.nbr[size_t(s)]);
+    if (role_[size_t(c)])  // tested pairs' edges join tested cells only
+      for (int32_t k = obeg_[size_t(c)]; k < obeg_[size_t(c) + 1]; ++k) release(osucc_[size_t(k)]);
+  }
+  void force(int32_t c) {
+    indeg_[size_t(c)] = std::numeric_limits<int32_t>::min() / 2;
+    emit(c);
+  }
+  double front_z(int32_t c) const {
+    double z = -std::numeric_limits<double>::infinity();
+    const int32_t* g = m_.cell_points(size_t(c));
+    for (int i = 0; i < m_.cell_size(size_t(c)); ++i) z = std::max(z, sp_[size_t(g[i])].z);
+    return z;
+  }
+  int32_t unemitted_pred(int32_t c) const {
+    for (int32_t s = A_.slot_begin[size_t(c)]; s < A_.slot_begin[size_t(c) + 1]; ++s)
+      if (facing_[size_t(s)] == kBack) {
+        const int32_t d = A_.nbr[size_t(s)];
+        if (!emitted_[size_t(d)]) return d;
+      }
+    for (int32_t k = ibeg_[size_t(c)]; k < ibeg_[size_t(c) + 1]; ++k)
+      if (!emitted_[size_t(ipred_[size_t(k)])]) return ipred_[size_t(k)];
+    return -1;
+  }
+
+  // Stalled: every cell left waits for another. Walk to predecessors, tagging, until a
+  // tagged cell comes back: a cycle; render first the one of the two whose front-most Z
+  // is farther from the eye.
+  void break_cycle() {
+    while (emitted_[scan_]) ++scan_;
+    int32_t cur = int32_t(scan_);
+    path_.assign(1, cur);
+    tagged_[size_t(cur)] = 1;
+    for (;;) {
+      const int32_t q = unemitted_pred(cur);
+      if (q < 0) {  // cannot happen (indeg counts the predecessors left); be safe
+        force(cur);
+        break;
+      }
+      if (tagged_[size_t(q)]) {
+        ++st_.cycles;
+        force(front_z(q) < front_z(cur) ? q : cur);
+        break;
+      }
+      tagged_[size_t(q)] = 1;
+      ++st_.moved;
+      path_.push_back(q);
+      cur = q;
+    }
+    for (int32_t c : path_) tagged_[size_t(c)] = 0;
+  }
+
+  const Mesh& m_;
+  const FaceAdjacency& A_;
+  const std::vector<Vec3>& sp_;
+  const std::vector<int8_t>& facing_;
+  const std::vector<uint8_t>& role_;
+  std::vector<int32_t>& indeg_;
+  SortStats& st_;
+  std::vector<int64_t>& out_;
+  std::vector<uint8_t> emitted_, tagged_;
+  std::vector<int32_t> obeg_, ibeg_, osucc_, ipred_;
+  std::vector<int32_t> stack_, path_;
+  size_t scan_ = 0;
+};
+
+}  // namespace
+
+std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st, int width,
+                                    int height) {
+  const auto t_start = Clock::now();
+  st.adjacency = true;
+  const size_t n = m.n_cells();
+  st.cells = int64_t(n);
+  std::vector<int64_t> out;
+  out.reserve(n);
+  const FaceAdjacency& A = m.adjacency();
+  const ScreenSpace ss(camera, width, height);
+
+  // 1. View transform; validity (wholly in front of the camera).
+  auto t = Clock::now();
+  std::vector<Vec3> sp;
+  std::vector<uint8_t> ok, valid;
+  transform_points(m, ss, pool, sp, ok);
+  const bool all_valid = valid_cells(m, ok, pool, valid, out);
+  st.behind_camera = int64_t(out.size());
+  st.ms_transform = ms_since(t);
+
+  // 2. Orientation of every shared face; roles of the cells with boundary faces.
+  t = Clock::now();
+  std::vector<int8_t> facing;
+  st.undecided_faces = orient_shared_faces(m, A, ss, valid, all_valid, pool, facing);
+  st.interior_faces = int64_t(A.interior.size());
+  std::vector<uint8_t> role;
+  std::vector<int32_t> indeg;
+  cell_roles(m, A, ss, valid, facing, pool, role, indeg);
+  st.ms_presort = ms_since(t);
+
+  // 3. The tested cells (with a boundary face), their faces and bins; 4. their pairs.
+  t = Clock::now();
+  Extent X;
+  ListH H = tested_cells(m, valid, role, sp, X);
+  const size_t ns = H.id.size();
+  st.tested_cells = int64_t(ns);
+  std::vector<Edge> edges;
+  if (ns > 0) {
+    const double scale = X.scale(width, height);
+    const Tol tol = tolerances(scale);
+    const RankGeometry G = rank_geometry(m, H, sp, tol, 0, pool, 4096);
+    const PairTester tester = G.tester(m, H, tol);
+    st.ms_faces = ms_since(t);
+    t = Clock::now();
+    Bins B;  // of the cells with a back-facing boundary face (the Qs)
+    X.fit(B, ns, scale);
+    st.bins = int64_t(B.count());
+    B.mark_first_bins(H, 0, ns);
+    B.fill(H, 0, ns, [&](size_t r) { return (role[size_t(H.id[r])] & kRoleQ) != 0; });
+    st.ms_bins = ms_since(t);
+    t = Clock::now();
+    edges = test_boundary_pairs(H, B, tester, role, pool, st);
+    st.ms_tests = ms_since(t);
+  }
+
+  // 5. Topological sort.
+  t = Clock::now();
+  TopologicalWalk(m, A, sp, facing, role, valid, indeg, edges, st, out).run();
+  st.ms_walk = ms_since(t);
+  st.ms_total = ms_since(t_start);
+  if (out.size() != n) throw std::logic_error("visibility_sort lost cells");
+  return out;
+}
+
+}  // namespace cube3::mesh::detail

@@ -1,0 +1,62 @@
+// The screen-space grid of bins through which the sorts find the candidate pairs: each
+// bin lists the ranks (in H, or among the tested cells) of the cells whose screen box
+// meets it, ascending.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include "mesh/pair_tests.hpp"
+
+namespace cube3::mesh::detail {
+
+struct Bins {
+  double ox = 0, oy = 0, inv = 1;
+  int nx = 1, ny = 1;
+  std::vector<int64_t> start;  // nx * ny + 1
+  std::vector<int32_t> rank;   // ranks, ascending within a bin
+  int bx(double x) const { return std::clamp(int(std::floor((x - ox) * inv)), 0, nx - 1); }
+  int by(double y) const { return std::clamp(int(std::floor((y - oy) * inv)), 0, ny - 1); }
+  size_t count() const { return size_t(nx) * size_t(ny); }
+  // Bins over [x0, x1] x [y0, y1] for `count` cells of summed extent `ext`: about half a mean
+  // extent wide, at most ~8 bins per cell; `start` sized, still zero.
+  void fit(double x0, double x1, double y0, double y1, double ext, size_t count, double scale) {
+    double s = std::max(0.5 * ext / double(count), 1e-12 * scale);
+    const double W = std::max(x1 - x0, s), H = std::max(y1 - y0, s);
+    while ((W / s + 1) * (H / s + 1) > 8.0 * double(count) + 16) s *= 1.25;
+    ox = x0, oy = y0, inv = 1.0 / s;
+    nx = int(W / s) + 1, ny = int(H / s) + 1;
+    start.assign(size_t(nx) * size_t(ny) + 1, 0);
+  }
+  // fn(bin, column, row) for every bin that box b meets, row by row.
+  template <typename Fn>
+  void for_bins(const Box& b, Fn&& fn) const {
+    const int xa = bx(b.x0), xb = bx(b.x1), ya = by(b.y0), yb = by(b.y1);
+    for (int y = ya; y <= yb; ++y)
+      for (int x = xa; x <= xb; ++x) fn(size_t(y) * size_t(nx) + size_t(x), x, y);
+  }
+  // Lists the ranks r in [r0, r1) with keep(r) in the bins their boxes meet (after fit).
+  template <typename Keep>
+  void fill(const ListH& H, size_t r0, size_t r1, Keep&& keep) {
+    for (size_t r = r0; r < r1; ++r)
+      if (keep(r)) for_bins(H.b[r], [&](size_t bin, int, int) { ++start[bin + 1]; });
+    const size_t nb = count();
+    for (size_t k = 0; k < nb; ++k) start[k + 1] += start[k];
+    rank.resize(size_t(start[nb]));
+    std::vector<int64_t> at(start.begin(), start.end() - 1);
+    for (size_t r = r0; r < r1; ++r)
+      if (keep(r)) for_bins(H.b[r], [&](size_t bin, int, int) { rank[size_t(at[bin]++)] = int32_t(r); });
+  }
+  // Records in every box of H[r0, r1) its first bin (the pairs are counted there once).
+  void mark_first_bins(ListH& H, size_t r0, size_t r1) const {
+    for (size_t r = r0; r < r1; ++r) H.b[r].bx0 = bx(H.b[r].x0), H.b[r].by0 = by(H.b[r].y0);
+  }
+  // Whether (x, y) is the first bin that boxes p and q share (p's first bin is (xa, ya)).
+  static bool first_shared(int xa, int ya, const Box& q, int x, int y) {
+    return std::max(xa, q.bx0) == x && std::max(ya, q.by0) == y;
+  }
+};
+
+}  // namespace cube3::mesh::detail

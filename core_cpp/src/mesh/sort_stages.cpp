@@ -1,0 +1,56 @@
+// Stages shared by the two sort methods; see sort_stages.hpp.
+#include "mesh/sort_stages.hpp"
+
+namespace cube3::mesh::detail {
+
+RankGeometry rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
+                           ThreadPool& pool, size_t grain) {
+  const size_t n = H.id.size();
+  RankGeometry G;
+  G.fbeg.assign(n + 1, 0);
+  G.vbeg.assign(n + 1, 0);
+  for (size_t r = 0; r < n; ++r) {
+    const CellShape& sh = cell_shape(m.type(size_t(H.id[r])));
+    G.fbeg[r + 1] = G.fbeg[r] + sh.n_faces;
+    G.vbeg[r + 1] = G.vbeg[r] + sh.n_points;
+  }
+  G.faces.resize(static_cast<size_t>(G.fbeg[n]));
+  G.rv.resize(static_cast<size_t>(G.vbeg[n]));
+  pool.parallel_for(n, grain, [&](size_t b, size_t e, int) {
+    for (size_t r = b; r < e; ++r) {
+      const size_t c = size_t(H.id[r]);
+      const int32_t* g = m.cell_points(c);
+      for (int i = 0; i < m.cell_size(c); ++i) G.rv[size_t(G.vbeg[r]) + size_t(i)] = sp[size_t(g[i])];
+      if (r >= face_from) make_faces(m, c, sp, tol, G.faces.data() + G.fbeg[r]);
+    }
+  });
+  return G;
+}
+
+Box cell_box(const Mesh& m, size_t c, const std::vector<Vec3>& sp) {
+  const int32_t* g = m.cell_points(c);
+  Box B;
+  B.x0 = B.y0 = B.rear = std::numeric_limits<double>::infinity();
+  B.x1 = B.y1 = B.front = -B.x0;
+  B.bx0 = B.by0 = 0;
+  for (int i = 0; i < m.cell_size(c); ++i) {
+    const Vec3& p = sp[size_t(g[i])];
+    B.x0 = std::min(B.x0, p.x), B.x1 = std::max(B.x1, p.x);
+    B.y0 = std::min(B.y0, p.y), B.y1 = std::max(B.y1, p.y);
+    B.rear = std::min(B.rear, p.z), B.front = std::max(B.front, p.z);
+  }
+  return B;
+}
+
+void add_pair_counts(const std::vector<SortStats>& parts, SortStats& st) {
+  for (const auto& s : parts) {
+    st.candidate_pairs += s.candidate_pairs;
+    st.failed += s.failed;
+    st.reverse_tests += s.reverse_tests;
+    st.z_edges += s.z_edges;
+    st.test_edges += s.test_edges;
+    for (int k = 0; k < 5; ++k) st.decided[k] += s.decided[k];
+  }
+}
+
+}  // namespace cube3::mesh::detail
