@@ -1,4 +1,4 @@
-// Bindings of the mesh units: Mesh, the NNS visibility sort, projected tetrahedra.
+// Bindings of the mesh units: Mesh, and the device's mesh verbs (sort, render, statistics).
 #include <cstring>
 #include <optional>
 #include <string>
@@ -6,8 +6,6 @@
 #include "bindings.hpp"
 #include "cube3/device.hpp"
 #include "cube3/mesh.hpp"
-#include "cube3/mesh_render.hpp"
-#include "cube3/mesh_sort.hpp"
 
 namespace cube3::py {
 namespace {
@@ -41,6 +39,7 @@ pyb::dict sort_stats_dict(const SortStats& s) {
   d["z_edges"] = s.z_edges;
   d["test_edges"] = s.test_edges;
   d["ms_adjacency"] = s.ms_adjacency;
+  d["ms_faces"] = s.ms_faces;
   d["ms_transform"] = s.ms_transform;
   d["ms_presort"] = s.ms_presort;
   d["ms_bins"] = s.ms_bins;
@@ -60,10 +59,23 @@ pyb::dict render_stats_dict(const MeshRenderStats& s) {
   d["fragments"] = s.fragments;
   d["constant_tau"] = s.constant_tau;
   d["ms_transform"] = s.ms_transform;
+  d["ms_setup"] = s.ms_setup;
   d["ms_bin"] = s.ms_bin;
   d["ms_raster"] = s.ms_raster;
   d["ms_total"] = s.ms_total;
   return d;
+}
+
+pyb::dict mesh_stats_dict(const Device& d) {
+  const MeshStats st = d.mesh_stats();
+  pyb::dict out;
+  if (st.sorted) out["sort"] = sort_stats_dict(st.sort);
+  if (st.rendered) out["render"] = render_stats_dict(st.render);
+  return out;
+}
+
+pyb::array_t<int64_t> as_array(const std::vector<int64_t>& ids) {
+  return pyb::array_t<int64_t>(ssize_t(ids.size()), ids.data());
 }
 
 }  // namespace
@@ -119,53 +131,54 @@ void bind_mesh(pyb::module_& m) {
         return pyb::array_t<double>(ssize_t(s.size()), s.data());
       });
 
-  sm.def(
-      "visibility_sort",
-      [](Device& dev, const Mesh& me, const Camera& cam, const std::string& method) {
-        cam.validate();
-        SortMethod sm;
-        if (method == "auto") sm = SortMethod::Auto;
-        else if (method == "nns") sm = SortMethod::NNS;
-        else if (method == "adjacency") sm = SortMethod::Adjacency;
-        else throw std::invalid_argument("method must be 'auto', 'nns' or 'adjacency', not '" + method + "'");
-        SortStats st;
-        std::vector<int64_t> ids;
-        {
-          pyb::gil_scoped_release release;
-          ids = visibility_sort(me, cam, dev.pool(), st, 512, 512, sm);
-        }
-        return pyb::make_tuple(pyb::array_t<int64_t>(ssize_t(ids.size()), ids.data()), sort_stats_dict(st));
-      },
-      pyb::arg("device"), pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("method") = "auto",
-      "Cell ids back to front and the sort's statistics (method: auto, nns or adjacency)");
+  // The device's mesh verbs (cube3/device.hpp), added to the Device class here, after Mesh.
+  auto dev = pyb::reinterpret_borrow<pyb::class_<Device>>(m.attr("Device"));
+  dev.def(
+         "sort_cells",
+         [](Device& d, const Mesh& me, const Camera& cam, const std::string& method) {
+           const SortMethod sm = sort_method_from_name(method);
+           std::vector<int64_t> ids;
+           {
+             pyb::gil_scoped_release release;
+             ids = d.sort_cells(me, cam, sm);
+           }
+           return as_array(ids);
+         },
+         pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("method") = "auto",
+         "Cell ids back to front (method: auto, nns or adjacency)")
+      .def(
+          "render_mesh",
+          [](Device& d, const Mesh& me, const Camera& cam, int width, int height, const TransferFunction& tf,
+             std::optional<I64> order) {
+            if (width <= 0 || height <= 0) throw std::invalid_argument("width and height must be positive");
+            std::vector<int64_t> ids;
+            if (order) ids.assign(order->data(), order->data() + order->size());
+            pyb::array_t<float> out({ssize_t(height), ssize_t(width), ssize_t(4)});
+            float* p = out.mutable_data();
+            {
+              pyb::gil_scoped_release release;
+              d.render_mesh(me, cam, width, height, tf, order ? &ids : nullptr, p);
+            }
+            return out;
+          },
+          pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("width"), pyb::arg("height"), pyb::arg("tf"),
+          pyb::arg("order") = pyb::none(),
+          "Image (h, w, 4) premultiplied RGBA of the cells in order (back to front), sorted first without one")
+      .def("mesh_stats", &mesh_stats_dict, "Statistics of the last mesh sort and render: {'sort': ..., 'render': ...}");
 
   sm.def(
-      "render",
-      [](Device& dev, const Mesh& me, const Camera& cam, int width, int height, const TransferFunction& tf,
-         std::optional<I64> order) {
-        cam.validate();
-        tf.validate();
-        if (width <= 0 || height <= 0) throw std::invalid_argument("width and height must be positive");
+      "visibility_sort",
+      [](Device& d, const Mesh& me, const Camera& cam, const std::string& method) {
+        const SortMethod sm = sort_method_from_name(method);
         std::vector<int64_t> ids;
-        if (order) {
-          auto s = span_of(*order);
-          ids.assign(s.begin(), s.end());
-        }
-        pyb::array_t<float> out({ssize_t(height), ssize_t(width), ssize_t(4)});
-        float* p = out.mutable_data();
-        SortStats sst;
-        MeshRenderStats rst;
         {
           pyb::gil_scoped_release release;
-          if (!order) ids = visibility_sort(me, cam, dev.pool(), sst);
-          render_mesh(me, cam, width, height, tf, ids, dev.pool(), p, rst);
+          ids = d.sort_cells(me, cam, sm);
         }
-        pyb::dict d = render_stats_dict(rst);
-        if (!order) d["sort"] = sort_stats_dict(sst);
-        return pyb::make_tuple(out, d);
+        return pyb::make_tuple(as_array(ids), sort_stats_dict(d.mesh_stats().sort));
       },
-      pyb::arg("device"), pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("width"), pyb::arg("height"), pyb::arg("tf"),
-      pyb::arg("order") = pyb::none(), "Image (h, w, 4) premultiplied RGBA and statistics");
+      pyb::arg("device"), pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("method") = "auto",
+      "Device.sort_cells with the sort's statistics: (ids, stats)");
 }
 
 }  // namespace cube3::py

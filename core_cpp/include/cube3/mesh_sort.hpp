@@ -36,6 +36,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "cube3/mesh.hpp"
@@ -92,6 +93,8 @@ struct SortStats {
 // Auto: Adjacency when at most half of the cells have a face without a conforming
 // neighbour, else NNS.
 enum class SortMethod { Auto, NNS, Adjacency };
+// The method of a name: "auto", "nns" or "adjacency" (std::invalid_argument otherwise).
+SortMethod sort_method_from_name(const std::string& name);
 
 // Cell ids back to front. Every id appears once.
 std::vector<int64_t> visibility_sort(const Mesh& mesh, const Camera& camera, ThreadPool& pool, SortStats& stats,

@@ -213,9 +213,7 @@ class Device:
         Its statistics (pairs decided by each test, cycles, timings) are then in mesh_stats().
         """
         _check_mesh_args(mesh, camera)
-        ids, st = _core.mesh.visibility_sort(self._core, mesh._core, _core_camera(camera))
-        self._mesh_stats = {"sort": dict(st)}
-        return ids
+        return self._core.sort_cells(mesh._core, _core_camera(camera))
 
     def render_mesh(self, mesh: Mesh, camera: Camera, width: int, height: int, *,
                     transfer_function: TransferFunction | None = None, order=None) -> np.ndarray:
@@ -236,16 +234,15 @@ class Device:
             order = np.asarray(order)
             if order.ndim != 1 or not np.issubdtype(order.dtype, np.integer):
                 raise ValueError(f"order must be a 1D array of cell ids, got {order.dtype} shape {order.shape}")
-        img, st = _core.mesh.render(self._core, mesh._core, _core_camera(camera), width, height,
-                                    _core_transfer_function(tf, mesh.scalar_range), order)
-        st = dict(st)
-        self._mesh_stats = {"sort": dict(st.pop("sort"))} if "sort" in st else {}
-        self._mesh_stats["render"] = st
-        return img
+        return self._core.render_mesh(mesh._core, _core_camera(camera), width, height,
+                                      _core_transfer_function(tf, mesh.scalar_range), order)
 
     def mesh_stats(self) -> dict:
-        """Statistics of the last sort_cells / render_mesh: {"sort": {...}, "render": {...}}."""
-        return dict(getattr(self, "_mesh_stats", {}))
+        """Statistics of the last sort_cells / render_mesh: {"sort": {...}, "render": {...}}.
+
+        A render given an order has no "sort"; the stage times are in ms_* (docs/mesh.md).
+        """
+        return {k: dict(v) for k, v in self._core.mesh_stats().items()}
 
 
 _VALUES = (int, float, str, bool, type(None))

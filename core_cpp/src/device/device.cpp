@@ -54,4 +54,40 @@ Counters Device::stats() const {
   return last_;
 }
 
+std::vector<int64_t> Device::sort_cells(const mesh::Mesh& m, const Camera& camera, mesh::SortMethod method) {
+  std::lock_guard<std::mutex> lock(mu_);
+  MeshStats st;
+  auto ids = mesh::visibility_sort(m, camera, *pool_, st.sort, 512, 512, method);
+  st.sorted = true;
+  mesh_last_ = st;
+  return ids;
+}
+
+void Device::render_mesh(const mesh::Mesh& m, const Camera& camera, int width, int height, const TransferFunction& tf,
+                         const std::vector<int64_t>* order, float* rgba) {
+  camera.validate();
+  tf.validate();
+  std::lock_guard<std::mutex> lock(mu_);
+  MeshStats st;
+  std::vector<int64_t> sorted;
+  if (!order) {
+    sorted = mesh::visibility_sort(m, camera, *pool_, st.sort);
+    st.sorted = true;
+    order = &sorted;
+  }
+  mesh::render_mesh(m, camera, width, height, tf, *order, *pool_, rgba, st.render);
+  st.rendered = true;
+  const auto& r = st.render;
+  last_ = Counters{{"mesh_tets", double(r.tets)},         {"fragments", double(r.fragments)},
+                   {"ms_setup", r.ms_setup},              {"ms_bin", r.ms_bin},
+                   {"ms_raster", r.ms_raster},            {"ms_total", r.ms_total},
+                   {"ms_sort", st.sorted ? st.sort.ms_total : 0.0}};
+  mesh_last_ = st;
+}
+
+MeshStats Device::mesh_stats() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return mesh_last_;
+}
+
 }  // namespace cube3

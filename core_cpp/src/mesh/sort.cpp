@@ -3,10 +3,19 @@
 // of method; the methods are in nns_sort.cpp and adjacency_sort.cpp.
 #include "cube3/mesh_sort.hpp"
 
+#include <stdexcept>
+
 #include "mesh/clock.hpp"
 #include "mesh/sort_stages.hpp"
 
 namespace cube3::mesh {
+
+SortMethod sort_method_from_name(const std::string& name) {
+  if (name == "auto") return SortMethod::Auto;
+  if (name == "nns") return SortMethod::NNS;
+  if (name == "adjacency") return SortMethod::Adjacency;
+  throw std::invalid_argument("method must be 'auto', 'nns' or 'adjacency', not '" + name + "'");
+}
 
 std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st, int width,
                                      int height, SortMethod method) {

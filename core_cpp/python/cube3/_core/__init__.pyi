@@ -357,8 +357,20 @@ class RenderCancelled(Exception):
 class Device:
     def __init__(self, engine: str = 'fast', threads: typing.SupportsInt | typing.SupportsIndex = 0) -> None:
         ...
+    def mesh_stats(self) -> dict:
+        """
+        Statistics of the last mesh sort and render: {'sort': ..., 'render': ...}
+        """
     def render(self, volume: Volume, request: RenderRequest, cancel: CancelToken | None = None) -> numpy.typing.NDArray[numpy.float32]:
         ...
+    def render_mesh(self, mesh: mesh.Mesh, camera: Camera, width: typing.SupportsInt | typing.SupportsIndex, height: typing.SupportsInt | typing.SupportsIndex, tf: TransferFunction, order: typing.Annotated[numpy.typing.ArrayLike, numpy.int64] | None = None) -> numpy.typing.NDArray[numpy.float32]:
+        """
+        Image (h, w, 4) premultiplied RGBA of the cells in order (back to front), sorted first without one
+        """
+    def sort_cells(self, mesh: mesh.Mesh, camera: Camera, method: str = 'auto') -> numpy.typing.NDArray[numpy.int64]:
+        """
+        Cell ids back to front (method: auto, nns or adjacency)
+        """
     def stats(self) -> dict[str, float]:
         ...
     @property

@@ -6,7 +6,7 @@ import cube3._core
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Mesh', 'render', 'visibility_sort']
+__all__: list[str] = ['Mesh', 'visibility_sort']
 class Mesh:
     def __init__(self, points: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], scalars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], types: typing.Annotated[numpy.typing.ArrayLike, numpy.uint8], offsets: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], connectivity: typing.Annotated[numpy.typing.ArrayLike, numpy.int64]) -> None:
         ...
@@ -41,11 +41,7 @@ class Mesh:
     @property
     def scalar_range(self) -> typing.Annotated[list[float], "FixedSize(2)"]:
         ...
-def render(device: cube3._core.Device, mesh: Mesh, camera: cube3._core.Camera, width: typing.SupportsInt | typing.SupportsIndex, height: typing.SupportsInt | typing.SupportsIndex, tf: cube3._core.TransferFunction, order: typing.Annotated[numpy.typing.ArrayLike, numpy.int64] | None = None) -> tuple[numpy.typing.NDArray[numpy.float32], dict]:
-    """
-    Image (h, w, 4) premultiplied RGBA and statistics
-    """
 def visibility_sort(device: cube3._core.Device, mesh: Mesh, camera: cube3._core.Camera, method: str = 'auto') -> tuple[numpy.typing.NDArray[numpy.int64], dict]:
     """
-    Cell ids back to front and the sort's statistics (method: auto, nns or adjacency)
+    Device.sort_cells with the sort's statistics: (ids, stats)
     """
