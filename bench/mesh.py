@@ -1,8 +1,11 @@
 """`cube3 bench mesh`: the mesh sort and projected tetrahedra against VTK.
 
 Meshes of 100k to 1.5M tetrahedra (a jittered grid of cubes, 5 tetrahedra each, with a
-smooth point scalar), one perspective view, one transfer function (linear colour,
-constant opacity per unit distance), 512^2 images, all in this process:
+smooth point scalar) and a mesher's mesh with cavities at ~150k and ~1.6M tetrahedra (gmsh:
+a block with spherical and cylindrical cavities and a through hole, bench/gmsh_meshes.py,
+generated once and cached under build/gmsh-meshes/), one perspective view, one transfer
+function (linear colour, constant opacity per unit distance), 512^2 images, all in this
+process:
 
 - sort: our exact sort (Device.sort_cells) against vtkCellCenterDepthSort (a full
   traversal of its back-to-front batches), and their ratio (target <= 1.5): medians of
@@ -13,15 +16,17 @@ constant opacity per unit distance), 512^2 images, all in this process:
   same camera, same colours and extinction: those mappers read the opacity value as
   extinction per unit distance, so they get tau = -ln(1 - a)), the speed-up
   over the projected-tetrahedra mapper (target >= 10), and the PSNR of our image
-  against the VTK ray caster's (RGB over black);
+  against the VTK ray caster's (RGB over black); on the small meshes also
+  vtkUnstructuredGridVolumeZSweepMapper as a second image reference;
 - the sort's statistics (pairs decided by each test, cycles).
 
 Times are medians over --repeat runs (VTK's mappers: their second render, the first
 one builds their data). The machine's load average is printed and stored: on a shared
 machine wall times grow with it, so compare the ratios of one run.
 
-    cube3 bench mesh            100k, 250k, 500k, 1M, 1.5M tetrahedra
-    cube3 bench mesh --quick    100k and 1M, fewer repeats, ray caster on 100k only
+    cube3 bench mesh            100k, 250k, 500k, 1M, 1.5M tetrahedra; gmsh 150k, 1.6M
+    cube3 bench mesh --quick    100k and 1M, gmsh 150k and 1.6M, fewer repeats, ray
+                                caster and z-sweep on the small meshes only
 """
 from __future__ import annotations
 
@@ -144,13 +149,14 @@ def vtk_render(grid, cam: Camera, size: int, mapper_name: str, lo: float, hi: fl
     return ms, img
 
 
-def run_size(dev: Device, n_tets: int, args) -> dict:
-    grid = tet_grid(n_tets)
+def run_mesh(dev: Device, name: str, grid, args) -> dict:
+    t = time.perf_counter()
     mesh = dev.load_mesh(grid, "s")
+    load_ms = 1e3 * (time.perf_counter() - t)
     cam = Camera.framing(mesh.bounds, azimuth=35, elevation=25, zoom=1.0)
     lo, hi = mesh.scalar_range
     tf = TransferFunction(color=COLOR, opacity=[(0, opacity_per_unit()), (1, opacity_per_unit())])
-    row = {"cells": mesh.n_cells, "tets": mesh.n_tets}
+    row = {"mesh": name, "cells": mesh.n_cells, "tets": mesh.n_tets, "load_ms": load_ms}
     sort_ms, ids = [], None
     for _ in range(args.repeat + 1):
         t = time.perf_counter()
@@ -179,7 +185,29 @@ def run_size(dev: Device, n_tets: int, args) -> dict:
     if mesh.n_cells <= args.raycast_max:
         row["vtk_rc_ms"], rc = vtk_render(grid, cam, args.size, "vtkUnstructuredGridVolumeRayCastMapper", lo, hi)
         row["psnr_vs_vtk_rc"] = psnr(img[..., :3], rc)
+        row["vtk_zs_ms"], zs = vtk_render(grid, cam, args.size, "vtkUnstructuredGridVolumeZSweepMapper", lo, hi)
+        row["psnr_vs_vtk_zs"] = psnr(img[..., :3], zs)
     return row
+
+
+def meshes(args):
+    """(name, grid) of every mesh of the run, built when its turn comes."""
+    from cube3_bench.gmsh_meshes import cached_block
+
+    for n in args.sizes:
+        yield "grid", lambda n=n: tet_grid(n)
+    for n in args.gmsh_sizes:
+        yield "gmsh", lambda n=n: cached_block(n)
+
+
+def stages(r: dict) -> str:
+    """The stage times of a row (mesh_stats' ms_*): first sort, steady sort, render."""
+    f, s, q = r["sort_first_stats"], r["sort_stats"], r["render_stats"]
+    return (f"load {r['load_ms']:.0f}; 1st sort: adjacency {f['ms_adjacency']:.0f} + rest "
+            f"{f['ms_total'] - f['ms_adjacency']:.0f}; sort: tests {s['ms_tests']:.0f} walk {s['ms_walk']:.0f} "
+            f"bins {s['ms_bins']:.0f} presort {s['ms_presort']:.0f} faces {s['ms_faces']:.0f} "
+            f"({s['tested_cells']} tested cells, {s['candidate_pairs']} pairs, {s['failed']} failed); "
+            f"render: setup {q['ms_setup']:.0f} bin {q['ms_bin']:.0f} raster {q['ms_raster']:.0f}")
 
 
 def fmt(v, spec=".0f"):
@@ -190,39 +218,46 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="cube3 bench mesh", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="100k and 1M tetrahedra, 2 repeats")
-    p.add_argument("--sizes", help="comma-separated tetrahedron counts (default 100k..1.5M)")
+    p.add_argument("--sizes", help="comma-separated tetrahedron counts of the grid (default 100k..1.5M)")
+    p.add_argument("--gmsh-sizes", default="150000,1600000",
+                   help="comma-separated tetrahedron counts of the gmsh mesh with cavities (default 150k,1.6M; "
+                        "'' for none)")
     p.add_argument("--size", type=int, default=512, help="image side (default 512)")
     p.add_argument("--repeat", type=int, default=None, help="runs per measurement (default 3, quick 2)")
     p.add_argument("--raycast-max", type=int, default=None,
-                   help="largest mesh for the (slow) VTK ray caster (default 250k, quick 100k)")
+                   help="largest mesh for the (slow) VTK ray caster and z-sweep (default 260k, quick 200k)")
     p.add_argument("--threads", type=int, default=None, help="device threads (default: all cores)")
     p.add_argument("--out", help="JSON path (default bench/results/mesh-<time>.json)")
     args = p.parse_args(argv)
-    sizes = ([int(float(s)) for s in args.sizes.split(",")] if args.sizes else
-             [100_000, 1_000_000] if args.quick else [100_000, 250_000, 500_000, 1_000_000, 1_500_000])
+    args.sizes = ([int(float(s)) for s in args.sizes.split(",")] if args.sizes else
+                  [100_000, 1_000_000] if args.quick else [100_000, 250_000, 500_000, 1_000_000, 1_500_000])
+    args.gmsh_sizes = [int(float(s)) for s in args.gmsh_sizes.split(",") if s.strip()]
     args.repeat = args.repeat or (2 if args.quick else 3)
-    args.raycast_max = args.raycast_max or (120_000 if args.quick else 260_000)
+    args.raycast_max = args.raycast_max or (200_000 if args.quick else 260_000)
     dev = Device(threads=args.threads)
     load = os.getloadavg()
     print(f"cube3 bench mesh: {args.size}^2 images, {dev.threads} threads, load average "
           f"{' '.join(f'{x:.2f}' for x in load)}")
     rows = []
-    head = (f"{'tets':>9} {'sort':>7} {'vtkSort':>7} {'ratio':>5} {'1st':>6} {'vtk1st':>6} {'render':>7} {'cpu':>7} "
-            f"{'sort+r':>7} {'vtkPT':>7} {'x PT':>5} {'vtkRC':>7} {'PSNR':>5}  cycles method")
+    head = (f"{'mesh':>4} {'tets':>9} {'sort':>7} {'vtkSort':>7} {'ratio':>5} {'1st':>6} {'vtk1st':>6} "
+            f"{'render':>7} {'cpu':>7} {'sort+r':>7} {'vtkPT':>7} {'x PT':>5} {'vtkRC':>7} {'PSNR':>5} "
+            f"{'vtkZS':>7} {'PSNRzs':>6}  cycles method")
     print(head)
-    for n in sizes:
-        r = run_size(dev, n, args)
+    for name, make in meshes(args):
+        r = run_mesh(dev, name, make(), args)
         rows.append(r)
-        print(f"{r['tets']:>9} {fmt(r['sort_ms']):>7} {fmt(r['vtk_sort_ms']):>7} "
+        print(f"{name:>4} {r['tets']:>9} {fmt(r['sort_ms']):>7} {fmt(r['vtk_sort_ms']):>7} "
               f"{r['sort_ms'] / r['vtk_sort_ms']:>5.2f} {fmt(r['sort_first_ms']):>6} {fmt(r['vtk_sort_first_ms']):>6} "
               f"{fmt(r['render_ms']):>7} {fmt(r['render_cpu_ms']):>7} "
               f"{fmt(r['sort_render_ms']):>7} {fmt(r['vtk_pt_ms']):>7} {r['vtk_pt_ms'] / r['sort_render_ms']:>5.1f} "
-              f"{fmt(r.get('vtk_rc_ms')):>7} {fmt(r.get('psnr_vs_vtk_rc'), '.1f'):>5}  "
+              f"{fmt(r.get('vtk_rc_ms')):>7} {fmt(r.get('psnr_vs_vtk_rc'), '.1f'):>5} "
+              f"{fmt(r.get('vtk_zs_ms')):>7} {fmt(r.get('psnr_vs_vtk_zs'), '.1f'):>6}  "
               f"{r['sort_stats']['cycles']:>6} {r['sort_stats']['method']}", flush=True)
+        print(f"     {stages(r)}", flush=True)
     print("ms, wall clock (cpu: process CPU time of our render, both threads); sort, vtkSort: medians after "
           "the first sort of the mesh (1st, vtk1st: ours builds the face adjacency, VTK the cell centres); "
           "ratio = sort / vtkSort (target <= 1.5); x PT = vtkPT / (sort + render) (target >= 10); "
-          "PSNR of our image against the VTK ray caster (RGB over black). "
+          "PSNR, PSNRzs: of our image against the VTK ray caster and z-sweep mapper (RGB over black). "
           f"Load average now {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     result = {"args": vars(args), "threads": dev.threads, "load_before": load, "load_after": os.getloadavg(),
               "rows": rows}

@@ -16,6 +16,10 @@ command -v chromium >/dev/null || need+=(chromium)
 [ -f /usr/include/hwy/highway.h ] || need+=(libhwy-dev)
 # The Arm cross compiler: `make cpp-arm` compiles the NEON kernel that no x86 machine runs.
 command -v aarch64-linux-gnu-g++ >/dev/null || need+=(g++-aarch64-linux-gnu)
+# The gmsh wheel (meshes with cavities for the mesh tests and `cube3 bench mesh`) links these X/GL libraries.
+for lib in libGLU.so.1:libglu1-mesa libXcursor.so.1:libxcursor1 libXinerama.so.1:libxinerama1 libXft.so.2:libxft2; do
+  ldconfig -p 2>/dev/null | grep -q "${lib%%:*}" || need+=("${lib##*:}")
+done
 [ -n "$(ls /usr/lib/x86_64-linux-gnu/libgtest.a /usr/lib/*/libgtest.a 2>/dev/null)" ] || need+=(libgtest-dev)
 if [ ${#need[@]} -gt 0 ]; then
   SUDO=""

@@ -1,5 +1,6 @@
 """Meshes for the mesh tests: random Delaunay tetrahedra, a hollow piston inside a
-cylinder (tetgen), mixed cell types, and a mesh built to defeat a centroid sort."""
+cylinder (tetgen), a block with cavities (gmsh), mixed cell types, and a mesh built to
+defeat a centroid sort."""
 from __future__ import annotations
 
 import warnings
@@ -52,6 +53,16 @@ def piston_in_cylinder(rng, res=28, maxvolume=0.004):
     grid = grids[0].merge(grids[1], merge_points=False)
     grid = pv.UnstructuredGrid(grid.cells, grid.celltypes, grid.points)
     return with_field(grid, rng)
+
+
+def gmsh_block(rng, h=0.2):
+    """A mesher's mesh: a block with spherical and cylindrical cavities and a through hole
+    (cube3_bench.gmsh_meshes), about 11k tetrahedra at h = 0.2. Meshed by gmsh."""
+    from cube3_bench.gmsh_meshes import block_with_cavities
+
+    pts, tets = block_with_cavities(h)
+    cells = np.hstack([np.full((len(tets), 1), 4, np.int64), tets]).ravel()
+    return with_field(pv.UnstructuredGrid(cells, np.full(len(tets), 10, np.uint8), pts), rng)
 
 
 def mixed_cells(rng, n=4):

@@ -94,6 +94,17 @@ def test_piston_in_cylinder_non_convex_with_cavities(dev, parallel, method):
 
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("parallel", [False, True])
+def test_gmsh_block_with_cavities(dev, parallel, method):
+    """A mesher's mesh (gmsh): spherical and cylindrical cavities, a through hole, many
+    boundary faces; exact along 60^2 rays."""
+    pytest.importorskip("gmsh")
+    rng, seed = mc.new_rng()
+    mesh = dev.load_mesh(mc.gmsh_block(rng))
+    check_sort(dev, mesh, mc.random_camera(rng, mesh.bounds, parallel), seed, "gmsh block", method, rays=60)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("parallel", [False, True])
 def test_mixed_cell_types(dev, parallel, method):
     rng, seed = mc.new_rng()
     grid = mc.mixed_cells(rng, 4)
