@@ -74,6 +74,13 @@ pyb::dict mesh_stats_dict(const Device& d) {
   return out;
 }
 
+// Device::sort_cells without the GIL, the method by name.
+std::vector<int64_t> sort_cells(Device& d, const Mesh& me, const Camera& cam, const std::string& method) {
+  const SortMethod sm = sort_method_from_name(method);
+  pyb::gil_scoped_release release;
+  return d.sort_cells(me, cam, sm);
+}
+
 pyb::array_t<int64_t> as_array(const std::vector<int64_t>& ids) {
   return pyb::array_t<int64_t>(ssize_t(ids.size()), ids.data());
 }
@@ -136,13 +143,7 @@ void bind_mesh(pyb::module_& m) {
   dev.def(
          "sort_cells",
          [](Device& d, const Mesh& me, const Camera& cam, const std::string& method) {
-           const SortMethod sm = sort_method_from_name(method);
-           std::vector<int64_t> ids;
-           {
-             pyb::gil_scoped_release release;
-             ids = d.sort_cells(me, cam, sm);
-           }
-           return as_array(ids);
+           return as_array(sort_cells(d, me, cam, method));
          },
          pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("method") = "auto",
          "Cell ids back to front (method: auto, nns or adjacency)")
@@ -169,12 +170,7 @@ void bind_mesh(pyb::module_& m) {
   sm.def(
       "visibility_sort",
       [](Device& d, const Mesh& me, const Camera& cam, const std::string& method) {
-        const SortMethod sm = sort_method_from_name(method);
-        std::vector<int64_t> ids;
-        {
-          pyb::gil_scoped_release release;
-          ids = d.sort_cells(me, cam, sm);
-        }
+        const auto ids = sort_cells(d, me, cam, method);
         return pyb::make_tuple(as_array(ids), sort_stats_dict(d.mesh_stats().sort));
       },
       pyb::arg("device"), pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("method") = "auto",

@@ -78,9 +78,12 @@ void Device::render_mesh(const mesh::Mesh& m, const Camera& camera, int width, i
   mesh::render_mesh(m, camera, width, height, tf, *order, *pool_, rgba, st.render);
   st.rendered = true;
   const auto& r = st.render;
-  last_ = Counters{{"mesh_tets", double(r.tets)},         {"fragments", double(r.fragments)},
-                   {"ms_setup", r.ms_setup},              {"ms_bin", r.ms_bin},
-                   {"ms_raster", r.ms_raster},            {"ms_total", r.ms_total},
+  last_ = Counters{{"mesh_tets", double(r.tets)},
+                   {"fragments", double(r.fragments)},
+                   {"ms_setup", r.ms_setup},
+                   {"ms_bin", r.ms_bin},
+                   {"ms_raster", r.ms_raster},
+                   {"ms_total", r.ms_total},
                    {"ms_sort", st.sorted ? st.sort.ms_total : 0.0}};
   mesh_last_ = st;
 }

@@ -217,24 +217,20 @@ std::vector<Edge> test_boundary_pairs(const ListH& H, const Bins& B, const PairT
             ++s.z_edges;
             continue;
           }
-          ++s.candidate_pairs;
-          bool ql = false;
-          int which;
-          const Verdict v = tester.run(p, P, q, Q, ql, which);
+          const Verdict v = tester.counted(p, P, q, Q, s);
           // An edge only where the projections share area (so that some ray crosses
           // both): a separating plane (tests 3, 4) or a touching edge orders any two
           // cells, also two no ray crosses, and such an order can close a false cycle
           // with the others (two cells sharing an edge are apart from both sides of
           // the planes through it).
           if (v != kFail) {
-            ++s.decided[which - 1];
             if (v == kBehind && projections_overlap(P, Q, tol)) E.emplace_back(cp, cq), ++s.test_edges;
             continue;
           }
-          ++s.failed;
           if (!projections_overlap(P, Q, tol)) continue;
           ++s.reverse_tests;
           bool pl = true;
+          int which;
           const Verdict rv2 = tester.run(q, Q, p, P, pl, which);
           if (rv2 == kSeparate) continue;
           E.emplace_back(cq, cp), ++s.test_edges;  // Q behind P (or neither: a cycle)

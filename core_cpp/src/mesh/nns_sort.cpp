@@ -105,18 +105,14 @@ void test_pairs(const ListH& H, const Bins& B, const PairTester& tester, ThreadP
           const int32_t q = *it;
           if (!(H.b[q].rear < H.b[p].front - tol.z)) break;
           if (!Bins::first_shared(xa, ya, H.b[q], x, y)) continue;  // count the pair once
-          ++s.candidate_pairs;
-          bool ql = false;
-          int which;
-          const Verdict v = tester.run(p, P, q, Q, ql, which);
+          const Verdict v = tester.counted(p, P, q, Q, s);
           if (v != kFail) {
-            ++s.decided[which - 1];
             if (v == kBehind) L.succ.push_back(q);
             continue;
           }
-          ++s.failed;
           L.fail.push_back(q);
           bool pl = true;
+          int which;
           ++s.reverse_tests;
           if (tester.run(q, Q, p, P, pl, which) == kFail)  // neither may go first: a cycle
             L.succ.push_back(q);
@@ -216,14 +212,7 @@ class ListWalk {
   }
 
   // Test_Polyhedra(p, q) for a q before p in H; q when it fails.
-  bool blocks(int32_t p, int32_t q) {
-    bool ql = false;
-    int which;
-    ++st_.candidate_pairs;
-    if (tester_.run(p, P_, q, Q_, ql, which) == kFail) return ++st_.failed, true;
-    ++st_.decided[which - 1];
-    return false;
-  }
+  bool blocks(int32_t p, int32_t q) { return tester_.counted(p, P_, q, Q_, st_) == kFail; }
 
   // A cell before moved p in H that must go first, or -1.
   int32_t blocker_before(int32_t p) {

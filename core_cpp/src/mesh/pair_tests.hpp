@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "cube3/mesh.hpp"
+#include "cube3/mesh_sort.hpp"
 #include "mesh/face_planes.hpp"
 
 namespace cube3::mesh::detail {
@@ -108,6 +109,16 @@ struct PairTester {
     if (y_extents_apart(H.b[size_t(p)], H.b[size_t(q)], tol)) return which = 2, kSeparate;
     if (!q_loaded) load(q, Q), q_loaded = true;
     return test_planes_and_edges(P, Q, tol, which);
+  }
+  // run() on a candidate pair, counted in s (candidate_pairs, then decided[test] or failed).
+  Verdict counted(int32_t p, const Poly& P, int32_t q, Poly& Q, SortStats& s) const {
+    ++s.candidate_pairs;
+    bool q_loaded = false;
+    int which;
+    const Verdict v = run(p, P, q, Q, q_loaded, which);
+    if (v == kFail) ++s.failed;
+    else ++s.decided[which - 1];
+    return v;
   }
 };
 
