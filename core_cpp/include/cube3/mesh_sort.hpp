@@ -36,6 +36,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "cube3/mesh.hpp"
@@ -85,12 +86,15 @@ struct SortStats {
   int64_t z_edges = 0;          // tested-cell pairs ordered by disjoint Z ranges
   int64_t test_edges = 0;       // tested-cell pairs ordered by Test_Polyhedra
   double ms_adjacency = 0;      // building the face adjacency (first sort of a mesh only)
+  double ms_faces = 0;          // the tested cells' boxes, vertices and face planes
   double ms_transform = 0, ms_presort = 0, ms_bins = 0, ms_tests = 0, ms_walk = 0, ms_total = 0;
 };
 
 // Auto: Adjacency when at most half of the cells have a face without a conforming
 // neighbour, else NNS.
 enum class SortMethod { Auto, NNS, Adjacency };
+// The method of a name: "auto", "nns" or "adjacency" (std::invalid_argument otherwise).
+SortMethod sort_method_from_name(const std::string& name);
 
 // Cell ids back to front. Every id appears once.
 std::vector<int64_t> visibility_sort(const Mesh& mesh, const Camera& camera, ThreadPool& pool, SortStats& stats,
