@@ -161,3 +161,37 @@ def test_vti_direction_matrix_by_vtk(tmp_path):
         return np.asarray(out)
 
     check(vf, physical)
+
+
+def test_a_gantry_tilted_dicom_series_warns_with_its_angle(tmp_path):
+    """Slices that step sideways (a tilted CT gantry) shear the grid: read as before, stacked
+    along the normal, with a warning that names the tilt."""
+    from pydicom.dataset import Dataset, FileMetaDataset
+    from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
+
+    folder = tmp_path / "ct"
+    folder.mkdir()
+    series, vol = generate_uid(), volume()
+    tilt = np.radians(12.0)
+    for k in range(NZ):
+        meta = FileMetaDataset()
+        meta.MediaStorageSOPClassUID, meta.MediaStorageSOPInstanceUID = CTImageStorage, generate_uid()
+        meta.TransferSyntaxUID = ExplicitVRLittleEndian
+        ds = Dataset()
+        ds.file_meta = meta
+        ds.SOPClassUID, ds.SOPInstanceUID = CTImageStorage, meta.MediaStorageSOPInstanceUID
+        ds.SeriesInstanceUID, ds.StudyInstanceUID, ds.Modality = series, generate_uid(), "CT"
+        ds.Rows, ds.Columns = NY, NX
+        ds.PixelSpacing = [SPACING[1], SPACING[0]]
+        ds.ImageOrientationPatient = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+        ds.ImagePositionPatient = [0.0, k * SPACING[2] * np.tan(tilt), k * SPACING[2]]
+        ds.SamplesPerPixel, ds.PhotometricInterpretation = 1, "MONOCHROME2"
+        ds.BitsAllocated, ds.BitsStored, ds.HighBit, ds.PixelRepresentation = 16, 16, 15, 0
+        ds.PixelData = vol[k].tobytes()
+        ds.save_as(folder / f"IM{k:03d}.dcm", enforce_file_format=True)
+    from cube3.io.dicom import GantryTiltWarning
+
+    with pytest.warns(GantryTiltWarning, match=r"tilted by 12\.0 degrees"):
+        vf = io.load(folder)
+    np.testing.assert_array_equal(vf.data, vol)
+    np.testing.assert_allclose(vf.spacing, SPACING, rtol=1e-6)
