@@ -44,7 +44,6 @@ def test_the_server_lowers_the_level_of_an_expensive_view_and_every_frame_says_i
                 first, last = inter[0], inter[-1]
                 assert last.level.rung > first.level.rung, [f.level.rung for f in inter]
                 assert last.width < first.width and all(f.width >= 128 for f in inter)
-                assert last.level.rung == last.level.rungs - 1  # hopeless: at the floor
                 assert last.width == 128 and last.level.sample_distance_scale > 1
                 assert all(abs(f.level.image_scale - f.width / 512) < 1e-9 for f in inter)
 

@@ -29,6 +29,14 @@ GONE = (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED, grpc.StatusCode.
         grpc.StatusCode.DEADLINE_EXCEEDED)
 
 
+def gone(exc: grpc.RpcError) -> bool:
+    """The server went away: one of GONE, or INTERNAL from gRPC's own transport ("Internal error
+    from Core": a stream broken off while this side was writing, as when the server is killed),
+    not an INTERNAL the server answered."""
+    code = exc.code()
+    return code in GONE or (code == grpc.StatusCode.INTERNAL and "from Core" in str(exc.details() or ""))
+
+
 class ProducerGaveUp(RuntimeError):
     """No server accepted the series again within retry_for seconds."""
 
@@ -104,7 +112,7 @@ class Producer:
             except (grpc.RpcError, TimeoutError) as exc:
                 code = exc.code() if isinstance(exc, grpc.RpcError) else grpc.StatusCode.DEADLINE_EXCEEDED
                 # FAILED_PRECONDITION: the server still counts the old stream as the series' producer.
-                if code not in GONE and code != grpc.StatusCode.FAILED_PRECONDITION:
+                if isinstance(exc, grpc.RpcError) and not gone(exc) and code != grpc.StatusCode.FAILED_PRECONDITION:
                     raise
                 if time.monotonic() + delay > deadline:
                     text = f"{code.name}: {exc.details()}" if isinstance(exc, grpc.RpcError) else "no answer"
@@ -139,7 +147,7 @@ class Producer:
                 action()
                 return
             except grpc.RpcError as exc:
-                if exc.code() not in GONE:
+                if not gone(exc):
                     raise
                 self._reconnect(exc)
 
@@ -149,7 +157,7 @@ class Producer:
         try:
             self._call.send_step(step, volume, slabs=self.slabs)
         except grpc.RpcError as exc:
-            if exc.code() not in GONE:
+            if not gone(exc):
                 raise
             self._reconnect(exc)  # sends this step too
         self._retrying(self._take_acks)
