@@ -14,6 +14,7 @@
 #include <mutex>
 #include <vector>
 
+#include "cube3/thread_pool.hpp"
 #include "cube3/types.hpp"
 
 namespace cube3::mesh {
@@ -46,7 +47,8 @@ struct CellShape {
 const CellShape& cell_shape(CellType t);  // throws std::invalid_argument on other types
 bool supported_cell_type(int vtk_type);
 
-// Face adjacency of a mesh (view-independent, built once per mesh on first use).
+// Face adjacency of a mesh (view-independent, built once per mesh on first use, in
+// parallel: mesh/face_adjacency.cpp).
 // Every cell c has face slots slot_begin[c] .. slot_begin[c + 1] (one per face of its
 // shape, in the shape's face order). Two slots are partners when their faces have
 // the same point ids (a conforming shared face); a face met more than twice
@@ -68,6 +70,10 @@ struct FaceAdjacency {
   int64_t boundary_cells = 0;  // cells with at least one face without a partner
   double ms_build = 0;
 };
+
+class Mesh;
+// The face adjacency of a mesh, built over the pool (Mesh::adjacency caches it).
+std::unique_ptr<FaceAdjacency> build_face_adjacency(const Mesh& mesh, ThreadPool& pool);
 
 class Mesh {
  public:
@@ -98,8 +104,8 @@ class Mesh {
   size_t n_degenerate() const { return n_degenerate_; }  // cells of (near) zero volume
   size_t n_inverted() const { return n_inverted_; }      // cells given with inside-out orientation
   double max_tet_edge() const { return max_tet_edge_; }
-  // The face adjacency; built on the first call (thread-safe), then cached.
-  const FaceAdjacency& adjacency() const;
+  // The face adjacency; built over the pool on the first call (thread-safe), then cached.
+  const FaceAdjacency& adjacency(ThreadPool& pool) const;
 
  private:
   void split_cells();

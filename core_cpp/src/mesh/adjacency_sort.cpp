@@ -383,7 +383,7 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
   st.cells = int64_t(n);
   std::vector<int64_t> out;
   out.reserve(n);
-  const FaceAdjacency& A = m.adjacency();
+  const FaceAdjacency& A = m.adjacency(pool);
   const ScreenSpace ss(camera, width, height);
 
   // 1. View transform; validity (wholly in front of the camera).

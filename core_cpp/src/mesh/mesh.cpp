@@ -2,13 +2,11 @@
 #include "cube3/mesh.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <limits>
 #include <stdexcept>
 #include <string>
-#include <thread>
 
 #include <sys/mman.h>
 
@@ -209,159 +207,6 @@ void advise_huge_pages(const void* p, size_t bytes) {
   const uintptr_t e = (uintptr_t(p) + bytes) & ~(kHugePage - 1);
   if (e > a) (void)madvise(reinterpret_cast<void*>(a), e - a, MADV_HUGEPAGE);
 #endif
-}
-
-// Faces are bucketed by their smallest point id (a counting sort over the points);
-// within a bucket, faces with the same other ids (sorted) are the same face.
-const FaceAdjacency& Mesh::adjacency() const {
-  std::call_once(adj_cache_->once, [this] {
-    const auto t0 = std::chrono::steady_clock::now();
-    auto A = std::make_unique<FaceAdjacency>();
-    const size_t n = n_cells();
-    A->slot_begin.assign(n + 1, 0);
-    int64_t ns = 0;
-    for (size_t c = 0; c < n; ++c) {
-      A->slot_begin[c] = int32_t(ns);
-      ns += cell_shape(type(c)).n_faces;
-      if (ns >= int64_t(std::numeric_limits<int32_t>::max()))
-        throw std::invalid_argument("too many cell faces for the adjacency (" + std::to_string(ns) + ")");
-    }
-    A->slot_begin[n] = int32_t(ns);
-    huge_assign(A->cell_of_slot, size_t(ns), 0);
-    huge_assign(A->partner, size_t(ns), -1);
-    // Sorted point ids of every face: {min, a, b, c} (c = INT32_MAX for triangles).
-    struct Key {
-      int32_t a, b, c, slot;
-    };
-    std::vector<int32_t> start(n_points() + 1, 0);
-    auto face_ids = [&](size_t c, int f, int32_t v[4]) {
-      const CellShape& sh = cell_shape(type(c));
-      const int32_t* g = cell_points(c);
-      const int k = sh.faces[size_t(f)][3] < 0 ? 3 : 4;
-      for (int i = 0; i < k; ++i) v[i] = g[sh.faces[size_t(f)][size_t(i)]];
-      if (k == 3) v[3] = std::numeric_limits<int32_t>::max();
-      // Sorting network of 4 (a triangle's pad sorts last).
-      auto cs = [&](int i, int j) {
-        if (v[j] < v[i]) std::swap(v[i], v[j]);
-      };
-      cs(0, 1), cs(2, 3), cs(0, 2), cs(1, 3), cs(1, 2);
-      return k;
-    };
-    // [0, n) in one range per thread (this one and at most 3 more); ranges write
-    // disjoint elements.
-    const int nthreads = int(std::clamp(std::thread::hardware_concurrency(), 1u, 4u));
-    auto par = [&](size_t count, auto&& fn) {
-      if (nthreads == 1 || count < 4096) return fn(size_t(0), count);
-      std::vector<std::thread> th;
-      for (int t = 1; t < nthreads; ++t)
-        th.emplace_back([&, t] { fn(count * size_t(t) / size_t(nthreads), count * size_t(t + 1) / size_t(nthreads)); });
-      fn(size_t(0), count / size_t(nthreads));
-      for (auto& x : th) x.join();
-    };
-    // Buckets hold slots only (the keys are made again per bucket: less memory to fill).
-    std::vector<int32_t> smin;
-    huge_assign(smin, size_t(ns), 0);
-    par(n, [&](size_t b, size_t e) {
-      for (size_t c = b; c < e; ++c) {
-        const int nf = cell_shape(type(c)).n_faces;
-        for (int f = 0; f < nf; ++f) {
-          const int32_t s = A->slot_begin[c] + f;
-          int32_t v[4];
-          face_ids(c, f, v);
-          A->cell_of_slot[size_t(s)] = int32_t(c);
-          smin[size_t(s)] = v[0];
-        }
-      }
-    });
-    for (int64_t s = 0; s < ns; ++s) ++start[size_t(smin[size_t(s)]) + 1];
-    for (size_t i = 0; i < n_points(); ++i) start[i + 1] += start[i];
-    std::vector<int32_t> bucket;
-    huge_assign(bucket, size_t(ns), 0);
-    {
-      std::vector<int32_t> fill(start.begin(), start.end() - 1);
-      for (int64_t s = 0; s < ns; ++s) bucket[size_t(fill[size_t(smin[size_t(s)])]++)] = int32_t(s);
-    }
-    std::vector<int32_t>().swap(smin);
-    auto less = [](const Key& x, const Key& y) {
-      return x.a != y.a ? x.a < y.a : (x.b != y.b ? x.b < y.b : x.c < y.c);
-    };
-    auto same = [](const Key& x, const Key& y) { return x.a == y.a && x.b == y.b && x.c == y.c; };
-    par(n_points(), [&](size_t b, size_t e) {
-      std::vector<Key> keys;
-      for (size_t p = b; p < e; ++p) {
-        keys.clear();
-        for (int32_t k = start[p]; k < start[p + 1]; ++k) {
-          const int32_t s = bucket[size_t(k)];
-          const size_t c = size_t(A->cell_of_slot[size_t(s)]);
-          int32_t v[4];
-          face_ids(c, int(s - A->slot_begin[c]), v);
-          keys.push_back(Key{v[1], v[2], v[3], s});
-        }
-        Key* lo = keys.data();
-        Key* hi = keys.data() + keys.size();
-        std::sort(lo, hi, less);
-        for (Key* it = lo; it < hi;) {
-          Key* q = it + 1;
-          while (q < hi && same(*q, *it)) ++q;
-          if (q - it == 2 && A->cell_of_slot[size_t(it[0].slot)] != A->cell_of_slot[size_t(it[1].slot)]) {
-            A->partner[size_t(it[0].slot)] = it[1].slot;
-            A->partner[size_t(it[1].slot)] = it[0].slot;
-          }
-          it = q;
-        }
-      }
-    });
-    std::vector<uint8_t> boundary(n, 0);
-    for (int64_t s = 0; s < ns; ++s)
-      if (A->partner[size_t(s)] < 0) boundary[size_t(A->cell_of_slot[size_t(s)])] = 1;
-    for (int64_t s = 0; s < ns; ++s)
-      if (A->partner[size_t(s)] > s) A->interior.push_back(int32_t(s));
-    for (size_t c = 0; c < n; ++c) A->boundary_cells += boundary[c];
-    huge_assign(A->nbr, size_t(ns), -1);
-    for (int64_t s = 0; s < ns; ++s)
-      if (A->partner[size_t(s)] >= 0) A->nbr[size_t(s)] = A->cell_of_slot[size_t(A->partner[size_t(s)])];
-    // Planes of the shared triangles, oriented from the lower slot's cell to the other.
-    const size_t ni = A->interior.size();
-    huge_assign(A->kind, ni, uint8_t(FaceAdjacency::kQuad));
-    huge_assign(A->plane, ni, FaceAdjacency::Plane{0, 0, 0, 0});
-    std::vector<Vec3> cen;
-    huge_assign(cen, n, Vec3{0, 0, 0});
-    par(n, [&](size_t b, size_t e) {
-      for (size_t c = b; c < e; ++c) {
-        Vec3 s{0, 0, 0};
-        for (int i = 0; i < cell_size(c); ++i) s = s + points_[size_t(cell_points(c)[i])];
-        cen[c] = (1.0 / cell_size(c)) * s;
-      }
-    });
-    auto centre = [&](size_t c) { return cen[c]; };
-    par(ni, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) {
-        const int32_t sa = A->interior[i];
-        const size_t ca = size_t(A->cell_of_slot[size_t(sa)]);
-        const size_t cb = size_t(A->cell_of_slot[size_t(A->partner[size_t(sa)])]);
-        const CellShape& sh = cell_shape(type(ca));
-        const auto& fv = sh.faces[size_t(sa - A->slot_begin[ca])];
-        if (fv[3] >= 0) continue;  // a quadrilateral: oriented per view
-        const int32_t* g = cell_points(ca);
-        const Vec3 a = points_[size_t(g[fv[0]])], b = points_[size_t(g[fv[1]])], c = points_[size_t(g[fv[2]])];
-        Vec3 nrm = cross(b - a, c - a);
-        const double nn = norm(nrm);
-        const double lim = 1e-9 * nn * std::sqrt(nn);
-        const double sa_ = dot(nrm, centre(ca) - a), sb_ = dot(nrm, centre(cb) - a);
-        if (!(nn > 0) || !(std::abs(sa_) > lim) || !(std::abs(sb_) > lim) || (sa_ > 0) == (sb_ > 0)) {
-          A->kind[i] = FaceAdjacency::kFlat;
-          continue;
-        }
-        if (sa_ > 0) nrm = -1.0 * nrm;  // from a's cell towards b's
-        nrm = (1.0 / nn) * nrm;
-        A->kind[i] = FaceAdjacency::kTriangle;
-        A->plane[i] = {nrm.x, nrm.y, nrm.z, dot(nrm, a)};
-      }
-    });
-    A->ms_build = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    adj_cache_->adj = std::move(A);
-  });
-  return *adj_cache_->adj;
 }
 
 }  // namespace cube3::mesh

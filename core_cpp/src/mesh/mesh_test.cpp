@@ -131,13 +131,13 @@ TEST(VisibilitySort, StackedBoxesThroughTheirSharedFaces) {
   b.cell(12, {8, 9, 10, 11, 12, 13, 14, 15});  // top (nearest the eye at +z)
   b.cell(12, {0, 1, 2, 3, 4, 5, 6, 7});        // bottom
   const Mesh m = b.make();
-  const FaceAdjacency& A = m.adjacency();
+  ThreadPool pool(2);
+  const FaceAdjacency& A = m.adjacency(pool);
   EXPECT_EQ(A.interior.size(), 2u);
   EXPECT_EQ(A.boundary_cells, 3);
   Camera cam;
   cam.position = {0.3, 0.4, 10};
   cam.focal_point = {0.5, 0.5, 0};
-  ThreadPool pool(2);
   for (SortMethod meth : {SortMethod::NNS, SortMethod::Adjacency}) {
     SortStats st;
     const auto ids = visibility_sort(m, cam, pool, st, 512, 512, meth);
@@ -154,8 +154,8 @@ TEST(VisibilitySort, StackedBoxesThroughTheirSharedFaces) {
   t.cell(10, {0, 1, 2, 3});
   t.cell(10, {0, 2, 1, 4});
   const Mesh mt = t.make();
-  EXPECT_EQ(mt.adjacency().interior.size(), 1u);
-  EXPECT_EQ(mt.adjacency().kind[0], FaceAdjacency::kTriangle);
+  EXPECT_EQ(mt.adjacency(pool).interior.size(), 1u);
+  EXPECT_EQ(mt.adjacency(pool).kind[0], FaceAdjacency::kTriangle);
   for (double z : {10.0, -10.0}) {
     cam.position = {0.2, 0.2, z};
     cam.focal_point = {0.2, 0.2, 0};

@@ -26,7 +26,7 @@ std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, Thread
   if (m.n_cells() == 0) return {};
   if (method == SortMethod::NNS) return detail::nns_sort(m, camera, pool, st, width, height);
   const auto t = Clock::now();
-  const FaceAdjacency& A = m.adjacency();
+  const FaceAdjacency& A = m.adjacency(pool);
   const double ms_adj = ms_since(t);
   if (method == SortMethod::Auto && 2 * A.boundary_cells > int64_t(m.n_cells()))
     return detail::nns_sort(m, camera, pool, st, width, height);

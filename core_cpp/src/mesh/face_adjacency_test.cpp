@@ -1,0 +1,165 @@
+// The parallel face adjacency builder against a reference (a std::map of sorted face ids)
+// on random meshes: Kuhn tetrahedra and hexahedra of a grid with cells taken out
+// (cavities and boundary faces), the point ids and cells shuffled, a face met three times.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <map>
+#include <numeric>
+#include <random>
+#include <vector>
+
+#include "cube3/mesh.hpp"
+
+namespace cube3::mesh {
+namespace {
+
+struct RandomMesh {
+  std::vector<double> pts, sc;
+  std::vector<uint8_t> types;
+  std::vector<int64_t> offs{0}, conn;
+  Mesh make() const {
+    return Mesh({pts.data(), pts.size()}, {sc.data(), sc.size()}, {types.data(), types.size()},
+                {offs.data(), offs.size()}, {conn.data(), conn.size()});
+  }
+};
+
+// An m^3 grid of cubes, as hexahedra or 6 Kuhn tetrahedra each, a fraction `holes` of the
+// cells left out; point ids and cell order shuffled.
+RandomMesh grid_mesh(int m, bool hexahedra, double holes, unsigned seed) {
+  std::mt19937 rng(seed);
+  const int q = m + 1;
+  std::vector<int64_t> perm(size_t(q * q * q));
+  std::iota(perm.begin(), perm.end(), 0);
+  std::shuffle(perm.begin(), perm.end(), rng);
+  RandomMesh r;
+  r.pts.resize(3 * perm.size());
+  r.sc.assign(perm.size(), 0.0);
+  auto id = [&](int i, int j, int k) { return perm[size_t((k * q + j) * q + i)]; };
+  for (int k = 0; k < q; ++k)
+    for (int j = 0; j < q; ++j)
+      for (int i = 0; i < q; ++i) {
+        const size_t p = size_t(id(i, j, k));
+        r.pts[3 * p] = i, r.pts[3 * p + 1] = j, r.pts[3 * p + 2] = k;
+      }
+  std::vector<std::pair<uint8_t, std::vector<int64_t>>> cells;
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int k = 0; k < m; ++k)
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < m; ++i) {
+        if (hexahedra) {
+          if (u(rng) >= holes)
+            cells.push_back({12,
+                             {id(i, j, k), id(i + 1, j, k), id(i + 1, j + 1, k), id(i, j + 1, k), id(i, j, k + 1),
+                              id(i + 1, j, k + 1), id(i + 1, j + 1, k + 1), id(i, j + 1, k + 1)}});
+          continue;
+        }
+        std::array<int, 3> axes{0, 1, 2};
+        do {
+          std::array<int, 3> c{i, j, k};
+          std::vector<int64_t> t{id(c[0], c[1], c[2])};
+          for (int a : axes) ++c[size_t(a)], t.push_back(id(c[0], c[1], c[2]));
+          if (u(rng) >= holes) cells.push_back({10, t});
+        } while (std::next_permutation(axes.begin(), axes.end()));
+      }
+  std::shuffle(cells.begin(), cells.end(), rng);
+  for (const auto& [t, ids] : cells) {
+    r.types.push_back(t);
+    r.conn.insert(r.conn.end(), ids.begin(), ids.end());
+    r.offs.push_back(int64_t(r.conn.size()));
+  }
+  return r;
+}
+
+// The reference: faces keyed by their sorted point ids in a std::map; the slots of a face
+// met exactly twice, in two cells, are partners.
+std::vector<int32_t> reference_partners(const Mesh& m) {
+  std::map<std::array<int32_t, 4>, std::vector<std::pair<int32_t, int32_t>>> faces;  // (slot, cell)
+  int32_t slot = 0;
+  for (size_t c = 0; c < m.n_cells(); ++c) {
+    const CellShape& sh = cell_shape(m.type(c));
+    for (int f = 0; f < sh.n_faces; ++f, ++slot) {
+      std::array<int32_t, 4> key{-1, -1, -1, -1};
+      for (int i = 0; i < (sh.faces[size_t(f)][3] < 0 ? 3 : 4); ++i)
+        key[size_t(i)] = m.cell_points(c)[sh.faces[size_t(f)][size_t(i)]];
+      std::sort(key.begin(), key.end());
+      faces[key].push_back({slot, int32_t(c)});
+    }
+  }
+  std::vector<int32_t> partner(size_t(slot), -1);
+  for (const auto& [key, v] : faces)
+    if (v.size() == 2 && v[0].second != v[1].second) partner[size_t(v[0].first)] = v[1].first,
+                                                     partner[size_t(v[1].first)] = v[0].first;
+  return partner;
+}
+
+void expect_reference(const Mesh& m, int threads) {
+  ThreadPool pool(threads);
+  const auto A = build_face_adjacency(m, pool);
+  const std::vector<int32_t> partner = reference_partners(m);
+  ASSERT_EQ(A->partner, partner);
+  ASSERT_EQ(A->slot_begin.size(), m.n_cells() + 1);
+  std::vector<int32_t> interior;
+  int64_t boundary = 0;
+  for (size_t c = 0; c < m.n_cells(); ++c) {
+    bool open = false;
+    for (int32_t s = A->slot_begin[c]; s < A->slot_begin[c + 1]; ++s) {
+      ASSERT_EQ(A->cell_of_slot[size_t(s)], int32_t(c));
+      const int32_t p = partner[size_t(s)];
+      ASSERT_EQ(A->nbr[size_t(s)], p < 0 ? -1 : A->cell_of_slot[size_t(p)]);
+      open = open || p < 0;
+      if (p > s) interior.push_back(s);
+    }
+    boundary += open;
+  }
+  EXPECT_EQ(A->interior, interior);
+  EXPECT_EQ(A->boundary_cells, boundary);
+  ASSERT_EQ(A->kind.size(), interior.size());
+  ASSERT_EQ(A->plane.size(), interior.size());
+  // Every shared triangle's plane points from the lower slot's cell to the other's centre.
+  for (size_t i = 0; i < interior.size(); ++i) {
+    const bool quad = m.type(size_t(A->cell_of_slot[size_t(interior[i])])) == CellType::Hexahedron;
+    ASSERT_EQ(A->kind[i], quad ? FaceAdjacency::kQuad : FaceAdjacency::kTriangle);
+    if (quad) continue;
+    const size_t cb = size_t(A->nbr[size_t(interior[i])]);
+    Vec3 ctr{0, 0, 0};
+    for (int k = 0; k < 4; ++k) ctr = ctr + m.points()[size_t(m.cell_points(cb)[k])];
+    const auto& F = A->plane[i];
+    EXPECT_GT(F.nx * ctr.x / 4 + F.ny * ctr.y / 4 + F.nz * ctr.z / 4 - F.d, 0.0);
+  }
+}
+
+TEST(FaceAdjacency, MatchesTheReferenceOnShuffledTetrahedraWithCavities) {
+  for (unsigned seed : {1u, 2u, 3u})
+    for (double holes : {0.0, 0.2, 0.6})
+      for (int threads : {1, 2, 3}) {
+        SCOPED_TRACE(testing::Message() << "seed " << seed << " holes " << holes << " threads " << threads);
+        expect_reference(grid_mesh(5 + int(seed), false, holes, seed).make(), threads);
+      }
+}
+
+TEST(FaceAdjacency, MatchesTheReferenceOnHexahedraWithCavities) {
+  for (double holes : {0.0, 0.3})
+    for (int threads : {1, 2}) expect_reference(grid_mesh(6, true, holes, 7).make(), threads);
+}
+
+TEST(FaceAdjacency, AFaceMetThreeTimesHasNoPartner) {
+  // Three tetrahedra on the triangle (0, 1, 2) (non-manifold), one more on (0, 1, 3).
+  RandomMesh r;
+  for (auto [x, y, z] : std::vector<std::array<double, 3>>{
+           {0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {0, 0, -1}, {0.3, 0.3, 2}, {0.2, -1, 0.2}})
+    r.pts.insert(r.pts.end(), {x, y, z}), r.sc.push_back(0);
+  for (std::vector<int64_t> t : {std::vector<int64_t>{0, 1, 2, 3}, {0, 2, 1, 4}, {0, 1, 2, 5}, {0, 1, 3, 6}}) {
+    r.types.push_back(10);
+    r.conn.insert(r.conn.end(), t.begin(), t.end());
+    r.offs.push_back(int64_t(r.conn.size()));
+  }
+  const Mesh m = r.make();
+  expect_reference(m, 2);
+  ThreadPool pool(2);
+  EXPECT_EQ(build_face_adjacency(m, pool)->interior.size(), 1u);  // (0, 1, 3) only
+}
+
+}  // namespace
+}  // namespace cube3::mesh
