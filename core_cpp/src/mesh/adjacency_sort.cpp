@@ -250,13 +250,12 @@ std::vector<Edge> test_boundary_pairs(const ListH& H, const Bins& B, const PairT
 class TopologicalWalk {
  public:
   TopologicalWalk(const Mesh& m, const FaceAdjacency& A, const std::vector<Vec3>& sp, const std::vector<int8_t>& facing,
-                  const std::vector<uint8_t>& role, const std::vector<uint8_t>& valid, std::vector<int32_t>& indeg,
-                  const std::vector<Edge>& edges, SortStats& st, std::vector<int64_t>& out)
+                  const std::vector<uint8_t>& valid, std::vector<int32_t>& indeg,
+                  const std::vector<Edge>& edges, ThreadPool& pool, SortStats& st, std::vector<int64_t>& out)
       : m_(m),
         A_(A),
         sp_(sp),
         facing_(facing),
-        role_(role),
         indeg_(indeg),
         st_(st),
         out_(out),
@@ -264,6 +263,7 @@ class TopologicalWalk {
         tagged_(m.n_cells(), 0) {
     const size_t n = m.n_cells();
     index_edges(edges, n);
+    index_successors(pool);
     for (size_t c = 0; c < n; ++c) emitted_[c] = !valid[c];
     for (size_t c = n; c-- > 0;)
       if (valid[c] && indeg_[c] == 0) stack_.push_back(int32_t(c));
@@ -298,6 +298,30 @@ class TopologicalWalk {
     }
   }
 
+  // Every cell's successors (the cells in front of it through its shared faces, then its
+  // tested pairs' edges) in one flat list (CSR): the walk reads two arrays per cell.
+  void index_successors(ThreadPool& pool) {
+    const size_t n = m_.n_cells();
+    sbeg_.assign(n + 1, 0);
+    pool.parallel_for(n, 16384, [&](size_t b, size_t e, int) {
+      for (size_t c = b; c < e; ++c) {
+        int32_t k = obeg_[c + 1] - obeg_[c];
+        for (int32_t s = A_.slot_begin[c]; s < A_.slot_begin[c + 1]; ++s) k += facing_[size_t(s)] == kFront;
+        sbeg_[c + 1] = k;
+      }
+    });
+    for (size_t c = 0; c < n; ++c) sbeg_[c + 1] += sbeg_[c];
+    succ_.resize(size_t(sbeg_[n]));
+    pool.parallel_for(n, 16384, [&](size_t b, size_t e, int) {
+      for (size_t c = b; c < e; ++c) {
+        int32_t k = sbeg_[c];
+        for (int32_t s = A_.slot_begin[c]; s < A_.slot_begin[c + 1]; ++s)
+          if (facing_[size_t(s)] == kFront) succ_[size_t(k++)] = A_.nbr[size_t(s)];
+        for (int32_t j = obeg_[c]; j < obeg_[c + 1]; ++j) succ_[size_t(k++)] = osucc_[size_t(j)];
+      }
+    });
+  }
+
   // A cell goes on the stack once, when its count of predecessors left reaches 0; a
   // cell emitted to break a cycle gets a count that never does.
   void release(int32_t d) {
@@ -306,10 +330,7 @@ class TopologicalWalk {
   void emit(int32_t c) {
     emitted_[size_t(c)] = 1;
     out_.push_back(c);
-    for (int32_t s = A_.slot_begin[size_t(c)]; s < A_.slot_begin[size_t(c) + 1]; ++s)
-      if (facing_[size_t(s)] == kFront) release(A_.nbr[size_t(s)]);
-    if (role_[size_t(c)])  // tested pairs' edges join tested cells only
-      for (int32_t k = obeg_[size_t(c)]; k < obeg_[size_t(c) + 1]; ++k) release(osucc_[size_t(k)]);
+    for (int32_t k = sbeg_[size_t(c)]; k < sbeg_[size_t(c) + 1]; ++k) release(succ_[size_t(k)]);
   }
   void force(int32_t c) {
     indeg_[size_t(c)] = std::numeric_limits<int32_t>::min() / 2;
@@ -363,12 +384,12 @@ class TopologicalWalk {
   const FaceAdjacency& A_;
   const std::vector<Vec3>& sp_;
   const std::vector<int8_t>& facing_;
-  const std::vector<uint8_t>& role_;
   std::vector<int32_t>& indeg_;
   SortStats& st_;
   std::vector<int64_t>& out_;
   std::vector<uint8_t> emitted_, tagged_;
   std::vector<int32_t> obeg_, ibeg_, osucc_, ipred_;
+  std::vector<int32_t> sbeg_, succ_;  // successors (CSR)
   std::vector<int32_t> stack_, path_;
   size_t scan_ = 0;
 };
@@ -432,7 +453,7 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
 
   // 5. Topological sort.
   t = Clock::now();
-  TopologicalWalk(m, A, sp, facing, role, valid, indeg, edges, st, out).run();
+  TopologicalWalk(m, A, sp, facing, valid, indeg, edges, pool, st, out).run();
   st.ms_walk = ms_since(t);
   st.ms_total = ms_since(t_start);
   if (out.size() != n) throw std::logic_error("visibility_sort lost cells");
