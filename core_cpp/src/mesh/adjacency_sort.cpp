@@ -250,8 +250,8 @@ std::vector<Edge> test_boundary_pairs(const ListH& H, const Bins& B, const PairT
 class TopologicalWalk {
  public:
   TopologicalWalk(const Mesh& m, const FaceAdjacency& A, const std::vector<Vec3>& sp, const std::vector<int8_t>& facing,
-                  const std::vector<uint8_t>& valid, std::vector<int32_t>& indeg,
-                  const std::vector<Edge>& edges, ThreadPool& pool, SortStats& st, std::vector<int64_t>& out)
+                  const std::vector<uint8_t>& valid, std::vector<int32_t>& indeg, const std::vector<Edge>& edges,
+                  ThreadPool& pool, SortStats& st, std::vector<int64_t>& out)
       : m_(m),
         A_(A),
         sp_(sp),

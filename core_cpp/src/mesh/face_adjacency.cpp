@@ -123,7 +123,7 @@ void match_faces(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
   std::vector<int32_t>().swap(at);
   pool.parallel_for(np, 4096, [&](size_t pb, size_t pe, int) {
     for (size_t p = pb; p < pe; ++p) {
-      BucketFace* lo = &faces[size_t(start[p])];
+      BucketFace* lo = &faces[0] + start[p];
       BucketFace* hi = lo + (start[p + 1] - start[p]);
       sort_bucket(lo, hi);
       for (BucketFace* it = lo; it < hi;) {
@@ -231,8 +231,7 @@ std::unique_ptr<FaceAdjacency> build_face_adjacency(const Mesh& m, ThreadPool& p
   huge_assign(A->cell_of_slot, size_t(ns), 0);
   pool.parallel_for(n, 16384, [&](size_t b, size_t e, int) {
     for (size_t c = b; c < e; ++c)
-      std::fill(A->cell_of_slot.begin() + A->slot_begin[c], A->cell_of_slot.begin() + A->slot_begin[c + 1],
-                int32_t(c));
+      std::fill(A->cell_of_slot.begin() + A->slot_begin[c], A->cell_of_slot.begin() + A->slot_begin[c + 1], int32_t(c));
   });
   huge_assign(A->partner, size_t(ns), -1);
   match_faces(m, pool, *A);

@@ -89,8 +89,8 @@ std::vector<int32_t> reference_partners(const Mesh& m) {
   }
   std::vector<int32_t> partner(size_t(slot), -1);
   for (const auto& [key, v] : faces)
-    if (v.size() == 2 && v[0].second != v[1].second) partner[size_t(v[0].first)] = v[1].first,
-                                                     partner[size_t(v[1].first)] = v[0].first;
+    if (v.size() == 2 && v[0].second != v[1].second)
+      partner[size_t(v[0].first)] = v[1].first, partner[size_t(v[1].first)] = v[0].first;
   return partner;
 }
 
