@@ -11,38 +11,24 @@
 #include <vector>
 
 #include "cube3/mesh.hpp"
+#include "mesh/built_mesh.hpp"
 
 namespace cube3::mesh {
 namespace {
 
-struct RandomMesh {
-  std::vector<double> pts, sc;
-  std::vector<uint8_t> types;
-  std::vector<int64_t> offs{0}, conn;
-  Mesh make() const {
-    return Mesh({pts.data(), pts.size()}, {sc.data(), sc.size()}, {types.data(), types.size()},
-                {offs.data(), offs.size()}, {conn.data(), conn.size()});
-  }
-};
-
 // An m^3 grid of cubes, as hexahedra or 6 Kuhn tetrahedra each, a fraction `holes` of the
 // cells left out; point ids and cell order shuffled.
-RandomMesh grid_mesh(int m, bool hexahedra, double holes, unsigned seed) {
+Built grid_mesh(int m, bool hexahedra, double holes, unsigned seed) {
   std::mt19937 rng(seed);
   const int q = m + 1;
   std::vector<int64_t> perm(size_t(q * q * q));
   std::iota(perm.begin(), perm.end(), 0);
   std::shuffle(perm.begin(), perm.end(), rng);
-  RandomMesh r;
-  r.pts.resize(3 * perm.size());
-  r.sc.assign(perm.size(), 0.0);
   auto id = [&](int i, int j, int k) { return perm[size_t((k * q + j) * q + i)]; };
-  for (int k = 0; k < q; ++k)
-    for (int j = 0; j < q; ++j)
-      for (int i = 0; i < q; ++i) {
-        const size_t p = size_t(id(i, j, k));
-        r.pts[3 * p] = i, r.pts[3 * p + 1] = j, r.pts[3 * p + 2] = k;
-      }
+  std::vector<int64_t> grid_index(perm.size());  // of each point id
+  for (size_t g = 0; g < perm.size(); ++g) grid_index[size_t(perm[g])] = int64_t(g);
+  Built r;
+  for (int64_t g : grid_index) r.point(double(g % q), double(g / q % q), double(g / (q * q)));
   std::vector<std::pair<uint8_t, std::vector<int64_t>>> cells;
   std::uniform_real_distribution<double> u(0, 1);
   for (int k = 0; k < m; ++k)
@@ -64,11 +50,7 @@ RandomMesh grid_mesh(int m, bool hexahedra, double holes, unsigned seed) {
         } while (std::next_permutation(axes.begin(), axes.end()));
       }
   std::shuffle(cells.begin(), cells.end(), rng);
-  for (const auto& [t, ids] : cells) {
-    r.types.push_back(t);
-    r.conn.insert(r.conn.end(), ids.begin(), ids.end());
-    r.offs.push_back(int64_t(r.conn.size()));
-  }
+  for (const auto& [t, ids] : cells) r.cell(t, ids);
   return r;
 }
 
@@ -146,15 +128,12 @@ TEST(FaceAdjacency, MatchesTheReferenceOnHexahedraWithCavities) {
 
 TEST(FaceAdjacency, AFaceMetThreeTimesHasNoPartner) {
   // Three tetrahedra on the triangle (0, 1, 2) (non-manifold), one more on (0, 1, 3).
-  RandomMesh r;
+  Built r;
   for (auto [x, y, z] : std::vector<std::array<double, 3>>{
            {0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {0, 0, -1}, {0.3, 0.3, 2}, {0.2, -1, 0.2}})
-    r.pts.insert(r.pts.end(), {x, y, z}), r.sc.push_back(0);
-  for (std::vector<int64_t> t : {std::vector<int64_t>{0, 1, 2, 3}, {0, 2, 1, 4}, {0, 1, 2, 5}, {0, 1, 3, 6}}) {
-    r.types.push_back(10);
-    r.conn.insert(r.conn.end(), t.begin(), t.end());
-    r.offs.push_back(int64_t(r.conn.size()));
-  }
+    r.point(x, y, z);
+  for (std::vector<int64_t> t : {std::vector<int64_t>{0, 1, 2, 3}, {0, 2, 1, 4}, {0, 1, 2, 5}, {0, 1, 3, 6}})
+    r.cell(10, t);
   const Mesh m = r.make();
   expect_reference(m, 2);
   ThreadPool pool(2);

@@ -12,28 +12,10 @@
 #include "cube3/mesh.hpp"
 #include "cube3/mesh_render.hpp"
 #include "cube3/mesh_sort.hpp"
+#include "mesh/built_mesh.hpp"
 
 namespace cube3::mesh {
 namespace {
-
-struct Built {
-  std::vector<double> pts, sc;
-  std::vector<uint8_t> types;
-  std::vector<int64_t> offs{0}, conn;
-  void point(double x, double y, double z) {
-    pts.insert(pts.end(), {x, y, z});
-    sc.push_back(x + 2 * y + 3 * z);
-  }
-  void cell(uint8_t t, std::vector<int64_t> ids) {
-    types.push_back(t);
-    conn.insert(conn.end(), ids.begin(), ids.end());
-    offs.push_back(int64_t(conn.size()));
-  }
-  Mesh make() const {
-    return Mesh({pts.data(), pts.size()}, {sc.data(), sc.size()}, {types.data(), types.size()},
-                {offs.data(), offs.size()}, {conn.data(), conn.size()});
-  }
-};
 
 double split_volume(const Mesh& m, size_t c) {
   double v = 0;
