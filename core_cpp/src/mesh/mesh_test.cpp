@@ -12,28 +12,10 @@
 #include "cube3/mesh.hpp"
 #include "cube3/mesh_render.hpp"
 #include "cube3/mesh_sort.hpp"
+#include "mesh/built_mesh.hpp"
 
 namespace cube3::mesh {
 namespace {
-
-struct Built {
-  std::vector<double> pts, sc;
-  std::vector<uint8_t> types;
-  std::vector<int64_t> offs{0}, conn;
-  void point(double x, double y, double z) {
-    pts.insert(pts.end(), {x, y, z});
-    sc.push_back(x + 2 * y + 3 * z);
-  }
-  void cell(uint8_t t, std::vector<int64_t> ids) {
-    types.push_back(t);
-    conn.insert(conn.end(), ids.begin(), ids.end());
-    offs.push_back(int64_t(conn.size()));
-  }
-  Mesh make() const {
-    return Mesh({pts.data(), pts.size()}, {sc.data(), sc.size()}, {types.data(), types.size()},
-                {offs.data(), offs.size()}, {conn.data(), conn.size()});
-  }
-};
 
 double split_volume(const Mesh& m, size_t c) {
   double v = 0;
@@ -131,13 +113,13 @@ TEST(VisibilitySort, StackedBoxesThroughTheirSharedFaces) {
   b.cell(12, {8, 9, 10, 11, 12, 13, 14, 15});  // top (nearest the eye at +z)
   b.cell(12, {0, 1, 2, 3, 4, 5, 6, 7});        // bottom
   const Mesh m = b.make();
-  const FaceAdjacency& A = m.adjacency();
+  ThreadPool pool(2);
+  const FaceAdjacency& A = m.adjacency(pool);
   EXPECT_EQ(A.interior.size(), 2u);
   EXPECT_EQ(A.boundary_cells, 3);
   Camera cam;
   cam.position = {0.3, 0.4, 10};
   cam.focal_point = {0.5, 0.5, 0};
-  ThreadPool pool(2);
   for (SortMethod meth : {SortMethod::NNS, SortMethod::Adjacency}) {
     SortStats st;
     const auto ids = visibility_sort(m, cam, pool, st, 512, 512, meth);
@@ -154,8 +136,8 @@ TEST(VisibilitySort, StackedBoxesThroughTheirSharedFaces) {
   t.cell(10, {0, 1, 2, 3});
   t.cell(10, {0, 2, 1, 4});
   const Mesh mt = t.make();
-  EXPECT_EQ(mt.adjacency().interior.size(), 1u);
-  EXPECT_EQ(mt.adjacency().kind[0], FaceAdjacency::kTriangle);
+  EXPECT_EQ(mt.adjacency(pool).interior.size(), 1u);
+  EXPECT_EQ(mt.adjacency(pool).kind[0], FaceAdjacency::kTriangle);
   for (double z : {10.0, -10.0}) {
     cam.position = {0.2, 0.2, z};
     cam.focal_point = {0.2, 0.2, 0};
