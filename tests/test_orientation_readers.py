@@ -80,16 +80,14 @@ def test_nifti_qform_only_and_a_sheared_sform(tmp_path):
     np.testing.assert_allclose(vf.spacing, SPACING, rtol=1e-6)
 
 
-def test_dicom_oblique_series_by_pydicom(tmp_path):
+def write_dicom_series(folder, row, col, position) -> None:
+    """volume() as a DICOM series written by pydicom, one file per slice in a shuffled order:
+    rows along `row`, columns along `col` (LPS unit vectors), slice k at position(k)."""
     from pydicom.dataset import Dataset, FileMetaDataset
     from pydicom.uid import ExplicitVRLittleEndian, MRImageStorage, generate_uid
 
-    d_lps = rotation(9.0, (1.0, 0.3, 0.0))  # rows, columns and the slice normal, tilted
-    row, col, normal = d_lps[:, 0], d_lps[:, 1], d_lps[:, 2]
-    folder = tmp_path / "mr"
     folder.mkdir()
-    series = generate_uid()
-    vol = volume()
+    series, vol = generate_uid(), volume()
     for k in np.random.default_rng().permutation(NZ):
         meta = FileMetaDataset()
         meta.MediaStorageSOPClassUID, meta.MediaStorageSOPInstanceUID = MRImageStorage, generate_uid()
@@ -101,12 +99,18 @@ def test_dicom_oblique_series_by_pydicom(tmp_path):
         ds.Rows, ds.Columns = NY, NX
         ds.PixelSpacing = [SPACING[1], SPACING[0]]
         ds.ImageOrientationPatient = [*map(float, row), *map(float, col)]
-        ds.ImagePositionPatient = [float(v) for v in np.asarray(ORIGIN) + k * SPACING[2] * normal]
+        ds.ImagePositionPatient = [float(v) for v in position(int(k))]
         ds.SamplesPerPixel, ds.PhotometricInterpretation = 1, "MONOCHROME2"
         ds.BitsAllocated, ds.BitsStored, ds.HighBit, ds.PixelRepresentation = 16, 16, 15, 0
         ds.PixelData = vol[k].tobytes()
         ds.save_as(folder / f"IM{k:03d}.dcm", enforce_file_format=True)
-    vf = io.load(folder)
+
+
+def test_dicom_oblique_series_by_pydicom(tmp_path):
+    d_lps = rotation(9.0, (1.0, 0.3, 0.0))  # rows, columns and the slice normal, tilted
+    row, col, normal = d_lps[:, 0], d_lps[:, 1], d_lps[:, 2]
+    write_dicom_series(tmp_path / "mr", row, col, lambda k: np.asarray(ORIGIN) + k * SPACING[2] * normal)
+    vf = io.load(tmp_path / "mr")
     assert vf.patient_frame == "RAS" and vf.format == "dicom"
     check(vf, lambda ijk: LPS_TO_RAS @ (np.asarray(ORIGIN) + d_lps @ (np.asarray(SPACING) * ijk)))
 
@@ -166,32 +170,12 @@ def test_vti_direction_matrix_by_vtk(tmp_path):
 def test_a_gantry_tilted_dicom_series_warns_with_its_angle(tmp_path):
     """Slices that step sideways (a tilted CT gantry) shear the grid: read as before, stacked
     along the normal, with a warning that names the tilt."""
-    from pydicom.dataset import Dataset, FileMetaDataset
-    from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
-
-    folder = tmp_path / "ct"
-    folder.mkdir()
-    series, vol = generate_uid(), volume()
-    tilt = np.radians(12.0)
-    for k in range(NZ):
-        meta = FileMetaDataset()
-        meta.MediaStorageSOPClassUID, meta.MediaStorageSOPInstanceUID = CTImageStorage, generate_uid()
-        meta.TransferSyntaxUID = ExplicitVRLittleEndian
-        ds = Dataset()
-        ds.file_meta = meta
-        ds.SOPClassUID, ds.SOPInstanceUID = CTImageStorage, meta.MediaStorageSOPInstanceUID
-        ds.SeriesInstanceUID, ds.StudyInstanceUID, ds.Modality = series, generate_uid(), "CT"
-        ds.Rows, ds.Columns = NY, NX
-        ds.PixelSpacing = [SPACING[1], SPACING[0]]
-        ds.ImageOrientationPatient = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
-        ds.ImagePositionPatient = [0.0, k * SPACING[2] * np.tan(tilt), k * SPACING[2]]
-        ds.SamplesPerPixel, ds.PhotometricInterpretation = 1, "MONOCHROME2"
-        ds.BitsAllocated, ds.BitsStored, ds.HighBit, ds.PixelRepresentation = 16, 16, 15, 0
-        ds.PixelData = vol[k].tobytes()
-        ds.save_as(folder / f"IM{k:03d}.dcm", enforce_file_format=True)
     from cube3.io.dicom import GantryTiltWarning
 
+    tilt = np.radians(12.0)
+    write_dicom_series(tmp_path / "ct", (1.0, 0.0, 0.0), (0.0, 1.0, 0.0),
+                       lambda k: (0.0, k * SPACING[2] * np.tan(tilt), k * SPACING[2]))
     with pytest.warns(GantryTiltWarning, match=r"tilted by 12\.0 degrees"):
-        vf = io.load(folder)
-    np.testing.assert_array_equal(vf.data, vol)
+        vf = io.load(tmp_path / "ct")
+    np.testing.assert_array_equal(vf.data, volume())
     np.testing.assert_allclose(vf.spacing, SPACING, rtol=1e-6)
