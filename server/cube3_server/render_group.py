@@ -21,7 +21,7 @@ import google_crc32c
 import numpy as np
 
 from cube3 import Camera, TransferFunction, orientation
-from cube3.device import VolumeGeometry, check_volume_array, parse_clip_planes
+from cube3.device import VolumeGeometry, check_volume_array, parse_clip_planes, volume_source
 from cube3.presets import with_range
 from cube3_wire import encode, framing
 from cube3_wire.names import DTYPE_ENUM
@@ -112,14 +112,7 @@ class RenderGroup:
         return reply, data
 
     def load_volume(self, array, spacing=None, origin=None, scalar_range=None, direction=None) -> GroupVolume:
-        if isinstance(array, (str, os.PathLike)):
-            from cube3.io import read_volume_file
-
-            vf = read_volume_file(array)
-            array = vf.data
-            spacing = vf.spacing if spacing is None else spacing
-            origin = vf.origin if origin is None else origin
-            direction = vf.direction if direction is None else direction
+        array, spacing, origin, direction = volume_source(array, spacing, origin, direction)
         d = orientation.direction_matrix(direction)
         data = check_volume_array(array)
         spacing = tuple(float(v) for v in (spacing or (1.0, 1.0, 1.0)))

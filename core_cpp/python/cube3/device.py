@@ -40,6 +40,18 @@ def check_volume_array(data, name: str = "data") -> np.ndarray:
     return np.ascontiguousarray(data, dtype=np.dtype(data.dtype.name))
 
 
+def volume_source(array_or_path, spacing=None, origin=None, direction=None):
+    """(array, spacing, origin, direction) of load_volume's first argument: an array as given,
+    or a file's first step with the file's own geometry where the caller gave none."""
+    if not isinstance(array_or_path, (str, os.PathLike)):
+        return array_or_path, spacing, origin, direction
+    from .io import read_volume_file
+
+    vf = read_volume_file(array_or_path)
+    return (vf.data, vf.spacing if spacing is None else spacing, vf.origin if origin is None else origin,
+            vf.direction if direction is None else direction)
+
+
 class VolumeGeometry:
     """What every volume handle shares: shape, dtype, spacing, origin and direction give the
     world bounds and the checks of written data (cube3.Volume, and the MPI render group's
@@ -138,16 +150,7 @@ class Device:
         direction: the 3x3 orthonormal matrix (or 9 numbers, row-major) whose columns are the
         world directions of the x, y, z index axes (cube3.orientation); a file gives its own.
         """
-        if isinstance(array_or_path, (str, os.PathLike)):
-            from .io import read_volume_file
-
-            vf = read_volume_file(array_or_path)
-            data = vf.data
-            spacing = vf.spacing if spacing is None else spacing
-            origin = vf.origin if origin is None else origin
-            direction = vf.direction if direction is None else direction
-        else:
-            data = array_or_path
+        data, spacing, origin, direction = volume_source(array_or_path, spacing, origin, direction)
         data = check_volume_array(data)
         spacing = V.positive_vec3("spacing", (1.0, 1.0, 1.0) if spacing is None else spacing)
         origin = V.vec3("origin", (0.0, 0.0, 0.0) if origin is None else origin)

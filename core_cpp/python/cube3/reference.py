@@ -143,6 +143,11 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
     sh = shading if isinstance(shading, Shading) else (Shading() if shading else None)
     spacing = np.asarray(spacing, dtype=np.float64)
     origin = np.asarray(origin, dtype=np.float64)
+    # An oriented volume is sampled in its own frame: world points p map to D^T p (a rigid motion:
+    # distances, hence samples, are kept), so its origin there is D^T origin.
+    dm = None if is_identity(direction) else direction_matrix(direction)
+    if dm is not None:
+        origin = dm.T @ origin
     f = field(data, spacing, origin, lo, hi)  # a subclass may read the voxels lazily (cube3_bench.volume)
     dt = float(sample_distance) if sample_distance else float(spacing.min())
     planes = parse_clip_planes(clip_planes)
@@ -150,12 +155,8 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
     o, d = pixel_rays(camera, width, height)
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)
     L = -camera.direction
-    if not is_identity(direction):
-        # World points p map to D^T p (a rigid motion: distances, hence samples, are kept); row vectors times D.
-        dm = direction_matrix(direction)
+    if dm is not None:  # each world ray into the volume's frame (row vectors times D)
         o, d, L = o @ dm, d @ dm, L @ dm
-        f.origin = dm.T @ origin
-        origin = f.origin
         planes = [(np.asarray(po) @ dm, np.asarray(pn) @ dm) for po, pn in planes]
     box_lo, box_hi = origin, origin + spacing * (np.array(data.shape[::-1]) - 1)
     if sample_box is not None:
