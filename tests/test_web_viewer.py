@@ -49,6 +49,18 @@ def push_steps(address: str, steps) -> None:
         pool.submit(asyncio.run, run()).result(timeout=120)
 
 
+def run_http(coro):
+    """asyncio.run for an aiohttp client, with a moment after it for the connections it closed
+    to finish closing (a TLS close_notify waits on the peer): a loop closed before that leaves
+    their sockets to the garbage collector, an unclosed-socket ResourceWarning in a later test."""
+    async def main():
+        try:
+            return await coro
+        finally:
+            await asyncio.sleep(0.5)
+    return asyncio.run(main())
+
+
 def screenshot(page) -> np.ndarray:
     from PIL import Image
 
@@ -324,9 +336,9 @@ def test_a_token_server_needs_the_token_from_the_page():
                         return msg
                 except aiohttp.WSServerHandshakeError as exc:
                     return exc.status
-        assert asyncio.run(attempt("")) == 401
-        assert asyncio.run(attempt("&token=wrong")) == 401
-        info = asyncio.run(attempt("&token=s3cret-token"))
+        assert run_http(attempt("")) == 401
+        assert run_http(attempt("&token=wrong")) == 401
+        info = run_http(attempt("&token=s3cret-token"))
         assert info["type"] == "info" and info["dataset"] == "shell", info
     finally:
         srv.stop()
@@ -348,7 +360,7 @@ def test_a_page_gets_the_servers_vocabulary_and_dataset_list(web_server):
                     got.append(await ws.receive_json(timeout=30))
         return got
 
-    msgs = asyncio.run(page("not-yet", lambda got: any(m["type"] == "datasets" for m in got)
+    msgs = run_http(page("not-yet", lambda got: any(m["type"] == "datasets" for m in got)
                             and any(m["type"] == "status" and m.get("missing") for m in got)))
     vocab = next(m for m in msgs if m["type"] == "vocabulary")
     described = encode.description(4096, "fast")
@@ -363,7 +375,7 @@ def test_a_page_gets_the_servers_vocabulary_and_dataset_list(web_server):
 
     with Client(web_server.address, client_name="late uploader") as c:
         c.upload_volume("late", step_volume(0), scalar_range=(0, 1200), publish=True)
-        msgs = asyncio.run(page("late", lambda got: any(m["type"] == "info" for m in got)))
+        msgs = run_http(page("late", lambda got: any(m["type"] == "info" for m in got)))
     info = next(m for m in msgs if m["type"] == "info")
     assert info["dataset"] == "late" and info["dims"] == list(step_volume(0).shape[::-1])
 
@@ -389,11 +401,11 @@ def test_the_websocket_refuses_other_origins_and_takes_the_token_from_a_header()
                 except aiohttp.WSServerHandshakeError as exc:
                     return exc.status
         bearer = {"Authorization": "Bearer s3cret-token"}
-        assert asyncio.run(attempt(headers={**bearer, "Origin": "http://evil.example"})) == 403
-        assert asyncio.run(attempt(headers={**bearer, "Origin": f"http://127.0.0.1:{port}"}))[0] == "info"
-        assert asyncio.run(attempt(headers=bearer))[0] == "info"
-        assert asyncio.run(attempt(protocols=("cube3", "bearer.s3cret-token"))) == ("info", "cube3")
-        assert asyncio.run(attempt(protocols=("cube3", "bearer.wrong"))) == 401
+        assert run_http(attempt(headers={**bearer, "Origin": "http://evil.example"})) == 403
+        assert run_http(attempt(headers={**bearer, "Origin": f"http://127.0.0.1:{port}"}))[0] == "info"
+        assert run_http(attempt(headers=bearer))[0] == "info"
+        assert run_http(attempt(protocols=("cube3", "bearer.s3cret-token"))) == ("info", "cube3")
+        assert run_http(attempt(protocols=("cube3", "bearer.wrong"))) == 401
     finally:
         srv.stop()
 
@@ -437,7 +449,7 @@ def test_the_viewer_works_with_a_tls_server(tmp_path):
                         assert msg["type"] != "error", msg
                         msg = await ws.receive_json(timeout=30)
                     return msg
-        frame = asyncio.run(attempt())
+        frame = run_http(attempt())
         assert frame["width"] > 0
     finally:
         srv.stop()
