@@ -19,6 +19,9 @@ find_package(Threads REQUIRED)
 # Google Highway (Debian's libhwy-dev): the fast engine's SIMD kernels, one source for every
 # instruction set with runtime dispatch (src/fast/raycast_simd.cpp).
 find_package(hwy REQUIRED)
+# libdeflate (Debian's libdeflate-dev): the PNG encoder of lossless frames (src/encode).
+find_path(LIBDEFLATE_INCLUDE_DIR libdeflate.h REQUIRED)
+find_library(LIBDEFLATE_LIBRARY NAMES deflate REQUIRED)
 
 set(CUBE3_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
 if(NOT CMAKE_SOURCE_DIR STREQUAL CMAKE_CURRENT_SOURCE_DIR)
@@ -50,7 +53,8 @@ endforeach()
 add_library(cube3core STATIC ${CUBE3_SOURCES})
 target_include_directories(cube3core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(cube3core PRIVATE ${CUBE3_WARNINGS})
-target_link_libraries(cube3core PUBLIC Threads::Threads hwy::hwy)
+target_include_directories(cube3core PRIVATE ${LIBDEFLATE_INCLUDE_DIR})
+target_link_libraries(cube3core PUBLIC Threads::Threads hwy::hwy ${LIBDEFLATE_LIBRARY})
 
 if(CUBE3_BUILD_TESTS)
   enable_testing()

@@ -5,7 +5,7 @@
 FROM python:3.11-slim-bookworm AS build
 # hadolint ignore=DL3008
 RUN apt-get update \
- && apt-get install -y --no-install-recommends cmake ninja-build g++ golang-go git ca-certificates libhwy-dev \
+ && apt-get install -y --no-install-recommends cmake ninja-build g++ golang-go git ca-certificates libhwy-dev libdeflate-dev \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
@@ -16,7 +16,7 @@ RUN pip install --no-cache-dir "build==1.2.2" \
 FROM python:3.11-slim-bookworm AS runtime
 # hadolint ignore=DL3008
 RUN apt-get update \
- && apt-get install -y --no-install-recommends libgomp1 libgl1 libxrender1 libhwy1 \
+ && apt-get install -y --no-install-recommends libgomp1 libgl1 libxrender1 libhwy1 libdeflate0 \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --create-home --uid 10001 cube3
 COPY --from=build /wheels /wheels

@@ -14,6 +14,8 @@ command -v chromium >/dev/null || need+=(chromium)
 [ -f /usr/include/gtest/gtest.h ] || need+=(libgtest-dev)
 # Google Highway: the fast engine's SIMD kernels (one source for AVX2, AVX-512, NEON).
 [ -f /usr/include/hwy/highway.h ] || need+=(libhwy-dev)
+# libdeflate: the PNG encoder of lossless frames (core_cpp/src/encode).
+[ -f /usr/include/libdeflate.h ] || need+=(libdeflate-dev)
 # The Arm cross compiler: `make cpp-arm` compiles the NEON kernel that no x86 machine runs.
 command -v aarch64-linux-gnu-g++ >/dev/null || need+=(g++-aarch64-linux-gnu)
 # The gmsh wheel (meshes with cavities for the mesh tests and `cube3 bench mesh`) links these X/GL libraries.

@@ -144,25 +144,53 @@ def test_bad_stream_targets_are_refused(server):
     asyncio.run(main())
 
 
-def test_the_fast_png_encoder_round_trips_exactly():
-    """The PNG holds straight alpha, exactly (read by an independent decoder, Pillow), and
-    OIIO's reader gives the premultiplied frame back."""
+def straight_rgba8(frame: np.ndarray) -> np.ndarray:
+    """The reference of the PNG encoder's conversion, in numpy: float32 premultiplied RGBA ->
+    uint8 straight alpha, round half up, transparent pixels black."""
+    f = np.asarray(frame, np.float32)
+    a = np.clip(f[..., 3], 0.0, 1.0)
+    inv = np.zeros(a.shape, np.float32)
+    np.divide(np.float32(255.0), a, out=inv, where=a > 0)
+    out = np.clip(f * inv[..., None], 0.0, 255.0)
+    out[..., 3] = a * np.float32(255.0)
+    return (out + np.float32(0.5)).astype(np.uint8)
+
+
+@pytest.mark.parametrize("seed", [7, None])
+def test_the_fast_png_encoder_round_trips_exactly(seed):
+    """The PNG holds straight alpha, exactly the numpy reference's bytes (read by an independent
+    decoder, Pillow), and OIIO's reader gives the premultiplied frame back; seed None is a
+    fresh random frame on every run."""
     import io
 
     from PIL import Image
 
-    from cube3.frame_codec import decode, encode, straight_rgba8
+    from cube3.frame_codec import decode, encode, encode_png
     from cube3.image_io import to_rgba8
 
-    rng = np.random.default_rng(7)
-    img = rng.random((37, 53, 4)).astype(np.float32)
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 300)), int(rng.integers(1, 300))
+    img = rng.random((h, w, 4)).astype(np.float32)
     img[..., :3] *= img[..., 3:]  # premultiplied
-    img[5:9] = 0  # transparent rows
-    img[11, :, 3] = 1.0  # opaque ones
+    img[h // 3: h // 2] = 0  # transparent rows
+    img[h // 2, :, 3] = 1.0  # opaque ones
     data = encode(img, "png")
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     stored = np.asarray(Image.open(io.BytesIO(data)).convert("RGBA"))
     np.testing.assert_array_equal(stored, straight_rgba8(img))
-    np.testing.assert_array_equal(straight_rgba8(img)[11], to_rgba8(img)[11])
-    back = decode(data, "png", 53, 37).astype(int)
+    np.testing.assert_array_equal(straight_rgba8(img)[h // 2], to_rgba8(img)[h // 2])
+    back = decode(data, "png", w, h).astype(int)
     assert np.abs(back - to_rgba8(img)).max() <= 1
+    rgba = rng.integers(0, 256, (h, w, 4), dtype=np.uint8)
+    np.testing.assert_array_equal(np.asarray(Image.open(io.BytesIO(encode_png(rgba))).convert("RGBA")), rgba)
+
+
+def test_the_png_encoder_names_a_wrong_shape_or_dtype():
+    from cube3.frame_codec import encode, encode_png
+
+    with pytest.raises(ValueError, match=r"\(h, w, 4\) array of premultiplied float RGBA, not shape \(4, 4, 3\)"):
+        encode(np.zeros((4, 4, 3), np.float32), "png")
+    with pytest.raises(ValueError, match="uint8 array, not float32"):
+        encode_png(np.zeros((4, 4, 4), np.float32))
+    with pytest.raises(ValueError, match="positive width and height"):
+        encode(np.zeros((0, 4, 4), np.float32), "png")

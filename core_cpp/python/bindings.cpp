@@ -7,4 +7,5 @@ PYBIND11_MODULE(_core, m) {
   cube3::py::bind_device(m);
   cube3::py::bind_units(m);
   cube3::py::bind_mesh(m);
+  cube3::py::bind_encode(m);
 }

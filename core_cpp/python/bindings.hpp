@@ -38,4 +38,5 @@ void bind_volume(pyb::module_& m);  // bind_volume.cpp: Volume (double-buffered 
 void bind_device(pyb::module_& m);  // bind_device.cpp: Device, render, stats
 void bind_units(pyb::module_& m);   // bind_units.cpp: pipeline units exposed for tests (CFB, view, bus, ...)
 void bind_mesh(pyb::module_& m);    // bind_mesh.cpp: meshes, visibility sort, projected tetrahedra
+void bind_encode(pyb::module_& m);  // bind_encode.cpp: frame encoders (PNG)
 }  // namespace cube3::py

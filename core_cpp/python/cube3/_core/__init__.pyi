@@ -9,7 +9,7 @@ import typing
 import typing_extensions
 from . import units
 from . import mesh
-__all__: list[str] = ['Box', 'Camera', 'CancelToken', 'ClipPlane', 'Device', 'Gradient', 'Mode', 'RenderCancelled', 'RenderParams', 'RenderRequest', 'Shading', 'TransferFunction', 'Volume', 'copy_crc32c', 'crc32c', 'mesh', 'mode_from_name', 'units']
+__all__: list[str] = ['Box', 'Camera', 'CancelToken', 'ClipPlane', 'Device', 'Gradient', 'Mode', 'RenderCancelled', 'RenderParams', 'RenderRequest', 'Shading', 'TransferFunction', 'Volume', 'copy_crc32c', 'crc32c', 'encode_png_premultiplied', 'encode_png_rgba8', 'mesh', 'mode_from_name', 'units']
 class Camera:
     focal_point: tuple[float, float, float]
     parallel_projection: bool
@@ -386,6 +386,14 @@ def copy_crc32c(dst: typing_extensions.Buffer, src: typing_extensions.Buffer) ->
 def crc32c(data: typing_extensions.Buffer, crc: typing.SupportsInt | typing.SupportsIndex = 0) -> int:
     """
     CRC-32C of a bytes-like object, continuing from crc (as google_crc32c.extend).
+    """
+def encode_png_premultiplied(frame: typing.Annotated[numpy.typing.ArrayLike, numpy.float32], level: typing.SupportsInt | typing.SupportsIndex = 1) -> bytes:
+    """
+    PNG (8-bit straight alpha, Up filter, libdeflate) of an (h, w, 4) premultiplied float RGBA frame
+    """
+def encode_png_rgba8(rgba: typing.Annotated[numpy.typing.ArrayLike, numpy.uint8], level: typing.SupportsInt | typing.SupportsIndex = 1) -> bytes:
+    """
+    PNG (Up filter, libdeflate) of an (h, w, 4) uint8 straight-alpha RGBA image, stored as it is
     """
 def mode_from_name(arg0: str) -> Mode:
     ...
