@@ -6,6 +6,7 @@
 #include "bindings.hpp"
 #include "cube3/device.hpp"
 #include "cube3/mesh.hpp"
+#include "cube3/mesh_resample.hpp"
 
 namespace cube3::py {
 namespace {
@@ -175,6 +176,23 @@ void bind_mesh(pyb::module_& m) {
       },
       pyb::arg("device"), pyb::arg("mesh"), pyb::arg("camera"), pyb::arg("method") = "auto",
       "Device.sort_cells with the sort's statistics: (ids, stats)");
+  sm.def(
+      "resample_to_grid",
+      [](const Mesh& me, std::array<int, 3> dims, Vec3 origin, Vec3 spacing, float outside, int threads) {
+        if (dims[0] < 1 || dims[1] < 1 || dims[2] < 1) throw std::invalid_argument("dims must be >= 1 on every axis");
+        pyb::array_t<float> out({ssize_t(dims[2]), ssize_t(dims[1]), ssize_t(dims[0])});
+        float* p = out.mutable_data();
+        {
+          pyb::gil_scoped_release release;
+          ThreadPool pool(threads);
+          resample_to_grid(me, dims, origin, spacing, outside, p, pool);
+        }
+        return out;
+      },
+      pyb::arg("mesh"), pyb::arg("dims"), pyb::arg("origin"), pyb::arg("spacing"), pyb::arg("outside"),
+      pyb::arg("threads") = 0,
+      "The field at origin + spacing * (i, j, k) for i < dims[0], j < dims[1], k < dims[2] as a (nz, ny, nx) "
+      "float32 array, `outside` where no cell holds the point");
 }
 
 }  // namespace cube3::py
