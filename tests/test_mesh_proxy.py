@@ -41,7 +41,7 @@ def test_the_proxy_looks_like_the_projected_tetrahedra(dev, make):
     """The default mesh look (bands) and a random camera: a 96-point proxy's frame within 28 dB
     PSNR of the exact projected tetrahedra (measured 31.9-41.4 dB over six runs; the thin walls
     of the piston and its cylinder are 3-4 grid cells thick, so the rind at the boundary is most
-    of the difference), and transparent wherever the mesh does not cover."""
+    of the difference), and transparent wherever the mesh does not cover (3 pixels from its silhouette)."""
     rng, seed = mc.new_rng()
     grid = make(rng)
     mesh = dev.load_mesh(grid)
@@ -52,8 +52,14 @@ def test_the_proxy_looks_like_the_projected_tetrahedra(dev, make):
     exact = dev.render_mesh(mesh, cam, 96, 96, transfer_function=tf)
     lod = proxy.render(dev, cam, 96, 96, transfer_function=tf)
     assert psnr(lod, exact) >= 28, f"seed {seed}: {psnr(lod, exact):.1f} dB"
-    empty = exact[..., 3] == 0
-    assert empty.any() and lod[..., 3][empty].max() < 0.05, f"seed {seed}"
+    # away from the silhouette (3 pixels: a grid cell of rind seen edge-on), nothing
+    covered = np.pad(exact[..., 3] > 0, 3)
+    near = np.zeros_like(covered)
+    for dy in range(-3, 4):
+        for dx in range(-3, 4):
+            near |= np.roll(covered, (dy, dx), axis=(0, 1))
+    empty = ~near[3:-3, 3:-3]
+    assert empty.any() and lod[..., 3][empty].max() < 0.01, f"seed {seed}"
 
 
 def test_the_proxy_transfer_function_is_the_meshes_on_the_fields_values(dev):

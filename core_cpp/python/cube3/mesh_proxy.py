@@ -35,7 +35,7 @@ def grid_for(bounds, n_tets: int, side: int | None = None):
     """(dims (nx, ny, nz), origin, spacing) of the proxy grid of a mesh: isotropic spacing,
     `side` points along the longest axis (default 1.5 x cbrt(n_tets), within [32, 192])."""
     if side is None:
-        side = int(round(POINTS_PER_TET_SIDE * max(1, n_tets) ** (1 / 3)))
+        side = round(POINTS_PER_TET_SIDE * max(1, n_tets) ** (1 / 3))
         side = max(MIN_SIDE, min(MAX_SIDE, side))
     if side < 2:
         raise ValueError(f"side = {side}: a proxy grid needs at least 2 points along its longest axis")
@@ -44,7 +44,7 @@ def grid_for(bounds, n_tets: int, side: int | None = None):
     h = float(ext.max()) / (side - 1)
     if not h > 0:
         raise ValueError(f"mesh bounds {tuple(bounds)} have no extent")
-    dims = tuple(int(math.floor(e / h + 1e-9)) + 1 for e in ext)
+    dims = tuple(math.floor(float(e) / h + 1e-9) + 1 for e in ext)
     return dims, tuple(lo.tolist()), (h, h, h)
 
 
