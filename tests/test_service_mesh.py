@@ -75,3 +75,62 @@ def test_mesh_as_arrays_and_in_a_stream(client):
     with pytest.raises(grpc.RpcError) as err:
         client.sort_cells("shell", cam)
     assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+
+
+def test_a_large_mesh_steers_on_its_level_of_detail_and_stills_on_its_tetrahedra():
+    """cube3 serve --mesh-lod-min-tets 0 (every mesh counts as large): once the mesh's level of
+    detail is built, interactive frames are ray-cast from it (level.mesh_proxy) and look like the
+    mesh: PSNR >= 25 dB against a unary Render of the same view and size (72^2 PNG frames: without
+    a target frame rate they keep the encoding; measured 27.2-31.5 dB over four runs on this gmsh
+    block's 33-point grid). The frame after the orbit stops is the projected tetrahedra, equal to
+    a unary Render."""
+    import asyncio
+
+    from conftest import ServerProcess
+    from cube3.reference import psnr
+    from cube3_client import AsyncClient
+    from mesh_cases import gmsh_block
+
+    rng, seed = new_rng()
+    grid = gmsh_block(rng)
+    srv = ServerProcess("--mesh-lod-min-tets", "0")
+
+    def premultiplied(rgba8):
+        img = rgba8.astype(float) / 255
+        return img[..., :3] * img[..., 3:] if img.shape[-1] == 4 else img
+
+    async def main():
+        async with AsyncClient(srv.address) as c:
+            await c.upload_mesh("block", grid)
+            cam = random_camera(rng, grid.bounds)
+            views = {0: cam}
+            steer = {"still_ms": 200, "scale": 0.75, "quality": 95}  # no target frame rate: 72^2 frames
+            async with c.stream("block", cam, 96, 96, encoding="png", target_fps=0, interaction=steer) as s:
+                await s.__anext__()
+                lod = []
+                for k in range(1, 300):
+                    gen = await s.set_camera(cam.orbit(azimuth=2 * k))
+                    views[gen] = cam.orbit(azimuth=2 * k)
+                    async for f in s:
+                        if f.interactive and f.level.mesh_proxy:
+                            lod.append(f)
+                        if f.params_generation >= gen:
+                            break
+                    if len(lod) >= 3:
+                        break
+                assert lod, f"seed {seed}: no interactive frame came from the level of detail"
+                assert all(f.level.stage == 1 and f.width == 72 for f in lod)
+                async for f in s:
+                    if f.params_generation == gen and f.level.stage == 2:
+                        break
+                assert not f.level.mesh_proxy and (f.width, f.format) == (96, "png")
+                ref = await c.render("block", views[gen], 96, 96, encoding="png")
+                np.testing.assert_array_equal(f.image(), ref.image())
+            shown = lod[-1]
+            ref = await c.render("block", views[shown.params_generation], shown.width, shown.height, encoding="png")
+            db = psnr(premultiplied(shown.image()), premultiplied(ref.image()))
+            assert db >= 25, f"seed {seed}: {db:.1f} dB at {shown.width}x{shown.height} {shown.level.name}"
+    try:
+        asyncio.run(main())
+    finally:
+        srv.stop()

@@ -38,7 +38,7 @@ class Frame:
     def from_message(cls, m: pb.Frame) -> Frame:
         lv = m.level if m.HasField("level") else None
         level = None if lv is None else FrameLevel(lv.stage, lv.image_scale, lv.sample_distance_scale, lv.quality,
-                                                   lv.supersample, lv.rung, lv.rungs)
+                                                   lv.supersample, lv.rung, lv.rungs, lv.mesh_proxy)
         return cls(m.sequence, m.time_step, m.width, m.height, FORMATS.get(m.format, str(m.format)), m.data,
                    m.render_ms, m.encode_ms, m.interactive, m.quality, m.params_generation, m.update_id,
                    level=level, update_ids=tuple(m.update_ids))

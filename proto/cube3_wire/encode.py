@@ -89,7 +89,7 @@ def frame(r: Rendered, step: int, sequence: int = 1, interactive: bool = False, 
         msg.level.CopyFrom(pb.FrameLevel(stage=stage, rung=level.rung, rungs=level.rungs,
                                          image_scale=level.image_scale,
                                          sample_distance_scale=level.sample_distance_scale, quality=level.quality,
-                                         supersample=level.supersample))
+                                         supersample=level.supersample, mesh_proxy=level.mesh_proxy))
     return msg
 
 

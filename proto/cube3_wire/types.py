@@ -47,6 +47,7 @@ class FrameLevel:
     supersample: int = 1
     rung: int = 0               # the controller's rung (0 finest) ...
     rungs: int = 0              # ... of this many (0: no target frame rate)
+    mesh_proxy: bool = False    # a mesh's interactive frame ray-cast from its level of detail
 
     @property
     def name(self) -> str:
@@ -54,7 +55,8 @@ class FrameLevel:
         stage = STAGES.get(self.stage, f"stage {self.stage}")
         if self.stage == 1:
             q = f" q {self.quality}" if self.quality else ""
-            return f"{stage} {self.image_scale:.2f}x sd {self.sample_distance_scale:g}{q}"
+            lod = " grid" if self.mesh_proxy else ""
+            return f"{stage}{lod} {self.image_scale:.2f}x sd {self.sample_distance_scale:g}{q}"
         return f"{stage} {self.supersample}x" if self.stage == 3 else stage
 
 

@@ -37,6 +37,9 @@ class ServerConfig:
     render_workers: int = 1            # devices rendering at once; each uses cores / workers threads
     engine: str = "fast"
     mpi: int = 0                       # > 0: volumes render on an MPI group of this many ranks
+    # Meshes of at least this many tetrahedra steer on their field resampled on a grid
+    # (cube3.mesh_proxy; full-quality frames stay projected tetrahedra). 0: every mesh; -1: none.
+    mesh_lod_min_tets: int = 200_000
 
     @classmethod
     def default(cls) -> ServerConfig:

@@ -18,6 +18,7 @@ import google_crc32c
 import numpy as np
 
 import cube3
+from cube3.mesh_proxy import MeshProxy
 from cube3_wire.types import DatasetSummary, MeshCells, MeshSpec, UploadSpec
 
 from .errors import AlreadyExists, FailedPrecondition, InvalidArgument, NotFound, PermissionDenied, ResourceExhausted
@@ -143,6 +144,7 @@ class MeshDataset(Dataset):
         self.owner_principal = owner_principal
         self.published, self.shared = published, False
         self.mesh = mesh
+        self.proxy: MeshProxy | None = None  # built by Host.upload_mesh: what interactive frames ray-cast
         self.volume = None
         self.time_series = False
         self.owner = owner

@@ -9,6 +9,7 @@ import asyncio
 import collections
 import logging
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy as np
 import cube3
 from cube3 import orientation, phantoms
 from cube3.io import read_volume_file
+from cube3.mesh_proxy import MeshProxy, grid_for
 from cube3_wire import decode as P
 from cube3_wire.types import MeshSpec, Rendered, UploadSpec, View
 
@@ -65,6 +67,7 @@ class Host:
         self._step_cache: collections.OrderedDict[tuple[str, int], tuple[cube3.Volume, Dataset]] = \
             collections.OrderedDict()
         self._reaper: asyncio.Task | None = None
+        self._tasks: set[asyncio.Task] = set()  # background work (levels of detail), cancelled at stop
 
     # ------------------------------------------------------------ lifecycle
     async def start(self) -> None:
@@ -83,7 +86,14 @@ class Host:
     async def stop(self) -> None:
         if self._reaper:
             self._reaper.cancel()
+        for task in list(self._tasks):
+            task.cancel()
         self.renderer.close()
+
+    def _background(self, coro) -> None:
+        task = asyncio.get_running_loop().create_task(coro)
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
 
     async def _reap(self) -> None:
         """Close idle sessions and free what they uploaded."""
@@ -169,11 +179,31 @@ class Host:
                 mesh = await asyncio.to_thread(self.renderer.loader.load_mesh, path, scalars)
             finally:
                 os.unlink(path)
+        lod = 0 <= self.config.mesh_lod_min_tets <= mesh.n_tets
+        if lod:  # the level of detail's grid counts as the session's bytes too
+            dims = grid_for(mesh.bounds, mesh.n_tets)[0]
+            nbytes += 4 * dims[0] * dims[1] * dims[2]
         self.sessions.reserve(session, nbytes, f"mesh {spec.name!r}")
-        ds = self.datasets.add(MeshDataset(spec.name, mesh, owner=session.id, nbytes=nbytes, published=spec.publish,
-                                           owner_principal=session.principal.name))
+        mds = MeshDataset(spec.name, mesh, owner=session.id, nbytes=nbytes, published=spec.publish,
+                          owner_principal=session.principal.name)
+        ds = self.datasets.add(mds)
         session.datasets.add(ds.name)
+        if lod:
+            self._background(self._build_proxy(mds))
         return ds
+
+    async def _build_proxy(self, ds: MeshDataset) -> None:
+        """The mesh's level of detail (cube3.mesh_proxy), built off the event loop; its streams
+        steer on it from the next interactive frame. A failure is logged: they keep projecting
+        tetrahedra."""
+        try:
+            t0 = time.perf_counter()
+            proxy = await asyncio.to_thread(MeshProxy, self.renderer.loader, ds.mesh)
+            ds.proxy = proxy
+            log.info("mesh %r: level of detail %s grid in %.0f ms", ds.name, "x".join(map(str, proxy.dims)),
+                     (time.perf_counter() - t0) * 1e3)
+        except Exception:  # logged; the mesh renders without it
+            log.exception("mesh %r: no level of detail", ds.name)
 
     async def sort_cells(self, session_id: str, name: str, camera) -> tuple[np.ndarray, float]:
         self.session(session_id)

@@ -21,6 +21,7 @@ import numpy as np
 
 import cube3
 from cube3.frame_codec import encode
+from cube3.mesh_proxy import MeshProxy
 from cube3_wire.types import Rendered, View
 
 from .errors import InvalidArgument
@@ -214,7 +215,8 @@ class Renderer:
         the MPI group render to the end first (the frame is dropped all the same)."""
         dev = self._device()
         t0 = time.perf_counter()
-        kwargs = self.presets.kwargs(target, view.kwargs)
+        # a preset resolves against the mesh a level of detail stands for (its looks are a mesh's)
+        kwargs = self.presets.kwargs(target.mesh if isinstance(target, MeshProxy) else target, view.kwargs)
         k = max(1, int(view.supersample))
         w, h = view.width * k, view.height * k
         if isinstance(target, cube3.Volume):
@@ -226,6 +228,10 @@ class Renderer:
         elif isinstance(target, GroupVolume):
             assert self.group is not None, "a GroupVolume comes from this renderer's group"
             img, version = self.group.render_with_version(target, view.camera, w, h, **kwargs)
+        elif isinstance(target, MeshProxy):
+            img = target.render(dev, view.camera, w, h, transfer_function=kwargs["transfer_function"],
+                                sample_distance=kwargs.get("sample_distance"))
+            version = 0
         else:
             img = dev.render_mesh(target, view.camera, w, h, transfer_function=kwargs["transfer_function"])
             version = 0

@@ -225,7 +225,7 @@ class FrameStream:
         if self.target_fps <= 0:
             return None
         v = self.view
-        sampled = getattr(self.ds.volume, "spacing", None) is not None  # a mesh has no sample distance
+        sampled = self._spacing() is not None  # a mesh has no sample distance (its level of detail has)
         key = (v.width, v.format, v.quality, sampled)
         if key != self._rate_key:
             top = min(80, v.quality) if v.format == "jpeg" else 80
@@ -268,7 +268,7 @@ class FrameStream:
             k = self._supersample()
             level = FrameLevel(SUPERSAMPLED, quality=_jpeg_quality(view), supersample=k)
             return view.replace(supersample=k), level, None
-        spacing = getattr(self.ds.volume, "spacing", None)  # None for a mesh
+        spacing = self._spacing()
         if rate is not None:
             rung = rate.rung
             lv = rate.rungs[rung]
@@ -285,8 +285,19 @@ class FrameStream:
         elif sd != 1:
             base = view.kwargs.get("sample_distance") or min(spacing)
             view = view.replace(kwargs={**view.kwargs, "sample_distance": base * sd})
-        level = FrameLevel(INTERACTIVE, view.width / self.view.width, sd, _jpeg_quality(view), 1, *rung_of)
+        level = FrameLevel(INTERACTIVE, view.width / self.view.width, sd, _jpeg_quality(view), 1, *rung_of,
+                           mesh_proxy=self._lod() is not None)
         return view, level, rung_of[0] if rate is not None else None
+
+    def _lod(self):
+        """The mesh's level of detail (cube3.mesh_proxy.MeshProxy) that its interactive frames
+        ray-cast, once built; None for a volume or a mesh without one."""
+        return getattr(self.ds, "proxy", None)
+
+    def _spacing(self):
+        """The voxel size interactive frames sample at: the volume's, the level of detail's, or None."""
+        lod = self._lod()
+        return lod.spacing if lod is not None else getattr(self.ds.volume, "spacing", None)
 
     def _current_view(self, stage: int, rate: F.FrameRateController | None):
         """(View, tag) as of now; called on a render worker thread when it takes the job."""
@@ -337,6 +348,8 @@ class FrameStream:
                     pass
                 continue
             vol, holder = await self.host.volume_for(self.ds, step)
+            if stage == INTERACTIVE and self._lod() is not None:
+                vol = self._lod()  # a large mesh steers on its field resampled on a grid
             # The view is read when a render worker takes the job: an update that arrived while
             # the job waited in the queue is in this frame already (latest wins in the queue too).
             rate = self._controller() if stage == INTERACTIVE else None

@@ -69,6 +69,9 @@ def register(sub) -> None:
     p.add_argument("--idle-timeout", type=float, default=600, help="seconds before an unused session closes")
     p.add_argument("--chunk-mb", type=float, default=4, help="largest data chunk per message, MiB (1..16)")
     p.add_argument("--render-workers", type=int, default=1, help="frames rendered at once (each on cores/N threads)")
+    p.add_argument("--mesh-lod-min-tets", type=int, default=200_000, metavar="N",
+                   help="meshes of at least N tetrahedra steer on their field resampled on a grid, ray-cast "
+                        "(full-quality frames stay projected tetrahedra); 0: every mesh, -1: none (default 200000)")
     p.add_argument("--mpi", type=int, default=0, metavar="N",
                    help="render volumes on N local MPI ranks (sort-last; needs OpenMPI + mpi4py)")
     p.add_argument("--web", action="store_true", help="also serve the browser viewer (HTTP + WebSocket)")
@@ -108,6 +111,8 @@ def run(args) -> int:
     for name in ("max_sessions", "render_workers"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} {getattr(args, name)} must be >= 1")
+    if args.mesh_lod_min_tets < -1:
+        raise ValueError(f"--mesh-lod-min-tets {args.mesh_lod_min_tets} must be >= -1 (-1: no mesh level of detail)")
     for name in ("max_session_mb", "idle_timeout"):
         if not getattr(args, name) > 0:
             raise ValueError(f"--{name.replace('_', '-')} {getattr(args, name)} must be > 0")
@@ -119,7 +124,7 @@ def run(args) -> int:
                           token=args.token or (None if args.token_file else os.environ.get("CUBE3_TOKEN") or None),
                           token_file=Path(args.token_file) if args.token_file else None,
                           tls_cert=args.tls_cert, tls_key=args.tls_key, render_workers=args.render_workers,
-                          mpi=args.mpi)
+                          mpi=args.mpi, mesh_lod_min_tets=args.mesh_lod_min_tets)
     check_mpi(args.mpi)
     web_port = args.web_port if args.web_port is not None else web_port_default()
     if not 0 <= web_port <= 65535:

@@ -522,7 +522,7 @@ def level_message(level) -> dict | None:
         return None
     stage = {1: "interactive", 2: "full", 3: "supersampled"}.get(int(level.stage), "")
     return {"stage": stage, "image_scale": level.image_scale, "sample_distance_scale": level.sample_distance_scale,
-            "quality": level.quality, "rung": level.rung, "rungs": level.rungs}
+            "quality": level.quality, "rung": level.rung, "rungs": level.rungs, "mesh_proxy": level.mesh_proxy}
 
 
 def page_view(view: View, query, encoding: str) -> str:
