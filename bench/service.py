@@ -334,6 +334,28 @@ async def orbit_live(address: str, size: int, updates: int, n: int = 256, rate: 
     return r
 
 
+async def until_mesh_proxy(address: str, dataset: str, bounds, tf, timeout_s: float = 300) -> float:
+    """Seconds until a stream's interactive frame of a mesh comes from its level of detail (the
+    server builds it in the background after the upload; until then frames are projected)."""
+    import cube3
+    from cube3_client import AsyncClient
+
+    t0 = time.perf_counter()
+    cam = cube3.Camera.framing(bounds, azimuth=30, elevation=20)
+    async with AsyncClient(address, timeout=timeout_s) as c:
+        async with c.stream(dataset, cam, 128, 128, transfer_function=tf, interaction={"still_ms": 10_000}) as s:
+            await s.__anext__()
+            k = 0
+            async for f in s:
+                if f.interactive and f.level is not None and f.level.mesh_proxy:
+                    return time.perf_counter() - t0
+                if time.perf_counter() - t0 > timeout_s:
+                    raise TimeoutError(f"no frame of {dataset!r} from its level of detail in {timeout_s:g} s")
+                k += 1
+                await s.set_camera(cam.orbit(azimuth=k))
+    raise RuntimeError("the stream ended")
+
+
 async def orbit_many(address: str, dataset: str, bounds, size: int, updates: int, viewers_n: int) -> list[dict]:
     return list(await asyncio.gather(*(orbit(address, dataset, bounds, size, updates, 30, k=k)
                                        for k in range(viewers_n))))
@@ -390,7 +412,10 @@ def fps_part(srv_address: str, q: bool, row, res: dict) -> None:
         a = opacity_per_unit()
         tf = cube3.TransferFunction(color=[(0.0, *COLOR[0][1:]), (1.0, *COLOR[1][1:])], opacity=[(0, a), (1, a)])
         mb = tuple(info.bounds)
-        r = asyncio.run(orbit(srv_address, "mesh117", mb, 512, 10 if q else 30, 30, tf=tf))
+        out["mesh_lod_ready_s"] = asyncio.run(until_mesh_proxy(srv_address, "mesh117", mb, tf))
+        row("  mesh level of detail ready after upload", f"{out['mesh_lod_ready_s']:.1f} s", "", None)
+        r = asyncio.run(orbit(srv_address, "mesh117", mb, 512, updates, 30, tf=tf))
+        r["mesh_proxy_frames"] = sum(lv["frames"] for lv in r["levels"] if " grid " in lv["level"])
         report(f"mesh {info.n_cells / 1e6:.2f}M cells, 512^2", r, 10)
     except Exception as exc:  # report, do not hide: the mesh part is 'if feasible'
         out["mesh_error"] = repr(exc)
