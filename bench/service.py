@@ -345,8 +345,9 @@ async def until_mesh_proxy(address: str, dataset: str, bounds, tf, timeout_s: fl
     async with AsyncClient(address, timeout=timeout_s) as c:
         async with c.stream(dataset, cam, 128, 128, transfer_function=tf, interaction={"still_ms": 10_000}) as s:
             await s.__anext__()
-            k = 0
-            async for f in s:
+            k = 1
+            await s.set_camera(cam.orbit(azimuth=k))
+            async for f in s:  # an update after each frame: the view keeps changing
                 if f.interactive and f.level is not None and f.level.mesh_proxy:
                     return time.perf_counter() - t0
                 if time.perf_counter() - t0 > timeout_s:
@@ -361,7 +362,7 @@ async def orbit_many(address: str, dataset: str, bounds, size: int, updates: int
                                        for k in range(viewers_n))))
 
 
-def fps_part(srv_address: str, q: bool, row, res: dict) -> None:
+def fps_part(srv_address: str, q: bool, row, res: dict, volumes: bool = True) -> None:
     from cube3_client import Client
 
     owner = Client(srv_address, timeout=600)  # its session keeps the uploads alive
@@ -384,25 +385,27 @@ def fps_part(srv_address: str, q: bool, row, res: dict) -> None:
             f"{r['interactive_kB_median']:.1f} / {r['still_kB']:.1f} kB; {r['still_render_ms']:.0f} + "
             f"{r['still_encode_ms']:.1f} ms", "encode <= 10 ms", r["still_encode_ms"] <= 10)
 
-    for n, target, fps_target in ((512, 30, 30), (256, 60, 60)):
-        owner.upload_volume(f"dense{n}", dense_volume(n), scalar_range=(0, 65535), publish=True)
-        bounds = (0, n - 1, 0, n - 1, 0, n - 1)
-        r = asyncio.run(orbit(srv_address, f"dense{n}", bounds, 512, updates, target))
-        report(f"{n}^3 dense uint16, 512^2", r, fps_target)
-    bounds512 = (0, 511, 0, 511, 0, 511)
-    many = asyncio.run(orbit_many(srv_address, "dense512", bounds512, 512, updates // 2, 4))
-    out["512_four_viewers"] = many
-    low = min(r["frames_per_s"] for r in many)
-    row("4 viewers orbiting 512^3: frames/s each (min; all)",
-        f"{low:.1f}; " + " ".join(f"{r['frames_per_s']:.1f}" for r in many), ">= 10 each", low >= 10)
-    row("  update -> frame p95 (worst viewer)", f"{max(r['p95_ms'] for r in many):.1f} ms", "", None)
-    for name in ("dense512", "dense256"):  # room for the live series
-        owner.delete_dataset(name)
-    live = asyncio.run(orbit_live(srv_address, 512, updates))
-    out["live256"] = live
-    row("live 256^3 series at 10 steps/s + 1 orbiting viewer: frames/s",
-        f"{live['frames_per_s']:.1f} (steps {live['steps_acquired_per_s']:.1f}/s)", ">= 30", live["frames_per_s"] >= 30)
-    row("  update -> frame p50 / p95", f"{live['p50_ms']:.1f} / {live['p95_ms']:.1f} ms", "", None)
+    if volumes:
+        for n, target, fps_target in ((512, 30, 30), (256, 60, 60)):
+            owner.upload_volume(f"dense{n}", dense_volume(n), scalar_range=(0, 65535), publish=True)
+            bounds = (0, n - 1, 0, n - 1, 0, n - 1)
+            r = asyncio.run(orbit(srv_address, f"dense{n}", bounds, 512, updates, target))
+            report(f"{n}^3 dense uint16, 512^2", r, fps_target)
+        bounds512 = (0, 511, 0, 511, 0, 511)
+        many = asyncio.run(orbit_many(srv_address, "dense512", bounds512, 512, updates // 2, 4))
+        out["512_four_viewers"] = many
+        low = min(r["frames_per_s"] for r in many)
+        row("4 viewers orbiting 512^3: frames/s each (min; all)",
+            f"{low:.1f}; " + " ".join(f"{r['frames_per_s']:.1f}" for r in many), ">= 10 each", low >= 10)
+        row("  update -> frame p95 (worst viewer)", f"{max(r['p95_ms'] for r in many):.1f} ms", "", None)
+        for name in ("dense512", "dense256"):  # room for the live series
+            owner.delete_dataset(name)
+        live = asyncio.run(orbit_live(srv_address, 512, updates))
+        out["live256"] = live
+        row("live 256^3 series at 10 steps/s + 1 orbiting viewer: frames/s",
+            f"{live['frames_per_s']:.1f} (steps {live['steps_acquired_per_s']:.1f}/s)", ">= 30",
+            live["frames_per_s"] >= 30)
+        row("  update -> frame p50 / p95", f"{live['p50_ms']:.1f} / {live['p95_ms']:.1f} ms", "", None)
     try:
         import cube3
         from cube3_bench.mesh import COLOR, opacity_per_unit, tet_grid
@@ -504,7 +507,8 @@ def main(argv=None) -> int:
     p.add_argument("--no-vtk", action="store_true", help="skip the VTK anchor")
     p.add_argument("--no-ghz", action="store_true", help="skip the ghz load run")
     p.add_argument("--parts", default="ingest,latency,viewers,ghz,fps",
-                   help="comma-separated subset of ingest,latency,viewers,ghz,fps (default: all)")
+                   help="comma-separated subset of ingest,latency,viewers,ghz,fps (default: all); "
+                        "fps-mesh: only the mesh rows of fps")
     from cube3_server.recorder import COMPRESSIONS
 
     p.add_argument("--record-compression", choices=COMPRESSIONS, default="auto",
@@ -515,7 +519,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     q = args.quick
     parts = set(args.parts.split(","))
-    unknown = parts - {"ingest", "latency", "viewers", "ghz", "fps"}
+    unknown = parts - {"ingest", "latency", "viewers", "ghz", "fps", "fps-mesh"}
     if unknown:
         p.error(f"--parts {args.parts!r}: unknown part(s) {', '.join(sorted(unknown))}")
     if "ghz" not in parts:
@@ -559,11 +563,11 @@ def main(argv=None) -> int:
                 srv.stop()
     res["ingest"] = ingest_res
 
-    if "fps" in parts:
+    if parts & {"fps", "fps-mesh"}:
         with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-") as rec:
             srv = Server(rec)
             try:
-                fps_part(srv.address, q, row, res)
+                fps_part(srv.address, q, row, res, volumes="fps" in parts)
             finally:
                 srv.stop()
     if parts & {"latency", "viewers"} or not args.no_ghz:

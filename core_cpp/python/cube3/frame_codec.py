@@ -18,8 +18,6 @@ import numpy as np
 
 from cube3.image_io import to_rgba8
 
-from . import _core
-
 FORMATS = ("rgba8", "png", "jpeg", "exr_float", "exr_half")
 _EXT = {"png": ".png", "jpeg": ".jpg", "exr_float": ".exr", "exr_half": ".exr"}
 _counter = itertools.count()
@@ -43,6 +41,8 @@ def encode(frame: np.ndarray, fmt: str, quality: int = 90) -> bytes:
     if fmt not in _EXT:
         raise ValueError(f"format {fmt!r} is not one of {', '.join(FORMATS)}")
     if fmt == "png":
+        from . import _core  # here, not at the top: a remote viewer decodes frames without the core
+
         return _core.encode_png_premultiplied(np.asarray(frame, np.float32), PNG_LEVEL)
     import OpenImageIO as oiio
 
@@ -77,6 +77,8 @@ def encode_png(rgba: np.ndarray, level: int = PNG_LEVEL) -> bytes:
     """An 8-bit RGBA PNG of an (h, w, 4) uint8 array (straight alpha), stored as it is."""
     if rgba.dtype != np.uint8 or rgba.ndim != 3 or rgba.shape[2] != 4:
         raise ValueError(f"encode_png needs an (h, w, 4) uint8 array, not {rgba.dtype} {rgba.shape}")
+    from . import _core
+
     return _core.encode_png_rgba8(np.ascontiguousarray(rgba), level)
 
 
