@@ -177,7 +177,7 @@ class AsyncClient:
     async def render(self, dataset: str, camera, width: int, height: int, *, time_step: int | None = None,
                      **params) -> Frame:
         """Device.render on the server: one encoded frame (params as in cube3.Device.render,
-        plus encoding='png'|'jpeg'|'rgba8'|'exr_float'|'exr_half' and quality=)."""
+        plus encoding='png'|'jpeg'|'rgba8'|'exr_float'|'exr_half' and quality=; 'h264' only in stream())."""
         sid = await self.session()
         req = pb.RenderRequest(session_id=sid, dataset=dataset, params=render_params(camera, width, height, **params))
         if time_step is not None:
@@ -220,6 +220,7 @@ class FrameStream:
         # Updates the server refused (pb.UpdateRefused: update_id, generation, code, message);
         # the stream went on from the state before each. Every update's update_id is its generation.
         self.refused: list[pb.UpdateRefused] = []
+        self._h264 = None  # cube3.h264.H264Decoder of an h264 stream, made on its first frame
 
     async def __aenter__(self) -> FrameStream:
         await self.start()
@@ -275,8 +276,20 @@ class FrameStream:
             if msg is grpc.aio.EOF:
                 raise StopAsyncIteration
             if not msg.HasField("refused"):
-                return Frame.from_message(msg)
+                frame = Frame.from_message(msg)
+                if frame.format == "h264":
+                    frame.pixels = await self._decode_h264(frame)
+                return frame
             self.refused.append(msg.refused)
+
+    async def _decode_h264(self, frame: Frame):
+        """The stream's decoder takes every h264 frame in order (P frames refer to the one
+        before); off the event loop, one at a time (this call awaits it)."""
+        if self._h264 is None:
+            from cube3.h264 import H264Decoder
+
+            self._h264 = H264Decoder()
+        return await asyncio.to_thread(self._h264.decode, frame.data, frame.width, frame.height)
 
     async def close(self) -> None:
         await self._queue.put(None)

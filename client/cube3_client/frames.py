@@ -1,5 +1,6 @@
 """A frame as the client receives it: the encoded bytes, what the server says about them,
-and decoding to pixels (numpy alone for rgba8; OpenImageIO for PNG, JPEG and EXR)."""
+and decoding to pixels (numpy alone for rgba8; OpenImageIO for PNG, JPEG and EXR; PyAV for the
+H.264 frames of a stream, which its FrameStream decodes as they arrive)."""
 from __future__ import annotations
 
 import time
@@ -33,6 +34,9 @@ class Frame:
     # of every update it is the first to show (updates merged while a frame rendered).
     level: FrameLevel | None = None
     update_ids: tuple[int, ...] = ()
+    # Pixels decoded on arrival, for the stream encodings (h264: each frame refers to the ones
+    # before, so the stream's decoder takes every frame in order); None: image() decodes data.
+    pixels: np.ndarray | None = field(default=None, repr=False)
 
     @classmethod
     def from_message(cls, m: pb.Frame) -> Frame:
@@ -44,7 +48,12 @@ class Frame:
                    level=level, update_ids=tuple(m.update_ids))
 
     def image(self) -> np.ndarray:
-        """Decoded pixels: uint8 (h, w, 4) for rgba8/png, (h, w, 3) for jpeg, float32 (h, w, 4) for exr."""
+        """Decoded pixels: uint8 (h, w, 4) for rgba8/png, (h, w, 3) for jpeg and h264, float32
+        (h, w, 4) for exr."""
+        if self.pixels is not None:
+            return self.pixels
+        if self.format == "h264":
+            raise ValueError("an h264 frame decodes only in its stream, in order (AsyncClient.stream does)")
         from cube3.frame_codec import decode
 
         return decode(self.data, self.format, self.width, self.height)

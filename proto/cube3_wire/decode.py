@@ -96,7 +96,10 @@ def transfer_function(msg: pb.TransferFunction, field: str = "params.transfer_fu
         raise InvalidArgument(f"{field}: {exc}") from None
 
 
-def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: str = "params") -> View:
+def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: str = "params",
+         stream: bool = False) -> View:
+    """Checked render parameters; stream: for StreamFrames (which alone takes the stream
+    encodings, voc.STREAM_ENCODINGS)."""
     if not msg.HasField("camera"):
         raise InvalidArgument(f"{field}.camera is required")
     cam = camera(msg.camera, f"{field}.camera")
@@ -107,6 +110,10 @@ def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: s
     mode = enum_value(f"{field}.mode", msg.mode, MODES, pb.Mode)
     gradient = enum_value(f"{field}.gradient", msg.gradient, GRADIENTS, pb.Gradient)
     fmt = enum_value(f"{field}.encoding.format", msg.encoding.format, FORMATS, pb.Format)
+    if fmt in voc.STREAM_ENCODINGS and not stream:
+        raise InvalidArgument(f"{field}.encoding.format = {pb.Format.Name(msg.encoding.format)} ({fmt}) is an "
+                              "encoding of StreamFrames only (each frame refers to the frames before it); "
+                              f"Render takes {', '.join(voc.FRAME_ENCODINGS)}")
     quality = msg.encoding.quality or voc.DEFAULT_JPEG_QUALITY
     if not 1 <= quality <= 100:
         raise InvalidArgument(f"{field}.encoding.quality = {quality} must be in 1..100")
@@ -142,7 +149,7 @@ def view(msg: pb.RenderParams, max_side: int = voc.MAX_WIRE_IMAGE_SIDE, field: s
     kwargs = dict(mode=mode, transfer_function=tf, shading=shading, gradient=gradient, clip_planes=planes,
                   sample_distance=sd or None, depth_cue_weight=w or voc.DEFAULT_DEPTH_CUE_WEIGHT,
                   opaque_threshold=thr or voc.DEFAULT_OPAQUE_THRESHOLD)
-    return View(cam, msg.width, msg.height, kwargs, fmt, quality if fmt == "jpeg" else 0)
+    return View(cam, msg.width, msg.height, kwargs, fmt, quality if fmt in voc.QUALITY_ENCODINGS else 0)
 
 
 def dataset_name(field: str, name: str) -> str:

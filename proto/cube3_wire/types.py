@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import cube3
+from cube3 import vocabulary as voc
 
 
 @dataclass(frozen=True)
@@ -26,7 +27,7 @@ class View:
     def scaled(self, scale: float, quality: int) -> View:
         """The reduced frame rendered while the view changes."""
         w, h = max(1, round(self.width * scale)), max(1, round(self.height * scale))
-        q = min(self.quality, quality) if self.format == "jpeg" else self.quality
+        q = min(self.quality, quality) if self.format in voc.QUALITY_ENCODINGS else self.quality
         return View(self.camera, w, h, self.kwargs, self.format, q)
 
     def replace(self, **changes) -> View:
@@ -43,7 +44,7 @@ class FrameLevel:
     stage: int                  # 1 interactive, 2 full, 3 supersampled (FrameLevel.Stage)
     image_scale: float = 1.0
     sample_distance_scale: float = 1.0
-    quality: int = 0            # JPEG quality; 0 for lossless encodings
+    quality: int = 0            # JPEG (or H.264) quality; 0 for lossless encodings
     supersample: int = 1
     rung: int = 0               # the controller's rung (0 finest) ...
     rungs: int = 0              # ... of this many (0: no target frame rate)

@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 import cube3
+from cube3 import vocabulary as voc
 from cube3.frame_codec import encode
 from cube3_wire.types import Rendered, View
 
@@ -206,12 +207,14 @@ class Renderer:
             dev = self._local.device = cube3.Device(engine=self.engine, threads=self._threads)
         return dev
 
-    def render_sync(self, target, view: View, cancel=None) -> Rendered:
+    def render_sync(self, target, view: View, cancel=None, encoder=None) -> Rendered:
         """target: a cube3 Volume (ray casting) or a cube3 Mesh (projected tetrahedra).
 
         cancel: a cube3.CancelToken; once cancelled this raises cube3.RenderCancelled instead
         of returning a frame. The fast engine stops between tiles; the sim engine, meshes and
-        the MPI group render to the end first (the frame is dropped all the same)."""
+        the MPI group render to the end first (the frame is dropped all the same).
+        encoder: encoder(image, view, cancel) -> bytes, a stream's own encoder for the stream
+        encodings (voc.STREAM_ENCODINGS: stateful, so one per stream); others use frame_codec."""
         dev = self._device()
         t0 = time.perf_counter()
         kwargs = self.presets.kwargs(target, view.kwargs)
@@ -234,16 +237,21 @@ class Renderer:
         t1 = time.perf_counter()
         if cancel is not None and cancel.cancelled:
             raise cube3.RenderCancelled("render cancelled")
-        data = encode(img, view.format, view.quality)
+        if view.format in voc.STREAM_ENCODINGS:
+            if encoder is None:
+                raise InvalidArgument(f"encoding {view.format} is for StreamFrames only")
+            data = encoder(img, view, cancel)
+        else:
+            data = encode(img, view.format, view.quality)
         t2 = time.perf_counter()
         return Rendered(data, view.width, view.height, view.format, view.quality, version,
                         (t1 - t0) * 1e3, (t2 - t1) * 1e3)
 
-    async def render(self, target, view, priority: int = NORMAL, cancel=None):
+    async def render(self, target, view, priority: int = NORMAL, cancel=None, encoder=None):
         """One frame. `view` is a View, or a callable returning (View, tag) that the worker calls
         when it takes the job (so a queued stream frame shows the newest camera); the result is
         then (Rendered, tag). cancel: a cube3.CancelToken (render_sync); cancel it together with
-        the awaiting task or future, which then never sees the frame."""
+        the awaiting task or future, which then never sees the frame. encoder: render_sync's."""
         if callable(view):
             def job():
                 if cancel is not None and cancel.cancelled:
@@ -251,11 +259,11 @@ class Renderer:
                 v, tag = view()
                 if isinstance(target, (cube3.Volume, GroupVolume)):
                     check_cost(target, v)
-                return self.render_sync(target, v, cancel), tag
+                return self.render_sync(target, v, cancel, encoder), tag
             return await self._pool.submit(priority, job)
         if isinstance(target, (cube3.Volume, GroupVolume)):
             check_cost(target, view)
-        return await self._pool.submit(priority, self.render_sync, target, view, cancel)
+        return await self._pool.submit(priority, self.render_sync, target, view, cancel, encoder)
 
     async def sort_cells(self, mesh, camera) -> tuple[np.ndarray, float]:
         def sort():

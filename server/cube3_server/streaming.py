@@ -24,6 +24,8 @@ import time
 import grpc
 
 import cube3
+from cube3 import vocabulary as voc
+from cube3.h264 import H264Encoder
 from cube3_wire import decode as P, encode as E
 from cube3_wire.types import FrameLevel, View
 from cube3_wire.v1 import render_pb2 as pb
@@ -64,11 +66,12 @@ class FrameStream:
         self._rate_key: tuple | None = None        # what the controller's ladder was made for
         # Time control: ("live",) | ("fixed", step) | ("play", first_pos, t0, rate, loop)
         self._time: tuple = ("live",)
+        self._h264 = H264Encoder()  # this stream's video encoder (FORMAT_H264; opens on its first frame)
 
     async def run(self):
         it, start = await first_message(self._requests, "msg", "start", "StreamFrames")
         session = self.host.session(start.session_id)
-        self.view = P.view(start.params, self.host.limits.max_image_side, "start.params")
+        self.view = P.view(start.params, self.host.limits.max_image_side, "start.params", stream=True)
         ia = start.interaction
         self.scale = ia.scale or 0.5
         self.inter_quality = ia.quality or 50
@@ -143,7 +146,7 @@ class FrameStream:
             self.view = View(cam, self.view.width, self.view.height, self.view.kwargs, self.view.format,
                                self.view.quality)
         elif kind == "params":
-            self.view = P.view(msg.params, self.host.limits.max_image_side)
+            self.view = P.view(msg.params, self.host.limits.max_image_side, stream=True)
         elif kind == "time":
             self._set_time(msg.time)
         else:
@@ -209,10 +212,23 @@ class FrameStream:
         return (math.floor(el) + 1 - el) / rate + 1e-3
 
     # ------------------------------------------------------------ output
+    def _encode_h264(self, img, view: View, cancel, stage: int) -> bytes:
+        """A FORMAT_H264 frame (on a render worker): a key frame for every refinement (still
+        frame), P frames while steering; a frame cancelled before its encode is not encoded."""
+        data = self._h264.encode(img, view.quality, key=stage != INTERACTIVE,
+                                 skip=None if cancel is None else lambda: cancel.cancelled)
+        if data is None:
+            raise cube3.RenderCancelled("render cancelled")
+        return data
+
+    def _dropped(self) -> None:
+        """A frame of this stream was not sent: the next H.264 frame must not refer to it."""
+        self._h264.dropped()
+
     def _interactive_now(self) -> bool:
         # Reduced frames only when reducing changes something (else the still frame would repeat it).
         reduces = self.target_fps > 0 or self.scale < 1 or self.sd_scale > 1 or (
-            self.view.format == "jpeg" and self.inter_quality < self.view.quality)
+            self.view.format in voc.QUALITY_ENCODINGS and self.inter_quality < self.view.quality)
         return reduces and time.monotonic() - self._last_change < self.still_s
 
     def _supersample(self) -> int:
@@ -228,7 +244,7 @@ class FrameStream:
         sampled = getattr(self.ds.volume, "spacing", None) is not None  # a mesh has no sample distance
         key = (v.width, v.format, v.quality, sampled)
         if key != self._rate_key:
-            top = min(80, v.quality) if v.format == "jpeg" else 80
+            top = min(80, v.quality) if v.format in voc.QUALITY_ENCODINGS else 80
             rungs = F.ladder(v.width, self.min_width or max(1, v.width // 4), top, min(top, self.inter_quality),
                              sampled)
             old = self.rate.level if self.rate is not None else F.Rung(self.scale, self.sd_scale, 0)
@@ -263,10 +279,10 @@ class FrameStream:
         """(View, FrameLevel, rung) of a frame of `stage` for the current view."""
         view = self.view
         if stage == FULL:
-            return view, FrameLevel(FULL, quality=_jpeg_quality(view)), None
+            return view, FrameLevel(FULL, quality=_lossy_quality(view)), None
         if stage == SUPERSAMPLED:
             k = self._supersample()
-            level = FrameLevel(SUPERSAMPLED, quality=_jpeg_quality(view), supersample=k)
+            level = FrameLevel(SUPERSAMPLED, quality=_lossy_quality(view), supersample=k)
             return view.replace(supersample=k), level, None
         spacing = getattr(self.ds.volume, "spacing", None)  # None for a mesh
         if rate is not None:
@@ -274,9 +290,11 @@ class FrameStream:
             lv = rate.rungs[rung]
             w, h = max(1, round(view.width * lv.scale)), max(1, round(view.height * lv.scale))
             # Interactive frames of an image stream (PNG or JPEG) move as JPEG; raw RGBA8 and EXR
-            # streams keep their format (their clients may have no JPEG decoder, or need floats).
+            # streams keep their format (their clients may have no JPEG decoder, or need floats),
+            # and so do H.264 streams (P frames of one size; a new size restarts with a key frame).
             fmt = "jpeg" if view.format in JPEG_WHILE_STEERING else view.format
-            view = View(view.camera, w, h, view.kwargs, fmt, lv.quality if fmt == "jpeg" else view.quality)
+            q = lv.quality if fmt in voc.QUALITY_ENCODINGS else view.quality
+            view = View(view.camera, w, h, view.kwargs, fmt, q)
             sd, rung_of = lv.sd_scale, (rung, len(rate.rungs))
         else:
             view, sd, rung_of = view.scaled(self.scale, self.inter_quality), self.sd_scale, (0, 0)
@@ -285,7 +303,7 @@ class FrameStream:
         elif sd != 1:
             base = view.kwargs.get("sample_distance") or min(spacing)
             view = view.replace(kwargs={**view.kwargs, "sample_distance": base * sd})
-        level = FrameLevel(INTERACTIVE, view.width / self.view.width, sd, _jpeg_quality(view), 1, *rung_of)
+        level = FrameLevel(INTERACTIVE, view.width / self.view.width, sd, _lossy_quality(view), 1, *rung_of)
         return view, level, rung_of[0] if rate is not None else None
 
     def _current_view(self, stage: int, rate: F.FrameRateController | None):
@@ -344,7 +362,8 @@ class FrameStream:
             t_submit = time.perf_counter()
             job = asyncio.ensure_future(self.host.renderer.render(
                 vol, lambda st=stage, rt=rate: self._current_view(st, rt),
-                R.INTERACTIVE if stage == INTERACTIVE else R.STILL, cancel=token))
+                R.INTERACTIVE if stage == INTERACTIVE else R.STILL, cancel=token,
+                encoder=lambda img, v, cancel, st=stage: self._encode_h264(img, v, cancel, st)))
             if token is not None:
                 try:
                     done = await self._still_or_steer(job, token, stage)
@@ -353,10 +372,12 @@ class FrameStream:
                     job.cancel()
                     raise
                 if not done:
+                    self._dropped()
                     continue  # the view changed during a refinement: cancelled; steer now
             try:
                 r, (generation, update_id, level, rung) = await job
             except cube3.RenderCancelled:  # not sent (only a cancelled token raises this)
+                self._dropped()
                 continue
             if rate is not None and rung is not None:
                 rate.observe(rung, time.perf_counter() - t_submit)
@@ -372,5 +393,5 @@ class FrameStream:
                           self._answered(generation))
 
 
-def _jpeg_quality(view: View) -> int:
-    return view.quality if view.format == "jpeg" else 0
+def _lossy_quality(view: View) -> int:
+    return view.quality if view.format in voc.QUALITY_ENCODINGS else 0

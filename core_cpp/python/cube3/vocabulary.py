@@ -23,7 +23,12 @@ DEFAULT_ENGINE = "fast"
 DTYPES = ("uint8", "uint16", "float32")
 
 # Frame encodings on the wire; the default for streams and Render.
-ENCODINGS = ("rgba8", "png", "jpeg", "exr_float", "exr_half")
+ENCODINGS = ("rgba8", "png", "jpeg", "exr_float", "exr_half", "h264")
+# Encodings of a stream only: each frame depends on the frames before (H.264 P frames), so a
+# unary Render cannot use them.
+STREAM_ENCODINGS = ("h264",)
+FRAME_ENCODINGS = tuple(e for e in ENCODINGS if e not in STREAM_ENCODINGS)  # what Render takes
+QUALITY_ENCODINGS = ("jpeg", "h264")  # lossy: Encoding.quality applies (and falls while steering)
 DEFAULT_ENCODING = "png"
 DEFAULT_JPEG_QUALITY = 90
 

@@ -1,0 +1,176 @@
+"""H.264 frames for StreamFrames: one stream's stateful encoder (libx264 through PyAV) and decoder.
+
+The wire form (Format FORMAT_H264 in proto/cube3/v1/render.proto says the same for other
+languages): each frame's bytes are one H.264 access unit in Annex-B byte-stream form (start code
+00 00 00 01 before every NAL unit), 8-bit 4:2:0, no B-frames, one picture per access unit, so a
+decoder fed the access units in order gives one picture for each, at once. Every key frame is an
+IDR picture preceded by its SPS and PPS, so decoding can start at any key frame. Key frames come
+on the first frame, on every refinement (a still frame) and whenever the coded size or the
+quality changes (the encoder is restarted then); steering frames of one size are P frames.
+
+Pixels: the premultiplied RGBA frame composited over black (as JPEG frames are), BT.601
+limited-range Y'CbCr (signalled in the SPS's VUI: BT.709/sRGB primaries, sRGB transfer, BT.601
+matrix, limited range). 4:2:0 needs an even width and height: an odd side is padded by
+repeating the last column or row, and the decoder crops the picture to the frame's width and
+height (H.264's own cropping counts 2 pixels at a time in 4:2:0, so it cannot say 1).
+"""
+from __future__ import annotations
+
+import fractions
+import threading
+from collections.abc import Callable
+
+import numpy as np
+
+from cube3.image_io import to_rgba8
+
+# libx264 settings: the fastest preset (CAVLC, no B-frames: the stream is Constrained Baseline,
+# which every H.264 decoder takes), no look-ahead or frame threads (zerolatency: each frame in
+# gives its access unit out), one thread (the render workers share the cores).
+PRESET = "ultrafast"
+THREADS = 1
+VUI = "colorprim=bt709:transfer=iec61966-2-1:colormatrix=smpte170m:range=tv"
+
+
+def crf(quality: int) -> int:
+    """The x264 constant rate factor for an Encoding.quality of 1..100 (lower CRF: better):
+    quality 90 (the default) -> 18, 80 -> 21, 50 -> 30, 1 -> 45."""
+    q = min(max(int(quality), 1), 100)
+    return round(45 - 0.3 * q)
+
+
+def padded(rgba: np.ndarray) -> np.ndarray:
+    """(h, w, c) pixels with the last row and column repeated to an even height and width."""
+    h, w = rgba.shape[:2]
+    if h % 2 == 0 and w % 2 == 0:
+        return rgba
+    return np.pad(rgba, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+
+
+class H264Encoder:
+    """One stream's encoder: frames in order, one access unit out for each.
+
+    Safe to call from several threads (one at a time encodes). `encode(..., skip=f)` checks
+    f() under the lock first and encodes nothing when it is true (a cancelled frame), and
+    `dropped()` makes the next frame a key frame: a frame that was encoded and never sent
+    would otherwise be the reference of the next one. dropped() takes no lock (the event loop
+    calls it and must not wait for an encode): it counts, and each encode reads the count
+    before its skip() check, so a frame dropped after that check is followed by a key frame
+    and one dropped before it (its skip() is true by then) is not encoded at all."""
+
+    def __init__(self, preset: str = PRESET, threads: int = THREADS):
+        self.preset = preset
+        self.threads = threads
+        self._lock = threading.Lock()
+        self._ctx = None
+        self._config: tuple[int, int, int] | None = None  # (coded width, height, crf)
+        self._drops = 0       # dropped() calls (one thread calls it: the stream's event loop)
+        self._drops_seen = 0  # the count the last encoded frame followed
+        self._pts = 0
+        self.restarts = 0  # encoders opened (the first one included)
+
+    def _open(self, width: int, height: int, rate_factor: int) -> None:
+        import av
+
+        ctx = av.CodecContext.create("libx264", "w")
+        ctx.width, ctx.height, ctx.pix_fmt = width, height, "yuv420p"
+        ctx.time_base = fractions.Fraction(1, 30)
+        ctx.thread_count = self.threads
+        ctx.max_b_frames = 0
+        ctx.options = {"preset": self.preset, "tune": "zerolatency", "crf": str(rate_factor),
+                       "forced-idr": "1", "x264-params": VUI}
+        ctx.open()
+        self._ctx, self._config, self._pts = ctx, (width, height, rate_factor), 0
+        self.restarts += 1
+
+    def encode(self, frame: np.ndarray, quality: int, key: bool = False,
+               skip: Callable[[], bool] | None = None) -> bytes | None:
+        """An (h, w, 4) float32 premultiplied frame -> one Annex-B access unit (an IDR key frame
+        when `key`, on a new size or quality, and after dropped()); None when skip() is true."""
+        import av
+        from av.video.frame import PictureType
+
+        rgba = padded(to_rgba8(frame))
+        h, w = rgba.shape[:2]
+        rate_factor = crf(quality)
+        with self._lock:
+            drops = self._drops  # before skip(): see the class's docstring
+            if skip is not None and skip():
+                return None
+            if self._ctx is None or self._config != (w, h, rate_factor):
+                self._open(w, h, rate_factor)
+                key = True
+            vf = av.VideoFrame.from_ndarray(rgba, format="rgba").reformat(
+                format="yuv420p", dst_colorspace="ITU601", dst_color_range="MPEG")
+            vf.pts = self._pts
+            self._pts += 1
+            if key or drops != self._drops_seen:
+                vf.pict_type = PictureType.I  # an IDR with forced-idr
+            assert self._ctx is not None, "opened above"
+            data = without_sei(b"".join(bytes(p) for p in self._ctx.encode(vf)))
+            if not data:
+                raise RuntimeError("libx264 gave no access unit for a frame (zerolatency should give one)")
+            self._drops_seen = drops
+            return data
+
+    def dropped(self) -> None:
+        """A frame encoded by this encoder was not sent: the next one is a key frame."""
+        self._drops += 1
+
+
+def nal_units(data: bytes) -> list[bytes]:
+    """The NAL units of an Annex-B access unit, each with its start code (3 or 4 bytes)."""
+    starts = []
+    i = 0
+    while (i := data.find(b"\x00\x00\x01", i)) >= 0:
+        starts.append(i - 1 if i > 0 and data[i - 1] == 0 else i)
+        i += 3
+    return [data[a:b] for a, b in zip(starts, [*starts[1:], len(data)], strict=True)]
+
+
+def without_sei(data: bytes) -> bytes:
+    """The access unit less its SEI units (type 6): x264 writes a ~600-byte SEI with its version
+    and settings into the first frame of every encoder, which restarts on each size change."""
+    if b"\x00\x00\x01\x06" not in data:
+        return data
+    return b"".join(u for u in nal_units(data) if u[u.index(b"\x01") + 1] & 0x1F != 6)
+
+
+def is_key_frame(data: bytes) -> bool:
+    """Whether an Annex-B access unit holds an IDR picture (NAL unit type 5)."""
+    return 5 in nal_types(data)
+
+
+def nal_types(data: bytes) -> list[int]:
+    """The NAL unit types of an Annex-B access unit, in order (7 SPS, 8 PPS, 5 IDR slice, 1 slice)."""
+    return [u[u.index(b"\x01") + 1] & 0x1F for u in nal_units(data) if u.index(b"\x01") + 1 < len(u)]
+
+
+class H264Decoder:
+    """One stream's decoder (FFmpeg's h264 through PyAV): access units in the order received."""
+
+    def __init__(self):
+        import av
+
+        self._ctx = av.CodecContext.create("h264", "r")
+        self._ctx.thread_count = 1  # frame threads would hold pictures back
+        self._started = False
+
+    def decode(self, data: bytes, width: int, height: int) -> np.ndarray:
+        """One access unit -> its picture, (height, width, 3) uint8 RGB (the padding cropped)."""
+        import av
+
+        if not self._started and not is_key_frame(data):
+            raise ValueError("an h264 stream must start at a key frame (an IDR access unit)")
+        try:
+            pictures = self._ctx.decode(av.Packet(data))
+        except av.FFmpegError as exc:
+            raise ValueError(f"h264 access unit does not decode: {exc}") from None
+        if len(pictures) != 1:
+            raise ValueError(f"h264 access unit gave {len(pictures)} pictures, expected 1")
+        self._started = True
+        pic = pictures[0]
+        if pic.width < width or pic.height < height or pic.width > width + 1 or pic.height > height + 1:
+            raise ValueError(f"h264 picture is {pic.width} x {pic.height}, the frame {width} x {height}")
+        rgb = pic.reformat(format="rgb24", src_colorspace="ITU601", src_color_range="MPEG").to_ndarray()
+        return np.ascontiguousarray(rgb[:height, :width])
