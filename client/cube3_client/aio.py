@@ -8,6 +8,7 @@ server's (see cube3_server.config); token= sends 'authorization: Bearer TOKEN'.
 from __future__ import annotations
 
 import asyncio
+from typing import TYPE_CHECKING
 
 import google_crc32c
 import grpc
@@ -20,6 +21,9 @@ from cube3_wire.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grp
 from .acquisition import Acquisition
 from .channel import CHANNEL_OPTIONS, DEFAULT_CHUNK, drain
 from .frames import Frame
+
+if TYPE_CHECKING:
+    from cube3.h264 import H264Decoder
 
 
 class AsyncClient:
@@ -220,7 +224,7 @@ class FrameStream:
         # Updates the server refused (pb.UpdateRefused: update_id, generation, code, message);
         # the stream went on from the state before each. Every update's update_id is its generation.
         self.refused: list[pb.UpdateRefused] = []
-        self._h264 = None  # cube3.h264.H264Decoder of an h264 stream, made on its first frame
+        self._h264: H264Decoder | None = None  # an h264 stream's decoder, made on its first frame
 
     async def __aenter__(self) -> FrameStream:
         await self.start()

@@ -6,7 +6,9 @@ languages): each frame's bytes are one H.264 access unit in Annex-B byte-stream 
 decoder fed the access units in order gives one picture for each, at once. Every key frame is an
 IDR picture preceded by its SPS and PPS, so decoding can start at any key frame. Key frames come
 on the first frame, on every refinement (a still frame) and whenever the coded size or the
-quality changes (the encoder is restarted then); steering frames of one size are P frames.
+quality changes (the stream starts again at an IDR with that size's SPS: the encoder keeps a
+libx264 context per size and quality, KEPT_CONTEXTS of them); steering frames of one size and
+quality are P frames, each referring to the frame before.
 
 Pixels: the premultiplied RGBA frame composited over black (as JPEG frames are), BT.601
 limited-range Y'CbCr (signalled in the SPS's VUI: BT.709/sRGB primaries, sRGB transfer, BT.601
@@ -16,6 +18,7 @@ height (H.264's own cropping counts 2 pixels at a time in 4:2:0, so it cannot sa
 """
 from __future__ import annotations
 
+import collections
 import fractions
 import threading
 from collections.abc import Callable
@@ -29,6 +32,7 @@ from cube3.image_io import to_rgba8
 # gives its access unit out), one thread (the render workers share the cores).
 PRESET = "ultrafast"
 THREADS = 1
+KEPT_CONTEXTS = 4  # libx264 contexts one stream keeps open (sizes and qualities it may return to)
 VUI = "colorprim=bt709:transfer=iec61966-2-1:colormatrix=smpte170m:range=tv"
 
 
@@ -62,14 +66,23 @@ class H264Encoder:
         self.preset = preset
         self.threads = threads
         self._lock = threading.Lock()
-        self._ctx = None
-        self._config: tuple[int, int, int] | None = None  # (coded width, height, crf)
+        # (coded width, height, crf) -> [libx264 context, next pts], the newest last; the one
+        # in use is `_config`. A context is kept for a return to its size and quality (opening
+        # one costs ~6-8 ms, more than a P frame): it then starts again at an IDR.
+        self._contexts: collections.OrderedDict[tuple[int, int, int], list] = collections.OrderedDict()
+        self._config: tuple[int, int, int] | None = None
         self._drops = 0       # dropped() calls (one thread calls it: the stream's event loop)
         self._drops_seen = 0  # the count the last encoded frame followed
-        self._pts = 0
-        self.restarts = 0  # encoders opened (the first one included)
+        self.opened = 0  # libx264 contexts opened
 
-    def _open(self, width: int, height: int, rate_factor: int) -> None:
+    def _context(self, config: tuple[int, int, int]) -> list:
+        entry = self._contexts.pop(config, None) or [self._open(*config), 0]
+        self._contexts[config] = entry
+        while len(self._contexts) > KEPT_CONTEXTS:
+            self._contexts.popitem(last=False)
+        return entry
+
+    def _open(self, width: int, height: int, rate_factor: int):
         import av
 
         ctx = av.CodecContext.create("libx264", "w")
@@ -80,8 +93,8 @@ class H264Encoder:
         ctx.options = {"preset": self.preset, "tune": "zerolatency", "crf": str(rate_factor),
                        "forced-idr": "1", "x264-params": VUI}
         ctx.open()
-        self._ctx, self._config, self._pts = ctx, (width, height, rate_factor), 0
-        self.restarts += 1
+        self.opened += 1
+        return ctx
 
     def encode(self, frame: np.ndarray, quality: int, key: bool = False,
                skip: Callable[[], bool] | None = None) -> bytes | None:
@@ -97,17 +110,17 @@ class H264Encoder:
             drops = self._drops  # before skip(): see the class's docstring
             if skip is not None and skip():
                 return None
-            if self._ctx is None or self._config != (w, h, rate_factor):
-                self._open(w, h, rate_factor)
-                key = True
+            config = (w, h, rate_factor)
+            entry = self._context(config)
+            if config != self._config:  # a new size or quality: the decoder's reference is another size
+                self._config, key = config, True
             vf = av.VideoFrame.from_ndarray(rgba, format="rgba").reformat(
                 format="yuv420p", dst_colorspace="ITU601", dst_color_range="MPEG")
-            vf.pts = self._pts
-            self._pts += 1
+            vf.pts = entry[1]
+            entry[1] += 1
             if key or drops != self._drops_seen:
                 vf.pict_type = PictureType.I  # an IDR with forced-idr
-            assert self._ctx is not None, "opened above"
-            data = without_sei(b"".join(bytes(p) for p in self._ctx.encode(vf)))
+            data = without_sei(b"".join(bytes(p) for p in entry[0].encode(vf)))
             if not data:
                 raise RuntimeError("libx264 gave no access unit for a frame (zerolatency should give one)")
             self._drops_seen = drops
