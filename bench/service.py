@@ -18,6 +18,9 @@ Measures (issue 6 targets in brackets):
               unary Render within 500 ms of the last update]; dense 256^3 [>= 60 frames/s]; the
               1.17M-tet mesh [>= 10 frames/s]; a live 256^3 series acquired at 10 steps/s while
               one viewer orbits; 4 viewers orbiting the 512^3 [each >= 10 frames/s]
+  h264        issue 18, the h264 stream encoding beside JPEG on the same orbit of a dense 256^3
+              (fixed levels: steering frames at 256^2 and at 512^2, q50; stills 512^2 q85): bytes per
+              frame, encode ms (the server's Frame.encode_ms), the still's PSNR against rgba8
 Prints a table; writes JSON to bench/results/service-<time>.json. --quick: fewer steps/frames.
 """
 from __future__ import annotations
@@ -472,14 +475,100 @@ def engine_version() -> str:
 
 
 # ----------------------------------------------------------------------------- main
+# ----------------------------------------------------------------------------- h264 against JPEG
+async def codec_orbit(address: str, dataset: str, bounds, size: int, encoding: str, scale: float, updates: int,
+                      stills: int) -> dict:
+    """One orbit in one encoding: `updates` camera updates (each as soon as the frame before
+    arrives) in `stills` segments, each segment ending in its still frame. Fixed levels (no
+    target frame rate), so JPEG and h264 get the same frames: steering frames at `scale` x
+    size, quality 50, full sampling; stills at size, quality 85. The last still is compared
+    with a unary rgba8 Render (premultiplied RGBA8, over black as both codecs' pixels)."""
+    import cube3
+    from cube3_client import AsyncClient
+
+    cam = cube3.Camera.framing(bounds, azimuth=30, elevation=20)
+    inter, still = [], []
+    per = max(1, updates // stills)
+    async with AsyncClient(address, timeout=300) as c:
+        async with c.stream(dataset, cam, size, size, encoding=encoding, quality=85, transfer_function=look(),
+                            target_fps=0, interaction={"scale": scale, "quality": 50, "still_ms": 100,
+                                                       "sample_distance_scale": 1.0}) as s:
+            still.append(await s.__anext__())
+            k = 0
+            for _ in range(stills):
+                for _ in range(per):
+                    k += 1
+                    cam_k = cam.orbit(azimuth=2 * k)
+                    gen = await s.set_camera(cam_k)
+                    f = await s.__anext__()
+                    (inter if f.interactive else still).append(f)
+                async for f in s:
+                    (inter if f.interactive else still).append(f)
+                    if not f.interactive and f.params_generation == gen:
+                        break
+        ref = await c.render(dataset, cam_k, size, size, encoding="rgba8", transfer_function=look())
+
+    def summary(frames):
+        kb = [len(f.data) / 1e3 for f in frames]
+        return {"frames": len(frames), "kB_mean": statistics.fmean(kb), "kB_median": statistics.median(kb),
+                "encode_ms_median": statistics.median(f.encode_ms for f in frames),
+                "encode_ms_p95": pct([f.encode_ms for f in frames], 95),
+                "render_ms_median": statistics.median(f.render_ms for f in frames),
+                "width": frames[0].width}
+
+    out = {"dataset": dataset, "size": size, "encoding": encoding, "scale": scale,
+           "interactive": summary(inter), "still": summary(still),
+           "still_psnr_db": psnr(still[-1].image()[..., :3], ref.image()[..., :3])}
+    if encoding == "h264":
+        from cube3.h264 import is_key_frame
+
+        p_frames = [f for f in inter if not is_key_frame(f.data)]
+        out["interactive_p_frames"] = summary(p_frames) if p_frames else {}
+        out["interactive_key_frames"] = len(inter) - len(p_frames)
+    return out
+
+
+def h264_part(srv_address: str, q: bool, row, res: dict) -> None:
+    """h264 beside JPEG on the same orbits: bytes per frame, encode ms, the still's PSNR."""
+    from cube3_client import Client
+
+    owner = Client(srv_address, timeout=600)
+    owner.upload_volume("dense256", dense_volume(256), scalar_range=(0, 65535), publish=True)
+    out = res.setdefault("h264", [])
+    updates, stills = (40, 2) if q else (120, 4)
+    for name, scale in (("256^3 dense, 512^2 stills, steering 256^2", 0.5),
+                        ("256^3 dense, 512^2 stills, steering 512^2", 1.0)):
+        runs = {e: asyncio.run(codec_orbit(srv_address, "dense256", (0, 255, 0, 255, 0, 255), 512, e, scale,
+                                           updates, stills)) for e in ("jpeg", "h264")}
+        out.append(runs)
+        j, h = runs["jpeg"], runs["h264"]
+        row(f"{name}: kB/frame mean (median), JPEG -> h264",
+            f"{j['interactive']['kB_mean']:.1f} ({j['interactive']['kB_median']:.1f}) -> "
+            f"{h['interactive']['kB_mean']:.1f} ({h['interactive']['kB_median']:.1f})", "report", None)
+        pf = h.get("interactive_p_frames") or {}
+        row(f"  steering encode ms median / p95, JPEG -> h264 ({h['interactive_key_frames']} key of "
+            f"{h['interactive']['frames']})",
+            f"{j['interactive']['encode_ms_median']:.1f} / {j['interactive']['encode_ms_p95']:.1f} -> "
+            f"{h['interactive']['encode_ms_median']:.1f} / {h['interactive']['encode_ms_p95']:.1f}", "report", None)
+        if pf:
+            row("  h264 P frames only: kB mean, encode ms median", f"{pf['kB_mean']:.1f}, {pf['encode_ms_median']:.1f}",
+                "", None)
+        row(f"  stills ({j['still']['frames']} / {h['still']['frames']}): kB, encode ms, PSNR vs rgba8",
+            f"{j['still']['kB_median']:.1f} -> {h['still']['kB_median']:.1f} kB, "
+            f"{j['still']['encode_ms_median']:.1f} -> {h['still']['encode_ms_median']:.1f} ms, "
+            f"{j['still_psnr_db']:.1f} -> {h['still_psnr_db']:.1f} dB", "report", None)
+    owner.delete_dataset("dense256")
+    owner.close()
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="cube3 bench service", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="fewer steps, updates and seconds")
     p.add_argument("--no-vtk", action="store_true", help="skip the VTK anchor")
     p.add_argument("--no-ghz", action="store_true", help="skip the ghz load run")
-    p.add_argument("--parts", default="ingest,latency,viewers,ghz,fps",
-                   help="comma-separated subset of ingest,latency,viewers,ghz,fps (default: all)")
+    p.add_argument("--parts", default="ingest,latency,viewers,ghz,fps,h264",
+                   help="comma-separated subset of ingest,latency,viewers,ghz,fps,h264 (default: all)")
     from cube3_server.recorder import COMPRESSIONS
 
     p.add_argument("--record-compression", choices=COMPRESSIONS, default="auto",
@@ -490,7 +579,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     q = args.quick
     parts = set(args.parts.split(","))
-    unknown = parts - {"ingest", "latency", "viewers", "ghz", "fps"}
+    unknown = parts - {"ingest", "latency", "viewers", "ghz", "fps", "h264"}
     if unknown:
         p.error(f"--parts {args.parts!r}: unknown part(s) {', '.join(sorted(unknown))}")
     if "ghz" not in parts:
@@ -534,11 +623,13 @@ def main(argv=None) -> int:
                 srv.stop()
     res["ingest"] = ingest_res
 
-    if "fps" in parts:
+    for part, run in (("fps", fps_part), ("h264", h264_part)):
+        if part not in parts:
+            continue
         with tempfile.TemporaryDirectory(prefix="cube3-bench-rec-") as rec:
             srv = Server(rec)
             try:
-                fps_part(srv.address, q, row, res)
+                run(srv.address, q, row, res)
             finally:
                 srv.stop()
     if parts & {"latency", "viewers"} or not args.no_ghz:

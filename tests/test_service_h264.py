@@ -91,7 +91,7 @@ def test_an_h264_stream_decodes_in_order_with_key_frames_on_stills_and_size_chan
 
 
 def test_the_h264_still_is_close_to_the_png_still_of_the_same_view(server):
-    """Measured: 45.0 dB for the head at 256^2, quality 90 (crf 18), 4:2:0 BT.601 limited range
+    """Measured: 45.0 dB for the head at 256^2, quality 90 (qp 18), 4:2:0 BT.601 limited range
     (a JPEG of quality 90 of the same frame: 44.6 dB)."""
     async def main():
         async with AsyncClient(server.address) as c:

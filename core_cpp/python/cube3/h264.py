@@ -36,9 +36,12 @@ KEPT_CONTEXTS = 4  # libx264 contexts one stream keeps open (sizes and qualities
 VUI = "colorprim=bt709:transfer=iec61966-2-1:colormatrix=smpte170m:range=tv"
 
 
-def crf(quality: int) -> int:
-    """The x264 constant rate factor for an Encoding.quality of 1..100 (lower CRF: better):
-    quality 90 (the default) -> 18, 80 -> 21, 50 -> 30, 1 -> 45."""
+def qp(quality: int) -> int:
+    """The x264 quantiser of P frames for an Encoding.quality of 1..100 (lower: better; key frames
+    get x264's I offset, ~3 lower): quality 90 (the default) -> 18, 85 -> 20, 50 -> 30, 1 -> 45.
+    A constant quantiser, not a constant rate factor: a CRF's quality depends on the frames
+    before, and a still frame must look the same whatever the steering before it was (with
+    CRF 20 a still's key frame came out at 12 instead of 24 kB, 38.7 dB, after steering)."""
     q = min(max(int(quality), 1), 100)
     return round(45 - 0.3 * q)
 
@@ -66,11 +69,11 @@ class H264Encoder:
         self.preset = preset
         self.threads = threads
         self._lock = threading.Lock()
-        # (coded width, height, crf) -> [libx264 context, next pts], the newest last; the one
+        # (coded width, height, qp) -> [libx264 context, next pts], the newest last; the one
         # in use is `_config`. A context is kept for a return to its size and quality (opening
         # one costs ~6-8 ms, more than a P frame): it then starts again at an IDR.
         self._contexts: collections.OrderedDict[tuple[int, int, int], list] = collections.OrderedDict()
-        self._config: tuple[int, int, int] | None = None
+        self._config: tuple[int, int, int] | None = None  # (coded width, height, qp)
         self._drops = 0       # dropped() calls (one thread calls it: the stream's event loop)
         self._drops_seen = 0  # the count the last encoded frame followed
         self.opened = 0  # libx264 contexts opened
@@ -82,7 +85,7 @@ class H264Encoder:
             self._contexts.popitem(last=False)
         return entry
 
-    def _open(self, width: int, height: int, rate_factor: int):
+    def _open(self, width: int, height: int, quantiser: int):
         import av
 
         ctx = av.CodecContext.create("libx264", "w")
@@ -90,7 +93,7 @@ class H264Encoder:
         ctx.time_base = fractions.Fraction(1, 30)
         ctx.thread_count = self.threads
         ctx.max_b_frames = 0
-        ctx.options = {"preset": self.preset, "tune": "zerolatency", "crf": str(rate_factor),
+        ctx.options = {"preset": self.preset, "tune": "zerolatency", "qp": str(quantiser),
                        "forced-idr": "1", "x264-params": VUI}
         ctx.open()
         self.opened += 1
@@ -105,12 +108,12 @@ class H264Encoder:
 
         rgba = padded(to_rgba8(frame))
         h, w = rgba.shape[:2]
-        rate_factor = crf(quality)
+        quantiser = qp(quality)
         with self._lock:
             drops = self._drops  # before skip(): see the class's docstring
             if skip is not None and skip():
                 return None
-            config = (w, h, rate_factor)
+            config = (w, h, quantiser)
             entry = self._context(config)
             if config != self._config:  # a new size or quality: the decoder's reference is another size
                 self._config, key = config, True
