@@ -18,6 +18,7 @@ merged into the next frame, which lists their update_ids.
 from __future__ import annotations
 
 import asyncio
+import importlib
 import math
 import time
 
@@ -98,6 +99,8 @@ class FrameStream:
         wait = min(max(0.0, start.wait_s if math.isfinite(start.wait_s) else 0.0), 3600.0)
         self.ds = await self.host.datasets.wait_for(start.dataset, wait, session.id) if wait else \
             self.host.datasets.get(start.dataset, session.id)
+        if self.view.format == "h264":  # PyAV loads FFmpeg's libraries (~50 ms): not on the loop
+            await asyncio.to_thread(importlib.import_module, "av")
         self.host.sessions.stream_started(session)
         self.ds.listen(self)
         reader = asyncio.get_running_loop().create_task(self._read(it))
