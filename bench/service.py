@@ -487,7 +487,8 @@ async def codec_orbit(address: str, dataset: str, bounds, size: int, encoding: s
     from cube3_client import AsyncClient
 
     cam = cube3.Camera.framing(bounds, azimuth=30, elevation=20)
-    inter, still = [], []
+    inter: list = []
+    still: list = []
     per = max(1, updates // stills)
     async with AsyncClient(address, timeout=300) as c:
         async with c.stream(dataset, cam, size, size, encoding=encoding, quality=85, transfer_function=look(),

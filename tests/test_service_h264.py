@@ -187,23 +187,27 @@ def test_another_h264_decoder_decodes_the_stream_bit_exactly(server):
             assert np.array_equal(pic.to_ndarray(format="gray"), plane), f.sequence
 
 
-def test_a_frame_dropped_after_its_encode_makes_the_next_one_a_key_frame():
+def test_a_frame_not_sent_after_its_encode_makes_the_next_one_a_key_frame():
     """The stream's rule for a refinement cancelled while it encoded: the next frame must not
-    refer to a frame the client never got."""
+    refer to a frame the client never got; one cancelled before its encode costs nothing."""
     enc = H264Encoder()
     img = np.zeros((32, 32, 4), np.float32)
     img[8:24, 8:24] = 0.8
-    assert is_key_frame(enc.encode(img, 60))
-    assert not is_key_frame(enc.encode(img, 60))
+
+    def send(data):
+        enc.sent(data)
+        return data
+
+    assert is_key_frame(send(enc.encode(img, 60)))
+    assert not is_key_frame(send(enc.encode(img, 60)))
     assert enc.encode(img, 60, skip=lambda: True) is None  # cancelled before: nothing encoded
-    assert not is_key_frame(enc.encode(img, 60))
-    enc.encode(img, 60)
-    enc.dropped()  # that one was never sent
-    assert is_key_frame(enc.encode(img, 60))
-    assert not is_key_frame(enc.encode(img, 60))
-    assert is_key_frame(enc.encode(img, 60, key=True))
-    assert is_key_frame(enc.encode(img[:16, :16], 60))  # a new size
-    assert is_key_frame(enc.encode(img, 60))            # back: its kept context starts at an IDR
+    assert not is_key_frame(send(enc.encode(img, 60)))
+    enc.encode(img, 60)  # never sent
+    assert is_key_frame(send(enc.encode(img, 60)))
+    assert not is_key_frame(send(enc.encode(img, 60)))
+    assert is_key_frame(send(enc.encode(img, 60, key=True)))
+    assert is_key_frame(send(enc.encode(img[:16, :16], 60)))  # a new size
+    assert is_key_frame(send(enc.encode(img, 60)))            # back: its kept context starts at an IDR
     assert enc.opened == 2
 
 

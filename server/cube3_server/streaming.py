@@ -217,16 +217,13 @@ class FrameStream:
     # ------------------------------------------------------------ output
     def _encode_h264(self, img, view: View, cancel, stage: int) -> bytes:
         """A FORMAT_H264 frame (on a render worker): a key frame for every refinement (still
-        frame), P frames while steering; a frame cancelled before its encode is not encoded."""
+        frame), P frames while steering; a frame cancelled before its encode is not encoded,
+        and one cancelled after it is never sent, so the next frame is a key frame (H264Encoder)."""
         data = self._h264.encode(img, view.quality, key=stage != INTERACTIVE,
                                  skip=None if cancel is None else lambda: cancel.cancelled)
         if data is None:
             raise cube3.RenderCancelled("render cancelled")
         return data
-
-    def _dropped(self) -> None:
-        """A frame of this stream was not sent: the next H.264 frame must not refer to it."""
-        self._h264.dropped()
 
     def _interactive_now(self) -> bool:
         # Reduced frames only when reducing changes something (else the still frame would repeat it).
@@ -375,13 +372,13 @@ class FrameStream:
                     job.cancel()
                     raise
                 if not done:
-                    self._dropped()
                     continue  # the view changed during a refinement: cancelled; steer now
             try:
                 r, (generation, update_id, level, rung) = await job
             except cube3.RenderCancelled:  # not sent (only a cancelled token raises this)
-                self._dropped()
                 continue
+            if r.format == "h264":  # the next P frame may refer to this one (dropped ones: a key frame)
+                self._h264.sent(r.data)
             if rate is not None and rung is not None:
                 rate.observe(rung, time.perf_counter() - t_submit)
             shown = holder.step_of(r.version)

@@ -57,13 +57,13 @@ def padded(rgba: np.ndarray) -> np.ndarray:
 class H264Encoder:
     """One stream's encoder: frames in order, one access unit out for each.
 
-    Safe to call from several threads (one at a time encodes). `encode(..., skip=f)` checks
-    f() under the lock first and encodes nothing when it is true (a cancelled frame), and
-    `dropped()` makes the next frame a key frame: a frame that was encoded and never sent
-    would otherwise be the reference of the next one. dropped() takes no lock (the event loop
-    calls it and must not wait for an encode): it counts, and each encode reads the count
-    before its skip() check, so a frame dropped after that check is followed by a key frame
-    and one dropped before it (its skip() is true by then) is not encoded at all."""
+    A P frame refers to the frame encoded before it, so that one must have reached the
+    client: the stream calls `sent(data)` with each access unit it sends, and a frame whose
+    predecessor was not sent (a refinement cancelled by an update while it encoded) is a key
+    frame. Safe to call from several threads (one at a time encodes); `encode(..., skip=f)`
+    checks f() under the lock and encodes nothing when it is true (a cancelled frame: then
+    nothing is owed). sent() takes no lock (the event loop calls it and must not wait for an
+    encode): it stores a reference, which the next encode compares with its last output."""
 
     def __init__(self, preset: str = PRESET, threads: int = THREADS):
         self.preset = preset
@@ -74,8 +74,8 @@ class H264Encoder:
         # one costs ~6-8 ms, more than a P frame): it then starts again at an IDR.
         self._contexts: collections.OrderedDict[tuple[int, int, int], list] = collections.OrderedDict()
         self._config: tuple[int, int, int] | None = None  # (coded width, height, qp)
-        self._drops = 0       # dropped() calls (one thread calls it: the stream's event loop)
-        self._drops_seen = 0  # the count the last encoded frame followed
+        self._last: bytes | None = None  # the last access unit encoded
+        self._sent: bytes | None = None  # the last one the stream sent (sent())
         self.opened = 0  # libx264 contexts opened
 
     def _context(self, config: tuple[int, int, int]) -> list:
@@ -93,6 +93,7 @@ class H264Encoder:
         ctx.time_base = fractions.Fraction(1, 30)
         ctx.thread_count = self.threads
         ctx.max_b_frames = 0
+        ctx.gop_size = 1 << 30  # no periodic IDR (x264's 250): key frames come when needed (above)
         ctx.options = {"preset": self.preset, "tune": "zerolatency", "qp": str(quantiser),
                        "forced-idr": "1", "x264-params": VUI}
         ctx.open()
@@ -102,7 +103,8 @@ class H264Encoder:
     def encode(self, frame: np.ndarray, quality: int, key: bool = False,
                skip: Callable[[], bool] | None = None) -> bytes | None:
         """An (h, w, 4) float32 premultiplied frame -> one Annex-B access unit (an IDR key frame
-        when `key`, on a new size or quality, and after dropped()); None when skip() is true."""
+        when `key`, on a new size or quality, and after a frame that was not sent); None when skip()
+        is true."""
         import av
         from av.video.frame import PictureType
 
@@ -110,7 +112,6 @@ class H264Encoder:
         h, w = rgba.shape[:2]
         quantiser = qp(quality)
         with self._lock:
-            drops = self._drops  # before skip(): see the class's docstring
             if skip is not None and skip():
                 return None
             config = (w, h, quantiser)
@@ -121,17 +122,17 @@ class H264Encoder:
                 format="yuv420p", dst_colorspace="ITU601", dst_color_range="MPEG")
             vf.pts = entry[1]
             entry[1] += 1
-            if key or drops != self._drops_seen:
+            if key or self._sent is not self._last:
                 vf.pict_type = PictureType.I  # an IDR with forced-idr
             data = without_sei(b"".join(bytes(p) for p in entry[0].encode(vf)))
             if not data:
                 raise RuntimeError("libx264 gave no access unit for a frame (zerolatency should give one)")
-            self._drops_seen = drops
+            self._last = data
             return data
 
-    def dropped(self) -> None:
-        """A frame encoded by this encoder was not sent: the next one is a key frame."""
-        self._drops += 1
+    def sent(self, data: bytes) -> None:
+        """The stream sent this access unit (the object encode() returned)."""
+        self._sent = data
 
 
 def nal_units(data: bytes) -> list[bytes]:
