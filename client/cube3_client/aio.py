@@ -8,6 +8,7 @@ server's (see cube3_server.config); token= sends 'authorization: Bearer TOKEN'.
 from __future__ import annotations
 
 import asyncio
+from typing import TYPE_CHECKING
 
 import google_crc32c
 import grpc
@@ -20,6 +21,9 @@ from cube3_wire.v1 import acquisition_pb2_grpc, render_pb2 as pb, render_pb2_grp
 from .acquisition import Acquisition
 from .channel import CHANNEL_OPTIONS, DEFAULT_CHUNK, drain
 from .frames import Frame
+
+if TYPE_CHECKING:
+    from cube3.h264 import H264Decoder
 
 
 class AsyncClient:
@@ -177,7 +181,7 @@ class AsyncClient:
     async def render(self, dataset: str, camera, width: int, height: int, *, time_step: int | None = None,
                      **params) -> Frame:
         """Device.render on the server: one encoded frame (params as in cube3.Device.render,
-        plus encoding='png'|'jpeg'|'rgba8'|'exr_float'|'exr_half' and quality=)."""
+        plus encoding='png'|'jpeg'|'rgba8'|'exr_float'|'exr_half' and quality=; 'h264' only in stream())."""
         sid = await self.session()
         req = pb.RenderRequest(session_id=sid, dataset=dataset, params=render_params(camera, width, height, **params))
         if time_step is not None:
@@ -220,6 +224,7 @@ class FrameStream:
         # Updates the server refused (pb.UpdateRefused: update_id, generation, code, message);
         # the stream went on from the state before each. Every update's update_id is its generation.
         self.refused: list[pb.UpdateRefused] = []
+        self._h264: H264Decoder | None = None  # an h264 stream's decoder, made on its first frame
 
     async def __aenter__(self) -> FrameStream:
         await self.start()
@@ -275,8 +280,20 @@ class FrameStream:
             if msg is grpc.aio.EOF:
                 raise StopAsyncIteration
             if not msg.HasField("refused"):
-                return Frame.from_message(msg)
+                frame = Frame.from_message(msg)
+                if frame.format == "h264":
+                    frame.pixels = await self._decode_h264(frame)
+                return frame
             self.refused.append(msg.refused)
+
+    async def _decode_h264(self, frame: Frame):
+        """The stream's decoder takes every h264 frame in order (P frames refer to the one
+        before); off the event loop, one at a time (this call awaits it)."""
+        if self._h264 is None:
+            from cube3.h264 import H264Decoder
+
+            self._h264 = H264Decoder()
+        return await asyncio.to_thread(self._h264.decode, frame.data, frame.width, frame.height)
 
     async def close(self) -> None:
         await self._queue.put(None)
