@@ -149,14 +149,15 @@ def vtk_render(grid, cam: Camera, size: int, mapper_name: str, lo: float, hi: fl
     return ms, img
 
 
-def run_mesh(dev: Device, name: str, grid, args) -> dict:
+def run_mesh(dev: Device, name: str, grid, args, order: str = "morton") -> dict:
+    os.environ["CUBE3_MESH_ORDER"] = order  # read by load_mesh: the mesh's internal numbering
     t = time.perf_counter()
     mesh = dev.load_mesh(grid, "s")
     load_ms = 1e3 * (time.perf_counter() - t)
     cam = Camera.framing(mesh.bounds, azimuth=35, elevation=25, zoom=1.0)
     lo, hi = mesh.scalar_range
     tf = TransferFunction(color=COLOR, opacity=[(0, opacity_per_unit()), (1, opacity_per_unit())])
-    row = {"mesh": name, "cells": mesh.n_cells, "tets": mesh.n_tets, "load_ms": load_ms}
+    row = {"mesh": name, "order": order, "cells": mesh.n_cells, "tets": mesh.n_tets, "load_ms": load_ms}
     sort_ms, ids = [], None
     for _ in range(args.repeat + 1):
         t = time.perf_counter()
@@ -218,7 +219,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="cube3 bench mesh", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="100k and 1M tetrahedra, 2 repeats")
-    p.add_argument("--sizes", help="comma-separated tetrahedron counts of the grid (default 100k..1.5M)")
+    p.add_argument("--sizes", help="comma-separated tetrahedron counts of the grid (default 100k..1.5M; '' for none)")
     p.add_argument("--gmsh-sizes", default="150000,1600000",
                    help="comma-separated tetrahedron counts of the gmsh mesh with cavities (default 150k,1.6M; "
                         "'' for none)")
@@ -227,11 +228,17 @@ def main(argv=None) -> int:
     p.add_argument("--raycast-max", type=int, default=None,
                    help="largest mesh for the (slow) VTK ray caster and z-sweep (default 260k, quick 200k)")
     p.add_argument("--threads", type=int, default=None, help="device threads (default: all cores)")
+    p.add_argument("--orders", default="morton",
+                   help="comma-separated internal numberings to run every mesh with, one row each, in turn: "
+                        "morton (the default: cells along a space-filling curve), input (the file's order)")
     p.add_argument("--out", help="JSON path (default bench/results/mesh-<time>.json)")
     args = p.parse_args(argv)
-    args.sizes = ([int(float(s)) for s in args.sizes.split(",")] if args.sizes else
+    args.sizes = ([int(float(s)) for s in args.sizes.split(",") if s.strip()] if args.sizes is not None else
                   [100_000, 1_000_000] if args.quick else [100_000, 250_000, 500_000, 1_000_000, 1_500_000])
     args.gmsh_sizes = [int(float(s)) for s in args.gmsh_sizes.split(",") if s.strip()]
+    args.orders = [s.strip() for s in args.orders.split(",") if s.strip()]
+    if not args.orders or set(args.orders) - {"morton", "input"}:
+        p.error(f"--orders: morton and/or input, not {args.orders}")
     args.repeat = args.repeat or (2 if args.quick else 3)
     args.raycast_max = args.raycast_max or (200_000 if args.quick else 260_000)
     dev = Device(threads=args.threads)
@@ -241,19 +248,23 @@ def main(argv=None) -> int:
     rows = []
     head = (f"{'mesh':>4} {'tets':>9} {'sort':>7} {'vtkSort':>7} {'ratio':>5} {'1st':>6} {'vtk1st':>6} "
             f"{'render':>7} {'cpu':>7} {'sort+r':>7} {'vtkPT':>7} {'x PT':>5} {'vtkRC':>7} {'PSNR':>5} "
-            f"{'vtkZS':>7} {'PSNRzs':>6}  cycles method")
+            f"{'vtkZS':>7} {'PSNRzs':>6}  cycles method order")
     print(head)
     for name, make in meshes(args):
-        r = run_mesh(dev, name, make(), args)
-        rows.append(r)
-        print(f"{name:>4} {r['tets']:>9} {fmt(r['sort_ms']):>7} {fmt(r['vtk_sort_ms']):>7} "
-              f"{r['sort_ms'] / r['vtk_sort_ms']:>5.2f} {fmt(r['sort_first_ms']):>6} {fmt(r['vtk_sort_first_ms']):>6} "
-              f"{fmt(r['render_ms']):>7} {fmt(r['render_cpu_ms']):>7} "
-              f"{fmt(r['sort_render_ms']):>7} {fmt(r['vtk_pt_ms']):>7} {r['vtk_pt_ms'] / r['sort_render_ms']:>5.1f} "
-              f"{fmt(r.get('vtk_rc_ms')):>7} {fmt(r.get('psnr_vs_vtk_rc'), '.1f'):>5} "
-              f"{fmt(r.get('vtk_zs_ms')):>7} {fmt(r.get('psnr_vs_vtk_zs'), '.1f'):>6}  "
-              f"{r['sort_stats']['cycles']:>6} {r['sort_stats']['method']}", flush=True)
-        print(f"     {stages(r)}", flush=True)
+        grid = make()
+        for order in args.orders:
+            r = run_mesh(dev, name, grid, args, order)
+            rows.append(r)
+            print(f"{name:>4} {r['tets']:>9} {fmt(r['sort_ms']):>7} {fmt(r['vtk_sort_ms']):>7} "
+                  f"{r['sort_ms'] / r['vtk_sort_ms']:>5.2f} {fmt(r['sort_first_ms']):>6} "
+                  f"{fmt(r['vtk_sort_first_ms']):>6} "
+                  f"{fmt(r['render_ms']):>7} {fmt(r['render_cpu_ms']):>7} "
+                  f"{fmt(r['sort_render_ms']):>7} {fmt(r['vtk_pt_ms']):>7} "
+                  f"{r['vtk_pt_ms'] / r['sort_render_ms']:>5.1f} "
+                  f"{fmt(r.get('vtk_rc_ms')):>7} {fmt(r.get('psnr_vs_vtk_rc'), '.1f'):>5} "
+                  f"{fmt(r.get('vtk_zs_ms')):>7} {fmt(r.get('psnr_vs_vtk_zs'), '.1f'):>6}  "
+                  f"{r['sort_stats']['cycles']:>6} {r['sort_stats']['method']} {order}", flush=True)
+            print(f"     {stages(r)}; load average {os.getloadavg()[0]:.2f}", flush=True)
     print("ms, wall clock (cpu: process CPU time of our render, both threads); sort, vtkSort: medians after "
           "the first sort of the mesh (1st, vtk1st: ours builds the face adjacency, VTK the cell centres); "
           "ratio = sort / vtkSort (target <= 1.5); x PT = vtkPT / (sort + render) (target >= 10); "

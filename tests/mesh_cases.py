@@ -134,6 +134,24 @@ def centroid_trap(rng, n=6):
     return grid
 
 
+def shuffled(grid, rng, name="s"):
+    """The grid with its points and cells in a random order (the same cells and field)."""
+    types = np.asarray(grid.celltypes)
+    offsets = np.asarray(grid.cell_offsets if hasattr(grid, "cell_offsets") else grid.offset)
+    conn = np.asarray(grid.cell_connectivity)
+    new_of_point = rng.permutation(grid.n_points)
+    points = np.empty_like(np.asarray(grid.points))
+    points[new_of_point] = grid.points
+    scalars = np.empty(grid.n_points)
+    scalars[new_of_point] = grid.point_data[name]
+    order = rng.permutation(grid.n_cells)
+    cells = [np.concatenate([[offsets[c + 1] - offsets[c]], new_of_point[conn[offsets[c]:offsets[c + 1]]]])
+             for c in order]
+    out = pv.UnstructuredGrid(np.concatenate(cells).astype(np.int64), types[order], points)
+    out.point_data[name] = scalars
+    return out
+
+
 def random_camera(rng, bounds, parallel=None):
     parallel = bool(rng.integers(2)) if parallel is None else parallel
     return Camera.framing(bounds, azimuth=float(rng.uniform(0, 360)), elevation=float(rng.uniform(-80, 80)),

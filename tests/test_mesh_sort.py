@@ -160,3 +160,32 @@ def test_a_cycle_is_found_and_broken(dev, method):
     ids, st = sort_with(dev, mesh, Camera(position=(0, 0, 10), focal_point=(0, 0, 0), parallel_projection=True), method)
     assert sorted(ids.tolist()) == [0, 1, 2]
     assert st["cycles"] >= 1
+
+
+@pytest.mark.parametrize("case", ["gmsh", "mixed"])
+def test_the_internal_numbering_is_invisible(dev, monkeypatch, case):
+    """A mesh is renumbered along a space-filling curve when it is loaded (docs/mesh.md,
+    "Numbering"); loaded in the file's order (CUBE3_MESH_ORDER=input) and renumbered, of a
+    grid whose points and cells are shuffled: the same split, an exact order of the
+    caller's ids from both, the same picture of the same order."""
+    if case == "gmsh":
+        pytest.importorskip("gmsh")
+    rng, seed = mc.new_rng()
+    grid = mc.shuffled(mc.gmsh_block(rng, h=0.3) if case == "gmsh" else mc.mixed_cells(rng, 4), rng)
+    monkeypatch.setenv("CUBE3_MESH_ORDER", "input")
+    plain = dev.load_mesh(grid)
+    monkeypatch.delenv("CUBE3_MESH_ORDER")
+    mesh = dev.load_mesh(grid)
+    for a, b in zip(plain.tetrahedra(), mesh.tetrahedra(), strict=True):
+        assert np.array_equal(a, b), f"the split differs (seed {seed})"
+    assert np.array_equal(plain.scalars, mesh.scalars)
+    cam = mc.random_camera(rng, mesh.bounds)
+    ids = {}
+    for name, m in (("input", plain), ("renumbered", mesh)):
+        check_sort(dev, m, cam, seed, f"{case}, {name}", "auto")
+        ids[name] = dev.sort_cells(m, cam)
+    for order in ids.values():
+        a = dev.render_mesh(plain, cam, 64, 48, order=order)
+        b = dev.render_mesh(mesh, cam, 64, 48, order=order)
+        assert a[..., 3].max() > 0
+        assert np.abs(a - b).max() <= 1e-6, f"seed {seed}"

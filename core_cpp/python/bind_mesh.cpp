@@ -111,10 +111,11 @@ void bind_mesh(pyb::module_& m) {
       .def_property_readonly("bounds", &Mesh::bounds)
       .def_property_readonly("n_degenerate", &Mesh::n_degenerate)
       .def_property_readonly("n_inverted", &Mesh::n_inverted)
+      // The split in the caller's numbering (Mesh renumbers its cells and points inside).
       .def(
           "tets",
           [](const Mesh& me) {
-            const auto& t = me.tets();
+            const auto t = me.user_tets();
             pyb::array_t<int32_t> a({ssize_t(t.size()), ssize_t(4)});
             std::memcpy(a.mutable_data(), t.data(), t.size() * sizeof(t[0]));
             return a;
@@ -122,19 +123,18 @@ void bind_mesh(pyb::module_& m) {
           "The split: (n_tets, 4) point ids into all_points()")
       .def("tet_offsets",
            [](const Mesh& me) {
-             pyb::array_t<int64_t> a(ssize_t(me.n_cells() + 1));
-             for (size_t c = 0; c <= me.n_cells(); ++c) a.mutable_data()[c] = me.tet_begin(c);
-             return a;
+             const auto o = me.user_tet_offsets();
+             return pyb::array_t<int64_t>(ssize_t(o.size()), o.data());
            })
       .def("all_points",
            [](const Mesh& me) {
-             const auto& p = me.all_points();
+             const auto p = me.user_all_points();
              pyb::array_t<double> a({ssize_t(p.size()), ssize_t(3)});
              std::memcpy(a.mutable_data(), p.data(), p.size() * sizeof(Vec3));
              return a;
            })
       .def("all_scalars", [](const Mesh& me) {
-        const auto& s = me.all_scalars();
+        const auto s = me.user_all_scalars();
         return pyb::array_t<double>(ssize_t(s.size()), s.data());
       });
 

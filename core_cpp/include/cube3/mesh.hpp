@@ -75,14 +75,27 @@ class Mesh;
 // The face adjacency of a mesh, built over the pool (Mesh::adjacency caches it).
 std::unique_ptr<FaceAdjacency> build_face_adjacency(const Mesh& mesh, ThreadPool& pool);
 
+// The mesh's internal numbering of its cells and points (docs/mesh.md, "Numbering"):
+// Morton: cells along the Z-order curve of their centroids, points by first use;
+// Input: the caller's. Default: Morton unless the environment's CUBE3_MESH_ORDER is
+// "input" (for A/B measurements).
+enum class MeshOrder { Default, Input, Morton };
+
+// Ids: a Mesh keeps its cells and points in its internal numbering; every accessor
+// below that takes or returns a cell or point id (type, cell_points, tets, tet_begin,
+// points, all_points, the adjacency) is in that numbering. The caller's ("user") ids
+// are those of the arrays given to the constructor; user_cell / internal_cell map
+// between the two, and the user_* accessors give the split in the caller's numbering.
+// visibility_sort and render_mesh (mesh_sort.hpp, mesh_render.hpp) take and return
+// user ids.
 class Mesh {
  public:
   // points: n*3 world coordinates; scalars: one per point; types: one VTK type per
   // cell; offsets: n_cells+1 indices into connectivity. Throws std::invalid_argument
   // naming the first bad value (unsupported type, wrong point count, id out of range,
-  // non-finite point or scalar).
+  // non-finite point or scalar), by the caller's ids.
   Mesh(View<double> points, View<double> scalars, View<uint8_t> types, View<int64_t> offsets,
-       View<int64_t> connectivity);
+       View<int64_t> connectivity, MeshOrder order = MeshOrder::Default);
 
   size_t n_points() const { return points_.size(); }
   size_t n_cells() const { return types_.size(); }
@@ -107,7 +120,29 @@ class Mesh {
   // The face adjacency; built over the pool on the first call (thread-safe), then cached.
   const FaceAdjacency& adjacency(ThreadPool& pool) const;
 
+  // The numbering: cell_user()[c] is the caller's id of internal cell c, and
+  // cell_internal()[u] the internal id of the caller's cell u (likewise the points).
+  bool renumbered() const { return renumbered_; }
+  double ms_renumber() const { return ms_renumber_; }
+  const std::vector<int32_t>& cell_user() const { return cell_user_; }
+  const std::vector<int32_t>& cell_internal() const { return cell_internal_; }
+  const std::vector<int32_t>& point_user() const { return point_user_; }
+  // Internal cell ids (an order) to the caller's, in place.
+  void to_user(std::vector<int64_t>& ids) const;
+  // The caller's cell ids to internal ones; std::invalid_argument names the first id
+  // out of range or repeated.
+  std::vector<int64_t> to_internal(const std::vector<int64_t>& user_ids) const;
+  // The split in the caller's numbering (what the constructor's arrays would give
+  // without renumbering): tetrahedra with ids into user_all_points(), the first
+  // tetrahedron of each of the caller's cells (n_cells + 1), and all the points
+  // (mesh points, then the hexahedra's centroids in the caller's cell order).
+  std::vector<std::array<int32_t, 4>> user_tets() const;
+  std::vector<int64_t> user_tet_offsets() const;
+  std::vector<Vec3> user_all_points() const;
+  std::vector<double> user_all_scalars() const;
+
  private:
+  void renumber(MeshOrder order);
   void split_cells();
   struct AdjCache {
     std::once_flag once;
@@ -128,6 +163,10 @@ class Mesh {
   std::vector<double> all_scalars_;
   size_t n_degenerate_ = 0, n_inverted_ = 0;
   double max_tet_edge_ = 0;
+  bool renumbered_ = false;
+  double ms_renumber_ = 0;
+  std::vector<int32_t> cell_user_, cell_internal_, point_user_;
+  std::vector<int32_t> all_point_user_;  // per internal point of all_points_: the caller's id
 };
 
 }  // namespace cube3::mesh

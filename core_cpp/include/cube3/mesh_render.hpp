@@ -50,9 +50,12 @@ struct MeshRenderStats {
 };
 
 // Renders into rgba (height * width * 4 floats, premultiplied, row 0 at the top),
-// drawing cells in `order` (back to front; ids of cells, each at most once).
+// drawing cells in `order` (back to front; the caller's ids of cells, each at most once).
 void render_mesh(const Mesh& mesh, const Camera& camera, int width, int height, const TransferFunction& tf,
                  const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& stats);
+// The same with `order` in the mesh's internal numbering (visibility_sort_internal's).
+void render_mesh_internal(const Mesh& mesh, const Camera& camera, int width, int height, const TransferFunction& tf,
+                          const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& stats);
 
 // The back-to-front order of the tetrahedra of cell c (indices into Mesh::tets).
 void cell_tet_order(const Mesh& mesh, size_t c, const std::vector<Vec3>& screen, int32_t* out);

@@ -96,9 +96,13 @@ enum class SortMethod { Auto, NNS, Adjacency };
 // The method of a name: "auto", "nns" or "adjacency" (std::invalid_argument otherwise).
 SortMethod sort_method_from_name(const std::string& name);
 
-// Cell ids back to front. Every id appears once.
+// Cell ids back to front (the caller's ids: Mesh's "Ids"). Every id appears once.
 std::vector<int64_t> visibility_sort(const Mesh& mesh, const Camera& camera, ThreadPool& pool, SortStats& stats,
                                      int width = 512, int height = 512, SortMethod method = SortMethod::Auto);
+// The same order in the mesh's internal numbering (for render_mesh_internal).
+std::vector<int64_t> visibility_sort_internal(const Mesh& mesh, const Camera& camera, ThreadPool& pool,
+                                              SortStats& stats, int width = 512, int height = 512,
+                                              SortMethod method = SortMethod::Auto);
 
 // The screen-space points of the mesh (all_points(), including split centroids)
 // and a flag per point: in front of the camera.

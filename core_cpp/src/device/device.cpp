@@ -69,13 +69,13 @@ void Device::render_mesh(const mesh::Mesh& m, const Camera& camera, int width, i
   tf.validate();
   std::lock_guard<std::mutex> lock(mu_);
   MeshStats st;
-  std::vector<int64_t> sorted;
-  if (!order) {
-    sorted = mesh::visibility_sort(m, camera, *pool_, st.sort);
+  if (order) {
+    mesh::render_mesh(m, camera, width, height, tf, *order, *pool_, rgba, st.render);
+  } else {  // sorted and drawn in the mesh's internal numbering
+    const auto sorted = mesh::visibility_sort_internal(m, camera, *pool_, st.sort);
     st.sorted = true;
-    order = &sorted;
+    mesh::render_mesh_internal(m, camera, width, height, tf, sorted, *pool_, rgba, st.render);
   }
-  mesh::render_mesh(m, camera, width, height, tf, *order, *pool_, rgba, st.render);
   st.rendered = true;
   const auto& r = st.render;
   last_ = Counters{{"mesh_tets", double(r.tets)},

@@ -6,8 +6,6 @@
 #include <algorithm>
 #include <array>
 #include <map>
-#include <numeric>
-#include <random>
 #include <vector>
 
 #include "cube3/mesh.hpp"
@@ -15,44 +13,6 @@
 
 namespace cube3::mesh {
 namespace {
-
-// An m^3 grid of cubes, as hexahedra or 6 Kuhn tetrahedra each, a fraction `holes` of the
-// cells left out; point ids and cell order shuffled.
-Built grid_mesh(int m, bool hexahedra, double holes, unsigned seed) {
-  std::mt19937 rng(seed);
-  const int q = m + 1;
-  std::vector<int64_t> perm(size_t(q * q * q));
-  std::iota(perm.begin(), perm.end(), 0);
-  std::shuffle(perm.begin(), perm.end(), rng);
-  auto id = [&](int i, int j, int k) { return perm[size_t((k * q + j) * q + i)]; };
-  std::vector<int64_t> grid_index(perm.size());  // of each point id
-  for (size_t g = 0; g < perm.size(); ++g) grid_index[size_t(perm[g])] = int64_t(g);
-  Built r;
-  for (int64_t g : grid_index) r.point(double(g % q), double(g / q % q), double(g / (q * q)));
-  std::vector<std::pair<uint8_t, std::vector<int64_t>>> cells;
-  std::uniform_real_distribution<double> u(0, 1);
-  for (int k = 0; k < m; ++k)
-    for (int j = 0; j < m; ++j)
-      for (int i = 0; i < m; ++i) {
-        if (hexahedra) {
-          if (u(rng) >= holes)
-            cells.push_back({12,
-                             {id(i, j, k), id(i + 1, j, k), id(i + 1, j + 1, k), id(i, j + 1, k), id(i, j, k + 1),
-                              id(i + 1, j, k + 1), id(i + 1, j + 1, k + 1), id(i, j + 1, k + 1)}});
-          continue;
-        }
-        std::array<int, 3> axes{0, 1, 2};
-        do {
-          std::array<int, 3> c{i, j, k};
-          std::vector<int64_t> t{id(c[0], c[1], c[2])};
-          for (int a : axes) ++c[size_t(a)], t.push_back(id(c[0], c[1], c[2]));
-          if (u(rng) >= holes) cells.push_back({10, t});
-        } while (std::next_permutation(axes.begin(), axes.end()));
-      }
-  std::shuffle(cells.begin(), cells.end(), rng);
-  for (const auto& [t, ids] : cells) r.cell(t, ids);
-  return r;
-}
 
 // The reference: faces keyed by their sorted point ids in a std::map; the slots of a face
 // met exactly twice, in two cells, are partners.
@@ -117,13 +77,13 @@ TEST(FaceAdjacency, MatchesTheReferenceOnShuffledTetrahedraWithCavities) {
     for (double holes : {0.0, 0.2, 0.6})
       for (int threads : {1, 2, 3}) {
         SCOPED_TRACE(testing::Message() << "seed " << seed << " holes " << holes << " threads " << threads);
-        expect_reference(grid_mesh(5 + int(seed), false, holes, seed).make(), threads);
+        expect_reference(grid_mesh(5 + int(seed), GridCells::Tetrahedra, holes, seed).make(), threads);
       }
 }
 
 TEST(FaceAdjacency, MatchesTheReferenceOnHexahedraWithCavities) {
   for (double holes : {0.0, 0.3})
-    for (int threads : {1, 2}) expect_reference(grid_mesh(6, true, holes, 7).make(), threads);
+    for (int threads : {1, 2}) expect_reference(grid_mesh(6, GridCells::Hexahedra, holes, 7).make(), threads);
 }
 
 TEST(FaceAdjacency, AFaceMetThreeTimesHasNoPartner) {

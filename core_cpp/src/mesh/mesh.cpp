@@ -4,13 +4,17 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 #include <string>
 
 #include <sys/mman.h>
 
+#include "mesh/clock.hpp"
 #include "mesh/huge_pages.hpp"
+#include "mesh/renumber.hpp"
 
 namespace cube3::mesh {
 namespace {
@@ -51,7 +55,7 @@ const CellShape& cell_shape(CellType t) {
 }
 
 Mesh::Mesh(View<double> points, View<double> scalars, View<uint8_t> types, View<int64_t> offsets,
-           View<int64_t> connectivity) {
+           View<int64_t> connectivity, MeshOrder order) {
   if (points.size() % 3 != 0) throw std::invalid_argument("points must be (n, 3)");
   const size_t np = points.size() / 3;
   if (scalars.size() != np)
@@ -102,11 +106,106 @@ Mesh::Mesh(View<double> points, View<double> scalars, View<uint8_t> types, View<
         bounds_[2 * a + 1] = std::max(bounds_[2 * a + 1], p[a]);
       }
   }
+  renumber(order);
   split_cells();
 }
 
+// The internal numbering (renumber.hpp): cells along the Morton curve of their
+// centroids, points by first use; the constructor validated the caller's arrays first,
+// so its messages name the caller's ids.
+void Mesh::renumber(MeshOrder order) {
+  const auto t = detail::Clock::now();
+  if (order == MeshOrder::Default) {
+    const char* env = std::getenv("CUBE3_MESH_ORDER");
+    order = env && std::strcmp(env, "input") == 0 ? MeshOrder::Input : MeshOrder::Morton;
+  }
+  const size_t n = n_cells(), np = n_points();
+  renumbered_ = order == MeshOrder::Morton;
+  if (!renumbered_) {
+    cell_user_.resize(n);
+    point_user_.resize(np);
+    for (size_t c = 0; c < n; ++c) cell_user_[c] = int32_t(c);
+    for (size_t p = 0; p < np; ++p) point_user_[p] = int32_t(p);
+    cell_internal_ = cell_user_;
+    ms_renumber_ = detail::ms_since(t);
+    return;
+  }
+  cell_user_ = detail::morton_cell_order(points_, offsets_, conn_);
+  cell_internal_ = detail::inverse_permutation(cell_user_);
+  point_user_ = detail::first_use_point_order(np, offsets_, conn_, cell_user_);
+  const std::vector<int32_t> point_internal = detail::inverse_permutation(point_user_);
+  std::vector<uint8_t> types(n);
+  std::vector<int64_t> offsets(n + 1, 0);
+  std::vector<int32_t> conn(conn_.size());
+  for (size_t c = 0; c < n; ++c) {
+    const size_t u = size_t(cell_user_[c]);
+    types[c] = types_[u];
+    const int64_t b = offsets_[u], k = offsets_[u + 1] - b;
+    for (int64_t i = 0; i < k; ++i) conn[size_t(offsets[c] + i)] = point_internal[size_t(conn_[size_t(b + i)])];
+    offsets[c + 1] = offsets[c] + k;
+  }
+  std::vector<Vec3> pts(np);
+  std::vector<double> sc(np);
+  for (size_t p = 0; p < np; ++p) pts[p] = points_[size_t(point_user_[p])], sc[p] = scalars_[size_t(point_user_[p])];
+  types_.swap(types), offsets_.swap(offsets), conn_.swap(conn), points_.swap(pts), scalars_.swap(sc);
+  ms_renumber_ = detail::ms_since(t);
+}
+
+void Mesh::to_user(std::vector<int64_t>& ids) const {
+  for (int64_t& c : ids) c = cell_user_[size_t(c)];
+}
+
+std::vector<int64_t> Mesh::to_internal(const std::vector<int64_t>& user_ids) const {
+  std::vector<int64_t> out(user_ids.size());
+  std::vector<uint8_t> seen(n_cells(), 0);
+  for (size_t i = 0; i < user_ids.size(); ++i) {
+    const int64_t u = user_ids[i];
+    if (u < 0 || size_t(u) >= n_cells() || seen[size_t(u)])
+      throw std::invalid_argument("order has a bad or repeated cell id " + std::to_string(u));
+    seen[size_t(u)] = 1;
+    out[i] = cell_internal_[size_t(u)];
+  }
+  return out;
+}
+
+std::vector<std::array<int32_t, 4>> Mesh::user_tets() const {
+  std::vector<std::array<int32_t, 4>> out;
+  out.reserve(tets_.size());
+  for (size_t u = 0; u < n_cells(); ++u) {
+    const size_t c = size_t(cell_internal_[u]);
+    for (int32_t t = tet_offsets_[c]; t < tet_offsets_[c + 1]; ++t) {
+      const auto& q = tets_[size_t(t)];
+      out.push_back({all_point_user_[size_t(q[0])], all_point_user_[size_t(q[1])], all_point_user_[size_t(q[2])],
+                     all_point_user_[size_t(q[3])]});
+    }
+  }
+  return out;
+}
+
+std::vector<int64_t> Mesh::user_tet_offsets() const {
+  std::vector<int64_t> out(n_cells() + 1, 0);
+  for (size_t u = 0; u < n_cells(); ++u) {
+    const size_t c = size_t(cell_internal_[u]);
+    out[u + 1] = out[u] + (tet_offsets_[c + 1] - tet_offsets_[c]);
+  }
+  return out;
+}
+
+std::vector<Vec3> Mesh::user_all_points() const {
+  std::vector<Vec3> out(all_points_.size());
+  for (size_t i = 0; i < out.size(); ++i) out[size_t(all_point_user_[i])] = all_points_[i];
+  return out;
+}
+
+std::vector<double> Mesh::user_all_scalars() const {
+  std::vector<double> out(all_scalars_.size());
+  for (size_t i = 0; i < out.size(); ++i) out[size_t(all_point_user_[i])] = all_scalars_[i];
+  return out;
+}
+
 // Consistent split: every quadrilateral face is cut by the diagonal through its
-// vertex of smallest point id, so two cells sharing a face cut it the same way and
+// vertex of smallest point id (the caller's id, so that the split does not depend on
+// the internal numbering), so two cells sharing a face cut it the same way and
 // the piecewise-linear field is continuous. Pyramids give 2 tetrahedra, wedges 3
 // (Dompierre et al.'s rule, always possible with this diagonal choice), hexahedra
 // 12 around an added centroid (some diagonal patterns of a hexahedron admit no
@@ -116,6 +215,8 @@ void Mesh::split_cells() {
   all_scalars_ = scalars_;
   tet_offsets_.assign(n_cells() + 1, 0);
   tets_.reserve(n_cells());
+  const auto uid = [this](int32_t p) { return point_user_[size_t(p)]; };
+  std::vector<int32_t> centroid_cell;  // per added centroid: its (internal) cell
   for (size_t c = 0; c < n_cells(); ++c) {
     tet_offsets_[c] = int32_t(tets_.size());
     const int32_t* g = cell_points(c);
@@ -123,8 +224,8 @@ void Mesh::split_cells() {
     switch (type(c)) {
       case CellType::Tetra: tets_.push_back({g[0], g[1], g[2], g[3]}); break;
       case CellType::Pyramid: {
-        const int32_t m = std::min({g[0], g[1], g[2], g[3]});
-        if (m == g[0] || m == g[2]) {
+        const int32_t m = std::min({uid(g[0]), uid(g[1]), uid(g[2]), uid(g[3])});
+        if (m == uid(g[0]) || m == uid(g[2])) {
           tets_.push_back({g[0], g[1], g[2], g[4]});
           tets_.push_back({g[0], g[2], g[3], g[4]});
         } else {
@@ -134,14 +235,14 @@ void Mesh::split_cells() {
         break;
       }
       case CellType::Wedge: {
-        int m = int(std::min_element(g, g + 6) - g);
+        int m = int(std::min_element(g, g + 6, [&](int32_t a, int32_t b) { return uid(a) < uid(b); }) - g);
         int v[6];
         const int j = m % 3, base = m < 3 ? 0 : 3, other = 3 - base;
         for (int k = 0; k < 3; ++k) {
           v[k] = g[base + (j + k) % 3];
           v[3 + k] = g[other + (j + k) % 3];
         }
-        if (std::min(v[1], v[5]) < std::min(v[2], v[4])) {
+        if (std::min(uid(v[1]), uid(v[5])) < std::min(uid(v[2]), uid(v[4]))) {
           tets_.push_back({v[0], v[1], v[2], v[5]});
           tets_.push_back({v[0], v[1], v[5], v[4]});
         } else {
@@ -160,11 +261,12 @@ void Mesh::split_cells() {
         }
         const int32_t ci = int32_t(all_points_.size());
         all_points_.push_back((1.0 / 8.0) * ctr);
+        centroid_cell.push_back(int32_t(c));
         all_scalars_.push_back(s / 8.0);
         for (int f = 0; f < sh.n_faces; ++f) {
           const int32_t a = g[sh.faces[f][0]], b = g[sh.faces[f][1]], cc = g[sh.faces[f][2]], d = g[sh.faces[f][3]];
-          const int32_t m = std::min({a, b, cc, d});
-          if (m == a || m == cc) {
+          const int32_t m = std::min({uid(a), uid(b), uid(cc), uid(d)});
+          if (m == uid(a) || m == uid(cc)) {
             tets_.push_back({a, b, cc, ci});
             tets_.push_back({a, cc, d, ci});
           } else {
@@ -199,6 +301,16 @@ void Mesh::split_cells() {
     if (sv < 0 && vol > 1e-12 * edge * edge * edge) ++n_inverted_;
   }
   tet_offsets_[n_cells()] = int32_t(tets_.size());
+  // The caller's ids of all_points_: its points, then the centroids in its cell order.
+  std::vector<int32_t> hex_rank(n_cells(), 0);  // per caller's cell: hexahedra before it
+  for (size_t u = 0, k = 0; u < n_cells(); ++u) {
+    hex_rank[u] = int32_t(k);
+    if (type(size_t(cell_internal_[u])) == CellType::Hexahedron) ++k;
+  }
+  all_point_user_.resize(all_points_.size());
+  std::copy(point_user_.begin(), point_user_.end(), all_point_user_.begin());
+  for (size_t k = 0; k < centroid_cell.size(); ++k)
+    all_point_user_[n_points() + k] = int32_t(n_points()) + hex_rank[size_t(cell_user_[size_t(centroid_cell[k])])];
 }
 
 void advise_huge_pages(const void* p, size_t bytes) {

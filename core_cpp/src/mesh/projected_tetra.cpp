@@ -300,6 +300,15 @@ int64_t raster_tiles(const Mesh& m, const ScreenSpace& ss, const Tables& T, cons
 
 void render_mesh(const Mesh& m, const Camera& camera, int width, int height, const TransferFunction& tf,
                  const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& st) {
+  const auto t = Clock::now();
+  const std::vector<int64_t> internal = m.to_internal(order);
+  const double ms_map = ms_since(t);
+  render_mesh_internal(m, camera, width, height, tf, internal, pool, rgba, st);
+  st.ms_setup += ms_map, st.ms_total += ms_map;
+}
+
+void render_mesh_internal(const Mesh& m, const Camera& camera, int width, int height, const TransferFunction& tf,
+                          const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& st) {
   const auto t_start = Clock::now();
   st = MeshRenderStats{};
   if (width <= 0 || height <= 0) throw std::invalid_argument("width and height must be positive");

@@ -19,6 +19,15 @@ SortMethod sort_method_from_name(const std::string& name) {
 
 std::vector<int64_t> visibility_sort(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st, int width,
                                      int height, SortMethod method) {
+  auto ids = visibility_sort_internal(m, camera, pool, st, width, height, method);
+  const auto t = detail::Clock::now();
+  m.to_user(ids);
+  st.ms_total += detail::ms_since(t);
+  return ids;
+}
+
+std::vector<int64_t> visibility_sort_internal(const Mesh& m, const Camera& camera, ThreadPool& pool, SortStats& st,
+                                              int width, int height, SortMethod method) {
   using detail::Clock;
   using detail::ms_since;
   st = SortStats{};
