@@ -149,15 +149,20 @@ def vtk_render(grid, cam: Camera, size: int, mapper_name: str, lo: float, hi: fl
     return ms, img
 
 
-def run_mesh(dev: Device, name: str, grid, args, order: str = "morton") -> dict:
-    os.environ["CUBE3_MESH_ORDER"] = order  # read by load_mesh: the mesh's internal numbering
+def run_mesh(dev: Device, name: str, grid, args, order: str = "auto") -> dict:
+    # Read by load_mesh: the mesh's internal numbering (auto: the mesh's own when it is local).
+    if order == "auto":
+        os.environ.pop("CUBE3_MESH_ORDER", None)
+    else:
+        os.environ["CUBE3_MESH_ORDER"] = order
     t = time.perf_counter()
     mesh = dev.load_mesh(grid, "s")
     load_ms = 1e3 * (time.perf_counter() - t)
     cam = Camera.framing(mesh.bounds, azimuth=35, elevation=25, zoom=1.0)
     lo, hi = mesh.scalar_range
     tf = TransferFunction(color=COLOR, opacity=[(0, opacity_per_unit()), (1, opacity_per_unit())])
-    row = {"mesh": name, "order": order, "cells": mesh.n_cells, "tets": mesh.n_tets, "load_ms": load_ms}
+    row = {"mesh": name, "order": order, "renumbered": mesh.renumbered, "cells": mesh.n_cells, "tets": mesh.n_tets,
+           "load_ms": load_ms, "renumber_ms": mesh._core.ms_renumber}
     sort_ms, ids = [], None
     for _ in range(args.repeat + 1):
         t = time.perf_counter()
@@ -204,7 +209,7 @@ def meshes(args):
 def stages(r: dict) -> str:
     """The stage times of a row (mesh_stats' ms_*): first sort, steady sort, render."""
     f, s, q = r["sort_first_stats"], r["sort_stats"], r["render_stats"]
-    return (f"load {r['load_ms']:.0f}; 1st sort: adjacency {f['ms_adjacency']:.0f} + rest "
+    return (f"load {r['load_ms']:.0f} (numbering {r['renumber_ms']:.0f}, renumbered {r['renumbered']}); 1st sort: adjacency {f['ms_adjacency']:.0f} + rest "
             f"{f['ms_total'] - f['ms_adjacency']:.0f}; sort: tests {s['ms_tests']:.0f} walk {s['ms_walk']:.0f} "
             f"bins {s['ms_bins']:.0f} presort {s['ms_presort']:.0f} faces {s['ms_faces']:.0f} "
             f"({s['tested_cells']} tested cells, {s['candidate_pairs']} pairs, {s['failed']} failed); "
@@ -228,17 +233,18 @@ def main(argv=None) -> int:
     p.add_argument("--raycast-max", type=int, default=None,
                    help="largest mesh for the (slow) VTK ray caster and z-sweep (default 260k, quick 200k)")
     p.add_argument("--threads", type=int, default=None, help="device threads (default: all cores)")
-    p.add_argument("--orders", default="morton",
+    p.add_argument("--orders", default="auto",
                    help="comma-separated internal numberings to run every mesh with, one row each, in turn: "
-                        "morton (the default: cells along a space-filling curve), input (the file's order)")
+                        "auto (the default: the mesh's own order when it is local, else morton), morton (cells "
+                        "along a space-filling curve), input (the mesh's order)")
     p.add_argument("--out", help="JSON path (default bench/results/mesh-<time>.json)")
     args = p.parse_args(argv)
     args.sizes = ([int(float(s)) for s in args.sizes.split(",") if s.strip()] if args.sizes is not None else
                   [100_000, 1_000_000] if args.quick else [100_000, 250_000, 500_000, 1_000_000, 1_500_000])
     args.gmsh_sizes = [int(float(s)) for s in args.gmsh_sizes.split(",") if s.strip()]
     args.orders = [s.strip() for s in args.orders.split(",") if s.strip()]
-    if not args.orders or set(args.orders) - {"morton", "input"}:
-        p.error(f"--orders: morton and/or input, not {args.orders}")
+    if not args.orders or set(args.orders) - {"auto", "morton", "input"}:
+        p.error(f"--orders: auto, morton or input, not {args.orders}")
     args.repeat = args.repeat or (2 if args.quick else 3)
     args.raycast_max = args.raycast_max or (200_000 if args.quick else 260_000)
     dev = Device(threads=args.threads)

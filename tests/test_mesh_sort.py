@@ -164,17 +164,18 @@ def test_a_cycle_is_found_and_broken(dev, method):
 
 @pytest.mark.parametrize("case", ["gmsh", "mixed"])
 def test_the_internal_numbering_is_invisible(dev, monkeypatch, case):
-    """A mesh is renumbered along a space-filling curve when it is loaded (docs/mesh.md,
-    "Numbering"); loaded in the file's order (CUBE3_MESH_ORDER=input) and renumbered, of a
-    grid whose points and cells are shuffled: the same split, an exact order of the
-    caller's ids from both, the same picture of the same order."""
+    """A mesh whose numbering is not local is renumbered along a space-filling curve when
+    it is loaded (docs/mesh.md, "Numbering"); loaded in the file's order
+    (CUBE3_MESH_ORDER=input) and renumbered (=morton), of a grid whose points and cells are
+    shuffled: the same split, an exact order of the caller's ids from both, the same
+    picture of the same order."""
     if case == "gmsh":
         pytest.importorskip("gmsh")
     rng, seed = mc.new_rng()
     grid = mc.shuffled(mc.gmsh_block(rng, h=0.3) if case == "gmsh" else mc.mixed_cells(rng, 4), rng)
     monkeypatch.setenv("CUBE3_MESH_ORDER", "input")
     plain = dev.load_mesh(grid)
-    monkeypatch.delenv("CUBE3_MESH_ORDER")
+    monkeypatch.setenv("CUBE3_MESH_ORDER", "morton")
     mesh = dev.load_mesh(grid)
     for a, b in zip(plain.tetrahedra(), mesh.tetrahedra(), strict=True):
         assert np.array_equal(a, b), f"the split differs (seed {seed})"

@@ -111,6 +111,9 @@ void bind_mesh(pyb::module_& m) {
       .def_property_readonly("bounds", &Mesh::bounds)
       .def_property_readonly("n_degenerate", &Mesh::n_degenerate)
       .def_property_readonly("n_inverted", &Mesh::n_inverted)
+      .def_property_readonly("renumbered", &Mesh::renumbered,
+                             "Whether the cells and points are renumbered inside (along a space-filling curve)")
+      .def_property_readonly("ms_renumber", &Mesh::ms_renumber, "Milliseconds the load spent choosing the numbering")
       // The split in the caller's numbering (Mesh renumbers its cells and points inside).
       .def(
           "tets",

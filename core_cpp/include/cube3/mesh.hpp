@@ -77,8 +77,9 @@ std::unique_ptr<FaceAdjacency> build_face_adjacency(const Mesh& mesh, ThreadPool
 
 // The mesh's internal numbering of its cells and points (docs/mesh.md, "Numbering"):
 // Morton: cells along the Z-order curve of their centroids, points by first use;
-// Input: the caller's. Default: Morton unless the environment's CUBE3_MESH_ORDER is
-// "input" (for A/B measurements).
+// Input: the caller's. Default: the caller's when it is already local (a structured
+// grid's lexicographic order: detail::numbering_is_local), else Morton; the environment's
+// CUBE3_MESH_ORDER = "input" or "morton" forces one (for A/B measurements).
 enum class MeshOrder { Default, Input, Morton };
 
 // Ids: a Mesh keeps its cells and points in its internal numbering; every accessor

@@ -54,6 +54,9 @@ class Mesh:
     n_tets = property(lambda self: self._core.n_tets)
     n_degenerate = property(lambda self: self._core.n_degenerate)
     n_inverted = property(lambda self: self._core.n_inverted)
+    # Cells and points renumbered inside along a space-filling curve (docs/mesh.md,
+    # "Numbering"); every id given or returned is still the grid's.
+    renumbered = property(lambda self: self._core.renumbered)
     scalar_range = property(lambda self: tuple(self._core.scalar_range))
     bounds = property(lambda self: tuple(self._core.bounds))
 

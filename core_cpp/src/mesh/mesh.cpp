@@ -117,7 +117,9 @@ void Mesh::renumber(MeshOrder order) {
   const auto t = detail::Clock::now();
   if (order == MeshOrder::Default) {
     const char* env = std::getenv("CUBE3_MESH_ORDER");
-    order = env && std::strcmp(env, "input") == 0 ? MeshOrder::Input : MeshOrder::Morton;
+    if (env && std::strcmp(env, "input") == 0) order = MeshOrder::Input;
+    else if (env && std::strcmp(env, "morton") == 0) order = MeshOrder::Morton;
+    else order = detail::numbering_is_local(n_points(), offsets_, conn_) ? MeshOrder::Input : MeshOrder::Morton;
   }
   const size_t n = n_cells(), np = n_points();
   renumbered_ = order == MeshOrder::Morton;

@@ -2,8 +2,8 @@
 #include "mesh/renumber.hpp"
 
 #include <algorithm>
-#include <array>
 #include <cmath>
+#include <cstdlib>
 
 namespace cube3::mesh::detail {
 namespace {
@@ -44,20 +44,24 @@ std::vector<int32_t> morton_cell_order(const std::vector<Vec3>& points, const st
     key[c] = morton3(q[0], q[1], q[2]);
     idx[c] = int32_t(c);
   }
-  // LSD radix sort of the 48-bit keys, 12 bits a pass (stable: ties keep the input order).
-  constexpr int kBits = 12;
+  // LSD radix sort of the 48-bit keys, 12 bits a pass (stable: ties keep the input order);
+  // the histograms of all four digits in one pass over the keys.
+  constexpr int kBits = 12, kPasses = 4;
   constexpr size_t kBuckets = size_t(1) << kBits;
-  for (int shift = 0; shift < 48; shift += kBits) {
-    std::array<size_t, kBuckets> count{};
-    for (size_t i = 0; i < n; ++i) ++count[(key[i] >> shift) & (kBuckets - 1)];
-    if (std::any_of(count.begin(), count.end(), [n](size_t x) { return x == n; })) continue;  // one digit
+  std::vector<size_t> count(kPasses * kBuckets, 0);
+  for (size_t i = 0; i < n; ++i)
+    for (int p = 0; p < kPasses; ++p) ++count[size_t(p) * kBuckets + ((key[i] >> (p * kBits)) & (kBuckets - 1))];
+  for (int p = 0; p < kPasses; ++p) {
+    size_t* cnt = count.data() + size_t(p) * kBuckets;
+    if (std::any_of(cnt, cnt + kBuckets, [n](size_t x) { return x == n; })) continue;  // one digit: nothing to do
     size_t sum = 0;
-    for (size_t& x : count) {
-      const size_t t = x;
-      x = sum, sum += t;
+    for (size_t d = 0; d < kBuckets; ++d) {
+      const size_t t = cnt[d];
+      cnt[d] = sum, sum += t;
     }
+    const int shift = p * kBits;
     for (size_t i = 0; i < n; ++i) {
-      const size_t d = count[(key[i] >> shift) & (kBuckets - 1)]++;
+      const size_t d = cnt[(key[i] >> shift) & (kBuckets - 1)]++;
       key2[d] = key[i], idx2[d] = idx[i];
     }
     key.swap(key2), idx.swap(idx2);
@@ -78,6 +82,31 @@ std::vector<int32_t> first_use_point_order(size_t n_points, const std::vector<in
   for (size_t p = 0; p < n_points; ++p)
     if (!used[p]) order.push_back(int32_t(p));
   return order;
+}
+
+bool numbering_is_local(size_t n_points, const std::vector<int64_t>& offsets, const std::vector<int32_t>& conn) {
+  const size_t n = offsets.empty() ? 0 : offsets.size() - 1;
+  if (n < 2) return true;
+  const size_t stride = std::max<size_t>(1, n / 65536);  // a sample of the cells
+  std::vector<int64_t> span, step;
+  span.reserve(n / stride + 1), step.reserve(n / stride + 1);
+  auto lowest = [&](size_t c) {
+    int32_t lo = conn[size_t(offsets[c])];
+    for (int64_t i = offsets[c]; i < offsets[c + 1]; ++i) lo = std::min(lo, conn[size_t(i)]);
+    return lo;
+  };
+  for (size_t c = 0; c + 1 < n; c += stride) {
+    int32_t lo = conn[size_t(offsets[c])], hi = lo;
+    for (int64_t i = offsets[c]; i < offsets[c + 1]; ++i) lo = std::min(lo, conn[size_t(i)]), hi = std::max(hi, conn[size_t(i)]);
+    span.push_back(hi - lo);
+    step.push_back(std::abs(int64_t(lowest(c + 1)) - lo));
+  }
+  auto median = [](std::vector<int64_t>& v) {
+    std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  const double bound = std::max(64.0, 4.0 * std::cbrt(double(n_points) * double(n_points)));
+  return double(median(span)) <= bound && double(median(step)) <= bound;
 }
 
 std::vector<int32_t> inverse_permutation(const std::vector<int32_t>& order) {

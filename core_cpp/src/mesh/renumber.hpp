@@ -23,6 +23,14 @@ std::vector<int32_t> morton_cell_order(const std::vector<Vec3>& points, const st
 std::vector<int32_t> first_use_point_order(size_t n_points, const std::vector<int64_t>& offsets,
                                            const std::vector<int32_t>& conn, const std::vector<int32_t>& cell_order);
 
+// Whether the caller's numbering is already local, as a structured grid's lexicographic
+// one is (then it is kept: its regular strides suit the passes over the cells as well as
+// the curve's order, measured better on the jittered grid): the median span of a cell's
+// point ids and the median step between consecutive cells' smallest point ids are both at
+// most 4 n_points^(2/3) (a lexicographic grid's span is one slab of points, n^(2/3); a
+// random numbering's is a fraction of n).
+bool numbering_is_local(size_t n_points, const std::vector<int64_t>& offsets, const std::vector<int32_t>& conn);
+
 // The inverse of a permutation: inv[order[i]] = i.
 std::vector<int32_t> inverse_permutation(const std::vector<int32_t>& order);
 

@@ -95,6 +95,37 @@ TEST(Renumber, OrdersAreBijectionsAndFollowTheCurve) {
   for (int i = 0; i < 8; ++i) EXPECT_EQ(order[size_t(cells[size_t(i)])], i);
 }
 
+TEST(Renumber, ALexicographicGridIsKeptAShuffledOneRenumbered) {
+  const unsigned seed = fresh_seed();
+  SCOPED_TRACE(testing::Message() << "seed " << seed);
+  std::mt19937 rng(seed);
+  const int m = 12 + int(rng() % 12), q = m + 1;
+  Built lex;  // points and hexahedra in x-fastest order, as a structured grid's
+  for (int k = 0; k < q; ++k)
+    for (int j = 0; j < q; ++j)
+      for (int i = 0; i < q; ++i) lex.point(i, j, k);
+  auto id = [q](int i, int j, int k) { return int64_t((k * q + j) * q + i); };
+  for (int k = 0; k < m; ++k)
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < m; ++i)
+        lex.cell(12, {id(i, j, k), id(i + 1, j, k), id(i + 1, j + 1, k), id(i, j + 1, k), id(i, j, k + 1),
+                      id(i + 1, j, k + 1), id(i + 1, j + 1, k + 1), id(i, j + 1, k + 1)});
+  EXPECT_FALSE(lex.make().renumbered());
+  EXPECT_TRUE(lex.make(MeshOrder::Morton).renumbered());
+  const Built shuffled = grid_mesh(m, GridCells::Hexahedra, 0.0, unsigned(rng()));
+  EXPECT_TRUE(shuffled.make().renumbered());
+  EXPECT_FALSE(shuffled.make(MeshOrder::Input).renumbered());
+  // Its renumbering is local.
+  const Mesh r = shuffled.make();
+  std::vector<int64_t> offs(r.n_cells() + 1);
+  std::vector<int32_t> conn;
+  for (size_t c = 0; c < r.n_cells(); ++c) {
+    conn.insert(conn.end(), r.cell_points(c), r.cell_points(c) + r.cell_size(c));
+    offs[c + 1] = int64_t(conn.size());
+  }
+  EXPECT_TRUE(detail::numbering_is_local(r.n_points(), offs, conn));
+}
+
 // Every way a mesh is seen from outside its numbering is the caller's.
 void expect_maps_back(const Mesh& a, const Mesh& b) {  // a renumbered, b in the input order
   ASSERT_TRUE(a.renumbered());

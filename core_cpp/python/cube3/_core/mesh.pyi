@@ -24,6 +24,11 @@ class Mesh:
     def bounds(self) -> typing.Annotated[list[float], "FixedSize(6)"]:
         ...
     @property
+    def ms_renumber(self) -> float:
+        """
+        Milliseconds the load spent choosing the numbering
+        """
+    @property
     def n_cells(self) -> int:
         ...
     @property
@@ -38,6 +43,11 @@ class Mesh:
     @property
     def n_tets(self) -> int:
         ...
+    @property
+    def renumbered(self) -> bool:
+        """
+        Whether the cells and points are renumbered inside (along a space-filling curve)
+        """
     @property
     def scalar_range(self) -> typing.Annotated[list[float], "FixedSize(2)"]:
         ...
