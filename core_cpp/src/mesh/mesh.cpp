@@ -134,22 +134,14 @@ void Mesh::renumber(MeshOrder order) {
   }
   cell_user_ = detail::morton_cell_order(points_, offsets_, conn_);
   cell_internal_ = detail::inverse_permutation(cell_user_);
-  point_user_ = detail::first_use_point_order(np, offsets_, conn_, cell_user_);
-  const std::vector<int32_t> point_internal = detail::inverse_permutation(point_user_);
+  detail::FirstUse f = detail::first_use_renumbering(np, offsets_, conn_, cell_user_);
+  point_user_ = std::move(f.point_order);
   std::vector<uint8_t> types(n);
-  std::vector<int64_t> offsets(n + 1, 0);
-  std::vector<int32_t> conn(conn_.size());
-  for (size_t c = 0; c < n; ++c) {
-    const size_t u = size_t(cell_user_[c]);
-    types[c] = types_[u];
-    const int64_t b = offsets_[u], k = offsets_[u + 1] - b;
-    for (int64_t i = 0; i < k; ++i) conn[size_t(offsets[c] + i)] = point_internal[size_t(conn_[size_t(b + i)])];
-    offsets[c + 1] = offsets[c] + k;
-  }
+  for (size_t c = 0; c < n; ++c) types[c] = types_[size_t(cell_user_[c])];
   std::vector<Vec3> pts(np);
   std::vector<double> sc(np);
   for (size_t p = 0; p < np; ++p) pts[p] = points_[size_t(point_user_[p])], sc[p] = scalars_[size_t(point_user_[p])];
-  types_.swap(types), offsets_.swap(offsets), conn_.swap(conn), points_.swap(pts), scalars_.swap(sc);
+  types_.swap(types), offsets_.swap(f.offsets), conn_.swap(f.conn), points_.swap(pts), scalars_.swap(sc);
   ms_renumber_ = detail::ms_since(t);
 }
 

@@ -25,22 +25,20 @@ uint64_t morton3(uint32_t x, uint32_t y, uint32_t z) { return spread3(x) | (spre
 std::vector<int32_t> morton_cell_order(const std::vector<Vec3>& points, const std::vector<int64_t>& offsets,
                                        const std::vector<int32_t>& conn) {
   const size_t n = offsets.empty() ? 0 : offsets.size() - 1;
-  std::vector<Vec3> ctr(n);
   Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
-  for (size_t c = 0; c < n; ++c) {
-    Vec3 s{0, 0, 0};
-    for (int64_t i = offsets[c]; i < offsets[c + 1]; ++i) s = s + points[size_t(conn[size_t(i)])];
-    const int64_t k = offsets[c + 1] - offsets[c];
-    ctr[c] = k ? (1.0 / double(k)) * s : s;
-    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], ctr[c][a]), hi[a] = std::max(hi[a], ctr[c][a]);
-  }
+  for (const Vec3& p : points)
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
   const double ext = std::max({hi.x - lo.x, hi.y - lo.y, hi.z - lo.z});
   const double scale = ext > 0 ? 65535.0 / ext : 0.0;  // one cube: the curve's cells stay cubes
   std::vector<uint64_t> key(n), key2(n);
   std::vector<int32_t> idx(n), idx2(n);
   for (size_t c = 0; c < n; ++c) {
+    Vec3 s{0, 0, 0};
+    for (int64_t i = offsets[c]; i < offsets[c + 1]; ++i) s = s + points[size_t(conn[size_t(i)])];
+    const int64_t k = offsets[c + 1] - offsets[c];
+    const Vec3 ctr = k ? (1.0 / double(k)) * s : lo;
     uint32_t q[3];
-    for (int a = 0; a < 3; ++a) q[a] = uint32_t(std::clamp(std::floor((ctr[c][a] - lo[a]) * scale), 0.0, 65535.0));
+    for (int a = 0; a < 3; ++a) q[a] = uint32_t(std::clamp(std::floor((ctr[a] - lo[a]) * scale), 0.0, 65535.0));
     key[c] = morton3(q[0], q[1], q[2]);
     idx[c] = int32_t(c);
   }
@@ -69,19 +67,26 @@ std::vector<int32_t> morton_cell_order(const std::vector<Vec3>& points, const st
   return idx;
 }
 
-std::vector<int32_t> first_use_point_order(size_t n_points, const std::vector<int64_t>& offsets,
-                                           const std::vector<int32_t>& conn, const std::vector<int32_t>& cell_order) {
-  std::vector<uint8_t> used(n_points, 0);
-  std::vector<int32_t> order;
-  order.reserve(n_points);
-  for (const int32_t c : cell_order)
-    for (int64_t i = offsets[size_t(c)]; i < offsets[size_t(c) + 1]; ++i) {
+FirstUse first_use_renumbering(size_t n_points, const std::vector<int64_t>& offsets, const std::vector<int32_t>& conn,
+                               const std::vector<int32_t>& cell_order) {
+  FirstUse r;
+  r.offsets.assign(cell_order.size() + 1, 0);
+  r.conn.resize(conn.size());
+  r.point_order.reserve(n_points);
+  std::vector<int32_t> id(n_points, -1);  // per input point: its new id
+  size_t k = 0;
+  for (size_t c = 0; c < cell_order.size(); ++c) {
+    const size_t u = size_t(cell_order[c]);
+    for (int64_t i = offsets[u]; i < offsets[u + 1]; ++i) {
       const int32_t p = conn[size_t(i)];
-      if (!used[size_t(p)]) used[size_t(p)] = 1, order.push_back(p);
+      if (id[size_t(p)] < 0) id[size_t(p)] = int32_t(r.point_order.size()), r.point_order.push_back(p);
+      r.conn[k++] = id[size_t(p)];
     }
+    r.offsets[c + 1] = int64_t(k);
+  }
   for (size_t p = 0; p < n_points; ++p)
-    if (!used[p]) order.push_back(int32_t(p));
-  return order;
+    if (id[p] < 0) r.point_order.push_back(int32_t(p));
+  return r;
 }
 
 bool numbering_is_local(size_t n_points, const std::vector<int64_t>& offsets, const std::vector<int32_t>& conn) {
@@ -97,7 +102,8 @@ bool numbering_is_local(size_t n_points, const std::vector<int64_t>& offsets, co
   };
   for (size_t c = 0; c + 1 < n; c += stride) {
     int32_t lo = conn[size_t(offsets[c])], hi = lo;
-    for (int64_t i = offsets[c]; i < offsets[c + 1]; ++i) lo = std::min(lo, conn[size_t(i)]), hi = std::max(hi, conn[size_t(i)]);
+    for (int64_t i = offsets[c]; i < offsets[c + 1]; ++i)
+      lo = std::min(lo, conn[size_t(i)]), hi = std::max(hi, conn[size_t(i)]);
     span.push_back(hi - lo);
     step.push_back(std::abs(int64_t(lowest(c + 1)) - lo));
   }

@@ -13,15 +13,22 @@
 namespace cube3::mesh::detail {
 
 // The cells' order along the Morton curve of their centroids (16 bits per axis of the
-// centroids' bounding cube; ties keep the input order): order[new id] = input id.
+// points' bounding cube; ties keep the input order): order[new id] = input id.
 // offsets: n_cells + 1 starts into conn; conn: point ids into points.
 std::vector<int32_t> morton_cell_order(const std::vector<Vec3>& points, const std::vector<int64_t>& offsets,
                                        const std::vector<int32_t>& conn);
 
-// The points in the order of their first use by the cells taken in cell_order (the
-// points no cell uses last, in their input order): order[new id] = input id.
-std::vector<int32_t> first_use_point_order(size_t n_points, const std::vector<int64_t>& offsets,
-                                           const std::vector<int32_t>& conn, const std::vector<int32_t>& cell_order);
+// The cells taken in cell_order with their points numbered by first use: the new
+// offsets and connectivity (one pass over the cells, the input's read once), and the
+// points' order (the points no cell uses last, in their input order): order[new id] =
+// input id.
+struct FirstUse {
+  std::vector<int64_t> offsets;
+  std::vector<int32_t> conn;
+  std::vector<int32_t> point_order;
+};
+FirstUse first_use_renumbering(size_t n_points, const std::vector<int64_t>& offsets, const std::vector<int32_t>& conn,
+                               const std::vector<int32_t>& cell_order);
 
 // Whether the caller's numbering is already local, as a structured grid's lexicographic
 // one is (then it is kept: its regular strides suit the passes over the cells as well as

@@ -65,7 +65,8 @@ TEST(Renumber, OrdersAreBijectionsAndFollowTheCurve) {
     ASSERT_TRUE(is_permutation_of_iota(cells));
     const auto inv = detail::inverse_permutation(cells);
     for (size_t i = 0; i < n; ++i) ASSERT_EQ(inv[size_t(cells[i])], int32_t(i));
-    const auto points = detail::first_use_point_order(np, offs, conn, cells);
+    const detail::FirstUse f = detail::first_use_renumbering(np, offs, conn, cells);
+    const auto& points = f.point_order;
     ASSERT_EQ(points.size(), np);
     ASSERT_TRUE(is_permutation_of_iota(points));
     // First use: the new ids of a cell's points never exceed one past the largest new id
@@ -79,6 +80,15 @@ TEST(Renumber, OrdersAreBijectionsAndFollowTheCurve) {
         next = std::max(next, q + 1);
       }
     for (size_t i = size_t(next) + 1; i < np; ++i) ASSERT_LT(points[i - 1], points[i]);
+    // The new connectivity is the cells in their new order, their points renamed.
+    ASSERT_EQ(f.offsets.size(), n + 1);
+    ASSERT_EQ(f.conn.size(), conn.size());
+    for (size_t c = 0; c < n; ++c) {
+      const size_t in = size_t(cells[c]);
+      ASSERT_EQ(f.offsets[c + 1] - f.offsets[c], offs[in + 1] - offs[in]);
+      for (int64_t i = 0; i < offs[in + 1] - offs[in]; ++i)
+        ASSERT_EQ(points[size_t(f.conn[size_t(f.offsets[c] + i)])], conn[size_t(offs[in] + i)]);
+    }
   }
   // The curve: cells at the corners of a 2 x 2 x 2 block come in Morton order.
   std::vector<Vec3> pts;
