@@ -209,7 +209,8 @@ def meshes(args):
 def stages(r: dict) -> str:
     """The stage times of a row (mesh_stats' ms_*): first sort, steady sort, render."""
     f, s, q = r["sort_first_stats"], r["sort_stats"], r["render_stats"]
-    return (f"load {r['load_ms']:.0f} (numbering {r['renumber_ms']:.0f}, renumbered {r['renumbered']}); 1st sort: adjacency {f['ms_adjacency']:.0f} + rest "
+    return (f"load {r['load_ms']:.0f} (numbering {r['renumber_ms']:.0f}, renumbered {r['renumbered']}); "
+            f"1st sort: adjacency {f['ms_adjacency']:.0f} + rest "
             f"{f['ms_total'] - f['ms_adjacency']:.0f}; sort: tests {s['ms_tests']:.0f} walk {s['ms_walk']:.0f} "
             f"bins {s['ms_bins']:.0f} presort {s['ms_presort']:.0f} faces {s['ms_faces']:.0f} "
             f"({s['tested_cells']} tested cells, {s['candidate_pairs']} pairs, {s['failed']} failed); "
