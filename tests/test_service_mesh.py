@@ -80,9 +80,11 @@ def test_mesh_as_arrays_and_in_a_stream(client):
 def test_a_large_mesh_steers_on_its_level_of_detail_and_stills_on_its_tetrahedra():
     """cube3 serve --mesh-lod-min-tets 0 (every mesh counts as large): once the mesh's level of
     detail is built, interactive frames are ray-cast from it (level.mesh_proxy) and look like the
-    mesh: PSNR >= 25 dB against a unary Render of the same view and size (72^2 PNG frames: without
-    a target frame rate they keep the encoding; measured 27.2-31.5 dB over four runs on this gmsh
-    block's 33-point grid). The frame after the orbit stops is the projected tetrahedra, equal to
+    mesh: the median PSNR of three such frames >= 22 dB against unary Renders of the same views
+    and size (72^2 PNG frames: without a target frame rate they keep the encoding; one frame
+    measured 27.2-31.5 dB over four runs on this gmsh block's 33-point grid, 26.2-44 dB, median
+    34.9, over 60 random views of the same grids on the device; a wrong transfer function or
+    frame gives < 15 dB). The frame after the orbit stops is the projected tetrahedra, equal to
     a unary Render."""
     import asyncio
 
@@ -126,10 +128,12 @@ def test_a_large_mesh_steers_on_its_level_of_detail_and_stills_on_its_tetrahedra
                 assert not f.level.mesh_proxy and (f.width, f.format) == (96, "png")
                 ref = await c.render("block", views[gen], 96, 96, encoding="png")
                 np.testing.assert_array_equal(f.image(), ref.image())
-            shown = lod[-1]
-            ref = await c.render("block", views[shown.params_generation], shown.width, shown.height, encoding="png")
-            db = psnr(premultiplied(shown.image()), premultiplied(ref.image()))
-            assert db >= 25, f"seed {seed}: {db:.1f} dB at {shown.width}x{shown.height} {shown.level.name}"
+            dbs = []
+            for shown in lod:
+                ref = await c.render("block", views[shown.params_generation], shown.width, shown.height,
+                                     encoding="png")
+                dbs.append(psnr(premultiplied(shown.image()), premultiplied(ref.image())))
+            assert np.median(dbs) >= 22, f"seed {seed}: {dbs} dB at {shown.width}x{shown.height} {shown.level.name}"
     try:
         asyncio.run(main())
     finally:
