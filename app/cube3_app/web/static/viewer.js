@@ -209,6 +209,7 @@
     if (!level || !level.stage) return interactive ? "interactive" : "full";
     if (level.stage !== "interactive") return level.stage;
     const parts = [`interactive ${level.image_scale.toFixed(2)}×`];
+    if (level.mesh_proxy) parts.push("mesh on a grid");  // a large mesh steers on its level of detail
     if (level.sample_distance_scale > 1) parts.push(`samples ×${level.sample_distance_scale.toFixed(1)}`);
     if (level.quality) parts.push(`q${level.quality}`);
     return parts.join(" · ");
