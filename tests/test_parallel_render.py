@@ -13,6 +13,7 @@ import pytest
 from cube3 import Camera, Device, TransferFunction
 from cube3.parallel.mpi_render import device_renderer, render_local
 from cube3.reference import psnr, render_reference
+from test_fast_kernels import check_used, cpu_has
 
 MPIRUN = shutil.which("mpirun")
 
@@ -124,9 +125,10 @@ def test_cli_render_mpi_gives_the_same_picture(tmp_path):
     assert psnr(imgs[4], imgs[0]) >= 50
 
 
-# The fast engine renders brick requests on its scalar kernel (the SIMD kernels say through
-# their *_covers that they do not take them, so CUBE3_FAST_KERNEL = avx2/avx512 fall back).
-@pytest.mark.parametrize("kernel", ["scalar", "avx512"])
+# The fast engine renders brick requests on the kernel CUBE3_FAST_KERNEL picks, as whole frames:
+# the SIMD march (composite, MIP, MinIP; AVX-512 falls back to AVX2 where the CPU lacks it) or
+# the scalar kernel (asked for, or first opaque, which only it renders).
+@pytest.mark.parametrize("kernel", ["scalar", "avx2", "avx512"])
 @pytest.mark.parametrize("mode", ["composite", "first_opaque", "mip", "minip"])
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
 def test_fast_bricks_equal_one_fast_brick_and_agree_with_the_exact_path(monkeypatch, kernel, mode, dtype):
@@ -151,7 +153,12 @@ def test_fast_bricks_equal_one_fast_brick_and_agree_with_the_exact_path(monkeypa
     nranks = int(rng.integers(2, 6))
     one = render_local(data, 1, cam, 40, 32, renderer=device_renderer(fast), **kw)
     st = fast.stats()
-    assert st.get("brick_path") == 1 and "exact_path" not in st and st["simd_lanes"] == 1, st
+    assert st.get("brick_path") == 1 and "exact_path" not in st, st
+    if kernel == "scalar" or mode == "first_opaque" or not cpu_has("avx2"):
+        assert st["simd_lanes"] == 1, st
+    else:
+        assert st["simd_lanes"] > 1, st
+        check_used(fast, kernel, mode)
     many = render_local(data, nranks, cam, 40, 32, renderer=device_renderer(fast), **kw)
     if mode in ("mip", "minip"):
         np.testing.assert_array_equal(many, one)

@@ -7,8 +7,9 @@
 // do not unbalance the threads). Each ray samples at t0 + k dt exactly as
 // docs/conventions.md, in float, with early termination and empty-space skipping.
 // 2D transfer functions go to the exact double-precision caster. Sort-last brick requests
-// (RenderParams::lattice, region, output_extremum) run on the scalar kernel, which places
-// their samples on the whole volume's lattice (fast/frame.hpp, Frame::bounded).
+// (RenderParams::lattice, region, output_extremum) take the same kernels (the SIMD march in
+// the modes it covers, else the scalar kernel), which place their samples on the whole
+// volume's lattice (fast/frame.hpp, Frame::bounded).
 #include <algorithm>
 #include <atomic>
 #include <cstdlib>
@@ -50,7 +51,7 @@ class FastEngine final : public Engine {
  public:
   explicit FastEngine(ThreadPool& pool) : pool_(pool) {}
   const char* name() const override { return "fast"; }
-  bool renders_bricks() const override { return true; }  // the scalar kernel (Frame::bounded)
+  bool renders_bricks() const override { return true; }  // every kernel (Frame::bounded)
 
   void render(const VolumeData& vol, const RenderRequest& req, float* rgba, Counters& counters) override {
     if (!req.params.tf.table2d.empty()) {

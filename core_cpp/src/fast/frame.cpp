@@ -217,9 +217,9 @@ bool simd_covers(const Frame& f) {
   const int64_t voxels = int64_t(f.n[0]) * f.n[1] * f.n[2];
   const bool mode_ok = f.mode == Mode::Composite || f.mode == Mode::Mip || f.mode == Mode::Minip ||
                        f.mode == Mode::Xray;
-  // 32-bit lane offsets (in elements), x pairs need nx >= 2, uint8 reads 4 bytes.
-  // Sort-last brick frames (lattice, region, extremum output) are the scalar kernel's.
-  return mode_ok && !f.bounded && f.n[0] >= 2 && voxels >= 4 && voxels < (int64_t(1) << 31) - 8;
+  // 32-bit lane offsets (in elements), x pairs need nx >= 2, uint8 reads 4 bytes. Sort-last
+  // brick frames (lattice, region, extremum output) too, in these modes.
+  return mode_ok && f.n[0] >= 2 && voxels >= 4 && voxels < (int64_t(1) << 31) - 8;
 }
 
 }  // namespace cube3::fast

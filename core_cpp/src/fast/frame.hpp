@@ -61,9 +61,10 @@ struct Frame {
   // origin is an integer number of voxels from it, else the brick's own origin), so every
   // brick of a volume computes bit-identical positions; `goff` (integers) is then subtracted
   // exactly to index this brick's voxels. A sample is kept when rlo <= g_ref < rhi (the region
-  // in ref's grid, float, +-inf when open). Brick frames accumulate in double and stop early
-  // only where the stop is exact (first opaque, mip/minip at the range's end) or composite
-  // opacity reaches 1 - 2^-23, so N bricks composite to one brick's image (within 1e-6).
+  // in ref's grid, float, +-inf when open). Brick frames accumulate in double (the scalar
+  // kernel's rays and the SIMD march's lanes alike) and stop early only where the stop is exact
+  // (first opaque, mip/minip at the range's end) or composite opacity reaches 1 - 2^-23, so N
+  // bricks composite to one brick's image (within 1e-6).
   bool bounded = false;
   bool extremum_out = false;  // mip/minip: write (u*, u*, u*, 1) where the ray has samples
   Vec3 ref;                   // world origin of the sample-position grid
@@ -152,7 +153,7 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
 double render_tile_scalar(const Frame& f, int r0, int r1, int c0, int c1, float* rgba);
 
 // Whether the SIMD kernels (fast/simd_kernels.hpp) handle this frame (mode, size); the CPU
-// is the caller's check. They cover composite, MIP, MinIP and x-ray; not sort-last brick frames.
+// is the caller's check. They cover composite, MIP, MinIP and x-ray, whole and brick frames.
 bool simd_covers(const Frame& f);
 
 }  // namespace cube3::fast

@@ -4,7 +4,9 @@
 // are exactly those of the scalar kernel (t0 + k dt): queue and refill, brick and
 // coarse-brick skipping, the MIP / MinIP pre-march, clip planes, early termination and the
 // pixel write are here; the per-mode pieces are fast/modes-inl.h, the per-ISA reads
-// fast/simd_reads-inl.h.
+// fast/simd_reads-inl.h. Sort-last brick frames (Frame::bounded, Packet<..., BR = true>) march
+// the same way, with the scalar kernel's brick rules: positions in the grid of Frame::ref,
+// ownership, k cut to the brick's box, double sums (docs/scaling.md, "Rendering a brick").
 #if defined(CUBE3_FAST_MARCH_INL_H_) == defined(HWY_TARGET_TOGGLE)
 #ifdef CUBE3_FAST_MARCH_INL_H_
 #undef CUBE3_FAST_MARCH_INL_H_
@@ -24,7 +26,12 @@ namespace cube3::fast::HWY_NAMESPACE {
 
 constexpr int kPrefetch = 8;  // samples ahead
 
-template <class T, Mode MODE, bool SHADE>
+// BR: a sort-last brick frame (Frame::bounded). Positions g = g0 + k dg in the grid of f.ref
+// (the lattice origin: the same floats in every brick), this volume's voxels at g - goff (exact
+// for the samples it owns); a sample counts when rlo <= g < rhi; a ray's k runs over the
+// lattice's samples inside this volume's box (one step of margin); colour and opacity sum in
+// double (ModeOps::accumulate_brick); MIP / MinIP may write the extremum u* (ModeOps::write).
+template <class T, Mode MODE, bool SHADE, bool BR>
 struct Packet {
   const Frame& f;
   Loader<T> ld;
@@ -32,18 +39,53 @@ struct Packet {
 
   static constexpr int kMaxRays = 16 * 16;
 
+  // A tile's rays that meet the box: first position, step, first and last sample index, pixel.
+  struct Queue {
+    HWY_ALIGN float g0[3][kMaxRays], dg[3][kMaxRays];
+    HWY_ALIGN int k0[kMaxRays], k[kMaxRays], pix[kMaxRays];
+    int n = 0;
+  };
+
   // Queues the ray of pixel (r, c) from its origin o, direction d and box entry / exit t0, t1
-  // (t0 >= 0, t1 >= t0): CameraRays' and the conventions' formulas in double.
-  void enqueue(int r, int c, const double* o, const double* d, double t0, double t1, int& n, float (*q_g0)[kMaxRays],
-               float (*q_dg)[kMaxRays], int* q_k, int* q_pix) const {
+  // (t0 >= 0, t1 >= t0): CameraRays' and the conventions' formulas in double. Brick frames:
+  // s0, s1 are its entry into and exit from this volume's own box, which cut its k range as
+  // the scalar kernel's brick rays.
+  void enqueue(int r, int c, const double* o, const double* d, double t0, double t1, double s0, double s1,
+               Queue& q) const {
     const double kf = __builtin_floor((t1 - t0) / f.dt + 1e-9);
-    q_k[n] = int(kf < 1e9 ? kf : 1e9);
-    q_pix[n] = r * f.width + c;
-    for (int a = 0; a < 3; ++a) {
-      q_g0[a][n] = float((o[a] + t0 * d[a] - f.origin[a]) * f.inv_spacing[a]);
-      q_dg[a][n] = float(d[a] * f.dt * f.inv_spacing[a]);
+    int k0 = 0, k1 = int(kf < 1e9 ? kf : 1e9);
+    if constexpr (BR) {
+      const double a = __builtin_floor((s0 - t0) / f.dt) - 1, b = __builtin_ceil((s1 - t0) / f.dt) + 1;
+      k0 = a > 0 ? int(a < 1e9 ? a : 1e9) : 0;
+      k1 = b < double(k1) ? int(b) : k1;
+      if (k0 > k1) return;
     }
-    ++n;
+    const int n = q.n++;
+    q.k0[n] = k0, q.k[n] = k1;
+    q.pix[n] = r * f.width + c;
+    for (int a = 0; a < 3; ++a) {
+      q.g0[a][n] = float((o[a] + t0 * d[a] - f.ref[a]) * f.inv_spacing[a]);  // f.ref = f.origin unless BR
+      q.dg[a][n] = float(d[a] * f.dt * f.inv_spacing[a]);
+    }
+  }
+
+  // Entry and exit of the rays o + t d (double lanes) into the box [lo, hi] (intersect_box's
+  // arithmetic); `odd` gets the lanes it cannot decide: a direction parallel to a face, or a
+  // gap within about the face tolerance (near misses), which the scalar set-up decides.
+  template <class VD>
+  static void slab(const VD (&o)[3], const VD (&d)[3], const Vec3& lo, const Vec3& hi, VD& t0, VD& t1, uint64_t& odd) {
+    const hn::DFromV<VD> dd;
+    t0 = hn::Set(dd, -__builtin_inf()), t1 = hn::Set(dd, __builtin_inf());
+    for (int a = 0; a < 3; ++a) {
+      odd |= bits(dd, hn::Eq(d[a], hn::Zero(dd)));
+      const VD ta = hn::Div(hn::Sub(hn::Set(dd, lo[a]), o[a]), d[a]);
+      const VD tb = hn::Div(hn::Sub(hn::Set(dd, hi[a]), o[a]), d[a]);
+      t0 = hn::Max(t0, hn::Min(ta, tb));
+      t1 = hn::Min(t1, hn::Max(ta, tb));
+    }
+    const VD gap = hn::Sub(t0, t1);
+    const VD lim = hn::Mul(hn::Set(dd, 1e-5), hn::Add(hn::Set(dd, 1.0), hn::Abs(t0)));
+    odd |= bits(dd, hn::And(hn::Gt(gap, hn::Zero(dd)), hn::Le(gap, lim)));
   }
 
   // Set-up of the rays of row r from column c (up to c1), as many as the target has double
@@ -51,8 +93,7 @@ struct Packet {
   // parallel to a face or within the face tolerance of missing the box take the scalar set-up,
   // which applies the tolerance. Frog 512^2 composite: the scalar set-up alone was 16% of the time.
   template <class Scalar>
-  int enqueue_lanes(int r, int c, int c1, int& n, float (*q_g0)[kMaxRays], float (*q_dg)[kMaxRays], int* q_k,
-                    int* q_pix, Scalar& scalar) const {
+  int enqueue_lanes(int r, int c, int c1, Queue& q, Scalar& scalar) const {
     const hn::ScalableTag<double> dd;
     using VD = hn::Vec<decltype(dd)>;
     const int nl = int(hn::Lanes(dd));
@@ -81,30 +122,26 @@ struct Packet {
       const VD inv = hn::Div(set(1.0), nn);
       for (int a = 0; a < 3; ++a) d[a] = hn::Mul(inv, d[a]);
     }
-    VD t0 = set(-__builtin_inf()), t1 = set(__builtin_inf());
+    VD t0, t1, s0 = set(0.0), s1 = set(0.0);
     uint64_t odd = 0;
-    for (int a = 0; a < 3; ++a) {
-      odd |= bits(dd, hn::Eq(d[a], hn::Zero(dd)));
-      const VD ta = hn::Div(hn::Sub(set(f.box_lo[a]), o[a]), d[a]);
-      const VD tb = hn::Div(hn::Sub(set(f.box_hi[a]), o[a]), d[a]);
-      t0 = hn::Max(t0, hn::Min(ta, tb));
-      t1 = hn::Min(t1, hn::Max(ta, tb));
-    }
-    // Near misses (a gap within about the face tolerance) are decided by the scalar test.
-    const VD gap = hn::Sub(t0, t1);
-    const VD lim = hn::Mul(set(1e-5), hn::Add(set(1.0), hn::Abs(t0)));
-    odd |= bits(dd, hn::And(hn::Gt(gap, hn::Zero(dd)), hn::Le(gap, lim)));
-    odd &= valid;
+    slab(o, d, f.box_lo, f.box_hi, t0, t1, odd);
     t0 = hn::Max(t0, hn::Zero(dd));
-    const uint64_t hit = bits(dd, hn::Ge(t1, t0)) & valid & ~odd;
+    uint64_t hit = bits(dd, hn::Ge(t1, t0));
+    if constexpr (BR) {  // and this volume's own box
+      slab(o, d, f.vol_lo, f.vol_hi, s0, s1, odd);
+      hit &= bits(dd, hn::Ge(s1, s0));
+    }
+    odd &= valid;
+    hit &= valid & ~odd;
     if (hit) {
-      HWY_ALIGN double so[3][kMaxLanes / 2], sd[3][kMaxLanes / 2], st0[kMaxLanes / 2], st1[kMaxLanes / 2];
+      HWY_ALIGN double so[3][kMaxLanes / 2], sd[3][kMaxLanes / 2], st0[kMaxLanes / 2], st1[kMaxLanes / 2],
+          ss0[kMaxLanes / 2], ss1[kMaxLanes / 2];
       for (int a = 0; a < 3; ++a) hn::Store(o[a], dd, so[a]), hn::Store(d[a], dd, sd[a]);
-      hn::Store(t0, dd, st0), hn::Store(t1, dd, st1);
+      hn::Store(t0, dd, st0), hn::Store(t1, dd, st1), hn::Store(s0, dd, ss0), hn::Store(s1, dd, ss1);
       for (uint64_t m = hit; m; m &= m - 1) {
         const int l = __builtin_ctzll(m);
         const double ol[3] = {so[0][l], so[1][l], so[2][l]}, dl[3] = {sd[0][l], sd[1][l], sd[2][l]};
-        enqueue(r, c + l, ol, dl, st0[l], st1[l], n, q_g0, q_dg, q_k, q_pix);
+        enqueue(r, c + l, ol, dl, st0[l], st1[l], ss0[l], ss1[l], q);
       }
     }
     for (uint64_t m = odd; m; m &= m - 1) scalar(r, c + __builtin_ctzll(m));
@@ -116,23 +153,23 @@ struct Packet {
     const DI di;
     const size_t N = hn::Lanes(d);
     // The tile's rays that meet the box, as a queue.
-    HWY_ALIGN float q_g0[3][kMaxRays], q_dg[3][kMaxRays];
-    HWY_ALIGN int q_k[kMaxRays], q_pix[kMaxRays];
-    int n = 0;
+    Queue q;
     // The scalar set-up of one ray (conventions' box test with its face tolerance).
     auto enqueue_scalar = [&](int r, int c) {
       const Ray ray = f.rays->ray(double(r), double(c));
-      double t0, t1;
+      double t0, t1, s0 = 0, s1 = 0;
       if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) return;
       t0 = t0 > 0.0 ? t0 : 0.0;
       if (t1 < t0) return;
+      if (BR && !intersect_box(ray, f.vol_lo, f.vol_hi, s0, s1, f.tol)) return;
       const double o[3] = {ray.origin.x, ray.origin.y, ray.origin.z}, dr[3] = {ray.dir.x, ray.dir.y, ray.dir.z};
-      enqueue(r, c, o, dr, t0, t1, n, q_g0, q_dg, q_k, q_pix);
+      enqueue(r, c, o, dr, t0, t1, s0, s1, q);
     };
     for (int r = r0; r < r1; ++r) {
       __builtin_memset(rgba + (size_t(r) * f.width + c0) * 4, 0, sizeof(float) * 4 * size_t(c1 - c0));
-      for (int c = c0; c < c1;) c += enqueue_lanes(r, c, c1, n, q_g0, q_dg, q_k, q_pix, enqueue_scalar);
+      for (int c = c0; c < c1;) c += enqueue_lanes(r, c, c1, q, enqueue_scalar);
     }
+    const int n = q.n;
 
     const V zero = hn::Zero(d), inf = hn::Set(d, __builtin_inff());
     const VI izero = hn::Zero(di), ione = hn::Set(di, 1);
@@ -142,6 +179,9 @@ struct Packet {
     const VI nbx = hn::Set(di, f.nb[0]), nby = hn::Set(di, f.nb[1]), ncbx = hn::Set(di, f.ncb[0]),
              ncby = hn::Set(di, f.ncb[1]);
     const VI py = hn::Set(di, int(f.pitch[1])), pz = hn::Set(di, int(f.pitch[2]));
+    V GOFF[3], RLO[3], RHI[3];  // brick frames
+    for (int a = 0; a < 3; ++a)
+      GOFF[a] = hn::Set(d, f.goff[a]), RLO[a] = hn::Set(d, f.rlo[a]), RHI[a] = hn::Set(d, f.rhi[a]);
     const bool has_clip = !f.clip.empty();
     constexpr bool extrema = ModeOps<MODE>::kExtremum;
     const bool check_bricks = f.any_skip || extrema;
@@ -163,10 +203,17 @@ struct Packet {
     // Lane state, in memory for the refill (scalar, per lane) and in registers for the march.
     HWY_ALIGN float s_g0[3][kMaxLanes], s_dg[3][kMaxLanes], s_idg[3][kMaxLanes], s_c[3][kMaxLanes], s_a[kMaxLanes],
         s_best[kMaxLanes];
-    HWY_ALIGN int32_t s_k[kMaxLanes], s_kk[kMaxLanes], s_pix[kMaxLanes], s_any[kMaxLanes], s_fine[kMaxLanes];
+    HWY_ALIGN int32_t s_k[kMaxLanes], s_kk[kMaxLanes], s_k0[kMaxLanes], s_pix[kMaxLanes], s_any[kMaxLanes],
+        s_fine[kMaxLanes];
+    HWY_ALIGN double s_cw[3][kMaxLanes], s_aw[kMaxLanes];  // brick frames' sums (Acc::CW, AW)
+    constexpr bool wide = BR && !extrema;
+    const size_t NW = hn::Lanes(DD());
     for (size_t l = 0; l < N; ++l) {
       for (int a = 0; a < 3; ++a) s_g0[a][l] = 0.f, s_dg[a][l] = 1.f, s_idg[a][l] = 1.f, s_c[a][l] = 0.f;
-      s_a[l] = 0.f, s_best[l] = ops.best0, s_k[l] = -1, s_kk[l] = 0, s_pix[l] = 0, s_any[l] = 0, s_fine[l] = fine0;
+      s_a[l] = 0.f, s_best[l] = ops.best0, s_k[l] = -1, s_kk[l] = 0, s_k0[l] = 0, s_pix[l] = 0, s_any[l] = 0,
+      s_fine[l] = fine0;
+      for (int a = 0; a < 3; ++a) s_cw[a][l] = 0.0;
+      s_aw[l] = 0.0;
     }
     V G0[3], DG[3], IDG[3];
     VI K, k, fine;
@@ -178,6 +225,12 @@ struct Packet {
       }
       acc.A = hn::Load(d, s_a), acc.best = hn::Load(d, s_best);
       acc.any = hn::MaskFromVec(hn::Load(di, s_any));
+      if constexpr (wide) {
+        for (int h = 0; h < 2; ++h) {
+          for (int a = 0; a < 3; ++a) acc.CW[h][a] = hn::Load(DD(), s_cw[a] + h * NW);
+          acc.AW[h] = hn::Load(DD(), s_aw + h * NW);
+        }
+      }
       K = hn::Load(di, s_k), k = hn::Load(di, s_kk), fine = hn::Load(di, s_fine);
     };
     auto store = [&] {
@@ -187,14 +240,25 @@ struct Packet {
       }
       hn::Store(acc.A, d, s_a), hn::Store(acc.best, d, s_best);
       hn::Store(hn::VecFromMask(di, acc.any), di, s_any);
+      if constexpr (wide) {
+        for (int h = 0; h < 2; ++h) {
+          for (int a = 0; a < 3; ++a) hn::Store(acc.CW[h][a], DD(), s_cw[a] + h * NW);
+          hn::Store(acc.AW[h], DD(), s_aw + h * NW);
+        }
+      }
       hn::Store(K, di, s_k), hn::Store(k, di, s_kk), hn::Store(fine, di, s_fine);
     };
     // Writes the pixels of the lanes in `done` (state in memory).
     auto write = [&](uint64_t done) {
       for (uint64_t m = done; m; m &= m - 1) {
         const int l = __builtin_ctzll(m);
-        const float c[3] = {s_c[0][l], s_c[1][l], s_c[2][l]};
-        ops.write(rgba + size_t(s_pix[l]) * 4, c, s_a[l], s_best[l], s_any[l] != 0);
+        if constexpr (wide) {  // min(x, 1) in double, then to float, is min(float(x), 1)
+          const float c[3] = {float(s_cw[0][l]), float(s_cw[1][l]), float(s_cw[2][l])};
+          ops.write(rgba + size_t(s_pix[l]) * 4, c, float(s_aw[l]), s_best[l], s_any[l] != 0);
+        } else {
+          const float c[3] = {s_c[0][l], s_c[1][l], s_c[2][l]};
+          ops.write(rgba + size_t(s_pix[l]) * 4, c, s_a[l], s_best[l], s_any[l] != 0);
+        }
       }
     };
     load();
@@ -215,12 +279,16 @@ struct Packet {
             continue;
           }
           for (int a = 0; a < 3; ++a) {
-            s_g0[a][l] = q_g0[a][next], s_dg[a][l] = q_dg[a][next], s_c[a][l] = 0.f;
+            s_g0[a][l] = q.g0[a][next], s_dg[a][l] = q.dg[a][next], s_c[a][l] = 0.f;
             const float ad = s_dg[a][l] < 0 ? -s_dg[a][l] : s_dg[a][l];
             s_idg[a][l] = 1.f / ad;
           }
-          s_k[l] = q_k[next], s_kk[l] = 0, s_pix[l] = q_pix[next];
+          s_k[l] = q.k[next], s_kk[l] = s_k0[l] = q.k0[next], s_pix[l] = q.pix[next];
           s_a[l] = 0.f, s_best[l] = ops.best0, s_any[l] = 0, s_fine[l] = fine0;
+          if constexpr (wide) {
+            for (int a = 0; a < 3; ++a) s_cw[a][l] = 0.0;
+            s_aw[l] = 0.0;
+          }
           ++next;
         }
         load();
@@ -231,11 +299,12 @@ struct Packet {
         write(pending);
         break;
       }
-      // Sample k of each lane: unclamped grid point gu, clamped g, cell ii, fractions fr.
+      // Sample k of each lane: unclamped grid point gu (brick frames: in f.ref's grid), clamped g
+      // (in this volume's grid), cell ii, fractions fr.
       auto position = [&](V kf, V (&gu)[3], V (&g)[3], VI(&ii)[3], V (&fr)[3]) CUBE3_INLINE {
         for (int a = 0; a < 3; ++a) {
           gu[a] = hn::MulAdd(kf, DG[a], G0[a]);
-          g[a] = hn::Min(hn::Max(gu[a], zero), GMAX[a]);
+          g[a] = hn::Min(hn::Max(BR ? hn::Sub(gu[a], GOFF[a]) : gu[a], zero), GMAX[a]);
           ii[a] = hn::Min(to_int(g[a]), CMAX[a]);
           fr[a] = hn::Sub(g[a], hn::ConvertTo(d, ii[a]));
         }
@@ -367,17 +436,24 @@ struct Packet {
           V rgb[3];
           ops.colour(cls, rgb);
           if constexpr (SHADE) Shader<T>(f, ld).shade(am, ii, fr, cl, use_quad, rgb);
+          if constexpr (BR) return ops.accumulate_brick(am, cls.alpha, rgb, acc);
           return ops.accumulate(am, cls.alpha, rgb, acc);
         }
       };
-      const M sample0 = has_clip ? clipped(gu, s0) : s0;
+      // Brick frames: only the samples this brick owns, rlo <= gu < rhi in f.ref's grid.
+      auto owned = [&](const V (&q)[3], M m) CUBE3_INLINE {
+        for (int a = 0; a < 3; ++a) m = hn::And(m, hn::And(ge(q[a], RLO[a]), hn::RebindMask(di, hn::Lt(q[a], RHI[a]))));
+        return m;
+      };
+      const M mine = BR ? owned(gu, s0) : s0;
+      const M sample0 = has_clip ? clipped(gu, mine) : mine;
       const M done = hn::AllFalse(di, sample0) ? hn::FirstN(di, 0) : process(sample0);
       const M on = hn::Gt(hn::Add(K, ione), k);  // k <= K
       M restart = hn::FirstN(di, 0);
       if (extrema) {  // lanes at the end of their coarse march start the fine one
         restart = hn::AndNot(done, hn::AndNot(hn::MaskFromVec(fine), hn::AndNot(on, live)));
         if (!hn::AllFalse(di, restart)) {
-          k = hn::IfThenZeroElse(restart, k);
+          k = BR ? hn::IfThenElse(restart, hn::Load(di, s_k0), k) : hn::IfThenZeroElse(restart, k);
           fine = hn::Or(fine, hn::VecFromMask(di, restart));
         }
       }

@@ -20,12 +20,23 @@ HWY_BEFORE_NAMESPACE();
 namespace cube3::fast::HWY_NAMESPACE {
 #if CUBE3_SIMD_TARGET
 
+// Doubles, half as many lanes as D: lanes 0 .. N/2 - 1 of a float vector are its lower half.
+using DH = hn::Half<D>;
+using DD = hn::Rebind<double, DH>;
+using VD = hn::Vec<DD>;
+// Lanes 0 .. N/2 - 1 (h = 0) or N/2 .. N - 1 (h = 1) of v in double.
+HWY_INLINE VD promote(V v, int h) {
+  return h ? hn::PromoteTo(DD(), hn::UpperHalf(DH(), v)) : hn::PromoteTo(DD(), hn::LowerHalf(DH(), v));
+}
+
 // A packet's accumulators: premultiplied colour and opacity (composite, x-ray), or the
-// extremum so far and whether the ray had a sample (MIP, MinIP).
+// extremum so far and whether the ray had a sample (MIP, MinIP). Brick frames (Frame::bounded)
+// accumulate colour and opacity in double instead, CW / AW [half] (ModeOps::accumulate_brick).
 struct Acc {
   HWY_INLINE Acc() {}  // compiled for the target (as Cell's)
   V C[3], A, best;
   M any;
+  VD CW[2][3], AW[2];
 };
 
 HWY_INLINE M le(V a, V b) { return hn::RebindMask(DI(), hn::Le(a, b)); }
@@ -114,10 +125,39 @@ struct ModeOps {
     }
   }
 
-  // The pixel of one ended lane: clamped premultiplied RGBA, or the extremum's colour.
+  // Brick frames (Frame::bounded): the same sums in double, as the scalar kernel's brick rays, so
+  // that N bricks' partial images composite to one brick's within 1e-6 (in float the rounding
+  // of a ray's running opacity grows with its samples, and differs between one brick and N).
+  // Composite stops only at opacity 1 - 2^-23 (the rest changes no channel by more than 2^-23;
+  // kOpaque would differ between one and N bricks by up to 1 - kOpaque), x-ray never (a brick
+  // does not know the other bricks' sums).
+  HWY_INLINE M accumulate_brick(M am, V alpha, const V (&rgb)[3], Acc& acc) const {
+    const DD dd;
+    const V a = hn::IfThenElseZero(hn::RebindMask(D(), am), alpha);  // lanes not in am add 0
+    uint64_t stop = 0;
+    for (int h = 0; h < 2; ++h) {
+      const VD ah = promote(a, h);
+      const VD wt = MODE == Mode::Composite ? hn::Mul(hn::Sub(hn::Set(dd, 1.0), acc.AW[h]), ah) : ah;
+      for (int ch = 0; ch < 3; ++ch) acc.CW[h][ch] = hn::MulAdd(wt, promote(rgb[ch], h), acc.CW[h][ch]);
+      acc.AW[h] = hn::Add(acc.AW[h], wt);
+      if constexpr (MODE == Mode::Composite)
+        stop |= bits(dd, hn::Ge(acc.AW[h], hn::Set(dd, 1.0 - 0x1p-23))) << (h * hn::Lanes(dd));
+    }
+    if (!stop) return hn::FirstN(DI(), 0);
+    uint8_t b[8];
+    __builtin_memcpy(b, &stop, 8);
+    return hn::And(am, hn::LoadMaskBits(DI(), b));
+  }
+
+  // The pixel of one ended lane: clamped premultiplied RGBA, or the extremum's colour (brick
+  // frames with Frame::extremum_out: the extremum u* itself, (u*, u*, u*, 1)).
   void write(float* o, const float (&c)[3], float a, float best, bool any) const {
     if constexpr (kExtremum) {
       if (!any) return;
+      if (f.extremum_out) {
+        o[0] = o[1] = o[2] = best, o[3] = 1.f;
+        return;
+      }
       const auto col = f.tf->eval_color(best);
       const double al = f.tf->eval_opacity(best);
       o[0] = float(col[0] * al), o[1] = float(col[1] * al), o[2] = float(col[2] * al), o[3] = float(al);

@@ -29,15 +29,16 @@ HWY_BEFORE_NAMESPACE();
 namespace cube3::fast::HWY_NAMESPACE {
 #if CUBE3_SIMD_TARGET
 
-// The modes the march covers (simd_covers); depth cue and first opaque are the scalar
-// kernel's (never reached: the engine checks coverage first).
+// The modes the march covers (simd_covers), whole frames and sort-last brick frames; depth
+// cue and first opaque are the scalar kernel's (never reached: the engine checks coverage first).
 template <class T, Mode MODE, bool SHADE>
 struct Tile {
   static double run(const Frame& f, int r0, int r1, int c0, int c1, float* rgba) {
     if constexpr (MODE == Mode::DepthCue || MODE == Mode::FirstOpaque) {
       return 0;
     } else {
-      return Packet<T, MODE, SHADE>(f).tile(r0, r1, c0, c1, rgba);
+      return f.bounded ? Packet<T, MODE, SHADE, true>(f).tile(r0, r1, c0, c1, rgba)
+                       : Packet<T, MODE, SHADE, false>(f).tile(r0, r1, c0, c1, rgba);
     }
   }
 };
