@@ -63,8 +63,8 @@ struct Frame {
   // exactly to index this brick's voxels. A sample is kept when rlo <= g_ref < rhi (the region
   // in ref's grid, float, +-inf when open). Brick frames accumulate in double (the scalar
   // kernel's rays and the SIMD march's lanes alike) and stop early only where the stop is exact
-  // (first opaque, mip/minip at the range's end) or composite opacity reaches 1 - 2^-23, so N
-  // bricks composite to one brick's image (within 1e-6).
+  // (first opaque, mip/minip at the range's end, x-ray once its sums all reach 1) or composite
+  // opacity reaches 1 - 2^-23, so N bricks composite to one brick's image (within 1e-6).
   bool bounded = false;
   bool extremum_out = false;  // mip/minip: write (u*, u*, u*, 1) where the ray has samples
   Vec3 ref;                   // world origin of the sample-position grid

@@ -129,8 +129,8 @@ struct ModeOps {
   // that N bricks' partial images composite to one brick's within 1e-6 (in float the rounding
   // of a ray's running opacity grows with its samples, and differs between one brick and N).
   // Composite stops only at opacity 1 - 2^-23 (the rest changes no channel by more than 2^-23;
-  // kOpaque would differ between one and N bricks by up to 1 - kOpaque), x-ray never (a brick
-  // does not know the other bricks' sums).
+  // kOpaque would differ between one and N bricks by up to 1 - kOpaque), x-ray once its own sums
+  // all reach 1 (they only grow: the brick's pixel is then 1, and so is the bricks' sum).
   HWY_INLINE M accumulate_brick(M am, V alpha, const V (&rgb)[3], Acc& acc) const {
     const DD dd;
     const V a = hn::IfThenElseZero(hn::RebindMask(D(), am), alpha);  // lanes not in am add 0
@@ -140,8 +140,11 @@ struct ModeOps {
       const VD wt = MODE == Mode::Composite ? hn::Mul(hn::Sub(hn::Set(dd, 1.0), acc.AW[h]), ah) : ah;
       for (int ch = 0; ch < 3; ++ch) acc.CW[h][ch] = hn::MulAdd(wt, promote(rgb[ch], h), acc.CW[h][ch]);
       acc.AW[h] = hn::Add(acc.AW[h], wt);
-      if constexpr (MODE == Mode::Composite)
-        stop |= bits(dd, hn::Ge(acc.AW[h], hn::Set(dd, 1.0 - 0x1p-23))) << (h * hn::Lanes(dd));
+      const VD one = hn::Set(dd, 1.0);
+      auto full = hn::Ge(acc.AW[h], MODE == Mode::Composite ? hn::Set(dd, 1.0 - 0x1p-23) : one);
+      if constexpr (MODE == Mode::Xray)
+        for (int ch = 0; ch < 3; ++ch) full = hn::And(full, hn::Ge(acc.CW[h][ch], one));
+      stop |= bits(dd, full) << (h * hn::Lanes(dd));
     }
     if (!stop) return hn::FirstN(DI(), 0);
     uint8_t b[8];

@@ -14,8 +14,8 @@ namespace cube3::fast {
 namespace {
 
 // BR: a sort-last brick frame (Frame::bounded): positions in the grid of f.ref, samples
-// kept in [rlo, rhi), k cut to this volume's box, double accumulation, early stop only at
-// opacity 1 - 2^-23.
+// kept in [rlo, rhi), k cut to this volume's box, double accumulation, composite stopping
+// early only at opacity 1 - 2^-23.
 template <class T, Mode M, bool SHADE, bool BR>
 struct Caster {
   using Acc = std::conditional_t<BR, double, float>;
@@ -209,7 +209,8 @@ struct Caster {
           const Acc wt = M == Mode::Xray ? alpha : alpha * std::exp2(float(kk) * f.depth_log2);
           C[0] += wt * rgb[0], C[1] += wt * rgb[1], C[2] += wt * rgb[2];
           A += wt;
-          if (!BR && A >= 1 && C[0] >= 1 && C[1] >= 1 && C[2] >= 1) break;  // all clamp to 1
+          // All clamp to 1 (the sums only grow; for a brick the bricks' sum clamps to 1 as well).
+          if (A >= 1 && C[0] >= 1 && C[1] >= 1 && C[2] >= 1) break;
         }
       }
     }
