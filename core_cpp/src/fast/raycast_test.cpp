@@ -121,17 +121,45 @@ Case random_case(std::mt19937_64& rng, Mode mode, bool shade, DType dtype, bool 
   return c;
 }
 
+// What the SIMD march renders: composite (unshaded and shaded), MIP, MinIP, x-ray.
+struct Look {
+  Mode mode;
+  bool shade;
+};
+const Look kLooks[] = {
+    {Mode::Composite, false}, {Mode::Composite, true}, {Mode::Mip, false}, {Mode::Minip, false}, {Mode::Xray, false}};
+
+// A kernel's image of a frame, with its sample count.
+struct Rendered {
+  std::vector<float> img;
+  double samples = 0;
+};
+
 // The image of one kernel, tile by tile as the engine renders it.
-std::vector<float> render_with(fast::TileKernel kernel, const Case& c, ThreadPool& pool, fast::Frame& f) {
+Rendered render_with(fast::TileKernel kernel, const Case& c, ThreadPool& pool, fast::Frame& f) {
   Counters counters;
   fast::BrickCache cache;
   const fast::BrickGrid& bricks = cache.get(c.vol, pool, counters);
   CameraRays rays(c.req.camera, c.req.width, c.req.height);
   fast::setup_frame(f, c.vol, c.req, rays, bricks);
-  std::vector<float> img(size_t(kW) * kH * 4, -1.f);
+  Rendered out;
+  out.img.assign(size_t(kW) * kH * 4, -1.f);
   for (int r0 = 0; r0 < kH; r0 += 16)
-    for (int c0 = 0; c0 < kW; c0 += 16) kernel(f, r0, std::min(r0 + 16, kH), c0, std::min(c0 + 16, kW), img.data());
-  return img;
+    for (int c0 = 0; c0 < kW; c0 += 16)
+      out.samples += kernel(f, r0, std::min(r0 + 16, kH), c0, std::min(c0 + 16, kW), out.img.data());
+  return out;
+}
+
+uint64_t fresh_seed() {
+  std::random_device rd;
+  return (uint64_t(rd()) << 32) | rd();
+}
+
+// Test names of the (look, dtype, sparse) parameters.
+std::string look_name(const ::testing::TestParamInfo<std::tuple<int, DType, bool>>& info) {
+  const Look& l = kLooks[std::get<0>(info.param)];
+  return std::string(mode_name(l.mode)) + (l.shade ? "_shaded_" : "_") + dtype_name(std::get<1>(info.param)) +
+         (std::get<2>(info.param) ? "_sparse" : "_dense");
 }
 
 std::vector<const fast::SimdKernel*> runnable() {
@@ -156,14 +184,6 @@ TEST(RaycastSimd, BuildHasKernelsAndTheCpuRunsOneWhereItHasTheIsa) {
   EXPECT_EQ(fast::choose_simd_kernel("no-such-isa"), nullptr);
 }
 
-// What the SIMD march renders: composite (unshaded and shaded), MIP, MinIP, x-ray.
-struct Look {
-  Mode mode;
-  bool shade;
-};
-const Look kLooks[] = {
-    {Mode::Composite, false}, {Mode::Composite, true}, {Mode::Mip, false}, {Mode::Minip, false}, {Mode::Xray, false}};
-
 class RaycastSimdModes : public ::testing::TestWithParam<std::tuple<int, DType, bool>> {};
 
 TEST_P(RaycastSimdModes, EveryKernelTheCpuRunsMatchesTheExactCaster) {
@@ -172,8 +192,7 @@ TEST_P(RaycastSimdModes, EveryKernelTheCpuRunsMatchesTheExactCaster) {
   const auto kernels = runnable();
   if (kernels.empty()) GTEST_SKIP() << "no SIMD kernel runs on this CPU";
   ThreadPool pool(1);
-  std::random_device rd;
-  const uint64_t seed = (uint64_t(rd()) << 32) | rd();
+  const uint64_t seed = fresh_seed();
   std::mt19937_64 rng(seed);
   for (const fast::SimdKernel* k : kernels) {
     std::vector<double> ps;
@@ -186,14 +205,14 @@ TEST_P(RaycastSimdModes, EveryKernelTheCpuRunsMatchesTheExactCaster) {
       Counters counters;
       std::vector<float> want(size_t(kW) * kH * 4);
       render_exact(pool, c.vol, c.req, want.data(), counters);
-      const std::vector<float> got = render_with(k->run, c, pool, f);
+      const std::vector<float> got = render_with(k->run, c, pool, f).img;
       ASSERT_TRUE(fast::simd_covers(f)) << c.what;
       const double p = psnr(got, want);
       ps.push_back(p);
       if (p < worst_p) worst_p = p, worst = c.what;
       if (mode == Mode::Mip || mode == Mode::Minip) {  // the same samples in float: equal within rounding
         fast::Frame fs;
-        const std::vector<float> scalar = render_with(fast::render_tile_scalar, c, pool, fs);
+        const std::vector<float> scalar = render_with(fast::render_tile_scalar, c, pool, fs).img;
         EXPECT_GE(psnr(got, scalar), 80.0) << k->name << " vs scalar, " << c.what << ", seed " << seed;
       }
     }
@@ -207,12 +226,7 @@ TEST_P(RaycastSimdModes, EveryKernelTheCpuRunsMatchesTheExactCaster) {
 INSTANTIATE_TEST_SUITE_P(AllModes, RaycastSimdModes,
                          ::testing::Combine(::testing::Range(0, int(std::size(kLooks))),
                                             ::testing::Values(DType::U8, DType::U16, DType::F32), ::testing::Bool()),
-                         [](const ::testing::TestParamInfo<RaycastSimdModes::ParamType>& info) {
-                           const Look& l = kLooks[std::get<0>(info.param)];
-                           return std::string(mode_name(l.mode)) + (l.shade ? "_shaded_" : "_") +
-                                  dtype_name(std::get<1>(info.param)) +
-                                  (std::get<2>(info.param) ? "_sparse" : "_dense");
-                         });
+                         look_name);
 
 // Sort-last brick frames (RenderParams::lattice, region, output_extremum) on the SIMD kernels:
 // a random volume split into random bricks (cuts at random voxel planes, each brick holding 2
@@ -346,24 +360,11 @@ double max_diff(const std::vector<float>& a, const std::vector<float>& b) {
   return m;
 }
 
-// A kernel's image of a frame, with its sample count.
-struct Rendered {
-  std::vector<float> img;
-  double samples = 0;
-};
+// render_with on a fresh frame; a SIMD kernel must cover it.
 Rendered render_counted(fast::TileKernel kernel, const Case& c, ThreadPool& pool, bool simd) {
-  Counters counters;
-  fast::BrickCache cache;
-  const fast::BrickGrid& bricks = cache.get(c.vol, pool, counters);
-  CameraRays rays(c.req.camera, c.req.width, c.req.height);
   fast::Frame f;
-  fast::setup_frame(f, c.vol, c.req, rays, bricks);
+  Rendered out = render_with(kernel, c, pool, f);
   EXPECT_TRUE(!simd || fast::simd_covers(f));
-  Rendered out;
-  out.img.assign(size_t(kW) * kH * 4, -1.f);
-  for (int r0 = 0; r0 < kH; r0 += 16)
-    for (int c0 = 0; c0 < kW; c0 += 16)
-      out.samples += kernel(f, r0, std::min(r0 + 16, kH), c0, std::min(c0 + 16, kW), out.img.data());
   return out;
 }
 
@@ -381,8 +382,7 @@ TEST_P(RaycastSimdBricks, BricksCompositeToTheWholeFrameAndMatchTheScalarKernelA
   const auto kernels = runnable();
   if (kernels.empty()) GTEST_SKIP() << "no SIMD kernel runs on this CPU";
   ThreadPool pool(1);
-  std::random_device rd;
-  const uint64_t seed = (uint64_t(rd()) << 32) | rd();
+  const uint64_t seed = fresh_seed();
   std::mt19937_64 rng(seed);
   static uint64_t id = 100000;
   for (const fast::SimdKernel* k : kernels) {
@@ -437,22 +437,16 @@ TEST_P(RaycastSimdBricks, BricksCompositeToTheWholeFrameAndMatchTheScalarKernelA
 INSTANTIATE_TEST_SUITE_P(AllModes, RaycastSimdBricks,
                          ::testing::Combine(::testing::Range(0, int(std::size(kLooks))),
                                             ::testing::Values(DType::U8, DType::U16, DType::F32), ::testing::Bool()),
-                         [](const ::testing::TestParamInfo<RaycastSimdBricks::ParamType>& info) {
-                           const Look& l = kLooks[std::get<0>(info.param)];
-                           return std::string(mode_name(l.mode)) + (l.shade ? "_shaded_" : "_") +
-                                  dtype_name(std::get<1>(info.param)) +
-                                  (std::get<2>(info.param) ? "_sparse" : "_dense");
-                         });
+                         look_name);
 
-// Brick frames sum in double: over rays of about 500 samples (float sums of one brick and two
-// differ there by up to 8e-7, measured) two bricks composite to one brick's image within the
+// Brick frames sum in double: over rays of about 350 samples (float sums of one brick and two
+// differ there by 4.8e-7 to 8.9e-7, measured) two bricks composite to one brick's image within the
 // rounding of their partial images to float (a pixel meets at most 2: 3 roundings of <= 2^-25).
 TEST(RaycastSimdBricks, LongRaysOfTwoBricksCompositeToOneBrickWithinTheirFloatRounding) {
   const auto kernels = runnable();
   if (kernels.empty()) GTEST_SKIP() << "no SIMD kernel runs on this CPU";
   ThreadPool pool(1);
-  std::random_device rd;
-  const uint64_t seed = (uint64_t(rd()) << 32) | rd();
+  const uint64_t seed = fresh_seed();
   std::mt19937_64 rng(seed);
   static uint64_t id = 700000;
   for (const fast::SimdKernel* k : kernels)
@@ -490,8 +484,7 @@ TEST(RaycastSimdBricks, LongRaysOfTwoBricksCompositeToOneBrickWithinTheirFloatRo
 TEST(RaycastSimdBricks, TheBricksTakeExactlyTheWholeFramesSamples) {
   const auto kernels = runnable();
   ThreadPool pool(1);
-  std::random_device rd;
-  const uint64_t seed = (uint64_t(rd()) << 32) | rd();
+  const uint64_t seed = fresh_seed();
   std::mt19937_64 rng(seed);
   static uint64_t id = 500000;
   std::vector<std::pair<fast::TileKernel, std::string>> all = {{fast::render_tile_scalar, "scalar"}};
