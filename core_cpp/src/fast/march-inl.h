@@ -42,7 +42,7 @@ struct Packet {
   // A tile's rays that meet the box: first position, step, first and last sample index, pixel.
   struct Queue {
     HWY_ALIGN float g0[3][kMaxRays], dg[3][kMaxRays];
-    HWY_ALIGN int k0[kMaxRays], k[kMaxRays], pix[kMaxRays];
+    HWY_ALIGN int k[kMaxRays], pix[kMaxRays], k0[BR ? kMaxRays : 1];  // k0: brick frames (else 0)
     int n = 0;
   };
 
@@ -61,7 +61,8 @@ struct Packet {
       if (k0 > k1) return;
     }
     const int n = q.n++;
-    q.k0[n] = k0, q.k[n] = k1;
+    q.k[n] = k1;
+    if constexpr (BR) q.k0[n] = k0;  // else 0
     q.pix[n] = r * f.width + c;
     for (int a = 0; a < 3; ++a) {
       q.g0[a][n] = float((o[a] + t0 * d[a] - f.ref[a]) * f.inv_spacing[a]);  // f.ref = f.origin unless BR
@@ -203,17 +204,19 @@ struct Packet {
     // Lane state, in memory for the refill (scalar, per lane) and in registers for the march.
     HWY_ALIGN float s_g0[3][kMaxLanes], s_dg[3][kMaxLanes], s_idg[3][kMaxLanes], s_c[3][kMaxLanes], s_a[kMaxLanes],
         s_best[kMaxLanes];
-    HWY_ALIGN int32_t s_k[kMaxLanes], s_kk[kMaxLanes], s_k0[kMaxLanes], s_pix[kMaxLanes], s_any[kMaxLanes],
-        s_fine[kMaxLanes];
-    HWY_ALIGN double s_cw[3][kMaxLanes], s_aw[kMaxLanes];  // brick frames' sums (Acc::CW, AW)
+    HWY_ALIGN int32_t s_k[kMaxLanes], s_kk[kMaxLanes], s_pix[kMaxLanes], s_any[kMaxLanes], s_fine[kMaxLanes],
+        s_k0[BR ? kMaxLanes : 1];
     constexpr bool wide = BR && !extrema;
+    HWY_ALIGN double s_cw[3][wide ? kMaxLanes : 1], s_aw[wide ? kMaxLanes : 1];  // brick frames' sums (Acc::CW, AW)
     const size_t NW = hn::Lanes(DD());
     for (size_t l = 0; l < N; ++l) {
       for (int a = 0; a < 3; ++a) s_g0[a][l] = 0.f, s_dg[a][l] = 1.f, s_idg[a][l] = 1.f, s_c[a][l] = 0.f;
-      s_a[l] = 0.f, s_best[l] = ops.best0, s_k[l] = -1, s_kk[l] = 0, s_k0[l] = 0, s_pix[l] = 0, s_any[l] = 0,
-      s_fine[l] = fine0;
-      for (int a = 0; a < 3; ++a) s_cw[a][l] = 0.0;
-      s_aw[l] = 0.0;
+      s_a[l] = 0.f, s_best[l] = ops.best0, s_k[l] = -1, s_kk[l] = 0, s_pix[l] = 0, s_any[l] = 0, s_fine[l] = fine0;
+      if constexpr (BR) s_k0[l] = 0;
+      if constexpr (wide) {
+        for (int a = 0; a < 3; ++a) s_cw[a][l] = 0.0;
+        s_aw[l] = 0.0;
+      }
     }
     V G0[3], DG[3], IDG[3];
     VI K, k, fine;
@@ -283,7 +286,8 @@ struct Packet {
             const float ad = s_dg[a][l] < 0 ? -s_dg[a][l] : s_dg[a][l];
             s_idg[a][l] = 1.f / ad;
           }
-          s_k[l] = q.k[next], s_kk[l] = s_k0[l] = q.k0[next], s_pix[l] = q.pix[next];
+          s_k[l] = q.k[next], s_kk[l] = 0, s_pix[l] = q.pix[next];
+          if constexpr (BR) s_kk[l] = s_k0[l] = q.k0[next];
           s_a[l] = 0.f, s_best[l] = ops.best0, s_any[l] = 0, s_fine[l] = fine0;
           if constexpr (wide) {
             for (int a = 0; a < 3; ++a) s_cw[a][l] = 0.0;
@@ -453,7 +457,8 @@ struct Packet {
       if (extrema) {  // lanes at the end of their coarse march start the fine one
         restart = hn::AndNot(done, hn::AndNot(hn::MaskFromVec(fine), hn::AndNot(on, live)));
         if (!hn::AllFalse(di, restart)) {
-          k = BR ? hn::IfThenElse(restart, hn::Load(di, s_k0), k) : hn::IfThenZeroElse(restart, k);
+          if constexpr (BR) k = hn::IfThenElse(restart, hn::Load(di, s_k0), k);  // the lane's first k
+          else k = hn::IfThenZeroElse(restart, k);
           fine = hn::Or(fine, hn::VecFromMask(di, restart));
         }
       }
