@@ -50,6 +50,13 @@ foreach(f ${CUBE3_ALL_SOURCES})
   endif()
 endforeach()
 
+if(CUBE3_SANITIZE)
+  # Under the sanitizers the SIMD march (every mode x shading x whole/brick frame, per target) is
+  # one translation unit that took 17 minutes to compile for AVX2 + AVX-512; the sanitized build
+  # keeps the AVX2 target (and NEON on Arm). The Release build (make cpp-test) tests every target.
+  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/fast/raycast_simd.cpp PROPERTIES COMPILE_DEFINITIONS
+    "HWY_DISABLED_TARGETS=(HWY_SSSE3|HWY_SSE4|HWY_SVE|HWY_SVE2|HWY_SVE_256|HWY_SVE2_128|HWY_AVX3|HWY_AVX3_DL)")
+endif()
 add_library(cube3core STATIC ${CUBE3_SOURCES})
 target_include_directories(cube3core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(cube3core PRIVATE ${CUBE3_WARNINGS})
