@@ -190,3 +190,31 @@ def test_the_internal_numbering_is_invisible(dev, monkeypatch, case):
         b = dev.render_mesh(mesh, cam, 64, 48, order=order)
         assert a[..., 3].max() > 0
         assert np.abs(a - b).max() <= 1e-6, f"seed {seed}"
+
+
+@pytest.mark.parametrize("case", ["gmsh", "piston"])
+def test_reused_buffers_give_a_fresh_sorts_order(dev, monkeypatch, case):
+    """The adjacency sort keeps its per-view buffers in the mesh between sorts
+    (docs/mesh.md, "Sort"): a run of views of one mesh (perspective, parallel, the eye
+    inside the mesh so that cells are behind it) gives, view by view, the order of a sort
+    with new buffers (CUBE3_SORT_SCRATCH=fresh), and exact ones."""
+    if case == "gmsh":
+        pytest.importorskip("gmsh")
+    rng, seed = mc.new_rng()
+    grid = mc.gmsh_block(rng, h=0.3) if case == "gmsh" else mc.piston_in_cylinder(rng, res=16)
+    mesh = dev.load_mesh(grid)
+    b = np.asarray(mesh.bounds).reshape(3, 2)
+    inside = Camera(position=tuple(b.mean(axis=1)), focal_point=tuple(b[:, 1]))
+    cams = [mc.random_camera(rng, mesh.bounds, False), mc.random_camera(rng, mesh.bounds, True), inside]
+    cams += cams[:2]
+    reused = []
+    for cam in cams:
+        ids, st = sort_with(dev, mesh, cam, "adjacency")
+        reused.append((ids, st["behind_camera"]))
+        if cam is not inside:
+            check_sort(dev, mesh, cam, seed, f"{case}, reused buffers", "adjacency")
+    assert reused[2][1] > 0, f"no cell behind the camera inside the mesh (seed {seed})"
+    monkeypatch.setenv("CUBE3_SORT_SCRATCH", "fresh")
+    for cam, (ids, _) in zip(cams, reused, strict=True):
+        fresh, _ = sort_with(dev, mesh, cam, "adjacency")
+        assert np.array_equal(fresh, ids), f"reused buffers changed the order ({case}, seed {seed})"

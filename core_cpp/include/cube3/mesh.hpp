@@ -72,6 +72,9 @@ struct FaceAdjacency {
 };
 
 class Mesh;
+namespace detail {
+struct SortScratch;  // the per-view buffers of the adjacency sort (mesh/sort_scratch.hpp)
+}
 // The face adjacency of a mesh, built over the pool (Mesh::adjacency caches it).
 std::unique_ptr<FaceAdjacency> build_face_adjacency(const Mesh& mesh, ThreadPool& pool);
 
@@ -120,6 +123,11 @@ class Mesh {
   double max_tet_edge() const { return max_tet_edge_; }
   // The face adjacency; built over the pool on the first call (thread-safe), then cached.
   const FaceAdjacency& adjacency(ThreadPool& pool) const;
+  // The sort's per-view buffers, kept between sorts so that a steady sort allocates
+  // (and the kernel zeroes) nothing big: borrow takes the mesh's set (a new one when
+  // another sort holds it), give_back keeps it for the next sort (thread-safe).
+  std::shared_ptr<detail::SortScratch> borrow_sort_scratch() const;
+  void give_back_sort_scratch(std::shared_ptr<detail::SortScratch> s) const;
 
   // The numbering: cell_user()[c] is the caller's id of internal cell c, and
   // cell_internal()[u] the internal id of the caller's cell u (likewise the points).
@@ -150,6 +158,11 @@ class Mesh {
     std::unique_ptr<FaceAdjacency> adj;
   };
   std::shared_ptr<AdjCache> adj_cache_ = std::make_shared<AdjCache>();
+  struct ScratchSlot {
+    std::mutex mu;
+    std::shared_ptr<detail::SortScratch> scratch;
+  };
+  std::shared_ptr<ScratchSlot> scratch_slot_ = std::make_shared<ScratchSlot>();
 
   std::vector<Vec3> points_;
   std::vector<double> scalars_;

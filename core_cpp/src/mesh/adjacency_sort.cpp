@@ -12,10 +12,13 @@
 // to predecessors not yet emitted until a tagged cell comes back) and broken by the
 // paper's rule.
 #include <algorithm>
+#include <cstdlib>
 #include <limits>
 #include <stdexcept>
+#include <string_view>
 
 #include "mesh/clock.hpp"
+#include "mesh/sort_scratch.hpp"
 #include "mesh/sort_stages.hpp"
 
 namespace cube3::mesh::detail {
@@ -28,8 +31,6 @@ constexpr int8_t kAmbig = 3;  // shared but undecided: a boundary face facing bo
 
 // Roles of a cell (bits): a boundary face facing the eye (a P), one facing away (a Q).
 constexpr uint8_t kRoleP = 1, kRoleQ = 2;
-
-using Edge = std::pair<int32_t, int32_t>;  // (before, after), cell ids
 
 Vec3 cell_centre(const Mesh& m, size_t c) {
   const auto& wp = m.all_points();
@@ -90,10 +91,10 @@ int eye_side_of_plane(const FaceAdjacency::Plane& F, const ScreenSpace& ss, doub
 // boundary faces and faces shared with an invalid cell). Returns the undecided faces.
 int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss,
                             const std::vector<uint8_t>& valid, bool all_valid, ThreadPool& pool,
-                            std::vector<int8_t>& facing) {
+                            std::vector<int8_t>& facing, std::vector<int64_t>& undecided) {
   facing.assign(A.cell_of_slot.size(), kBound);
   const double eye_norm = norm(ss.eye);
-  std::vector<int64_t> undecided(size_t(pool.size()), 0);
+  undecided.assign(size_t(pool.size()), 0);
   pool.parallel_for(A.interior.size(), 16384, [&](size_t b, size_t e, int w) {
     for (size_t i = b; i < e; ++i) {
       const int32_t sa = A.interior[i], sb = A.partner[size_t(sa)];
@@ -166,9 +167,9 @@ void cell_roles(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, co
 }
 
 // The tested cells (valid, with a role) as a list, with their boxes and extent.
-ListH tested_cells(const Mesh& m, const std::vector<uint8_t>& valid, const std::vector<uint8_t>& role,
-                   const std::vector<Vec3>& sp, Extent& X) {
-  ListH H;
+void tested_cells(const Mesh& m, const std::vector<uint8_t>& valid, const std::vector<uint8_t>& role,
+                  const std::vector<Vec3>& sp, Extent& X, ListH& H) {
+  H.id.clear();
   for (size_t c = 0; c < m.n_cells(); ++c)
     if (valid[c] && role[c]) H.id.push_back(int64_t(c));
   H.b.resize(H.id.size());
@@ -176,17 +177,18 @@ ListH tested_cells(const Mesh& m, const std::vector<uint8_t>& valid, const std::
     H.b[r] = cell_box(m, size_t(H.id[r]), sp);
     X.add(H.b[r]);
   }
-  return H;
 }
 
 // Every P (a tested cell facing the eye through a boundary face) against the Qs in its
 // bins (the ones facing away), in parallel: the edges of the visibility graph between
 // tested cells.
-std::vector<Edge> test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester,
-                                      const std::vector<uint8_t>& role, ThreadPool& pool, SortStats& st) {
+void test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester, const std::vector<uint8_t>& role,
+                         ThreadPool& pool, SortStats& st, std::vector<std::vector<Edge>>& wedges,
+                         std::vector<Edge>& edges) {
   const int nw = pool.size();
   const Tol& tol = tester.tol;
-  std::vector<std::vector<Edge>> wedges(static_cast<size_t>(nw));
+  wedges.resize(static_cast<size_t>(nw));
+  for (auto& E : wedges) E.clear();
   std::vector<SortStats> tstats(static_cast<size_t>(nw));
   pool.parallel_for(H.id.size(), 256, [&](size_t b, size_t e, int w) {
     auto& E = wedges[size_t(w)];
@@ -240,9 +242,8 @@ std::vector<Edge> test_boundary_pairs(const ListH& H, const Bins& B, const PairT
     }
   });
   add_pair_counts(tstats, st);
-  std::vector<Edge> edges;
+  edges.clear();
   for (auto& E : wedges) edges.insert(edges.end(), E.begin(), E.end());
-  return edges;
 }
 
 // The topological sort (Kahn) of the shared faces' edges and the tested pairs' edges;
@@ -251,7 +252,7 @@ class TopologicalWalk {
  public:
   TopologicalWalk(const Mesh& m, const FaceAdjacency& A, const std::vector<Vec3>& sp, const std::vector<int8_t>& facing,
                   const std::vector<uint8_t>& valid, std::vector<int32_t>& indeg, const std::vector<Edge>& edges,
-                  ThreadPool& pool, SortStats& st, std::vector<int64_t>& out)
+                  ThreadPool& pool, SortStats& st, std::vector<int64_t>& out, SortScratch& S)
       : m_(m),
         A_(A),
         sp_(sp),
@@ -259,9 +260,22 @@ class TopologicalWalk {
         indeg_(indeg),
         st_(st),
         out_(out),
-        emitted_(m.n_cells(), 0),
-        tagged_(m.n_cells(), 0) {
+        emitted_(S.emitted),
+        tagged_(S.tagged),
+        obeg_(S.obeg),
+        ibeg_(S.ibeg),
+        osucc_(S.osucc),
+        ipred_(S.ipred),
+        fo_(S.fo),
+        fi_(S.fi),
+        sbeg_(S.sbeg),
+        succ_(S.succ),
+        stack_(S.stack),
+        path_(S.path) {
     const size_t n = m.n_cells();
+    tagged_.assign(n, 0);
+    emitted_.resize(n);
+    stack_.clear();
     index_edges(edges, n);
     index_successors(pool);
     for (size_t c = 0; c < n; ++c) emitted_[c] = !valid[c];
@@ -290,10 +304,10 @@ class TopologicalWalk {
     for (const auto& e : edges) ++obeg_[size_t(e.first) + 1], ++ibeg_[size_t(e.second) + 1];
     for (size_t c = 0; c < n; ++c) obeg_[c + 1] += obeg_[c], ibeg_[c + 1] += ibeg_[c];
     osucc_.resize(edges.size()), ipred_.resize(edges.size());
-    std::vector<int32_t> fo(obeg_.begin(), obeg_.end() - 1), fi(ibeg_.begin(), ibeg_.end() - 1);
+    fo_.assign(obeg_.begin(), obeg_.end() - 1), fi_.assign(ibeg_.begin(), ibeg_.end() - 1);
     for (const auto& e : edges) {
-      osucc_[size_t(fo[size_t(e.first)]++)] = e.second;
-      ipred_[size_t(fi[size_t(e.second)]++)] = e.first;
+      osucc_[size_t(fo_[size_t(e.first)]++)] = e.second;
+      ipred_[size_t(fi_[size_t(e.second)]++)] = e.first;
       ++indeg_[size_t(e.second)];
     }
   }
@@ -387,10 +401,10 @@ class TopologicalWalk {
   std::vector<int32_t>& indeg_;
   SortStats& st_;
   std::vector<int64_t>& out_;
-  std::vector<uint8_t> emitted_, tagged_;
-  std::vector<int32_t> obeg_, ibeg_, osucc_, ipred_;
-  std::vector<int32_t> sbeg_, succ_;  // successors (CSR)
-  std::vector<int32_t> stack_, path_;
+  std::vector<uint8_t>&emitted_, &tagged_;
+  std::vector<int32_t>&obeg_, &ibeg_, &osucc_, &ipred_, &fo_, &fi_;
+  std::vector<int32_t>&sbeg_, &succ_;  // successors (CSR)
+  std::vector<int32_t>&stack_, &path_;
   size_t scan_ = 0;
 };
 
@@ -406,11 +420,13 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
   out.reserve(n);
   const FaceAdjacency& A = m.adjacency(pool);
   const ScreenSpace ss(camera, width, height);
+  const ScratchLease lease(m);
+  SortScratch& S = *lease;
 
   // 1. View transform; validity (wholly in front of the camera).
   auto t = Clock::now();
-  std::vector<Vec3> sp;
-  std::vector<uint8_t> ok, valid;
+  std::vector<Vec3>& sp = S.sp;
+  std::vector<uint8_t>&ok = S.ok, &valid = S.valid;
   transform_points(m, ss, pool, sp, ok);
   const bool all_valid = valid_cells(m, ok, pool, valid, out);
   st.behind_camera = int64_t(out.size());
@@ -418,42 +434,45 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
 
   // 2. Orientation of every shared face; roles of the cells with boundary faces.
   t = Clock::now();
-  std::vector<int8_t> facing;
-  st.undecided_faces = orient_shared_faces(m, A, ss, valid, all_valid, pool, facing);
+  std::vector<int8_t>& facing = S.facing;
+  st.undecided_faces = orient_shared_faces(m, A, ss, valid, all_valid, pool, facing, S.undecided);
   st.interior_faces = int64_t(A.interior.size());
-  std::vector<uint8_t> role;
-  std::vector<int32_t> indeg;
+  std::vector<uint8_t>& role = S.role;
+  std::vector<int32_t>& indeg = S.indeg;
   cell_roles(m, A, ss, valid, facing, pool, role, indeg);
   st.ms_presort = ms_since(t);
 
   // 3. The tested cells (with a boundary face), their faces and bins; 4. their pairs.
   t = Clock::now();
   Extent X;
-  ListH H = tested_cells(m, valid, role, sp, X);
+  ListH& H = S.H;
+  tested_cells(m, valid, role, sp, X, H);
   const size_t ns = H.id.size();
   st.tested_cells = int64_t(ns);
-  std::vector<Edge> edges;
+  std::vector<Edge>& edges = S.edges;
+  edges.clear();
   if (ns > 0) {
     const double scale = X.scale(width, height);
     const Tol tol = tolerances(scale);
-    const RankGeometry G = rank_geometry(m, H, sp, tol, 0, pool, 4096);
+    RankGeometry& G = S.G;
+    rank_geometry(m, H, sp, tol, 0, pool, 4096, G);
     const PairTester tester = G.tester(m, H, tol);
     st.ms_faces = ms_since(t);
     t = Clock::now();
-    Bins B;  // of the cells with a back-facing boundary face (the Qs)
+    Bins& B = S.B;  // of the cells with a back-facing boundary face (the Qs)
     X.fit(B, ns, scale);
     st.bins = int64_t(B.count());
     B.mark_first_bins(H, 0, ns);
     B.fill(H, 0, ns, [&](size_t r) { return (role[size_t(H.id[r])] & kRoleQ) != 0; });
     st.ms_bins = ms_since(t);
     t = Clock::now();
-    edges = test_boundary_pairs(H, B, tester, role, pool, st);
+    test_boundary_pairs(H, B, tester, role, pool, st, S.wedges, edges);
     st.ms_tests = ms_since(t);
   }
 
   // 5. Topological sort.
   t = Clock::now();
-  TopologicalWalk(m, A, sp, facing, valid, indeg, edges, pool, st, out).run();
+  TopologicalWalk(m, A, sp, facing, valid, indeg, edges, pool, st, out, S).run();
   st.ms_walk = ms_since(t);
   st.ms_total = ms_since(t_start);
   if (out.size() != n) throw std::logic_error("visibility_sort lost cells");
@@ -461,3 +480,28 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
 }
 
 }  // namespace cube3::mesh::detail
+
+namespace cube3::mesh {
+
+// CUBE3_SORT_SCRATCH=fresh: a new set for every sort (the A/B of the reuse).
+static bool fresh_scratch() {
+  const char* e = std::getenv("CUBE3_SORT_SCRATCH");
+  return e != nullptr && std::string_view(e) == "fresh";
+}
+
+std::shared_ptr<detail::SortScratch> Mesh::borrow_sort_scratch() const {
+  if (fresh_scratch()) return std::make_shared<detail::SortScratch>();
+  {
+    const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
+    if (scratch_slot_->scratch) return std::move(scratch_slot_->scratch);
+  }
+  return std::make_shared<detail::SortScratch>();
+}
+
+void Mesh::give_back_sort_scratch(std::shared_ptr<detail::SortScratch> s) const {
+  if (fresh_scratch()) return;
+  const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
+  if (!scratch_slot_->scratch) scratch_slot_->scratch = std::move(s);
+}
+
+}  // namespace cube3::mesh

@@ -17,6 +17,7 @@ struct Bins {
   int nx = 1, ny = 1;
   std::vector<int64_t> start;  // nx * ny + 1
   std::vector<int32_t> rank;   // ranks, ascending within a bin
+  std::vector<int64_t> at;     // fill's cursors (kept for reuse)
   int bx(double x) const { return std::clamp(int(std::floor((x - ox) * inv)), 0, nx - 1); }
   int by(double y) const { return std::clamp(int(std::floor((y - oy) * inv)), 0, ny - 1); }
   size_t count() const { return size_t(nx) * size_t(ny); }
@@ -45,7 +46,7 @@ struct Bins {
     const size_t nb = count();
     for (size_t k = 0; k < nb; ++k) start[k + 1] += start[k];
     rank.resize(size_t(start[nb]));
-    std::vector<int64_t> at(start.begin(), start.end() - 1);
+    at.assign(start.begin(), start.end() - 1);
     for (size_t r = r0; r < r1; ++r)
       if (keep(r)) for_bins(H.b[r], [&](size_t bin, int, int) { rank[size_t(at[bin]++)] = int32_t(r); });
   }

@@ -5,8 +5,14 @@ namespace cube3::mesh::detail {
 
 RankGeometry rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
                            ThreadPool& pool, size_t grain) {
-  const size_t n = H.id.size();
   RankGeometry G;
+  rank_geometry(m, H, sp, tol, face_from, pool, grain, G);
+  return G;
+}
+
+void rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
+                   ThreadPool& pool, size_t grain, RankGeometry& G) {
+  const size_t n = H.id.size();
   G.fbeg.assign(n + 1, 0);
   G.vbeg.assign(n + 1, 0);
   for (size_t r = 0; r < n; ++r) {
@@ -24,7 +30,6 @@ RankGeometry rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3
       if (r >= face_from) make_faces(m, c, sp, tol, G.faces.data() + G.fbeg[r]);
     }
   });
-  return G;
 }
 
 Box cell_box(const Mesh& m, size_t c, const std::vector<Vec3>& sp) {

@@ -45,6 +45,9 @@ struct RankGeometry {
 // Faces are made for ranks from face_from on (the earlier ones are not tested).
 RankGeometry rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
                            ThreadPool& pool, size_t grain);
+// The same into G, reusing its storage.
+void rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
+                   ThreadPool& pool, size_t grain, RankGeometry& G);
 
 // The screen box of cell c.
 Box cell_box(const Mesh& m, size_t c, const std::vector<Vec3>& sp);
