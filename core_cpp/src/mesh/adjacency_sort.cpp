@@ -12,6 +12,7 @@
 // to predecessors not yet emitted until a tagged cell comes back) and broken by the
 // paper's rule.
 #include <algorithm>
+#include <array>
 #include <cstdlib>
 #include <limits>
 #include <stdexcept>
@@ -134,21 +135,28 @@ int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenS
 }
 
 // Per valid cell: its role (kRoleP / kRoleQ bits from its boundary faces; both for an
-// undecided face) and its count of predecessors through shared faces.
+// undecided face), its count of predecessors through shared faces, and its successors
+// through them (the cells in front), in the first nfront[c] of its own slots of fsucc:
+// the walk's lists of the shared faces' edges without a count pass or a prefix sum.
 void cell_roles(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, const std::vector<uint8_t>& valid,
                 const std::vector<int8_t>& facing, ThreadPool& pool, std::vector<uint8_t>& role,
-                std::vector<int32_t>& indeg) {
+                std::vector<int32_t>& indeg, std::vector<int32_t>& fsucc, std::vector<uint8_t>& nfront) {
   const size_t n = m.n_cells();
   role.assign(n, 0);
   indeg.assign(n, 0);
+  nfront.resize(n);
+  fsucc.resize(A.cell_of_slot.size());
   pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
     for (size_t c = b; c < e; ++c) {
+      nfront[c] = 0;
       if (!valid[c]) continue;
       int deg = 0;
       uint8_t r = 0;
+      int32_t k = A.slot_begin[c];
       for (int32_t s = A.slot_begin[c]; s < A.slot_begin[c + 1]; ++s) {
         const int8_t f = facing[size_t(s)];
-        if (f == kBack) ++deg;
+        if (f == kFront) fsucc[size_t(k++)] = A.nbr[size_t(s)];
+        else if (f == kBack) ++deg;
         else if (f == kAmbig) r = kRoleP | kRoleQ;
         else if (f == kBound && r != (kRoleP | kRoleQ)) {
           Vec3 v[4], nrm, fc;
@@ -162,6 +170,7 @@ void cell_roles(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, co
       }
       indeg[c] = deg;
       role[c] = r;
+      nfront[c] = uint8_t(k - A.slot_begin[c]);
     }
   });
 }
@@ -184,14 +193,16 @@ void tested_cells(const Mesh& m, const std::vector<uint8_t>& valid, const std::v
 // tested cells.
 void test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester, const std::vector<uint8_t>& role,
                          ThreadPool& pool, SortStats& st, std::vector<std::vector<Edge>>& wedges,
-                         std::vector<Edge>& edges) {
+                         std::vector<std::array<size_t, 4>>& chunks, std::vector<Edge>& edges) {
   const int nw = pool.size();
   const Tol& tol = tester.tol;
   wedges.resize(static_cast<size_t>(nw));
   for (auto& E : wedges) E.clear();
+  std::vector<std::vector<std::array<size_t, 4>>> wchunks(static_cast<size_t>(nw));
   std::vector<SortStats> tstats(static_cast<size_t>(nw));
   pool.parallel_for(H.id.size(), 256, [&](size_t b, size_t e, int w) {
     auto& E = wedges[size_t(w)];
+    const size_t e0 = E.size();
     SortStats& s = tstats[size_t(w)];
     Poly P, Q;
     for (size_t i = b; i < e; ++i) {
@@ -240,10 +251,17 @@ void test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester
         }
       });
     }
+    if (E.size() > e0) wchunks[size_t(w)].push_back({b, size_t(w), e0, E.size()});
   });
   add_pair_counts(tstats, st);
+  // The workers' edges in the order of their chunks (whichever worker took a chunk), so
+  // that the order, hence the walk's, does not depend on the scheduling.
+  chunks.clear();
+  for (auto& C : wchunks) chunks.insert(chunks.end(), C.begin(), C.end());
+  std::sort(chunks.begin(), chunks.end());
   edges.clear();
-  for (auto& E : wedges) edges.insert(edges.end(), E.begin(), E.end());
+  for (const auto& c : chunks)
+    edges.insert(edges.end(), wedges[c[1]].begin() + ptrdiff_t(c[2]), wedges[c[1]].begin() + ptrdiff_t(c[3]));
 }
 
 // The topological sort (Kahn) of the shared faces' edges and the tested pairs' edges;
@@ -252,7 +270,7 @@ class TopologicalWalk {
  public:
   TopologicalWalk(const Mesh& m, const FaceAdjacency& A, const std::vector<Vec3>& sp, const std::vector<int8_t>& facing,
                   const std::vector<uint8_t>& valid, std::vector<int32_t>& indeg, const std::vector<Edge>& edges,
-                  ThreadPool& pool, SortStats& st, std::vector<int64_t>& out, SortScratch& S)
+                  SortStats& st, std::vector<int64_t>& out, SortScratch& S)
       : m_(m),
         A_(A),
         sp_(sp),
@@ -268,32 +286,30 @@ class TopologicalWalk {
         ipred_(S.ipred),
         fo_(S.fo),
         fi_(S.fi),
-        sbeg_(S.sbeg),
-        succ_(S.succ),
+        fsucc_(S.fsucc),
+        nfront_(S.nfront),
         stack_(S.stack),
         path_(S.path) {
     const size_t n = m.n_cells();
     tagged_.assign(n, 0);
     emitted_.resize(n);
-    stack_.clear();
+    if (stack_.size() < n) stack_.resize(n);  // top_ cells in use
     index_edges(edges, n);
-    index_successors(pool);
     for (size_t c = 0; c < n; ++c) emitted_[c] = !valid[c];
     for (size_t c = n; c-- > 0;)
-      if (valid[c] && indeg_[c] == 0) stack_.push_back(int32_t(c));
+      if (valid[c] && indeg_[c] == 0) stack_[top_++] = int32_t(c);
   }
 
   void run() {
     const size_t n = m_.n_cells();
-    while (out_.size() < n) {
-      while (!stack_.empty()) {
-        const int32_t c = stack_.back();
-        stack_.pop_back();
-        emit(c);
-      }
-      if (out_.size() >= n) break;
+    n_out_ = out_.size();
+    out_.resize(n);  // written through n_out_ (each cell once)
+    while (n_out_ < n) {
+      drain();
+      if (n_out_ >= n) break;
       break_cycle();
     }
+    out_.resize(n_out_);
   }
 
  private:
@@ -312,39 +328,50 @@ class TopologicalWalk {
     }
   }
 
-  // Every cell's successors (the cells in front of it through its shared faces, then its
-  // tested pairs' edges) in one flat list (CSR): the walk reads two arrays per cell.
-  void index_successors(ThreadPool& pool) {
-    const size_t n = m_.n_cells();
-    sbeg_.assign(n + 1, 0);
-    pool.parallel_for(n, 16384, [&](size_t b, size_t e, int) {
-      for (size_t c = b; c < e; ++c) {
-        int32_t k = obeg_[c + 1] - obeg_[c];
-        for (int32_t s = A_.slot_begin[c]; s < A_.slot_begin[c + 1]; ++s) k += facing_[size_t(s)] == kFront;
-        sbeg_[c + 1] = k;
-      }
-    });
-    for (size_t c = 0; c < n; ++c) sbeg_[c + 1] += sbeg_[c];
-    succ_.resize(size_t(sbeg_[n]));
-    pool.parallel_for(n, 16384, [&](size_t b, size_t e, int) {
-      for (size_t c = b; c < e; ++c) {
-        int32_t k = sbeg_[c];
-        for (int32_t s = A_.slot_begin[c]; s < A_.slot_begin[c + 1]; ++s)
-          if (facing_[size_t(s)] == kFront) succ_[size_t(k++)] = A_.nbr[size_t(s)];
-        for (int32_t j = obeg_[c]; j < obeg_[c + 1]; ++j) succ_[size_t(k++)] = osucc_[size_t(j)];
-      }
-    });
-  }
-
-  // A cell goes on the stack once, when its count of predecessors left reaches 0; a
-  // cell emitted to break a cycle gets a count that never does.
-  void release(int32_t d) {
-    if (--indeg_[size_t(d)] == 0) stack_.push_back(d);
-  }
+  // A cell goes on the stack once, when its count of predecessors left reaches 0 (so
+  // the stack never holds more than n cells); a cell emitted to break a cycle gets a
+  // count that never does.
   void emit(int32_t c) {
     emitted_[size_t(c)] = 1;
-    out_.push_back(c);
-    for (int32_t k = sbeg_[size_t(c)]; k < sbeg_[size_t(c) + 1]; ++k) release(succ_[size_t(k)]);
+    out_[n_out_++] = c;
+    const int32_t k0 = A_.slot_begin[size_t(c)];
+    for (int32_t k = k0; k < k0 + nfront_[size_t(c)]; ++k) {
+      const int32_t d = fsucc_[size_t(k)];
+      if (--indeg_[size_t(d)] == 0) stack_[top_++] = d;
+    }
+    for (int32_t k = obeg_[size_t(c)]; k < obeg_[size_t(c) + 1]; ++k) {
+      const int32_t d = osucc_[size_t(k)];
+      if (--indeg_[size_t(d)] == 0) stack_[top_++] = d;
+    }
+  }
+  // Emits the cells on the stack and those they release, until it is empty: emit() with
+  // the arrays in locals (the vectors behind the members' references would be reloaded
+  // after every store), the walk's inner loop.
+  void drain() {
+    int32_t* __restrict stk = stack_.data();
+    const int32_t* __restrict sb = A_.slot_begin.data();
+    const uint8_t* __restrict nf = nfront_.data();
+    const int32_t* __restrict fs = fsucc_.data();
+    const int32_t* __restrict ob = obeg_.data();
+    const int32_t* __restrict os = osucc_.data();
+    int32_t* __restrict deg = indeg_.data();
+    uint8_t* __restrict em = emitted_.data();
+    int64_t* __restrict o = out_.data();
+    size_t top = top_, no = n_out_;
+    while (top > 0) {
+      const int32_t c = stk[--top];
+      em[c] = 1;
+      o[no++] = c;
+      for (int32_t k = sb[c], e = k + nf[c]; k < e; ++k) {
+        const int32_t d = fs[k];
+        if (--deg[d] == 0) stk[top++] = d;
+      }
+      for (int32_t k = ob[c], e = ob[c + 1]; k < e; ++k) {
+        const int32_t d = os[k];
+        if (--deg[d] == 0) stk[top++] = d;
+      }
+    }
+    top_ = top, n_out_ = no;
   }
   void force(int32_t c) {
     indeg_[size_t(c)] = std::numeric_limits<int32_t>::min() / 2;
@@ -403,9 +430,10 @@ class TopologicalWalk {
   std::vector<int64_t>& out_;
   std::vector<uint8_t>&emitted_, &tagged_;
   std::vector<int32_t>&obeg_, &ibeg_, &osucc_, &ipred_, &fo_, &fi_;
-  std::vector<int32_t>&sbeg_, &succ_;  // successors (CSR)
+  const std::vector<int32_t>& fsucc_;  // successors through shared faces (cell_roles)
+  const std::vector<uint8_t>& nfront_;
   std::vector<int32_t>&stack_, &path_;
-  size_t scan_ = 0;
+  size_t scan_ = 0, top_ = 0, n_out_ = 0;
 };
 
 }  // namespace
@@ -439,7 +467,7 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
   st.interior_faces = int64_t(A.interior.size());
   std::vector<uint8_t>& role = S.role;
   std::vector<int32_t>& indeg = S.indeg;
-  cell_roles(m, A, ss, valid, facing, pool, role, indeg);
+  cell_roles(m, A, ss, valid, facing, pool, role, indeg, S.fsucc, S.nfront);
   st.ms_presort = ms_since(t);
 
   // 3. The tested cells (with a boundary face), their faces and bins; 4. their pairs.
@@ -466,13 +494,13 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
     B.fill(H, 0, ns, [&](size_t r) { return (role[size_t(H.id[r])] & kRoleQ) != 0; });
     st.ms_bins = ms_since(t);
     t = Clock::now();
-    test_boundary_pairs(H, B, tester, role, pool, st, S.wedges, edges);
+    test_boundary_pairs(H, B, tester, role, pool, st, S.wedges, S.chunks, edges);
     st.ms_tests = ms_since(t);
   }
 
   // 5. Topological sort.
   t = Clock::now();
-  TopologicalWalk(m, A, sp, facing, valid, indeg, edges, pool, st, out, S).run();
+  TopologicalWalk(m, A, sp, facing, valid, indeg, edges, st, out, S).run();
   st.ms_walk = ms_since(t);
   st.ms_total = ms_since(t_start);
   if (out.size() != n) throw std::logic_error("visibility_sort lost cells");

@@ -4,6 +4,8 @@
 // on every sort. Each stage sizes them with assign / resize, which keep the capacity.
 #pragma once
 
+#include <array>
+#include <cstddef>
 #include <cstdint>
 #include <utility>
 #include <vector>
@@ -24,17 +26,19 @@ struct SortScratch {
   std::vector<int8_t> facing;
   std::vector<uint8_t> role;
   std::vector<int32_t> indeg;
+  std::vector<int32_t> fsucc;      // per slot: the cell's successors through shared faces first
+  std::vector<uint8_t> nfront;     // per cell: their count
   std::vector<int64_t> undecided;  // per worker
   // The tested cells, their geometry and bins; the pairs' edges (per worker, then all).
   ListH H;
   RankGeometry G;
   Bins B;
   std::vector<std::vector<Edge>> wedges;
+  std::vector<std::array<size_t, 4>> chunks;  // (first rank, worker, edges' range)
   std::vector<Edge> edges;
   // The topological walk.
   std::vector<uint8_t> emitted, tagged;
   std::vector<int32_t> obeg, ibeg, osucc, ipred, fo, fi;
-  std::vector<int32_t> sbeg, succ;  // successors (CSR)
   std::vector<int32_t> stack, path;
 };
 

@@ -1,0 +1,96 @@
+// The adjacency sort's walk and its buffers kept between sorts (adjacency_sort.cpp,
+// sort_scratch.hpp): on grids with cavities, from views outside and inside the mesh,
+// every cell once, every shared triangle's two cells in the order its plane gives, the
+// same order with one thread and two (the tested pairs' edges are gathered in the order
+// of their chunks, not of the workers) and with the mesh's kept buffers and new ones.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <random>
+#include <vector>
+
+#include "cube3/mesh.hpp"
+#include "cube3/mesh_sort.hpp"
+#include "mesh/built_mesh.hpp"
+
+namespace cube3::mesh {
+namespace {
+
+std::vector<int64_t> sort_adjacency(const Mesh& m, const Camera& cam, int threads, SortStats& st) {
+  ThreadPool pool(threads);
+  return visibility_sort_internal(m, cam, pool, st, 512, 512, SortMethod::Adjacency);
+}
+
+// Every cell once; across every shared triangle the cell behind its plane first.
+void expect_exact_through_shared_faces(const Mesh& m, const Camera& cam, const std::vector<int64_t>& ids) {
+  ASSERT_EQ(ids.size(), m.n_cells());
+  std::vector<int64_t> pos(m.n_cells(), -1);
+  for (size_t i = 0; i < ids.size(); ++i) {
+    ASSERT_EQ(pos[size_t(ids[i])], -1) << "cell " << ids[i] << " twice";
+    pos[size_t(ids[i])] = int64_t(i);
+  }
+  ThreadPool pool(1);
+  const FaceAdjacency& A = m.adjacency(pool);
+  int checked = 0;
+  for (size_t i = 0; i < A.interior.size(); ++i) {
+    if (A.kind[i] != FaceAdjacency::kTriangle) continue;
+    const auto& F = A.plane[i];
+    const double o = F.nx * cam.position.x + F.ny * cam.position.y + F.nz * cam.position.z - F.d;
+    if (std::abs(o) < 1e-6) continue;
+    const int32_t a = A.cell_of_slot[size_t(A.interior[i])], b = A.nbr[size_t(A.interior[i])];
+    // The normal points from a to b: the eye on b's side puts b in front (drawn later).
+    EXPECT_EQ(o > 0, pos[size_t(a)] < pos[size_t(b)]) << "cells " << a << ", " << b;
+    ++checked;
+  }
+  EXPECT_GT(checked, 0);
+}
+
+TEST(AdjacencySort, SameExactOrderWithKeptBuffersAndAnyThreadCount) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (unsigned seed = 1; seed <= 4; ++seed) {
+    const GridCells kind = seed % 2 ? GridCells::Tetrahedra : GridCells::Mixed;
+    const Mesh m = grid_mesh(6 + int(seed % 3), kind, 0.25, seed).make();
+    const auto b = m.bounds();
+    const Vec3 centre{0.5 * (b[0] + b[1]), 0.5 * (b[2] + b[3]), 0.5 * (b[4] + b[5])};
+    std::vector<Camera> cams;
+    for (int k = 0; k < 3; ++k) {
+      Camera c;
+      c.position = centre + Vec3{25 * u(rng), 25 * u(rng), 25 * u(rng) + 30};
+      c.focal_point = centre + Vec3{u(rng), u(rng), u(rng)};
+      c.parallel_projection = k == 1;
+      c.parallel_scale = 10;
+      cams.push_back(c);
+    }
+    Camera inside;  // cells behind the camera
+    inside.position = centre + Vec3{0.31, 0.27, 0.23};
+    inside.focal_point = centre + Vec3{5, 3, 1};
+    cams.insert(cams.begin() + 1, inside);
+    std::vector<std::vector<int64_t>> kept;
+    for (const Camera& c : cams) {
+      SortStats st;
+      kept.push_back(sort_adjacency(m, c, 2, st));
+      EXPECT_EQ(st.cycles, 0);
+      if (&c == &cams[1]) {
+        EXPECT_GT(st.behind_camera, 0);
+        EXPECT_EQ(kept.back().size(), m.n_cells());
+      } else if (!c.parallel_projection) {
+        expect_exact_through_shared_faces(m, c, kept.back());
+      }
+    }
+    for (size_t k = 0; k < cams.size(); ++k) {
+      SortStats st;
+      EXPECT_EQ(sort_adjacency(m, cams[k], 1, st), kept[k]) << "one thread, seed " << seed << " view " << k;
+    }
+    setenv("CUBE3_SORT_SCRATCH", "fresh", 1);
+    for (size_t k = 0; k < cams.size(); ++k) {
+      SortStats st;
+      EXPECT_EQ(sort_adjacency(m, cams[k], 2, st), kept[k]) << "new buffers, seed " << seed << " view " << k;
+    }
+    unsetenv("CUBE3_SORT_SCRATCH");
+  }
+}
+
+}  // namespace
+}  // namespace cube3::mesh
