@@ -18,7 +18,7 @@ namespace cube3::mesh {
 // (x fastest: the volumes' array order, data[z, y, x]). A point on a face shared by two
 // tetrahedra takes either's value (the field is continuous there). Degenerate tetrahedra
 // (zero volume) hold no point. Throws std::invalid_argument on dims < 1 or a spacing <= 0.
-void resample_to_grid(const Mesh& mesh, std::array<int, 3> dims, Vec3 origin, Vec3 spacing, float outside,
-                      float* out, ThreadPool& pool);
+void resample_to_grid(const Mesh& mesh, std::array<int, 3> dims, Vec3 origin, Vec3 spacing, float outside, float* out,
+                      ThreadPool& pool);
 
 }  // namespace cube3::mesh

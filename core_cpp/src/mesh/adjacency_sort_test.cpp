@@ -5,7 +5,6 @@
 // of their chunks, not of the workers) and with the mesh's kept buffers and new ones.
 #include <gtest/gtest.h>
 
-#include <cmath>
 #include <cstdlib>
 #include <random>
 #include <vector>
@@ -32,18 +31,9 @@ void expect_exact_through_shared_faces(const Mesh& m, const Camera& cam, const s
   }
   ThreadPool pool(1);
   const FaceAdjacency& A = m.adjacency(pool);
-  int checked = 0;
-  for (size_t i = 0; i < A.interior.size(); ++i) {
-    if (A.kind[i] != FaceAdjacency::kTriangle) continue;
-    const auto& F = A.plane[i];
-    const double o = F.nx * cam.position.x + F.ny * cam.position.y + F.nz * cam.position.z - F.d;
-    if (std::abs(o) < 1e-6) continue;
-    const int32_t a = A.cell_of_slot[size_t(A.interior[i])], b = A.nbr[size_t(A.interior[i])];
-    // The normal points from a to b: the eye on b's side puts b in front (drawn later).
-    EXPECT_EQ(o > 0, pos[size_t(a)] < pos[size_t(b)]) << "cells " << a << ", " << b;
-    ++checked;
-  }
-  EXPECT_GT(checked, 0);
+  const FaceOrderCheck fc = shared_triangles_order(A, cam.position, pos);
+  EXPECT_EQ(fc.violated, 0);
+  EXPECT_GT(fc.checked, 0);
 }
 
 TEST(AdjacencySort, SameExactOrderWithKeptBuffersAndAnyThreadCount) {

@@ -85,4 +85,26 @@ inline Built grid_mesh(int m, GridCells kind, double holes, unsigned seed) {
   return r;
 }
 
+// Against a sort's positions of the cells (position[c]: where cell c comes in the
+// order), the shared triangles of the mesh whose plane puts the eye clearly on one side:
+// {checked, violated} (the cell on the eye's side must come after the other).
+struct FaceOrderCheck {
+  int64_t checked = 0, violated = 0;
+};
+inline FaceOrderCheck shared_triangles_order(const FaceAdjacency& A, const Vec3& eye,
+                                             const std::vector<int64_t>& position) {
+  FaceOrderCheck r;
+  for (size_t i = 0; i < A.interior.size(); ++i) {
+    if (A.kind[i] != FaceAdjacency::kTriangle) continue;
+    const auto& F = A.plane[i];
+    const double side = F.nx * eye.x + F.ny * eye.y + F.nz * eye.z - F.d;
+    if (side < 1e-6 && side > -1e-6) continue;
+    const int32_t lo = A.cell_of_slot[size_t(A.interior[i])], hi = A.nbr[size_t(A.interior[i])];
+    // The normal points from lo to hi: the eye on its positive side sees hi in front.
+    ++r.checked;
+    if ((side > 0) != (position[size_t(lo)] < position[size_t(hi)])) ++r.violated;
+  }
+  return r;
+}
+
 }  // namespace cube3::mesh

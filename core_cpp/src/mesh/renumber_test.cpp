@@ -258,19 +258,9 @@ TEST(Renumber, SortAndRenderTakeAndGiveTheCallersIds) {
       at[size_t(ids[i])] = int64_t(i);
     }
     const FaceAdjacency& B = b.adjacency(pool);
-    int64_t checked = 0;
-    for (size_t i = 0; i < B.interior.size(); ++i) {
-      if (B.kind[i] != FaceAdjacency::kTriangle) continue;
-      const auto& P = B.plane[i];
-      const double side = P.nx * cam.position.x + P.ny * cam.position.y + P.nz * cam.position.z - P.d;
-      if (std::abs(side) < 1e-6) continue;
-      const int64_t lo = B.cell_of_slot[size_t(B.interior[i])], hi = B.nbr[size_t(B.interior[i])];
-      // The normal points from lo to hi: the eye on its positive side sees hi in front.
-      if (side > 0) EXPECT_LT(at[size_t(lo)], at[size_t(hi)]);
-      else EXPECT_GT(at[size_t(lo)], at[size_t(hi)]);
-      ++checked;
-    }
-    EXPECT_GT(checked, int64_t(B.interior.size() / 2));
+    const FaceOrderCheck fc = shared_triangles_order(B, cam.position, at);
+    EXPECT_EQ(fc.violated, 0);
+    EXPECT_GT(fc.checked, int64_t(B.interior.size() / 2));
     // The same order of the caller's ids draws the same picture on both numberings.
     TransferFunction tf;
     tf.range_lo = a.scalar_range()[0], tf.range_hi = a.scalar_range()[1];

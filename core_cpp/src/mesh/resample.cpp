@@ -23,8 +23,8 @@ inline void index_range(double lo_w, double hi_w, double origin, double spacing,
 
 }  // namespace
 
-void resample_to_grid(const Mesh& mesh, std::array<int, 3> dims, Vec3 origin, Vec3 spacing, float outside,
-                      float* out, ThreadPool& pool) {
+void resample_to_grid(const Mesh& mesh, std::array<int, 3> dims, Vec3 origin, Vec3 spacing, float outside, float* out,
+                      ThreadPool& pool) {
   if (dims[0] < 1 || dims[1] < 1 || dims[2] < 1)
     throw std::invalid_argument("resample_to_grid: dims must be >= 1, not " + std::to_string(dims[0]) + " x " +
                                 std::to_string(dims[1]) + " x " + std::to_string(dims[2]));
@@ -41,8 +41,7 @@ void resample_to_grid(const Mesh& mesh, std::array<int, 3> dims, Vec3 origin, Ve
     for (const auto& t : tets) {
       const Vec3 a = pts[size_t(t[0])], b = pts[size_t(t[1])], c = pts[size_t(t[2])], d = pts[size_t(t[3])];
       int k0, k1;
-      index_range(std::min({a.z, b.z, c.z, d.z}), std::max({a.z, b.z, c.z, d.z}), origin.z, spacing.z, int(nz), k0,
-                  k1);
+      index_range(std::min({a.z, b.z, c.z, d.z}), std::max({a.z, b.z, c.z, d.z}), origin.z, spacing.z, int(nz), k0, k1);
       k0 = std::max(k0, k_begin);
       k1 = std::min(k1, k_end - 1);
       if (k0 > k1) continue;
@@ -56,10 +55,8 @@ void resample_to_grid(const Mesh& mesh, std::array<int, 3> dims, Vec3 origin, Ve
       const Vec3 r1 = c23 * (1.0 / det), r2 = cross(e3, e1) * (1.0 / det), r3 = cross(e1, e2) * (1.0 / det);
       const double s0v = val[size_t(t[0])], s1v = val[size_t(t[1])], s2v = val[size_t(t[2])], s3v = val[size_t(t[3])];
       int j0, j1, i0, i1;
-      index_range(std::min({a.y, b.y, c.y, d.y}), std::max({a.y, b.y, c.y, d.y}), origin.y, spacing.y, int(ny), j0,
-                  j1);
-      index_range(std::min({a.x, b.x, c.x, d.x}), std::max({a.x, b.x, c.x, d.x}), origin.x, spacing.x, int(nx), i0,
-                  i1);
+      index_range(std::min({a.y, b.y, c.y, d.y}), std::max({a.y, b.y, c.y, d.y}), origin.y, spacing.y, int(ny), j0, j1);
+      index_range(std::min({a.x, b.x, c.x, d.x}), std::max({a.x, b.x, c.x, d.x}), origin.x, spacing.x, int(nx), i0, i1);
       for (int k = k0; k <= k1; ++k) {
         const double pz = origin.z + spacing.z * k - a.z;
         for (int j = j0; j <= j1; ++j) {
