@@ -12,10 +12,14 @@
 // to predecessors not yet emitted until a tagged cell comes back) and broken by the
 // paper's rule.
 #include <algorithm>
+#include <array>
+#include <cstdlib>
 #include <limits>
 #include <stdexcept>
+#include <string_view>
 
 #include "mesh/clock.hpp"
+#include "mesh/sort_scratch.hpp"
 #include "mesh/sort_stages.hpp"
 
 namespace cube3::mesh::detail {
@@ -28,8 +32,6 @@ constexpr int8_t kAmbig = 3;  // shared but undecided: a boundary face facing bo
 
 // Roles of a cell (bits): a boundary face facing the eye (a P), one facing away (a Q).
 constexpr uint8_t kRoleP = 1, kRoleQ = 2;
-
-using Edge = std::pair<int32_t, int32_t>;  // (before, after), cell ids
 
 Vec3 cell_centre(const Mesh& m, size_t c) {
   const auto& wp = m.all_points();
@@ -90,10 +92,10 @@ int eye_side_of_plane(const FaceAdjacency::Plane& F, const ScreenSpace& ss, doub
 // boundary faces and faces shared with an invalid cell). Returns the undecided faces.
 int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss,
                             const std::vector<uint8_t>& valid, bool all_valid, ThreadPool& pool,
-                            std::vector<int8_t>& facing) {
+                            std::vector<int8_t>& facing, std::vector<int64_t>& undecided) {
   facing.assign(A.cell_of_slot.size(), kBound);
   const double eye_norm = norm(ss.eye);
-  std::vector<int64_t> undecided(size_t(pool.size()), 0);
+  undecided.assign(size_t(pool.size()), 0);
   pool.parallel_for(A.interior.size(), 16384, [&](size_t b, size_t e, int w) {
     for (size_t i = b; i < e; ++i) {
       const int32_t sa = A.interior[i], sb = A.partner[size_t(sa)];
@@ -133,21 +135,28 @@ int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenS
 }
 
 // Per valid cell: its role (kRoleP / kRoleQ bits from its boundary faces; both for an
-// undecided face) and its count of predecessors through shared faces.
+// undecided face), its count of predecessors through shared faces, and its successors
+// through them (the cells in front), in the first nfront[c] of its own slots of fsucc:
+// the walk's lists of the shared faces' edges without a count pass or a prefix sum.
 void cell_roles(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, const std::vector<uint8_t>& valid,
                 const std::vector<int8_t>& facing, ThreadPool& pool, std::vector<uint8_t>& role,
-                std::vector<int32_t>& indeg) {
+                std::vector<int32_t>& indeg, std::vector<int32_t>& fsucc, std::vector<uint8_t>& nfront) {
   const size_t n = m.n_cells();
   role.assign(n, 0);
   indeg.assign(n, 0);
+  nfront.resize(n);
+  fsucc.resize(A.cell_of_slot.size());
   pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
     for (size_t c = b; c < e; ++c) {
+      nfront[c] = 0;
       if (!valid[c]) continue;
       int deg = 0;
       uint8_t r = 0;
+      int32_t k = A.slot_begin[c];
       for (int32_t s = A.slot_begin[c]; s < A.slot_begin[c + 1]; ++s) {
         const int8_t f = facing[size_t(s)];
-        if (f == kBack) ++deg;
+        if (f == kFront) fsucc[size_t(k++)] = A.nbr[size_t(s)];
+        else if (f == kBack) ++deg;
         else if (f == kAmbig) r = kRoleP | kRoleQ;
         else if (f == kBound && r != (kRoleP | kRoleQ)) {
           Vec3 v[4], nrm, fc;
@@ -161,14 +170,15 @@ void cell_roles(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, co
       }
       indeg[c] = deg;
       role[c] = r;
+      nfront[c] = uint8_t(k - A.slot_begin[c]);
     }
   });
 }
 
 // The tested cells (valid, with a role) as a list, with their boxes and extent.
-ListH tested_cells(const Mesh& m, const std::vector<uint8_t>& valid, const std::vector<uint8_t>& role,
-                   const std::vector<Vec3>& sp, Extent& X) {
-  ListH H;
+void tested_cells(const Mesh& m, const std::vector<uint8_t>& valid, const std::vector<uint8_t>& role,
+                  const std::vector<Vec3>& sp, Extent& X, ListH& H) {
+  H.id.clear();
   for (size_t c = 0; c < m.n_cells(); ++c)
     if (valid[c] && role[c]) H.id.push_back(int64_t(c));
   H.b.resize(H.id.size());
@@ -176,20 +186,23 @@ ListH tested_cells(const Mesh& m, const std::vector<uint8_t>& valid, const std::
     H.b[r] = cell_box(m, size_t(H.id[r]), sp);
     X.add(H.b[r]);
   }
-  return H;
 }
 
 // Every P (a tested cell facing the eye through a boundary face) against the Qs in its
 // bins (the ones facing away), in parallel: the edges of the visibility graph between
 // tested cells.
-std::vector<Edge> test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester,
-                                      const std::vector<uint8_t>& role, ThreadPool& pool, SortStats& st) {
+void test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester, const std::vector<uint8_t>& role,
+                         ThreadPool& pool, SortStats& st, std::vector<std::vector<Edge>>& wedges,
+                         std::vector<std::array<size_t, 4>>& chunks, std::vector<Edge>& edges) {
   const int nw = pool.size();
   const Tol& tol = tester.tol;
-  std::vector<std::vector<Edge>> wedges(static_cast<size_t>(nw));
+  wedges.resize(static_cast<size_t>(nw));
+  for (auto& E : wedges) E.clear();
+  std::vector<std::vector<std::array<size_t, 4>>> wchunks(static_cast<size_t>(nw));
   std::vector<SortStats> tstats(static_cast<size_t>(nw));
   pool.parallel_for(H.id.size(), 256, [&](size_t b, size_t e, int w) {
     auto& E = wedges[size_t(w)];
+    const size_t e0 = E.size();
     SortStats& s = tstats[size_t(w)];
     Poly P, Q;
     for (size_t i = b; i < e; ++i) {
@@ -238,11 +251,17 @@ std::vector<Edge> test_boundary_pairs(const ListH& H, const Bins& B, const PairT
         }
       });
     }
+    if (E.size() > e0) wchunks[size_t(w)].push_back({b, size_t(w), e0, E.size()});
   });
   add_pair_counts(tstats, st);
-  std::vector<Edge> edges;
-  for (auto& E : wedges) edges.insert(edges.end(), E.begin(), E.end());
-  return edges;
+  // The workers' edges in the order of their chunks (whichever worker took a chunk), so
+  // that the order, hence the walk's, does not depend on the scheduling.
+  chunks.clear();
+  for (auto& C : wchunks) chunks.insert(chunks.end(), C.begin(), C.end());
+  std::sort(chunks.begin(), chunks.end());
+  edges.clear();
+  for (const auto& c : chunks)
+    edges.insert(edges.end(), wedges[c[1]].begin() + ptrdiff_t(c[2]), wedges[c[1]].begin() + ptrdiff_t(c[3]));
 }
 
 // The topological sort (Kahn) of the shared faces' edges and the tested pairs' edges;
@@ -251,7 +270,7 @@ class TopologicalWalk {
  public:
   TopologicalWalk(const Mesh& m, const FaceAdjacency& A, const std::vector<Vec3>& sp, const std::vector<int8_t>& facing,
                   const std::vector<uint8_t>& valid, std::vector<int32_t>& indeg, const std::vector<Edge>& edges,
-                  ThreadPool& pool, SortStats& st, std::vector<int64_t>& out)
+                  SortStats& st, std::vector<int64_t>& out, SortScratch& S)
       : m_(m),
         A_(A),
         sp_(sp),
@@ -259,27 +278,38 @@ class TopologicalWalk {
         indeg_(indeg),
         st_(st),
         out_(out),
-        emitted_(m.n_cells(), 0),
-        tagged_(m.n_cells(), 0) {
+        emitted_(S.emitted),
+        tagged_(S.tagged),
+        obeg_(S.obeg),
+        ibeg_(S.ibeg),
+        osucc_(S.osucc),
+        ipred_(S.ipred),
+        fo_(S.fo),
+        fi_(S.fi),
+        fsucc_(S.fsucc),
+        nfront_(S.nfront),
+        stack_(S.stack),
+        path_(S.path) {
     const size_t n = m.n_cells();
+    tagged_.assign(n, 0);
+    emitted_.resize(n);
+    if (stack_.size() < n) stack_.resize(n);  // top_ cells in use
     index_edges(edges, n);
-    index_successors(pool);
     for (size_t c = 0; c < n; ++c) emitted_[c] = !valid[c];
     for (size_t c = n; c-- > 0;)
-      if (valid[c] && indeg_[c] == 0) stack_.push_back(int32_t(c));
+      if (valid[c] && indeg_[c] == 0) stack_[top_++] = int32_t(c);
   }
 
   void run() {
     const size_t n = m_.n_cells();
-    while (out_.size() < n) {
-      while (!stack_.empty()) {
-        const int32_t c = stack_.back();
-        stack_.pop_back();
-        emit(c);
-      }
-      if (out_.size() >= n) break;
+    n_out_ = out_.size();
+    out_.resize(n);  // written through n_out_ (each cell once)
+    while (n_out_ < n) {
+      drain();
+      if (n_out_ >= n) break;
       break_cycle();
     }
+    out_.resize(n_out_);
   }
 
  private:
@@ -290,47 +320,58 @@ class TopologicalWalk {
     for (const auto& e : edges) ++obeg_[size_t(e.first) + 1], ++ibeg_[size_t(e.second) + 1];
     for (size_t c = 0; c < n; ++c) obeg_[c + 1] += obeg_[c], ibeg_[c + 1] += ibeg_[c];
     osucc_.resize(edges.size()), ipred_.resize(edges.size());
-    std::vector<int32_t> fo(obeg_.begin(), obeg_.end() - 1), fi(ibeg_.begin(), ibeg_.end() - 1);
+    fo_.assign(obeg_.begin(), obeg_.end() - 1), fi_.assign(ibeg_.begin(), ibeg_.end() - 1);
     for (const auto& e : edges) {
-      osucc_[size_t(fo[size_t(e.first)]++)] = e.second;
-      ipred_[size_t(fi[size_t(e.second)]++)] = e.first;
+      osucc_[size_t(fo_[size_t(e.first)]++)] = e.second;
+      ipred_[size_t(fi_[size_t(e.second)]++)] = e.first;
       ++indeg_[size_t(e.second)];
     }
   }
 
-  // Every cell's successors (the cells in front of it through its shared faces, then its
-  // tested pairs' edges) in one flat list (CSR): the walk reads two arrays per cell.
-  void index_successors(ThreadPool& pool) {
-    const size_t n = m_.n_cells();
-    sbeg_.assign(n + 1, 0);
-    pool.parallel_for(n, 16384, [&](size_t b, size_t e, int) {
-      for (size_t c = b; c < e; ++c) {
-        int32_t k = obeg_[c + 1] - obeg_[c];
-        for (int32_t s = A_.slot_begin[c]; s < A_.slot_begin[c + 1]; ++s) k += facing_[size_t(s)] == kFront;
-        sbeg_[c + 1] = k;
-      }
-    });
-    for (size_t c = 0; c < n; ++c) sbeg_[c + 1] += sbeg_[c];
-    succ_.resize(size_t(sbeg_[n]));
-    pool.parallel_for(n, 16384, [&](size_t b, size_t e, int) {
-      for (size_t c = b; c < e; ++c) {
-        int32_t k = sbeg_[c];
-        for (int32_t s = A_.slot_begin[c]; s < A_.slot_begin[c + 1]; ++s)
-          if (facing_[size_t(s)] == kFront) succ_[size_t(k++)] = A_.nbr[size_t(s)];
-        for (int32_t j = obeg_[c]; j < obeg_[c + 1]; ++j) succ_[size_t(k++)] = osucc_[size_t(j)];
-      }
-    });
-  }
-
-  // A cell goes on the stack once, when its count of predecessors left reaches 0; a
-  // cell emitted to break a cycle gets a count that never does.
-  void release(int32_t d) {
-    if (--indeg_[size_t(d)] == 0) stack_.push_back(d);
-  }
+  // A cell goes on the stack once, when its count of predecessors left reaches 0 (so
+  // the stack never holds more than n cells); a cell emitted to break a cycle gets a
+  // count that never does.
   void emit(int32_t c) {
     emitted_[size_t(c)] = 1;
-    out_.push_back(c);
-    for (int32_t k = sbeg_[size_t(c)]; k < sbeg_[size_t(c) + 1]; ++k) release(succ_[size_t(k)]);
+    out_[n_out_++] = c;
+    const int32_t k0 = A_.slot_begin[size_t(c)];
+    for (int32_t k = k0; k < k0 + nfront_[size_t(c)]; ++k) {
+      const int32_t d = fsucc_[size_t(k)];
+      if (--indeg_[size_t(d)] == 0) stack_[top_++] = d;
+    }
+    for (int32_t k = obeg_[size_t(c)]; k < obeg_[size_t(c) + 1]; ++k) {
+      const int32_t d = osucc_[size_t(k)];
+      if (--indeg_[size_t(d)] == 0) stack_[top_++] = d;
+    }
+  }
+  // Emits the cells on the stack and those they release, until it is empty: emit() with
+  // the arrays in locals (the vectors behind the members' references would be reloaded
+  // after every store), the walk's inner loop.
+  void drain() {
+    int32_t* __restrict stk = stack_.data();
+    const int32_t* __restrict sb = A_.slot_begin.data();
+    const uint8_t* __restrict nf = nfront_.data();
+    const int32_t* __restrict fs = fsucc_.data();
+    const int32_t* __restrict ob = obeg_.data();
+    const int32_t* __restrict os = osucc_.data();
+    int32_t* __restrict deg = indeg_.data();
+    uint8_t* __restrict em = emitted_.data();
+    int64_t* __restrict o = out_.data();
+    size_t top = top_, no = n_out_;
+    while (top > 0) {
+      const int32_t c = stk[--top];
+      em[c] = 1;
+      o[no++] = c;
+      for (int32_t k = sb[c], e = k + nf[c]; k < e; ++k) {
+        const int32_t d = fs[k];
+        if (--deg[d] == 0) stk[top++] = d;
+      }
+      for (int32_t k = ob[c], e = ob[c + 1]; k < e; ++k) {
+        const int32_t d = os[k];
+        if (--deg[d] == 0) stk[top++] = d;
+      }
+    }
+    top_ = top, n_out_ = no;
   }
   void force(int32_t c) {
     indeg_[size_t(c)] = std::numeric_limits<int32_t>::min() / 2;
@@ -387,11 +428,12 @@ class TopologicalWalk {
   std::vector<int32_t>& indeg_;
   SortStats& st_;
   std::vector<int64_t>& out_;
-  std::vector<uint8_t> emitted_, tagged_;
-  std::vector<int32_t> obeg_, ibeg_, osucc_, ipred_;
-  std::vector<int32_t> sbeg_, succ_;  // successors (CSR)
-  std::vector<int32_t> stack_, path_;
-  size_t scan_ = 0;
+  std::vector<uint8_t>&emitted_, &tagged_;
+  std::vector<int32_t>&obeg_, &ibeg_, &osucc_, &ipred_, &fo_, &fi_;
+  const std::vector<int32_t>& fsucc_;  // successors through shared faces (cell_roles)
+  const std::vector<uint8_t>& nfront_;
+  std::vector<int32_t>&stack_, &path_;
+  size_t scan_ = 0, top_ = 0, n_out_ = 0;
 };
 
 }  // namespace
@@ -406,11 +448,13 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
   out.reserve(n);
   const FaceAdjacency& A = m.adjacency(pool);
   const ScreenSpace ss(camera, width, height);
+  const ScratchLease lease(m);
+  SortScratch& S = *lease;
 
   // 1. View transform; validity (wholly in front of the camera).
   auto t = Clock::now();
-  std::vector<Vec3> sp;
-  std::vector<uint8_t> ok, valid;
+  std::vector<Vec3>& sp = S.sp;
+  std::vector<uint8_t>&ok = S.ok, &valid = S.valid;
   transform_points(m, ss, pool, sp, ok);
   const bool all_valid = valid_cells(m, ok, pool, valid, out);
   st.behind_camera = int64_t(out.size());
@@ -418,42 +462,45 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
 
   // 2. Orientation of every shared face; roles of the cells with boundary faces.
   t = Clock::now();
-  std::vector<int8_t> facing;
-  st.undecided_faces = orient_shared_faces(m, A, ss, valid, all_valid, pool, facing);
+  std::vector<int8_t>& facing = S.facing;
+  st.undecided_faces = orient_shared_faces(m, A, ss, valid, all_valid, pool, facing, S.undecided);
   st.interior_faces = int64_t(A.interior.size());
-  std::vector<uint8_t> role;
-  std::vector<int32_t> indeg;
-  cell_roles(m, A, ss, valid, facing, pool, role, indeg);
+  std::vector<uint8_t>& role = S.role;
+  std::vector<int32_t>& indeg = S.indeg;
+  cell_roles(m, A, ss, valid, facing, pool, role, indeg, S.fsucc, S.nfront);
   st.ms_presort = ms_since(t);
 
   // 3. The tested cells (with a boundary face), their faces and bins; 4. their pairs.
   t = Clock::now();
   Extent X;
-  ListH H = tested_cells(m, valid, role, sp, X);
+  ListH& H = S.H;
+  tested_cells(m, valid, role, sp, X, H);
   const size_t ns = H.id.size();
   st.tested_cells = int64_t(ns);
-  std::vector<Edge> edges;
+  std::vector<Edge>& edges = S.edges;
+  edges.clear();
   if (ns > 0) {
     const double scale = X.scale(width, height);
     const Tol tol = tolerances(scale);
-    const RankGeometry G = rank_geometry(m, H, sp, tol, 0, pool, 4096);
+    RankGeometry& G = S.G;
+    rank_geometry(m, H, sp, tol, 0, pool, 4096, G);
     const PairTester tester = G.tester(m, H, tol);
     st.ms_faces = ms_since(t);
     t = Clock::now();
-    Bins B;  // of the cells with a back-facing boundary face (the Qs)
+    Bins& B = S.B;  // of the cells with a back-facing boundary face (the Qs)
     X.fit(B, ns, scale);
     st.bins = int64_t(B.count());
     B.mark_first_bins(H, 0, ns);
     B.fill(H, 0, ns, [&](size_t r) { return (role[size_t(H.id[r])] & kRoleQ) != 0; });
     st.ms_bins = ms_since(t);
     t = Clock::now();
-    edges = test_boundary_pairs(H, B, tester, role, pool, st);
+    test_boundary_pairs(H, B, tester, role, pool, st, S.wedges, S.chunks, edges);
     st.ms_tests = ms_since(t);
   }
 
   // 5. Topological sort.
   t = Clock::now();
-  TopologicalWalk(m, A, sp, facing, valid, indeg, edges, pool, st, out).run();
+  TopologicalWalk(m, A, sp, facing, valid, indeg, edges, st, out, S).run();
   st.ms_walk = ms_since(t);
   st.ms_total = ms_since(t_start);
   if (out.size() != n) throw std::logic_error("visibility_sort lost cells");
@@ -461,3 +508,28 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
 }
 
 }  // namespace cube3::mesh::detail
+
+namespace cube3::mesh {
+
+// CUBE3_SORT_SCRATCH=fresh: a new set for every sort (the A/B of the reuse).
+static bool fresh_scratch() {
+  const char* e = std::getenv("CUBE3_SORT_SCRATCH");
+  return e != nullptr && std::string_view(e) == "fresh";
+}
+
+std::shared_ptr<detail::SortScratch> Mesh::borrow_sort_scratch() const {
+  if (fresh_scratch()) return std::make_shared<detail::SortScratch>();
+  {
+    const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
+    if (scratch_slot_->scratch) return std::move(scratch_slot_->scratch);
+  }
+  return std::make_shared<detail::SortScratch>();
+}
+
+void Mesh::give_back_sort_scratch(std::shared_ptr<detail::SortScratch> s) const {
+  if (fresh_scratch()) return;
+  const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
+  if (!scratch_slot_->scratch) scratch_slot_->scratch = std::move(s);
+}
+
+}  // namespace cube3::mesh
