@@ -198,7 +198,7 @@ class Host:
         tetrahedra."""
         try:
             t0 = time.perf_counter()
-            proxy = await asyncio.to_thread(MeshProxy, self.renderer.loader, ds.mesh)
+            proxy = await asyncio.to_thread(MeshProxy, self.renderer.local_loader, ds.mesh)
             ds.proxy = proxy
             log.info("mesh %r: level of detail %s grid in %.0f ms", ds.name, "x".join(map(str, proxy.dims)),
                      (time.perf_counter() - t0) * 1e3)

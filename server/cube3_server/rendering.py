@@ -192,6 +192,7 @@ class Renderer:
         self._pool = PriorityPool(self.workers, "cube3-render", lanes=1)
         local = cube3.Device(engine=engine, threads=1)
         self.loader: cube3.Device | _GroupLoader = local  # makes volumes; never renders
+        self.local_loader = local  # volumes that stay on this host (a mesh's level of detail), even with an MPI group
         self.group: RenderGroup | None = None
         if mpi:  # volumes live on an MPI render group (sort-last); meshes stay on this host
             self.group = RenderGroup(int(mpi))
