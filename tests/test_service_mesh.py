@@ -82,8 +82,9 @@ def test_a_large_mesh_steers_on_its_level_of_detail_and_stills_on_its_tetrahedra
     detail is built, interactive frames are ray-cast from it (level.mesh_proxy) and look like the
     mesh: the median PSNR of three such frames >= 22 dB against unary Renders of the same views
     and size (72^2 PNG frames: without a target frame rate they keep the encoding; one frame
-    measured 27.2-31.5 dB over four runs on this gmsh block's 33-point grid, 26.2-44 dB, median
-    34.9, over 60 random views of the same grids on the device; the view turned by 90 degrees
+    measured 27.2-31.5 dB over four runs on this gmsh block's 33-point grid; on the device, with
+    the default transfer function, 26.2 dB at the least and median 34.9 over 60 random views; the
+    view turned by 90 degrees
     gives 11.5-15.1 dB). The frame after the orbit stops is the projected tetrahedra, equal to
     a unary Render."""
     import asyncio

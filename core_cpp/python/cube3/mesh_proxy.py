@@ -1,7 +1,7 @@
 """A mesh's level of detail for interactive frames: its field resampled on a regular grid.
 
 Projected tetrahedra cost the same for every cell whatever the image size (a 1.4M-tet mesh
-takes ~0.4 s per frame at 128^2 on 2 cores, its sort as much again), so shrinking the image
+takes ~0.45 s per frame at 128^2 on 2 cores, plus its sort), so shrinking the image
 does not make a large mesh's steering frames fast. While the view changes, the service can
 instead ray-cast the mesh's own piecewise-linear field sampled at the points of a regular grid
 (`MeshProxy`, built once per mesh); the full-quality frame after the view stops is always the
@@ -55,10 +55,11 @@ class MeshProxy:
         self.mesh = mesh
         dims, origin, spacing = grid_for(mesh.bounds, mesh.n_tets, side)
         lo, hi = (float(v) for v in mesh.scalar_range)
-        self.outside = lo - 2 * GAP * max(hi - lo, abs(lo), 1.0)  # below every value of the field
+        self.outside = lo - 2 * GAP * (hi - lo if hi > lo else 1.0)  # below every value of the field
         data = _core.mesh.resample_to_grid(mesh._core, dims, origin, spacing, self.outside, threads)
         self.volume = device.load_volume(data, spacing=spacing, origin=origin, scalar_range=(self.outside, hi))
         self.dims, self.spacing = dims, spacing
+        self._remapped: tuple = (None, None)  # (the mesh's transfer function, the proxy's): steering reuses it
 
     @property
     def nbytes(self) -> int:
@@ -89,9 +90,18 @@ class MeshProxy:
         opacity = np.vstack([[(0.0, 0.0), (float(u((self.outside + fmin) / 2)), 0.0)], knots(tf.opacity)])
         return TransferFunction(color=knots(tf.color), opacity=opacity, range=(self.outside, top))
 
+    def _remap(self, tf: TransferFunction | None) -> TransferFunction:
+        """transfer_function(tf), made once per function: the same object every frame lets the
+        device reuse its committed tables instead of rebuilding them."""
+        given, remapped = self._remapped
+        if given is None or given is not tf:
+            remapped = self.transfer_function(tf)
+            self._remapped = (tf, remapped)
+        return remapped
+
     def render(self, device, camera, width: int, height: int, *, transfer_function: TransferFunction | None = None,
                sample_distance: float | None = None) -> np.ndarray:
         """The proxy volume ray-cast: (height, width, 4) float32 premultiplied RGBA."""
         return device.render(self.volume, camera, width, height, mode="composite",
-                             transfer_function=self.transfer_function(transfer_function),
+                             transfer_function=self._remap(transfer_function),
                              sample_distance=sample_distance)
