@@ -28,9 +28,10 @@ def test_the_server_lowers_the_level_of_an_expensive_view_and_every_frame_says_i
     async def main():
         async with AsyncClient(server.address) as c:
             cam = cube3.Camera.framing(BOUNDS, elevation=10)
-            # A 512^2 frame with 20 samples per voxel: far above a 120 fps budget (7 ms) at any size.
+            # 100 samples per voxel: even the floor (128^2 at 8x the sample distance, ~22M samples)
+            # is far above the 3.5 ms budget of 240 fps, so the controller must walk all the way down.
             async with c.stream("shell", cam, 512, 512, encoding="jpeg", quality=90, transfer_function=TF,
-                                sample_distance=0.05, target_fps=120,
+                                sample_distance=0.01, target_fps=240,
                                 interaction={"min_width": 128, "still_ms": 10_000}) as s:
                 await s.__anext__()
                 frames = []
