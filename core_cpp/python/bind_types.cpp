@@ -68,6 +68,10 @@ void bind_types(pyb::module_& m) {
       .def_readwrite("region_lo", &RenderParams::region_lo)
       .def_readwrite("region_hi", &RenderParams::region_hi)
       .def_readwrite("output_extremum", &RenderParams::output_extremum)
+      .def_property(
+          "unshear", [](const RenderParams& p) { return p.unshear.m; },
+          [](RenderParams& p, const std::array<double, 9>& m) { p.unshear.m = m; },
+          "9 numbers, row-major: world -> the volume's grid frame (identity unless its axes are sheared)")
       .def("validate", &RenderParams::validate);
 }
 

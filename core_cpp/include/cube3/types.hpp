@@ -27,6 +27,24 @@ inline double norm(Vec3 a) { return std::sqrt(dot(a, a)); }
 inline Vec3 normalize(Vec3 a) { return (1.0 / norm(a)) * a; }
 inline bool finite(Vec3 a) { return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z); }
 
+// A 3x3 matrix, row-major: m[3 * row + col]. Identity by default.
+struct Mat3 {
+  std::array<double, 9> m{1, 0, 0, 0, 1, 0, 0, 0, 1};
+  Vec3 operator*(Vec3 v) const {  // M v
+    return {m[0] * v.x + m[1] * v.y + m[2] * v.z, m[3] * v.x + m[4] * v.y + m[5] * v.z,
+            m[6] * v.x + m[7] * v.y + m[8] * v.z};
+  }
+  Vec3 transposed_times(Vec3 v) const {  // M^T v
+    return {m[0] * v.x + m[3] * v.y + m[6] * v.z, m[1] * v.x + m[4] * v.y + m[7] * v.z,
+            m[2] * v.x + m[5] * v.y + m[8] * v.z};
+  }
+  double det() const {
+    return m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) + m[2] * (m[3] * m[7] - m[4] * m[6]);
+  }
+  Mat3 inverse() const;  // throws std::invalid_argument if singular
+  bool is_identity() const { return m == Mat3{}.m; }
+};
+
 enum class DType : uint8_t { U8 = 0, U16 = 1, F32 = 2 };
 inline size_t dtype_size(DType t) { return t == DType::U8 ? 1 : (t == DType::U16 ? 2 : 4); }
 const char* dtype_name(DType t);
@@ -100,6 +118,17 @@ struct RenderParams {
   Vec3 region_lo{-HUGE_VAL, -HUGE_VAL, -HUGE_VAL}, region_hi{HUGE_VAL, HUGE_VAL, HUGE_VAL};
   // mip/minip only: output (u*, u*, u*, 1) where the ray has samples, for max/min compositing.
   bool output_extremum = false;
+  // A volume whose axes are not at right angles (a sheared grid: a CT gantry tilt, a sheared
+  // NIfTI sform; docs/conventions.md "Oriented volumes"). The camera and the clip planes are in
+  // the world frame; the volume (origin, spacing), lattice and region are in its grid frame,
+  // where its axes are the coordinate axes. A world point p is the grid-frame point unshear * p
+  // (linear). Every ray o + t d (unit d, t world distance) is mapped to (unshear o) + t (unshear d),
+  // so samples stay at t0 + k dt in world distance and opacity correction is unchanged; box
+  // entry and exit are found in the grid frame; a gradient g found in the grid frame is the
+  // world gradient unshear^T g (shading normals, |grad u| of 2D transfer functions); a clip
+  // plane (o, n) is (unshear o, unshear^-T n) there. Identity (the default): nothing is mapped,
+  // and every image is bit-identical to a build without this field.
+  Mat3 unshear;
   bool is_brick_request() const {
     return lattice || output_extremum || region_lo.x > -HUGE_VAL || region_lo.y > -HUGE_VAL ||
            region_lo.z > -HUGE_VAL || region_hi.x < HUGE_VAL || region_hi.y < HUGE_VAL || region_hi.z < HUGE_VAL;

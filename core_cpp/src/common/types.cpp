@@ -142,6 +142,18 @@ double TransferFunction::normalize(double v) const {
   return u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
 }
 
+Mat3 Mat3::inverse() const {
+  const double d = det();
+  if (!std::isfinite(d) || d == 0.0)
+    throw std::invalid_argument("matrix is singular (determinant " + std::to_string(d) + ")");
+  const auto& a = m;
+  Mat3 r;
+  r.m = {(a[4] * a[8] - a[5] * a[7]) / d, (a[2] * a[7] - a[1] * a[8]) / d, (a[1] * a[5] - a[2] * a[4]) / d,
+         (a[5] * a[6] - a[3] * a[8]) / d, (a[0] * a[8] - a[2] * a[6]) / d, (a[2] * a[3] - a[0] * a[5]) / d,
+         (a[3] * a[7] - a[4] * a[6]) / d, (a[1] * a[6] - a[0] * a[7]) / d, (a[0] * a[4] - a[1] * a[3]) / d};
+  return r;
+}
+
 void RenderParams::validate() const {
   if (int(mode) > int(Mode::FirstOpaque)) bad("mode: value " + std::to_string(int(mode)) + " out of range");
   if (int(gradient) > int(Gradient::N26)) bad("gradient: value out of range (expected 6, 10 or 26)");
@@ -162,6 +174,17 @@ void RenderParams::validate() const {
     if (std::isnan(region_lo[a]) || std::isnan(region_hi[a]) || !(region_lo[a] < region_hi[a]))
       bad("region must have lo < hi on every axis (infinite ends allowed)");
   if (output_extremum && mode != Mode::Mip && mode != Mode::Minip) bad("output 'extremum' needs mode mip or minip");
+  for (double v : unshear.m)
+    if (!std::isfinite(v)) bad("unshear: every entry must be finite");
+  {
+    // Invertible and not nearly degenerate: |det| against the product of the row lengths.
+    double rows = 1;
+    for (int r = 0; r < 3; ++r)
+      rows *= std::sqrt(unshear.m[3 * r] * unshear.m[3 * r] + unshear.m[3 * r + 1] * unshear.m[3 * r + 1] +
+                        unshear.m[3 * r + 2] * unshear.m[3 * r + 2]);
+    if (!(std::abs(unshear.det()) > 1e-6 * rows))
+      bad("unshear: the matrix is singular or nearly so (determinant " + std::to_string(unshear.det()) + ")");
+  }
   for (size_t i = 0; i < clip_planes.size(); ++i) {
     const auto& p = clip_planes[i];
     if (!finite(p.origin) || !finite(p.normal)) bad("clip_planes[" + std::to_string(i) + "] is not finite");
