@@ -154,11 +154,14 @@ def test_the_default_view_of_patient_data_is_anterior_and_orbits_turn_about_supe
     assert default_view("") == "superior"  # data without a patient frame: VTK's reset camera
 
 
-def test_a_sheared_direction_is_refused_naming_the_angle():
+def test_a_degenerate_direction_is_refused_naming_the_angle():
     d = np.eye(3)
-    d[:, 2] = [0.0, np.sin(np.radians(10)), np.cos(np.radians(10))]  # z tilted towards y: a gantry tilt
-    with pytest.raises(ValueError, match=r"axes y and z meet at 80\.000 degrees"):
+    d[:, 2] = [0.0, np.sin(np.radians(80)), np.cos(np.radians(80))]  # z tilted 80 degrees towards y
+    with pytest.raises(ValueError, match=r"axes y and z meet at 10\.000 degrees: a grid this sheared"):
         cube3.Device().load_volume(np.zeros((4, 4, 4), np.uint8), direction=d)
+    d[:, 2] = [0.0, np.sin(np.radians(10)), np.cos(np.radians(10))]  # a 10 degree gantry tilt: a sheared grid
+    vol = cube3.Device().load_volume(np.zeros((4, 4, 4), np.uint8), direction=d)
+    assert vol.unshear is not None
     with pytest.raises(ValueError, match="has length 2"):
         orientation.direction_matrix(np.diag([2.0, 1.0, 1.0]))
 

@@ -1,11 +1,12 @@
 """Every reader keeps its format's orientation: a file written by that format's own library
-(nibabel, pydicom, pynrrd, SimpleITK, VTK) with an oblique direction, read through cube3.io,
-places each voxel where the library says it is (in RAS world space: LPS formats turned round),
-and holds the voxels in the file's own order (nothing resampled)."""
+(nibabel, pydicom, pynrrd, SimpleITK, VTK) with an oblique direction, or a sheared one (axes
+not at right angles), read through cube3.io, places each voxel where the library says it is
+(in RAS world space: LPS formats turned round), and holds the voxels in the file's own order
+(nothing resampled)."""
 import numpy as np
 import pytest
 
-from cube3 import io
+from cube3 import io, orientation
 
 LPS_TO_RAS = np.diag([-1.0, -1.0, 1.0])
 NX, NY, NZ = 7, 6, 5
@@ -22,6 +23,9 @@ def rotation(degrees=9.0, axis=(0.2, 0.4, 1.0)) -> np.ndarray:
 
 
 DIRECTION = rotation() @ np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1.0]])  # oblique, axes swapped, mirrored
+_LEAN = np.array([[1.0, 0.2, -0.3], [0.0, 1.0, 0.25], [0.0, 0.0, 1.0]])
+SHEARED = DIRECTION @ (_LEAN / np.linalg.norm(_LEAN, axis=0))  # the same, its axes leaning (unit columns)
+DIRECTIONS = pytest.mark.parametrize("direction", [DIRECTION, SHEARED], ids=["oblique", "sheared"])
 
 
 def volume() -> np.ndarray:
@@ -41,11 +45,12 @@ def check(vf, physical, voxels=None):
         np.testing.assert_allclose(world(vf, ijk), physical(ijk), atol=1e-6, err_msg=str(ijk))
 
 
-def test_nifti_sform_by_nibabel(tmp_path):
+@DIRECTIONS
+def test_nifti_sform_by_nibabel(tmp_path, direction):
     import nibabel as nib
 
     affine = np.eye(4)
-    affine[:3, :3] = DIRECTION * SPACING
+    affine[:3, :3] = direction * SPACING
     affine[:3, 3] = ORIGIN
     img = nib.Nifti1Image(volume().transpose(2, 1, 0), affine)
     nib.save(img, tmp_path / "a.nii.gz")
@@ -66,12 +71,20 @@ def test_nifti_qform_only_and_a_sheared_sform(tmp_path):
     sheared[:3, 2] += 0.3 * q[:3, 1]  # a gantry tilt: z steps lean along y
     img.set_sform(sheared, code="aligned")
     nib.save(img, tmp_path / "q.nii")
-    vf = io.load(tmp_path / "q.nii")  # ITK's rule: a sheared sform yields to the qform
-    check(vf, lambda ijk: nib.affines.apply_affine(img.get_qform(), ijk))
-    img.set_qform(None, code=0)
+    vf = io.load(tmp_path / "q.nii")  # nibabel's rule: the sform when its code is set, sheared or not
+    check(vf, lambda ijk: nib.affines.apply_affine(sheared, ijk))
+    assert orientation.is_sheared(vf.direction)
+    img.set_sform(None, code=0)
     nib.save(img, tmp_path / "s.nii")
-    with pytest.raises(io.VolumeFileError, match=r"s\.nii: .*meet at .* degrees, not 90"):
-        io.load(tmp_path / "s.nii")
+    vf = io.load(tmp_path / "s.nii")  # no sform: the qform
+    check(vf, lambda ijk: nib.affines.apply_affine(img.get_qform(), ijk))
+    flat = q.copy()
+    flat[:3, 2] = 0.5 * DIRECTION[:, 0] + 0.5 * DIRECTION[:, 1] + 0.02 * DIRECTION[:, 2]  # z nearly in the x-y plane
+    img.set_sform(flat, code="aligned")
+    nib.save(img, tmp_path / "d.nii")
+    degenerate = r"d\.nii: .*axis x is 2\.[0-9]+ degrees from the plane of axes y and z"
+    with pytest.raises(io.VolumeFileError, match=degenerate):
+        io.load(tmp_path / "d.nii")
     plain = nib.Nifti1Image(volume().transpose(2, 1, 0), None)  # no sform, no qform: no patient frame
     plain.header.set_zooms(SPACING)
     nib.save(plain, tmp_path / "p.nii")
@@ -115,11 +128,12 @@ def test_dicom_oblique_series_by_pydicom(tmp_path):
     check(vf, lambda ijk: LPS_TO_RAS @ (np.asarray(ORIGIN) + d_lps @ (np.asarray(SPACING) * ijk)))
 
 
+@DIRECTIONS
 @pytest.mark.parametrize("space", ["left-posterior-superior", "right-anterior-superior"])
-def test_nrrd_space_directions_by_pynrrd(tmp_path, space):
+def test_nrrd_space_directions_by_pynrrd(tmp_path, space, direction):
     import nrrd
 
-    steps = DIRECTION * SPACING  # columns: one index step along x, y, z
+    steps = direction * SPACING  # columns: one index step along x, y, z
     nrrd.write(str(tmp_path / "a.nrrd"), volume().transpose(2, 1, 0),
                {"space": space, "space directions": steps.T, "space origin": np.asarray(ORIGIN)})
     vf = io.load(tmp_path / "a.nrrd")
@@ -128,20 +142,22 @@ def test_nrrd_space_directions_by_pynrrd(tmp_path, space):
     check(vf, lambda ijk: flip @ (np.asarray(ORIGIN) + steps @ np.asarray(ijk, float)))
 
 
+@DIRECTIONS
 @pytest.mark.parametrize("ext", ["mha", "mhd"])
-def test_metaimage_direction_by_simpleitk(tmp_path, ext):
+def test_metaimage_direction_by_simpleitk(tmp_path, ext, direction):
     sitk = pytest.importorskip("SimpleITK")
     img = sitk.GetImageFromArray(volume())
     img.SetSpacing(SPACING)
     img.SetOrigin(ORIGIN)
-    img.SetDirection(tuple(DIRECTION.reshape(-1)))
+    img.SetDirection(tuple(direction.reshape(-1)))
     sitk.WriteImage(img, str(tmp_path / f"a.{ext}"))
     vf = io.load(tmp_path / f"a.{ext}")
     assert vf.patient_frame == "RAS"
     check(vf, lambda ijk: LPS_TO_RAS @ np.asarray(img.TransformIndexToPhysicalPoint(tuple(int(v) for v in ijk))))
 
 
-def test_vti_direction_matrix_by_vtk(tmp_path):
+@DIRECTIONS
+def test_vti_direction_matrix_by_vtk(tmp_path, direction):
     import vtk
     from vtk.util.numpy_support import numpy_to_vtk
 
@@ -149,7 +165,7 @@ def test_vti_direction_matrix_by_vtk(tmp_path):
     im.SetDimensions(NX, NY, NZ)
     im.SetSpacing(*SPACING)
     im.SetOrigin(*ORIGIN)
-    im.SetDirectionMatrix(*DIRECTION.reshape(-1))
+    im.SetDirectionMatrix(*direction.reshape(-1))
     arr = numpy_to_vtk(volume().reshape(-1), deep=True)
     arr.SetName("v")
     im.GetPointData().SetScalars(arr)
@@ -167,15 +183,15 @@ def test_vti_direction_matrix_by_vtk(tmp_path):
     check(vf, physical)
 
 
-def test_a_gantry_tilted_dicom_series_warns_with_its_angle(tmp_path):
-    """Slices that step sideways (a tilted CT gantry) shear the grid: read as before, stacked
-    along the normal, with a warning that names the tilt."""
-    from cube3.io.dicom import GantryTiltWarning
-
+def test_a_gantry_tilted_dicom_series_is_read_as_a_sheared_grid(tmp_path):
+    """Slices that step sideways (a tilted CT gantry): the z axis is the step between slices,
+    so every voxel is where its ImagePositionPatient puts it (a sheared grid, nothing resampled)."""
     tilt = np.radians(12.0)
-    write_dicom_series(tmp_path / "ct", (1.0, 0.0, 0.0), (0.0, 1.0, 0.0),
-                       lambda k: (0.0, k * SPACING[2] * np.tan(tilt), k * SPACING[2]))
-    with pytest.warns(GantryTiltWarning, match=r"tilted by 12\.0 degrees"):
-        vf = io.load(tmp_path / "ct")
-    np.testing.assert_array_equal(vf.data, volume())
-    np.testing.assert_allclose(vf.spacing, SPACING, rtol=1e-6)
+    step = np.array([0.0, SPACING[2] * np.tan(tilt), SPACING[2]])
+    write_dicom_series(tmp_path / "ct", (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), lambda k: np.asarray(ORIGIN) + k * step)
+    vf = io.load(tmp_path / "ct")
+    assert orientation.is_sheared(vf.direction)
+    lps = np.column_stack([(SPACING[0], 0, 0), (0, SPACING[1], 0), step])
+    check(vf, lambda ijk: LPS_TO_RAS @ (np.asarray(ORIGIN) + lps @ np.asarray(ijk, float)))
+    d = np.reshape(vf.direction, (3, 3))
+    assert abs(np.degrees(np.arccos(abs(d[:, 1] @ d[:, 2]))) - (90 - 12.0)) < 1e-6

@@ -75,12 +75,18 @@ def test_bad_requests_leave_the_group_serving(group):
     assert group.render(vol, cam, 8, 8).shape == (8, 8, 4)
 
 
-def test_group_renders_an_oriented_volume_like_the_device(group, tmp_path):
+@pytest.mark.parametrize("grid", ["oblique", "sheared"])
+def test_group_renders_an_oriented_volume_like_the_device(group, tmp_path, grid):
     """An oblique, mirrored volume (cube3.orientation): the ranks hold it in its own frame, the
-    group turns the camera and clip planes into it, and mirrors back, as cube3.Device does."""
+    group turns the camera and clip planes into it, and mirrors back, as cube3.Device does; a
+    sheared grid's bricks are volumes of its shear there (RenderParams.unshear)."""
     from test_orientation import oblique, ras_image, read, stored_as
+    from test_sheared_volumes import sheared_nifti, tilt
 
-    vf = read(oblique(stored_as(ras_image(), "LPI")), tmp_path, "oblique")
+    if grid == "oblique":
+        vf = read(oblique(stored_as(ras_image(), "LPI")), tmp_path, "oblique")
+    else:
+        vf = sheared_nifti(tmp_path, "sheared", tilt(20.0, rotate=30.0, mirror=True))
     vol = group.load_volume(vf.data, spacing=vf.spacing, origin=vf.origin, direction=vf.direction)
     dev = Device()
     mine = dev.load_volume(vf.data, spacing=vf.spacing, origin=vf.origin, direction=vf.direction)

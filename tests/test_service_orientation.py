@@ -1,7 +1,9 @@
 """Oriented volumes over the wire, against a real `cube3 serve`: an upload with a direction and
 a patient frame, a data-root NIfTI, and a 4D series, each described back in DatasetInfo and
-rendered as the embedded device renders them; a sheared direction refused naming the field;
-the built-in head in RAS."""
+rendered as the embedded device renders them; a sheared upload too, a degenerate one refused
+naming the field; the built-in head in RAS."""
+from types import SimpleNamespace
+
 import grpc
 import nibabel as nib
 import numpy as np
@@ -15,7 +17,7 @@ from cube3.reference import psnr
 from cube3_app.options import orbit_camera
 from cube3_client import Client
 from cube3_wire.decode import dataset_bounds
-from test_orientation import oblique, ras_image, stored_as
+from test_orientation import anatomy, oblique, ras_image, stored_as
 
 SIZE = (48, 40)
 
@@ -92,18 +94,28 @@ def test_a_series_keeps_its_direction(client, srv):
         assert psnr(got, want) >= 60.0, step
 
 
-def test_a_sheared_or_unknown_orientation_is_refused_naming_the_field(client):
+def test_a_sheared_upload_renders_as_the_device_and_a_degenerate_one_is_refused(client):
     d = np.eye(3)
-    d[:, 2] = [0.0, np.sin(np.radians(10)), np.cos(np.radians(10))]
+    d[:, 2] = [0.0, np.sin(np.radians(12)), np.cos(np.radians(12))]  # z tilted 12 degrees towards y: a gantry tilt
+    vf = SimpleNamespace(data=np.ascontiguousarray(anatomy().transpose(2, 1, 0)), spacing=(0.9, 1.1, 1.4),
+                         origin=(-12.0, -8.0, 4.0), direction=d)
+    info = client.upload_volume("sheared", vf.data, spacing=vf.spacing, origin=vf.origin, direction=d)
+    np.testing.assert_allclose(np.reshape(info.direction, (3, 3)), d, atol=1e-12)
+    cam = orbit_camera(dataset_bounds(info), 30, 10, view="anterior")
+    got = remote_render(client, "sheared", cam, (info.scalar_min, info.scalar_max))
+    want = local_render(vf, cam)
+    assert want[..., 3].max() > 0.3
+    assert psnr(got, want) >= 60.0
+    d[:, 2] = [0.0, np.sin(np.radians(80)), np.cos(np.radians(80))]
     with pytest.raises(grpc.RpcError) as e:
-        client.upload_volume("sheared", np.zeros((4, 4, 4), np.uint8), direction=d)
+        client.upload_volume("degenerate", np.zeros((4, 4, 4), np.uint8), direction=d)
     assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT
-    assert "header.direction: axes y and z meet at 80.000 degrees" in e.value.details()
+    assert "header.direction: axes y and z meet at 10.000 degrees" in e.value.details()
     with pytest.raises(grpc.RpcError) as e:
         client.upload_volume("lps", np.zeros((4, 4, 4), np.uint8), patient_frame="LPS")
     assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT and "header.patient_frame" in e.value.details()
     with pytest.raises(grpc.RpcError):
-        client.get_dataset("sheared")  # nothing was kept
+        client.get_dataset("degenerate")  # nothing was kept
 
 
 def test_the_built_in_head_is_in_a_patient_frame(client):

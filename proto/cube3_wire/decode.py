@@ -183,7 +183,7 @@ def dataset_bounds(info: pb.DatasetInfo) -> tuple[float, ...]:
 
 
 def direction(values, field: str) -> tuple[float, ...] | None:
-    """A direction matrix field (9 numbers, row-major, orthonormal; empty: None = identity)."""
+    """A direction matrix field (9 numbers, row-major, unit columns; empty: None = identity)."""
     if not len(values):
         return None
     try:

@@ -74,7 +74,7 @@ class UploadSpec:
     origin: tuple[float, float, float]
     scalar_range: tuple[float, float] | None  # None: the range of the data
     publish: bool = False                      # visible to every session, and kept after this one
-    direction: tuple[float, ...] | None = None  # 9 numbers, row-major, orthonormal (None: identity)
+    direction: tuple[float, ...] | None = None  # 9 numbers, row-major, unit columns (None: identity)
     patient_frame: str = ""                    # "RAS" or ""
 
 

@@ -12,7 +12,7 @@ import sys
 import google_crc32c
 import numpy as np
 
-from cube3 import vocabulary as voc
+from cube3 import orientation, vocabulary as voc
 from cube3_wire import decode, framing
 from cube3_wire.v1 import group_pb2 as gpb
 
@@ -105,9 +105,14 @@ class Ranks:
             lo, hi = brick.data_lo, brick.data_hi
             mine = np.empty((hi[2] - lo[2], hi[1] - lo[1], hi[0] - lo[0]), dtype=spec.dtype)
             self.comm.Recv(mine, source=0, tag=1)
-        vol = self.dev.load_volume(mine, spacing=spec.spacing, origin=brick.world_origin(tree.origin, tree.spacing))
+        origin, shear = brick.world_origin(tree.origin, tree.spacing), None
+        if spec.direction is not None and orientation.is_sheared(spec.direction):
+            # A sheared grid (render_group): the brick is a volume of direction R in the cameras' frame.
+            shear = np.asarray(spec.direction, dtype=np.float64).reshape(3, 3)
+            origin = tuple(float(v) for v in shear @ np.asarray(origin, dtype=np.float64))
+        vol = self.dev.load_volume(mine, spacing=spec.spacing, origin=origin, direction=shear)
         self.vols[vid] = {"tree": tree, "brick": brick, "volume": vol, "shape": spec.shape, "dtype": spec.dtype,
-                          "version": 1}
+                          "version": 1, "unshear": vol.unshear}
 
     def _write(self, v: dict, slab, payload: bytearray) -> None:
         """Cross-sections z0 .. z1: each rank whose brick they touch gets its part from rank 0."""
@@ -144,12 +149,12 @@ class Ranks:
         mode, tf = kw.pop("mode"), kw.pop("transfer_function")
         dev, vol = self.dev, v["volume"]
 
-        def held(_data, _spacing, _origin, camera, width, height, scalar_range=None, **args):
+        def held(_data, _spacing, _origin, camera, width, height, scalar_range=None, direction=None, **args):
             return dev.render(vol, camera, width, height, **args)
 
         img, ext = render_brick(held, None, v["brick"], v["tree"], v["shape"], view.camera, view.width, view.height,
                                 mode=mode, scalar_range=tf.range, transfer_function=tf, **kw)
-        final = direct_send(self.comm, img, v["tree"].front_to_back(view.camera), mode, ext)
+        final = direct_send(self.comm, img, v["tree"].front_to_back(view.camera, v["unshear"]), mode, ext)
         reply.version = v["version"]
         return np.ascontiguousarray(final, dtype=np.float32).data.cast("B") if self.rank == 0 else b""
 

@@ -124,9 +124,13 @@ class RenderGroup:
             self._next += 1
         nz, ny, nx = data.shape
         raw = data.data.cast("B")
+        # The ranks hold the volume in its grid frame (cube3.orientation); a sheared grid's R goes
+        # with it as the header's direction, in the frame the cameras are sent in (Q^T world).
+        _, shear = orientation.rigid_and_shear(d)
         header = pb.UploadHeader(name=f"v{vid}", dims=[nx, ny, nz], dtype=DTYPE_ENUM[data.dtype], spacing=spacing,
-                                 origin=orientation.point_in_volume_frame(origin, d), total_bytes=raw.nbytes,
-                                 crc32c=google_crc32c.value(raw))
+                                 origin=orientation.grid_origin(origin, d), total_bytes=raw.nbytes,
+                                 crc32c=google_crc32c.value(raw),
+                                 direction=[] if shear is None else shear.reshape(9).tolist())
         self._call(gpb.GroupRequest(volume=vid, load=header), raw)
         return GroupVolume(self, vid, data.shape, data.dtype, spacing, origin, scalar_range, d)
 

@@ -73,6 +73,11 @@ class VolumeGeometry:
     def oriented(self) -> bool:
         return not orientation.is_identity(self.direction)
 
+    @property
+    def unshear(self) -> tuple[float, ...] | None:
+        """RenderParams.unshear of a sheared grid (axes not at right angles), else None."""
+        return orientation.unshear(self.direction)
+
     def _check(self, data, name):
         data = check_volume_array(data, name)
         if data.dtype != self.dtype:
@@ -84,8 +89,8 @@ class Volume(VolumeGeometry):
     """A volume on the device: double-buffered, so writes show only at commit()."""
 
     def __init__(self, core: _core.Volume, scalar_range: tuple[float, float], direction=None, origin=None):
-        """core holds the voxels axis-aligned in the volume's own frame (its origin is the world
-        origin times direction^T); direction and the world origin are kept here."""
+        """core holds the voxels axis-aligned in the volume's grid frame (its origin is
+        orientation.grid_origin of the world origin); direction and the world origin are kept here."""
         self._core = core
         self.scalar_range = scalar_range
         self.direction = orientation.as_tuple(orientation.IDENTITY if direction is None else direction)
@@ -147,8 +152,9 @@ class Device:
     def load_volume(self, array_or_path, spacing=None, origin=None, scalar_range=None, direction=None) -> Volume:
         """Put a volume on the device: a (nz, ny, nx) uint8/uint16/float32 array, or a file path.
 
-        direction: the 3x3 orthonormal matrix (or 9 numbers, row-major) whose columns are the
-        world directions of the x, y, z index axes (cube3.orientation); a file gives its own.
+        direction: the 3x3 matrix (or 9 numbers, row-major) whose columns are the unit world
+        directions of the x, y, z index axes, at right angles or not (cube3.orientation); a file
+        gives its own.
         """
         data, spacing, origin, direction = volume_source(array_or_path, spacing, origin, direction)
         data = check_volume_array(data)
@@ -157,7 +163,7 @@ class Device:
         d = orientation.direction_matrix(direction)
         if scalar_range is None:
             scalar_range = (float(data.min()), float(data.max()))
-        core = _core.Volume(data, spacing, orientation.point_in_volume_frame(origin, d))
+        core = _core.Volume(data, spacing, orientation.grid_origin(origin, d))
         return Volume(core, (float(scalar_range[0]), float(scalar_range[1])), direction=d, origin=origin)
 
     def render(self, volume: Volume, camera: Camera, width: int, height: int, *, mode: str = "composite",
@@ -350,6 +356,9 @@ def build_request(volume: Volume, camera: Camera, width: int, height: int, *, mo
     params.depth_cue_weight = V.finite_number("depth_cue_weight", depth_cue_weight, lo=0, hi=1, lo_open=True)
     params.opaque_threshold = V.finite_number("opaque_threshold", opaque_threshold, lo=0, hi=1, lo_open=True)
     _brick_params(params, mode, sample_box, region, output)
+    unshear = volume.unshear
+    if unshear is not None:  # a sheared grid: rays into its grid frame (cube3.orientation)
+        params.unshear = unshear
     req = _core.RenderRequest()
     req.camera, req.width, req.height, req.params = _core_camera(camera), width, height, params
     return req

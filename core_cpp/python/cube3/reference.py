@@ -11,7 +11,7 @@ import numpy as np
 
 from .camera import Camera
 from .device import MODES, Shading, check_volume_array, parse_clip_planes
-from .orientation import direction_matrix, is_identity
+from .orientation import direction_matrix, is_identity, rigid_and_shear
 from .transfer_function import TransferFunction
 
 
@@ -128,8 +128,10 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
     output="extremum" (mip/minip only) returns (u*, u*, u*, 1) where a ray has samples, so
     partial images of bricks can be combined by max/min before the transfer function.
     direction: the volume's 3x3 direction matrix (cube3.orientation; voxel (i, j, k) at
-    origin + direction @ (spacing * (i, j, k))): each world ray is mapped into the volume's
-    frame (sample_box and region are in that frame).
+    origin + direction @ (spacing * (i, j, k)), its axes at right angles or not): each world ray
+    is mapped by the inverse of that affine map into the volume's grid frame, where the volume
+    is axis-aligned with this spacing (sample_box and region are in that frame); samples stay
+    dt apart in world distance, gradients are mapped back to world space for shading.
     """
     if output not in ("rgba", "extremum") or (output == "extremum" and mode not in ("mip", "minip")):
         raise ValueError(f"output = {output!r} must be 'rgba', or 'extremum' with mode mip/minip")
@@ -143,21 +145,31 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
     sh = shading if isinstance(shading, Shading) else (Shading() if shading else None)
     spacing = np.asarray(spacing, dtype=np.float64)
     origin = np.asarray(origin, dtype=np.float64)
-    # An oriented volume is sampled in its own frame: world points p map to D^T p (a rigid motion:
-    # distances, hence samples, are kept), so its origin there is D^T origin.
-    dm = None if is_identity(direction) else direction_matrix(direction)
-    if dm is not None:
-        origin = dm.T @ origin
+    # An oriented volume is sampled in its grid frame: world point p is M p there, M = D^-1 with
+    # D's unit columns (D^T when D is orthonormal), so its origin there is M origin. Rays keep
+    # their world parameter t (directions M d are not unit), so samples stay dt apart in world
+    # distance; a grid-frame gradient g is the world gradient M^T g.
+    M = N = None
+    if not is_identity(direction):
+        q, r = rigid_and_shear(direction_matrix(direction))
+        M = q.T if r is None else np.linalg.solve(r, q.T)
+        N = M if r is None else np.linalg.inv(M).T  # maps plane normals: M^-T
+        origin = M @ origin
     f = field(data, spacing, origin, lo, hi)  # a subclass may read the voxels lazily (cube3_bench.volume)
+
+    def gradient(p):
+        g = f.gradient(p)
+        return g if M is None else g @ M
+
     dt = float(sample_distance) if sample_distance else float(spacing.min())
     planes = parse_clip_planes(clip_planes)
 
     o, d = pixel_rays(camera, width, height)
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)
     L = -camera.direction
-    if dm is not None:  # each world ray into the volume's frame (row vectors times D)
-        o, d, L = o @ dm, d @ dm, L @ dm
-        planes = [(np.asarray(po) @ dm, np.asarray(pn) @ dm) for po, pn in planes]
+    if M is not None:  # each world ray and clip plane into the volume's grid frame (row vectors)
+        o, d = o @ M.T, d @ M.T
+        planes = [(M @ np.asarray(po), N @ np.asarray(pn)) for po, pn in planes]
     box_lo, box_hi = origin, origin + spacing * (np.array(data.shape[::-1]) - 1)
     if sample_box is not None:
         box_lo, box_hi = (np.asarray(b, dtype=np.float64) for b in sample_box)
@@ -193,14 +205,14 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
             best[idx] = np.where(better, u, cur)
             continue
         if tf.table2d is not None:
-            rgb, a = _table2d(tf, u, np.linalg.norm(f.gradient(p), axis=-1) / tf.gradient_max)
+            rgb, a = _table2d(tf, u, np.linalg.norm(gradient(p), axis=-1) / tf.gradient_max)
         else:
             rgb, a = tf.eval(u)
         if mode == "first_opaque":
             sel = a >= opaque_threshold
             idx, p, rgb = idx[sel], p[sel], rgb[sel]
             if sh is not None and len(idx):
-                rgb = _shade(f, p, rgb, L, sh)
+                rgb = _shade(gradient(p), rgb, L, sh)
             C[idx] = rgb
             A[idx] = 1.0
             done[idx] = True
@@ -208,7 +220,7 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
         alpha = 1.0 - (1.0 - a) ** dt
         if mode == "composite":
             if sh is not None:
-                rgb = _shade(f, p, rgb, L, sh)
+                rgb = _shade(gradient(p), rgb, L, sh)
             w = (1.0 - A[idx]) * alpha
             C[idx] += w[:, None] * rgb
             A[idx] += w
@@ -229,8 +241,8 @@ def render_reference(data: np.ndarray, camera: Camera, width: int, height: int, 
     return out.reshape(height, width, 4)
 
 
-def _shade(field: Field, p, rgb, L, sh: Shading):
-    g = field.gradient(p)
+def _shade(g, rgb, L, sh: Shading):
+    """Headlight Phong of colours rgb at samples whose world gradients are g (light L, world)."""
     gm = np.linalg.norm(g, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         nl = np.abs((g @ L) / gm)

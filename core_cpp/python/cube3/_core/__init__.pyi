@@ -265,6 +265,14 @@ class RenderParams:
     @sample_distance.setter
     def sample_distance(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
+    @property
+    def unshear(self) -> typing.Annotated[list[float], "FixedSize(9)"]:
+        """
+        9 numbers, row-major: world -> the volume's grid frame (identity unless its axes are sheared)
+        """
+    @unshear.setter
+    def unshear(self, arg1: typing.Annotated[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], "FixedSize(9)"]) -> None:
+        ...
 class Box:
     @property
     def x0(self) -> int:

@@ -25,7 +25,7 @@ origin + spacing * (i, j, k). Image slices are flipped so that image row 0 is th
 as VTK's image readers do, so a front view (looking down -z, y up) shows the slice upright.
 Orientation (cube3.orientation): a VolumeFile keeps the file's direction matrix beside spacing
 and origin, in RAS world space for patient data (patient_frame "RAS"): NIfTI's sform/qform
-(ITK's rule: the sform unless it is sheared), DICOM's ImageOrientationPatient and slice
+(nibabel's rule: the sform when its code is set), DICOM's ImageOrientationPatient and slice
 positions (LPS), NRRD's space / space directions / space origin (read by pynrrd), MetaImage's
 TransformMatrix / Offset (LPS) and vtkImageData's direction matrix (.vti, no patient frame).
 Grids stay in voxel order: nothing is resampled.

@@ -77,32 +77,23 @@ def _dicom(folder: str) -> VolumeFile:
     # ImageOrientationPatient: the patient (LPS) directions of a row (x) and a column (y); the
     # slices go along their cross product (z), sorted above. World space is RAS (cube3.orientation).
     unit = normal / np.linalg.norm(normal)
-    _warn_if_tilted(folder, slices, unit)
-    steps = np.column_stack([iop[:3] * psp[1], iop[3:] * psp[0], unit * abs(sz)])
+    steps = np.column_stack([iop[:3] * psp[1], iop[3:] * psp[0], _slice_step(slices, unit, sz)])
     spacing, origin, direction, frame = oriented_geometry(folder, steps, origin, LPS_TO_RAS)
     vf = _single(folder, vol, spacing, origin, name, "dicom", direction, frame)
     vf.units = "mm"  # DICOM's patient coordinates are in mm
     return vf
 
 
-class GantryTiltWarning(UserWarning):
-    """A DICOM series whose slices are not stacked along their normal (a CT gantry tilt)."""
-
-
-def _warn_if_tilted(folder: str, slices, normal: np.ndarray, tolerance_deg: float = 0.5) -> None:
-    """The slices of a tilted gantry step sideways too: the grid is sheared, which cannot be
-    rendered without resampling (cube3.orientation). They are stacked along the normal as
-    before, and the warning says by how much that is off."""
+def _slice_step(slices, unit: np.ndarray, sz: float, tolerance_deg: float = 0.5) -> np.ndarray:
+    """The index step along z in patient space: one slice spacing along the normal, or, where
+    the slices also step sideways by more than tolerance_deg (a tilted CT gantry), the mean
+    step from the first slice's ImagePositionPatient to the last's: a sheared grid, rendered
+    as it is (cube3.orientation)."""
     first = np.asarray(slices[0][1].ImagePositionPatient, float)
     last = np.asarray(slices[-1][1].ImagePositionPatient, float)
-    step = last - first
-    if not np.linalg.norm(step) > 0:
-        return
-    cosine = abs(float(np.dot(step, normal))) / float(np.linalg.norm(step))
-    tilt = float(np.degrees(np.arccos(min(1.0, cosine))))
-    if tilt > tolerance_deg:
-        import warnings
-
-        warnings.warn(f"{folder}: the slices are tilted by {tilt:.1f} degrees from their normal (a gantry tilt); "
-                      "they are stacked along the normal, so the picture is sheared by that much (cube3 renders "
-                      "rectangular grids only: resample the series to correct it)", GantryTiltWarning, stacklevel=3)
+    step = (last - first) / (len(slices) - 1)
+    length = float(np.linalg.norm(step))
+    if not length > 0:
+        return unit * abs(sz)
+    tilt = float(np.degrees(np.arccos(min(1.0, abs(float(np.dot(step, unit))) / length))))
+    return step if tilt > tolerance_deg else unit * abs(sz)

@@ -106,23 +106,14 @@ def _nifti(path: str) -> VolumeFile:
 
 
 def _affine(img) -> np.ndarray | None:
-    """The voxel-to-RAS affine by ITK's rule: the sform when its code is set and it is a rigid
-    motion with scaling, else the qform (always rigid) when its code is set, else None (no
-    patient frame). nibabel's img.affine would take a sheared sform, which cannot be rendered
-    without resampling, and invents a mirrored x for a file with neither."""
-    from ..orientation import split_affine
-
+    """The voxel-to-RAS affine by nibabel's rule: the sform when its code is set (sheared or
+    not: cube3 renders sheared grids), else the qform when its code is set, else None (no
+    patient frame; nibabel's img.affine would invent a mirrored x for such a file)."""
     hdr = img.header
     sform, scode = hdr.get_sform(coded=True)
     if sform is not None and int(scode) > 0:
-        try:
-            split_affine(sform[:3, :3])
-            return np.asarray(sform, dtype=np.float64)
-        except ValueError:
-            pass
+        return np.asarray(sform, dtype=np.float64)
     qform, qcode = hdr.get_qform(coded=True)
     if qform is not None and int(qcode) > 0:
         return np.asarray(qform, dtype=np.float64)
-    if sform is not None and int(scode) > 0:
-        return np.asarray(sform, dtype=np.float64)  # sheared, and no qform: oriented_geometry says so
     return None

@@ -78,10 +78,16 @@ class BrickTree:
         self.origin = np.asarray(origin, dtype=np.float64)
         self.spacing = np.asarray(spacing, dtype=np.float64)
 
-    def front_to_back(self, camera) -> list[int]:
+    def front_to_back(self, camera, unshear=None) -> list[int]:
         """Ranks in front-to-back order for every ray of the camera (a BSP property: at each
-        split the half that holds the eye, or that the view direction enters first, is in front)."""
+        split the half that holds the eye, or that the view direction enters first, is in front).
+        unshear: RenderParams.unshear of a sheared grid (the splits are planes of its grid frame,
+        where the view direction and the eye are the camera's mapped by it)."""
         order: list[int] = []
+        direction, eye = np.asarray(camera.direction, dtype=np.float64), np.asarray(camera.position, np.float64)
+        if unshear is not None:
+            m = np.asarray(unshear, dtype=np.float64).reshape(3, 3)
+            direction, eye = m @ direction, m @ eye
 
         def visit(node: _Node):
             if node.axis < 0:
@@ -89,9 +95,9 @@ class BrickTree:
                 return
             plane = self.origin[node.axis] + self.spacing[node.axis] * node.split
             if camera.parallel_projection:
-                low_first = camera.direction[node.axis] > 0
+                low_first = direction[node.axis] > 0
             else:
-                low_first = camera.position[node.axis] < plane
+                low_first = eye[node.axis] < plane
             first, second = (node.low, node.high) if low_first else (node.high, node.low)
             assert first is not None and second is not None, "an inner node has both halves"
             visit(first)

@@ -27,15 +27,19 @@ def render_file_mpi(nranks: int, vf, step: int, volume, camera, width: int, heig
         raise ValueError("--mpi: 2D transfer-function tables are not supported over MPI yet")
     if isinstance(shading, Shading):
         shading = {k: getattr(shading, k) for k in ("ambient", "diffuse", "specular", "specular_power")}
-    origin, mirrored = volume.origin, False
+    origin, mirrored, shear = volume.origin, False, None
     if volume.oriented:  # the ranks render in the volume's own frame, as the device does (cube3.orientation)
         camera, mirrored = orientation.camera_in_volume_frame(camera, volume.direction)
-        origin = orientation.point_in_volume_frame(origin, volume.direction)
+        origin = orientation.grid_origin(origin, volume.direction)
+        _, r = orientation.rigid_and_shear(volume.direction)
+        shear = None if r is None else r.reshape(9).tolist()
     spec = {"camera": {k: getattr(camera, k) for k in ("position", "focal_point", "view_up", "view_angle",
                                                          "parallel_projection", "parallel_scale")},
             "transfer_function": {"color": tf.color.tolist(), "opacity": tf.opacity.tolist(), "range": tf.range},
             "scalar_range": list(volume.scalar_range), "mode": mode, "width": int(width), "height": int(height),
             "shading": shading, "spacing": list(volume.spacing), "origin": list(origin)}
+    if shear is not None:  # a sheared grid: the bricks' origins are in its grid frame (render_brick)
+        spec["shear"] = shear
     with tempfile.TemporaryDirectory(prefix="cube3-mpi-") as tmp:
         extra: list[str] = []
         src = os.fspath(vf.path)

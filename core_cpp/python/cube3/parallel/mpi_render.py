@@ -14,12 +14,21 @@ from .bricking import BrickTree, decompose
 from .compositing import combine, direct_send
 
 
+def unshear_of(shear):
+    """RenderParams.unshear (R^-1, 9 numbers) of a brick shear R, or None."""
+    if shear is None:
+        return None
+    return tuple(float(v) for v in np.linalg.inv(np.asarray(shear, dtype=np.float64).reshape(3, 3)).reshape(9))
+
+
 def full_box(shape, origin, spacing):
     o = np.asarray(origin, dtype=np.float64)
     return o, o + np.asarray(spacing, dtype=np.float64) * (np.array(shape[::-1]) - 1)
 
 
 def reference_renderer(data, spacing, origin, camera, width, height, **kw):
+    """Renderers take a brick's data, spacing and origin and render it (kw: render_reference's,
+    direction the brick's shear for a sheared grid: render_brick)."""
     from ..reference import render_reference
 
     return render_reference(data, camera, width, height, spacing=spacing, origin=origin, **kw).astype(np.float32)
@@ -28,21 +37,29 @@ def reference_renderer(data, spacing, origin, camera, width, height, **kw):
 def device_renderer(device):
     """A renderer that puts each brick on `device` (a cube3.Device)."""
 
-    def render(data, spacing, origin, camera, width, height, scalar_range=None, **kw):
-        vol = device.load_volume(data, spacing=spacing, origin=origin, scalar_range=scalar_range)
+    def render(data, spacing, origin, camera, width, height, scalar_range=None, direction=None, **kw):
+        vol = device.load_volume(data, spacing=spacing, origin=origin, scalar_range=scalar_range, direction=direction)
         return device.render(vol, camera, width, height, **kw)
 
     return render
 
 
 def render_brick(renderer, data, brick, tree: BrickTree, shape, camera, width, height, *, mode="composite",
-                 scalar_range, **kw):
-    """One brick's partial image (and, for mip/minip, its extremum image)."""
+                 scalar_range, shear=None, **kw):
+    """One brick's partial image (and, for mip/minip, its extremum image).
+
+    The tree's boxes are in the volume's grid frame. shear: for a sheared grid, R of
+    orientation.rigid_and_shear (the camera is in the frame Q^T world): each brick is then a
+    volume of direction R there, its origin R times its grid-frame origin."""
     origin, spacing = tree.origin, tree.spacing
     box = full_box(shape, origin, spacing)
     region = brick.world_region(origin, spacing)
     args = dict(mode=mode, scalar_range=scalar_range, sample_box=box, region=region, **kw)
     b_origin = brick.world_origin(origin, spacing)
+    if shear is not None:
+        r = np.asarray(shear, dtype=np.float64).reshape(3, 3)
+        b_origin = tuple(float(v) for v in r @ np.asarray(b_origin, dtype=np.float64))
+        args["direction"] = r
     img = renderer(data, tuple(spacing), b_origin, camera, width, height, **args)
     ext = None
     if mode in ("mip", "minip"):
@@ -51,23 +68,25 @@ def render_brick(renderer, data, brick, tree: BrickTree, shape, camera, width, h
 
 
 def render_local(data: np.ndarray, nranks: int, camera, width: int, height: int, *, spacing=(1, 1, 1),
-                 origin=(0, 0, 0), renderer=reference_renderer, mode="composite", scalar_range=None, **kw):
-    """All bricks in this process, composited as the MPI path does (for tests and --mpi 1)."""
+                 origin=(0, 0, 0), renderer=reference_renderer, mode="composite", scalar_range=None, shear=None,
+                 **kw):
+    """All bricks in this process, composited as the MPI path does (for tests and --mpi 1);
+    origin in the grid frame and shear as render_brick's."""
     tree = decompose(data.shape, nranks, origin, spacing)
     if scalar_range is None:
         scalar_range = (float(data.min()), float(data.max()))
     parts = {}
     for b in tree.bricks:
         parts[b.rank] = render_brick(renderer, np.ascontiguousarray(data[b.slices()]), b, tree, data.shape, camera,
-                                     width, height, mode=mode, scalar_range=scalar_range, **kw)
-    order = tree.front_to_back(camera)
+                                     width, height, mode=mode, scalar_range=scalar_range, shear=shear, **kw)
+    order = tree.front_to_back(camera, unshear_of(shear))
     frags = [parts[r][0] for r in order]
     ext = [parts[r][1] for r in order] if mode in ("mip", "minip") else None
     return combine(frags, mode, ext)
 
 
 def render_mpi(comm, load_brick, shape, camera, width, height, *, spacing=(1, 1, 1), origin=(0, 0, 0),
-               renderer=None, mode="composite", scalar_range=None, **kw):
+               renderer=None, mode="composite", scalar_range=None, shear=None, **kw):
     """Collective: each rank loads only its brick (load_brick(slices) -> array) and renders it;
     returns the final image on rank 0 (None elsewhere) and this rank's timings."""
     import time
@@ -89,11 +108,11 @@ def render_mpi(comm, load_brick, shape, camera, width, height, *, spacing=(1, 1,
         scalar_range = (lo, hi)
     t = time.perf_counter()
     img, ext = render_brick(renderer, data, brick, tree, shape, camera, width, height, mode=mode,
-                            scalar_range=scalar_range, **kw)
+                            scalar_range=scalar_range, shear=shear, **kw)
     t_render = time.perf_counter() - t
     comm.Barrier()
     t = time.perf_counter()
-    out = direct_send(comm, img, tree.front_to_back(camera), mode, ext)
+    out = direct_send(comm, img, tree.front_to_back(camera, unshear_of(shear)), mode, ext)
     t_comp = time.perf_counter() - t
     return out, {"load_s": t_load, "render_s": t_render, "composite_s": t_comp, "held_voxels": brick.held_voxels}
 
@@ -177,7 +196,7 @@ def main(argv=None) -> int:
             kw["shading"] = Shading(**kw["shading"])
         out, timing = render_mpi(comm, load, shape, cam, w, h, spacing=spacing, origin=origin, renderer=renderer,
                                  mode=spec.get("mode", "composite"), scalar_range=spec.get("scalar_range"),
-                                 transfer_function=tf, **kw)
+                                 transfer_function=tf, shear=spec.get("shear"), **kw)
     else:
         w, h = (int(v) for v in args.size.lower().split("x"))
         spacing = tuple(args.spacing)
