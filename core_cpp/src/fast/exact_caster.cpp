@@ -1,7 +1,10 @@
 // The exact caster: a direct multi-threaded double-precision ray caster that
 // follows docs/conventions.md sample for sample (the C++ twin of cube3/reference.py).
 // It was the first `fast` engine; the optimised engine (fast_engine.cpp) keeps it as
-// the path for what its float kernels do not cover (2D transfer functions).
+// the path for what its float kernels do not cover (2D transfer functions). A sheared
+// volume (RenderParams::unshear U): samples are placed, owned and read in the grid frame on the
+// mapped ray (U o) + t (U d), clip planes are tested at the world point o + t d, and a gradient
+// found in the grid frame is the world gradient U^T g.
 #include "fast/exact_caster.hpp"
 
 #include <algorithm>
@@ -21,7 +24,8 @@ struct Field {
   int n[3];
 
   double raw(int x, int y, int z) const { return v.at(x, y, z); }
-  // Tri-linear value of (v - lo) / (hi - lo) at world point p, clamped to the box.
+  // Tri-linear value of (v - lo) / (hi - lo) at point p of the grid frame (the world frame
+  // unless sheared), clamped to the box.
   double sample(const Vec3& p) const {
     double g[3];
     int i0[3];
@@ -82,13 +86,20 @@ class ExactCaster {
     };
     CameraRays rays(req.camera, req.width, req.height);
     const Vec3 L = -1.0 * rays.direction();
+    const Mat3& U = P.unshear;
+    const bool sheared = !U.is_identity();
+    // The world gradient at grid-frame point q: central differences in the grid frame, U^T g.
+    auto gradient = [&](const Vec3& q) {
+      const Vec3 g = field.gradient(q, d.spacing);
+      return sheared ? U.transposed_times(g) : g;
+    };
     const bool use2d = !tf.table2d.empty();
     const bool shade = P.shading.enabled && (P.mode == Mode::Composite || P.mode == Mode::FirstOpaque);
     std::vector<double> samples_per_row(req.height, 0.0);
 
     auto classify = [&](const Vec3& p, double u, double rgb[3], double& a) {
       if (use2d) {
-        const Vec3 g = field.gradient(p, d.spacing);
+        const Vec3 g = gradient(p);
         const auto o = tf.eval_table2d(u, norm(g) / tf.gradient_max);
         rgb[0] = o[0], rgb[1] = o[1], rgb[2] = o[2], a = o[3];
       } else {
@@ -98,7 +109,7 @@ class ExactCaster {
       }
     };
     auto shade_rgb = [&](const Vec3& p, double rgb[3]) {
-      const Vec3 g = field.gradient(p, d.spacing);
+      const Vec3 g = gradient(p);
       const double gm = norm(g);
       double diff = 0, spec = 0;
       if (gm > 0) {
@@ -117,7 +128,8 @@ class ExactCaster {
         for (int col = 0; col < req.width; ++col) {
           float* out = rgba + (row * size_t(req.width) + col) * 4;
           out[0] = out[1] = out[2] = out[3] = 0.f;
-          Ray ray = rays.ray(double(row), double(col));
+          const Ray world = rays.ray(double(row), double(col));
+          const Ray ray = sheared ? Ray{U * world.origin, U * world.dir} : world;  // in the grid frame
           double t0, t1;
           if (!intersect_box(ray, lo, hi, t0, t1, 1e-6 * d.spacing)) continue;
           t0 = std::max(t0, 0.0);
@@ -126,10 +138,11 @@ class ExactCaster {
           double C[3] = {0, 0, 0}, A = 0, best = -1, found = 0;
           bool any = false;
           for (long k = 0; k <= K; ++k) {
-            const Vec3 p = ray.origin + (t0 + k * dt) * ray.dir;
+            const Vec3 p = ray.origin + (t0 + k * dt) * ray.dir;  // grid frame
+            const Vec3 pw = sheared ? world.origin + (t0 + k * dt) * world.dir : p;
             bool clipped = false;
             for (const auto& cp : P.clip_planes)
-              if (dot(cp.normal, p - cp.origin) < 0) {
+              if (dot(cp.normal, pw - cp.origin) < 0) {
                 clipped = true;
                 break;
               }

@@ -106,6 +106,10 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   f.box_hi = {d.origin.x + d.spacing.x * (d.nx - 1), d.origin.y + d.spacing.y * (d.ny - 1),
               d.origin.z + d.spacing.z * (d.nz - 1)};
   f.tol = 1e-6 * d.spacing;
+  f.sheared = !P.unshear.is_identity();
+  f.unshear = P.unshear;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) f.unshear_t[3 * r + c] = float(P.unshear.m[3 * c + r]);
   f.vol_lo = f.box_lo, f.vol_hi = f.box_hi;
   f.ref = d.origin;
   f.bounded = P.is_brick_request();
@@ -136,9 +140,14 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   f.dt = P.sample_distance > 0 ? P.sample_distance : std::min({d.spacing.x, d.spacing.y, d.spacing.z});
   f.mode = P.mode;
   f.shade = P.shading.enabled && (P.mode == Mode::Composite || P.mode == Mode::FirstOpaque);
-  // Clip planes in grid space: n . (ref + s g - o) = (n s) . g + n . (ref - o).
+  // Clip planes in grid space: n . (ref + s g - o) = (n s) . g + n . (ref - o). Sheared, the
+  // world plane (o, n) is first the grid-frame plane (U o, U^-T n): n . (U^-1 q - o) =
+  // (U^-T n) . (q - U o) at grid-frame point q = U p.
   f.clip.clear();
-  for (const auto& cp : P.clip_planes) {
+  const Mat3 to_world = f.sheared ? P.unshear.inverse() : Mat3{};
+  for (const auto& world : P.clip_planes) {
+    ClipPlane cp = world;
+    if (f.sheared) cp.origin = P.unshear * world.origin, cp.normal = to_world.transposed_times(world.normal);
     ClipPlane g;
     g.normal = {cp.normal.x * d.spacing.x, cp.normal.y * d.spacing.y, cp.normal.z * d.spacing.z};
     g.origin = {dot(cp.normal, f.ref - cp.origin), 0, 0};  // origin.x holds the offset (grid of f.ref)

@@ -47,10 +47,17 @@ struct Frame {
   bool parallel = false;
   int width = 0, height = 0;
   Vec3 box_lo, box_hi, tol;
+  // A sheared volume (RenderParams::unshear U not the identity): each ray is made in the world
+  // frame as above, then mapped into the grid frame as (U o, U d), t still the world distance
+  // (U d is not unit), before the box test; `clip` holds the planes mapped there; shading takes
+  // the world gradient U^T g of the grid-frame gradient g. The identity runs none of this.
+  bool sheared = false;
+  Mat3 unshear;             // U (double: the rays)
+  float unshear_t[9] = {};  // U^T, row-major, in float (shading)
   double dt = 1;
   Mode mode = Mode::Composite;
   bool shade = false;
-  std::vector<ClipPlane> clip;  // in grid space (origin and normal transformed)
+  std::vector<ClipPlane> clip;  // in grid space (origin and normal transformed; sheared: from the grid frame)
   const TransferFunction* tf = nullptr;
   float opaque_threshold = 0.5f;
   float depth_log2 = 0;  // log2(W) * dt: weight of sample k is exp2(k * depth_log2)

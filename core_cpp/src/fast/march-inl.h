@@ -90,7 +90,8 @@ struct Packet {
   }
 
   // Set-up of the rays of row r from column c (up to c1), as many as the target has double
-  // lanes, in double precision: CameraRays' and intersect_box's arithmetic lane by lane. Rays
+  // lanes, in double precision: CameraRays' and intersect_box's arithmetic lane by lane (a
+  // sheared volume's rays mapped into its grid frame in between, Frame::sheared). Rays
   // parallel to a face or within the face tolerance of missing the box take the scalar set-up,
   // which applies the tolerance. Frog 512^2 composite: the scalar set-up alone was 16% of the time.
   template <class Scalar>
@@ -122,6 +123,17 @@ struct Packet {
       const VD nn = hn::Sqrt(hn::Add(hn::Add(hn::Mul(d[0], d[0]), hn::Mul(d[1], d[1])), hn::Mul(d[2], d[2])));
       const VD inv = hn::Div(set(1.0), nn);
       for (int a = 0; a < 3; ++a) d[a] = hn::Mul(inv, d[a]);
+    }
+    if (f.sheared) {  // into the grid frame: (U o, U d), t still the world distance
+      const auto& U = f.unshear.m;
+      auto map = [&](VD(&v)[3]) {
+        VD m[3];
+        for (int a = 0; a < 3; ++a)
+          m[a] = hn::Add(hn::Add(hn::Mul(set(U[3 * a]), v[0]), hn::Mul(set(U[3 * a + 1]), v[1])),
+                         hn::Mul(set(U[3 * a + 2]), v[2]));
+        for (int a = 0; a < 3; ++a) v[a] = m[a];
+      };
+      map(o), map(d);
     }
     VD t0, t1, s0 = set(0.0), s1 = set(0.0);
     uint64_t odd = 0;
@@ -157,7 +169,8 @@ struct Packet {
     Queue q;
     // The scalar set-up of one ray (conventions' box test with its face tolerance).
     auto enqueue_scalar = [&](int r, int c) {
-      const Ray ray = f.rays->ray(double(r), double(c));
+      Ray ray = f.rays->ray(double(r), double(c));
+      if (f.sheared) ray = {f.unshear * ray.origin, f.unshear * ray.dir};  // into the grid frame
       double t0, t1, s0 = 0, s1 = 0;
       if (!intersect_box(ray, f.box_lo, f.box_hi, t0, t1, f.tol)) return;
       t0 = t0 > 0.0 ? t0 : 0.0;

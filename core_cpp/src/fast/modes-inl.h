@@ -254,9 +254,17 @@ struct Shader {
     const D d;
     V G[3];
     gradient(ii, fr, cl, quad, G);
-    const V wx = hn::Mul(G[0], hn::Set(d, float(f.inv_spacing.x)));
-    const V wy = hn::Mul(G[1], hn::Set(d, float(f.inv_spacing.y)));
-    const V wz = hn::Mul(G[2], hn::Set(d, float(f.inv_spacing.z)));
+    V wx = hn::Mul(G[0], hn::Set(d, float(f.inv_spacing.x)));
+    V wy = hn::Mul(G[1], hn::Set(d, float(f.inv_spacing.y)));
+    V wz = hn::Mul(G[2], hn::Set(d, float(f.inv_spacing.z)));
+    if (f.sheared) {  // the grid-frame gradient to the world's: U^T g
+      const float* u = f.unshear_t;
+      V w[3];
+      for (int r = 0; r < 3; ++r)
+        w[r] = hn::MulAdd(hn::Set(d, u[3 * r]), wx,
+                          hn::MulAdd(hn::Set(d, u[3 * r + 1]), wy, hn::Mul(hn::Set(d, u[3 * r + 2]), wz)));
+      wx = w[0], wy = w[1], wz = w[2];
+    }
     const V m2 = hn::MulAdd(wx, wx, hn::MulAdd(wy, wy, hn::Mul(wz, wz)));
     // |G|^2 at or below the smallest normal float counts as 0 (rsqrt flushes denormals).
     const auto nz = hn::RebindMask(d, hn::And(m, gt(m2, hn::Set(d, 1.17549435e-38f))));

@@ -1,5 +1,6 @@
 // The fast engine's portable kernels: one ray at a time in float, in grid space,
-// with LUT classification, early ray termination and min-max brick skipping.
+// with LUT classification, early ray termination and min-max brick skipping. A sheared
+// volume's rays and gradients are mapped between the world and the grid frame (Frame::sheared).
 // Samples stay exactly at t0 + k dt (docs/conventions.md): a skip jumps k to the
 // first sample past the brick, so skipped samples are ones that cannot change the pixel.
 #include <algorithm>
@@ -82,8 +83,12 @@ struct Caster {
   void shade(const float g[3], const int i[3], const float fr[3], float rgb[3]) const {
     float G[3];
     gradient(g, i, fr, G);
-    const float wx = G[0] * float(f.inv_spacing.x), wy = G[1] * float(f.inv_spacing.y),
-                wz = G[2] * float(f.inv_spacing.z);
+    float wx = G[0] * float(f.inv_spacing.x), wy = G[1] * float(f.inv_spacing.y), wz = G[2] * float(f.inv_spacing.z);
+    if (f.sheared) {  // the grid-frame gradient to the world's: U^T g
+      const float* m = f.unshear_t;
+      const float x = m[0] * wx + m[1] * wy + m[2] * wz, y = m[3] * wx + m[4] * wy + m[5] * wz;
+      wz = m[6] * wx + m[7] * wy + m[8] * wz, wx = x, wy = y;
+    }
     const float m2 = wx * wx + wy * wy + wz * wz;
     float diff = 0, spec = 0;
     if (m2 > 0) {
@@ -241,8 +246,11 @@ struct ScalarTile {
     Caster<T, M, SHADE, BR> caster(f);
     double ns = 0;
     for (int r = r0; r < r1; ++r)
-      for (int c = c0; c < c1; ++c)
-        ns += double(caster.ray(f.rays->ray(double(r), double(c)), rgba + (size_t(r) * f.width + c) * 4));
+      for (int c = c0; c < c1; ++c) {
+        Ray ray = f.rays->ray(double(r), double(c));
+        if (f.sheared) ray = {f.unshear * ray.origin, f.unshear * ray.dir};  // into the grid frame
+        ns += double(caster.ray(ray, rgba + (size_t(r) * f.width + c) * 4));
+      }
     return ns;
   }
 };

@@ -13,7 +13,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <functional>
 #include <limits>
+#include <map>
 #include <random>
 #include <string>
 #include <tuple>
@@ -46,7 +48,10 @@ struct Case {
   std::string what;
 };
 
-Case random_case(std::mt19937_64& rng, Mode mode, bool shade, DType dtype, bool sparse, uint64_t id) {
+// unshear (RenderParams::unshear): the volume and its box are drawn in its grid frame; the camera
+// and clip planes are placed in the world frame, around the world box of its corners.
+Case random_case(std::mt19937_64& rng, Mode mode, bool shade, DType dtype, bool sparse, uint64_t id,
+                 const Mat3& unshear = Mat3{}) {
   auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
   auto pick = [&](int a, int b) { return std::uniform_int_distribution<int>(a, b)(rng); };
   Case c;
@@ -97,9 +102,19 @@ Case random_case(std::mt19937_64& rng, Mode mode, bool shade, DType dtype, bool 
   p.sample_distance = uni(0.4, 1.2) * std::min({d.spacing.x, d.spacing.y, d.spacing.z});
   const Vec3 lo = d.origin,
              hi = {lo.x + (d.nx - 1) * d.spacing.x, lo.y + (d.ny - 1) * d.spacing.y, lo.z + (d.nz - 1) * d.spacing.z};
-  const Vec3 mid = 0.5 * (lo + hi);
-  const double diag = std::sqrt((hi.x - lo.x) * (hi.x - lo.x) + (hi.y - lo.y) * (hi.y - lo.y) +
-                                (hi.z - lo.z) * (hi.z - lo.z));
+  Vec3 mid = 0.5 * (lo + hi);
+  double diag = std::sqrt((hi.x - lo.x) * (hi.x - lo.x) + (hi.y - lo.y) * (hi.y - lo.y) +
+                          (hi.z - lo.z) * (hi.z - lo.z));
+  p.unshear = unshear;
+  if (!unshear.is_identity()) {  // world point w = unshear^-1 g
+    const Mat3 to_world = unshear.inverse();
+    Vec3 wlo{HUGE_VAL, HUGE_VAL, HUGE_VAL}, whi{-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+    for (int i = 0; i < 8; ++i) {
+      const Vec3 w = to_world * Vec3{i & 1 ? hi.x : lo.x, i & 2 ? hi.y : lo.y, i & 4 ? hi.z : lo.z};
+      for (int a = 0; a < 3; ++a) wlo[a] = std::min(wlo[a], w[a]), whi[a] = std::max(whi[a], w[a]);
+    }
+    mid = to_world * mid, diag = norm(whi - wlo);
+  }
   if (pick(0, 3) == 0) {
     ClipPlane cp;
     cp.origin = mid, cp.normal = {uni(-1, 1), uni(-1, 1), uni(-1, 1)};
@@ -114,9 +129,10 @@ Case random_case(std::mt19937_64& rng, Mode mode, bool shade, DType dtype, bool 
   cam.parallel_scale = 0.6 * diag + 0.5;
   c.req.width = kW, c.req.height = kH;
   char buf[256];
-  std::snprintf(buf, sizeof buf, "mode %s dtype %s %dx%dx%d%s%s%s%s", mode_name(mode), dtype_name(dtype), d.nx, d.ny,
+  std::snprintf(buf, sizeof buf, "mode %s dtype %s %dx%dx%d%s%s%s%s%s", mode_name(mode), dtype_name(dtype), d.nx, d.ny,
                 d.nz, sparse ? " sparse" : "", p.shading.enabled ? " shaded" : "",
-                cam.parallel_projection ? " parallel" : " perspective", p.clip_planes.empty() ? "" : " clipped");
+                cam.parallel_projection ? " parallel" : " perspective", p.clip_planes.empty() ? "" : " clipped",
+                unshear.is_identity() ? "" : " sheared");
   c.what = buf;
   return c;
 }
@@ -128,6 +144,11 @@ struct Look {
 };
 const Look kLooks[] = {
     {Mode::Composite, false}, {Mode::Composite, true}, {Mode::Mip, false}, {Mode::Minip, false}, {Mode::Xray, false}};
+// Every mode: the SIMD march's looks (the first five, as kLooks), then the scalar kernel's alone.
+const Look kAllLooks[] = {{Mode::Composite, false},   {Mode::Composite, true},  {Mode::Mip, false},
+                          {Mode::Minip, false},       {Mode::Xray, false},      {Mode::DepthCue, false},
+                          {Mode::FirstOpaque, false}, {Mode::FirstOpaque, true}};
+bool simd_mode(Mode m) { return m != Mode::DepthCue && m != Mode::FirstOpaque; }
 
 // A kernel's image of a frame, with its sample count.
 struct Rendered {
@@ -136,12 +157,15 @@ struct Rendered {
 };
 
 // The image of one kernel, tile by tile as the engine renders it.
-Rendered render_with(fast::TileKernel kernel, const Case& c, ThreadPool& pool, fast::Frame& f) {
+// force_sheared: the frame takes the sheared path (Frame::sheared) whatever its unshear.
+Rendered render_with(fast::TileKernel kernel, const Case& c, ThreadPool& pool, fast::Frame& f,
+                     bool force_sheared = false) {
   Counters counters;
   fast::BrickCache cache;
   const fast::BrickGrid& bricks = cache.get(c.vol, pool, counters);
   CameraRays rays(c.req.camera, c.req.width, c.req.height);
   fast::setup_frame(f, c.vol, c.req, rays, bricks);
+  if (force_sheared) f.sheared = true;
   Rendered out;
   out.img.assign(size_t(kW) * kH * 4, -1.f);
   for (int r0 = 0; r0 < kH; r0 += 16)
@@ -157,7 +181,7 @@ uint64_t fresh_seed() {
 
 // Test names of the (look, dtype, sparse) parameters.
 std::string look_name(const ::testing::TestParamInfo<std::tuple<int, DType, bool>>& info) {
-  const Look& l = kLooks[std::get<0>(info.param)];
+  const Look& l = kAllLooks[std::get<0>(info.param)];  // kLooks' indices are the same looks
   return std::string(mode_name(l.mode)) + (l.shade ? "_shaded_" : "_") + dtype_name(std::get<1>(info.param)) +
          (std::get<2>(info.param) ? "_sparse" : "_dense");
 }
@@ -241,7 +265,7 @@ struct Split {
   Case whole;
   std::vector<Case> bricks;          // the partial-image requests
   std::vector<Case> extrema;         // MIP / MinIP: the same with output_extremum
-  std::vector<Vec3> own_lo, own_hi;  // owned world boxes, cut to the whole box (for the order)
+  std::vector<Vec3> own_lo, own_hi;  // owned boxes (grid frame), cut to the whole box (for the order)
 };
 
 // cut_axis >= 0: one cut only, through the middle of that axis (two bricks).
@@ -329,7 +353,9 @@ std::vector<float> composite_bricks(const Split& sp, const std::vector<std::vect
   for (int r = 0; r < kH; ++r)
     for (int c = 0; c < kW; ++c) {
       const size_t px = (size_t(r) * kW + c) * 4;
-      const Ray ray = rays.ray(double(r), double(c));
+      Ray ray = rays.ray(double(r), double(c));
+      const Mat3& U = sp.whole.req.params.unshear;  // owned boxes are in the grid frame
+      if (!U.is_identity()) ray = {U * ray.origin, U * ray.dir};
       // Entry into and exit from each brick's owned box: the intervals meet at most at their ends,
       // so (entry, exit) orders them (a brick owning only a face plane has entry = exit).
       std::vector<std::tuple<double, double, size_t>> order;
@@ -371,15 +397,17 @@ Rendered render_counted(fast::TileKernel kernel, const Case& c, ThreadPool& pool
   return out;
 }
 
+Mat3 random_unshear(std::mt19937_64& rng);
+
 class RaycastSimdBricks : public ::testing::TestWithParam<std::tuple<int, DType, bool>> {};
 
 // Every SIMD kernel the CPU runs: the bricks' composite equals the brick path's one-brick image
 // (composite, x-ray within 1e-6: double sums; MIP / MinIP exactly) and for MIP / MinIP exactly
 // the whole (non-brick) frame of the same kernel (the same samples at bit-identical positions);
 // it agrees with the exact caster (45 dB, median of 5) and with the scalar kernel's bricks; every
-// brick's extremum u* is the scalar kernel's (the same samples in float: 80 dB).
-TEST_P(RaycastSimdBricks, BricksCompositeToTheWholeFrameAndMatchTheScalarKernelAndTheExactCaster) {
-  const auto [look, dtype, sparse] = GetParam();
+// brick's extremum u* is the scalar kernel's (the same samples in float: 80 dB). sheared: every
+// draw with a random unshear (RenderParams::unshear; bricks, lattice and regions in the grid frame).
+void check_bricks(int look, DType dtype, bool sparse, bool sheared) {
   const Mode mode = kLooks[look].mode;
   const bool extrema = mode == Mode::Mip || mode == Mode::Minip;
   const auto kernels = runnable();
@@ -391,7 +419,7 @@ TEST_P(RaycastSimdBricks, BricksCompositeToTheWholeFrameAndMatchTheScalarKernelA
   for (const fast::SimdKernel* k : kernels) {
     std::vector<double> ps, pscalar;
     for (int draw = 0; draw < 5; ++draw) {
-      Case c = random_case(rng, mode, kLooks[look].shade, dtype, sparse, ++id);
+      Case c = random_case(rng, mode, kLooks[look].shade, dtype, sparse, ++id, sheared ? random_unshear(rng) : Mat3{});
       if (draw == 0) {  // one draw nearly opaque: composite brick rays stop early (opacity 1 - 2^-23)
         c.req.params.tf.opacity = {{0, 0.9}, {1, 1.0}};
         c.what += " opaque";
@@ -435,6 +463,16 @@ TEST_P(RaycastSimdBricks, BricksCompositeToTheWholeFrameAndMatchTheScalarKernelA
     EXPECT_GE(ps[2], 45.0) << k->name << ": median PSNR of 5 draws vs the exact caster, seed " << seed;
     EXPECT_GE(pscalar[2], extrema ? 80.0 : 45.0) << k->name << ": median PSNR vs the scalar kernel, seed " << seed;
   }
+}
+
+TEST_P(RaycastSimdBricks, BricksCompositeToTheWholeFrameAndMatchTheScalarKernelAndTheExactCaster) {
+  const auto [look, dtype, sparse] = GetParam();
+  check_bricks(look, dtype, sparse, false);
+}
+
+TEST_P(RaycastSimdBricks, ShearedBricksCompositeToTheWholeFrameAndMatchTheScalarKernelAndTheExactCaster) {
+  const auto [look, dtype, sparse] = GetParam();
+  check_bricks(look, dtype, sparse, true);
 }
 
 INSTANTIATE_TEST_SUITE_P(AllModes, RaycastSimdBricks,
@@ -483,7 +521,8 @@ TEST(RaycastSimdBricks, LongRaysOfTwoBricksCompositeToOneBrickWithinTheirFloatRo
 
 // Ownership partitions the samples: with nothing to skip (opacity > 0 everywhere) and nothing
 // to stop a ray early (composite at low opacity, x-ray), the bricks together take exactly the
-// whole frame's samples, on every SIMD kernel the CPU runs and on the scalar kernel.
+// whole frame's samples, on every SIMD kernel the CPU runs and on the scalar kernel, also in
+// sheared volumes.
 TEST(RaycastSimdBricks, TheBricksTakeExactlyTheWholeFramesSamples) {
   const auto kernels = runnable();
   ThreadPool pool(1);
@@ -493,9 +532,10 @@ TEST(RaycastSimdBricks, TheBricksTakeExactlyTheWholeFramesSamples) {
   std::vector<std::pair<fast::TileKernel, std::string>> all = {{fast::render_tile_scalar, "scalar"}};
   for (const fast::SimdKernel* k : kernels) all.push_back({k->run, k->name});
   const DType dtypes[] = {DType::U8, DType::U16, DType::F32};
-  for (int draw = 0; draw < 12; ++draw) {
+  for (int draw = 0; draw < 24; ++draw) {  // the second 12 sheared (RenderParams::unshear)
     const Mode mode = draw % 2 ? Mode::Xray : Mode::Composite;
-    Case c = random_case(rng, mode, draw % 4 == 0, dtypes[draw % 3], draw % 3 == 1, ++id);
+    Case c = random_case(rng, mode, draw % 4 == 0, dtypes[draw % 3], draw % 3 == 1, ++id,
+                         draw >= 12 ? random_unshear(rng) : Mat3{});
     c.req.params.tf.opacity = {{0, 0.001}, {0.5, 0.004}, {1, 0.002}};
     const Split sp = random_split(rng, c, id);
     for (const auto& [kernel, name] : all) {
@@ -509,6 +549,219 @@ TEST(RaycastSimdBricks, TheBricksTakeExactlyTheWholeFramesSamples) {
       EXPECT_EQ(one.samples, frame.samples) << name << ", " << c.what << ", seed " << seed;
     }
   }
+}
+
+// ---- Sheared volumes (RenderParams::unshear): rays, gradients and clip planes mapped into the grid frame.
+
+Mat3 mul(const Mat3& a, const Mat3& b) {
+  Mat3 r;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      r.m[3 * i + j] = a.m[3 * i] * b.m[j] + a.m[3 * i + 1] * b.m[3 + j] + a.m[3 * i + 2] * b.m[6 + j];
+  return r;
+}
+
+// A uniformly random rotation (from a unit quaternion).
+Mat3 random_rotation(std::mt19937_64& rng) {
+  std::normal_distribution<double> n01;
+  double q[4], s = 0;
+  for (double& x : q) x = n01(rng), s += x * x;
+  s = 1 / std::sqrt(s);
+  const double w = q[0] * s, x = q[1] * s, y = q[2] * s, z = q[3] * s;
+  Mat3 r;
+  r.m = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
+         2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+         2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
+  return r;
+}
+
+// A unit upper-triangular shear (off-diagonals in [-0.4, 0.4]), times a random rotation half the time.
+Mat3 random_unshear(std::mt19937_64& rng) {
+  auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+  Mat3 s;
+  s.m[1] = uni(-0.4, 0.4), s.m[2] = uni(-0.4, 0.4), s.m[5] = uni(-0.4, 0.4);
+  return uni(0, 1) < 0.5 ? s : mul(s, random_rotation(rng));
+}
+
+// The kernels that render a look: the scalar kernel, and every SIMD kernel the CPU runs where
+// the march covers the mode.
+std::vector<std::pair<fast::TileKernel, std::string>> kernels_for(Mode mode) {
+  std::vector<std::pair<fast::TileKernel, std::string>> all = {{fast::render_tile_scalar, "scalar"}};
+  if (simd_mode(mode))
+    for (const fast::SimdKernel* k : runnable()) all.push_back({k->run, k->name});
+  return all;
+}
+
+std::vector<float> render_exact_image(const Case& c, ThreadPool& pool) {
+  std::vector<float> img(size_t(kW) * kH * 4);
+  Counters counters;
+  render_exact(pool, c.vol, c.req, img.data(), counters);
+  return img;
+}
+
+double median5(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+class RaycastSheared : public ::testing::TestWithParam<std::tuple<int, DType, bool>> {};
+
+// A random unshear (shear, half the time times a rotation), volume and camera: every kernel
+// (scalar; each SIMD kernel the CPU runs, in the modes it covers) against the exact caster, with
+// the unsheared tests' bound (45 dB, median of 5 draws); MIP / MinIP SIMD against scalar at 80 dB.
+TEST_P(RaycastSheared, EveryKernelMatchesTheExactCaster) {
+  const auto [look, dtype, sparse] = GetParam();
+  const Look l = kAllLooks[look];
+  ThreadPool pool(1);
+  const uint64_t seed = fresh_seed();
+  std::mt19937_64 rng(seed);
+  static uint64_t id = 2000000;
+  for (const auto& [kernel, name] : kernels_for(l.mode)) {
+    const bool simd = name != "scalar";
+    std::vector<double> ps;
+    std::string worst;
+    double worst_p = std::numeric_limits<double>::infinity();
+    for (int draw = 0; draw < 5; ++draw) {
+      Case c = random_case(rng, l.mode, l.shade, dtype, sparse, ++id, random_unshear(rng));
+      const std::vector<float> want = render_exact_image(c, pool);
+      fast::Frame f;
+      const std::vector<float> got = render_with(kernel, c, pool, f).img;
+      ASSERT_TRUE(f.sheared) << c.what;
+      if (simd) ASSERT_TRUE(fast::simd_covers(f)) << c.what;
+      const double p = psnr(got, want);
+      ps.push_back(p);
+      if (p < worst_p) worst_p = p, worst = c.what;
+      if (simd && (l.mode == Mode::Mip || l.mode == Mode::Minip)) {
+        fast::Frame fs;
+        EXPECT_GE(psnr(got, render_with(fast::render_tile_scalar, c, pool, fs).img), 80.0)
+            << name << " vs scalar, " << c.what << ", seed " << seed;
+      }
+    }
+    std::sort(ps.begin(), ps.end());
+    std::printf("%s sheared: PSNR vs exact %.1f / %.1f / %.1f dB (min / median / max of 5)\n", name.c_str(), ps[0],
+                ps[2], ps[4]);
+    EXPECT_GE(ps[2], 45.0) << name << ": median PSNR of 5 draws; worst " << worst_p << " dB: " << worst << ", seed "
+                           << seed;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(AllModes, RaycastSheared,
+                         ::testing::Combine(::testing::Range(0, int(std::size(kAllLooks))),
+                                            ::testing::Values(DType::U8, DType::U16, DType::F32), ::testing::Bool()),
+                         look_name);
+
+// A pair of requests that must render the same image: `a` sheared, `b` the same picture without.
+struct Pair {
+  Case a, b;
+};
+
+// Renders both of a pair on every kernel and on the exact caster; the kernels' images must agree
+// within `kernel_db` (median of the draws' PSNR; a grazing silhouette ray may gain or lose a
+// sample by rounding, as against the exact caster), the exact caster's within `exact_db`.
+void check_pairs(const char* what,
+                 const std::function<Pair(std::mt19937_64&, const Look&, DType, bool, uint64_t)>& make,
+                 double kernel_db, double exact_db) {
+  ThreadPool pool(1);
+  const uint64_t seed = fresh_seed();
+  std::mt19937_64 rng(seed);
+  static uint64_t id = 3000000;
+  const DType dtypes[] = {DType::U8, DType::U16, DType::F32};
+  for (int look = 0; look < int(std::size(kAllLooks)); ++look) {
+    const Look& l = kAllLooks[look];
+    std::map<std::string, std::vector<double>> ps;
+    for (int draw = 0; draw < 5; ++draw) {
+      const Pair pr = make(rng, l, dtypes[(look + draw) % 3], draw % 2 == 1, ++id);
+      for (const auto& [kernel, name] : kernels_for(l.mode)) {
+        fast::Frame fa, fb;
+        const std::vector<float> ia = render_with(kernel, pr.a, pool, fa).img,
+                                 ib = render_with(kernel, pr.b, pool, fb).img;
+        EXPECT_TRUE(fa.sheared && !fb.sheared);
+        ps[name].push_back(psnr(ia, ib));
+      }
+      ps["exact"].push_back(psnr(render_exact_image(pr.a, pool), render_exact_image(pr.b, pool)));
+    }
+    for (const auto& [name, v] : ps) {
+      const double bound = name == "exact" ? exact_db : kernel_db;
+      std::vector<double> s = v;
+      std::sort(s.begin(), s.end());
+      std::printf("%s, %s%s, %s: PSNR %.1f / %.1f dB (min / median of 5)\n", what, mode_name(l.mode),
+                  l.shade ? " shaded" : "", name.c_str(), s[0], s[2]);
+      EXPECT_GE(s[2], bound) << what << ", " << mode_name(l.mode) << (l.shade ? " shaded" : "") << ", " << name
+                             << ", seed " << seed;
+    }
+  }
+}
+
+// Independent of the mapping's formulas: unshear = diag(1/a, 1/b, 1/c) with grid-frame origin o and
+// spacing s is the axis-aligned volume with origin diag(a, b, c) o and spacing (a s_x, b s_y, c s_z),
+// seen by the same camera (with the same clip planes and sample distance).
+TEST(RaycastSheared, AScaleUnshearIsTheVolumeWithScaledOriginAndSpacing) {
+  check_pairs(
+      "scale",
+      [](std::mt19937_64& rng, const Look& l, DType dtype, bool sparse, uint64_t id) {
+        auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+        Pair pr;
+        pr.b = random_case(rng, l.mode, l.shade, dtype, sparse, id);  // world = grid: the axis-aligned volume
+        const double k[3] = {uni(0.5, 2), uni(0.5, 2), uni(0.5, 2)};
+        pr.a = pr.b;
+        VolumeDesc& d = pr.a.vol.desc;
+        for (int a = 0; a < 3; ++a)
+          d.origin[a] = pr.b.vol.desc.origin[a] / k[a], d.spacing[a] = pr.b.vol.desc.spacing[a] / k[a];
+        pr.a.req.params.unshear.m = {1 / k[0], 0, 0, 0, 1 / k[1], 0, 0, 0, 1 / k[2]};
+        return pr;
+      },
+      60.0, 90.0);
+}
+
+// Independent of the mapping's formulas: unshear = a rotation R is the unrotated volume seen by the
+// camera (position, focal point, view-up) and clip planes (origin, normal) multiplied by R.
+TEST(RaycastSheared, ARotationUnshearIsTheRotatedCamera) {
+  check_pairs(
+      "rotation",
+      [](std::mt19937_64& rng, const Look& l, DType dtype, bool sparse, uint64_t id) {
+        const Mat3 R = random_rotation(rng);
+        Pair pr;
+        // Drawn in the world frame of `a` (camera around the rotated volume), `b` rotated back by R.
+        pr.a = random_case(rng, l.mode, l.shade, dtype, sparse, id, R);
+        pr.b = pr.a;
+        pr.b.req.params.unshear = Mat3{};
+        Camera& cam = pr.b.req.camera;
+        cam.position = R * cam.position, cam.focal_point = R * cam.focal_point, cam.view_up = R * cam.view_up;
+        for (auto& cp : pr.b.req.params.clip_planes) cp.origin = R * cp.origin, cp.normal = R * cp.normal;
+        return pr;
+      },
+      60.0, 90.0);
+}
+
+// The identity is not mapped at all, and maps to itself: a near-identity unshear (I plus entries of
+// about 1e-7) renders nearly the unsheared image on every kernel and the exact caster, and the
+// sheared path forced on with unshear = I renders it bit for bit (the arithmetic reduces to the
+// unsheared one exactly).
+TEST(RaycastSheared, NearIdentityIsNearlyTheUnshearedImageAndIdentityExactlyIt) {
+  ThreadPool pool(1);
+  const uint64_t seed = fresh_seed();
+  std::mt19937_64 rng(seed);
+  static uint64_t id = 4000000;
+  const DType dtypes[] = {DType::U8, DType::U16, DType::F32};
+  for (int look = 0; look < int(std::size(kAllLooks)); ++look)
+    for (int draw = 0; draw < 3; ++draw) {
+      const Look& l = kAllLooks[look];
+      const Case c = random_case(rng, l.mode, l.shade, dtypes[(look + draw) % 3], draw == 1, ++id);
+      Case near = c;
+      for (double& v : near.req.params.unshear.m) v += std::uniform_real_distribution<double>(-1e-7, 1e-7)(rng);
+      ASSERT_FALSE(near.req.params.unshear.is_identity());
+      const std::string what = c.what + ", seed " + std::to_string(seed);
+      for (const auto& [kernel, name] : kernels_for(l.mode)) {
+        fast::Frame f, fn, ff;
+        const std::vector<float> img = render_with(kernel, c, pool, f).img;
+        EXPECT_FALSE(f.sheared);
+        EXPECT_TRUE(render_with(kernel, c, pool, ff, true).img == img) << name << ", forced sheared, " << what;
+        const std::vector<float> ni = render_with(kernel, near, pool, fn).img;
+        EXPECT_TRUE(fn.sheared);
+        EXPECT_GE(psnr(ni, img), 60.0) << name << ", near identity, " << what;
+      }
+      EXPECT_GE(psnr(render_exact_image(near, pool), render_exact_image(c, pool)), 60.0) << "exact, " << what;
+    }
 }
 
 }  // namespace
