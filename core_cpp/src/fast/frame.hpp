@@ -57,7 +57,7 @@ struct Frame {
   double dt = 1;
   Mode mode = Mode::Composite;
   bool shade = false;
-  std::vector<ClipPlane> clip;  // in grid space (origin and normal transformed; sheared: from the grid frame)
+  std::vector<ClipPlane> clip;  // in grid space (origin and normal transformed; sheared: of the grid-frame planes)
   const TransferFunction* tf = nullptr;
   float opaque_threshold = 0.5f;
   float depth_log2 = 0;  // log2(W) * dt: weight of sample k is exp2(k * depth_log2)
