@@ -67,7 +67,9 @@ def camera(view: str = "anterior", azimuth: float = 25.0, elevation: float = 15.
 def _tf(mode: str) -> cube3.TransferFunction:
     """Transparent below a tenth of the range (so a MIP shows the object, not the box around it)."""
     color = [(0, 0.2, 0.3, 0.9), (0.5, 0.9, 0.6, 0.2), (1, 1.0, 1.0, 1.0)]
-    if mode in ("mip", "minip", "xray"):
+    if mode == "minip":  # the faint rim a ray's minimum lies in
+        return cube3.TransferFunction(color=color, opacity=[(0, 0), (1, 1)], range=(0.0, 3000.0))
+    if mode in ("mip", "xray"):
         return cube3.TransferFunction(color=color, opacity=[(0, 0), (0.1, 0), (1, 1)], range=(0.0, 60000.0))
     if mode == "first_opaque":  # opaque from a third of the range up: the first surface there
         return cube3.TransferFunction(color=color, opacity=[(0, 0), (0.3, 0), (0.35, 1), (1, 1)], range=(0.0, 60000.0))
@@ -152,7 +154,7 @@ def test_every_mode_renders_a_sheared_nifti_as_the_reference(tmp_path, engine, m
     assert want[..., 3].max() > 0.05
     # The sim engine's bounds are its own against the reference on straight grids
     # (tests/test_sim_agreement.py): its gradient stencil and sample lattice are Cube-3's.
-    bound = 40.0 if engine == "fast" else {"composite": 35.0, "mip": 40.0, "minip": 40.0, "xray": 33.0,
+    bound = 50.0 if engine == "fast" else {"composite": 35.0, "mip": 40.0, "minip": 40.0, "xray": 33.0,
                                            "depth_cue": 25.0, "first_opaque": 25.0}[mode] - (4.0 if shading else 0.0)
     assert psnr(got, want) >= bound, (engine, mode, shading, psnr(got, want))
 
