@@ -79,6 +79,8 @@ struct Pipeline {
   int dims[3];
   int n;
   const std::vector<RayGeo>& geo;  // [beta * na + alpha], shared by the workers
+  // Sheared volume (rs.sheared): the clip planes in the grid frame, (U o, U^-T n); unused otherwise.
+  const std::vector<ClipPlane>& clip_planes;
   std::vector<std::unique_ptr<SkewedBuffer>> planes{};
   std::deque<PrpSamples> window{};
   int sa = 1, sk = 1;
@@ -311,6 +313,12 @@ struct Pipeline {
     }
     return gradient_from_pairs(dp, du);
   }
+  // The gradient in the world frame: the grid frame's U^T g for a sheared volume, where the
+  // stencil's displacements (hence g) are grid-frame vectors.
+  Vec3 world_gradient(int alpha, int beta, int k) const {
+    const Vec3 g = gradient(alpha, beta, k);
+    return rs.sheared ? P.unshear.transposed_times(g) : g;
+  }
   // Positions are clamped to the box as the samples were (a ray on a face sees the face).
   Vec3 index_clamped_world(const Vec3& p) const {
     const Vec3 g = index_of(p);
@@ -348,7 +356,7 @@ struct Pipeline {
         ConeSample& leaf = leaves[k - g.klo];
         const Vec3 p = position(g, k);
         bool clipped = false;
-        for (const auto& cp : P.clip_planes)
+        for (const auto& cp : clip_planes)
           if (dot(cp.normal, p - cp.origin) < 0) {
             clipped = true;
             break;
@@ -363,7 +371,7 @@ struct Pipeline {
         Vec3 grad;
         bool have_grad = false;
         if (use2d) {
-          grad = gradient(a, beta, k), have_grad = true;
+          grad = world_gradient(a, beta, k), have_grad = true;
           lut.lookup2d(word, norm(grad) / lut_gradient_max, rgb, op_a);
         } else {
           const float* c = lut.rgb(word);
@@ -373,13 +381,13 @@ struct Pipeline {
         if (op == VcuOp::FirstOpaque) {
           leaf.opaque = op_a >= P.opaque_threshold;
           if (!leaf.opaque) continue;
-          if (shade) light->shade(rgb, have_grad ? grad : gradient(a, beta, k), L);
+          if (shade) light->shade(rgb, have_grad ? grad : world_gradient(a, beta, k), L);
           leaf.c[0] = float(rgb[0]), leaf.c[1] = float(rgb[1]), leaf.c[2] = float(rgb[2]);
           leaf.a = 1.f;
           continue;
         }
         const double alpha = use2d ? 1.0 - std::pow(1.0 - op_a, rs.dt) : double(lut.alpha(word));
-        if (shade) light->shade(rgb, have_grad ? grad : gradient(a, beta, k), L);
+        if (shade) light->shade(rgb, have_grad ? grad : world_gradient(a, beta, k), L);
         for (int c = 0; c < 3; ++c) leaf.c[c] = float(alpha * rgb[c]);
         leaf.a = float(alpha);
       }
@@ -410,20 +418,44 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
   std::fill(rgba, rgba + size_t(W) * H * 4, 0.f);
   const double dt = P.sample_distance > 0 ? P.sample_distance
                                           : std::min({desc.spacing.x, desc.spacing.y, desc.spacing.z});
-  const auto sets = make_ray_sets(desc, req.camera, W, H, dt, 2.5);
+  // A sheared volume (RenderParams::unshear) is rendered in its grid frame: the pixel rays are
+  // mapped there (GridRays) before the view unit sees them, t stays the world distance, and
+  // gradients and clip planes are mapped between the frames. The identity runs none of it.
+  const bool sheared = !P.unshear.is_identity();
+  const auto sets = make_ray_sets(desc, req.camera, W, H, dt, 2.5, P.unshear);
   static const Trilin trilin;  // the LUT is a constant of the unit
   const double off = cfb.raw(0), scale = cfb.raw(1) - cfb.raw(0);
   const ClassifyLUT lut(P.tf, off, scale, dt);
   std::unique_ptr<LightLUT> light;
   if (P.shading.enabled) light = std::make_unique<LightLUT>(P.shading);
-  CameraRays cam(req.camera, W, H);
+  CameraRays cam(req.camera, W, H);  // world: the headlight
+  const GridRays pixel_rays(req.camera, W, H, P.unshear);
+  const Mat3 grid_to_world = sheared ? P.unshear.inverse() : Mat3{};  // U^-1
+  std::vector<ClipPlane> grid_planes;
+  if (sheared)
+    for (const auto& cp : P.clip_planes)
+      grid_planes.push_back({P.unshear * cp.origin, grid_to_world.transposed_times(cp.normal)});
+  const std::vector<ClipPlane>& clip_planes = sheared ? grid_planes : P.clip_planes;
   cfb.reset_counters();
   uint64_t leaf_samples = 0, rays = 0, lattice_rays = 0, vcu_ops = 0;
   Tally total;
   int max_k = 1, channels = FastBus(cfb.modules(), 16).channels();
   double hsum = 0;
   const bool need_grad = lut.has2d() || (light && (P.mode == Mode::Composite || P.mode == Mode::FirstOpaque));
-  const int sk = std::max(1, int(std::lround(std::min({desc.spacing.x, desc.spacing.y, desc.spacing.z}) / dt)));
+  // Gradient stencil along the rays: about one voxel of the smallest spacing, in world
+  // distance (samples are dt apart in world distance in either frame). A sheared volume's
+  // voxel edge along grid axis a is |U^-1 e_a| s_a long in the world, so a scaled or rotated
+  // volume gets the stencil of its unsheared twin (the stencil's displacements themselves are
+  // grid-frame positions, which world_gradient maps by U^T).
+  double edge = std::min({desc.spacing.x, desc.spacing.y, desc.spacing.z});
+  if (sheared) {
+    edge = HUGE_VAL;
+    for (int a = 0; a < 3; ++a) {
+      const Vec3 col{grid_to_world.m[a], grid_to_world.m[3 + a], grid_to_world.m[6 + a]};
+      edge = std::min(edge, desc.spacing[a] * norm(col));
+    }
+  }
+  const int sk = std::max(1, int(std::lround(edge / dt)));
   for (const auto& rs : sets) {
     // Gradient stencil: neighbouring lattice rays about one voxel apart where the rays
     // are widest (a fan's far face; with averaging there, the next ray).
@@ -483,7 +515,8 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
                   w->cone,
                   {desc.nx, desc.ny, desc.nz},
                   cfb.modules(),
-                  geo};
+                  geo,
+                  clip_planes};
       pl.lut_gradient_max = P.tf.gradient_max;
       pl.need_grad = need_grad;
       pl.sa = sa, pl.sk = sk;
@@ -519,7 +552,7 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
     // of dt and the weights stay bilinear.
     for (int p : rs.pixels) {
       const int i = p / W, j = p % W;
-      const Ray pr = cam.ray(i, j);
+      const Ray pr = pixel_rays.ray(i, j);
       double al, be;
       rs.lattice_coords(pr, al, be);
       double t0 = 0, t1 = 0;

@@ -161,6 +161,24 @@ FrameTransfers count_parallel_frame(int nx, int ny, int nz, const Vec3& D, int m
   return f;
 }
 
+GridRays::GridRays(const Camera& camera, int width, int height, const Mat3& unshear)
+    : cam_(camera, width, height), u_(unshear), mapped_(!unshear.is_identity()) {
+  if (!mapped_) {
+    dir_ = cam_.direction(), pos_ = camera.position, normal_ = cam_.direction();
+    return;
+  }
+  u_inv_ = u_.inverse();
+  dir_ = u_ * cam_.direction();
+  pos_ = u_ * camera.position;
+  normal_ = u_inv_.transposed_times(cam_.direction());
+}
+
+Ray GridRays::ray(double row, double col) const {
+  const Ray r = cam_.ray(row, col);
+  if (!mapped_) return r;
+  return {u_ * r.origin, u_ * r.dir};
+}
+
 Vec3 RaySet::base_index(double alpha, double beta) const {
   Vec3 q;
   q[ax.a] = a0 + alpha * h;
@@ -172,6 +190,15 @@ Vec3 RaySet::base_index(double alpha, double beta) const {
 Ray RaySet::world_ray(int alpha, int beta, double& t_base) const {
   const Vec3 q = base_index(alpha, beta);
   const Vec3 w{origin.x + spacing.x * q.x, origin.y + spacing.y * q.y, origin.z + spacing.z * q.z};
+  if (sheared) {  // grid frame: t is the world distance (from the camera plane, or the eye)
+    if (parallel) {
+      t_base = dot(w - cam_pos, plane_normal);
+      return {w - t_base * cam_dir, cam_dir};
+    }
+    const Vec3 v = w - cam_pos;
+    t_base = norm(grid_to_world * v);
+    return {cam_pos, (1.0 / t_base) * v};
+  }
   if (parallel) {
     t_base = dot(w - cam_pos, cam_dir);
     return {w - t_base * cam_dir, cam_dir};
@@ -204,8 +231,8 @@ void RaySet::lattice_coords(const Ray& r, double& alpha, double& beta) const {
 }
 
 std::vector<RaySet> make_ray_sets(const VolumeDesc& vol, const Camera& cam, int width, int height, double dt,
-                                  double margin) {
-  CameraRays rays(cam, width, height);
+                                  double margin, const Mat3& unshear) {
+  const GridRays rays(cam, width, height, unshear);
   const Vec3 lo = vol.origin;
   const Vec3 hi{vol.origin.x + vol.spacing.x * (vol.nx - 1), vol.origin.y + vol.spacing.y * (vol.ny - 1),
                 vol.origin.z + vol.spacing.z * (vol.nz - 1)};
@@ -230,8 +257,10 @@ std::vector<RaySet> make_ray_sets(const VolumeDesc& vol, const Camera& cam, int 
   std::vector<RaySet> out;
   for (auto& [key, rs] : sets) {
     rs.parallel = cam.parallel_projection;
-    rs.cam_pos = cam.position;
+    rs.cam_pos = rays.position();
     rs.cam_dir = rays.direction();
+    if (rays.mapped())
+      rs.sheared = true, rs.grid_to_world = rays.grid_to_world(), rs.plane_normal = rays.plane_normal();
     rs.origin = vol.origin;
     rs.spacing = vol.spacing;
     rs.dt = dt;
@@ -244,7 +273,7 @@ std::vector<RaySet> make_ray_sets(const VolumeDesc& vol, const Camera& cam, int 
       rs.ax.a = c == 0 ? 1 : 0;
       rs.ax.b = 3 - c - rs.ax.a;
     }
-    for (int k = 0; k < 3; ++k) rs.eye_index[k] = (cam.position[k] - vol.origin[k]) / vol.spacing[k];
+    for (int k = 0; k < 3; ++k) rs.eye_index[k] = (rs.cam_pos[k] - vol.origin[k]) / vol.spacing[k];
     if (rs.parallel) {
       rs.c_ref = rs.sign > 0 ? dims[c] - 1 : 0;
     } else {  // the fan is named at the front (near face), at least one voxel beyond the eye

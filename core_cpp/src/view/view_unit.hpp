@@ -103,8 +103,36 @@ struct FrameTransfers {
 };
 FrameTransfers count_parallel_frame(int nx, int ny, int nz, const Vec3& dir_index, int m);
 
+// Pixel rays of a camera in a volume's grid frame (RenderParams::unshear, U below). The camera
+// is in the world frame; a world ray o + t d (unit d) is the grid-frame ray (U o) + t (U d), so t
+// stays the world distance and the direction U d is not unit length (|U^-1 dir| = 1). A parallel
+// view's rays stay parallel (direction U d), a perspective fan stays a fan through U position.
+// With U the identity (mapped() false) every ray is CameraRays' own, bit for bit.
+class GridRays {
+ public:
+  GridRays(const Camera& camera, int width, int height, const Mat3& unshear = Mat3{});
+  Ray ray(double row, double col) const;
+  bool mapped() const { return mapped_; }
+  const Vec3& direction() const { return dir_; }        // U d, d the camera's unit view direction
+  const Vec3& position() const { return pos_; }         // U position
+  const Vec3& plane_normal() const { return normal_; }  // U^-T d: the camera plane's normal, dot(U d, it) = 1
+  const Vec3& world_direction() const { return cam_.direction(); }  // d
+  const Mat3& unshear() const { return u_; }                        // U
+  const Mat3& grid_to_world() const { return u_inv_; }              // U^-1
+
+ private:
+  CameraRays cam_;
+  Mat3 u_, u_inv_;
+  bool mapped_ = false;
+  Vec3 dir_, pos_, normal_;
+};
+
 // One ray set of a view (see the header comment). Index space: voxel (i, j, k) at
-// integer coordinates, world = origin + spacing * index.
+// integer coordinates, world = origin + spacing * index. For a sheared volume
+// (make_ray_sets with an unshear U that is not the identity) the set's "world" is the
+// volume's grid frame (world point p is U p there): cam_pos, cam_dir, eye_index and the rays
+// of world_ray are in that frame, while every t (t_base, sample steps dt) stays the world
+// distance along the ray, so ray directions there are not unit length.
 struct RaySet {
   Axes ax;
   int sign = 1;  // rays travel towards +c (1) or -c (-1)
@@ -119,6 +147,11 @@ struct RaySet {
   Vec3 origin, spacing;     // volume geometry
   Vec3 eye_index;           // perspective: the eye (cam_pos) in index space
   std::vector<int> pixels;  // pixel indices (row * width + col) this set renders
+  // Sheared volume only (the grid frame above): U^-1, and the camera plane's normal U^-T d
+  // (grid frame, dot(cam_dir, it) = 1) that a parallel ray's t_base is measured along.
+  bool sheared = false;
+  Mat3 grid_to_world;
+  Vec3 plane_normal;
 
   // Distance between neighbouring lattice rays (index units, along a and along b) where
   // they cross slice c: h for a parallel set, h * (c - e_c) / (c_ref - e_c) for a fan
@@ -134,6 +167,8 @@ struct RaySet {
   Vec3 base_index(double alpha, double beta) const;
   // World ray of a lattice ray: origin on the camera plane (parallel) or at the eye,
   // unit direction, and the t of its base-plane crossing (samples sit at t_base + k dt).
+  // Sheared: the grid-frame image of the world ray, whose direction has |U^-1 dir| = 1
+  // (t is the world distance from the camera plane or the eye).
   Ray world_ray(int alpha, int beta, double& t_base) const;
   // Lattice coordinates of a world ray's base-plane crossing.
   void lattice_coords(const Ray& r, double& alpha, double& beta) const;
@@ -150,7 +185,10 @@ struct RaySet {
 // to the far face), so a fan whose pixels are large diverges beyond one voxel towards
 // the back and is averaged there. Each lattice covers its pixels' crossings plus
 // `margin` index units at the far face (margin / rho_far at a fan's front). Pixels whose rays miss the volume box belong to no set.
+// A sheared volume (unshear not the identity): the pixel rays are mapped into its grid frame
+// first (GridRays), so the classification by major axis, the base planes, the lattices and
+// their spacing are those of the mapped rays in index space.
 std::vector<RaySet> make_ray_sets(const VolumeDesc& vol, const Camera& cam, int width, int height, double dt,
-                                  double margin);
+                                  double margin, const Mat3& unshear = Mat3{});
 
 }  // namespace cube3::sim
