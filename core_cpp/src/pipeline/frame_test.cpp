@@ -157,13 +157,17 @@ struct Reference {
     return out;
   }
   double field(const Vec3& pw) const { return field_grid(U * pw); }
+  // A deliberately wrong variant for the tests that must tell it apart: the grid frame's
+  // gradient taken as the world one (what an engine that forgot U^T would shade with).
+  bool grid_gradient = false;
   Vec3 gradient(const Vec3& pw) const {
     const double h = std::min({c.desc.spacing.x, c.desc.spacing.y, c.desc.spacing.z});
     Vec3 g;
     for (int a = 0; a < 3; ++a) {
       Vec3 e;
       e[a] = h;
-      g[a] = (field(pw + e) - field(pw - e)) / (2 * h);
+      g[a] = grid_gradient ? (field_grid(U * pw + e) - field_grid(U * pw - e)) / (2 * h)
+                           : (field(pw + e) - field(pw - e)) / (2 * h);
     }
     return g;
   }
@@ -560,6 +564,125 @@ TEST(SimFrameSheared, TrueShearMatchesTheReferenceInEveryMode) {
     EXPECT_GE(med, mc.bound_db) << mc.name << ": sheared median " << med << " dB, the same draws unsheared "
                                 << median(base) << " dB" << detail;
   }
+}
+
+// The 2D transfer function over (value, |grad u|) of a sheared volume: opacity from the world
+// gradient's length, every estimator, against the reference (tests/test_sim_agreement.py's
+// 2D case and TF2D_BOUND_DB, 22 dB, on the median of the draws).
+// Measured on 24 fresh draws per estimator (median, lowest; the same draws unsheared): N6
+// 42.7, 27.0 (42.0, 27.0); N10 40.5, 31.5 (40.1, 30.7); N26 40.8, 29.0 (41.2, 31.4) dB. One
+// draw of each estimator, held on their median: 5 dB under the lowest single draw measured.
+TEST(SimFrameSheared, TwoDimensionalTransferFunctionOverTheWorldGradient) {
+  const uint64_t seed = test_seed();
+  SCOPED_TRACE(seed_note(seed));
+  Rng rng(seed);
+  const int rounds = std::getenv("CUBE3_DRAWS") ? std::atoi(std::getenv("CUBE3_DRAWS")) : 1;
+  std::vector<double> db, base;
+  std::string detail;
+  for (int i = 0; i < 3 * rounds; ++i) {  // every estimator in turn
+    const ModeCase mc{"tf2d", Mode::Composite, false, 22.0};
+    ShearDraw d = shear_draw(rng, mc, i);
+    d.P.gradient = Gradient(i % 3);
+    const int nv = 16, ng = 8;
+    d.P.tf.table2d.resize(size_t(nv) * ng * 4);
+    for (int gi = 0; gi < ng; ++gi)
+      for (int v = 0; v < nv; ++v) {
+        float* t = &d.P.tf.table2d[(size_t(gi) * nv + v) * 4];
+        const float fv = float(v) / (nv - 1), fg = float(gi) / (ng - 1);
+        t[0] = fv, t[1] = 1 - fv, t[2] = fg, t[3] = fv > 0.2f ? std::min(1.f, 0.2f + 0.8f * fg) : 0.f;
+      }
+    d.P.tf.table2d_nv = nv, d.P.tf.table2d_ng = ng, d.P.tf.gradient_max = rng.uni(0.05, 0.15);
+    db.push_back(shear_psnr(d));
+    if (std::getenv("CUBE3_SHEAR_BASELINE")) base.push_back(shear_psnr(d, false));
+    detail += "\n  " + std::to_string(db.back()) + " dB: gradient " + std::to_string(i % 3) + ", U = " + mat_str(d.U) +
+              ", " + cam_str(d.cam);
+  }
+  std::printf("tf2d: median %.1f dB: %s%s%s\n", median(db), list_db(db).c_str(), base.empty() ? "" : "; unsheared ",
+              list_db(base).c_str());
+  EXPECT_GE(median(db), 22.0) << detail;
+}
+
+// The world gradient on its own: a field linear in the grid frame, u = u0 + k . (x - o), has
+// the constant world gradient U^T k, which every estimator finds up to the 16-bit words and
+// TRILIN's 7-bit weights, and the reference's world central differences find exactly. With
+// a diffuse headlight the image is then n . L of U^T k, so the engine must agree with the
+// reference clearly better than with the same reference shading by the grid frame's k (what
+// an engine that forgot U^T would show). Measured on 72 fresh draws: 32.5 .. 53.7 dB (median
+// 44.9) against the reference, 0.0 .. 32.4 dB (median 12.6) better than against the wrong
+// one; the engine changed to shade with the grid-frame gradient: median 33.5 dB, and -33.8 ..
+// 0.0 dB (median -12.1) "better". Bounds on the median of 9 draws.
+constexpr double kRampBoundDb = 36.0, kRampMarginDb = 1.0;
+
+TEST(SimFrameSheared, ShadingUsesTheWorldGradient) {
+  const uint64_t seed = test_seed();
+  SCOPED_TRACE(seed_note(seed));
+  Rng rng(seed);
+  std::vector<double> ok, gain;
+  std::string detail;
+  const int rounds = std::getenv("CUBE3_DRAWS") ? 3 * std::atoi(std::getenv("CUBE3_DRAWS")) : 3;
+  for (int round = 0; round < rounds; ++round)
+    for (int kind = 0; kind < 3; ++kind) {
+      Case g;
+      g.desc.nx = rng.pick(10, 18), g.desc.ny = rng.pick(10, 18), g.desc.nz = rng.pick(10, 18);
+      g.desc.dtype = DType::U16;
+      g.desc.spacing = {rng.uni(0.6, 1.6), rng.uni(0.6, 1.6), rng.uni(0.6, 1.6)};
+      g.desc.origin = {rng.uni(-5, 5), rng.uni(-5, 5), rng.uni(-5, 5)};
+      const Vec3 ext{g.desc.spacing.x * (g.desc.nx - 1), g.desc.spacing.y * (g.desc.ny - 1),
+                     g.desc.spacing.z * (g.desc.nz - 1)};
+      // k: a random direction, scaled so that u runs over [0.05, 0.95] on the box.
+      Vec3 k = random_unit(rng);
+      k = (0.9 / (std::abs(k.x) * ext.x + std::abs(k.y) * ext.y + std::abs(k.z) * ext.z)) * k;
+      double u0 = 0.05;
+      for (int a = 0; a < 3; ++a)
+        if (k[a] < 0) u0 -= k[a] * ext[a];
+      g.data.resize(size_t(g.desc.nx) * g.desc.ny * g.desc.nz);
+      for (int z = 0; z < g.desc.nz; ++z)
+        for (int y = 0; y < g.desc.ny; ++y)
+          for (int x = 0; x < g.desc.nx; ++x) {
+            const Vec3 q{g.desc.spacing.x * x, g.desc.spacing.y * y, g.desc.spacing.z * z};
+            g.data[(size_t(z) * g.desc.ny + y) * g.desc.nx + x] = uint16_t(std::lround((u0 + dot(k, q)) * 65535.0));
+          }
+      Mat3 U = random_shear(rng);
+      if (rng.pick(0, 1)) U = mul(U, random_rotation(rng));
+      Vec3 centre;
+      double r;
+      world_sphere(g.desc, U, centre, r);
+      const Camera cam = framing(rng, centre, r, rng.pick(0, 1));
+      RenderParams P;
+      P.mode = Mode::Composite;
+      P.gradient = Gradient(kind);
+      P.sample_distance = 0.6 * min_spacing(g.desc);
+      P.unshear = U;
+      P.tf.range_lo = 0, P.tf.range_hi = 65535;
+      P.tf.color = {{0, 0.9, 0.9, 0.9}, {1, 0.9, 0.9, 0.9}};
+      P.tf.opacity = {{0, 0.3}, {1, 0.3}};
+      P.shading.enabled = true;
+      P.shading.ambient = 0.1, P.shading.diffuse = 0.9, P.shading.specular = 0;
+      // Six world clip planes keep the samples two voxels inside the faces, where neither
+      // gradient sees the clamp of the field (the grid-frame plane (q, m) is (U^-1 q, U^T m)
+      // in the world).
+      const Mat3 Ui = U.inverse();
+      for (int a = 0; a < 3; ++a)
+        for (int side = 0; side < 2; ++side) {
+          Vec3 q = g.desc.origin, m;
+          q[a] += side ? ext[a] - 2 * g.desc.spacing[a] : 2 * g.desc.spacing[a];
+          m[a] = side ? -1 : 1;
+          P.clip_planes.push_back({Ui * q, U.transposed_times(m)});
+        }
+      Reference ref(g, U, P.tf);
+      const auto img = render_sim(g, cam, 32, 24, P);
+      ok.push_back(psnr(img, ref.render(cam, 32, 24, P)));
+      ref.grid_gradient = true;
+      gain.push_back(ok.back() - psnr(img, ref.render(cam, 32, 24, P)));
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "\n  %.1f dB (%+.1f over the grid-frame gradient), gradient %d: ", ok.back(),
+                    gain.back(), kind);
+      detail += buf + ("U = " + mat_str(U) + ", " + cam_str(cam));
+    }
+  std::printf("world gradient: PSNR %s dB; over the grid-frame gradient %s dB\n", list_db(ok).c_str(),
+              list_db(gain).c_str());
+  EXPECT_GE(median(ok), kRampBoundDb) << detail;
+  EXPECT_GE(median(gain), kRampMarginDb) << detail;
 }
 
 // Perspective fans that diverge beyond two voxels [§3.2], sheared: big pixels and an eye
