@@ -152,10 +152,9 @@ def test_every_mode_renders_a_sheared_nifti_as_the_reference(tmp_path, engine, m
     got = device_render(engine, vf.data, vf.spacing, vf.origin, vf.direction, cam, mode, shading, clip_planes=planes)
     want = reference(vf.data, vf.spacing, vf.origin, vf.direction, cam, mode, shading, clip_planes=planes)
     assert want[..., 3].max() > 0.05
-    # The sim engine's bounds are its own against the reference on straight grids
-    # (tests/test_sim_agreement.py): its gradient stencil and sample lattice are Cube-3's.
-    bound = 50.0 if engine == "fast" else {"composite": 35.0, "mip": 40.0, "minip": 40.0, "xray": 33.0,
-                                           "depth_cue": 25.0, "first_opaque": 25.0}[mode] - (4.0 if shading else 0.0)
+    # The sim engine samples on Cube-3's lattices with its own gradient stencil: measured on this
+    # object 39-75 dB sheared, 33-74 dB on its straight grid; first opaque is its lowest both ways.
+    bound = 50.0 if engine == "fast" else (30.0 if mode == "first_opaque" else 40.0)
     assert psnr(got, want) >= bound, (engine, mode, shading, psnr(got, want))
 
 
