@@ -238,3 +238,94 @@ TEST(ViewUnit, ParallelRaySetsKeepTheirSpacingAndAreNeverAveraged) {
     EXPECT_EQ(sets[0].averaging_level(c), 0);
   }
 }
+
+// A sheared volume (make_ray_sets with an unshear U): the sets are those of the pixel rays
+// mapped into the grid frame, and every lattice ray is the grid-frame image of a world ray of
+// the camera, parametrised by world distance.
+TEST(ViewUnit, ShearedRaySetsHoldTheWorldRaysMappedIntoTheGridFrame) {
+  int checked[2] = {0, 0};  // lattice rays checked, perspective and parallel
+  for (int trial = 0; trial < 40; ++trial) {
+    FanCase f = random_fan(trial % 4 == 0);
+    const bool parallel = trial % 2 == 1;
+    if (parallel) {
+      f.cam.parallel_projection = true;
+      f.cam.parallel_scale = uni(2, 20);
+      f.cam.position = f.cam.focal_point - uni(30, 60) * normalize(f.cam.focal_point - f.cam.position);
+    }
+    Mat3 U;
+    U.m = {1, uni(-0.4, 0.4), uni(-0.4, 0.4), 0, uni(0.7, 1.3), uni(-0.4, 0.4), uni(-0.3, 0.3), 0, uni(0.7, 1.3)};
+    const Mat3 Ui = U.inverse();
+    const int W = 20, H = 16;
+    const GridRays rays(f.cam, W, H, U);
+    const CameraRays world(f.cam, W, H);
+    ASSERT_TRUE(rays.mapped());
+    for (int p = 0; p < W * H; p += 7) {  // a grid ray is U times the world ray
+      const Ray g = rays.ray(p / W, p % W), w = world.ray(p / W, p % W);
+      for (int k = 0; k < 3; ++k) {
+        ASSERT_NEAR(g.origin[k], (U * w.origin)[k], 1e-9 * (1 + norm(w.origin)));
+        ASSERT_NEAR(g.dir[k], (U * w.dir)[k], 1e-12);
+      }
+    }
+    const auto sets = make_ray_sets(f.vol, f.cam, W, H, 0.5, 2.5, U);
+    std::vector<int> owner(W * H, -1);
+    const Vec3 lo = f.vol.origin;
+    const Vec3 hi{lo.x + f.vol.spacing.x * (f.vol.nx - 1), lo.y + f.vol.spacing.y * (f.vol.ny - 1),
+                  lo.z + f.vol.spacing.z * (f.vol.nz - 1)};
+    for (size_t s = 0; s < sets.size(); ++s) {
+      const RaySet& rs = sets[s];
+      ASSERT_TRUE(rs.sheared);
+      ASSERT_EQ(rs.parallel, parallel);
+      for (int p : rs.pixels) {  // classified by the mapped ray's major axis in index space
+        ASSERT_EQ(owner[p], -1);
+        owner[p] = int(s);
+        const Vec3 di = index_dir(rays.ray(p / W, p % W), f.vol);
+        for (int k = 0; k < 3; ++k) ASSERT_LE(std::abs(di[k]), std::abs(di[rs.ax.c]) + 1e-12);
+        ASSERT_EQ(rs.sign, di[rs.ax.c] > 0 ? 1 : -1);
+      }
+      for (int rep = 0; rep < 10; ++rep) {
+        const int a = int(uni(0, rs.na - 1)), b = int(uni(0, rs.nb - 1));
+        double tb;
+        const Ray r = rs.world_ray(a, b, tb);
+        const Vec3 q = rs.base_index(a, b);
+        const Vec3 base{lo.x + f.vol.spacing.x * q.x, lo.y + f.vol.spacing.y * q.y, lo.z + f.vol.spacing.z * q.z};
+        const Vec3 at = r.origin + tb * r.dir;  // t_base is the lattice point's crossing
+        for (int k = 0; k < 3; ++k) ASSERT_NEAR(at[k], base[k], 1e-9 * (1 + norm(base)));
+        // In the world: a unit direction, t the world distance from the camera plane or the eye.
+        const Vec3 wo = Ui * r.origin, wd = Ui * r.dir;
+        ASSERT_NEAR(norm(wd), 1.0, 1e-12);
+        if (parallel) {
+          for (int k = 0; k < 3; ++k) ASSERT_NEAR(wd[k], world.direction()[k], 1e-12);
+          ASSERT_NEAR(dot(wo - f.cam.position, world.direction()), 0.0, 1e-9 * (1 + norm(wo)));
+        } else {
+          for (int k = 0; k < 3; ++k) ASSERT_NEAR(wo[k], f.cam.position[k], 1e-9 * (1 + norm(wo)));
+          ASSERT_NEAR(norm(Ui * at - f.cam.position), tb, 1e-9 * (1 + tb));
+        }
+        ++checked[parallel];
+      }
+    }
+    for (int p = 0; p < W * H; ++p) {  // every pixel whose mapped ray meets the grid box has a set
+      double t0, t1;
+      const bool hit = intersect_box(rays.ray(p / W, p % W), lo, hi, t0, t1, 1e-6 * f.vol.spacing) &&
+                       t1 >= std::max(t0, 0.0);
+      ASSERT_EQ(hit, owner[p] >= 0) << "pixel " << p;
+    }
+  }
+  EXPECT_GT(checked[0], 100);
+  EXPECT_GT(checked[1], 100);
+}
+
+TEST(ViewUnit, IdentityGridRaysAreTheCameraRays) {
+  const FanCase f = random_fan(false);
+  const GridRays g(f.cam, 12, 10);
+  const CameraRays c(f.cam, 12, 10);
+  EXPECT_FALSE(g.mapped());
+  for (int i = 0; i < 10; ++i)
+    for (int j = 0; j < 12; ++j) {
+      const Ray a = g.ray(i, j), b = c.ray(i, j);
+      for (int k = 0; k < 3; ++k) {
+        EXPECT_EQ(a.origin[k], b.origin[k]);
+        EXPECT_EQ(a.dir[k], b.dir[k]);
+      }
+    }
+  for (const auto& rs : make_ray_sets(f.vol, f.cam, 12, 10, 0.5, 2.5, Mat3{})) EXPECT_FALSE(rs.sheared);
+}
