@@ -79,7 +79,8 @@ struct Pipeline {
   int dims[3];
   int n;
   const std::vector<RayGeo>& geo;  // [beta * na + alpha], shared by the workers
-  // Sheared volume (rs.sheared): the clip planes in the grid frame, (U o, U^-T n); unused otherwise.
+  // The clip planes in the frame of the samples: P.clip_planes, or for a sheared volume
+  // (rs.sheared) each world plane (o, n) as the grid-frame plane (U o, U^-T n).
   const std::vector<ClipPlane>& clip_planes;
   std::vector<std::unique_ptr<SkewedBuffer>> planes{};
   std::deque<PrpSamples> window{};
