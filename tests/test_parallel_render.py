@@ -125,6 +125,27 @@ def test_cli_render_mpi_gives_the_same_picture(tmp_path):
     assert psnr(imgs[4], imgs[0]) >= 50
 
 
+@pytest.mark.skipif(MPIRUN is None, reason="OpenMPI (mpirun) not installed")
+def test_cli_render_mpi_of_a_sheared_nifti_gives_the_same_picture(tmp_path):
+    """A gantry-tilted, turned, mirrored grid (a sheared NIfTI sform): the ranks hold their bricks
+    in its grid frame with its shear, the camera moved by its rigid part."""
+    pytest.importorskip("mpi4py")
+    from cube3.image_io import read_image
+    from test_sheared_volumes import sheared_nifti, tilt
+
+    vf = sheared_nifti(tmp_path, "tilted", tilt(15.0, rotate=25.0, mirror=True))
+    imgs = {}
+    for ranks in (0, 3):
+        out = tmp_path / f"o{ranks}.exr"
+        r = subprocess.run([sys.executable, "-m", "cube3_app.cli", "render", vf.path, "-o", str(out), "--size",
+                            "64x48", "--azimuth", "30", "--elevation", "20", "--shading", "--mpi", str(ranks)],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stdout + r.stderr
+        imgs[ranks] = read_image(out)
+    assert imgs[3][..., 3].max() > 0.3
+    assert psnr(imgs[3], imgs[0]) >= 50
+
+
 # The fast engine renders brick requests on the kernel CUBE3_FAST_KERNEL picks, as whole frames:
 # the SIMD march (composite, MIP, MinIP; AVX-512 falls back to AVX2 where the CPU lacks it) or
 # the scalar kernel (asked for, or first opaque, which only it renders).
