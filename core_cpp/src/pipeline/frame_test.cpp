@@ -422,36 +422,57 @@ constexpr double kScalingBoundDb = 60.0;
 const int kEquivalenceDraws = std::getenv("CUBE3_DRAWS") ? std::atoi(std::getenv("CUBE3_DRAWS")) : 1;
 constexpr int kEqW = 24, kEqH = 20;
 
-TEST(SimFrameSheared, ScalingIsTheUnshearedVolumeWithScaledOriginAndSpacing) {
+namespace {
+// One draw of an equivalence: the sheared request (grid case, world camera, params with
+// unshear) and its unsheared twin, which must render the same image.
+struct Twins {
+  Case grid, twin;
+  Camera cam, twin_cam;
+  RenderParams P, Q;  // P.unshear set, Q the identity
+  std::string what;   // for the failure message
+};
+
+// kEquivalenceDraws rounds of every mode: make(rng, mode) draws the twins; each PSNR >= bound.
+template <class Make>
+void check_twins(const char* name, double bound, Make make) {
   const uint64_t seed = test_seed();
   SCOPED_TRACE(seed_note(seed));
   Rng rng(seed);
   std::vector<double> all;
   for (int draw = 0; draw < kEquivalenceDraws; ++draw)
     for (const auto& mc : kModes) {
-      const Case g = random_case(rng);
-      const double a = rng.uni(0.6, 1.6), b = rng.uni(0.6, 1.6), c = rng.uni(0.6, 1.6);
-      const Mat3 U = diag(1 / a, 1 / b, 1 / c);
-      Case w = g;  // the same voxels, unsheared: the grid frame scaled into the world
-      w.desc.origin = {a * g.desc.origin.x, b * g.desc.origin.y, c * g.desc.origin.z};
-      w.desc.spacing = {a * g.desc.spacing.x, b * g.desc.spacing.y, c * g.desc.spacing.z};
-      const Vec3 centre = box_centre(w.desc);
-      const double r = box_radius(w.desc);
-      const bool parallel = rng.pick(0, 1);
-      const Camera cam = framing(rng, centre, r, parallel);
-      RenderParams P = params_for(mc, rng, min_spacing(w.desc));
-      const bool clip = rng.pick(0, 1);
-      if (clip) P.clip_planes.push_back({centre + 0.3 * r * random_unit(rng), random_unit(rng)});
-      const auto expect = render_sim(w, cam, kEqW, kEqH, P);
-      P.unshear = U;  // the same world camera and clip plane
-      const auto img = render_sim(g, cam, kEqW, kEqH, P);
+      const Twins t = make(rng, mc);
+      const auto expect = render_sim(t.twin, t.twin_cam, kEqW, kEqH, t.Q);
+      const auto img = render_sim(t.grid, t.cam, kEqW, kEqH, t.P);
       const double db = psnr(img, expect);
       all.push_back(db);
-      EXPECT_GE(db, kScalingBoundDb) << mc.name << " draw " << draw << ": diag(" << a << ", " << b << ", " << c
-                                     << ") gradient " << int(P.gradient) << (clip ? " clip plane" : "") << ", "
-                                     << cam_str(cam) << ", max error " << max_error(img, expect);
+      EXPECT_GE(db, bound) << mc.name << " draw " << draw << ": " << t.what << " gradient " << int(t.P.gradient)
+                           << (t.P.clip_planes.empty() ? "" : " clip plane") << ", " << cam_str(t.cam) << ", max error "
+                           << max_error(img, expect);
     }
-  std::printf("scaling: PSNR %s dB\n", list_db(all).c_str());
+  std::printf("%s: PSNR %s dB\n", name, list_db(all).c_str());
+}
+}  // namespace
+
+TEST(SimFrameSheared, ScalingIsTheUnshearedVolumeWithScaledOriginAndSpacing) {
+  check_twins("scaling", kScalingBoundDb, [](Rng& rng, const ModeCase& mc) {
+    Twins t;
+    t.grid = random_case(rng);
+    const double a = rng.uni(0.6, 1.6), b = rng.uni(0.6, 1.6), c = rng.uni(0.6, 1.6);
+    t.twin = t.grid;  // the same voxels, unsheared: the grid frame scaled into the world
+    t.twin.desc.origin = {a * t.grid.desc.origin.x, b * t.grid.desc.origin.y, c * t.grid.desc.origin.z};
+    t.twin.desc.spacing = {a * t.grid.desc.spacing.x, b * t.grid.desc.spacing.y, c * t.grid.desc.spacing.z};
+    const Vec3 centre = box_centre(t.twin.desc);
+    const double r = box_radius(t.twin.desc);
+    const bool parallel = rng.pick(0, 1);
+    t.cam = t.twin_cam = framing(rng, centre, r, parallel);
+    t.Q = params_for(mc, rng, min_spacing(t.twin.desc));
+    if (rng.pick(0, 1)) t.Q.clip_planes.push_back({centre + 0.3 * r * random_unit(rng), random_unit(rng)});
+    t.P = t.Q;  // the same world camera and clip plane
+    t.P.unshear = diag(1 / a, 1 / b, 1 / c);
+    t.what = "diag(" + std::to_string(a) + ", " + std::to_string(b) + ", " + std::to_string(c) + ")";
+    return t;
+  });
 }
 
 // ---------------------------------------------------------------------------------------
@@ -463,36 +484,26 @@ TEST(SimFrameSheared, ScalingIsTheUnshearedVolumeWithScaledOriginAndSpacing) {
 constexpr double kRotationBoundDb = 60.0;
 
 TEST(SimFrameSheared, RotationIsTheUnshearedVolumeSeenByTheRotatedCamera) {
-  const uint64_t seed = test_seed();
-  SCOPED_TRACE(seed_note(seed));
-  Rng rng(seed);
-  std::vector<double> all;
-  for (int draw = 0; draw < kEquivalenceDraws; ++draw)
-    for (const auto& mc : kModes) {
-      const Case g = random_case(rng);
-      const Mat3 R = random_rotation(rng);
-      Vec3 centre;
-      double r;
-      world_sphere(g.desc, R, centre, r);
-      const bool parallel = rng.pick(0, 1);
-      const Camera cam = framing(rng, centre, r, parallel);
-      RenderParams P = params_for(mc, rng, min_spacing(g.desc));
-      const bool clip = rng.pick(0, 1);
-      if (clip) P.clip_planes.push_back({centre + 0.3 * r * random_unit(rng), random_unit(rng)});
-      RenderParams Q = P;  // unsheared: camera and clip planes into the grid frame
-      Camera rc = cam;
-      rc.position = R * cam.position, rc.focal_point = R * cam.focal_point, rc.view_up = R * cam.view_up;
-      for (auto& cp : Q.clip_planes) cp = {R * cp.origin, R * cp.normal};
-      const auto expect = render_sim(g, rc, kEqW, kEqH, Q);
-      P.unshear = R;
-      const auto img = render_sim(g, cam, kEqW, kEqH, P);
-      const double db = psnr(img, expect);
-      all.push_back(db);
-      EXPECT_GE(db, kRotationBoundDb) << mc.name << " draw " << draw << ": R = " << mat_str(R) << " gradient "
-                                      << int(P.gradient) << (clip ? " clip plane" : "") << ", " << cam_str(cam)
-                                      << ", max error " << max_error(img, expect);
-    }
-  std::printf("rotation: PSNR %s dB\n", list_db(all).c_str());
+  check_twins("rotation", kRotationBoundDb, [](Rng& rng, const ModeCase& mc) {
+    Twins t;
+    t.grid = t.twin = random_case(rng);
+    const Mat3 R = random_rotation(rng);
+    Vec3 centre;
+    double r;
+    world_sphere(t.grid.desc, R, centre, r);
+    const bool parallel = rng.pick(0, 1);
+    t.cam = framing(rng, centre, r, parallel);
+    t.P = params_for(mc, rng, min_spacing(t.grid.desc));
+    if (rng.pick(0, 1)) t.P.clip_planes.push_back({centre + 0.3 * r * random_unit(rng), random_unit(rng)});
+    t.Q = t.P;  // unsheared: camera and clip planes into the grid frame
+    t.twin_cam = t.cam;
+    t.twin_cam.position = R * t.cam.position, t.twin_cam.focal_point = R * t.cam.focal_point;
+    t.twin_cam.view_up = R * t.cam.view_up;
+    for (auto& cp : t.Q.clip_planes) cp = {R * cp.origin, R * cp.normal};
+    t.P.unshear = R;
+    t.what = "R = " + mat_str(R);
+    return t;
+  });
 }
 
 // ---------------------------------------------------------------------------------------
