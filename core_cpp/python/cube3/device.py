@@ -1,6 +1,7 @@
 """The device: volumes in, frames out. A thin layer over the C++ core (cube3._core)."""
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -52,6 +53,10 @@ def volume_source(array_or_path, spacing=None, origin=None, direction=None):
             vf.direction if direction is None else direction)
 
 
+# A volume's direction is fixed, and every new camera builds a request: its QR once per direction.
+_unshear = functools.lru_cache(maxsize=256)(orientation.unshear)
+
+
 class VolumeGeometry:
     """What every volume handle shares: shape, dtype, spacing, origin and direction give the
     world bounds and the checks of written data (cube3.Volume, and the MPI render group's
@@ -76,7 +81,7 @@ class VolumeGeometry:
     @property
     def unshear(self) -> tuple[float, ...] | None:
         """RenderParams.unshear of a sheared grid (axes not at right angles), else None."""
-        return orientation.unshear(self.direction)
+        return _unshear(tuple(self.direction))
 
     def _check(self, data, name):
         data = check_volume_array(data, name)
