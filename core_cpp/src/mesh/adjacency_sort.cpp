@@ -97,20 +97,29 @@ int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenS
   const double eye_norm = norm(ss.eye);
   undecided.assign(size_t(pool.size()), 0);
   pool.parallel_for(A.interior.size(), 16384, [&](size_t b, size_t e, int w) {
+    // The arrays in locals: the stores to facing (int8, which may alias anything) would
+    // make the compiler reload the vectors' data pointers after each one.
+    const int32_t* __restrict interior = A.interior.data();
+    const int32_t* __restrict partner = A.partner.data();
+    const uint8_t* __restrict kinds = A.kind.data();
+    const FaceAdjacency::Plane* __restrict planes = A.plane.data();
+    int8_t* __restrict fa = facing.data();
     for (size_t i = b; i < e; ++i) {
-      const int32_t sa = A.interior[i], sb = A.partner[size_t(sa)];
-      const uint8_t kind = A.kind[i];
+      const int32_t sa = interior[i], sb = partner[size_t(sa)];
+      const uint8_t kind = kinds[i];
       if (kind == FaceAdjacency::kTriangle && all_valid) {  // the common case
-        const int o = eye_side_of_plane(A.plane[i], ss, eye_norm);
-        if (o > 0) facing[size_t(sa)] = kFront, facing[size_t(sb)] = kBack;
-        else if (o < 0) facing[size_t(sa)] = kBack, facing[size_t(sb)] = kFront;
-        else facing[size_t(sa)] = facing[size_t(sb)] = kAmbig, ++undecided[size_t(w)];
+        // Without branches (the eye's side of a face is unpredictable): o = +1, -1 or 0
+        // gives (kFront, kBack), (kBack, kFront) or (kAmbig, kAmbig).
+        const int o = eye_side_of_plane(planes[i], ss, eye_norm);
+        const int z = o == 0;
+        fa[sa] = int8_t(o + kAmbig * z), fa[sb] = int8_t(-o + kAmbig * z);
+        undecided[size_t(w)] += z;
         continue;
       }
       const int32_t ca = A.cell_of_slot[size_t(sa)], cb = A.cell_of_slot[size_t(sb)];
       if (!valid[size_t(ca)] || !valid[size_t(cb)]) continue;  // kBound for the valid one
       if (kind == FaceAdjacency::kFlat) {
-        facing[size_t(sa)] = facing[size_t(sb)] = kAmbig, ++undecided[size_t(w)];
+        fa[sa] = fa[sb] = kAmbig, ++undecided[size_t(w)];
         continue;
       }
       Vec3 v[4], nrm, fc;
@@ -120,13 +129,13 @@ int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenS
       const int eb = centre_side(nrm, fc, cell_centre(m, size_t(cb)));
       const int es = (ea != 0 && eb == -ea) ? eye_side(v, k, nrm, ss) : 0;
       if (es == 0) {
-        facing[size_t(sa)] = facing[size_t(sb)] = kAmbig;
+        fa[sa] = fa[sb] = kAmbig;
         ++undecided[size_t(w)];
         continue;
       }
       const bool b_front = (es > 0) == (ea < 0);  // the eye on b's side
-      facing[size_t(sa)] = b_front ? kFront : kBack;
-      facing[size_t(sb)] = b_front ? kBack : kFront;
+      fa[sa] = b_front ? kFront : kBack;
+      fa[sb] = b_front ? kBack : kFront;
     }
   });
   int64_t total = 0;
@@ -147,17 +156,31 @@ void cell_roles(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, co
   nfront.resize(n);
   fsucc.resize(A.cell_of_slot.size());
   pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
+    // The arrays in locals (the stores to nfront and role, uint8, may alias anything).
+    const int32_t* __restrict sbeg = A.slot_begin.data();
+    const int32_t* __restrict nbr = A.nbr.data();
+    const int8_t* __restrict fa = facing.data();
+    const uint8_t* __restrict va = valid.data();
+    int32_t* __restrict fs = fsucc.data();
+    uint8_t* __restrict nf = nfront.data();
+    uint8_t* __restrict ro = role.data();
+    int32_t* __restrict dg = indeg.data();
     for (size_t c = b; c < e; ++c) {
-      nfront[c] = 0;
-      if (!valid[c]) continue;
+      nf[c] = 0;
+      if (!va[c]) continue;
       int deg = 0;
       uint8_t r = 0;
-      int32_t k = A.slot_begin[c];
-      for (int32_t s = A.slot_begin[c]; s < A.slot_begin[c + 1]; ++s) {
-        const int8_t f = facing[size_t(s)];
-        if (f == kFront) fsucc[size_t(k++)] = A.nbr[size_t(s)];
-        else if (f == kBack) ++deg;
-        else if (f == kAmbig) r = kRoleP | kRoleQ;
+      int32_t k = sbeg[c];
+      for (int32_t s = sbeg[c]; s < sbeg[c + 1]; ++s) {
+        // Front and back without branches (a face's facing is unpredictable): the
+        // neighbour is written at k in any case (k <= s: within the cell's own slots)
+        // and kept if it is in front.
+        const int8_t f = fa[s];
+        fs[k] = nbr[s];
+        k += f == kFront;
+        deg += f == kBack;
+        if (f < kBound) continue;
+        if (f == kAmbig) r = kRoleP | kRoleQ;
         else if (f == kBound && r != (kRoleP | kRoleQ)) {
           Vec3 v[4], nrm, fc;
           const int k = face_points(m, A, s, v);
@@ -168,9 +191,9 @@ void cell_roles(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, co
           else r |= ((es > 0) == (ec < 0)) ? kRoleP : kRoleQ;  // the eye outside: facing it
         }
       }
-      indeg[c] = deg;
-      role[c] = r;
-      nfront[c] = uint8_t(k - A.slot_begin[c]);
+      dg[c] = deg;
+      ro[c] = r;
+      nf[c] = uint8_t(k - sbeg[c]);
     }
   });
 }
@@ -216,8 +239,10 @@ void test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester
         for (int64_t j = B.start[bin]; j < B.start[bin + 1]; ++j) {
           const int32_t q = B.rank[size_t(j)];
           if (q == p) continue;
+          // Count the pair once (its first bin from the bins' list: most pairs are seen
+          // again in a later bin, and the box of q would be a cache miss).
+          if (!Bins::first_shared(xa, ya, B.first[size_t(j)][0], B.first[size_t(j)][1], x, y)) continue;
           const Box& bq = H.b[size_t(q)];
-          if (!Bins::first_shared(xa, ya, bq, x, y)) continue;  // count the pair once
           const int32_t cq = int32_t(H.id[size_t(q)]);
           // Q wholly behind P: Q is not entered in front of P's exit face.
           if (!(bp.rear < bq.front - tol.z)) continue;
@@ -483,7 +508,7 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
     const double scale = X.scale(width, height);
     const Tol tol = tolerances(scale);
     RankGeometry& G = S.G;
-    rank_geometry(m, H, sp, tol, 0, pool, 4096, G);
+    rank_geometry(m, H, sp, tol, 0, pool, 4096, G, /*with_axes=*/true, /*lazy_faces=*/true);
     const PairTester tester = G.tester(m, H, tol);
     st.ms_faces = ms_since(t);
     t = Clock::now();
@@ -491,7 +516,7 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
     X.fit(B, ns, scale);
     st.bins = int64_t(B.count());
     B.mark_first_bins(H, 0, ns);
-    B.fill(H, 0, ns, [&](size_t r) { return (role[size_t(H.id[r])] & kRoleQ) != 0; });
+    B.fill(H, 0, ns, [&](size_t r) { return (role[size_t(H.id[r])] & kRoleQ) != 0; }, /*first_bins=*/true);
     st.ms_bins = ms_since(t);
     t = Clock::now();
     test_boundary_pairs(H, B, tester, role, pool, st, S.wedges, S.chunks, edges);

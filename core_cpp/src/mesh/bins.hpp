@@ -4,6 +4,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -17,7 +18,10 @@ struct Bins {
   int nx = 1, ny = 1;
   std::vector<int64_t> start;  // nx * ny + 1
   std::vector<int32_t> rank;   // ranks, ascending within a bin
-  std::vector<int64_t> at;     // fill's cursors (kept for reuse)
+  // Per entry of rank (fill with first_bins): its cell's first bin (Box::bx0, by0), so
+  // that the pairs seen again in a later bin are skipped without reading the cell's box.
+  std::vector<std::array<int32_t, 2>> first;
+  std::vector<int64_t> at;  // fill's cursors (kept for reuse)
   int bx(double x) const { return std::clamp(int(std::floor((x - ox) * inv)), 0, nx - 1); }
   int by(double y) const { return std::clamp(int(std::floor((y - oy) * inv)), 0, ny - 1); }
   size_t count() const { return size_t(nx) * size_t(ny); }
@@ -38,17 +42,23 @@ struct Bins {
     for (int y = ya; y <= yb; ++y)
       for (int x = xa; x <= xb; ++x) fn(size_t(y) * size_t(nx) + size_t(x), x, y);
   }
-  // Lists the ranks r in [r0, r1) with keep(r) in the bins their boxes meet (after fit).
+  // Lists the ranks r in [r0, r1) with keep(r) in the bins their boxes meet (after fit);
+  // first_bins: also their first bins in `first` (after mark_first_bins).
   template <typename Keep>
-  void fill(const ListH& H, size_t r0, size_t r1, Keep&& keep) {
+  void fill(const ListH& H, size_t r0, size_t r1, Keep&& keep, bool first_bins = false) {
     for (size_t r = r0; r < r1; ++r)
       if (keep(r)) for_bins(H.b[r], [&](size_t bin, int, int) { ++start[bin + 1]; });
     const size_t nb = count();
     for (size_t k = 0; k < nb; ++k) start[k + 1] += start[k];
     rank.resize(size_t(start[nb]));
+    first.resize(first_bins ? rank.size() : 0);
     at.assign(start.begin(), start.end() - 1);
     for (size_t r = r0; r < r1; ++r)
-      if (keep(r)) for_bins(H.b[r], [&](size_t bin, int, int) { rank[size_t(at[bin]++)] = int32_t(r); });
+      if (keep(r))
+        for_bins(H.b[r], [&](size_t bin, int, int) {
+          if (first_bins) first[size_t(at[bin])] = {H.b[r].bx0, H.b[r].by0};
+          rank[size_t(at[bin]++)] = int32_t(r);
+        });
   }
   // Records in every box of H[r0, r1) its first bin (the pairs are counted there once).
   void mark_first_bins(ListH& H, size_t r0, size_t r1) const {
@@ -57,6 +67,10 @@ struct Bins {
   // Whether (x, y) is the first bin that boxes p and q share (p's first bin is (xa, ya)).
   static bool first_shared(int xa, int ya, const Box& q, int x, int y) {
     return std::max(xa, q.bx0) == x && std::max(ya, q.by0) == y;
+  }
+  // The same with q's first bin (qx0, qy0).
+  static bool first_shared(int xa, int ya, int32_t qx0, int32_t qy0, int x, int y) {
+    return std::max(xa, qx0) == x && std::max(ya, qy0) == y;
   }
 };
 

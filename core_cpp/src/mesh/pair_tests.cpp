@@ -108,7 +108,49 @@ int test_edges(const Poly& P, const Poly& Q, const Tol& tol) {
   return e >= 0 ? e : nested_order(P, Q, tol);
 }
 
+namespace {
+
+// Whether axis x of one cell separates it from cell B (B's extent along it apart from
+// the cell's own, touching within x.eps counting as apart).
+inline bool separates(const Axis& x, const Poly& B) {
+  double b0 = std::numeric_limits<double>::infinity(), b1 = -b0;
+  for (int k = 0; k < B.nv; ++k) {
+    const double d = x.nx * B.v[k].x + x.ny * B.v[k].y;
+    b0 = std::min(b0, d), b1 = std::max(b1, d);
+  }
+  return x.hi <= b0 + x.eps || b1 <= x.lo + x.eps;
+}
+
+}  // namespace
+
+void make_axes(const Poly& A, const Tol& tol, Axis* out) {
+  for (int i = 0; i < A.ne; ++i) {
+    const Vec3& a = A.v[A.sh->edges[size_t(i)][0]];
+    const Vec3& b = A.v[A.sh->edges[size_t(i)][1]];
+    Axis& x = out[i];
+    x.nx = -(b.y - a.y), x.ny = b.x - a.x;
+    const double len = std::sqrt(x.nx * x.nx + x.ny * x.ny);
+    if (!(len > 1e-300)) {
+      x = Axis{0, 0, 0, -std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+      continue;
+    }
+    x.eps = tol.xy * len;
+    x.lo = std::numeric_limits<double>::infinity(), x.hi = -x.lo;
+    for (int k = 0; k < A.nv; ++k) {
+      const double d = x.nx * A.v[k].x + x.ny * A.v[k].y;
+      x.lo = std::min(x.lo, d), x.hi = std::max(x.hi, d);
+    }
+  }
+}
+
 bool projections_overlap(const Poly& A, const Poly& B, const Tol& tol) {
+  if (A.ax != nullptr && B.ax != nullptr) {
+    for (int i = 0; i < A.ne; ++i)
+      if (separates(A.ax[i], B)) return false;
+    for (int i = 0; i < B.ne; ++i)
+      if (separates(B.ax[i], A)) return false;
+    return true;
+  }
   for (int side = 0; side < 2; ++side) {
     const Poly& E = side ? B : A;
     for (int i = 0; i < E.ne; ++i) {

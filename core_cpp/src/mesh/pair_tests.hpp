@@ -12,7 +12,9 @@
 // In a detail namespace so that the unit tests (pair_tests_test.cpp) reach each test.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
+#include <thread>
 #include <vector>
 
 #include "cube3/mesh.hpp"
@@ -21,12 +23,21 @@
 
 namespace cube3::mesh::detail {
 
+// A candidate separating axis of a cell's projection, made from one projected edge (a,
+// b) of its shape: the normal (nx, ny) = (a.y - b.y, b.x - a.x), the touching tolerance
+// eps = tol.xy * |n|, and the cell's own extent [lo, hi] of n . (x, y) over its
+// vertices. A degenerate edge (|n| <= 1e-300) gets [-inf, inf], which separates nothing.
+struct Axis {
+  double nx, ny, eps, lo, hi;
+};
+
 // A polyhedron in screen space: its vertices and a view of its faces.
 struct Poly {
   int nv = 0, nf = 0, ne = 0;
   const CellShape* sh = nullptr;
   const Vec3* v = nullptr;  // screen-space vertices, in the cell's point order
   const Face* f = nullptr;
+  const Axis* ax = nullptr;  // ne axes (make_axes), or none
 };
 
 // A cell's screen extents and Z range, and its first bin (bins.hpp).
@@ -63,7 +74,12 @@ int test_edges(const Poly& P, const Poly& Q, const Tol& tol);
 
 // Whether the projections of A and B share area (more than touching): no separating
 // line parallel to a projected edge of either (the convex hulls' edges are among them).
+// Uses the axes of A and B (make_axes) when both have them: the same comparisons of the
+// same values, in another order (A's axes against B's vertices first).
 bool projections_overlap(const Poly& A, const Poly& B, const Tol& tol);
+
+// The ne axes of A (of its edges, in its shape's edge order) into out.
+void make_axes(const Poly& A, const Tol& tol, Axis* out);
 
 // The outcome of Test_Polyhedra(P, Q).
 enum Verdict : int8_t {
@@ -95,12 +111,31 @@ struct PairTester {
   const std::vector<int64_t>& fbeg;  // faces of rank r: faces[fbeg[r] ..]
   const std::vector<Vec3>& rv;       // vertices of rank r: rv[vbeg[r] ..]
   const std::vector<int64_t>& vbeg;
+  const std::vector<Axis>& axes;  // axes of rank r: axes[ebeg[r] ..], if made
+  const std::vector<int64_t>& ebeg;
   Tol tol;
+  // Lazy faces (RankGeometry with lazy_faces): the faces of rank r are made by the first
+  // test that needs them (made[r]: 0 not yet, 1 being made, 2 made), from the screen
+  // points sp; without, every rank's faces are made beforehand.
+  std::atomic<uint8_t>* made = nullptr;
+  const std::vector<Vec3>* sp = nullptr;
+  void faces_of(int32_t r) const {
+    std::atomic<uint8_t>& f = made[size_t(r)];
+    if (f.load(std::memory_order_acquire) == 2) return;
+    uint8_t z = 0;
+    if (f.compare_exchange_strong(z, 1, std::memory_order_acq_rel)) {
+      make_faces(m, size_t(H.id[size_t(r)]), *sp, tol, const_cast<Face*>(faces.data()) + fbeg[size_t(r)]);
+      f.store(2, std::memory_order_release);
+      return;
+    }
+    while (f.load(std::memory_order_acquire) != 2) std::this_thread::yield();
+  }
   void load(int32_t r, Poly& P) const {
     P.sh = &cell_shape(m.type(size_t(H.id[size_t(r)])));
     P.nv = P.sh->n_points, P.nf = P.sh->n_faces, P.ne = P.sh->n_edges;
     P.v = rv.data() + vbeg[size_t(r)];
     P.f = faces.data() + fbeg[size_t(r)];
+    P.ax = axes.empty() ? nullptr : axes.data() + ebeg[size_t(r)];
   }
   // May P (rank p) go before Q (rank q)? Q is loaded only if the extents overlap;
   // `which` gets the deciding test (1..5) or 0 when all failed.
@@ -108,6 +143,7 @@ struct PairTester {
     if (x_extents_apart(H.b[size_t(p)], H.b[size_t(q)], tol)) return which = 1, kSeparate;
     if (y_extents_apart(H.b[size_t(p)], H.b[size_t(q)], tol)) return which = 2, kSeparate;
     if (!q_loaded) load(q, Q), q_loaded = true;
+    if (made != nullptr) faces_of(p), faces_of(q);
     return test_planes_and_edges(P, Q, tol, which);
   }
   // run() on a candidate pair, counted in s (candidate_pairs, then decided[test] or failed).

@@ -3,6 +3,8 @@
 // X right, Y down, Z towards the eye; "P before Q" means P is drawn first (behind).
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <random>
 #include <vector>
 
 #include "cube3/mesh.hpp"
@@ -179,6 +181,52 @@ TEST(PairTests, ProjectionsOverlap) {
   const Cell t(CellType::Tetra, {{1.2, 0.5, 0}, {2, 0.5, 0}, {1.2, 2, 0}, {1.5, 1, 1}});
   const Cell slanted(CellType::Tetra, {{0, 0, 0}, {1.1, 0, 0}, {0, 1.1, 0}, {0.2, 0.2, 1}});
   EXPECT_FALSE(projections_overlap(slanted.poly(), t.poly(), kTol));
+}
+
+// The axes' overlap test (make_axes, as the adjacency sort runs it) agrees with the
+// direct one on every pair: random tetrahedra and hexahedra near each other, and pairs
+// that touch or nearly touch within the tolerance (a cell and its copy shifted by a
+// multiple of tol.xy along one of its own edge normals).
+TEST(PairTests, ProjectionsOverlapByAxesAgrees) {
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int agreed = 0, overlapping = 0;
+  for (int it = 0; it < 20000; ++it) {
+    const bool hex = it % 4 == 3;
+    const auto cell = [&](double ox, double oy) {
+      if (hex) return brick(ox, ox + 0.2 + u(rng), oy, oy + 0.2 + u(rng), 0, 1);
+      std::vector<Vec3> v(4);
+      for (auto& p : v) p = {ox + u(rng), oy + u(rng), u(rng)};
+      return Cell(CellType::Tetra, v);
+    };
+    const Cell a = cell(0, 0);
+    Cell b = cell(u(rng) * 1.5 - 0.5, u(rng) * 1.5 - 0.5);
+    if (it % 5 == 1) {  // a's copy, shifted along a's first edge normal by -2..2 tol.xy
+      const Poly pa = a.poly();
+      std::vector<Axis> ax(size_t(pa.ne));
+      make_axes(pa, kTol, ax.data());
+      const double len = std::sqrt(ax[0].nx * ax[0].nx + ax[0].ny * ax[0].ny);
+      if (len > 0) {
+        const double s = (ax[0].hi - ax[0].lo) / (len * len) + (std::floor(u(rng) * 5) - 2) * kTol.xy / len;
+        std::vector<Vec3> v = a.v;
+        for (auto& p : v) p = {p.x + s * ax[0].nx, p.y + s * ax[0].ny, p.z + 2};
+        b = Cell(a.type, v);
+      }
+    }
+    Poly pa = a.poly(), pb = b.poly();
+    const bool direct = projections_overlap(pa, pb, kTol);
+    std::vector<Axis> xa(size_t(pa.ne)), xb(size_t(pb.ne));
+    make_axes(pa, kTol, xa.data());
+    make_axes(pb, kTol, xb.data());
+    pa.ax = xa.data(), pb.ax = xb.data();
+    const bool by_axes = projections_overlap(pa, pb, kTol);
+    agreed += direct == by_axes;
+    overlapping += direct;
+    EXPECT_EQ(direct, by_axes) << "pair " << it;
+  }
+  EXPECT_EQ(agreed, 20000);
+  EXPECT_GT(overlapping, 2000);  // both outcomes are exercised
+  EXPECT_LT(overlapping, 18000);
 }
 
 TEST(PairTests, IntervalAlongAScreenLine) {

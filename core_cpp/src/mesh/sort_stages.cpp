@@ -11,23 +11,39 @@ RankGeometry rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3
 }
 
 void rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
-                   ThreadPool& pool, size_t grain, RankGeometry& G) {
+                   ThreadPool& pool, size_t grain, RankGeometry& G, bool with_axes, bool lazy_faces) {
   const size_t n = H.id.size();
   G.fbeg.assign(n + 1, 0);
   G.vbeg.assign(n + 1, 0);
+  G.ebeg.assign(with_axes ? n + 1 : 0, 0);
   for (size_t r = 0; r < n; ++r) {
     const CellShape& sh = cell_shape(m.type(size_t(H.id[r])));
     G.fbeg[r + 1] = G.fbeg[r] + sh.n_faces;
     G.vbeg[r + 1] = G.vbeg[r] + sh.n_points;
+    if (with_axes) G.ebeg[r + 1] = G.ebeg[r] + sh.n_edges;
   }
   G.faces.resize(static_cast<size_t>(G.fbeg[n]));
   G.rv.resize(static_cast<size_t>(G.vbeg[n]));
+  G.axes.resize(with_axes ? static_cast<size_t>(G.ebeg[n]) : 0);
+  G.lazy = lazy_faces;
+  G.sp = lazy_faces ? &sp : nullptr;
+  if (lazy_faces) {
+    if (G.made_size < n) G.made = std::make_unique<std::atomic<uint8_t>[]>(n), G.made_size = n;
+    for (size_t r = 0; r < n; ++r) G.made[r].store(0, std::memory_order_relaxed);
+  }
   pool.parallel_for(n, grain, [&](size_t b, size_t e, int) {
     for (size_t r = b; r < e; ++r) {
       const size_t c = size_t(H.id[r]);
       const int32_t* g = m.cell_points(c);
       for (int i = 0; i < m.cell_size(c); ++i) G.rv[size_t(G.vbeg[r]) + size_t(i)] = sp[size_t(g[i])];
-      if (r >= face_from) make_faces(m, c, sp, tol, G.faces.data() + G.fbeg[r]);
+      if (r >= face_from && !lazy_faces) make_faces(m, c, sp, tol, G.faces.data() + G.fbeg[r]);
+      if (with_axes) {
+        Poly P;
+        P.sh = &cell_shape(m.type(c));
+        P.nv = P.sh->n_points, P.ne = P.sh->n_edges;
+        P.v = G.rv.data() + G.vbeg[r];
+        make_axes(P, tol, G.axes.data() + G.ebeg[r]);
+      }
     }
   });
 }

@@ -3,8 +3,10 @@
 // the two methods' entry points (called by visibility_sort in sort.cpp).
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <vector>
 
 #include "cube3/mesh_sort.hpp"
@@ -33,21 +35,30 @@ struct Extent {
 };
 
 // The screen vertices and face planes of the cells of H, by rank (the tests read them
-// in about that order).
+// in about that order), and, if asked for, their projected edges' axes (make_axes).
 struct RankGeometry {
-  std::vector<int64_t> fbeg, vbeg;  // per rank + 1
+  std::vector<int64_t> fbeg, vbeg, ebeg;  // per rank + 1 (ebeg only with axes)
   std::vector<Face> faces;
   std::vector<Vec3> rv;
+  std::vector<Axis> axes;  // empty without axes
+  // With lazy faces: per rank, whether its faces are made (PairTester::faces_of), and the
+  // screen points to make them from.
+  std::unique_ptr<std::atomic<uint8_t>[]> made;
+  size_t made_size = 0;
+  bool lazy = false;
+  const std::vector<Vec3>* sp = nullptr;
   PairTester tester(const Mesh& m, const ListH& H, const Tol& tol) const {
-    return PairTester{m, H, faces, fbeg, rv, vbeg, tol};
+    return PairTester{m, H, faces, fbeg, rv, vbeg, axes, ebeg, tol, lazy ? made.get() : nullptr, sp};
   }
 };
 // Faces are made for ranks from face_from on (the earlier ones are not tested).
 RankGeometry rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
                            ThreadPool& pool, size_t grain);
-// The same into G, reusing its storage.
+// The same into G, reusing its storage; with_axes: also the axes of every rank;
+// lazy_faces: no faces made here, the tests make them when needed (the adjacency sort's
+// z-ordered pairs, most of its pairs, need none; sp must outlive the tests).
 void rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
-                   ThreadPool& pool, size_t grain, RankGeometry& G);
+                   ThreadPool& pool, size_t grain, RankGeometry& G, bool with_axes = false, bool lazy_faces = false);
 
 // The screen box of cell c.
 Box cell_box(const Mesh& m, size_t c, const std::vector<Vec3>& sp);
