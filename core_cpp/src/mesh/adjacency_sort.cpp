@@ -373,6 +373,15 @@ class TopologicalWalk {
   // the arrays in locals (the vectors behind the members' references would be reloaded
   // after every store), the walk's inner loop.
   void drain() {
+    // Every shape has at least 4 faces, so 4 slots per cell means tetrahedra only.
+    if (A_.slot_begin.back() == int32_t(4 * (A_.slot_begin.size() - 1))) drain_cells<true>();
+    else drain_cells<false>();
+  }
+  // Tets: a cell's slots start at 4 c, known without a load, so a released cell's
+  // successors are prefetched when it is pushed (it is popped soon after: a stack);
+  // otherwise they are found through slot_begin, a load that depends on the pop.
+  template <bool Tets>
+  void drain_cells() {
     int32_t* __restrict stk = stack_.data();
     const int32_t* __restrict sb = A_.slot_begin.data();
     const uint8_t* __restrict nf = nfront_.data();
@@ -383,17 +392,22 @@ class TopologicalWalk {
     uint8_t* __restrict em = emitted_.data();
     int64_t* __restrict o = out_.data();
     size_t top = top_, no = n_out_;
+    const auto push = [&](int32_t d) {
+      stk[top++] = d;
+      if constexpr (Tets) __builtin_prefetch(fs + 4 * size_t(d));
+    };
     while (top > 0) {
       const int32_t c = stk[--top];
       em[c] = 1;
       o[no++] = c;
-      for (int32_t k = sb[c], e = k + nf[c]; k < e; ++k) {
+      const int32_t k0 = Tets ? 4 * c : sb[c];
+      for (int32_t k = k0, e = k + nf[c]; k < e; ++k) {
         const int32_t d = fs[k];
-        if (--deg[d] == 0) stk[top++] = d;
+        if (--deg[d] == 0) push(d);
       }
       for (int32_t k = ob[c], e = ob[c + 1]; k < e; ++k) {
         const int32_t d = os[k];
-        if (--deg[d] == 0) stk[top++] = d;
+        if (--deg[d] == 0) push(d);
       }
     }
     top_ = top, n_out_ = no;
