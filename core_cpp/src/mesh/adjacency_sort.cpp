@@ -108,12 +108,10 @@ int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenS
       const int32_t sa = interior[i], sb = partner[size_t(sa)];
       const uint8_t kind = kinds[i];
       if (kind == FaceAdjacency::kTriangle && all_valid) {  // the common case
-        // Without branches (the eye's side of a face is unpredictable): o = +1, -1 or 0
-        // gives (kFront, kBack), (kBack, kFront) or (kAmbig, kAmbig).
         const int o = eye_side_of_plane(planes[i], ss, eye_norm);
-        const int z = o == 0;
-        fa[sa] = int8_t(o + kAmbig * z), fa[sb] = int8_t(-o + kAmbig * z);
-        undecided[size_t(w)] += z;
+        if (o > 0) fa[sa] = kFront, fa[sb] = kBack;
+        else if (o < 0) fa[sa] = kBack, fa[sb] = kFront;
+        else fa[sa] = fa[sb] = kAmbig, ++undecided[size_t(w)];
         continue;
       }
       const int32_t ca = A.cell_of_slot[size_t(sa)], cb = A.cell_of_slot[size_t(sb)];
