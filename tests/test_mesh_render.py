@@ -166,3 +166,30 @@ def test_rays_inside_shared_faces_count_once(dev, split):
     ref = render_mesh_reference(mesh, cam, n, n, transfer_function=tf)[..., 3][np.ix_(inside[::-1], inside)]
     ref_err = float(np.abs(ref - a).max())
     assert ref_err <= 1e-9, f"reference alpha off by {ref_err} (m {m}, split {split}, {n}^2, seed {seed})"
+
+
+def test_reused_records_give_a_fresh_frames_image(dev, monkeypatch):
+    """A mesh keeps a frame's tetrahedron records between frames (docs/mesh.md, "Renderer"):
+    a run of frames of one mesh (sizes, projections, the eye inside so that cells are behind
+    it, then outside again) gives, frame by frame, the image and counts of a frame with new
+    records (CUBE3_RENDER_SCRATCH=fresh)."""
+    rng, seed = mc.new_rng()
+    grid = mc.piston_in_cylinder(rng, res=12)
+    mesh = dev.load_mesh(grid)
+    b = np.asarray(mesh.bounds).reshape(3, 2)
+    inside = Camera(position=tuple(b.mean(axis=1)), focal_point=tuple(b[:, 1]))
+    views = [(mc.random_camera(rng, mesh.bounds, False), 64, 48), (inside, 40, 40),
+             (mc.random_camera(rng, mesh.bounds, True), 32, 24), (mc.random_camera(rng, mesh.bounds, False), 72, 60)]
+    tf = general_tf(rng, 1.0)
+    kept = []
+    for cam, w, h in views:
+        kept.append((dev.render_mesh(mesh, cam, w, h, transfer_function=tf), dict(dev.mesh_stats()["render"])))
+    assert kept[1][1]["tets_behind_camera"] > 0, f"no tetrahedron behind the camera inside the mesh (seed {seed})"
+    monkeypatch.setenv("CUBE3_RENDER_SCRATCH", "fresh")
+    for (cam, w, h), (img, st) in zip(views, kept, strict=True):
+        fresh = dev.render_mesh(mesh, cam, w, h, transfer_function=tf)
+        assert fresh[..., 3].max() > 0
+        np.testing.assert_array_equal(img, fresh, err_msg=f"seed {seed}")
+        fst = dev.mesh_stats()["render"]
+        for k in ("tet_tile_draws", "tets_behind_camera", "fragments", "class1", "class2"):
+            assert fst[k] == st[k], (k, seed)

@@ -73,8 +73,9 @@ struct FaceAdjacency {
 
 class Mesh;
 namespace detail {
-struct SortScratch;  // the per-view buffers of the adjacency sort (mesh/sort_scratch.hpp)
-}
+struct SortScratch;    // the per-view buffers of the adjacency sort (mesh/sort_scratch.hpp)
+struct RenderScratch;  // a frame's tetrahedron records (mesh/projected_tetra.cpp)
+}  // namespace detail
 // The face adjacency of a mesh, built over the pool (Mesh::adjacency caches it).
 std::unique_ptr<FaceAdjacency> build_face_adjacency(const Mesh& mesh, ThreadPool& pool);
 
@@ -128,6 +129,9 @@ class Mesh {
   // another sort holds it), give_back keeps it for the next sort (thread-safe).
   std::shared_ptr<detail::SortScratch> borrow_sort_scratch() const;
   void give_back_sort_scratch(std::shared_ptr<detail::SortScratch> s) const;
+  // The same for a frame's records (render_mesh).
+  std::shared_ptr<detail::RenderScratch> borrow_render_scratch() const;
+  void give_back_render_scratch(std::shared_ptr<detail::RenderScratch> s) const;
 
   // The numbering: cell_user()[c] is the caller's id of internal cell c, and
   // cell_internal()[u] the internal id of the caller's cell u (likewise the points).
@@ -161,6 +165,7 @@ class Mesh {
   struct ScratchSlot {
     std::mutex mu;
     std::shared_ptr<detail::SortScratch> scratch;
+    std::shared_ptr<detail::RenderScratch> render;
   };
   std::shared_ptr<ScratchSlot> scratch_slot_ = std::make_shared<ScratchSlot>();
 

@@ -6,8 +6,11 @@
 #include <array>
 #include <cstdlib>
 #include <cstring>
+#include <memory>
+#include <mutex>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 #include "cube3/mesh_render.hpp"
 #include "mesh/clock.hpp"
@@ -138,15 +141,51 @@ FramePoints frame_points(const Mesh& m, const ScreenSpace& ss, const TransferFun
   return F;
 }
 
+}  // namespace
+
+namespace detail {
 // Every tetrahedron of the sequence set up once (TetRec, in drawing order), with its
 // packed tile range (tx0 | tx1 << 16, ty0 | ty1 << 16; -1 when it draws nothing, and
-// -2 second when it is not wholly in front of the camera).
-struct Records {
-  HugeArray<TetRec> rec;  // not zeroed: every one is set up
+// -2 second when it is not wholly in front of the camera). Kept by the mesh between
+// frames (Mesh::borrow_render_scratch), so a steady frame allocates, and the kernel
+// zeroes, none of its ~90 MB (1.58M tetrahedra).
+struct RenderScratch {
+  std::unique_ptr<HugeArray<TetRec>> store;  // not zeroed: every record in use is set up
+  size_t capacity = 0;
+  TetRec* rec = nullptr;
   std::vector<int32_t> tile_of;
   int64_t cls[2] = {0, 0};
-  explicit Records(size_t n) : rec(n), tile_of(2 * n) {}
+  void reset(size_t n) {
+    if (n > capacity || !store) store = std::make_unique<HugeArray<TetRec>>(n), capacity = n;
+    rec = &(*store)[0];
+    tile_of.resize(2 * n);
+    cls[0] = cls[1] = 0;
+  }
 };
+}  // namespace detail
+
+// CUBE3_RENDER_SCRATCH=fresh: new records for every frame (the A/B of the reuse).
+static bool fresh_render_scratch() {
+  const char* e = std::getenv("CUBE3_RENDER_SCRATCH");
+  return e != nullptr && std::string_view(e) == "fresh";
+}
+
+std::shared_ptr<detail::RenderScratch> Mesh::borrow_render_scratch() const {
+  if (!fresh_render_scratch()) {
+    const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
+    if (scratch_slot_->render) return std::move(scratch_slot_->render);
+  }
+  return std::make_shared<detail::RenderScratch>();
+}
+
+void Mesh::give_back_render_scratch(std::shared_ptr<detail::RenderScratch> s) const {
+  if (fresh_render_scratch()) return;
+  const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
+  if (!scratch_slot_->render) scratch_slot_->render = std::move(s);
+}
+
+namespace {
+using Records = detail::RenderScratch;
 
 void setup_records(const Mesh& m, const std::vector<int32_t>& seq, const FramePoints& F, int width, int height,
                    MeshKernel kernel, ThreadPool& pool, Records& R) {
@@ -167,7 +206,7 @@ void setup_records(const Mesh& m, const std::vector<int32_t>& seq, const FramePo
       }
       if (!v || r.px0 > r.px1 || r.py0 > r.py1 || r.kind == raster::kSkip) {
         R.tile_of[2 * i] = -1;
-        if (!v) R.tile_of[2 * i + 1] = -2;
+        R.tile_of[2 * i + 1] = v ? 0 : -2;  // the records are reused: every entry is written
         continue;
       }
       R.tile_of[2 * i] = (r.px0 / kTile) | ((r.px1 / kTile) << 16);
@@ -324,7 +363,9 @@ void render_mesh_internal(const Mesh& m, const Camera& camera, int width, int he
   st.tets = int64_t(m.tets().size());
   const std::vector<int32_t> seq = drawing_sequence(m, order, F.sp, pool);
   const MeshKernel kernel = mesh_kernel();
-  Records R(seq.size());
+  const std::shared_ptr<Records> kept = m.borrow_render_scratch();
+  Records& R = *kept;
+  R.reset(seq.size());
   setup_records(m, seq, F, width, height, kernel, pool, R);
   st.class1 = R.cls[0], st.class2 = R.cls[1];
   st.ms_setup = ms_since(t);
@@ -340,6 +381,7 @@ void render_mesh_internal(const Mesh& m, const Camera& camera, int width, int he
   st.fragments = raster_tiles(m, ss, T, seq, F, R, TL, kernel, pool, rgba);
   st.tets_drawn = int64_t(TL.tlist.size());
   st.ms_raster = ms_since(t);
+  m.give_back_render_scratch(kept);
   st.ms_total = ms_since(t_start);
 }
 
