@@ -16,9 +16,9 @@
 #include <cstdlib>
 #include <limits>
 #include <stdexcept>
-#include <string_view>
 
 #include "mesh/clock.hpp"
+#include "mesh/kept_buffers.hpp"
 #include "mesh/sort_scratch.hpp"
 #include "mesh/sort_stages.hpp"
 
@@ -549,24 +549,12 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
 namespace cube3::mesh {
 
 // CUBE3_SORT_SCRATCH=fresh: a new set for every sort (the A/B of the reuse).
-static bool fresh_scratch() {
-  const char* e = std::getenv("CUBE3_SORT_SCRATCH");
-  return e != nullptr && std::string_view(e) == "fresh";
-}
-
 std::shared_ptr<detail::SortScratch> Mesh::borrow_sort_scratch() const {
-  if (fresh_scratch()) return std::make_shared<detail::SortScratch>();
-  {
-    const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
-    if (scratch_slot_->scratch) return std::move(scratch_slot_->scratch);
-  }
-  return std::make_shared<detail::SortScratch>();
+  return detail::take_kept(scratch_slot_->mu, scratch_slot_->scratch, "CUBE3_SORT_SCRATCH");
 }
 
 void Mesh::give_back_sort_scratch(std::shared_ptr<detail::SortScratch> s) const {
-  if (fresh_scratch()) return;
-  const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
-  if (!scratch_slot_->scratch) scratch_slot_->scratch = std::move(s);
+  detail::give_back_kept(scratch_slot_->mu, scratch_slot_->scratch, std::move(s), "CUBE3_SORT_SCRATCH");
 }
 
 }  // namespace cube3::mesh

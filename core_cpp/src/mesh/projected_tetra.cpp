@@ -7,14 +7,13 @@
 #include <cstdlib>
 #include <cstring>
 #include <memory>
-#include <mutex>
 #include <stdexcept>
 #include <string>
-#include <string_view>
 
 #include "cube3/mesh_render.hpp"
 #include "mesh/clock.hpp"
 #include "mesh/huge_pages.hpp"
+#include "mesh/kept_buffers.hpp"
 #include "mesh/raster.hpp"
 #include "mesh/tables.hpp"
 #include "mesh/tet_setup.hpp"
@@ -165,23 +164,12 @@ struct RenderScratch {
 }  // namespace detail
 
 // CUBE3_RENDER_SCRATCH=fresh: new records for every frame (the A/B of the reuse).
-static bool fresh_render_scratch() {
-  const char* e = std::getenv("CUBE3_RENDER_SCRATCH");
-  return e != nullptr && std::string_view(e) == "fresh";
-}
-
 std::shared_ptr<detail::RenderScratch> Mesh::borrow_render_scratch() const {
-  if (!fresh_render_scratch()) {
-    const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
-    if (scratch_slot_->render) return std::move(scratch_slot_->render);
-  }
-  return std::make_shared<detail::RenderScratch>();
+  return detail::take_kept(scratch_slot_->mu, scratch_slot_->render, "CUBE3_RENDER_SCRATCH");
 }
 
 void Mesh::give_back_render_scratch(std::shared_ptr<detail::RenderScratch> s) const {
-  if (fresh_render_scratch()) return;
-  const std::lock_guard<std::mutex> lock(scratch_slot_->mu);
-  if (!scratch_slot_->render) scratch_slot_->render = std::move(s);
+  detail::give_back_kept(scratch_slot_->mu, scratch_slot_->render, std::move(s), "CUBE3_RENDER_SCRATCH");
 }
 
 namespace {

@@ -429,9 +429,8 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
   const ClassifyLUT lut(P.tf, off, scale, dt);
   std::unique_ptr<LightLUT> light;
   if (P.shading.enabled) light = std::make_unique<LightLUT>(P.shading);
-  CameraRays cam(req.camera, W, H);  // world: the headlight
   const GridRays pixel_rays(req.camera, W, H, P.unshear);
-  const Mat3 grid_to_world = sheared ? P.unshear.inverse() : Mat3{};  // U^-1
+  const Mat3& grid_to_world = pixel_rays.grid_to_world();  // U^-1
   std::vector<ClipPlane> grid_planes;
   if (sheared)
     for (const auto& cp : P.clip_planes)
@@ -510,7 +509,7 @@ void render_frame(CFB& cfb, const VolumeDesc& desc, const RenderRequest& req, fl
                   trilin,
                   lut,
                   light.get(),
-                  -1.0 * cam.direction(),
+                  -1.0 * pixel_rays.world_direction(),  // the headlight, world
                   w->bus,
                   w->averager,
                   w->cone,

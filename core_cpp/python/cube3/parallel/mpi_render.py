@@ -10,15 +10,9 @@ from typing import Any
 
 import numpy as np
 
+from .. import orientation
 from .bricking import BrickTree, decompose
 from .compositing import combine, direct_send
-
-
-def unshear_of(shear):
-    """RenderParams.unshear (R^-1, 9 numbers) of a brick shear R, or None."""
-    if shear is None:
-        return None
-    return tuple(float(v) for v in np.linalg.inv(np.asarray(shear, dtype=np.float64).reshape(3, 3)).reshape(9))
 
 
 def full_box(shape, origin, spacing):
@@ -79,7 +73,7 @@ def render_local(data: np.ndarray, nranks: int, camera, width: int, height: int,
     for b in tree.bricks:
         parts[b.rank] = render_brick(renderer, np.ascontiguousarray(data[b.slices()]), b, tree, data.shape, camera,
                                      width, height, mode=mode, scalar_range=scalar_range, shear=shear, **kw)
-    order = tree.front_to_back(camera, unshear_of(shear))
+    order = tree.front_to_back(camera, orientation.unshear(shear))
     frags = [parts[r][0] for r in order]
     ext = [parts[r][1] for r in order] if mode in ("mip", "minip") else None
     return combine(frags, mode, ext)
@@ -112,7 +106,7 @@ def render_mpi(comm, load_brick, shape, camera, width, height, *, spacing=(1, 1,
     t_render = time.perf_counter() - t
     comm.Barrier()
     t = time.perf_counter()
-    out = direct_send(comm, img, tree.front_to_back(camera, unshear_of(shear)), mode, ext)
+    out = direct_send(comm, img, tree.front_to_back(camera, orientation.unshear(shear)), mode, ext)
     t_comp = time.perf_counter() - t
     return out, {"load_s": t_load, "render_s": t_render, "composite_s": t_comp, "held_voxels": brick.held_voxels}
 
