@@ -13,6 +13,7 @@
 #include "cube3/mesh_render.hpp"
 #include "cube3/mesh_sort.hpp"
 #include "mesh/built_mesh.hpp"
+#include "mesh/raster.hpp"
 
 namespace cube3::mesh {
 namespace {
@@ -171,11 +172,10 @@ TEST(ProjectedTetrahedra, ConstantSlabOpacity) {
   EXPECT_TRUE(st.constant_tau);
 }
 
-// The float kernels (scalar and AVX2, CUBE3_MESH_KERNEL) against the double path
-// ("exact") on fresh random tetrahedra of all sizes, overlapping (the order is any:
-// the same for all three), perspective and parallel, constant and varying opacity. The
-// AVX2 kernel is for constant opacity (views 0, 1); with varying opacity (views 2, 3), and on
-// a CPU without AVX2 + FMA, "avx2" renders with the scalar kernel.
+// The float kernels (the portable one and every SIMD kernel this CPU runs,
+// CUBE3_MESH_KERNEL) against the double path ("exact") on fresh random tetrahedra of all
+// sizes, overlapping (the order is any: the same for all), perspective and parallel,
+// constant (views 0, 1) and varying opacity (views 2, 3).
 TEST(ProjectedTetrahedra, FloatKernelsMatchTheDoublePath) {
   std::random_device rd;
   const unsigned seed = rd();
@@ -209,8 +209,11 @@ TEST(ProjectedTetrahedra, FloatKernelsMatchTheDoublePath) {
     tf.color = {{0, 0.1, 0.9, 0.2}, {0.4, 1, 0.2, 0.1}, {1, 0.3, 0.3, 1}};
     tf.opacity = view < 2 ? std::vector<std::array<double, 2>>{{0, 0.9}, {1, 0.9}}
                           : std::vector<std::array<double, 2>>{{0, 0.1}, {0.5, 0.95}, {1, 0.4}};
+    std::vector<const char*> kernels = {"exact", "scalar"};
+    for (const auto& k : raster::simd_kernels_built())
+      if (raster::cpu_runs(k)) kernels.push_back(k.name);
     std::vector<std::vector<float>> img;
-    for (const char* k : {"exact", "scalar", "avx2"}) {
+    for (const char* k : kernels) {
       setenv("CUBE3_MESH_KERNEL", k, 1);
       img.emplace_back(size_t(W) * H * 4);
       MeshRenderStats st;
@@ -218,12 +221,47 @@ TEST(ProjectedTetrahedra, FloatKernelsMatchTheDoublePath) {
       EXPECT_GT(st.fragments, 1000);
     }
     unsetenv("CUBE3_MESH_KERNEL");
-    for (int k = 1; k < 3; ++k) {
+    for (size_t k = 1; k < kernels.size(); ++k) {
       double worst = 0;
       for (size_t i = 0; i < img[0].size(); ++i) worst = std::max(worst, double(std::abs(img[k][i] - img[0][i])));
-      EXPECT_LT(worst, 2e-4) << "kernel " << k << " view " << view;
+      EXPECT_LT(worst, 2e-4) << "kernel " << kernels[k] << " view " << view;
     }
   }
+}
+
+// CUBE3_MESH_KERNEL: every name renders (a SIMD kernel the CPU lacks falls back to the
+// next narrower, then the portable kernel), and a name that is none is refused, naming it.
+TEST(ProjectedTetrahedra, KernelNames) {
+  Built b;
+  b.pts = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+  b.sc = {0, 0.3, 0.6, 1};
+  b.cell(10, {0, 1, 2, 3});
+  const Mesh m = b.make();
+  ThreadPool pool(1);
+  Camera cam;
+  cam.position = {0.3, 0.3, 4};
+  cam.focal_point = {0.3, 0.3, 0.3};
+  TransferFunction tf;
+  tf.color = {{0, 0.1, 0.9, 0.2}, {1, 0.3, 0.3, 1}};
+  tf.opacity = {{0, 0.5}, {1, 0.9}};
+  std::vector<float> ref(32 * 32 * 4), img(32 * 32 * 4);
+  MeshRenderStats st;
+  setenv("CUBE3_MESH_KERNEL", "exact", 1);
+  render_mesh(m, cam, 32, 32, tf, {0}, pool, ref.data(), st);
+  for (const char* k : {"auto", "avx512", "avx2", "neon", "scalar"}) {
+    setenv("CUBE3_MESH_KERNEL", k, 1);
+    render_mesh(m, cam, 32, 32, tf, {0}, pool, img.data(), st);
+    EXPECT_GT(st.fragments, 50) << k;
+    for (size_t i = 0; i < img.size(); ++i) ASSERT_NEAR(img[i], ref[i], 2e-4) << k;
+  }
+  setenv("CUBE3_MESH_KERNEL", "sse9", 1);
+  try {
+    render_mesh(m, cam, 32, 32, tf, {0}, pool, img.data(), st);
+    ADD_FAILURE() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("CUBE3_MESH_KERNEL = 'sse9'"), std::string::npos) << e.what();
+  }
+  unsetenv("CUBE3_MESH_KERNEL");
 }
 
 }  // namespace

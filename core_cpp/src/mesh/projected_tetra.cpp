@@ -1,7 +1,7 @@
 // Projected tetrahedra in software, the orchestration of a frame (see
 // cube3/mesh_render.hpp): the screen points, the drawing sequence of the tetrahedra, their
 // once-per-frame setup (tet_setup.cpp), the tile lists, and the scan conversion of the
-// tiles (tile_raster.cpp, raster_avx2.cpp).
+// tiles (tile_raster.cpp, raster_simd.cpp).
 #include <algorithm>
 #include <array>
 #include <cstdlib>
@@ -30,18 +30,28 @@ using raster::Tables;
 using raster::TetRec;
 using raster::TileCtx;
 
-// Which kernel draws kFloat tetrahedra: CUBE3_MESH_KERNEL = auto (AVX2 when the CPU
-// has it), avx2, scalar (the portable float kernel) or exact (every tetrahedron by the
-// double path, as before the float kernels; the tests compare them).
-enum class MeshKernel { Exact, Scalar, Avx2 };
+// Which kernel draws kFloat tetrahedra: CUBE3_MESH_KERNEL = auto (the widest SIMD kernel
+// the CPU runs), avx512, avx2, neon (that one, or the next narrower the CPU runs), scalar
+// (the portable float kernel) or exact (every tetrahedron by the double path, as before
+// the float kernels; the tests compare them).
+struct MeshKernel {
+  enum Kind { Exact, Scalar, Simd } kind = Scalar;
+  const raster::SimdKernel* simd = nullptr;
+};
 MeshKernel mesh_kernel() {
   const char* e = std::getenv("CUBE3_MESH_KERNEL");
-  static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  if (!e || !*e || !std::strcmp(e, "auto")) return avx2 ? MeshKernel::Avx2 : MeshKernel::Scalar;
-  if (!std::strcmp(e, "exact")) return MeshKernel::Exact;
-  if (!std::strcmp(e, "scalar")) return MeshKernel::Scalar;
-  if (!std::strcmp(e, "avx2")) return avx2 ? MeshKernel::Avx2 : MeshKernel::Scalar;
-  throw std::invalid_argument(std::string("CUBE3_MESH_KERNEL = '") + e + "' (expected auto, avx2, scalar or exact)");
+  const std::string want = e && *e ? e : "auto";
+  if (want == "exact") return {MeshKernel::Exact};
+  if (want == "scalar") return {MeshKernel::Scalar};
+  bool known = want == "auto", past = want == "auto";
+  for (const auto& k : raster::simd_kernels_built()) {
+    past = past || want == k.name;
+    known = known || want == k.name;
+    if (past && raster::cpu_runs(k)) return {MeshKernel::Simd, &k};
+  }
+  if (known || want == "avx512" || want == "avx2" || want == "neon") return {MeshKernel::Scalar};
+  throw std::invalid_argument("CUBE3_MESH_KERNEL = '" + want +
+                              "' (expected auto, avx512, avx2, neon, scalar or exact)");
 }
 
 }  // namespace
@@ -190,7 +200,7 @@ void setup_records(const Mesh& m, const std::vector<int32_t>& seq, const FramePo
         F.tet(q, p, s);
         raster::setup_tet(p, s, width, height, r);
         if (r.cls) ++cls_count[2 * size_t(w) + r.cls - 1];
-        if (r.kind == raster::kFloat && kernel == MeshKernel::Exact) r.kind = raster::kExact;
+        if (r.kind == raster::kFloat && kernel.kind == MeshKernel::Exact) r.kind = raster::kExact;
       }
       if (!v || r.px0 > r.px1 || r.py0 > r.py1 || r.kind == raster::kSkip) {
         R.tile_of[2 * i] = -1;
@@ -279,11 +289,11 @@ int64_t raster_tiles(const Mesh& m, const ScreenSpace& ss, const Tables& T, cons
   const int width = int(ss.width), height = int(ss.height);
   const raster::Tabs tabs = T.tabs();
   const auto& tets = m.tets();
-  const bool simd = kernel == MeshKernel::Avx2 && T.constant_tau;
+  const raster::DrawFn simd = kernel.kind == MeshKernel::Simd ? kernel.simd->draw : nullptr;
   std::vector<int64_t> frag(size_t(pool.size()), 0);
   pool.parallel_for(TL.tstart.size() - 1, 1, [&](size_t b, size_t e, int w) {
     std::vector<float> buf(size_t(kTile) * kRow * 4),
-        rk(size_t(kTile) * kTile + 8, 1.0f);  // + 8: an 8-pixel run from any column
+        rk(size_t(kTile) * kTile + raster::kRun, 1.0f);  // + kRun: a run from any column
     for (size_t tile = b; tile < e; ++tile) {
       std::fill(buf.begin(), buf.end(), 0.0f);
       const int tx = int(tile % size_t(TL.ntx)), ty = int(tile / size_t(TL.ntx));
@@ -304,7 +314,7 @@ int64_t raster_tiles(const Mesh& m, const ScreenSpace& ss, const Tables& T, cons
         const size_t i = size_t(TL.tlist[size_t(k)]);
         const TetRec& r = R.rec[i];
         if (r.kind == raster::kFloat) {
-          C.fragments += simd ? raster::draw_avx2(RT, tabs, r, ss.perspective) : raster::draw_float(C, r);
+          C.fragments += simd ? simd(RT, tabs, r, ss.perspective, T.constant_tau) : raster::draw_float(C, r);
           continue;
         }
         Vec3 p[4];

@@ -1,19 +1,23 @@
 // The projected-tetrahedra span kernels' data (see projected_tetra.cpp): a tetrahedron
 // set up once per frame (TetRec, in float around a local origin), a tile's buffer and
-// the opacity / colour tables, all plain data so that the scalar kernel and the AVX2
-// one (raster_avx2.cpp, compiled for AVX2 only and reached after a CPU check) share
-// them without sharing inline code.
+// the opacity / colour tables, plain data shared by the portable float kernel
+// (tile_raster.cpp) and the SIMD kernels (raster_simd.cpp, one source compiled by Google
+// Highway for every instruction set and chosen at run time).
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
+#include <vector>
 
 namespace cube3::mesh::raster {
 
-constexpr int kTile = 32;        // tile side in pixels
-constexpr int kRow = kTile + 8;  // buffer row stride in pixels: an 8-pixel run from any column fits
-constexpr int kLut = 4096;       // transfer-function samples over u in [0, 1]
-constexpr int kExp = 8192;       // 1D tables over x = tau l in [0, kExpMax]
+constexpr int kTile = 32;           // tile side in pixels
+constexpr int kRun = 8;             // pixels of a row the SIMD kernels take at once (at most)
+constexpr int kRow = kTile + kRun;  // buffer row stride in pixels: a run from any column fits
+constexpr int kLut = 4096;          // transfer-function samples over u in [0, 1]
+constexpr int kExp = 8192;          // 1D tables over x = tau l in [0, kExpMax]
 constexpr float kExpMax = 40.0f;
+constexpr int kTab2 = 512;  // 2D opacity table side
 
 // One tetrahedron, set up once: its 4 face planes z = c0 + cx i + cy j (screen Z minus
 // zref) over pixel offsets (i, j) from the centre of its bounding box's first pixel
@@ -43,10 +47,37 @@ Slots plane_slots(const TetRec& r);
 
 // Opacity / colour tables (owned by the renderer's Tables).
 struct Tabs {
-  const float* lut;  // (kLut + 1) x (r, g, b, tau)
-  const float* ab;   // (kExp + 2) x (1 - e^-x, (1 - e^-x)/x - e^-x)
-  float tau0;        // constant tau
+  const float* lut;   // (kLut + 1) x (r, g, b, tau)
+  const float* ab;    // (kExp + 2) x (1 - e^-x, (1 - e^-x)/x - e^-x)
+  const float* tab2;  // kTab2 x kTab2: 1 - exp(-tau l) over (tau, l) (varying tau only)
+  float tau0;         // constant tau
+  float inv_tau_max, inv_l_max;
 };
+
+// The 1D tables at x = tau l: al = 1 - e^-x, be = the Williams-Max colour weight.
+inline void exp_tables(const Tabs& T, float x, float& al, float& be) {
+  if (!(x < kExpMax)) {
+    al = 1.0f, be = 1.0f / x;
+    return;
+  }
+  const float s = x * float(kExp / double(kExpMax));
+  const int i = int(s);
+  const float f = s - float(i);
+  const float* t = T.ab + 2 * size_t(i);
+  al = t[0] + f * (t[2] - t[0]);
+  be = t[1] + f * (t[3] - t[1]);
+}
+
+// The 2D table's 1 - exp(-tau l), bilinear.
+inline float opacity2d(const Tabs& T, float tau, float l) {
+  const float s = std::clamp(tau * T.inv_tau_max, 0.0f, 1.0f) * float(kTab2 - 1);
+  const float t = std::clamp(l * T.inv_l_max, 0.0f, 1.0f) * float(kTab2 - 1);
+  const int i = std::min(int(s), kTab2 - 2), j = std::min(int(t), kTab2 - 2);
+  const float fs = s - float(i), ft = t - float(j);
+  const float* r0 = T.tab2 + size_t(i) * kTab2 + j;
+  const float* r1 = r0 + kTab2;
+  return (1 - fs) * ((1 - ft) * r0[0] + ft * r0[1]) + fs * ((1 - ft) * r1[0] + ft * r1[1]);
+}
 
 // A tile being drawn: buffer of rgba pixels (row stride kRow pixels), rows y0..y1-1 and
 // columns x0..x1-1 of the image; rk: per pixel (row stride kTile), world length per
@@ -58,9 +89,20 @@ struct Tile {
   float k;  // screen Z scale (Z = k / depth for perspective; depth * k for parallel)
 };
 
-// The AVX2 kernel: composites one kFloat tetrahedron (constant tau) into the tile, as
-// the scalar kernel (projected_tetra.cpp) does, 8 pixels of a row at a time; returns
-// its fragments.
-int64_t draw_avx2(const Tile& t, const Tabs& T, const TetRec& r, bool perspective);
+// A SIMD kernel: composites one kFloat tetrahedron into the tile as the portable float
+// kernel does (tile_raster.cpp), a run of up to kRun pixels of a row in the lanes of one
+// vector; returns its fragments.
+using DrawFn = int64_t (*)(const Tile& t, const Tabs& T, const TetRec& r, bool perspective, bool constant_tau);
+
+struct SimdKernel {
+  const char* name;  // CUBE3_MESH_KERNEL's name for it: avx512, avx2, neon
+  int64_t target;    // its Highway target bit
+  DrawFn draw;
+  int (*lanes)();  // pixels a vector holds (at most kRun); call only where the CPU runs it
+};
+
+// The SIMD kernels this build has, best first, and whether this CPU runs one.
+const std::vector<SimdKernel>& simd_kernels_built();
+bool cpu_runs(const SimdKernel& k);
 
 }  // namespace cube3::mesh::raster

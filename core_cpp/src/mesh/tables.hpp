@@ -12,8 +12,6 @@
 
 namespace cube3::mesh::raster {
 
-constexpr int kTab2 = 512;  // 2D opacity table side
-
 struct LutEntry {
   float r, g, b, tau;
 };
@@ -29,7 +27,9 @@ struct Tables {
 
   Tables(const TransferFunction& tf, double l_max_in);
 
-  Tabs tabs() const { return {&lut[0].r, ab.data(), tau0}; }
+  Tabs tabs() const {
+    return {&lut[0].r, ab.data(), tab2.empty() ? nullptr : tab2.data(), tau0, inv_tau_max, inv_l_max};
+  }
   LutEntry at(float u) const {
     u = std::clamp(u, 0.0f, 1.0f) * float(kLut);
     const int i = std::min(int(u), kLut - 1);
@@ -38,27 +38,8 @@ struct Tables {
     const LutEntry& b = lut[i + 1];
     return {a.r + f * (b.r - a.r), a.g + f * (b.g - a.g), a.b + f * (b.b - a.b), a.tau + f * (b.tau - a.tau)};
   }
-  void exp_tables(float x, float& al, float& be) const {
-    if (!(x < float(kExpMax))) {
-      al = 1.0f, be = 1.0f / x;
-      return;
-    }
-    const float s = x * float(kExp / double(kExpMax));
-    const int i = int(s);
-    const float f = s - float(i);
-    const float* t = ab.data() + 2 * size_t(i);
-    al = t[0] + f * (t[2] - t[0]);
-    be = t[1] + f * (t[3] - t[1]);
-  }
-  float opacity2d(float tau, float l) const {
-    const float s = std::clamp(tau * inv_tau_max, 0.0f, 1.0f) * float(kTab2 - 1);
-    const float t = std::clamp(l * inv_l_max, 0.0f, 1.0f) * float(kTab2 - 1);
-    const int i = std::min(int(s), kTab2 - 2), j = std::min(int(t), kTab2 - 2);
-    const float fs = s - float(i), ft = t - float(j);
-    const float* r0 = &tab2[size_t(i) * kTab2 + j];
-    const float* r1 = r0 + kTab2;
-    return (1 - fs) * ((1 - ft) * r0[0] + ft * r0[1]) + fs * ((1 - ft) * r1[0] + ft * r1[1]);
-  }
+  void exp_tables(float x, float& al, float& be) const { raster::exp_tables(tabs(), x, al, be); }
+  float opacity2d(float tau, float l) const { return raster::opacity2d(tabs(), tau, l); }
 };
 
 // One fragment of ray length len > 0 with normalised scalars uf (front) and ub (back),

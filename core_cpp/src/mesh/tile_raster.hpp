@@ -1,6 +1,6 @@
 // The scan conversion of one tetrahedron in a tile, by the double path (every
 // tetrahedron, with the half-plane rule of faces seen edge-on) or the portable float
-// kernel (a TetRec set up by setup_tet); the AVX2 kernel is raster_avx2.cpp.
+// kernel (a TetRec set up by setup_tet); the SIMD kernels are raster_simd.cpp.
 #pragma once
 
 #include <cstdint>
