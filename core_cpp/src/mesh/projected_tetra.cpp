@@ -185,31 +185,76 @@ void Mesh::give_back_render_scratch(std::shared_ptr<detail::RenderScratch> s) co
 namespace {
 using Records = detail::RenderScratch;
 
+// Record i's tile range (or why it draws nothing) and its class count, after its setup;
+// v: every vertex in front of the camera.
+void finish_record(size_t i, bool v, MeshKernel kernel, Records& R, int64_t* cls) {
+  TetRec& r = R.rec[i];
+  if (v && r.cls) ++cls[r.cls - 1];
+  if (v && r.kind == raster::kFloat && kernel.kind == MeshKernel::Exact) r.kind = raster::kExact;
+  if (!v || r.px0 > r.px1 || r.py0 > r.py1 || r.kind == raster::kSkip) {
+    R.tile_of[2 * i] = -1;
+    R.tile_of[2 * i + 1] = v ? 0 : -2;  // the records are reused: every entry is written
+    return;
+  }
+  R.tile_of[2 * i] = (r.px0 / kTile) | ((r.px1 / kTile) << 16);
+  R.tile_of[2 * i + 1] = (r.py0 / kTile) | ((r.py1 / kTile) << 16);
+}
+
+// Every tetrahedron of the sequence set up (TetRec): by the SIMD kernel's setup across
+// vector lanes (raster::SetupBatch), or by setup_tet one at a time for the portable and
+// exact kernels.
 void setup_records(const Mesh& m, const std::vector<int32_t>& seq, const FramePoints& F, int width, int height,
                    MeshKernel kernel, ThreadPool& pool, Records& R) {
   const auto& tets = m.tets();
   std::vector<int64_t> cls_count(2 * size_t(pool.size()), 0);
+  const raster::SetupFn batch_setup = kernel.kind == MeshKernel::Simd ? kernel.simd->setup : nullptr;
   pool.parallel_for(seq.size(), 16384, [&](size_t b, size_t e, int w) {
+    int64_t* cls = &cls_count[2 * size_t(w)];
+    auto visible = [&](const std::array<int32_t, 4>& q) {
+      return F.ok[size_t(q[0])] && F.ok[size_t(q[1])] && F.ok[size_t(q[2])] && F.ok[size_t(q[3])];
+    };
+    if (!batch_setup) {
+      for (size_t i = b; i < e; ++i) {
+        const auto& q = tets[size_t(seq[i])];
+        const bool v = visible(q);
+        if (v) {
+          Vec3 p[4];
+          double s[4];
+          F.tet(q, p, s);
+          raster::setup_tet(p, s, width, height, R.rec[i]);
+        }
+        finish_record(i, v, kernel, R, cls);
+      }
+      return;
+    }
+    raster::SetupBatch B;
+    size_t idx[raster::SetupBatch::kMax];
+    TetRec* out[raster::SetupBatch::kMax];
+    auto flush = [&] {
+      if (!B.n) return;
+      for (int l = B.n; l < raster::SetupBatch::kMax; ++l)  // pad with the first
+        for (int k = 0; k < 4; ++k)
+          B.x[k][l] = B.x[k][0], B.y[k][l] = B.y[k][0], B.z[k][l] = B.z[k][0], B.s[k][l] = B.s[k][0];
+      batch_setup(B, width, height, out);
+      for (int l = 0; l < B.n; ++l) finish_record(idx[l], true, kernel, R, cls);
+      B.n = 0;
+    };
     for (size_t i = b; i < e; ++i) {
       const auto& q = tets[size_t(seq[i])];
-      const bool v = F.ok[size_t(q[0])] && F.ok[size_t(q[1])] && F.ok[size_t(q[2])] && F.ok[size_t(q[3])];
-      TetRec& r = R.rec[i];
-      if (v) {
-        Vec3 p[4];
-        double s[4];
-        F.tet(q, p, s);
-        raster::setup_tet(p, s, width, height, r);
-        if (r.cls) ++cls_count[2 * size_t(w) + r.cls - 1];
-        if (r.kind == raster::kFloat && kernel.kind == MeshKernel::Exact) r.kind = raster::kExact;
-      }
-      if (!v || r.px0 > r.px1 || r.py0 > r.py1 || r.kind == raster::kSkip) {
-        R.tile_of[2 * i] = -1;
-        R.tile_of[2 * i + 1] = v ? 0 : -2;  // the records are reused: every entry is written
+      if (!visible(q)) {
+        finish_record(i, false, kernel, R, cls);
         continue;
       }
-      R.tile_of[2 * i] = (r.px0 / kTile) | ((r.px1 / kTile) << 16);
-      R.tile_of[2 * i + 1] = (r.py0 / kTile) | ((r.py1 / kTile) << 16);
+      const int l = B.n++;
+      for (int k = 0; k < 4; ++k) {
+        const size_t v = size_t(q[size_t(k)]);
+        const Vec3& P = F.sp[v];
+        B.x[k][l] = P.x, B.y[k][l] = P.y, B.z[k][l] = P.z, B.s[k][l] = F.su[v];
+      }
+      idx[l] = i, out[l] = &R.rec[i];
+      if (B.n == raster::SetupBatch::kMax) flush();
     }
+    flush();
   });
   for (size_t w = 0; w < size_t(pool.size()); ++w) R.cls[0] += cls_count[2 * w], R.cls[1] += cls_count[2 * w + 1];
 }

@@ -94,10 +94,22 @@ struct Tile {
 // vector; returns its fragments.
 using DrawFn = int64_t (*)(const Tile& t, const Tabs& T, const TetRec& r, bool perspective, bool constant_tau);
 
+// A batch of tetrahedra for the SIMD setup (tet_setup-inl.h): vertex k's screen point
+// (x, y, z) and scalar s of tetrahedron l at [k][l]; entries n..kMax-1 must hold some
+// tetrahedron too (the vectors read them; their records are not written).
+struct SetupBatch {
+  static constexpr int kMax = 16;
+  alignas(64) double x[4][kMax], y[4][kMax], z[4][kMax], s[4][kMax];
+  int n = 0;
+};
+// Sets up *out[l] for l < b.n as setup_tet does (tet_setup.hpp).
+using SetupFn = void (*)(const SetupBatch& b, int width, int height, TetRec* const* out);
+
 struct SimdKernel {
   const char* name;  // CUBE3_MESH_KERNEL's name for it: avx512, avx2, neon
   int64_t target;    // its Highway target bit
   DrawFn draw;
+  SetupFn setup;
   int (*lanes)();  // pixels a vector holds (at most kRun); call only where the CPU runs it
 };
 

@@ -7,7 +7,8 @@
 // tables at tau l; a varying tau the 2D table at the mean of the ends' tau (as the
 // scalar kernel). One source, compiled by Google Highway for every target of the
 // build's architecture (this file includes itself through hwy/foreach_target.h), chosen
-// at run time (simd_kernels_built, projected_tetra.cpp).
+// at run time (simd_kernels_built, projected_tetra.cpp). The table's kernels also set up
+// the tetrahedra across vector lanes (mesh/tet_setup-inl.h).
 #ifndef HWY_DISABLED_TARGETS
 #define HWY_DISABLED_TARGETS (HWY_SSSE3 | HWY_SSE4 | HWY_SVE | HWY_SVE2 | HWY_SVE_256 | HWY_SVE2_128)
 #endif
@@ -22,6 +23,9 @@
 // Compiled once per target; not for Highway's one-lane fallbacks (the portable kernel).
 #undef CUBE3_MESH_SIMD_TARGET
 #define CUBE3_MESH_SIMD_TARGET (HWY_TARGET != HWY_SCALAR && HWY_TARGET != HWY_EMU128)
+
+// After Highway's headers: compiled once per target (foreach_target.h includes this file again).
+#include "mesh/tet_setup-inl.h"
 
 HWY_BEFORE_NAMESPACE();
 namespace cube3::mesh::raster::HWY_NAMESPACE {
@@ -164,16 +168,16 @@ namespace cube3::mesh::raster {
 const std::vector<SimdKernel>& simd_kernels_built() {
   static const std::vector<SimdKernel> kernels = {
 #if HWY_TARGETS & HWY_AVX3_DL
-      {"avx512", HWY_AVX3_DL, N_AVX3_DL::draw_run, N_AVX3_DL::lanes},
+      {"avx512", HWY_AVX3_DL, N_AVX3_DL::draw_run, N_AVX3_DL::setup_batch, N_AVX3_DL::lanes},
 #endif
 #if HWY_TARGETS & HWY_AVX3
-      {"avx512", HWY_AVX3, N_AVX3::draw_run, N_AVX3::lanes},
+      {"avx512", HWY_AVX3, N_AVX3::draw_run, N_AVX3::setup_batch, N_AVX3::lanes},
 #endif
 #if HWY_TARGETS & HWY_AVX2
-      {"avx2", HWY_AVX2, N_AVX2::draw_run, N_AVX2::lanes},
+      {"avx2", HWY_AVX2, N_AVX2::draw_run, N_AVX2::setup_batch, N_AVX2::lanes},
 #endif
 #if HWY_TARGETS & HWY_NEON
-      {"neon", HWY_NEON, N_NEON::draw_run, N_NEON::lanes},
+      {"neon", HWY_NEON, N_NEON::draw_run, N_NEON::setup_batch, N_NEON::lanes},
 #endif
   };
   return kernels;
