@@ -74,7 +74,7 @@ struct FaceAdjacency {
 class Mesh;
 namespace detail {
 struct SortScratch;    // the per-view buffers of the adjacency sort (mesh/sort_scratch.hpp)
-struct RenderScratch;  // a frame's tetrahedron records (mesh/projected_tetra.cpp)
+struct RenderScratch;  // what a frame builds (mesh/projected_tetra.cpp)
 }  // namespace detail
 // The face adjacency of a mesh, built over the pool (Mesh::adjacency caches it).
 std::unique_ptr<FaceAdjacency> build_face_adjacency(const Mesh& mesh, ThreadPool& pool);
@@ -145,6 +145,7 @@ class Mesh {
   // The caller's cell ids to internal ones; std::invalid_argument names the first id
   // out of range or repeated.
   std::vector<int64_t> to_internal(const std::vector<int64_t>& user_ids) const;
+  void to_internal(const std::vector<int64_t>& user_ids, std::vector<int64_t>& out) const;  // into out
   // The split in the caller's numbering (what the constructor's arrays would give
   // without renumbering): tetrahedra with ids into user_all_points(), the first
   // tetrahedron of each of the caller's cells (n_cells + 1), and all the points

@@ -150,7 +150,13 @@ void Mesh::to_user(std::vector<int64_t>& ids) const {
 }
 
 std::vector<int64_t> Mesh::to_internal(const std::vector<int64_t>& user_ids) const {
-  std::vector<int64_t> out(user_ids.size());
+  std::vector<int64_t> out;
+  to_internal(user_ids, out);
+  return out;
+}
+
+void Mesh::to_internal(const std::vector<int64_t>& user_ids, std::vector<int64_t>& out) const {
+  out.resize(user_ids.size());
   std::vector<uint8_t> seen(n_cells(), 0);
   for (size_t i = 0; i < user_ids.size(); ++i) {
     const int64_t u = user_ids[i];
@@ -159,7 +165,6 @@ std::vector<int64_t> Mesh::to_internal(const std::vector<int64_t>& user_ids) con
     seen[size_t(u)] = 1;
     out[i] = cell_internal_[size_t(u)];
   }
-  return out;
 }
 
 std::vector<std::array<int32_t, 4>> Mesh::user_tets() const {

@@ -100,30 +100,7 @@ void cell_tet_order(const Mesh& m, size_t c, const std::vector<Vec3>& sp, int32_
   }
 }
 
-namespace {
-
-// The tetrahedra of the cells in `order`, each cell's in their own exact order.
-std::vector<int32_t> drawing_sequence(const Mesh& m, const std::vector<int64_t>& order, const std::vector<Vec3>& sp,
-                                      ThreadPool& pool) {
-  std::vector<uint8_t> seen(m.n_cells(), 0);
-  std::vector<int64_t> at(order.size() + 1, 0);  // first position of each cell's tetrahedra
-  for (size_t i = 0; i < order.size(); ++i) {
-    const int64_t c = order[i];
-    if (c < 0 || size_t(c) >= m.n_cells() || seen[size_t(c)])
-      throw std::invalid_argument("order has a bad or repeated cell id " + std::to_string(c));
-    seen[size_t(c)] = 1;
-    at[i + 1] = at[i] + (m.tet_begin(size_t(c) + 1) - m.tet_begin(size_t(c)));
-  }
-  std::vector<int32_t> seq(size_t(at.back()));
-  pool.parallel_for(order.size(), 16384, [&](size_t b, size_t e, int) {
-    for (size_t i = b; i < e; ++i) {
-      const size_t c = size_t(order[i]);
-      if (at[i + 1] - at[i] == 1) seq[size_t(at[i])] = m.tet_begin(c);
-      else cell_tet_order(m, c, sp, seq.data() + at[i]);
-    }
-  });
-  return seq;
-}
+namespace detail {
 
 // A frame's points in screen space: positions, in front of the camera, and the
 // normalised scalar u (times Z for perspective-correct interpolation).
@@ -136,34 +113,34 @@ struct FramePoints {
   }
 };
 
-FramePoints frame_points(const Mesh& m, const ScreenSpace& ss, const TransferFunction& tf, ThreadPool& pool) {
-  FramePoints F;
-  transform_points(m, ss, pool, F.sp, F.ok);
-  const auto& sc = m.all_scalars();
-  F.su.resize(sc.size());
-  pool.parallel_for(sc.size(), 16384, [&](size_t b, size_t e, int) {
-    for (size_t i = b; i < e; ++i) {
-      const double u = std::clamp(tf.normalize(sc[i]), 0.0, 1.0);
-      F.su[i] = ss.perspective ? u * F.sp[i].z : u;
-    }
-  });
-  return F;
-}
+// Per tile, the records it draws in drawing order: tlist[tstart[t] .. tstart[t + 1]).
+struct TileLists {
+  int ntx = 0, nty = 0;
+  std::vector<int64_t> tstart;
+  std::vector<int32_t> tlist;
+  int64_t behind_camera = 0;
+  std::vector<std::vector<int64_t>> ccount;  // per chunk of the sequence: its tiles' counts
+};
 
-}  // namespace
-
-namespace detail {
-// Every tetrahedron of the sequence set up once (TetRec, in drawing order), with its
-// packed tile range (tx0 | tx1 << 16, ty0 | ty1 << 16; -1 when it draws nothing, and
-// -2 second when it is not wholly in front of the camera). Kept by the mesh between
-// frames (Mesh::borrow_render_scratch), so a steady frame allocates, and the kernel
-// zeroes, none of its ~90 MB (1.58M tetrahedra).
+// What a frame builds, kept by the mesh between frames (Mesh::borrow_render_scratch), so
+// that a steady frame allocates, and the kernel zeroes, none of it (~140 MB at 1.58M
+// tetrahedra; perf: page clearing was 3.8 % of a 12-render process's samples with the
+// frame's vectors new each time): the caller's order in the internal numbering, the
+// drawing sequence, the screen points, every tetrahedron of the sequence set up once
+// (TetRec, in drawing order) with its packed tile range (tx0 | tx1 << 16, ty0 | ty1 << 16;
+// -1 when it draws nothing, and -2 second when it is not wholly in front of the camera),
+// and the tile lists.
 struct RenderScratch {
+  std::vector<int64_t> internal;
+  std::vector<int32_t> seq;
+  std::vector<int64_t> at;  // first position of each cell's tetrahedra in seq
+  FramePoints points;
   std::unique_ptr<HugeArray<TetRec>> store;  // not zeroed: every record in use is set up
   size_t capacity = 0;
   TetRec* rec = nullptr;
   std::vector<int32_t> tile_of;
   int64_t cls[2] = {0, 0};
+  TileLists tiles;
   void reset(size_t n) {
     if (n > capacity || !store) store = std::make_unique<HugeArray<TetRec>>(n), capacity = n;
     rec = &(*store)[0];
@@ -173,7 +150,7 @@ struct RenderScratch {
 };
 }  // namespace detail
 
-// CUBE3_RENDER_SCRATCH=fresh: new records for every frame (the A/B of the reuse).
+// CUBE3_RENDER_SCRATCH=fresh: new buffers for every frame (the A/B of the reuse).
 std::shared_ptr<detail::RenderScratch> Mesh::borrow_render_scratch() const {
   return detail::take_kept(scratch_slot_->mu, scratch_slot_->render, "CUBE3_RENDER_SCRATCH");
 }
@@ -181,6 +158,48 @@ std::shared_ptr<detail::RenderScratch> Mesh::borrow_render_scratch() const {
 void Mesh::give_back_render_scratch(std::shared_ptr<detail::RenderScratch> s) const {
   detail::give_back_kept(scratch_slot_->mu, scratch_slot_->render, std::move(s), "CUBE3_RENDER_SCRATCH");
 }
+
+namespace {
+using detail::FramePoints;
+using detail::TileLists;
+
+// The tetrahedra of the cells in `order`, each cell's in their own exact order, into
+// seq (at: scratch).
+void drawing_sequence(const Mesh& m, const std::vector<int64_t>& order, const std::vector<Vec3>& sp, ThreadPool& pool,
+                      std::vector<int32_t>& seq, std::vector<int64_t>& at) {
+  std::vector<uint8_t> seen(m.n_cells(), 0);
+  at.resize(order.size() + 1);
+  at[0] = 0;
+  for (size_t i = 0; i < order.size(); ++i) {
+    const int64_t c = order[i];
+    if (c < 0 || size_t(c) >= m.n_cells() || seen[size_t(c)])
+      throw std::invalid_argument("order has a bad or repeated cell id " + std::to_string(c));
+    seen[size_t(c)] = 1;
+    at[i + 1] = at[i] + (m.tet_begin(size_t(c) + 1) - m.tet_begin(size_t(c)));
+  }
+  seq.resize(size_t(at.back()));
+  pool.parallel_for(order.size(), 16384, [&](size_t b, size_t e, int) {
+    for (size_t i = b; i < e; ++i) {
+      const size_t c = size_t(order[i]);
+      if (at[i + 1] - at[i] == 1) seq[size_t(at[i])] = m.tet_begin(c);
+      else cell_tet_order(m, c, sp, seq.data() + at[i]);
+    }
+  });
+}
+
+void frame_points(const Mesh& m, const ScreenSpace& ss, const TransferFunction& tf, ThreadPool& pool, FramePoints& F) {
+  transform_points(m, ss, pool, F.sp, F.ok);
+  const auto& sc = m.all_scalars();
+  F.su.resize(sc.size());
+  pool.parallel_for(sc.size(), 16384, [&](size_t b, size_t e, int) {
+    for (size_t i = b; i < e; ++i) {
+      const double u = std::clamp(tf.normalize(sc[i]), 0.0, 1.0);
+      F.su[i] = ss.perspective ? u * F.sp[i].z : u;
+    }
+  });
+}
+
+}  // namespace
 
 namespace {
 using Records = detail::RenderScratch;
@@ -259,14 +278,6 @@ void setup_records(const Mesh& m, const std::vector<int32_t>& seq, const FramePo
   for (size_t w = 0; w < size_t(pool.size()); ++w) R.cls[0] += cls_count[2 * w], R.cls[1] += cls_count[2 * w + 1];
 }
 
-// Per tile, the records it draws in drawing order: tlist[tstart[t] .. tstart[t + 1]).
-struct TileLists {
-  int ntx = 0, nty = 0;
-  std::vector<int64_t> tstart;
-  std::vector<int32_t> tlist;
-  int64_t behind_camera = 0;
-};
-
 // fn(tile) for every tile of record i's packed range.
 template <typename Fn>
 void for_tiles(const std::vector<int32_t>& tile_of, size_t i, int ntx, Fn&& fn) {
@@ -278,14 +289,16 @@ void for_tiles(const std::vector<int32_t>& tile_of, size_t i, int ntx, Fn&& fn) 
 
 // The sequence is cut in one chunk per thread; each counts its tiles, and fills its
 // part of every tile's list after the chunks before.
-TileLists bin_tiles(const Records& R, size_t n, int width, int height, ThreadPool& pool) {
-  TileLists TL;
+void bin_tiles(const Records& R, size_t n, int width, int height, ThreadPool& pool, TileLists& TL) {
+  TL.behind_camera = 0;
   TL.ntx = (width + kTile - 1) / kTile, TL.nty = (height + kTile - 1) / kTile;
   const size_t ntiles = size_t(TL.ntx) * size_t(TL.nty);
   const size_t nchunk = size_t(pool.size());
   const size_t clen = (n + nchunk - 1) / nchunk;
   const auto& tile_of = R.tile_of;
-  std::vector<std::vector<int64_t>> ccount(nchunk, std::vector<int64_t>(ntiles, 0));
+  auto& ccount = TL.ccount;
+  ccount.resize(nchunk);
+  for (auto& c : ccount) c.assign(ntiles, 0);
   std::vector<int64_t> cbehind(nchunk, 0);
   pool.parallel_for(nchunk, 1, [&](size_t b, size_t e, int) {
     for (size_t ch = b; ch < e; ++ch) {
@@ -323,7 +336,6 @@ TileLists bin_tiles(const Records& R, size_t n, int width, int height, ThreadPoo
           for_tiles(tile_of, i, TL.ntx, [&](size_t t) { TL.tlist[size_t(fill[t]++)] = int32_t(i); });
     }
   });
-  return TL;
 }
 
 // Scan conversion, tile by tile; each tile draws its tetrahedra in global order.
@@ -380,41 +392,35 @@ int64_t raster_tiles(const Mesh& m, const ScreenSpace& ss, const Tables& T, cons
 
 }  // namespace
 
-void render_mesh(const Mesh& m, const Camera& camera, int width, int height, const TransferFunction& tf,
-                 const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& st) {
-  const auto t = Clock::now();
-  const std::vector<int64_t> internal = m.to_internal(order);
-  const double ms_map = ms_since(t);
-  render_mesh_internal(m, camera, width, height, tf, internal, pool, rgba, st);
-  st.ms_setup += ms_map, st.ms_total += ms_map;
-}
+namespace {
 
-void render_mesh_internal(const Mesh& m, const Camera& camera, int width, int height, const TransferFunction& tf,
-                          const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& st) {
+// One frame into rgba, with the frame's buffers R (kept by the mesh); order: internal ids.
+void render_frame(const Mesh& m, const Camera& camera, int width, int height, const TransferFunction& tf,
+                  const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& st, Records& R) {
   const auto t_start = Clock::now();
-  st = MeshRenderStats{};
   if (width <= 0 || height <= 0) throw std::invalid_argument("width and height must be positive");
   if (width > 32767 || height > 32767)  // TetRec keeps pixel bounds in int16
     throw std::invalid_argument("width and height must be at most 32767");
   tf.validate();
   const ScreenSpace ss(camera, width, height);
   auto t = Clock::now();
-  const FramePoints F = frame_points(m, ss, tf, pool);
+  FramePoints& F = R.points;
+  frame_points(m, ss, tf, pool, F);
   st.ms_transform = ms_since(t);
 
   t = Clock::now();
   st.tets = int64_t(m.tets().size());
-  const std::vector<int32_t> seq = drawing_sequence(m, order, F.sp, pool);
+  drawing_sequence(m, order, F.sp, pool, R.seq, R.at);
+  const std::vector<int32_t>& seq = R.seq;
   const MeshKernel kernel = mesh_kernel();
-  const std::shared_ptr<Records> kept = m.borrow_render_scratch();
-  Records& R = *kept;
   R.reset(seq.size());
   setup_records(m, seq, F, width, height, kernel, pool, R);
   st.class1 = R.cls[0], st.class2 = R.cls[1];
   st.ms_setup = ms_since(t);
 
   t = Clock::now();
-  const TileLists TL = bin_tiles(R, seq.size(), width, height, pool);
+  TileLists& TL = R.tiles;
+  bin_tiles(R, seq.size(), width, height, pool, TL);
   st.tets_behind_camera = TL.behind_camera;
   st.ms_bin = ms_since(t);
 
@@ -424,8 +430,29 @@ void render_mesh_internal(const Mesh& m, const Camera& camera, int width, int he
   st.fragments = raster_tiles(m, ss, T, seq, F, R, TL, kernel, pool, rgba);
   st.tets_drawn = int64_t(TL.tlist.size());
   st.ms_raster = ms_since(t);
-  m.give_back_render_scratch(kept);
   st.ms_total = ms_since(t_start);
+}
+
+}  // namespace
+
+void render_mesh(const Mesh& m, const Camera& camera, int width, int height, const TransferFunction& tf,
+                 const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& st) {
+  st = MeshRenderStats{};
+  const std::shared_ptr<Records> kept = m.borrow_render_scratch();
+  const auto t = Clock::now();
+  m.to_internal(order, kept->internal);
+  const double ms_map = ms_since(t);
+  render_frame(m, camera, width, height, tf, kept->internal, pool, rgba, st, *kept);
+  st.ms_setup += ms_map, st.ms_total += ms_map;
+  m.give_back_render_scratch(kept);
+}
+
+void render_mesh_internal(const Mesh& m, const Camera& camera, int width, int height, const TransferFunction& tf,
+                          const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& st) {
+  st = MeshRenderStats{};
+  const std::shared_ptr<Records> kept = m.borrow_render_scratch();
+  render_frame(m, camera, width, height, tf, order, pool, rgba, st, *kept);
+  m.give_back_render_scratch(kept);
 }
 
 }  // namespace cube3::mesh
