@@ -3,14 +3,26 @@ cylindrical cavities and a through hole, tetrahedralised at a requested size.
 
 Many boundary faces (the cavities' walls and the outer surface), a non-convex outer
 surface and a curved mesh grading: the case an exact sort of real meshes must handle
-(issue 17). Generated meshes are cached as .npz (points, tetrahedra) under build/."""
+(issue 17). Generated meshes are cached as .npz (points, tetrahedra) in the user's cache
+directory (cache_dir())."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
-CACHE = Path(__file__).resolve().parents[1] / "build" / "gmsh-meshes"
+
+
+def cache_dir() -> Path:
+    """Where generated meshes are kept: $CUBE3_CACHE_DIR/gmsh-meshes, else
+    $XDG_CACHE_HOME/cube3/gmsh-meshes (~/.cache/cube3/gmsh-meshes): not inside the installed
+    package, which may be read-only and is replaced by every install."""
+    if os.environ.get("CUBE3_CACHE_DIR"):
+        return Path(os.environ["CUBE3_CACHE_DIR"]) / "gmsh-meshes"
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "cube3" / "gmsh-meshes"
+
 # Tetrahedra per unit volume at mesh size 1 (measured on this geometry), to aim the size.
 _TETS_AT_SIZE_1 = 4.0
 
@@ -55,10 +67,10 @@ def size_for(n_tets: int) -> float:
 
 def cached_block(n_tets: int):
     """A pyvista UnstructuredGrid of about n_tets tetrahedra with a smooth point scalar 's',
-    generated once and cached under build/gmsh-meshes/."""
+    generated once and cached in cache_dir()."""
     import pyvista as pv
 
-    path = CACHE / f"block-{n_tets}.npz"
+    path = cache_dir() / f"block-{n_tets}.npz"
     if path.exists():
         data = np.load(path)
         pts, tets = data["points"], data["tets"]

@@ -3,9 +3,9 @@
 Meshes of 100k to 1.5M tetrahedra (a jittered grid of cubes, 5 tetrahedra each, with a
 smooth point scalar) and a mesher's mesh with cavities at ~150k and ~1.6M tetrahedra (gmsh:
 a block with spherical and cylindrical cavities and a through hole, bench/gmsh_meshes.py,
-generated once and cached under build/gmsh-meshes/), one perspective view, one transfer
-function (linear colour, constant opacity per unit distance), 512^2 images, all in this
-process:
+generated once and cached in ~/.cache/cube3/gmsh-meshes or $CUBE3_CACHE_DIR), one
+perspective view, one transfer function (linear colour, constant opacity per unit
+distance), 512^2 images, all in this process:
 
 - sort: our exact sort (Device.sort_cells) against vtkCellCenterDepthSort (a full
   traversal of its back-to-front batches), and their ratio (target <= 1.5): medians of
