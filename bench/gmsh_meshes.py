@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 
-
 def cache_dir() -> Path:
     """Where generated meshes are kept: $CUBE3_CACHE_DIR/gmsh-meshes, else
     $XDG_CACHE_HOME/cube3/gmsh-meshes (~/.cache/cube3/gmsh-meshes): not inside the installed

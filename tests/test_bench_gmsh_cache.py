@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("gmsh")
-from cube3_bench import gmsh_meshes  # noqa: E402
+from cube3_bench import gmsh_meshes
 
 
 def test_the_cache_follows_the_environment(monkeypatch, tmp_path):
