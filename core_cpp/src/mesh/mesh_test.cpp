@@ -264,5 +264,39 @@ TEST(ProjectedTetrahedra, KernelNames) {
   unsetenv("CUBE3_MESH_KERNEL");
 }
 
+// An order with a repeated or unknown cell id is refused, naming it, through the caller's
+// numbering (Mesh::to_internal checks it) and the internal one (the drawing sequence does).
+TEST(ProjectedTetrahedra, BadOrdersAreRefused) {
+  Built b;
+  b.pts = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 1, 1, 1};
+  b.sc = {0, 0.3, 0.6, 1, 0.5};
+  b.cell(10, {0, 1, 2, 3});
+  b.cell(10, {1, 2, 3, 4});
+  const Mesh m = b.make();
+  ThreadPool pool(1);
+  Camera cam;
+  cam.position = {0.3, 0.3, 4};
+  cam.focal_point = {0.3, 0.3, 0.3};
+  TransferFunction tf;
+  tf.color = {{0, 0.1, 0.9, 0.2}, {1, 0.3, 0.3, 1}};
+  tf.opacity = {{0, 0.5}, {1, 0.9}};
+  std::vector<float> img(16 * 16 * 4);
+  MeshRenderStats st;
+  for (const std::vector<int64_t>& bad : {std::vector<int64_t>{1, 1}, std::vector<int64_t>{0, 2}}) {
+    for (int internal = 0; internal < 2; ++internal) {
+      try {
+        if (internal) render_mesh_internal(m, cam, 16, 16, tf, bad, pool, img.data(), st);
+        else render_mesh(m, cam, 16, 16, tf, bad, pool, img.data(), st);
+        ADD_FAILURE() << "no error, internal " << internal;
+      } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("bad or repeated cell id " + std::to_string(bad[1])), std::string::npos)
+            << e.what();
+      }
+    }
+  }
+  render_mesh(m, cam, 16, 16, tf, {1, 0}, pool, img.data(), st);  // and a good one after them
+  EXPECT_GT(st.fragments, 10);
+}
+
 }  // namespace
 }  // namespace cube3::mesh

@@ -164,19 +164,22 @@ using detail::FramePoints;
 using detail::TileLists;
 
 // The tetrahedra of the cells in `order`, each cell's in their own exact order, into
-// seq (at: scratch).
+// seq (at: scratch). checked: the order is known to hold every cell id at most once
+// (Mesh::to_internal checked the caller's), else it is checked here.
 void drawing_sequence(const Mesh& m, const std::vector<int64_t>& order, const std::vector<Vec3>& sp, ThreadPool& pool,
-                      std::vector<int32_t>& seq, std::vector<int64_t>& at) {
-  std::vector<uint8_t> seen(m.n_cells(), 0);
+                      bool checked, std::vector<int32_t>& seq, std::vector<int64_t>& at) {
   at.resize(order.size() + 1);
   at[0] = 0;
-  for (size_t i = 0; i < order.size(); ++i) {
-    const int64_t c = order[i];
-    if (c < 0 || size_t(c) >= m.n_cells() || seen[size_t(c)])
-      throw std::invalid_argument("order has a bad or repeated cell id " + std::to_string(c));
-    seen[size_t(c)] = 1;
-    at[i + 1] = at[i] + (m.tet_begin(size_t(c) + 1) - m.tet_begin(size_t(c)));
+  if (!checked) {
+    std::vector<uint8_t> seen(m.n_cells(), 0);
+    for (const int64_t c : order) {
+      if (c < 0 || size_t(c) >= m.n_cells() || seen[size_t(c)])
+        throw std::invalid_argument("order has a bad or repeated cell id " + std::to_string(c));
+      seen[size_t(c)] = 1;
+    }
   }
+  for (size_t i = 0; i < order.size(); ++i)
+    at[i + 1] = at[i] + (m.tet_begin(size_t(order[i]) + 1) - m.tet_begin(size_t(order[i])));
   seq.resize(size_t(at.back()));
   pool.parallel_for(order.size(), 16384, [&](size_t b, size_t e, int) {
     for (size_t i = b; i < e; ++i) {
@@ -394,9 +397,11 @@ int64_t raster_tiles(const Mesh& m, const ScreenSpace& ss, const Tables& T, cons
 
 namespace {
 
-// One frame into rgba, with the frame's buffers R (kept by the mesh); order: internal ids.
+// One frame into rgba, with the frame's buffers R (kept by the mesh); order: internal ids
+// (order_checked: by Mesh::to_internal).
 void render_frame(const Mesh& m, const Camera& camera, int width, int height, const TransferFunction& tf,
-                  const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& st, Records& R) {
+                  const std::vector<int64_t>& order, bool order_checked, ThreadPool& pool, float* rgba,
+                  MeshRenderStats& st, Records& R) {
   const auto t_start = Clock::now();
   if (width <= 0 || height <= 0) throw std::invalid_argument("width and height must be positive");
   if (width > 32767 || height > 32767)  // TetRec keeps pixel bounds in int16
@@ -410,7 +415,7 @@ void render_frame(const Mesh& m, const Camera& camera, int width, int height, co
 
   t = Clock::now();
   st.tets = int64_t(m.tets().size());
-  drawing_sequence(m, order, F.sp, pool, R.seq, R.at);
+  drawing_sequence(m, order, F.sp, pool, order_checked, R.seq, R.at);
   const std::vector<int32_t>& seq = R.seq;
   const MeshKernel kernel = mesh_kernel();
   R.reset(seq.size());
@@ -442,7 +447,7 @@ void render_mesh(const Mesh& m, const Camera& camera, int width, int height, con
   const auto t = Clock::now();
   m.to_internal(order, kept->internal);
   const double ms_map = ms_since(t);
-  render_frame(m, camera, width, height, tf, kept->internal, pool, rgba, st, *kept);
+  render_frame(m, camera, width, height, tf, kept->internal, true, pool, rgba, st, *kept);
   st.ms_setup += ms_map, st.ms_total += ms_map;
   m.give_back_render_scratch(kept);
 }
@@ -451,7 +456,7 @@ void render_mesh_internal(const Mesh& m, const Camera& camera, int width, int he
                           const std::vector<int64_t>& order, ThreadPool& pool, float* rgba, MeshRenderStats& st) {
   st = MeshRenderStats{};
   const std::shared_ptr<Records> kept = m.borrow_render_scratch();
-  render_frame(m, camera, width, height, tf, order, pool, rgba, st, *kept);
+  render_frame(m, camera, width, height, tf, order, false, pool, rgba, st, *kept);
   m.give_back_render_scratch(kept);
 }
 
