@@ -19,6 +19,7 @@
 
 #include "mesh/clock.hpp"
 #include "mesh/kept_buffers.hpp"
+#include "mesh/presort.hpp"
 #include "mesh/sort_scratch.hpp"
 #include "mesh/sort_stages.hpp"
 
@@ -210,8 +211,8 @@ void tested_cells(const Mesh& m, const std::vector<uint8_t>& valid, const std::v
 }
 
 // Every P (a tested cell facing the eye through a boundary face) against the Qs in its
-// bins (the ones facing away), in parallel: the edges of the visibility graph between
-// tested cells.
+// bins (the ones facing away; each bin's nearest first, so the scan stops at the first Q
+// wholly behind P), in parallel: the edges of the visibility graph between tested cells.
 void test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester, const std::vector<uint8_t>& role,
                          ThreadPool& pool, SortStats& st, std::vector<std::vector<Edge>>& wedges,
                          std::vector<std::array<size_t, 4>>& chunks, std::vector<Edge>& edges) {
@@ -235,6 +236,9 @@ void test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester
       const int xa = B.bx(bp.x0), ya = B.by(bp.y0);
       B.for_bins(bp, [&](size_t bin, int x, int y) {
         for (int64_t j = B.start[bin]; j < B.start[bin + 1]; ++j) {
+          // Q wholly behind P: Q is not entered in front of P's exit face; the bin lists its
+          // cells nearest first, so every Q after this one is wholly behind P too.
+          if (!(bp.rear < B.front[size_t(j)] - tol.z)) break;
           const int32_t q = B.rank[size_t(j)];
           if (q == p) continue;
           // Count the pair once (its first bin from the bins' list: most pairs are seen
@@ -242,8 +246,6 @@ void test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester
           if (!Bins::first_shared(xa, ya, B.first[size_t(j)][0], B.first[size_t(j)][1], x, y)) continue;
           const Box& bq = H.b[size_t(q)];
           const int32_t cq = int32_t(H.id[size_t(q)]);
-          // Q wholly behind P: Q is not entered in front of P's exit face.
-          if (!(bp.rear < bq.front - tol.z)) continue;
           // P wholly behind Q: P goes first if their extents overlap.
           if (!(bq.rear < bp.front - tol.z)) {
             if (x_extents_apart(bp, bq, tol) || y_extents_apart(bp, bq, tol)) continue;
@@ -528,7 +530,17 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
     X.fit(B, ns, scale);
     st.bins = int64_t(B.count());
     B.mark_first_bins(H, 0, ns);
-    B.fill(H, 0, ns, [&](size_t r) { return (role[size_t(H.id[r])] & kRoleQ) != 0; }, /*first_bins=*/true);
+    // The Qs nearest first (ties by rank: the radix sort is stable).
+    std::vector<int32_t>& qrank = S.qrank;
+    std::vector<uint64_t>& qkeys = S.qkeys;
+    qrank.clear(), qkeys.clear();
+    for (size_t r = 0; r < ns; ++r)
+      if (role[size_t(H.id[r])] & kRoleQ) qrank.push_back(int32_t(r)), qkeys.push_back(sort_key(-H.b[r].front));
+    const std::vector<int32_t> by_front = radix_order(qkeys);
+    std::vector<int32_t>& qorder = S.qorder;
+    qorder.resize(by_front.size());
+    for (size_t k = 0; k < by_front.size(); ++k) qorder[k] = qrank[size_t(by_front[k])];
+    B.fill_nearest_first(H, qorder);
     st.ms_bins = ms_since(t);
     t = Clock::now();
     test_boundary_pairs(H, B, tester, role, pool, st, S.wedges, S.chunks, edges);

@@ -21,6 +21,9 @@ struct Bins {
   // Per entry of rank (fill with first_bins): its cell's first bin (Box::bx0, by0), so
   // that the pairs seen again in a later bin are skipped without reading the cell's box.
   std::vector<std::array<int32_t, 2>> first;
+  // Per entry (fill_nearest_first): its cell's nearest screen Z (Box::front), descending
+  // within a bin.
+  std::vector<double> front;
   std::vector<int64_t> at;  // fill's cursors (kept for reuse)
   int bx(double x) const { return std::clamp(int(std::floor((x - ox) * inv)), 0, nx - 1); }
   int by(double y) const { return std::clamp(int(std::floor((y - oy) * inv)), 0, ny - 1); }
@@ -59,6 +62,25 @@ struct Bins {
           if (first_bins) first[size_t(at[bin])] = {H.b[r].bx0, H.b[r].by0};
           rank[size_t(at[bin]++)] = int32_t(r);
         });
+  }
+  // As fill with first_bins, of the ranks in `order` (by front descending, the nearest
+  // first), so that each bin lists its cells nearest first with their fronts in `front`: a
+  // scan of a bin may stop at the first cell wholly behind the one it looks from.
+  void fill_nearest_first(const ListH& H, const std::vector<int32_t>& order) {
+    for (const int32_t r : order) for_bins(H.b[size_t(r)], [&](size_t bin, int, int) { ++start[bin + 1]; });
+    const size_t nb = count();
+    for (size_t k = 0; k < nb; ++k) start[k + 1] += start[k];
+    rank.resize(size_t(start[nb]));
+    first.resize(rank.size());
+    front.resize(rank.size());
+    at.assign(start.begin(), start.end() - 1);
+    for (const int32_t r : order) {
+      const Box& b = H.b[size_t(r)];
+      for_bins(b, [&](size_t bin, int, int) {
+        const size_t k = size_t(at[bin]++);
+        rank[k] = r, first[k] = {b.bx0, b.by0}, front[k] = b.front;
+      });
+    }
   }
   // Records in every box of H[r0, r1) its first bin (the pairs are counted there once).
   void mark_first_bins(ListH& H, size_t r0, size_t r1) const {

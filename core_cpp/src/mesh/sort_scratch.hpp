@@ -33,6 +33,9 @@ struct SortScratch {
   ListH H;
   RankGeometry G;
   Bins B;
+  std::vector<int32_t> qorder;  // the Qs' ranks, nearest front first (Bins::fill_nearest_first)
+  std::vector<int32_t> qrank;   // the Qs' ranks in rank order, and their keys (-front)
+  std::vector<uint64_t> qkeys;
   std::vector<std::vector<Edge>> wedges;
   std::vector<std::array<size_t, 4>> chunks;  // (first rank, worker, edges' range)
   std::vector<Edge> edges;
