@@ -323,24 +323,30 @@ def update_row(dev, vol, data, cams, size, tf):
 
 
 def scaling(args):
+    """Ms per frame at 1, 2 and the machine's count of threads, with each one's speed-up over 1 thread."""
     sizes = (64, 128) if args.quick else (64, 128, 256, 512)
     images = (256, 512) if args.quick else (256, 512, 1024)
+    threads = sorted({1, 2, os.cpu_count() or 1})
     out = []
-    print(f"\nscaling (ours, dense, composite, median of {min(args.views, 2)} views, ms/frame)")
-    print(f"{'volume':>8}{'image':>7}" + "".join(f"{f'{t} thr':>10}" for t in (1, 2)))
+    print(f"\nscaling (ours, dense, composite, median of {min(args.views, 2)} views, ms/frame "
+          f"and speed-up over 1 thread)")
+    print(f"{'volume':>8}{'image':>7}" + "".join(f"{f'{t} thr':>10}" + ("" if t == 1 else f"{'x':>7}")
+                                              for t in threads))
     tf = transfer_function("dense")
     for n in sizes:
         data = dense_volume(n)
-        devs = {t: Device(threads=t) for t in (1, 2)}
-        vols = {t: devs[t].load_volume(data) for t in (1, 2)}
+        devs = {t: Device(threads=t) for t in threads}
+        vols = {t: devs[t].load_volume(data) for t in threads}
         cams = views(vols[1].bounds, min(args.views, 2))
         for im in images:
             line = f"{n:>7}^{im:>6}^"
-            for t in (1, 2):
+            one = None
+            for t in threads:
                 _, times, _, _ = run_ours(devs[t], vols[t], cams, im, tf, "composite")
                 ms = 1e3 * statistics.median(times)
-                out.append({"volume": n, "image": im, "threads": t, "ms": ms})
-                line += f"{ms:>10.1f}"
+                one = one or ms
+                out.append({"volume": n, "image": im, "threads": t, "ms": ms, "speedup_vs_1_thread": one / ms})
+                line += f"{ms:>10.1f}" + ("" if t == 1 else f"{one / ms:>7.2f}")
             print(line, flush=True)
         del devs, vols, data
     return out
