@@ -42,6 +42,89 @@ int premarch_choice(int automatic) {
   return automatic;
 }
 
+// Frame::adaptive: CUBE3_FAST_ADAPTIVE = on | off, else the default (on).
+bool adaptive_choice() {
+  const char* e = std::getenv("CUBE3_FAST_ADAPTIVE");
+  const std::string how = e ? e : "on";
+  if (how == "on" || how.empty()) return true;
+  if (how == "off") return false;
+  throw std::invalid_argument("CUBE3_FAST_ADAPTIVE = '" + how + "' (expected on or off)");
+}
+
+// Ranges of the SIMD kernels' classification (Frame::lut_argb: step-corrected opacity, 10-bit
+// colour) over runs of table entries, as a sparse table: level j, entry i covers [i, i + 2^j).
+struct LutRanges {
+  struct R {
+    float amin, amax, cmin[3], cmax[3];
+  };
+  std::vector<std::vector<R>> lv;
+  explicit LutRanges(const std::vector<uint64_t>& argb) {
+    const int n = int(argb.size());
+    lv.emplace_back(size_t(n));
+    for (int i = 0; i < n; ++i) {
+      R& r = lv[0][i];
+      const uint32_t a = uint32_t(argb[i]), q = uint32_t(argb[i] >> 32);
+      std::memcpy(&r.amin, &a, 4);
+      r.amax = r.amin;
+      for (int c = 0; c < 3; ++c) r.cmin[c] = r.cmax[c] = float((q >> (10 * c)) & 1023u) / 1023.f;
+    }
+    for (int j = 1; (1 << j) <= n; ++j) {
+      const auto& prev = lv.back();
+      std::vector<R> cur(size_t(n - (1 << j) + 1));
+      for (size_t i = 0; i < cur.size(); ++i) cur[i] = join(prev[i], prev[i + (size_t(1) << (j - 1))]);
+      lv.push_back(std::move(cur));
+    }
+  }
+  static R join(const R& x, const R& y) {
+    R r;
+    r.amin = std::min(x.amin, y.amin), r.amax = std::max(x.amax, y.amax);
+    for (int c = 0; c < 3; ++c) r.cmin[c] = std::min(x.cmin[c], y.cmin[c]), r.cmax[c] = std::max(x.cmax[c], y.cmax[c]);
+    return r;
+  }
+  R over(int i0, int i1) const {  // entries [i0, i1]
+    const int j = 31 - __builtin_clz(unsigned(i1 - i0 + 1));
+    return join(lv[j][i0], lv[j][i1 - (1 << j) + 1]);
+  }
+};
+
+// Frame::smooth for composite: bit 0 where the brick holds one value (every sample there
+// classifies the same), or where, over its value range (the table entries a sample there can
+// read, with a margin of 0.01 entry each way for the float rounding of u, about 1e-3 entry), the
+// step-corrected opacity varies by at most kSmooth of its minimum and every colour channel by at
+// most kSmooth; bit 1 where moreover the brick and its 26 neighbours hold a single value.
+void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv) {
+  const size_t nbk = bricks.size();
+  f.smooth.assign(nbk + 4, 0);
+  f.any_smooth = false;
+  const LutRanges lr(f.lut_argb);
+  for (size_t b = 0; b < nbk; ++b) {
+    if (f.skip[b]) continue;
+    const double u0 = std::clamp((double(bricks.vmin[b]) - lo) * inv, 0.0, 1.0);
+    const double u1 = std::clamp((double(bricks.vmax[b]) - lo) * inv, 0.0, 1.0);
+    const int i0 = int(std::max(u0 * kLut - 0.01, 0.0)), i1 = std::min(int(u1 * kLut + 0.01) + 1, kLut);
+    const LutRanges::R r = lr.over(i0, i1);
+    bool ok = r.amax - r.amin <= kSmooth * r.amin;
+    for (int c = 0; c < 3; ++c) ok &= r.cmax[c] - r.cmin[c] <= kSmooth;
+    ok |= bricks.vmin[b] == bricks.vmax[b];
+    f.smooth[b] = ok;
+    f.any_smooth |= ok;
+  }
+  for (int bz = 0; bz < f.nb[2]; ++bz)
+    for (int by = 0; by < f.nb[1]; ++by)
+      for (int bx = 0; bx < f.nb[0]; ++bx) {
+        const size_t b = (size_t(bz) * f.nb[1] + by) * f.nb[0] + bx;
+        const float v = bricks.vmin[b];
+        bool flat = f.smooth[b] && bricks.vmax[b] == v;
+        for (int z = std::max(bz - 1, 0); flat && z <= std::min(bz + 1, f.nb[2] - 1); ++z)
+          for (int y = std::max(by - 1, 0); flat && y <= std::min(by + 1, f.nb[1] - 1); ++y)
+            for (int x = std::max(bx - 1, 0); flat && x <= std::min(bx + 1, f.nb[0] - 1); ++x) {
+              const size_t n = (size_t(z) * f.nb[1] + y) * f.nb[0] + x;
+              flat = bricks.vmin[n] == v && bricks.vmax[n] == v;
+            }
+        f.smooth[b] |= uint8_t(flat ? 2 : 0);
+      }
+}
+
 // The classification LUTs and the specular table, unless the last frame's were built from the
 // same function, sample distance and specular power.
 void build_tables(Frame& f, const TransferFunction& tf, double specular_power) {
@@ -170,6 +253,9 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   key.opacity = tf.opacity;
   const char* skip_env = std::getenv("CUBE3_FAST_SKIP");  // off: tests compare skipping with none
   key.no_skip = skip_env && std::string(skip_env) == "off";
+  key.adaptive = adaptive_choice() && P.mode == Mode::Composite;
+  if (key.adaptive) key.dt = f.dt, key.color = tf.color;
+  f.adaptive = key.adaptive;
   const bool extrema = P.mode == Mode::Mip || P.mode == Mode::Minip;
   if (f.brick_key_valid && f.brick_key == key && f.nb[0] == bricks.nb[0] && f.nb[1] == bricks.nb[1] &&
       f.nb[2] == bricks.nb[2]) {
@@ -196,6 +282,9 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     f.skip[b] = !key.no_skip && (P.mode == Mode::FirstOpaque ? amax < P.opaque_threshold : amax <= 0.0);
     f.any_skip |= f.skip[b] != 0;
   }
+  f.smooth.clear();
+  f.any_smooth = false;
+  if (key.adaptive) build_smooth(f, bricks, lo, inv);
   f.premarch_auto = extrema ? premarch_auto(f.umin, f.umax, P.mode == Mode::Mip) : 1;
   f.premarch = extrema ? premarch_choice(f.premarch_auto) : 1;
   // Coarse bricks: skipped when all their bricks are; extrema over their bricks.

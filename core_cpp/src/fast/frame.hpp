@@ -26,6 +26,11 @@ constexpr int kSpecLut = 2048;  // cells of the |N.L|^p table
 constexpr float kOpaque = 0.995f;
 constexpr int kCoarseShift = 2;  // coarse brick = 4^3 bricks = 32^3 cells
 constexpr int kPremarch = 32;    // Frame::premarch when on (dense 512^3 MIP: 188 -> 143 ms; 8: 166, 64: 138)
+// Adaptive step (Frame::smooth): a brick qualifies when, over its value range, the step-corrected
+// opacity varies by at most kSmooth times its minimum and each colour channel by at most kSmooth;
+// a pixel then moves by at most 1.5 kSmooth = 0.0025 per channel (docs/fast_engine.md,
+// "Fewer samples: adaptive step").
+constexpr float kSmooth = 0.005f / 3;
 
 struct Frame {
   // Volume, grid space: voxel (i, j, k) at grid point (i, j, k).
@@ -109,6 +114,13 @@ struct Frame {
   int ncb[3] = {0, 0, 0};
   std::vector<uint8_t> skip2;  // padded by 4 bytes as skip
   std::vector<float> umax2, umin2;
+  // Adaptive step (composite, whole frames, SIMD kernels; CUBE3_FAST_ADAPTIVE = on | off, default
+  // on): smooth[b] bit 0 = over brick b's value range the classification is smooth (kSmooth), so a
+  // lane whose samples k and k + 1 both lie in the brick takes sample k with the opacity of two
+  // steps, 1 - (1 - a)^2, and goes on at k + 2; bit 1 = the brick and its 26 neighbours hold one
+  // value (the gradient is 0 there: shaded samples too). Empty when off or not composite.
+  bool adaptive = false, any_smooth = false;
+  std::vector<uint8_t> smooth;  // padded by 4 bytes as skip
 
   // What the brick tables above were classified for: they are kept while the volume state,
   // mode and opacity function stay the same (orbiting a volume re-renders with the same
@@ -119,10 +131,15 @@ struct Frame {
     double opaque_threshold = 0, range_lo = 0, range_hi = 0;
     std::vector<std::array<double, 2>> opacity;
     bool no_skip = false;  // CUBE3_FAST_SKIP=off (tests): no brick is ever skipped
+    // Frame::smooth also depends on the colours and the sample distance (step-corrected opacity).
+    bool adaptive = false;
+    double dt = 0;
+    std::vector<std::array<double, 4>> color;
     bool operator==(const BrickKey& o) const {
       return volume_id == o.volume_id && version == o.version && mode == o.mode &&
              opaque_threshold == o.opaque_threshold && range_lo == o.range_lo && range_hi == o.range_hi &&
-             opacity == o.opacity && no_skip == o.no_skip;
+             opacity == o.opacity && no_skip == o.no_skip && adaptive == o.adaptive &&
+             (!adaptive || (dt == o.dt && color == o.color));
     }
   };
   BrickKey brick_key;
@@ -146,7 +163,7 @@ struct Frame {
     // clang-format off
     return (lut.capacity() + spec.capacity() + umax.capacity() + umin.capacity() + umax2.capacity() +
             umin2.capacity()) * 4 +
-           lut_argb.capacity() * 8 + skip.capacity() + skip2.capacity();
+           lut_argb.capacity() * 8 + skip.capacity() + skip2.capacity() + smooth.capacity();
     // clang-format on
   }
 };

@@ -205,6 +205,12 @@ struct Packet {
     // The extremum over all the samples is the same (max and min do not depend on the order).
     const int stride = extrema ? f.premarch : 1;
     const int fine0 = stride > 1 ? 0 : -1;  // lanes start in the fine march (all ones) or not
+    // Adaptive step (Frame::smooth; composite whole frames): a lane whose samples k and k + 1 lie
+    // in one smooth brick (shaded: one flat brick), k + 1 on the ray and not clipped, takes sample
+    // k with the opacity of two steps, 1 - (1 - a)^2 = a (2 - a), and goes on at k + 2.
+    constexpr bool kAdapt = MODE == Mode::Composite && !BR;
+    const bool adapt = kAdapt && f.any_smooth;
+    const VI smooth_bit = hn::Set(di, SHADE ? 2 : 1);
     // Shading reads whole x-rows (Loader::quad) where the loader has them and nx >= 4.
     const bool use_quad = SHADE && Loader<T>::kQuad && f.n[0] >= 4;
     const ModeOps<MODE> ops(f);
@@ -424,8 +430,9 @@ struct Packet {
         }
         return m;
       };
-      // One sample at (cell ii, fractions fr) for the lanes in `sample`; returns the lanes it ended.
-      auto process = [&](M sample) CUBE3_INLINE -> M {
+      // One sample at (cell ii, fractions fr) for the lanes in `sample` (those in `twice` with the
+      // opacity of two steps); returns the lanes it ended.
+      auto process = [&](M sample, M twice) CUBE3_INLINE -> M {
         ns += int64_t(hn::CountTrue(di, sample));
         const VI base = cell(ii);
         Cell<SHADE> cl;
@@ -450,6 +457,9 @@ struct Packet {
           typename ModeOps<MODE>::Class cls;
           const M am = ops.classify(u, sample, cls);
           if (hn::AllFalse(di, am)) return hn::FirstN(di, 0);
+          if (kAdapt && adapt)
+            cls.alpha = hn::IfThenElse(hn::RebindMask(d, twice),
+                                       hn::Mul(cls.alpha, hn::Sub(hn::Set(d, 2.f), cls.alpha)), cls.alpha);
           V rgb[3];
           ops.colour(cls, rgb);
           if constexpr (SHADE) Shader<T>(f, ld).shade(am, ii, fr, cl, use_quad, rgb);
@@ -464,7 +474,28 @@ struct Packet {
       };
       const M mine = BR ? owned(gu, s0) : s0;
       const M sample0 = has_clip ? clipped(gu, mine) : mine;
-      const M done = hn::AllFalse(di, sample0) ? hn::FirstN(di, 0) : process(sample0);
+      M twice = hn::FirstN(di, 0);
+      if (kAdapt && adapt && !hn::AllFalse(di, sample0)) {
+        VI b[3];
+        for (int a = 0; a < 3; ++a) b[a] = hn::ShiftRight<kBrickShift>(ii[a]);
+        HWY_ALIGN int32_t bi[kMaxLanes];
+        put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(b[2], nby), b[1]), nbx), b[0]));
+        M m = hn::And(sample0, hn::Not(hn::Eq(hn::And(words32<1>(f.smooth.data(), bi), smooth_bit), izero)));
+        if (!hn::AllFalse(di, m)) {
+          // Sample k + 1 (k holds k + 1 now): on the ray, in the same brick, not clipped.
+          m = hn::And(m, hn::Gt(hn::Add(K, ione), k));
+          const V kf1 = hn::Add(kf, hn::Set(d, 1.f));
+          V gu1[3];
+          for (int a = 0; a < 3; ++a) {
+            gu1[a] = hn::MulAdd(kf1, DG[a], G0[a]);
+            const VI i1 = hn::Min(to_int(hn::Min(hn::Max(gu1[a], zero), GMAX[a])), CMAX[a]);
+            m = hn::And(m, hn::Eq(hn::ShiftRight<kBrickShift>(i1), b[a]));
+          }
+          twice = has_clip ? clipped(gu1, m) : m;
+          k = hn::Add(k, hn::IfThenElseZero(twice, ione));
+        }
+      }
+      const M done = hn::AllFalse(di, sample0) ? hn::FirstN(di, 0) : process(sample0, twice);
       const M on = hn::Gt(hn::Add(K, ione), k);  // k <= K
       M restart = hn::FirstN(di, 0);
       if (extrema) {  // lanes at the end of their coarse march start the fine one

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <functional>
 #include <limits>
@@ -50,14 +51,15 @@ struct Case {
 
 // unshear (RenderParams::unshear): the volume and its box are drawn in its grid frame; the camera
 // and clip planes are placed in the world frame, around the world box of its corners.
+// sparse: sides of side_lo to side_hi voxels.
 Case random_case(std::mt19937_64& rng, Mode mode, bool shade, DType dtype, bool sparse, uint64_t id,
-                 const Mat3& unshear = Mat3{}) {
+                 const Mat3& unshear = Mat3{}, int side_lo = 20, int side_hi = 40) {
   auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
   auto pick = [&](int a, int b) { return std::uniform_int_distribution<int>(a, b)(rng); };
   Case c;
   VolumeDesc& d = c.vol.desc;
   d.nx = pick(3, 23), d.ny = pick(2, 21), d.nz = pick(2, 19), d.dtype = dtype;
-  if (sparse) d.nx = pick(20, 40), d.ny = pick(20, 40), d.nz = pick(20, 40);
+  if (sparse) d.nx = pick(side_lo, side_hi), d.ny = pick(side_lo, side_hi), d.nz = pick(side_lo, side_hi);
   d.spacing = {uni(0.5, 2), uni(0.5, 2), uni(0.5, 2)};
   d.origin = {uni(-5, 5), uni(-5, 5), uni(-5, 5)};
   c.vol.volume_id = id, c.vol.version = 1;
@@ -173,6 +175,22 @@ Rendered render_with(fast::TileKernel kernel, const Case& c, ThreadPool& pool, f
       out.samples += kernel(f, r0, std::min(r0 + 16, kH), c0, std::min(c0 + 16, kW), out.img.data());
   return out;
 }
+
+// Sets an environment variable for a scope, then restores it.
+struct ScopedEnv {
+  std::string name, old;
+  bool had;
+  ScopedEnv(const char* n, const char* value) : name(n) {
+    const char* o = std::getenv(n);
+    had = o != nullptr, old = o ? o : "";
+    setenv(n, value, 1);
+  }
+  void set(const char* value) const { setenv(name.c_str(), value, 1); }
+  ~ScopedEnv() {
+    if (had) setenv(name.c_str(), old.c_str(), 1);
+    else unsetenv(name.c_str());
+  }
+};
 
 uint64_t fresh_seed() {
   std::random_device rd;
@@ -532,7 +550,8 @@ TEST(RaycastSimdBricks, TheBricksTakeExactlyTheWholeFramesSamples) {
   std::vector<std::pair<fast::TileKernel, std::string>> all = {{fast::render_tile_scalar, "scalar"}};
   for (const fast::SimdKernel* k : kernels) all.push_back({k->run, k->name});
   const DType dtypes[] = {DType::U8, DType::U16, DType::F32};
-  for (int draw = 0; draw < 24; ++draw) {  // the second 12 sheared (RenderParams::unshear)
+  const ScopedEnv exact("CUBE3_FAST_ADAPTIVE", "off");  // whole frames sample every k, as bricks do
+  for (int draw = 0; draw < 24; ++draw) {               // the second 12 sheared (RenderParams::unshear)
     const Mode mode = draw % 2 ? Mode::Xray : Mode::Composite;
     Case c = random_case(rng, mode, draw % 4 == 0, dtypes[draw % 3], draw % 3 == 1, ++id,
                          draw >= 12 ? random_unshear(rng) : Mat3{});
@@ -763,5 +782,130 @@ TEST(RaycastSheared, NearIdentityIsNearlyTheUnshearedImageAndIdentityExactlyIt) 
       EXPECT_GE(psnr(render_exact_image(near, pool), render_exact_image(c, pool)), 60.0) << "exact, " << what;
     }
 }
+
+// Adaptive step (Frame::smooth, CUBE3_FAST_ADAPTIVE): every SIMD kernel the CPU runs with the
+// switch on and off against the exact caster on fresh random volumes of three kinds: smooth (a
+// low-frequency field, with a transfer function nearly constant over part of its range), labels
+// (constant regions: quadrants and a sphere) and white noise. Both must keep the bound (45 dB, median
+// of 5 draws); on the label volumes, and the smooth ones unshaded, `on` takes fewer samples than
+// `off`; on white noise (no brick qualifies) and shaded smooth volumes (shading takes only bricks
+// of one value in one-value neighbourhoods) `on` is `off` bit for bit with the same samples.
+enum class Kind { Smooth, Labels, Noise };
+
+// Refills c's volume with v(x, y, z) in [0, 1] (random_case's mapping per dtype).
+void refill(Case& c, const std::function<double(int, int, int)>& v) {
+  const VolumeDesc& d = c.vol.desc;
+  const double top = d.dtype == DType::U8 ? 255 : d.dtype == DType::U16 ? 65535 : 1;
+  for (int z = 0; z < d.nz; ++z)
+    for (int y = 0; y < d.ny; ++y)
+      for (int x = 0; x < d.nx; ++x) {
+        const size_t i = (size_t(z) * d.ny + y) * d.nx + x;
+        const double w = v(x, y, z);
+        if (d.dtype == DType::U8) reinterpret_cast<uint8_t*>(c.vol.storage.get())[i] = uint8_t(std::lround(w * top));
+        if (d.dtype == DType::U16) reinterpret_cast<uint16_t*>(c.vol.storage.get())[i] = uint16_t(std::lround(w * top));
+        if (d.dtype == DType::F32) reinterpret_cast<float*>(c.vol.storage.get())[i] = float(w * 3 - 1);
+      }
+}
+
+Case adaptive_case(std::mt19937_64& rng, Kind kind, bool shade, DType dtype, uint64_t id) {
+  auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+  Case c = random_case(rng, Mode::Composite, shade, dtype, kind != Kind::Noise, id, Mat3{}, 40, 64);
+  const VolumeDesc& d = c.vol.desc;
+  if (kind == Kind::Smooth) {
+    const double f[3] = {uni(0.05, 0.2), uni(0.05, 0.2), uni(0.05, 0.2)}, ph = uni(0, 6);
+    refill(c, [&](int x, int y, int z) {
+      return 0.5 + 0.25 * std::sin(f[0] * x + ph) * std::cos(f[1] * y) + 0.2 * std::sin(f[2] * z + f[0] * y);
+    });
+    // Opacity and colour nearly constant above a random u (well inside kSmooth), a ramp below.
+    auto& tf = c.req.params.tf;
+    const double u1 = uni(0.25, 0.45), a = uni(0.05, 0.5);
+    tf.opacity = {{0, 0}, {u1 - 0.2, 0.5 * a}, {u1, a}, {1, a * 1.0005}};
+    tf.color = {{0, uni(0, 1), uni(0, 1), uni(0, 1)}, {u1, 0.2, 0.6, 0.9}, {1, 0.2, 0.6, 0.9}};
+    c.what += " smooth";
+  } else if (kind == Kind::Labels) {
+    const double cx = uni(0.2, 0.8) * d.nx, cy = uni(0.2, 0.8) * d.ny, cz = uni(0.2, 0.8) * d.nz, r = uni(4, 12);
+    double lv[5];
+    for (double& l : lv) l = std::round(uni(0, 1) * 16) / 16;
+    refill(c, [&](int x, int y, int z) {
+      if (std::hypot(x - cx, y - cy, z - cz) < r) return lv[4];
+      return lv[(x >= cx) + 2 * (z >= cz)];
+    });
+    c.what += " labels";
+  } else {
+    c.what += " noise";
+  }
+  return c;
+}
+
+class RaycastAdaptive : public ::testing::TestWithParam<std::tuple<int, bool, DType>> {};
+
+TEST_P(RaycastAdaptive, OnAndOffMatchTheExactCasterOnTakesFewerSamplesAndOffIsUnchangedWhereNothingQualifies) {
+  const auto [kind_i, shade, dtype] = GetParam();
+  const Kind kind = Kind(kind_i);
+  const auto kernels = runnable();
+  if (kernels.empty()) GTEST_SKIP() << "no SIMD kernel runs on this CPU";
+  ThreadPool pool(1);
+  const uint64_t seed = fresh_seed();
+  std::mt19937_64 rng(seed);
+  static uint64_t id = 5000000;
+  const ScopedEnv env("CUBE3_FAST_ADAPTIVE", "on");
+  const bool fewer = kind == Kind::Labels || (kind == Kind::Smooth && !shade);
+  for (const fast::SimdKernel* k : kernels) {
+    std::vector<double> p_on, p_off;
+    double s_on = 0, s_off = 0;
+    for (int draw = 0; draw < 5; ++draw) {
+      const Case c = adaptive_case(rng, kind, shade, dtype, ++id);
+      const std::string what = c.what + ", " + k->name + ", seed " + std::to_string(seed);
+      const std::vector<float> want = render_exact_image(c, pool);
+      fast::Frame fon, foff;
+      env.set("on");
+      const Rendered on = render_with(k->run, c, pool, fon);
+      env.set("off");
+      const Rendered off = render_with(k->run, c, pool, foff);
+      ASSERT_TRUE(fast::simd_covers(fon)) << what;
+      EXPECT_TRUE(fon.adaptive && !foff.adaptive && foff.smooth.empty()) << what;
+      p_on.push_back(psnr(on.img, want)), p_off.push_back(psnr(off.img, want));
+      s_on += on.samples, s_off += off.samples;
+      if (!fewer || !fon.any_smooth) {  // no lane takes a double step: the same march
+        EXPECT_TRUE(on.img == off.img) << what;
+        EXPECT_EQ(on.samples, off.samples) << what;
+      }
+      if (kind == Kind::Noise) {
+        EXPECT_FALSE(fon.any_smooth) << what;
+      }
+    }
+    std::sort(p_on.begin(), p_on.end());
+    std::sort(p_off.begin(), p_off.end());
+    std::printf("%s: PSNR vs exact on %.1f / %.1f, off %.1f / %.1f dB (min / median of 5), samples on/off %.3f\n",
+                k->name, p_on[0], p_on[2], p_off[0], p_off[2], s_on / s_off);
+    EXPECT_GE(p_on[2], 45.0) << k->name << " on: median PSNR of 5 draws, seed " << seed;
+    EXPECT_GE(p_off[2], 45.0) << k->name << " off: median PSNR of 5 draws, seed " << seed;
+    if (!fewer) {
+      EXPECT_EQ(s_on, s_off) << k->name << ", seed " << seed;
+    } else {
+      EXPECT_LT(s_on, s_off) << k->name << ": on takes fewer samples, seed " << seed;
+    }
+  }
+}
+
+TEST(RaycastAdaptive, ABadSwitchValueIsRejected) {
+  ThreadPool pool(1);
+  std::mt19937_64 rng(fresh_seed());
+  const Case c = random_case(rng, Mode::Composite, false, DType::U16, false, 5900000);
+  const ScopedEnv env("CUBE3_FAST_ADAPTIVE", "maybe");
+  fast::Frame f;
+  EXPECT_THROW(render_with(fast::render_tile_scalar, c, pool, f), std::invalid_argument);
+}
+
+std::string adaptive_name(const ::testing::TestParamInfo<std::tuple<int, bool, DType>>& info) {
+  static const char* const kinds[] = {"smooth", "labels", "noise"};
+  return std::string(kinds[std::get<0>(info.param)]) + (std::get<1>(info.param) ? "_shaded_" : "_") +
+         dtype_name(std::get<2>(info.param));
+}
+
+INSTANTIATE_TEST_SUITE_P(Kinds, RaycastAdaptive,
+                         ::testing::Combine(::testing::Range(0, 3), ::testing::Bool(),
+                                            ::testing::Values(DType::U8, DType::U16, DType::F32)),
+                         adaptive_name);
 
 }  // namespace
