@@ -92,3 +92,29 @@ def test_a_bad_switch_value_is_rejected(monkeypatch):
     monkeypatch.setenv("CUBE3_FAST_ADAPTIVE", "sometimes")
     with pytest.raises(ValueError, match="CUBE3_FAST_ADAPTIVE"):
         dev.render(vol, random_camera(np.random.default_rng(), vol.bounds, False), 8, 8, transfer_function=tf)
+
+
+def test_kept_tables_follow_colour_sample_distance_and_switch(monkeypatch):
+    """Frame::smooth depends on the colours and the sample distance too: one device rendering a
+    sequence that changes only the colours, only the sample distance or only the switch gives
+    what a fresh device gives, bit for bit (a smooth volume whose bricks qualify or not by colour)."""
+    rng = np.random.default_rng()
+    data, _ = case(rng, "smooth")
+    opacity = [(0, 0), (0.2, 0.1), (0.4, 0.3), (1, 0.3)]
+    flat = TransferFunction(color=[(0, 1, 0, 0), (0.4, 0.2, 0.6, 0.9), (1, 0.2, 0.6, 0.9)], opacity=opacity)
+    ramp = TransferFunction(color=[(0, 1, 0, 0), (0.4, 0.2, 0.6, 0.9), (1, 0.9, 0.1, 0.2)], opacity=opacity)
+    dev = Device(engine="fast")
+    vol = dev.load_volume(data)
+    steps = [(flat, 1.0, "on"), (ramp, 1.0, "on"), (flat, 1.0, "on"), (flat, 0.7, "on"), (flat, 0.7, "off"),
+             (flat, 0.7, "on")]
+    cam = random_camera(rng, vol.bounds, False)  # one view: the sample counts compare
+    samples = []
+    for i, (tf, dt, how) in enumerate(steps):
+        monkeypatch.setenv("CUBE3_FAST_ADAPTIVE", how)
+        kw = dict(transfer_function=tf, sample_distance=dt)
+        img = dev.render(vol, cam, 32, 28, **kw)
+        samples.append(dev.stats()["samples"])
+        fresh = Device(engine="fast")
+        assert np.array_equal(img, fresh.render(fresh.load_volume(data), cam, 32, 28, **kw)), (i, how, samples)
+    # The flat colours let bricks above u = 0.4 qualify, the ramp does not; off takes every sample.
+    assert samples[1] > samples[0] and samples[4] > samples[5], samples
