@@ -618,11 +618,6 @@ std::vector<float> render_exact_image(const Case& c, ThreadPool& pool) {
   return img;
 }
 
-double median5(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-
 class RaycastSheared : public ::testing::TestWithParam<std::tuple<int, DType, bool>> {};
 
 // A random unshear (shear, half the time times a rotation), volume and camera: every kernel
@@ -646,7 +641,9 @@ TEST_P(RaycastSheared, EveryKernelMatchesTheExactCaster) {
       fast::Frame f;
       const std::vector<float> got = render_with(kernel, c, pool, f).img;
       ASSERT_TRUE(f.sheared) << c.what;
-      if (simd) ASSERT_TRUE(fast::simd_covers(f)) << c.what;
+      if (simd) {
+        ASSERT_TRUE(fast::simd_covers(f)) << c.what;
+      }
       const double p = psnr(got, want);
       ps.push_back(p);
       if (p < worst_p) worst_p = p, worst = c.what;
