@@ -42,12 +42,14 @@ int premarch_choice(int automatic) {
   return automatic;
 }
 
-// Frame::adaptive: CUBE3_FAST_ADAPTIVE = on | off, else the default (on).
+// Frame::adaptive: CUBE3_FAST_ADAPTIVE = on | off, else the default (off: on the bench's
+// volumes it takes no sample fewer, and on the frog 0.3 % fewer for 6-8 % more CPU in
+// composite; docs/fast_engine.md, "Fewer samples").
 bool adaptive_choice() {
   const char* e = std::getenv("CUBE3_FAST_ADAPTIVE");
-  const std::string how = e ? e : "on";
-  if (how == "on" || how.empty()) return true;
-  if (how == "off") return false;
+  const std::string how = e ? e : "off";
+  if (how == "on") return true;
+  if (how == "off" || how.empty()) return false;
   throw std::invalid_argument("CUBE3_FAST_ADAPTIVE = '" + how + "' (expected on or off)");
 }
 
