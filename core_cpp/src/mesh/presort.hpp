@@ -16,7 +16,7 @@ inline uint64_t sort_key(double v) {
 }
 
 // The indices 0..n-1 of `keys` in ascending key order (stable: equal keys keep their
-// order; LSD radix sort, 16-bit digits).
+// order; LSD radix sort, 16-bit digits, 11-bit ones for fewer than 65536 keys).
 std::vector<int32_t> radix_order(const std::vector<uint64_t>& keys);
 
 }  // namespace cube3::mesh::detail
