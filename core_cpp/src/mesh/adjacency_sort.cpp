@@ -338,19 +338,31 @@ class TopologicalWalk {
   }
 
  private:
-  // The tested pairs' edges by cell: successors (obeg, osucc) and predecessors (ibeg,
-  // ipred); each counted in its target's indeg.
+  // The tested pairs' edges by cell: successors (obeg, osucc), each counted in its target's
+  // indeg. Their predecessors (make_preds) only when a cycle is broken.
   void index_edges(const std::vector<Edge>& edges, size_t n) {
-    obeg_.assign(n + 1, 0), ibeg_.assign(n + 1, 0);
-    for (const auto& e : edges) ++obeg_[size_t(e.first) + 1], ++ibeg_[size_t(e.second) + 1];
-    for (size_t c = 0; c < n; ++c) obeg_[c + 1] += obeg_[c], ibeg_[c + 1] += ibeg_[c];
-    osucc_.resize(edges.size()), ipred_.resize(edges.size());
-    fo_.assign(obeg_.begin(), obeg_.end() - 1), fi_.assign(ibeg_.begin(), ibeg_.end() - 1);
+    edges_ = &edges;
+    obeg_.assign(n + 1, 0);
+    for (const auto& e : edges) ++obeg_[size_t(e.first) + 1];
+    for (size_t c = 0; c < n; ++c) obeg_[c + 1] += obeg_[c];
+    osucc_.resize(edges.size());
+    fo_.assign(obeg_.begin(), obeg_.end() - 1);
     for (const auto& e : edges) {
       osucc_[size_t(fo_[size_t(e.first)]++)] = e.second;
-      ipred_[size_t(fi_[size_t(e.second)]++)] = e.first;
       ++indeg_[size_t(e.second)];
     }
+  }
+  // The tested pairs' edges by target: predecessors (ibeg, ipred), made once per sort.
+  void make_preds() {
+    if (preds_made_) return;
+    preds_made_ = true;
+    const size_t n = m_.n_cells();
+    ibeg_.assign(n + 1, 0);
+    for (const auto& e : *edges_) ++ibeg_[size_t(e.second) + 1];
+    for (size_t c = 0; c < n; ++c) ibeg_[c + 1] += ibeg_[c];
+    ipred_.resize(edges_->size());
+    fi_.assign(ibeg_.begin(), ibeg_.end() - 1);
+    for (const auto& e : *edges_) ipred_[size_t(fi_[size_t(e.second)]++)] = e.first;
   }
 
   // A cell goes on the stack once, when its count of predecessors left reaches 0 (so
@@ -422,7 +434,8 @@ class TopologicalWalk {
     for (int i = 0; i < m_.cell_size(size_t(c)); ++i) z = std::max(z, sp_[size_t(g[i])].z);
     return z;
   }
-  int32_t unemitted_pred(int32_t c) const {
+  int32_t unemitted_pred(int32_t c) {
+    make_preds();
     for (int32_t s = A_.slot_begin[size_t(c)]; s < A_.slot_begin[size_t(c) + 1]; ++s)
       if (facing_[size_t(s)] == kBack) {
         const int32_t d = A_.nbr[size_t(s)];
@@ -469,6 +482,8 @@ class TopologicalWalk {
   std::vector<int64_t>& out_;
   std::vector<uint8_t>&emitted_, &tagged_;
   std::vector<int32_t>&obeg_, &ibeg_, &osucc_, &ipred_, &fo_, &fi_;
+  const std::vector<Edge>* edges_ = nullptr;
+  bool preds_made_ = false;
   const std::vector<int32_t>& fsucc_;  // successors through shared faces (cell_roles)
   const std::vector<uint8_t>& nfront_;
   std::vector<int32_t>&stack_, &path_;
