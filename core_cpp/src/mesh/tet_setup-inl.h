@@ -26,6 +26,10 @@ using VD = hn::Vec<DD>;
 
 struct V3 {
   VD x, y, z;
+  // Constructors written out, so that they are compiled for the target (NEON's implicit
+  // ones would not be, and could not inline the vectors' constructors).
+  HWY_INLINE V3() {}
+  HWY_INLINE V3(VD x_, VD y_, VD z_) : x(x_), y(y_), z(z_) {}
 };
 HWY_INLINE V3 sub(const V3& a, const V3& b) { return {hn::Sub(a.x, b.x), hn::Sub(a.y, b.y), hn::Sub(a.z, b.z)}; }
 HWY_INLINE V3 add(const V3& a, const V3& b) { return {hn::Add(a.x, b.x), hn::Add(a.y, b.y), hn::Add(a.z, b.z)}; }
