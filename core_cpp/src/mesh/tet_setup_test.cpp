@@ -90,10 +90,11 @@ TEST(TetSetup, SimdSetupMatchesSetupTet) {
         expect_same(want[size_t(l)], got[size_t(l)], std::string(k.name) + " tetrahedron " + std::to_string(t));
       }
     }
-    // Every outcome was drawn: skipped (flat, off the image), the double path, the float kernels.
-    EXPECT_GT(kinds[kSkip], 1000) << k.name;
-    EXPECT_GT(kinds[kExact], 1000) << k.name;
-    EXPECT_GT(kinds[kFloat], 5000) << k.name;
+    // Every outcome was drawn, each many times: skipped (flat, off the image; ~11,600 of the
+    // 20,000), the double path (the edge-on draws: ~1,000), the float kernels (~7,400).
+    EXPECT_GT(kinds[kSkip], 5000) << k.name;
+    EXPECT_GT(kinds[kExact], 500) << k.name;
+    EXPECT_GT(kinds[kFloat], 4000) << k.name;
   }
   if (!tested) GTEST_SKIP() << "this CPU runs none of the SIMD kernels built";
 }
