@@ -115,7 +115,7 @@ struct Frame {
   std::vector<uint8_t> skip2;  // padded by 4 bytes as skip
   std::vector<float> umax2, umin2;
   // Adaptive step (composite, whole frames, SIMD kernels; CUBE3_FAST_ADAPTIVE = on | off, default
-  // on): smooth[b] bit 0 = over brick b's value range the classification is smooth (kSmooth), so a
+  // off): smooth[b] bit 0 = over brick b's value range the classification is smooth (kSmooth), so a
   // lane whose samples k and k + 1 both lie in the brick takes sample k with the opacity of two
   // steps, 1 - (1 - a)^2, and goes on at k + 2; bit 1 = the brick and its 26 neighbours hold one
   // value (the gradient is 0 there: shaded samples too). Empty when off or not composite.

@@ -18,7 +18,7 @@ struct Bins {
   int nx = 1, ny = 1;
   std::vector<int64_t> start;  // nx * ny + 1
   std::vector<int32_t> rank;   // ranks, ascending within a bin
-  // Per entry of rank (fill with first_bins): its cell's first bin (Box::bx0, by0), so
+  // Per entry of rank (fill_nearest_first): its cell's first bin (Box::bx0, by0), so
   // that the pairs seen again in a later bin are skipped without reading the cell's box.
   std::vector<std::array<int32_t, 2>> first;
   // Per entry (fill_nearest_first): its cell's nearest screen Z (Box::front), descending
@@ -45,42 +45,22 @@ struct Bins {
     for (int y = ya; y <= yb; ++y)
       for (int x = xa; x <= xb; ++x) fn(size_t(y) * size_t(nx) + size_t(x), x, y);
   }
-  // Lists the ranks r in [r0, r1) with keep(r) in the bins their boxes meet (after fit);
-  // first_bins: also their first bins in `first` (after mark_first_bins).
+  // Lists the ranks r in [r0, r1) with keep(r) in the bins their boxes meet (after fit).
   template <typename Keep>
-  void fill(const ListH& H, size_t r0, size_t r1, Keep&& keep, bool first_bins = false) {
-    for (size_t r = r0; r < r1; ++r)
-      if (keep(r)) for_bins(H.b[r], [&](size_t bin, int, int) { ++start[bin + 1]; });
-    const size_t nb = count();
-    for (size_t k = 0; k < nb; ++k) start[k + 1] += start[k];
-    rank.resize(size_t(start[nb]));
-    first.resize(first_bins ? rank.size() : 0);
-    at.assign(start.begin(), start.end() - 1);
-    for (size_t r = r0; r < r1; ++r)
-      if (keep(r))
-        for_bins(H.b[r], [&](size_t bin, int, int) {
-          if (first_bins) first[size_t(at[bin])] = {H.b[r].bx0, H.b[r].by0};
-          rank[size_t(at[bin]++)] = int32_t(r);
-        });
+  void fill(const ListH& H, size_t r0, size_t r1, Keep&& keep) {
+    fill_from(H, false, [&](auto&& fn) {
+      for (size_t r = r0; r < r1; ++r)
+        if (keep(r)) fn(int32_t(r));
+    });
   }
-  // As fill with first_bins, of the ranks in `order` (by front descending, the nearest
-  // first), so that each bin lists its cells nearest first with their fronts in `front`: a
-  // scan of a bin may stop at the first cell wholly behind the one it looks from.
+  // Lists the ranks in `order` (by front descending, the nearest first), so that each bin lists
+  // its cells nearest first, with their first bins in `first` and fronts in `front` (after
+  // mark_first_bins): a scan of a bin may stop at the first cell wholly behind the one it looks
+  // from.
   void fill_nearest_first(const ListH& H, const std::vector<int32_t>& order) {
-    for (const int32_t r : order) for_bins(H.b[size_t(r)], [&](size_t bin, int, int) { ++start[bin + 1]; });
-    const size_t nb = count();
-    for (size_t k = 0; k < nb; ++k) start[k + 1] += start[k];
-    rank.resize(size_t(start[nb]));
-    first.resize(rank.size());
-    front.resize(rank.size());
-    at.assign(start.begin(), start.end() - 1);
-    for (const int32_t r : order) {
-      const Box& b = H.b[size_t(r)];
-      for_bins(b, [&](size_t bin, int, int) {
-        const size_t k = size_t(at[bin]++);
-        rank[k] = r, first[k] = {b.bx0, b.by0}, front[k] = b.front;
-      });
-    }
+    fill_from(H, true, [&](auto&& fn) {
+      for (const int32_t r : order) fn(r);
+    });
   }
   // Records in every box of H[r0, r1) its first bin (the pairs are counted there once).
   void mark_first_bins(ListH& H, size_t r0, size_t r1) const {
@@ -93,6 +73,29 @@ struct Bins {
   // The same with q's first bin (qx0, qy0).
   static bool first_shared(int xa, int ya, int32_t qx0, int32_t qy0, int x, int y) {
     return std::max(xa, qx0) == x && std::max(ya, qy0) == y;
+  }
+
+ private:
+  // The counting sort behind both fills: each_rank(fn) calls fn(rank) for every rank to list,
+  // in the order each bin is to list them (twice: counts, then places); with_boxes: also each
+  // entry's first bin and front.
+  template <typename EachRank>
+  void fill_from(const ListH& H, bool with_boxes, EachRank&& each_rank) {
+    each_rank([&](int32_t r) { for_bins(H.b[size_t(r)], [&](size_t bin, int, int) { ++start[bin + 1]; }); });
+    const size_t nb = count();
+    for (size_t k = 0; k < nb; ++k) start[k + 1] += start[k];
+    rank.resize(size_t(start[nb]));
+    first.resize(with_boxes ? rank.size() : 0);
+    front.resize(with_boxes ? rank.size() : 0);
+    at.assign(start.begin(), start.end() - 1);
+    each_rank([&](int32_t r) {
+      const Box& b = H.b[size_t(r)];
+      for_bins(b, [&](size_t bin, int, int) {
+        const size_t k = size_t(at[bin]++);
+        rank[k] = r;
+        if (with_boxes) first[k] = {b.bx0, b.by0}, front[k] = b.front;
+      });
+    });
   }
 };
 

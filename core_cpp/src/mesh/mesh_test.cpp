@@ -229,6 +229,21 @@ TEST(ProjectedTetrahedra, FloatKernelsMatchTheDoublePath) {
   }
 }
 
+// A camera on +z above the unit tetrahedron's corner, and a two-stop transfer function (for
+// the kernel-name and bad-order tests).
+Camera camera_above() {
+  Camera cam;
+  cam.position = {0.3, 0.3, 4};
+  cam.focal_point = {0.3, 0.3, 0.3};
+  return cam;
+}
+TransferFunction two_stop_tf() {
+  TransferFunction tf;
+  tf.color = {{0, 0.1, 0.9, 0.2}, {1, 0.3, 0.3, 1}};
+  tf.opacity = {{0, 0.5}, {1, 0.9}};
+  return tf;
+}
+
 // CUBE3_MESH_KERNEL: every name renders (a SIMD kernel the CPU lacks falls back to the
 // next narrower, then the portable kernel), and a name that is none is refused, naming it.
 TEST(ProjectedTetrahedra, KernelNames) {
@@ -238,12 +253,8 @@ TEST(ProjectedTetrahedra, KernelNames) {
   b.cell(10, {0, 1, 2, 3});
   const Mesh m = b.make();
   ThreadPool pool(1);
-  Camera cam;
-  cam.position = {0.3, 0.3, 4};
-  cam.focal_point = {0.3, 0.3, 0.3};
-  TransferFunction tf;
-  tf.color = {{0, 0.1, 0.9, 0.2}, {1, 0.3, 0.3, 1}};
-  tf.opacity = {{0, 0.5}, {1, 0.9}};
+  const Camera cam = camera_above();
+  const TransferFunction tf = two_stop_tf();
   std::vector<float> ref(32 * 32 * 4), img(32 * 32 * 4);
   MeshRenderStats st;
   setenv("CUBE3_MESH_KERNEL", "exact", 1);
@@ -274,12 +285,8 @@ TEST(ProjectedTetrahedra, BadOrdersAreRefused) {
   b.cell(10, {1, 2, 3, 4});
   const Mesh m = b.make();
   ThreadPool pool(1);
-  Camera cam;
-  cam.position = {0.3, 0.3, 4};
-  cam.focal_point = {0.3, 0.3, 0.3};
-  TransferFunction tf;
-  tf.color = {{0, 0.1, 0.9, 0.2}, {1, 0.3, 0.3, 1}};
-  tf.opacity = {{0, 0.5}, {1, 0.9}};
+  const Camera cam = camera_above();
+  const TransferFunction tf = two_stop_tf();
   std::vector<float> img(16 * 16 * 4);
   MeshRenderStats st;
   for (const std::vector<int64_t>& bad : {std::vector<int64_t>{1, 1}, std::vector<int64_t>{0, 2}}) {

@@ -43,13 +43,12 @@ MeshKernel mesh_kernel() {
   const std::string want = e && *e ? e : "auto";
   if (want == "exact") return {MeshKernel::Exact};
   if (want == "scalar") return {MeshKernel::Scalar};
-  bool known = want == "auto", past = want == "auto";
+  bool past = want == "auto";  // at or past the kernel asked for, in the table (widest first)
   for (const auto& k : raster::simd_kernels_built()) {
     past = past || want == k.name;
-    known = known || want == k.name;
     if (past && raster::cpu_runs(k)) return {MeshKernel::Simd, &k};
   }
-  if (known || want == "avx512" || want == "avx2" || want == "neon") return {MeshKernel::Scalar};
+  if (want == "auto" || want == "avx512" || want == "avx2" || want == "neon") return {MeshKernel::Scalar};
   throw std::invalid_argument("CUBE3_MESH_KERNEL = '" + want +
                               "' (expected auto, avx512, avx2, neon, scalar or exact)");
 }

@@ -110,7 +110,6 @@ struct SimdKernel {
   int64_t target;    // its Highway target bit
   DrawFn draw;
   SetupFn setup;
-  int (*lanes)();  // pixels a vector holds (at most kRun); call only where the CPU runs it
 };
 
 // The SIMD kernels this build has, best first, and whether this CPU runs one.

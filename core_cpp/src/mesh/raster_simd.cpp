@@ -156,7 +156,6 @@ int64_t draw_run(const Tile& t, const Tabs& T, const TetRec& r, bool perspective
   if (perspective) return constant_tau ? draw<true, true>(t, T, r) : draw<true, false>(t, T, r);
   return constant_tau ? draw<false, true>(t, T, r) : draw<false, false>(t, T, r);
 }
-int lanes() { return int(hn::Lanes(D())); }
 
 #endif
 }  // namespace cube3::mesh::raster::HWY_NAMESPACE
@@ -168,16 +167,16 @@ namespace cube3::mesh::raster {
 const std::vector<SimdKernel>& simd_kernels_built() {
   static const std::vector<SimdKernel> kernels = {
 #if HWY_TARGETS & HWY_AVX3_DL
-      {"avx512", HWY_AVX3_DL, N_AVX3_DL::draw_run, N_AVX3_DL::setup_batch, N_AVX3_DL::lanes},
+      {"avx512", HWY_AVX3_DL, N_AVX3_DL::draw_run, N_AVX3_DL::setup_batch},
 #endif
 #if HWY_TARGETS & HWY_AVX3
-      {"avx512", HWY_AVX3, N_AVX3::draw_run, N_AVX3::setup_batch, N_AVX3::lanes},
+      {"avx512", HWY_AVX3, N_AVX3::draw_run, N_AVX3::setup_batch},
 #endif
 #if HWY_TARGETS & HWY_AVX2
-      {"avx2", HWY_AVX2, N_AVX2::draw_run, N_AVX2::setup_batch, N_AVX2::lanes},
+      {"avx2", HWY_AVX2, N_AVX2::draw_run, N_AVX2::setup_batch},
 #endif
 #if HWY_TARGETS & HWY_NEON
-      {"neon", HWY_NEON, N_NEON::draw_run, N_NEON::setup_batch, N_NEON::lanes},
+      {"neon", HWY_NEON, N_NEON::draw_run, N_NEON::setup_batch},
 #endif
   };
   return kernels;

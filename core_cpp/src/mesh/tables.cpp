@@ -34,6 +34,7 @@ Tables::Tables(const TransferFunction& tf, double l_max_in) {
       for (int j = 0; j < kTab2; ++j)
         tab2[size_t(i) * kTab2 + j] = float(-std::expm1(-(tau_max * i / (kTab2 - 1)) * (l_max * j / (kTab2 - 1))));
   }
+  tabs_ = {&lut[0].r, ab.data(), tab2.empty() ? nullptr : tab2.data(), tau0, inv_tau_max, inv_l_max};
 }
 
 }  // namespace cube3::mesh::raster

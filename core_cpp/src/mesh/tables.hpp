@@ -26,10 +26,11 @@ struct Tables {
   float tau0 = 0;
 
   Tables(const TransferFunction& tf, double l_max_in);
+  Tables(const Tables&) = delete;  // tabs_ points into the vectors
+  Tables& operator=(const Tables&) = delete;
 
-  Tabs tabs() const {
-    return {&lut[0].r, ab.data(), tab2.empty() ? nullptr : tab2.data(), tau0, inv_tau_max, inv_l_max};
-  }
+  // The tables as the kernels' plain data, made once by the constructor.
+  const Tabs& tabs() const { return tabs_; }
   LutEntry at(float u) const {
     u = std::clamp(u, 0.0f, 1.0f) * float(kLut);
     const int i = std::min(int(u), kLut - 1);
@@ -38,8 +39,11 @@ struct Tables {
     const LutEntry& b = lut[i + 1];
     return {a.r + f * (b.r - a.r), a.g + f * (b.g - a.g), a.b + f * (b.b - a.b), a.tau + f * (b.tau - a.tau)};
   }
-  void exp_tables(float x, float& al, float& be) const { raster::exp_tables(tabs(), x, al, be); }
-  float opacity2d(float tau, float l) const { return raster::opacity2d(tabs(), tau, l); }
+  void exp_tables(float x, float& al, float& be) const { raster::exp_tables(tabs_, x, al, be); }
+  float opacity2d(float tau, float l) const { return raster::opacity2d(tabs_, tau, l); }
+
+ private:
+  Tabs tabs_{};
 };
 
 // One fragment of ray length len > 0 with normalised scalars uf (front) and ub (back),
