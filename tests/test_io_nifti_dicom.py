@@ -40,6 +40,19 @@ def test_nifti_4d_is_a_series(tmp_path):
         vf.step(4)
 
 
+def test_nifti_with_an_unknown_units_code_reads_as_unknown_units(tmp_path):
+    """xyzt_units (header byte 123) = 7 is no code nibabel knows (it raises KeyError); the
+    file reads, its units unknown (found by test_fuzz_readers, seed 3320847612)."""
+    vol = blob(np.int16)
+    nifti(vol, tmp_path / "units.nii")
+    raw = bytearray((tmp_path / "units.nii").read_bytes())
+    raw[123] = 7
+    (tmp_path / "units.nii").write_bytes(bytes(raw))
+    vf = io.load(tmp_path / "units.nii")
+    assert vf.n_steps == 1
+    assert_renders_like(vf, vol, SPACING, ORIGIN)
+
+
 def test_nifti_broken_names_the_file(tmp_path):
     (tmp_path / "broken.nii.gz").write_bytes(b"\x1f\x8b not really gzip")
     with pytest.raises(io.VolumeFileError, match=r"broken\.nii\.gz: cannot be read as NIfTI"):

@@ -21,8 +21,20 @@ NIFTI_EXTS = (".nii", ".nii.gz")
 TIME_UNITS = {"sec": 1.0, "msec": 1e-3, "usec": 1e-6, "unknown": 1.0}  # xyzt_units -> seconds
 
 
+def _xyzt_units(header) -> tuple[str, str]:
+    """(space, time) unit names of the header; a code nibabel does not know (a corrupt or
+    foreign xyzt_units byte: nibabel raises KeyError) reads as unknown, as no code does."""
+    if not hasattr(header, "get_xyzt_units"):
+        return "unknown", "unknown"
+    try:
+        space, time = header.get_xyzt_units()
+    except KeyError:
+        return "unknown", "unknown"
+    return str(space), str(time)
+
+
 def _space_units(header) -> str:
-    unit = str(header.get_xyzt_units()[0]) if hasattr(header, "get_xyzt_units") else "unknown"
+    unit = _xyzt_units(header)[0]
     return {"mm": "mm", "micron": "um", "meter": "m"}.get(unit, "")
 
 
@@ -30,7 +42,7 @@ def _time_step(header) -> float | None:
     """A 4D file's step in seconds: pixdim[4] in its xyzt_units (unknown: seconds, as nibabel
     writes it); None when the header gives none (0) or the unit is not a time (Hz, ppm)."""
     zooms = header.get_zooms()
-    scale = TIME_UNITS.get(header.get_xyzt_units()[1])
+    scale = TIME_UNITS.get(_xyzt_units(header)[1])
     if len(zooms) < 4 or scale is None or not float(zooms[3]) > 0:
         return None
     return float(zooms[3]) * scale
