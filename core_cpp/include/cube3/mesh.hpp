@@ -67,6 +67,11 @@ struct FaceAdjacency {
     double nx, ny, nz, d;
   };
   std::vector<Plane> plane;
+  // Every face without a partner (its slot, in slot order), with its kind and, for a
+  // triangle, its plane with the unit normal pointing out of its cell (n . p = d).
+  std::vector<int32_t> boundary;
+  std::vector<uint8_t> boundary_kind;
+  std::vector<Plane> boundary_plane;
   int64_t boundary_cells = 0;  // cells with at least one face without a partner
   double ms_build = 0;
 };

@@ -28,8 +28,10 @@ namespace {
 
 constexpr int8_t kFront = 1;  // the neighbour is in front of the cell: cell -> neighbour
 constexpr int8_t kBack = -1;  // the neighbour is behind: neighbour -> cell
-constexpr int8_t kBound = 2;  // no (valid) neighbour: a boundary face
-constexpr int8_t kAmbig = 3;  // shared but undecided: a boundary face facing both ways
+constexpr int8_t kBound = 2;  // no valid neighbour: a face shared with a cell behind the camera
+constexpr int8_t kAmbig = 3;  // undecided: a boundary face facing both ways
+constexpr int8_t kEye = 4;    // a boundary face facing the eye (its cell is a P)
+constexpr int8_t kAway = 5;   // a boundary face facing away from the eye (a Q)
 
 // Roles of a cell (bits): a boundary face facing the eye (a P), one facing away (a Q).
 constexpr uint8_t kRoleP = 1, kRoleQ = 2;
@@ -75,9 +77,10 @@ bool valid_cells(const Mesh& m, const std::vector<uint8_t>& ok, ThreadPool& pool
   return false;
 }
 
-// The eye's side of a shared triangle's plane (unit normal from slot a's cell to b's):
-// +1, -1, or 0 within round-off.
-int eye_side_of_plane(const FaceAdjacency::Plane& F, const ScreenSpace& ss, double eye_norm) {
+// The eye's side of a face's plane (unit normal n, n . p = d) as a facing: `ahead` on the
+// side n points to, `behind` on the other, kAmbig within round-off. In arithmetic, not
+// branches: the side is unpredictable from face to face.
+int8_t facing_of(const FaceAdjacency::Plane& F, const ScreenSpace& ss, double eye_norm, int8_t ahead, int8_t behind) {
   double o, lim;
   if (ss.perspective) {
     o = F.nx * ss.eye.x + F.ny * ss.eye.y + F.nz * ss.eye.z - F.d;
@@ -86,15 +89,30 @@ int eye_side_of_plane(const FaceAdjacency::Plane& F, const ScreenSpace& ss, doub
     o = -(F.nx * ss.d.x + F.ny * ss.d.y + F.nz * ss.d.z);
     lim = 1e-10;
   }
-  return o > lim ? 1 : (o < -lim ? -1 : 0);
+  const int pos = o > lim, neg = o < -lim;
+  return int8_t(pos * ahead + neg * behind + (1 - pos - neg) * kAmbig);
 }
 
-// The facing of every slot of a shared face (kFront, kBack or kAmbig; kBound stays for
-// boundary faces and faces shared with an invalid cell). Returns the undecided faces.
-int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss,
-                            const std::vector<uint8_t>& valid, bool all_valid, ThreadPool& pool,
-                            std::vector<int8_t>& facing, std::vector<int64_t>& undecided) {
-  facing.assign(A.cell_of_slot.size(), kBound);
+// The facing of a face from its world points (a quadrilateral, or a triangle of a cell
+// next to one behind the camera) for slot s of cell c: `out` when the eye is on the side
+// away from c's centre, `in` for the other, kAmbig when it cannot tell.
+int8_t facing_of_points(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, int32_t s, size_t c, int8_t out,
+                        int8_t in) {
+  Vec3 v[4], nrm, fc;
+  const int k = face_points(m, A, s, v);
+  face_frame(v, k, nrm, fc);
+  const int ec = centre_side(nrm, fc, cell_centre(m, c));
+  const int es = ec != 0 ? eye_side(v, k, nrm, ss) : 0;
+  if (es == 0) return kAmbig;
+  return (es > 0) == (ec < 0) ? out : in;
+}
+
+// The facing of every slot of a shared face (kFront, kBack or kAmbig) and of every
+// boundary face (kEye, kAway or kAmbig); kBound stays for faces shared with an invalid
+// cell. Returns the undecided shared faces.
+int64_t orient_faces(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, const std::vector<uint8_t>& valid,
+                     bool all_valid, ThreadPool& pool, std::vector<int8_t>& facing, std::vector<int64_t>& undecided) {
+  facing.resize(A.cell_of_slot.size());
   const double eye_norm = norm(ss.eye);
   undecided.assign(size_t(pool.size()), 0);
   pool.parallel_for(A.interior.size(), 16384, [&](size_t b, size_t e, int w) {
@@ -105,36 +123,42 @@ int64_t orient_shared_faces(const Mesh& m, const FaceAdjacency& A, const ScreenS
     const uint8_t* __restrict kinds = A.kind.data();
     const FaceAdjacency::Plane* __restrict planes = A.plane.data();
     int8_t* __restrict fa = facing.data();
+    int64_t und = 0;
     for (size_t i = b; i < e; ++i) {
       const int32_t sa = interior[i], sb = partner[size_t(sa)];
       const uint8_t kind = kinds[i];
-      if (kind == FaceAdjacency::kTriangle && all_valid) {  // the common case
-        const int o = eye_side_of_plane(planes[i], ss, eye_norm);
-        if (o > 0) fa[sa] = kFront, fa[sb] = kBack;
-        else if (o < 0) fa[sa] = kBack, fa[sb] = kFront;
-        else fa[sa] = fa[sb] = kAmbig, ++undecided[size_t(w)];
+      if (!all_valid && (!valid[size_t(A.cell_of_slot[size_t(sa)])] || !valid[size_t(A.cell_of_slot[size_t(sb)])])) {
+        fa[sa] = fa[sb] = kBound;  // a boundary face for the valid one
         continue;
       }
-      const int32_t ca = A.cell_of_slot[size_t(sa)], cb = A.cell_of_slot[size_t(sb)];
-      if (!valid[size_t(ca)] || !valid[size_t(cb)]) continue;  // kBound for the valid one
+      if (kind == FaceAdjacency::kTriangle) {  // the common case
+        const int8_t f = facing_of(planes[i], ss, eye_norm, kFront, kBack);
+        fa[sa] = f, fa[sb] = f == kAmbig ? kAmbig : int8_t(-f);
+        und += f == kAmbig;
+        continue;
+      }
       if (kind == FaceAdjacency::kFlat) {
-        fa[sa] = fa[sb] = kAmbig, ++undecided[size_t(w)];
+        fa[sa] = fa[sb] = kAmbig, ++und;
         continue;
       }
-      Vec3 v[4], nrm, fc;
-      const int k = face_points(m, A, sa, v);
-      face_frame(v, k, nrm, fc);
-      const int ea = centre_side(nrm, fc, cell_centre(m, size_t(ca)));
-      const int eb = centre_side(nrm, fc, cell_centre(m, size_t(cb)));
-      const int es = (ea != 0 && eb == -ea) ? eye_side(v, k, nrm, ss) : 0;
-      if (es == 0) {
-        fa[sa] = fa[sb] = kAmbig;
-        ++undecided[size_t(w)];
-        continue;
-      }
-      const bool b_front = (es > 0) == (ea < 0);  // the eye on b's side
-      fa[sa] = b_front ? kFront : kBack;
-      fa[sb] = b_front ? kBack : kFront;
+      // The eye on b's side (away from a's centre): b in front of a.
+      const int8_t f = facing_of_points(m, A, ss, sa, size_t(A.cell_of_slot[size_t(sa)]), kFront, kBack);
+      fa[sa] = f, fa[sb] = f == kAmbig ? kAmbig : int8_t(-f);
+      und += f == kAmbig;
+    }
+    undecided[size_t(w)] += und;
+  });
+  pool.parallel_for(A.boundary.size(), 16384, [&](size_t b, size_t e, int) {
+    const int32_t* __restrict slots = A.boundary.data();
+    const uint8_t* __restrict kinds = A.boundary_kind.data();
+    const FaceAdjacency::Plane* __restrict planes = A.boundary_plane.data();
+    int8_t* __restrict fa = facing.data();
+    for (size_t i = b; i < e; ++i) {
+      const int32_t s = slots[i];
+      const uint8_t kind = kinds[i];
+      if (kind == FaceAdjacency::kTriangle) fa[s] = facing_of(planes[i], ss, eye_norm, kEye, kAway);
+      else if (kind == FaceAdjacency::kFlat) fa[s] = kAmbig;
+      else fa[s] = facing_of_points(m, A, ss, s, size_t(A.cell_of_slot[size_t(s)]), kEye, kAway);
     }
   });
   int64_t total = 0;
@@ -179,15 +203,12 @@ void cell_roles(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& ss, co
         k += f == kFront;
         deg += f == kBack;
         if (f < kBound) continue;
-        if (f == kAmbig) r = kRoleP | kRoleQ;
-        else if (f == kBound && r != (kRoleP | kRoleQ)) {
-          Vec3 v[4], nrm, fc;
-          const int k = face_points(m, A, s, v);
-          face_frame(v, k, nrm, fc);
-          const int ec = centre_side(nrm, fc, cell_centre(m, c));
-          const int es = ec != 0 ? eye_side(v, k, nrm, ss) : 0;
-          if (es == 0) r = kRoleP | kRoleQ;
-          else r |= ((es > 0) == (ec < 0)) ? kRoleP : kRoleQ;  // the eye outside: facing it
+        if (f == kEye) r |= kRoleP;
+        else if (f == kAway) r |= kRoleQ;
+        else if (f == kAmbig) r = kRoleP | kRoleQ;
+        else {
+          const int8_t g = facing_of_points(m, A, ss, s, c, kEye, kAway);
+          r |= g == kEye ? kRoleP : (g == kAway ? kRoleQ : kRoleP | kRoleQ);
         }
       }
       dg[c] = deg;
@@ -290,7 +311,10 @@ void test_boundary_pairs(const ListH& H, const Bins& B, const PairTester& tester
 }
 
 // The topological sort (Kahn) of the shared faces' edges and the tested pairs' edges;
-// when it stalls, a cycle found by tagging and broken by the paper's rule.
+// when it stalls, a cycle found by tagging and broken by the paper's rule. The cells
+// released wait on a stack, so that a cell is mostly followed by a neighbour: the order
+// the renderer reads the cells' points in (a queue would spread them along the front
+// and slow the render's setup down by a fifth).
 class TopologicalWalk {
  public:
   TopologicalWalk(const Mesh& m, const FaceAdjacency& A, const std::vector<Vec3>& sp, const std::vector<int8_t>& facing,
@@ -316,19 +340,20 @@ class TopologicalWalk {
         stack_(S.stack),
         path_(S.path) {
     const size_t n = m.n_cells();
-    tagged_.assign(n, 0);
-    emitted_.resize(n);
-    if (stack_.size() < n) stack_.resize(n);  // top_ cells in use
     index_edges(edges, n);
-    for (size_t c = 0; c < n; ++c) emitted_[c] = !valid[c];
-    for (size_t c = n; c-- > 0;)
-      if (valid[c] && indeg_[c] == 0) stack_[top_++] = int32_t(c);
+    // n cells at most on the stack, and a slot for drain's stores.
+    if (stack_.size() < n + 1) stack_.resize(n + 1);
+    const uint8_t* va = valid.data();
+    const int32_t* dg = indeg_.data();
+    int32_t* stk = stack_.data();
+    for (size_t c = n; c-- > 0;)  // the sources, the lowest id on top
+      if (va[c] && dg[c] == 0) stk[top_++] = int32_t(c);
   }
 
   void run() {
     const size_t n = m_.n_cells();
-    n_out_ = out_.size();
-    out_.resize(n);  // written through n_out_ (each cell once)
+    n_out_ = out_.size();  // the cells behind the camera
+    out_.resize(n);        // written through n_out_ (each cell once)
     while (n_out_ < n) {
       drain();
       if (n_out_ >= n) break;
@@ -365,33 +390,19 @@ class TopologicalWalk {
     for (const auto& e : *edges_) ipred_[size_t(fi_[size_t(e.second)]++)] = e.first;
   }
 
-  // A cell goes on the stack once, when its count of predecessors left reaches 0 (so
-  // the stack never holds more than n cells); a cell emitted to break a cycle gets a
-  // count that never does.
-  void emit(int32_t c) {
-    emitted_[size_t(c)] = 1;
-    out_[n_out_++] = c;
-    const int32_t k0 = A_.slot_begin[size_t(c)];
-    for (int32_t k = k0; k < k0 + nfront_[size_t(c)]; ++k) {
-      const int32_t d = fsucc_[size_t(k)];
-      if (--indeg_[size_t(d)] == 0) stack_[top_++] = d;
-    }
-    for (int32_t k = obeg_[size_t(c)]; k < obeg_[size_t(c) + 1]; ++k) {
-      const int32_t d = osucc_[size_t(k)];
-      if (--indeg_[size_t(d)] == 0) stack_[top_++] = d;
-    }
-  }
-  // Emits the cells on the stack and those they release, until it is empty: emit() with
-  // the arrays in locals (the vectors behind the members' references would be reloaded
-  // after every store), the walk's inner loop.
+  // Emits the cells on the stack and those they release, until it is empty: a cell goes
+  // on the stack once, when its count of predecessors left reaches 0 (a cell forced out
+  // to break a cycle gets a count that never does). The walk's inner loop, with the
+  // arrays in locals (the vectors behind the members' references would be reloaded after
+  // every store).
   void drain() {
     // Every shape has at least 4 faces, so 4 slots per cell means tetrahedra only.
     if (A_.slot_begin.back() == int32_t(4 * (A_.slot_begin.size() - 1))) drain_cells<true>();
     else drain_cells<false>();
   }
   // Tets: a cell's slots start at 4 c, known without a load, so a released cell's
-  // successors are prefetched when it is pushed (it is popped soon after: a stack);
-  // otherwise they are found through slot_begin, a load that depends on the pop.
+  // successors are prefetched when it is pushed; otherwise they are found through
+  // slot_begin.
   template <bool Tets>
   void drain_cells() {
     int32_t* __restrict stk = stack_.data();
@@ -401,38 +412,47 @@ class TopologicalWalk {
     const int32_t* __restrict ob = obeg_.data();
     const int32_t* __restrict os = osucc_.data();
     int32_t* __restrict deg = indeg_.data();
-    uint8_t* __restrict em = emitted_.data();
     int64_t* __restrict o = out_.data();
     size_t top = top_, no = n_out_;
-    const auto push = [&](int32_t d) {
-      stk[top++] = d;
+    // Without a branch on the count (whether it reaches 0 is unpredictable, and a
+    // mispredicted branch would drop the loads in flight): d is written on top in any
+    // case and kept if released. The stack holds at most n cells, so the store goes at
+    // worst to its spare slot.
+    const auto release = [&](int32_t d) {
+      const int32_t left = --deg[d];
+      stk[top] = d;
+      top += left == 0;
       if constexpr (Tets) __builtin_prefetch(fs + 4 * size_t(d));
     };
     while (top > 0) {
       const int32_t c = stk[--top];
-      em[c] = 1;
       o[no++] = c;
       const int32_t k0 = Tets ? 4 * c : sb[c];
-      for (int32_t k = k0, e = k + nf[c]; k < e; ++k) {
-        const int32_t d = fs[k];
-        if (--deg[d] == 0) push(d);
-      }
-      for (int32_t k = ob[c], e = ob[c + 1]; k < e; ++k) {
-        const int32_t d = os[k];
-        if (--deg[d] == 0) push(d);
-      }
+      for (int32_t k = k0, e = k + nf[c]; k < e; ++k) release(fs[k]);
+      for (int32_t k = ob[c], e = ob[c + 1]; k < e; ++k) release(os[k]);
     }
     top_ = top, n_out_ = no;
   }
+  // Emits c out of turn (the stack is empty), its successors next.
   void force(int32_t c) {
     indeg_[size_t(c)] = std::numeric_limits<int32_t>::min() / 2;
-    emit(c);
+    stack_[top_++] = c;
   }
   double front_z(int32_t c) const {
     double z = -std::numeric_limits<double>::infinity();
     const int32_t* g = m_.cell_points(size_t(c));
     for (int i = 0; i < m_.cell_size(size_t(c)); ++i) z = std::max(z, sp_[size_t(g[i])].z);
     return z;
+  }
+  // The emitted cells (out[0, n_out_), the cells behind the camera first) marked in
+  // emitted_, from where the last call stopped; made the first time the walk stalls.
+  void mark_emitted() {
+    if (!marks_made_) {
+      marks_made_ = true;
+      emitted_.assign(m_.n_cells(), 0);
+      tagged_.assign(m_.n_cells(), 0);
+    }
+    for (; marked_ < n_out_; ++marked_) emitted_[size_t(out_[marked_])] = 1;
   }
   int32_t unemitted_pred(int32_t c) {
     make_preds();
@@ -450,6 +470,7 @@ class TopologicalWalk {
   // tagged cell comes back: a cycle; render first the one of the two whose front-most Z
   // is farther from the eye.
   void break_cycle() {
+    mark_emitted();
     while (emitted_[scan_]) ++scan_;
     int32_t cur = int32_t(scan_);
     path_.assign(1, cur);
@@ -483,11 +504,11 @@ class TopologicalWalk {
   std::vector<uint8_t>&emitted_, &tagged_;
   std::vector<int32_t>&obeg_, &ibeg_, &osucc_, &ipred_, &fo_, &fi_;
   const std::vector<Edge>* edges_ = nullptr;
-  bool preds_made_ = false;
+  bool preds_made_ = false, marks_made_ = false;
   const std::vector<int32_t>& fsucc_;  // successors through shared faces (cell_roles)
   const std::vector<uint8_t>& nfront_;
   std::vector<int32_t>&stack_, &path_;
-  size_t scan_ = 0, top_ = 0, n_out_ = 0;
+  size_t scan_ = 0, top_ = 0, n_out_ = 0, marked_ = 0;
 };
 
 }  // namespace
@@ -517,7 +538,7 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
   // 2. Orientation of every shared face; roles of the cells with boundary faces.
   t = Clock::now();
   std::vector<int8_t>& facing = S.facing;
-  st.undecided_faces = orient_shared_faces(m, A, ss, valid, all_valid, pool, facing, S.undecided);
+  st.undecided_faces = orient_faces(m, A, ss, valid, all_valid, pool, facing, S.undecided);
   st.interior_faces = int64_t(A.interior.size());
   std::vector<uint8_t>& role = S.role;
   std::vector<int32_t>& indeg = S.indeg;

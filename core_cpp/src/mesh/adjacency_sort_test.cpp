@@ -2,10 +2,14 @@
 // sort_scratch.hpp): on grids with cavities, from views outside and inside the mesh,
 // every cell once, every shared triangle's two cells in the order its plane gives, the
 // same order with one thread and two (the tested pairs' edges are gathered in the order
-// of their chunks, not of the workers) and with the mesh's kept buffers and new ones.
+// of their chunks, not of the workers) and with the mesh's kept buffers and new ones; a
+// cycle through every cell broken, each cell once.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
+#include <numeric>
 #include <random>
 #include <vector>
 
@@ -79,6 +83,48 @@ TEST(AdjacencySort, SameExactOrderWithKeptBuffersAndAnyThreadCount) {
       EXPECT_EQ(sort_adjacency(m, cams[k], 2, st), kept[k]) << "new buffers, seed " << seed << " view " << k;
     }
     unsetenv("CUBE3_SORT_SCRATCH");
+  }
+}
+
+// Three long boxes woven over and under each other (Figure 4 of "The Sorting Algorithm"):
+// every cell of the mesh is on the cycle, as hexahedra, or as 6 tetrahedra a box.
+Mesh woven_boxes(bool tetrahedra) {
+  Built b;
+  const double kPi = std::acos(-1.0);
+  for (int k = 0; k < 3; ++k) {
+    const double a = 2 * kPi * k / 3, ux = std::cos(a), uy = std::sin(a), wx = -uy, wy = ux;
+    const int64_t base = int64_t(b.sc.size());
+    for (const double z : {0.0, 0.2})
+      for (const auto [s, t] : {std::pair{-1.2, -0.15}, {1.2, -0.15}, {1.2, 0.15}, {-1.2, 0.15}})
+        b.point(0.5 * wx + s * ux + t * wx, 0.5 * wy + s * uy + t * wy, z + 0.25 * s);  // climbing
+    std::vector<int64_t> v(8);
+    std::iota(v.begin(), v.end(), base);
+    if (!tetrahedra) {
+      b.cell(12, v);
+      continue;
+    }
+    for (const auto [p, q] : {std::pair{1, 2}, {2, 3}, {3, 7}, {7, 4}, {4, 5}, {5, 1}})
+      b.cell(10, {v[0], v[size_t(p)], v[size_t(q)], v[6]});  // around the diagonal 0-6
+  }
+  return b.make();
+}
+
+TEST(AdjacencySort, BreaksACycleThroughEveryCell) {
+  Camera cam;
+  cam.position = {0, 0, 10};
+  cam.focal_point = {0, 0, 0};
+  cam.parallel_projection = true;
+  for (const bool tets : {false, true}) {
+    const Mesh m = woven_boxes(tets);
+    for (const int threads : {1, 2}) {
+      SortStats st;
+      std::vector<int64_t> ids = sort_adjacency(m, cam, threads, st);
+      EXPECT_GE(st.cycles, 1) << (tets ? "tetrahedra" : "hexahedra");
+      std::sort(ids.begin(), ids.end());
+      std::vector<int64_t> all(m.n_cells());
+      std::iota(all.begin(), all.end(), 0);
+      EXPECT_EQ(ids, all) << (tets ? "tetrahedra" : "hexahedra");
+    }
   }
 }
 

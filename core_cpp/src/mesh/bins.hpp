@@ -28,10 +28,10 @@ struct Bins {
   int bx(double x) const { return std::clamp(int(std::floor((x - ox) * inv)), 0, nx - 1); }
   int by(double y) const { return std::clamp(int(std::floor((y - oy) * inv)), 0, ny - 1); }
   size_t count() const { return size_t(nx) * size_t(ny); }
-  // Bins over [x0, x1] x [y0, y1] for `count` cells of summed extent `ext`: about half a mean
+  // Bins over [x0, x1] x [y0, y1] for `count` cells of summed extent `ext`: about a mean
   // extent wide, at most ~8 bins per cell; `start` sized, still zero.
   void fit(double x0, double x1, double y0, double y1, double ext, size_t count, double scale) {
-    double s = std::max(0.5 * ext / double(count), 1e-12 * scale);
+    double s = std::max(ext / double(count), 1e-12 * scale);
     const double W = std::max(x1 - x0, s), H = std::max(y1 - y0, s);
     while ((W / s + 1) * (H / s + 1) > 8.0 * double(count) + 16) s *= 1.25;
     ox = x0, oy = y0, inv = 1.0 / s;

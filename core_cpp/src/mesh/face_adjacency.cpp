@@ -139,11 +139,12 @@ void match_faces(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
   });
 }
 
-// nbr, boundary_cells and interior (the lower slot of every shared face, in slot order).
+// nbr, boundary_cells, interior (the lower slot of every shared face) and boundary (the
+// slot of every face without a partner), both in slot order.
 void collect_shared_faces(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
   const size_t n = m.n_cells();
   const Chunks cells{n, size_t(pool.size())};
-  std::vector<int64_t> shared(cells.chunks + 1, 0), boundary(cells.chunks, 0);
+  std::vector<int64_t> shared(cells.chunks + 1, 0), open_faces(cells.chunks + 1, 0), boundary(cells.chunks, 0);
   const SlotCell cell = slot_cell(A);
   huge_assign(A.nbr, A.partner.size(), -1);
   pool.parallel_for(cells.chunks, 1, [&](size_t kb, size_t ke, int) {
@@ -154,6 +155,7 @@ void collect_shared_faces(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
           const int32_t q = A.partner[size_t(s)];
           if (q < 0) {
             open = true;
+            ++open_faces[k + 1];
             continue;
           }
           A.nbr[size_t(s)] = cell(q);
@@ -162,23 +164,51 @@ void collect_shared_faces(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
         boundary[k] += open;
       }
   });
-  for (size_t k = 0; k < cells.chunks; ++k) shared[k + 1] += shared[k], A.boundary_cells += boundary[k];
+  for (size_t k = 0; k < cells.chunks; ++k) {
+    shared[k + 1] += shared[k], open_faces[k + 1] += open_faces[k];
+    A.boundary_cells += boundary[k];
+  }
   huge_assign(A.interior, size_t(shared[cells.chunks]), 0);
+  A.boundary.assign(size_t(open_faces[cells.chunks]), 0);
   pool.parallel_for(cells.chunks, 1, [&](size_t kb, size_t ke, int) {
     for (size_t k = kb; k < ke; ++k) {
-      int64_t i = shared[k];
-      for (int32_t s = A.slot_begin[cells.begin(k)]; s < A.slot_begin[cells.end(k)]; ++s)
-        if (A.partner[size_t(s)] > s) A.interior[size_t(i++)] = s;
+      int64_t i = shared[k], j = open_faces[k];
+      for (int32_t s = A.slot_begin[cells.begin(k)]; s < A.slot_begin[cells.end(k)]; ++s) {
+        const int32_t q = A.partner[size_t(s)];
+        if (q > s) A.interior[size_t(i++)] = s;
+        else if (q < 0) A.boundary[size_t(j++)] = s;
+      }
     }
   });
 }
 
-// Kinds and planes of the shared faces, oriented from the lower slot's cell to the other.
-void shared_face_planes(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
-  const size_t n = m.n_cells(), ni = A.interior.size();
+// The corners of the triangle in slot s (false for a quadrilateral).
+bool slot_triangle(const Mesh& m, const FaceAdjacency& A, int32_t s, Vec3& a, Vec3& b, Vec3& c) {
+  const size_t cell = size_t(A.cell_of_slot[size_t(s)]);
+  const auto& fv = cell_shape(m.type(cell)).faces[size_t(s - A.slot_begin[cell])];
+  if (fv[3] >= 0) return false;
+  const int32_t* g = m.cell_points(cell);
+  const auto& pts = m.points();
+  a = pts[size_t(g[fv[0]])], b = pts[size_t(g[fv[1]])], c = pts[size_t(g[fv[2]])];
+  return true;
+}
+
+// The side of the plane through a with normal nrm (|nrm| = nn) a cell's centre is on:
+// +1, -1, or 0 within round-off (a flat cell).
+int side_of(const Vec3& nrm, double nn, const Vec3& a, const Vec3& cen) {
+  const double s = dot(nrm, cen - a), lim = 1e-9 * nn * std::sqrt(nn);
+  return s > lim ? 1 : (s < -lim ? -1 : 0);
+}
+
+// Kinds and planes of the shared faces, oriented from the lower slot's cell to the other,
+// and of the boundary faces, oriented out of their cell.
+void face_planes(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
+  const size_t n = m.n_cells(), ni = A.interior.size(), nb = A.boundary.size();
   const auto& pts = m.points();
   huge_assign(A.kind, ni, uint8_t(FaceAdjacency::kQuad));
   huge_assign(A.plane, ni, FaceAdjacency::Plane{0, 0, 0, 0});
+  A.boundary_kind.assign(nb, uint8_t(FaceAdjacency::kQuad));
+  A.boundary_plane.assign(nb, FaceAdjacency::Plane{0, 0, 0, 0});
   std::vector<Vec3> cen;
   huge_assign(cen, n, Vec3{0, 0, 0});
   pool.parallel_for(n, 8192, [&](size_t b, size_t e, int) {
@@ -188,27 +218,43 @@ void shared_face_planes(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
       cen[c] = (1.0 / m.cell_size(c)) * s;
     }
   });
+  // The unit plane of normal nrm (|nrm| = nn) through a, pointing away from side sd.
+  const auto unit_plane = [](Vec3 nrm, double nn, const Vec3& a, int sd) {
+    if (sd > 0) nrm = -1.0 * nrm;
+    nrm = (1.0 / nn) * nrm;
+    return FaceAdjacency::Plane{nrm.x, nrm.y, nrm.z, dot(nrm, a)};
+  };
   pool.parallel_for(ni, 16384, [&](size_t b, size_t e, int) {
     for (size_t i = b; i < e; ++i) {
       const int32_t sa = A.interior[i];
-      const size_t ca = size_t(A.cell_of_slot[size_t(sa)]);
-      const size_t cb = size_t(A.nbr[size_t(sa)]);
-      const auto& fv = cell_shape(m.type(ca)).faces[size_t(sa - A.slot_begin[ca])];
-      if (fv[3] >= 0) continue;  // a quadrilateral: oriented per view
-      const int32_t* g = m.cell_points(ca);
-      const Vec3 a = pts[size_t(g[fv[0]])], pb = pts[size_t(g[fv[1]])], pc = pts[size_t(g[fv[2]])];
-      Vec3 nrm = cross(pb - a, pc - a);
+      Vec3 a, pb, pc;
+      if (!slot_triangle(m, A, sa, a, pb, pc)) continue;  // a quadrilateral: oriented per view
+      const Vec3 nrm = cross(pb - a, pc - a);
       const double nn = norm(nrm);
-      const double lim = 1e-9 * nn * std::sqrt(nn);
-      const double sa_ = dot(nrm, cen[ca] - a), sb_ = dot(nrm, cen[cb] - a);
-      if (!(nn > 0) || !(std::abs(sa_) > lim) || !(std::abs(sb_) > lim) || (sa_ > 0) == (sb_ > 0)) {
+      const int sda = side_of(nrm, nn, a, cen[size_t(A.cell_of_slot[size_t(sa)])]);
+      const int sdb = side_of(nrm, nn, a, cen[size_t(A.nbr[size_t(sa)])]);
+      if (!(nn > 0) || sda == 0 || sdb != -sda) {
         A.kind[i] = FaceAdjacency::kFlat;
         continue;
       }
-      if (sa_ > 0) nrm = -1.0 * nrm;  // from a's cell towards b's
-      nrm = (1.0 / nn) * nrm;
       A.kind[i] = FaceAdjacency::kTriangle;
-      A.plane[i] = {nrm.x, nrm.y, nrm.z, dot(nrm, a)};
+      A.plane[i] = unit_plane(nrm, nn, a, sda);  // from a's cell towards b's
+    }
+  });
+  pool.parallel_for(nb, 16384, [&](size_t b, size_t e, int) {
+    for (size_t i = b; i < e; ++i) {
+      const int32_t s = A.boundary[i];
+      Vec3 a, pb, pc;
+      if (!slot_triangle(m, A, s, a, pb, pc)) continue;
+      const Vec3 nrm = cross(pb - a, pc - a);
+      const double nn = norm(nrm);
+      const int sd = side_of(nrm, nn, a, cen[size_t(A.cell_of_slot[size_t(s)])]);
+      if (!(nn > 0) || sd == 0) {
+        A.boundary_kind[i] = FaceAdjacency::kFlat;
+        continue;
+      }
+      A.boundary_kind[i] = FaceAdjacency::kTriangle;
+      A.boundary_plane[i] = unit_plane(nrm, nn, a, sd);  // out of the cell
     }
   });
 }
@@ -236,7 +282,7 @@ std::unique_ptr<FaceAdjacency> build_face_adjacency(const Mesh& m, ThreadPool& p
   huge_assign(A->partner, size_t(ns), -1);
   match_faces(m, pool, *A);
   collect_shared_faces(m, pool, *A);
-  shared_face_planes(m, pool, *A);
+  face_planes(m, pool, *A);
   A->ms_build = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return A;
 }

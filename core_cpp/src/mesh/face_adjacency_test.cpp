@@ -1,10 +1,12 @@
 // The parallel face adjacency builder against a reference (a std::map of sorted face ids)
 // on random meshes: Kuhn tetrahedra and hexahedra of a grid with cells taken out
-// (cavities and boundary faces), the point ids and cells shuffled, a face met three times.
+// (cavities and boundary faces), the point ids and cells shuffled, a face met three times;
+// the shared and boundary faces' planes.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <map>
 #include <vector>
 
@@ -42,7 +44,7 @@ void expect_reference(const Mesh& m, int threads) {
   const std::vector<int32_t> partner = reference_partners(m);
   ASSERT_EQ(A->partner, partner);
   ASSERT_EQ(A->slot_begin.size(), m.n_cells() + 1);
-  std::vector<int32_t> interior;
+  std::vector<int32_t> interior, open_faces;
   int64_t boundary = 0;
   for (size_t c = 0; c < m.n_cells(); ++c) {
     bool open = false;
@@ -52,6 +54,7 @@ void expect_reference(const Mesh& m, int threads) {
       ASSERT_EQ(A->nbr[size_t(s)], p < 0 ? -1 : A->cell_of_slot[size_t(p)]);
       open = open || p < 0;
       if (p > s) interior.push_back(s);
+      if (p < 0) open_faces.push_back(s);
     }
     boundary += open;
   }
@@ -69,6 +72,27 @@ void expect_reference(const Mesh& m, int threads) {
     for (int k = 0; k < 4; ++k) ctr = ctr + m.points()[size_t(m.cell_points(cb)[k])];
     const auto& F = A->plane[i];
     EXPECT_GT(F.nx * ctr.x / 4 + F.ny * ctr.y / 4 + F.nz * ctr.z / 4 - F.d, 0.0);
+  }
+  // Every boundary triangle's plane points out of its cell, through the face's corners.
+  EXPECT_EQ(A->boundary, open_faces);
+  ASSERT_EQ(A->boundary_kind.size(), open_faces.size());
+  ASSERT_EQ(A->boundary_plane.size(), open_faces.size());
+  for (size_t i = 0; i < open_faces.size(); ++i) {
+    const int32_t s = open_faces[i];
+    const size_t c = size_t(A->cell_of_slot[size_t(s)]);
+    const bool quad = m.type(c) == CellType::Hexahedron;
+    ASSERT_EQ(A->boundary_kind[i], quad ? FaceAdjacency::kQuad : FaceAdjacency::kTriangle);
+    if (quad) continue;
+    Vec3 ctr{0, 0, 0};
+    for (int k = 0; k < 4; ++k) ctr = ctr + 0.25 * m.points()[size_t(m.cell_points(c)[k])];
+    const auto& F = A->boundary_plane[i];
+    EXPECT_NEAR(F.nx * F.nx + F.ny * F.ny + F.nz * F.nz, 1.0, 1e-12);
+    EXPECT_LT(F.nx * ctr.x + F.ny * ctr.y + F.nz * ctr.z - F.d, 0.0);
+    const auto& fv = cell_shape(m.type(c)).faces[size_t(s - A->slot_begin[c])];
+    for (int k = 0; k < 3; ++k) {
+      const Vec3& p = m.points()[size_t(m.cell_points(c)[fv[size_t(k)]])];
+      EXPECT_NEAR(F.nx * p.x + F.ny * p.y + F.nz * p.z, F.d, 1e-12 * (1 + std::abs(F.d)));
+    }
   }
 }
 
