@@ -424,12 +424,26 @@ class TopologicalWalk {
       top += left == 0;
       if constexpr (Tets) __builtin_prefetch(fs + 4 * size_t(d));
     };
-    while (top > 0) {
-      const int32_t c = stk[--top];
-      o[no++] = c;
+    // Two cells off the stack at a time when there are two (both released, so either order
+    // is topological): their successors' loads go out together, two chains of dependent
+    // loads instead of one (walk 33-46 -> 28-33 ms at 1.58M tets; the order's locality,
+    // hence the render's setup, the same).
+    const auto visit = [&](int32_t c) {
       const int32_t k0 = Tets ? 4 * c : sb[c];
       for (int32_t k = k0, e = k + nf[c]; k < e; ++k) release(fs[k]);
       for (int32_t k = ob[c], e = ob[c + 1]; k < e; ++k) release(os[k]);
+    };
+    while (top > 0) {
+      if (top >= 2) {
+        const int32_t c = stk[top - 1], d = stk[top - 2];
+        top -= 2;
+        o[no++] = c, o[no++] = d;
+        visit(c), visit(d);
+        continue;
+      }
+      const int32_t c = stk[--top];
+      o[no++] = c;
+      visit(c);
     }
     top_ = top, n_out_ = no;
   }
