@@ -87,6 +87,7 @@ struct SortStats {
   int64_t test_edges = 0;       // tested-cell pairs ordered by Test_Polyhedra
   double ms_adjacency = 0;      // building the face adjacency (first sort of a mesh only)
   double ms_faces = 0;          // the tested cells' boxes, vertices and face planes
+  // ms_bins (adjacency method): the bins' own time, spent alongside ms_faces (overlapped).
   double ms_transform = 0, ms_presort = 0, ms_bins = 0, ms_tests = 0, ms_walk = 0, ms_total = 0;
 };
 

@@ -559,7 +559,8 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
   cell_roles(m, A, ss, valid, facing, pool, role, indeg, S.fsucc, S.nfront);
   st.ms_presort = ms_since(t);
 
-  // 3. The tested cells (with a boundary face), their faces and bins; 4. their pairs.
+  // 3. The tested cells (with a boundary face), their geometry and, alongside, their bins;
+  // 4. their pairs.
   t = Clock::now();
   Extent X;
   ListH& H = S.H;
@@ -571,27 +572,32 @@ std::vector<int64_t> adjacency_sort(const Mesh& m, const Camera& camera, ThreadP
   if (ns > 0) {
     const double scale = X.scale(width, height);
     const Tol tol = tolerances(scale);
+    // The bins of the cells with a back-facing boundary face (the Qs), the Qs nearest first
+    // (ties by rank: the radix sort is stable): a serial job, run alongside the tested
+    // cells' geometry (it reads their boxes, the geometry their points), so ms_bins
+    // overlaps ms_faces.
+    Bins& B = S.B;
+    const auto make_bins = [&] {
+      const auto tb = Clock::now();
+      X.fit(B, ns, scale);
+      st.bins = int64_t(B.count());
+      B.mark_first_bins(H, 0, ns);
+      std::vector<int32_t>& qrank = S.qrank;
+      std::vector<uint64_t>& qkeys = S.qkeys;
+      qrank.clear(), qkeys.clear();
+      for (size_t r = 0; r < ns; ++r)
+        if (role[size_t(H.id[r])] & kRoleQ) qrank.push_back(int32_t(r)), qkeys.push_back(sort_key(-H.b[r].front));
+      const std::vector<int32_t> by_front = radix_order(qkeys);
+      std::vector<int32_t>& qorder = S.qorder;
+      qorder.resize(by_front.size());
+      for (size_t k = 0; k < by_front.size(); ++k) qorder[k] = qrank[size_t(by_front[k])];
+      B.fill_nearest_first(H, qorder);
+      st.ms_bins = ms_since(tb);
+    };
     RankGeometry& G = S.G;
-    rank_geometry(m, H, sp, tol, 0, pool, 4096, G, /*with_axes=*/true, /*lazy_faces=*/true);
+    rank_geometry(m, H, sp, tol, 0, pool, 4096, G, /*with_axes=*/true, /*lazy_faces=*/true, make_bins);
     const PairTester tester = G.tester(m, H, tol);
     st.ms_faces = ms_since(t);
-    t = Clock::now();
-    Bins& B = S.B;  // of the cells with a back-facing boundary face (the Qs)
-    X.fit(B, ns, scale);
-    st.bins = int64_t(B.count());
-    B.mark_first_bins(H, 0, ns);
-    // The Qs nearest first (ties by rank: the radix sort is stable).
-    std::vector<int32_t>& qrank = S.qrank;
-    std::vector<uint64_t>& qkeys = S.qkeys;
-    qrank.clear(), qkeys.clear();
-    for (size_t r = 0; r < ns; ++r)
-      if (role[size_t(H.id[r])] & kRoleQ) qrank.push_back(int32_t(r)), qkeys.push_back(sort_key(-H.b[r].front));
-    const std::vector<int32_t> by_front = radix_order(qkeys);
-    std::vector<int32_t>& qorder = S.qorder;
-    qorder.resize(by_front.size());
-    for (size_t k = 0; k < by_front.size(); ++k) qorder[k] = qrank[size_t(by_front[k])];
-    B.fill_nearest_first(H, qorder);
-    st.ms_bins = ms_since(t);
     t = Clock::now();
     test_boundary_pairs(H, B, tester, role, pool, st, S.wedges, S.chunks, edges);
     st.ms_tests = ms_since(t);

@@ -11,7 +11,8 @@ RankGeometry rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3
 }
 
 void rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
-                   ThreadPool& pool, size_t grain, RankGeometry& G, bool with_axes, bool lazy_faces) {
+                   ThreadPool& pool, size_t grain, RankGeometry& G, bool with_axes, bool lazy_faces,
+                   const std::function<void()>& alongside) {
   const size_t n = H.id.size();
   G.fbeg.assign(n + 1, 0);
   G.vbeg.assign(n + 1, 0);
@@ -31,7 +32,7 @@ void rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, c
     if (G.made_size < n) G.made = std::make_unique<std::atomic<uint8_t>[]>(n), G.made_size = n;
     for (size_t r = 0; r < n; ++r) G.made[r].store(0, std::memory_order_relaxed);
   }
-  pool.parallel_for(n, grain, [&](size_t b, size_t e, int) {
+  const auto ranks = [&](size_t b, size_t e) {
     for (size_t r = b; r < e; ++r) {
       const size_t c = size_t(H.id[r]);
       const int32_t* g = m.cell_points(c);
@@ -44,6 +45,18 @@ void rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, c
         P.v = G.rv.data() + G.vbeg[r];
         make_axes(P, tol, G.axes.data() + G.ebeg[r]);
       }
+    }
+  };
+  if (!alongside) {
+    pool.parallel_for(n, grain, [&](size_t b, size_t e, int) { ranks(b, e); });
+    return;
+  }
+  // Job 0 is the serial one, job k > 0 the ranks' chunk k - 1, taken in turn by the workers.
+  grain = std::max<size_t>(grain, 1);
+  pool.parallel_for((n + grain - 1) / grain + 1, 1, [&](size_t b, size_t e, int) {
+    for (size_t k = b; k < e; ++k) {
+      if (k == 0) alongside();
+      else ranks((k - 1) * grain, std::min(n, k * grain));
     }
   });
 }

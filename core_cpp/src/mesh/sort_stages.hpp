@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <vector>
@@ -56,9 +57,12 @@ RankGeometry rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3
                            ThreadPool& pool, size_t grain);
 // The same into G, reusing its storage; with_axes: also the axes of every rank;
 // lazy_faces: no faces made here, the tests make them when needed (the adjacency sort's
-// z-ordered pairs, most of its pairs, need none; sp must outlive the tests).
+// z-ordered pairs, most of its pairs, need none; sp must outlive the tests); alongside, if
+// given: a serial job run by one worker of the pool while the others start on the ranks (it
+// must not use the pool, nor write what the ranks' geometry reads).
 void rank_geometry(const Mesh& m, const ListH& H, const std::vector<Vec3>& sp, const Tol& tol, size_t face_from,
-                   ThreadPool& pool, size_t grain, RankGeometry& G, bool with_axes = false, bool lazy_faces = false);
+                   ThreadPool& pool, size_t grain, RankGeometry& G, bool with_axes = false, bool lazy_faces = false,
+                   const std::function<void()>& alongside = {});
 
 // The screen box of cell c.
 Box cell_box(const Mesh& m, size_t c, const std::vector<Vec3>& sp);
