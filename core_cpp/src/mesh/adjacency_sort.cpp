@@ -124,6 +124,11 @@ int64_t orient_faces(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& s
     const FaceAdjacency::Plane* __restrict planes = A.plane.data();
     int8_t* __restrict fa = facing.data();
     int64_t und = 0;
+    // Slot a's facing f, its partner's the opposite (undecided for both).
+    const auto set_pair = [&](int32_t sa, int32_t sb, int8_t f) {
+      fa[sa] = f, fa[sb] = f == kAmbig ? kAmbig : int8_t(-f);
+      und += f == kAmbig;
+    };
     for (size_t i = b; i < e; ++i) {
       const int32_t sa = interior[i], sb = partner[size_t(sa)];
       const uint8_t kind = kinds[i];
@@ -131,20 +136,10 @@ int64_t orient_faces(const Mesh& m, const FaceAdjacency& A, const ScreenSpace& s
         fa[sa] = fa[sb] = kBound;  // a boundary face for the valid one
         continue;
       }
-      if (kind == FaceAdjacency::kTriangle) {  // the common case
-        const int8_t f = facing_of(planes[i], ss, eye_norm, kFront, kBack);
-        fa[sa] = f, fa[sb] = f == kAmbig ? kAmbig : int8_t(-f);
-        und += f == kAmbig;
-        continue;
-      }
-      if (kind == FaceAdjacency::kFlat) {
-        fa[sa] = fa[sb] = kAmbig, ++und;
-        continue;
-      }
-      // The eye on b's side (away from a's centre): b in front of a.
-      const int8_t f = facing_of_points(m, A, ss, sa, size_t(A.cell_of_slot[size_t(sa)]), kFront, kBack);
-      fa[sa] = f, fa[sb] = f == kAmbig ? kAmbig : int8_t(-f);
-      und += f == kAmbig;
+      if (kind == FaceAdjacency::kTriangle) set_pair(sa, sb, facing_of(planes[i], ss, eye_norm, kFront, kBack));
+      else if (kind == FaceAdjacency::kFlat) set_pair(sa, sb, kAmbig);
+      else  // the eye on b's side (away from a's centre): b in front of a
+        set_pair(sa, sb, facing_of_points(m, A, ss, sa, size_t(A.cell_of_slot[size_t(sa)]), kFront, kBack));
     }
     undecided[size_t(w)] += und;
   });
@@ -459,7 +454,8 @@ class TopologicalWalk {
     return z;
   }
   // The emitted cells (out[0, n_out_), the cells behind the camera first) marked in
-  // emitted_, from where the last call stopped; made the first time the walk stalls.
+  // emitted_, from where the last call stopped; emitted_ and tagged_ are made the first
+  // time the walk stalls (most sorts never do).
   void mark_emitted() {
     if (!marks_made_) {
       marks_made_ = true;

@@ -182,22 +182,30 @@ void collect_shared_faces(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
   });
 }
 
-// The corners of the triangle in slot s (false for a quadrilateral).
-bool slot_triangle(const Mesh& m, const FaceAdjacency& A, int32_t s, Vec3& a, Vec3& b, Vec3& c) {
+// The kind of the face in slot s, whose cell's centre is cen[cell], and for a triangle its
+// unit plane pointing away from that centre. other: the cell across the face (a shared face)
+// or -1; a shared triangle is kFlat unless the other cell's centre is on the other side, a
+// triangle of either kind kFlat when its own cell's centre is in its plane (within round-off).
+uint8_t oriented_plane(const Mesh& m, const FaceAdjacency& A, int32_t s, const std::vector<Vec3>& cen, int32_t other,
+                       FaceAdjacency::Plane& P) {
   const size_t cell = size_t(A.cell_of_slot[size_t(s)]);
   const auto& fv = cell_shape(m.type(cell)).faces[size_t(s - A.slot_begin[cell])];
-  if (fv[3] >= 0) return false;
+  if (fv[3] >= 0) return FaceAdjacency::kQuad;  // oriented per view
   const int32_t* g = m.cell_points(cell);
   const auto& pts = m.points();
-  a = pts[size_t(g[fv[0]])], b = pts[size_t(g[fv[1]])], c = pts[size_t(g[fv[2]])];
-  return true;
-}
-
-// The side of the plane through a with normal nrm (|nrm| = nn) a cell's centre is on:
-// +1, -1, or 0 within round-off (a flat cell).
-int side_of(const Vec3& nrm, double nn, const Vec3& a, const Vec3& cen) {
-  const double s = dot(nrm, cen - a), lim = 1e-9 * nn * std::sqrt(nn);
-  return s > lim ? 1 : (s < -lim ? -1 : 0);
+  const Vec3 a = pts[size_t(g[fv[0]])], b = pts[size_t(g[fv[1]])], c = pts[size_t(g[fv[2]])];
+  Vec3 nrm = cross(b - a, c - a);
+  const double nn = norm(nrm), lim = 1e-9 * nn * std::sqrt(nn);
+  const auto side = [&](const Vec3& centre) {
+    const double d = dot(nrm, centre - a);
+    return d > lim ? 1 : (d < -lim ? -1 : 0);
+  };
+  const int own = side(cen[cell]);
+  if (!(nn > 0) || own == 0 || (other >= 0 && side(cen[size_t(other)]) != -own)) return FaceAdjacency::kFlat;
+  if (own > 0) nrm = -1.0 * nrm;
+  nrm = (1.0 / nn) * nrm;
+  P = {nrm.x, nrm.y, nrm.z, dot(nrm, a)};
+  return FaceAdjacency::kTriangle;
 }
 
 // Kinds and planes of the shared faces, oriented from the lower slot's cell to the other,
@@ -218,44 +226,13 @@ void face_planes(const Mesh& m, ThreadPool& pool, FaceAdjacency& A) {
       cen[c] = (1.0 / m.cell_size(c)) * s;
     }
   });
-  // The unit plane of normal nrm (|nrm| = nn) through a, pointing away from side sd.
-  const auto unit_plane = [](Vec3 nrm, double nn, const Vec3& a, int sd) {
-    if (sd > 0) nrm = -1.0 * nrm;
-    nrm = (1.0 / nn) * nrm;
-    return FaceAdjacency::Plane{nrm.x, nrm.y, nrm.z, dot(nrm, a)};
-  };
   pool.parallel_for(ni, 16384, [&](size_t b, size_t e, int) {
-    for (size_t i = b; i < e; ++i) {
-      const int32_t sa = A.interior[i];
-      Vec3 a, pb, pc;
-      if (!slot_triangle(m, A, sa, a, pb, pc)) continue;  // a quadrilateral: oriented per view
-      const Vec3 nrm = cross(pb - a, pc - a);
-      const double nn = norm(nrm);
-      const int sda = side_of(nrm, nn, a, cen[size_t(A.cell_of_slot[size_t(sa)])]);
-      const int sdb = side_of(nrm, nn, a, cen[size_t(A.nbr[size_t(sa)])]);
-      if (!(nn > 0) || sda == 0 || sdb != -sda) {
-        A.kind[i] = FaceAdjacency::kFlat;
-        continue;
-      }
-      A.kind[i] = FaceAdjacency::kTriangle;
-      A.plane[i] = unit_plane(nrm, nn, a, sda);  // from a's cell towards b's
-    }
+    for (size_t i = b; i < e; ++i)
+      A.kind[i] = oriented_plane(m, A, A.interior[i], cen, A.nbr[size_t(A.interior[i])], A.plane[i]);
   });
   pool.parallel_for(nb, 16384, [&](size_t b, size_t e, int) {
-    for (size_t i = b; i < e; ++i) {
-      const int32_t s = A.boundary[i];
-      Vec3 a, pb, pc;
-      if (!slot_triangle(m, A, s, a, pb, pc)) continue;
-      const Vec3 nrm = cross(pb - a, pc - a);
-      const double nn = norm(nrm);
-      const int sd = side_of(nrm, nn, a, cen[size_t(A.cell_of_slot[size_t(s)])]);
-      if (!(nn > 0) || sd == 0) {
-        A.boundary_kind[i] = FaceAdjacency::kFlat;
-        continue;
-      }
-      A.boundary_kind[i] = FaceAdjacency::kTriangle;
-      A.boundary_plane[i] = unit_plane(nrm, nn, a, sd);  // out of the cell
-    }
+    for (size_t i = b; i < e; ++i)
+      A.boundary_kind[i] = oriented_plane(m, A, A.boundary[i], cen, -1, A.boundary_plane[i]);
   });
 }
 
