@@ -20,10 +20,12 @@ FLOOR_DB = 15.0
 def assert_draws(draw, bound: float, what: str, n: int = DRAWS, floor_db: float = FLOOR_DB) -> list[float]:
     """draw(rng) -> (psnr, description of the case); asserts median >= bound and every
     draw >= bound - floor_db; returns the PSNRs."""
-    results = [draw(np.random.default_rng()) for _ in range(n)]
-    ps = sorted(float(p) for p, _ in results)
+    seeds = [int(np.random.SeedSequence().entropy) % 2**63 for _ in range(n)]  # fresh, and shown on failure
+    results = [(*draw(np.random.default_rng(seed)), seed) for seed in seeds]
+    ps = sorted(float(r[0]) for r in results)
     median = ps[len(ps) // 2]
-    worst_p, worst_case = min(results, key=lambda r: r[0])
+    worst_p, worst_what, worst_seed = min(results, key=lambda r: r[0])
+    worst_case = f"{worst_what} (np.random.default_rng({worst_seed}))"
     shown = ", ".join(f"{p:.1f}" for p in ps)
     assert median >= bound, (f"{what}: median PSNR {median:.1f} dB < {bound} over {n} draws ({shown}); "
                              f"worst: {worst_case}")
