@@ -26,7 +26,7 @@ def case(rng, kind):
     shape = tuple(int(v) for v in rng.integers(40, 60, size=3))
     zz, yy, xx = np.indices(shape, dtype=np.float64)
     if kind == "smooth":
-        w = rng.uniform(0.05, 0.2, size=3)
+        w = rng.uniform(0.03, 0.1, size=3)
         field = 0.5 + 0.25 * np.sin(w[0] * xx + rng.uniform(0, 6)) * np.cos(w[1] * yy) + 0.2 * np.sin(w[2] * zz)
         u1, a = float(rng.uniform(0.25, 0.45)), float(rng.uniform(0.05, 0.5))
         tf = TransferFunction(color=[(0, *rng.random(3)), (u1, 0.2, 0.6, 0.9), (1, 0.2, 0.6, 0.9)],
@@ -99,10 +99,15 @@ def test_kept_tables_follow_colour_sample_distance_and_switch(monkeypatch):
     sequence that changes only the colours, only the sample distance or only the switch gives
     what a fresh device gives, bit for bit (a smooth volume whose bricks qualify or not by colour)."""
     rng = np.random.default_rng()
-    data, _ = case(rng, "smooth")
+    shape = tuple(int(v) for v in rng.integers(40, 60, size=3))
+    zz, yy, xx = np.indices(shape, dtype=np.float64)
+    # A ramp along x with a ripple: u above 0.4 over about two thirds of the volume, in one piece.
+    field = 0.15 + 0.8 * xx / shape[2] + 0.03 * np.sin(0.2 * yy + rng.uniform(0, 6)) * np.cos(0.15 * zz)
+    data = (field * 65535).astype(np.uint16)
     opacity = [(0, 0), (0.2, 0.1), (0.4, 0.3), (1, 0.3)]
     flat = TransferFunction(color=[(0, 1, 0, 0), (0.4, 0.2, 0.6, 0.9), (1, 0.2, 0.6, 0.9)], opacity=opacity)
-    ramp = TransferFunction(color=[(0, 1, 0, 0), (0.4, 0.2, 0.6, 0.9), (1, 0.9, 0.1, 0.2)], opacity=opacity)
+    saw = [(0.4, 0.2, 0.6, 0.9), (0.6, 0.9, 0.1, 0.2), (0.8, 0.2, 0.6, 0.9), (1, 0.9, 0.1, 0.2)]
+    ramp = TransferFunction(color=[(0, 1, 0, 0), *saw], opacity=opacity)
     dev = Device(engine="fast")
     vol = dev.load_volume(data)
     steps = [(flat, 1.0, "on"), (ramp, 1.0, "on"), (flat, 1.0, "on"), (flat, 0.7, "on"), (flat, 0.7, "off"),
@@ -116,5 +121,6 @@ def test_kept_tables_follow_colour_sample_distance_and_switch(monkeypatch):
         samples.append(dev.stats()["samples"])
         fresh = Device(engine="fast")
         assert np.array_equal(img, fresh.render(fresh.load_volume(data), cam, 32, 28, **kw)), (i, how, samples)
-    # The flat colours let bricks above u = 0.4 qualify, the ramp does not; off takes every sample.
+    # The flat colours let bricks above u = 0.4 qualify, the saw-tooth ramp does not; off takes
+    # every sample.
     assert samples[1] > samples[0] and samples[4] > samples[5], samples

@@ -42,8 +42,9 @@ def test_slab_update_rebuilds_only_dirty_bricks(mode):
     vol.commit()
     img = render(dev, vol, mode)
     rebuilt = dev.stats()["bricks_rebuilt"]
-    # Voxel z lies in bricks (z - 1) // 8 .. z // 8: a 16-slab touches at most 3 brick layers.
-    layers = min(bricks_for(nz), (z0 + 15) // BRICK + 1) - max(0, (z0 - 1) // BRICK)
+    # Voxel z lies in bricks (z - 1) // 8 .. z // 8, and the differences of bricks (z - 2) // 8 ..
+    # (z + 1) // 8 read it (BrickGrid::d1, d2): a 16-slab touches at most 4 brick layers.
+    layers = min(bricks_for(nz), (z0 + 16) // BRICK + 1) - max(0, (z0 - 2) // BRICK)
     assert rebuilt == layers * bricks_for(nx) * bricks_for(ny) < total
     fresh = Device(engine="fast")
     np.testing.assert_array_equal(img, render(fresh, fresh.load_volume(b, scalar_range=(0, 65535)), mode))

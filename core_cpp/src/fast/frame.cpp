@@ -42,15 +42,16 @@ int premarch_choice(int automatic) {
   return automatic;
 }
 
-// Frame::adaptive: CUBE3_FAST_ADAPTIVE = on | off, else the default (off: on the bench's
-// volumes it takes no sample fewer, and on the frog 0.3 % fewer for 6-8 % more CPU in
-// composite; docs/fast_engine.md, "Fewer samples").
-bool adaptive_choice() {
+// CUBE3_FAST_ADAPTIVE = auto | on | off, else the default (auto): Frame::smooth, all_smooth and
+// adaptive (docs/fast_engine.md, "Fewer samples: the double step").
+enum class Adaptive { Off, Auto, On };
+Adaptive adaptive_choice() {
   const char* e = std::getenv("CUBE3_FAST_ADAPTIVE");
-  const std::string how = e ? e : "off";
-  if (how == "on") return true;
-  if (how == "off" || how.empty()) return false;
-  throw std::invalid_argument("CUBE3_FAST_ADAPTIVE = '" + how + "' (expected on or off)");
+  const std::string how = e ? e : "auto";
+  if (how == "on") return Adaptive::On;
+  if (how == "off") return Adaptive::Off;
+  if (how == "auto" || how.empty()) return Adaptive::Auto;
+  throw std::invalid_argument("CUBE3_FAST_ADAPTIVE = '" + how + "' (expected auto, on or off)");
 }
 
 // Ranges of the SIMD kernels' classification (Frame::lut_argb: step-corrected opacity, 10-bit
@@ -70,6 +71,23 @@ struct LutRanges {
       r.amax = r.amin;
       for (int c = 0; c < 3; ++c) r.cmin[c] = r.cmax[c] = float((q >> (10 * c)) & 1023u) / 1023.f;
     }
+    build();
+  }
+  // Of the slopes of Frame::lut (r, g, b, a per entry) per unit u: entry i holds the slope from
+  // entry i to i + 1.
+  explicit LutRanges(const std::vector<float>& lut) {
+    const int n = int(lut.size() / 4) - 1;
+    lv.emplace_back(size_t(n));
+    for (int i = 0; i < n; ++i) {
+      const float* e = &lut[size_t(i) * 4];
+      R& r = lv[0][i];
+      r.amin = r.amax = (e[7] - e[3]) * float(kLut);
+      for (int c = 0; c < 3; ++c) r.cmin[c] = r.cmax[c] = (e[4 + c] - e[c]) * float(kLut);
+    }
+    build();
+  }
+  void build() {
+    const int n = int(lv[0].size());
     for (int j = 1; (1 << j) <= n; ++j) {
       const auto& prev = lv.back();
       std::vector<R> cur(size_t(n - (1 << j) + 1));
@@ -89,25 +107,51 @@ struct LutRanges {
   }
 };
 
-// Frame::smooth for composite: bit 0 where the brick holds one value (every sample there
-// classifies the same), or where, over its value range (the table entries a sample there can
-// read, with a margin of 0.01 entry each way for the float rounding of u, about 1e-3 entry), the
-// step-corrected opacity varies by at most kSmooth of its minimum and every colour channel by at
-// most kSmooth; bit 1 where moreover the brick and its 26 neighbours hold a single value.
-void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv) {
+// Frame::smooth for composite. Bit 0 where the error of a double step (one sample at the
+// midpoint of samples k and k + 1, with the opacity of two steps) is estimated at most kDoubleStep
+// times the two steps' opacity a2 = a (2 - a), for any a the brick's values classify to, so a ray
+// moves by about kDoubleStep per channel at most (the sum of T a2 along it is at most 1). Over one
+// step (s voxels at most along an axis) u changes by at most d1 = D1 s and bends by at most
+// d2 = D2 s^2 (the brick's BrickGrid::d1, d2 in u). With the table's opacity A(u) and colour C(u)
+// (slopes at most La, Lc in magnitude over the brick's range, and varying by Ja, Jc: the kinks of
+// a piecewise linear function), the pair's samples differ from the midpoint's as
+//   a0 + a1 - 2 a_m <= ea = La d2 / 4 + Ja d1 / 2,
+//   c0 + c1 - 2 c_m <= ec = Lc d2 / 4 + Jc d1 / 2,
+// and the pair's colour, a0 c0 + (1 - a0) a1 c1, differs from a2 c_m by at most about
+//   C ea + a ec + a^2 Lc d1 / 2 + La Lc d1^2 / 4,
+// its transmittance (1 - a0) (1 - a1) from (1 - a_m)^2 by about ea (the terms of a Taylor
+// expansion in the half-step changes; second order where the pair's data and table are linear).
+// Bit 1 where moreover the brick and its 26 neighbours hold a single value (shading: the
+// gradient is 0 there). all_smooth: every brick not skipped has the mode's bit.
+constexpr double kCrossings = 4;  // a ray crossing a kink's level this often stays within kDoubleStep
+void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv, double step_voxels) {
   const size_t nbk = bricks.size();
   f.smooth.assign(nbk + 4, 0);
   f.any_smooth = false;
-  const LutRanges lr(f.lut_argb);
+  const LutRanges lr(f.lut_argb), slope(f.lut);
   for (size_t b = 0; b < nbk; ++b) {
     if (f.skip[b]) continue;
+    if (bricks.vmin[b] == bricks.vmax[b]) {  // every sample there classifies the same
+      f.smooth[b] = 1;
+      f.any_smooth = true;
+      continue;
+    }
     const double u0 = std::clamp((double(bricks.vmin[b]) - lo) * inv, 0.0, 1.0);
     const double u1 = std::clamp((double(bricks.vmax[b]) - lo) * inv, 0.0, 1.0);
     const int i0 = int(std::max(u0 * kLut - 0.01, 0.0)), i1 = std::min(int(u1 * kLut + 0.01) + 1, kLut);
-    const LutRanges::R r = lr.over(i0, i1);
-    bool ok = r.amax - r.amin <= kSmooth * r.amin;
-    for (int c = 0; c < 3; ++c) ok &= r.cmax[c] - r.cmin[c] <= kSmooth;
-    ok |= bricks.vmin[b] == bricks.vmax[b];
+    const LutRanges::R r = lr.over(i0, i1),
+                       g = slope.over(std::min(i0, kLut - 1), std::max(std::min(i1, kLut) - 1, i0));
+    const double d1 = std::abs(inv) * bricks.d1[b] * step_voxels,
+                 d2 = std::abs(inv) * bricks.d2[b] * step_voxels * step_voxels;
+    const double la = std::max(std::abs(g.amin), std::abs(g.amax)), ka = (g.amax - g.amin) * d1 / 2;
+    const double a2 = double(r.amin) * (2.0 - r.amin), amax = r.amax, bound = kDoubleStep * a2;
+    bool ok = r.amin > 0 && la * d2 / 4 <= bound && ka <= kDoubleStep / kCrossings;
+    for (int c = 0; ok && c < 3; ++c) {
+      const double lc = std::max(std::abs(g.cmin[c]), std::abs(g.cmax[c]));
+      const double kc = (g.cmax[c] - g.cmin[c]) * d1 / 2;
+      ok = r.cmax[c] * la * d2 / 4 + amax * lc * d2 / 4 + amax * amax * lc * d1 / 2 + la * lc * d1 * d1 / 4 <= bound &&
+           r.cmax[c] * ka + amax * kc <= kDoubleStep / kCrossings;
+    }
     f.smooth[b] = ok;
     f.any_smooth |= ok;
   }
@@ -125,6 +169,39 @@ void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv) {
             }
         f.smooth[b] |= uint8_t(flat ? 2 : 0);
       }
+  f.all_smooth = true;
+  const uint8_t bit = f.shade ? 2 : 1;
+  for (size_t b = 0; b < nbk && f.all_smooth; ++b) f.all_smooth = f.skip[b] || (f.smooth[b] & bit);
+  // Dilated: a brick keeps a bit when its 26 neighbours have it too (skipped bricks have none), so
+  // that a lane may decide on a double step from where it was a pass earlier.
+  std::vector<uint8_t> own = f.smooth;
+  for (int bz = 0; bz < f.nb[2]; ++bz)
+    for (int by = 0; by < f.nb[1]; ++by)
+      for (int bx = 0; bx < f.nb[0]; ++bx) {
+        uint8_t m = 3;
+        for (int z = std::max(bz - 1, 0); m && z <= std::min(bz + 1, f.nb[2] - 1); ++z)
+          for (int y = std::max(by - 1, 0); m && y <= std::min(by + 1, f.nb[1] - 1); ++y)
+            for (int x = std::max(bx - 1, 0); m && x <= std::min(bx + 1, f.nb[0] - 1); ++x)
+              m &= own[(size_t(z) * f.nb[1] + y) * f.nb[0] + x];
+        f.smooth[(size_t(bz) * f.nb[1] + by) * f.nb[0] + bx] = m;
+      }
+  size_t live = 0, with = 0;
+  for (size_t b = 0; b < nbk; ++b) live += !f.skip[b], with += (f.smooth[b] & bit) != 0;
+  f.any_smooth = with > 0;
+  f.smooth_share = live ? double(with) / double(live) : 0.0;
+}
+
+// How the frame takes double steps: every lane with no table read (Frame::double_all) where every
+// brick qualifies, else lane by lane (Frame::adaptive) where some do (auto: at least half of the
+// bricks not skipped; the table reads cost more than the samples saved on fewer: sparse 512^3
+// composite, 1 brick in 7296, was 10 % slower lane by lane).
+// Lane by lane, a double step is decided a pass ahead (march-inl.h), within 3 steps of a dilated
+// brick: at most 8/3 voxels a step.
+constexpr double kAutoShare = 0.5;
+void choose_double_steps(Frame& f, Adaptive how, bool allowed, double step_voxels) {
+  f.double_all = allowed && f.all_smooth && f.clip.empty() && !f.any_skip;
+  f.adaptive = allowed && !f.double_all && f.any_smooth && 3 * step_voxels <= kBrick &&
+               (how == Adaptive::On || f.smooth_share >= kAutoShare);
 }
 
 // The classification LUTs and the specular table, unless the last frame's were built from the
@@ -255,13 +332,15 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   key.opacity = tf.opacity;
   const char* skip_env = std::getenv("CUBE3_FAST_SKIP");  // off: tests compare skipping with none
   key.no_skip = skip_env && std::string(skip_env) == "off";
-  key.adaptive = adaptive_choice() && P.mode == Mode::Composite;
-  if (key.adaptive) key.dt = f.dt, key.color = tf.color;
-  f.adaptive = key.adaptive;
+  const Adaptive adaptive = adaptive_choice();
+  key.adaptive = adaptive != Adaptive::Off && P.mode == Mode::Composite && !f.bounded;
+  const double step_voxels = f.dt * std::max({f.inv_spacing[0], f.inv_spacing[1], f.inv_spacing[2]});
+  if (key.adaptive) key.dt = f.dt, key.color = tf.color, key.shade = f.shade, key.step_voxels = step_voxels;
   const bool extrema = P.mode == Mode::Mip || P.mode == Mode::Minip;
   if (f.brick_key_valid && f.brick_key == key && f.nb[0] == bricks.nb[0] && f.nb[1] == bricks.nb[1] &&
       f.nb[2] == bricks.nb[2]) {
     f.premarch = extrema ? premarch_choice(f.premarch_auto) : 1;
+    choose_double_steps(f, adaptive, key.adaptive, step_voxels);
     return;
   }
   f.brick_key_valid = false;
@@ -285,8 +364,8 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
     f.any_skip |= f.skip[b] != 0;
   }
   f.smooth.clear();
-  f.any_smooth = false;
-  if (key.adaptive) build_smooth(f, bricks, lo, inv);
+  f.any_smooth = f.all_smooth = false;
+  if (key.adaptive) build_smooth(f, bricks, lo, inv, step_voxels);
   f.premarch_auto = extrema ? premarch_auto(f.umin, f.umax, P.mode == Mode::Mip) : 1;
   f.premarch = extrema ? premarch_choice(f.premarch_auto) : 1;
   // Coarse bricks: skipped when all their bricks are; extrema over their bricks.
@@ -309,6 +388,7 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
           f.skip2[c] = 0;
         }
       }
+  choose_double_steps(f, adaptive, key.adaptive, step_voxels);
   f.brick_key = std::move(key);
   f.brick_key_valid = true;
 }

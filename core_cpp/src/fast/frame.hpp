@@ -26,11 +26,12 @@ constexpr int kSpecLut = 2048;  // cells of the |N.L|^p table
 constexpr float kOpaque = 0.995f;
 constexpr int kCoarseShift = 2;  // coarse brick = 4^3 bricks = 32^3 cells
 constexpr int kPremarch = 32;    // Frame::premarch when on (dense 512^3 MIP: 188 -> 143 ms; 8: 166, 64: 138)
-// Adaptive step (Frame::smooth): a brick qualifies when, over its value range, the step-corrected
-// opacity varies by at most kSmooth times its minimum and each colour channel by at most kSmooth;
-// a pixel then moves by at most 1.5 kSmooth = 0.0025 per channel (docs/fast_engine.md,
-// "Fewer samples: adaptive step").
-constexpr float kSmooth = 0.005f / 3;
+// Adaptive step (Frame::smooth): a lane takes two steps as one sample at their midpoint, with
+// the opacity of two steps, where a brick's estimated error of that (from how fast its data and
+// the transfer function vary, fast/frame.cpp) is at most kDoubleStep times the two steps'
+// opacity, so that a pixel moves by about kDoubleStep per channel at most (docs/fast_engine.md,
+// "Fewer samples: the double step").
+constexpr double kDoubleStep = 0.0025;
 
 struct Frame {
   // Volume, grid space: voxel (i, j, k) at grid point (i, j, k).
@@ -114,12 +115,18 @@ struct Frame {
   int ncb[3] = {0, 0, 0};
   std::vector<uint8_t> skip2;  // padded by 4 bytes as skip
   std::vector<float> umax2, umin2;
-  // Adaptive step (composite, whole frames, SIMD kernels; CUBE3_FAST_ADAPTIVE = on | off, default
-  // off): smooth[b] bit 0 = over brick b's value range the classification is smooth (kSmooth), so a
-  // lane whose samples k and k + 1 both lie in the brick takes sample k with the opacity of two
-  // steps, 1 - (1 - a)^2, and goes on at k + 2; bit 1 = the brick and its 26 neighbours hold one
-  // value (the gradient is 0 there: shaded samples too). Empty when off or not composite.
-  bool adaptive = false, any_smooth = false;
+  // Adaptive step (composite, whole frames, SIMD kernels; CUBE3_FAST_ADAPTIVE = auto | on | off,
+  // default auto; docs/fast_engine.md, "Fewer samples: the double step"). smooth[b] bit 0 = brick b
+  // is smooth at the step's scale (kDoubleStep, fast/frame.cpp), so a pair of samples k, k + 1 in it
+  // may be taken as one sample at k + 1/2 with the opacity of two steps, 1 - (1 - a)^2; bit 1 =
+  // the brick and its 26 neighbours hold one value (the gradient is 0 there: shaded samples too);
+  // both dilated (a bit stays where the 26 neighbours have it too). all_smooth: every brick not
+  // skipped had the mode's bit before the dilation; double_all: moreover no brick is skipped and
+  // no plane clips, so every lane takes double steps with no table read; adaptive: lane by lane
+  // from the table (on: where any brick has the bit; auto: at least half of them). smooth_share:
+  // of the bricks not skipped, those with the mode's dilated bit. Empty when off or not composite.
+  bool adaptive = false, any_smooth = false, all_smooth = false, double_all = false;
+  double smooth_share = 0;      // of the bricks not skipped, those with the mode's (dilated) bit
   std::vector<uint8_t> smooth;  // padded by 4 bytes as skip
 
   // What the brick tables above were classified for: they are kept while the volume state,
@@ -131,15 +138,16 @@ struct Frame {
     double opaque_threshold = 0, range_lo = 0, range_hi = 0;
     std::vector<std::array<double, 2>> opacity;
     bool no_skip = false;  // CUBE3_FAST_SKIP=off (tests): no brick is ever skipped
-    // Frame::smooth also depends on the colours and the sample distance (step-corrected opacity).
-    bool adaptive = false;
-    double dt = 0;
+    // Frame::smooth also depends on the colours, the sample distance (step-corrected opacity) and
+    // the step in voxels, and on shading (all_smooth takes bit 0 or 1).
+    bool adaptive = false, shade = false;
+    double dt = 0, step_voxels = 0;
     std::vector<std::array<double, 4>> color;
     bool operator==(const BrickKey& o) const {
       return volume_id == o.volume_id && version == o.version && mode == o.mode &&
              opaque_threshold == o.opaque_threshold && range_lo == o.range_lo && range_hi == o.range_hi &&
              opacity == o.opacity && no_skip == o.no_skip && adaptive == o.adaptive &&
-             (!adaptive || (dt == o.dt && color == o.color));
+             (!adaptive || (dt == o.dt && color == o.color && shade == o.shade && step_voxels == o.step_voxels));
     }
   };
   BrickKey brick_key;

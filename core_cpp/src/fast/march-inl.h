@@ -206,10 +206,13 @@ struct Packet {
     const int stride = extrema ? f.premarch : 1;
     const int fine0 = stride > 1 ? 0 : -1;  // lanes start in the fine march (all ones) or not
     // Adaptive step (Frame::smooth; composite whole frames): a lane whose samples k and k + 1 lie
-    // in one smooth brick (shaded: one flat brick), k + 1 on the ray and not clipped, takes sample
-    // k with the opacity of two steps, 1 - (1 - a)^2 = a (2 - a), and goes on at k + 2.
+    // in one smooth brick (shaded: one flat brick), k + 1 on the ray and not clipped, takes one
+    // sample at k + 1/2 with the opacity of two steps, 1 - (1 - a)^2 = a (2 - a), and goes on at
+    // k + 2. Frame::double_all (every brick smooth, none skipped, no clip plane): every lane does
+    // so wherever k + 1 is on its ray, with no table read.
     constexpr bool kAdapt = MODE == Mode::Composite && !BR;
-    const bool adapt = kAdapt && f.any_smooth;
+    const bool double_all = kAdapt && f.double_all;
+    const bool adapt = kAdapt && f.adaptive;
     const VI smooth_bit = hn::Set(di, SHADE ? 2 : 1);
     // Shading reads whole x-rows (Loader::quad) where the loader has them and nx >= 4.
     const bool use_quad = SHADE && Loader<T>::kQuad && f.n[0] >= 4;
@@ -224,13 +227,14 @@ struct Packet {
     HWY_ALIGN float s_g0[3][kMaxLanes], s_dg[3][kMaxLanes], s_idg[3][kMaxLanes], s_c[3][kMaxLanes], s_a[kMaxLanes],
         s_best[kMaxLanes];
     HWY_ALIGN int32_t s_k[kMaxLanes], s_kk[kMaxLanes], s_pix[kMaxLanes], s_any[kMaxLanes], s_fine[kMaxLanes],
-        s_k0[BR ? kMaxLanes : 1];
+        s_k0[BR ? kMaxLanes : 1], s_nxt[kMaxLanes];
     constexpr bool wide = BR && !extrema;
     HWY_ALIGN double s_cw[3][wide ? kMaxLanes : 1], s_aw[wide ? kMaxLanes : 1];  // brick frames' sums (Acc::CW, AW)
     const size_t NW = hn::Lanes(DD());
     for (size_t l = 0; l < N; ++l) {
       for (int a = 0; a < 3; ++a) s_g0[a][l] = 0.f, s_dg[a][l] = 1.f, s_idg[a][l] = 1.f, s_c[a][l] = 0.f;
       s_a[l] = 0.f, s_best[l] = ops.best0, s_k[l] = -1, s_kk[l] = 0, s_pix[l] = 0, s_any[l] = 0, s_fine[l] = fine0;
+      s_nxt[l] = 0;
       if constexpr (BR) s_k0[l] = 0;
       if constexpr (wide) {
         for (int a = 0; a < 3; ++a) s_cw[a][l] = 0.0;
@@ -238,7 +242,7 @@ struct Packet {
       }
     }
     V G0[3], DG[3], IDG[3];
-    VI K, k, fine;
+    VI K, k, fine, NXT;  // NXT: the lane may take a double step next (adaptive step, per lane)
     Acc acc;
     auto load = [&] {
       for (int a = 0; a < 3; ++a) {
@@ -253,7 +257,7 @@ struct Packet {
           acc.AW[h] = hn::Load(DD(), s_aw + h * NW);
         }
       }
-      K = hn::Load(di, s_k), k = hn::Load(di, s_kk), fine = hn::Load(di, s_fine);
+      K = hn::Load(di, s_k), k = hn::Load(di, s_kk), fine = hn::Load(di, s_fine), NXT = hn::Load(di, s_nxt);
     };
     auto store = [&] {
       for (int a = 0; a < 3; ++a) {
@@ -268,7 +272,7 @@ struct Packet {
           hn::Store(acc.AW[h], DD(), s_aw + h * NW);
         }
       }
-      hn::Store(K, di, s_k), hn::Store(k, di, s_kk), hn::Store(fine, di, s_fine);
+      hn::Store(K, di, s_k), hn::Store(k, di, s_kk), hn::Store(fine, di, s_fine), hn::Store(NXT, di, s_nxt);
     };
     // Writes the pixels of the lanes in `done` (state in memory).
     auto write = [&](uint64_t done) {
@@ -307,7 +311,7 @@ struct Packet {
           }
           s_k[l] = q.k[next], s_kk[l] = 0, s_pix[l] = q.pix[next];
           if constexpr (BR) s_kk[l] = s_k0[l] = q.k0[next];
-          s_a[l] = 0.f, s_best[l] = ops.best0, s_any[l] = 0, s_fine[l] = fine0;
+          s_a[l] = 0.f, s_best[l] = ops.best0, s_any[l] = 0, s_fine[l] = fine0, s_nxt[l] = 0;
           if constexpr (wide) {
             for (int a = 0; a < 3; ++a) s_cw[a][l] = 0.0;
             s_aw[l] = 0.0;
@@ -396,7 +400,8 @@ struct Packet {
         // passes, (y + 1, z) and (y, z + 1) on odd ones. A ray moves about one cell per sample,
         // so the other two rows are those of the neighbouring cells, prefetched a pass before
         // or after (half the prefetches of all four rows, the same time per sample).
-        const V ahead = hn::IfThenElse(hn::RebindMask(d, hn::MaskFromVec(fine)), hn::Set(d, float(kPrefetch)),
+        const V ahead = hn::IfThenElse(hn::RebindMask(d, hn::MaskFromVec(fine)),
+                                       hn::Set(d, float(double_all || adapt ? 2 * kPrefetch : kPrefetch)),
                                        hn::Set(d, float(kPrefetch * stride)));
         const V kp = hn::Min(hn::Add(kf, ahead), hn::ConvertTo(d, K));
         V gup[3], gp[3], frp[3];
@@ -457,7 +462,7 @@ struct Packet {
           typename ModeOps<MODE>::Class cls;
           const M am = ops.classify(u, sample, cls);
           if (hn::AllFalse(di, am)) return hn::FirstN(di, 0);
-          if (kAdapt && adapt)
+          if (kAdapt && (adapt || double_all))
             cls.alpha = hn::IfThenElse(hn::RebindMask(d, twice),
                                        hn::Mul(cls.alpha, hn::Sub(hn::Set(d, 2.f), cls.alpha)), cls.alpha);
           V rgb[3];
@@ -475,26 +480,32 @@ struct Packet {
       const M mine = BR ? owned(gu, s0) : s0;
       const M sample0 = has_clip ? clipped(gu, mine) : mine;
       M twice = hn::FirstN(di, 0);
-      if (kAdapt && adapt && !hn::AllFalse(di, sample0)) {
-        VI b[3];
-        for (int a = 0; a < 3; ++a) b[a] = hn::ShiftRight<kBrickShift>(ii[a]);
-        HWY_ALIGN int32_t bi[kMaxLanes];
-        put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(b[2], nby), b[1]), nbx), b[0]));
-        M m = hn::And(sample0, hn::Not(hn::Eq(hn::And(words32<1>(f.smooth.data(), bi), smooth_bit), izero)));
-        if (!hn::AllFalse(di, m)) {
-          // Sample k + 1 (k holds k + 1 now): on the ray, in the same brick, not clipped.
-          m = hn::And(m, hn::Gt(hn::Add(K, ione), k));
+      if (kAdapt && double_all) {
+        twice = hn::And(sample0, hn::Gt(hn::Add(K, ione), k));  // k + 1 <= K (k holds k + 1 now)
+        k = hn::Add(k, hn::IfThenElseZero(twice, ione));
+      } else if (kAdapt && adapt) {
+        // The pair k, k + 1 (k holds k + 1 now) where the last pass found the lane in a brick
+        // whose neighbourhood is smooth (Frame::smooth is dilated: the pair lies within 3 steps of
+        // that sample), k + 1 on the ray and not clipped. The table is read a pass ahead, so that
+        // its read is not on the chain from one pass's k to the next.
+        twice = hn::And(sample0, hn::And(hn::MaskFromVec(NXT), hn::Gt(hn::Add(K, ione), k)));
+        if (has_clip && !hn::AllFalse(di, twice)) {
           const V kf1 = hn::Add(kf, hn::Set(d, 1.f));
           V gu1[3];
-          for (int a = 0; a < 3; ++a) {
-            gu1[a] = hn::MulAdd(kf1, DG[a], G0[a]);
-            const VI i1 = hn::Min(to_int(hn::Min(hn::Max(gu1[a], zero), GMAX[a])), CMAX[a]);
-            m = hn::And(m, hn::Eq(hn::ShiftRight<kBrickShift>(i1), b[a]));
-          }
-          twice = has_clip ? clipped(gu1, m) : m;
-          k = hn::Add(k, hn::IfThenElseZero(twice, ione));
+          for (int a = 0; a < 3; ++a) gu1[a] = hn::MulAdd(kf1, DG[a], G0[a]);
+          twice = clipped(gu1, twice);
         }
+        k = hn::Add(k, hn::IfThenElseZero(twice, ione));
+        HWY_ALIGN int32_t bi[kMaxLanes];
+        put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(hn::ShiftRight<kBrickShift>(ii[2]), nby),
+                                        hn::ShiftRight<kBrickShift>(ii[1])),
+                                nbx),
+                        hn::ShiftRight<kBrickShift>(ii[0])));
+        NXT = hn::VecFromMask(
+            di, hn::AndNot(sk, hn::Not(hn::Eq(hn::And(words32<1>(f.smooth.data(), bi), smooth_bit), izero))));
       }
+      if (kAdapt && (adapt || double_all) && !hn::AllFalse(di, twice))  // the pair's midpoint
+        position(hn::Add(kf, hn::IfThenElseZero(hn::RebindMask(d, twice), hn::Set(d, 0.5f))), gu, g, ii, fr);
       const M done = hn::AllFalse(di, sample0) ? hn::FirstN(di, 0) : process(sample0, twice);
       const M on = hn::Gt(hn::Add(K, ione), k);  // k <= K
       M restart = hn::FirstN(di, 0);

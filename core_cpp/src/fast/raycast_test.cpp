@@ -809,11 +809,11 @@ Case adaptive_case(std::mt19937_64& rng, Kind kind, bool shade, DType dtype, uin
   Case c = random_case(rng, Mode::Composite, shade, dtype, kind != Kind::Noise, id, Mat3{}, 40, 64);
   const VolumeDesc& d = c.vol.desc;
   if (kind == Kind::Smooth) {
-    const double f[3] = {uni(0.05, 0.2), uni(0.05, 0.2), uni(0.05, 0.2)}, ph = uni(0, 6);
+    const double f[3] = {uni(0.03, 0.1), uni(0.03, 0.1), uni(0.03, 0.1)}, ph = uni(0, 6);
     refill(c, [&](int x, int y, int z) {
       return 0.5 + 0.25 * std::sin(f[0] * x + ph) * std::cos(f[1] * y) + 0.2 * std::sin(f[2] * z + f[0] * y);
     });
-    // Opacity and colour nearly constant above a random u (well inside kSmooth), a ramp below.
+    // Opacity and colour nearly constant above a random u (smooth bricks), a ramp below.
     auto& tf = c.req.params.tf;
     const double u1 = uni(0.25, 0.45), a = uni(0.05, 0.5);
     tf.opacity = {{0, 0}, {u1 - 0.2, 0.5 * a}, {u1, a}, {1, a * 1.0005}};
@@ -832,6 +832,15 @@ Case adaptive_case(std::mt19937_64& rng, Kind kind, bool shade, DType dtype, uin
     c.what += " noise";
   }
   return c;
+}
+
+// Case c by kernel k with CUBE3_FAST_ADAPTIVE (env) first `a` (frame fa), then `off` (frame foff).
+std::pair<Rendered, Rendered> render_and_off(const fast::SimdKernel* k, const Case& c, ThreadPool& pool,
+                                             const ScopedEnv& env, const char* a, fast::Frame& fa, fast::Frame& foff) {
+  env.set(a);
+  Rendered first = render_with(k->run, c, pool, fa);
+  env.set("off");
+  return {std::move(first), render_with(k->run, c, pool, foff)};
 }
 
 class RaycastAdaptive : public ::testing::TestWithParam<std::tuple<int, bool, DType>> {};
@@ -855,12 +864,10 @@ TEST_P(RaycastAdaptive, OnAndOffMatchTheExactCasterOnTakesFewerSamplesAndOffIsUn
       const std::string what = c.what + ", " + k->name + ", seed " + std::to_string(seed);
       const std::vector<float> want = render_exact_image(c, pool);
       fast::Frame fon, foff;
-      env.set("on");
-      const Rendered on = render_with(k->run, c, pool, fon);
-      env.set("off");
-      const Rendered off = render_with(k->run, c, pool, foff);
+      const auto [on, off] = render_and_off(k, c, pool, env, "on", fon, foff);
       ASSERT_TRUE(fast::simd_covers(fon)) << what;
-      EXPECT_TRUE(fon.adaptive && !foff.adaptive && foff.smooth.empty()) << what;
+      EXPECT_TRUE(!fon.smooth.empty() && !foff.adaptive && !foff.double_all && foff.smooth.empty()) << what;
+      EXPECT_EQ(fon.adaptive || fon.double_all, fon.any_smooth) << what;
       p_on.push_back(psnr(on.img, want)), p_off.push_back(psnr(off.img, want));
       s_on += on.samples, s_off += off.samples;
       if (!fewer || !fon.any_smooth) {  // no lane takes a double step: the same march
@@ -884,6 +891,65 @@ TEST_P(RaycastAdaptive, OnAndOffMatchTheExactCasterOnTakesFewerSamplesAndOffIsUn
     }
   }
 }
+
+// The whole-frame double step (Frame::double_all, CUBE3_FAST_ADAPTIVE = auto, the default): a
+// gently varying volume (a few radians over the volume, as a simulation's field or the bench's
+// dense volume) under a transfer function linear in u, where every brick qualifies. Every SIMD
+// kernel the CPU runs takes double steps in every lane (about half the samples) and keeps the
+// bound against the exact caster (45 dB, median of 5 fresh draws); with a clip plane the lanes
+// decide one by one (Frame::adaptive) and keep it too; `off` is the single-step march.
+class RaycastDoubleStep : public ::testing::TestWithParam<DType> {};
+
+TEST_P(RaycastDoubleStep, AGentleVolumeTakesHalfTheSamplesWithinTheBound) {
+  const DType dtype = GetParam();
+  const auto kernels = runnable();
+  if (kernels.empty()) GTEST_SKIP() << "no SIMD kernel runs on this CPU";
+  ThreadPool pool(1);
+  const uint64_t seed = fresh_seed();
+  std::mt19937_64 rng(seed);
+  auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+  static uint64_t id = 5500000;
+  const ScopedEnv env("CUBE3_FAST_ADAPTIVE", "auto");
+  for (const fast::SimdKernel* k : kernels) {
+    std::vector<double> p_auto, p_off;
+    double s_auto = 0, s_off = 0;
+    for (int draw = 0; draw < 5; ++draw) {
+      Case c = random_case(rng, Mode::Composite, false, dtype, true, ++id, Mat3{}, 40, 64);
+      const double w[3] = {uni(0.01, 0.03), uni(0.01, 0.03), uni(0.01, 0.03)}, ph = uni(0, 6);
+      refill(c, [&](int x, int y, int z) {
+        return 0.5 + 0.2 * std::sin(w[0] * x + ph) * std::cos(w[1] * y) + 0.15 * std::sin(w[2] * z + w[0] * y);
+      });
+      auto& tf = c.req.params.tf;
+      const double r = uni(0.2, 0.6), g = uni(0.2, 0.6), b = uni(0.2, 0.6), dc = uni(-0.3, 0.3);
+      tf.color = {{0, r, g, b}, {1, r + dc, g - dc, b + dc / 2}};
+      tf.opacity = {{0, uni(0.02, 0.05)}, {1, uni(0.06, 0.12)}};
+      const bool clipped = !c.req.params.clip_planes.empty();
+      const std::string what = c.what + " gentle, " + k->name + ", seed " + std::to_string(seed);
+      const std::vector<float> want = render_exact_image(c, pool);
+      fast::Frame fa, foff;
+      const auto [on, off] = render_and_off(k, c, pool, env, "auto", fa, foff);
+      EXPECT_TRUE(fa.all_smooth) << what;
+      EXPECT_EQ(fa.double_all, !clipped) << what;
+      EXPECT_EQ(fa.adaptive, clipped) << what;
+      EXPECT_FALSE(foff.double_all || foff.adaptive) << what;
+      p_auto.push_back(psnr(on.img, want)), p_off.push_back(psnr(off.img, want));
+      s_auto += on.samples, s_off += off.samples;
+    }
+    std::sort(p_auto.begin(), p_auto.end());
+    std::sort(p_off.begin(), p_off.end());
+    std::printf("%s: PSNR vs exact auto %.1f / %.1f, off %.1f / %.1f dB (min / median of 5), samples auto/off %.3f\n",
+                k->name, p_auto[0], p_auto[2], p_off[0], p_off[2], s_auto / s_off);
+    EXPECT_GE(p_auto[2], 45.0) << k->name << " auto: median PSNR of 5 draws, seed " << seed;
+    EXPECT_GE(p_off[2], 45.0) << k->name << " off: median PSNR of 5 draws, seed " << seed;
+    EXPECT_LT(s_auto, 0.65 * s_off) << k->name << ": about half the samples, seed " << seed;
+    EXPECT_GT(s_auto, 0.45 * s_off) << k->name << ": about half the samples, seed " << seed;
+  }
+}
+
+// (uint8 is left out: its 1/255 steps bend a gentle field by about a step per voxel, which the
+// estimate counts; such bricks take single steps, tested by RaycastAdaptive.)
+INSTANTIATE_TEST_SUITE_P(Dtypes, RaycastDoubleStep, ::testing::Values(DType::U16, DType::F32),
+                         [](const auto& info) { return std::string(dtype_name(info.param)); });
 
 TEST(RaycastAdaptive, ABadSwitchValueIsRejected) {
   ThreadPool pool(1);
