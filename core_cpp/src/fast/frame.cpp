@@ -174,17 +174,19 @@ void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv, doub
   for (size_t b = 0; b < nbk && f.all_smooth; ++b) f.all_smooth = f.skip[b] || (f.smooth[b] & bit);
   // Dilated: a brick keeps a bit when its 26 neighbours have it too (skipped bricks have none), so
   // that a lane may decide on a double step from where it was a pass earlier.
-  std::vector<uint8_t> own = f.smooth;
-  for (int bz = 0; bz < f.nb[2]; ++bz)
-    for (int by = 0; by < f.nb[1]; ++by)
-      for (int bx = 0; bx < f.nb[0]; ++bx) {
-        uint8_t m = 3;
-        for (int z = std::max(bz - 1, 0); m && z <= std::min(bz + 1, f.nb[2] - 1); ++z)
-          for (int y = std::max(by - 1, 0); m && y <= std::min(by + 1, f.nb[1] - 1); ++y)
-            for (int x = std::max(bx - 1, 0); m && x <= std::min(bx + 1, f.nb[0] - 1); ++x)
-              m &= own[(size_t(z) * f.nb[1] + y) * f.nb[0] + x];
-        f.smooth[(size_t(bz) * f.nb[1] + by) * f.nb[0] + bx] = m;
-      }
+  // Separably: the AND over 3 neighbours along x, then y, then z.
+  std::vector<uint8_t> tmp(nbk);
+  const size_t step[3] = {1, size_t(f.nb[0]), size_t(f.nb[0]) * f.nb[1]};
+  for (int a = 0; a < 3; ++a) {
+    std::copy(f.smooth.begin(), f.smooth.begin() + nbk, tmp.begin());
+    for (size_t b = 0; b < nbk; ++b) {
+      const int i = int(b / step[a] % size_t(f.nb[a]));
+      uint8_t m = tmp[b];
+      if (i > 0) m &= tmp[b - step[a]];
+      if (i + 1 < f.nb[a]) m &= tmp[b + step[a]];
+      f.smooth[b] = m;
+    }
+  }
   size_t live = 0, with = 0;
   for (size_t b = 0; b < nbk; ++b) live += !f.skip[b], with += (f.smooth[b] & bit) != 0;
   f.any_smooth = with > 0;
