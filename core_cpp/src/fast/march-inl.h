@@ -343,7 +343,18 @@ struct Packet {
       V gu[3], g[3], fr[3];
       VI ii[3];
       M sk = hn::FirstN(di, 0);
-      position(kf, gu, g, ii, fr);
+      // Where no brick test comes before the sample and no plane clips (dense volumes), whether a
+      // lane takes a double step is known before its position: the pair's midpoint is then the
+      // only position it computes.
+      const bool early = kAdapt && (double_all || adapt) && !check_bricks && !has_clip;
+      M twice = hn::FirstN(di, 0);
+      if (early) {
+        twice = hn::And(live, hn::Gt(K, k));  // k + 1 <= K
+        if (!double_all) twice = hn::And(twice, hn::MaskFromVec(NXT));
+        position(hn::Add(kf, hn::IfThenElseZero(hn::RebindMask(d, twice), hn::Set(d, 0.5f))), gu, g, ii, fr);
+      } else {
+        position(kf, gu, g, ii, fr);
+      }
       // Lanes in a skippable brick leave it (or its coarse brick) this pass. Testing again
       // where they land within the same pass, so that more lanes sample together, measured
       // no faster (dense 512^3 MIP; only 12% of the lane-passes are skips there).
@@ -479,15 +490,27 @@ struct Packet {
       };
       const M mine = BR ? owned(gu, s0) : s0;
       const M sample0 = has_clip ? clipped(gu, mine) : mine;
-      M twice = hn::FirstN(di, 0);
-      if (kAdapt && double_all) {
+      // Lane by lane: whether the lane's brick (dilated) lets it take a double step next pass. The
+      // table is read a pass ahead, so that its read is not on the chain from one pass's k to the
+      // next (the pair then lies within 3 steps of this sample).
+      auto look_ahead = [&] CUBE3_INLINE {
+        HWY_ALIGN int32_t bi[kMaxLanes];
+        put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(hn::ShiftRight<kBrickShift>(ii[2]), nby),
+                                        hn::ShiftRight<kBrickShift>(ii[1])),
+                                nbx),
+                        hn::ShiftRight<kBrickShift>(ii[0])));
+        NXT = hn::VecFromMask(
+            di, hn::AndNot(sk, hn::Not(hn::Eq(hn::And(words32<1>(f.smooth.data(), bi), smooth_bit), izero))));
+      };
+      if (kAdapt && early) {
+        k = hn::Add(k, hn::IfThenElseZero(twice, ione));
+        if (adapt) look_ahead();
+      } else if (kAdapt && double_all) {
         twice = hn::And(sample0, hn::Gt(hn::Add(K, ione), k));  // k + 1 <= K (k holds k + 1 now)
         k = hn::Add(k, hn::IfThenElseZero(twice, ione));
       } else if (kAdapt && adapt) {
-        // The pair k, k + 1 (k holds k + 1 now) where the last pass found the lane in a brick
-        // whose neighbourhood is smooth (Frame::smooth is dilated: the pair lies within 3 steps of
-        // that sample), k + 1 on the ray and not clipped. The table is read a pass ahead, so that
-        // its read is not on the chain from one pass's k to the next.
+        // The pair k, k + 1 (k holds k + 1 now) where the last pass found the lane in a smooth
+        // brick, k + 1 on the ray and not clipped.
         twice = hn::And(sample0, hn::And(hn::MaskFromVec(NXT), hn::Gt(hn::Add(K, ione), k)));
         if (has_clip && !hn::AllFalse(di, twice)) {
           const V kf1 = hn::Add(kf, hn::Set(d, 1.f));
@@ -496,15 +519,9 @@ struct Packet {
           twice = clipped(gu1, twice);
         }
         k = hn::Add(k, hn::IfThenElseZero(twice, ione));
-        HWY_ALIGN int32_t bi[kMaxLanes];
-        put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(hn::ShiftRight<kBrickShift>(ii[2]), nby),
-                                        hn::ShiftRight<kBrickShift>(ii[1])),
-                                nbx),
-                        hn::ShiftRight<kBrickShift>(ii[0])));
-        NXT = hn::VecFromMask(
-            di, hn::AndNot(sk, hn::Not(hn::Eq(hn::And(words32<1>(f.smooth.data(), bi), smooth_bit), izero))));
+        look_ahead();
       }
-      if (kAdapt && (adapt || double_all) && !hn::AllFalse(di, twice))  // the pair's midpoint
+      if (kAdapt && !early && (adapt || double_all) && !hn::AllFalse(di, twice))  // the pair's midpoint
         position(hn::Add(kf, hn::IfThenElseZero(hn::RebindMask(d, twice), hn::Set(d, 0.5f))), gu, g, ii, fr);
       const M done = hn::AllFalse(di, sample0) ? hn::FirstN(di, 0) : process(sample0, twice);
       const M on = hn::Gt(hn::Add(K, ione), k);  // k <= K
