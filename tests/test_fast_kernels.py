@@ -62,21 +62,41 @@ def test_kernel_matches_reference(monkeypatch, kernel, mode, dtype):
     see BOUND_DB for the rare grazing-ray draw that loses it)."""
     use_kernel(monkeypatch, kernel)
     dev = Device(engine="fast")
+    assert_draws(lambda rng: kernel_draw(dev, rng, kernel, mode, dtype), 0.0,
+                 f"{kernel} {mode} {dtype.__name__} (PSNR minus its bound)")
 
-    def draw(rng):
-        data, spacing, origin = random_case(rng, dtype)
-        vol = dev.load_volume(data, spacing=spacing, origin=origin)
-        cam = random_camera(rng, vol.bounds, bool(rng.integers(2)))
-        tf = random_tf(rng)
-        shading = mode in ("composite", "first_opaque") and bool(rng.integers(2))
-        kw = dict(mode=mode, transfer_function=tf, shading=shading,
-                  sample_distance=float(min(spacing) * rng.uniform(0.4, 1.2)))
-        img = dev.render(vol, cam, 36, 28, **kw)
-        ref = render_reference(data, cam, 36, 28, spacing=spacing, origin=origin, **kw)
-        check_used(dev, kernel, mode)
-        return psnr(img, ref) - bound(mode, shading), f"shading={shading} shape {data.shape} camera {cam}"
 
-    assert_draws(draw, 0.0, f"{kernel} {mode} {dtype.__name__} (PSNR minus its bound)")
+def kernel_draw(dev, rng, kernel, mode, dtype):
+    """One draw of test_kernel_matches_reference: (PSNR minus its bound, the case)."""
+    data, spacing, origin = random_case(rng, dtype)
+    vol = dev.load_volume(data, spacing=spacing, origin=origin)
+    cam = random_camera(rng, vol.bounds, bool(rng.integers(2)))
+    tf = random_tf(rng)
+    shading = mode in ("composite", "first_opaque") and bool(rng.integers(2))
+    kw = dict(mode=mode, transfer_function=tf, shading=shading,
+              sample_distance=float(min(spacing) * rng.uniform(0.4, 1.2)))
+    img = dev.render(vol, cam, 36, 28, **kw)
+    ref = render_reference(data, cam, 36, 28, spacing=spacing, origin=origin, **kw)
+    check_used(dev, kernel, mode)
+    return psnr(img, ref) - bound(mode, shading), f"shading={shading} shape {data.shape} camera {cam}"
+
+
+# Draws of test_kernel_matches_reference that lost the bound, replayed (np.random.default_rng(seed)):
+# each had a ray passing within the face tolerance outside a box edge, one sample in the engine
+# and none in the reference before the reference took intersect_box's grazing rule (PSNR minus
+# the bound then: 2377 -10.1 dB, two pixels (1, 8) and (26, 27) of alpha 0.56 and 0.51, a parallel
+# view; 45555 -11.2, 46744 -9.3 parallel, 8506 -1.4 perspective: four of the 44 draws of depth_cue
+# float32 seeds 0-359999 that lost it; test_reference_agreement.py::test_ray_grazing_an_edge_has_the_engines_sample).
+RECORDED_DRAWS = [("depth_cue", np.float32, 2377), ("depth_cue", np.float32, 45555), ("depth_cue", np.float32, 46744),
+                  ("depth_cue", np.float32, 8506)]
+
+
+@pytest.mark.parametrize("kernel", ["scalar", "avx2"])
+@pytest.mark.parametrize(("mode", "dtype", "seed"), RECORDED_DRAWS)
+def test_recorded_draws(monkeypatch, kernel, mode, dtype, seed):
+    use_kernel(monkeypatch, kernel)
+    margin, case = kernel_draw(Device(engine="fast"), np.random.default_rng(seed), kernel, mode, dtype)
+    assert margin >= 0.0, f"{kernel} {mode} {dtype.__name__} seed {seed}: PSNR {margin:.1f} dB off the bound: {case}"
 
 
 def render_sparse(rng, data, mode):

@@ -18,10 +18,13 @@ MODES = ["composite", "mip", "minip", "xray", "depth_cue", "first_opaque"]
 BOUND_DB = {
     # The fast engine computes in float with LUT classification and early ray termination
     # at opacity 0.995 (it alone changes a channel by <= 0.005: >= 46 dB); 45 dB is its bound.
-    # One draw in a few thousand loses it (38.6 dB once, in CI, minip, a 7x16x6 volume in
-    # perspective; not reproduced in 2,300 further draws): most likely a silhouette ray that
-    # grazes the box within rounding, one sample in the float64 reference and none in float,
-    # one pixel of 1280. Hence the median of 5 draws here too.
+    # One draw in about 8,000 lost it (38.6 dB once, in CI, minip, a 7x16x6 volume in
+    # perspective; 28.6 dB once, fast depth_cue float32, parallel): a ray passing within the face
+    # tolerance outside a box edge, which cube3::intersect_box lets graze the edge (one sample in
+    # every engine) and the reference missed (none), one pixel (two, point-symmetric, in a parallel
+    # view). The reference now takes intersect_box's rule (cube3.reference.box_interval;
+    # test_ray_grazing_an_edge_has_the_engines_sample): 0 of 60,000 depth_cue float32 draws lose it.
+    # The median of 5 draws stays.
     "fast": dict.fromkeys(MODES, (45.0, 45.0)),
     # On 600 random cases (40 x 32 images) the measured minima were composite 34.0 / 22.4
     # (shaded), mip 31.3, minip 25.5, xray 27.6, depth_cue 28.8, first_opaque 17.6 dB
@@ -115,3 +118,37 @@ def test_partial_update_equals_full_reload(engine):
     vol.commit()
     fresh = dev.load_volume(b, scalar_range=(0, 65535))
     np.testing.assert_array_equal(dev.render(vol, cam, 24, 24), dev.render(fresh, cam, 24, 24))
+
+
+@pytest.mark.parametrize("kernel", ["scalar", "auto", "exact"])
+@pytest.mark.parametrize("eps", [2e-7, 1e-6, 1e-3])
+def test_ray_grazing_an_edge_has_the_engines_sample(monkeypatch, kernel, eps):
+    """A ray passing eps / sqrt(2) outside the box's edge x = y = 3 (not parallel to any face):
+    within the face tolerance (1e-6 voxel) cube3::intersect_box (camera.cpp, every C++ caster)
+    lets it graze the edge, one sample at the entry, and the reference must do the same: it gave
+    none, a pixel of alpha up to 1 against 0 (44 of 360,000 fast depth_cue float32 draws lost
+    0.6-11.2 dB under the bound so, most likely also the one 16.4 dB under in CI; some replayed
+    in tests/test_fast_kernels.py::test_recorded_draws). 1e-3 misses in both. scalar / auto: the
+    fast engine's kernels (the SIMD ones set up such a ray in scalar); exact: the exact caster (a
+    2D table sends the fast engine there)."""
+    data = np.ones((4, 4, 4), np.float32)  # the box [0, 3]^3
+    color = [(0, 1, 0, 1), (1, 1, 0, 1)]  # exact in the SIMD kernels' 10-bit colours too
+    tf = TransferFunction(color=color, opacity=[(0, 0.8), (1, 0.8)], range=(0, 1))
+    if kernel == "exact":
+        tf = TransferFunction(color=color, opacity=tf.opacity, range=(0, 1),
+                              table2d=np.tile([1, 0, 1, 0.8], (2, 8, 1)), gradient_max=1.0)
+    monkeypatch.setenv("CUBE3_FAST_KERNEL", "scalar" if kernel == "scalar" else "auto")
+    d = np.array([-1.0, 1.0, 0.5]) / 1.5
+    p = np.array([3 + eps / 2, 3 + eps / 2, 1.5])
+    cam = Camera(position=tuple(p - 20 * d), focal_point=tuple(p), view_up=(0, 0, 1), parallel_projection=True,
+                 parallel_scale=1)  # the one pixel of a 1 x 1 image: the ray through p along d
+    dev = Device(engine="fast")
+    vol = dev.load_volume(data)
+    want = 0.8 if eps < 1e-5 else 0.0
+    for mode in MODES:
+        img = dev.render(vol, cam, 1, 1, mode=mode, transfer_function=tf)
+        assert bool(dev.stats().get("exact_path")) == (kernel == "exact")
+        ref = render_reference(data, cam, 1, 1, mode=mode, transfer_function=tf)
+        a = 1.0 if mode == "first_opaque" and want else want
+        np.testing.assert_allclose(img[0, 0, 3], a, atol=1e-6, err_msg=f"{kernel} {mode}: engine")
+        np.testing.assert_allclose(ref[0, 0], img[0, 0], atol=1e-6, err_msg=f"{kernel} {mode}: reference")

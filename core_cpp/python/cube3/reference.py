@@ -41,11 +41,15 @@ def pixel_rays(camera: Camera, width: int, height: int):
 def box_interval(origins, dirs, lo, hi, tol=0.0):
     """Entry and exit t of each ray through the closed box [lo, hi] (t0 > t1 where missed).
 
-    A ray parallel to a face is inside when within tol of it (pixel centres exactly on a face)."""
+    A ray parallel to a face is inside when within tol of it (pixel centres exactly on a face).
+    A ray that misses an edge or a corner by a gap t0 - t1 <= min(max_a tol_a / |d_a|,
+    1e-6 (1 + |t0|)) grazes it: t1 = t0, one sample there. This is the engines' rule, word for
+    word (cube3::intersect_box, core_cpp/src/view/camera.cpp, which every C++ caster uses); without
+    it a ray passing 1e-7 of a voxel outside an edge had one full sample in every engine and none
+    here (tests/test_reference_agreement.py::test_ray_grazing_an_edge_has_the_engines_sample)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / dirs
-        ta = (lo - origins) * inv
-        tb = (hi - origins) * inv
+        ta = (lo - origins) / dirs  # divided, as intersect_box does (not times 1 / d: one rounding)
+        tb = (hi - origins) / dirs
     tmin = np.minimum(ta, tb)
     tmax = np.maximum(ta, tb)
     # Axis-parallel rays: inside the slab means unbounded, outside means missed.
@@ -53,7 +57,12 @@ def box_interval(origins, dirs, lo, hi, tol=0.0):
     inside = (origins >= lo - tol) & (origins <= hi + tol)
     tmin = np.where(par, np.where(inside, -np.inf, np.inf), tmin)
     tmax = np.where(par, np.where(inside, np.inf, -np.inf), tmax)
-    return tmin.max(axis=-1), tmax.min(axis=-1)
+    t0, t1 = tmin.max(axis=-1), tmax.min(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        limit = (np.broadcast_to(tol, np.shape(dirs)) / np.maximum(np.abs(dirs), 1e-300)).max(axis=-1)
+        gap = t0 - t1
+        graze = np.isfinite(gap) & (gap > 0) & (gap <= np.minimum(limit, 1e-6 * (1.0 + np.abs(t0))))
+    return t0, np.where(graze, t0, t1)
 
 
 class Samples(Protocol):
