@@ -61,7 +61,7 @@ class FastEngine final : public Engine {
     }
     const fast::BrickGrid& bricks = cache_.get(vol, pool_, counters);
     CameraRays rays(req.camera, req.width, req.height);
-    fast::setup_frame(frame_, vol, req, rays, bricks);
+    fast::setup_frame(frame_, vol, req, rays, bricks, &pool_);
     const fast::SimdKernel* choice = kernel_choice();
     const fast::SimdKernel* simd = fast::simd_covers(frame_) ? choice : nullptr;
     const fast::TileKernel kernel = simd ? simd->run : fast::render_tile_scalar;

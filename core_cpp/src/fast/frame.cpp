@@ -54,6 +54,19 @@ Adaptive adaptive_choice() {
   throw std::invalid_argument("CUBE3_FAST_ADAPTIVE = '" + how + "' (expected auto, on or off)");
 }
 
+// fn(b) for every brick b < n, over the pool's threads when there is one (each b writes only its
+// own entries).
+template <class Fn>
+void for_bricks(size_t n, ThreadPool* pool, const Fn& fn) {
+  if (!pool) {
+    for (size_t b = 0; b < n; ++b) fn(b);
+    return;
+  }
+  pool->parallel_for(n, 4096, [&](size_t a, size_t e, int) {
+    for (size_t b = a; b < e; ++b) fn(b);
+  });
+}
+
 // Ranges of the SIMD kernels' classification (Frame::lut_argb: step-corrected opacity, 10-bit
 // colour) over runs of table entries, as a sparse table: level j, entry i covers [i, i + 2^j).
 struct LutRanges {
@@ -124,17 +137,16 @@ struct LutRanges {
 // Bit 1 where moreover the brick and its 26 neighbours hold a single value (shading: the
 // gradient is 0 there). all_smooth: every brick not skipped has the mode's bit.
 constexpr double kCrossings = 4;  // a ray crossing a kink's level this often stays within kDoubleStep
-void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv, double step_voxels) {
+void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv, double step_voxels, ThreadPool* pool) {
   const size_t nbk = bricks.size();
   f.smooth.assign(nbk + 4, 0);
   f.any_smooth = false;
   const LutRanges lr(f.lut_argb), slope(f.lut);
-  for (size_t b = 0; b < nbk; ++b) {
-    if (f.skip[b]) continue;
+  for_bricks(nbk, pool, [&](size_t b) {
+    if (f.skip[b]) return;
     if (bricks.vmin[b] == bricks.vmax[b]) {  // every sample there classifies the same
       f.smooth[b] = 1;
-      f.any_smooth = true;
-      continue;
+      return;
     }
     const double u0 = std::clamp((double(bricks.vmin[b]) - lo) * inv, 0.0, 1.0);
     const double u1 = std::clamp((double(bricks.vmax[b]) - lo) * inv, 0.0, 1.0);
@@ -153,8 +165,7 @@ void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv, doub
            r.cmax[c] * ka + amax * kc <= kDoubleStep / kCrossings;
     }
     f.smooth[b] = ok;
-    f.any_smooth |= ok;
-  }
+  });
   for (int bz = 0; bz < f.nb[2]; ++bz)
     for (int by = 0; by < f.nb[1]; ++by)
       for (int bx = 0; bx < f.nb[0]; ++bx) {
@@ -179,13 +190,16 @@ void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv, doub
   const size_t step[3] = {1, size_t(f.nb[0]), size_t(f.nb[0]) * f.nb[1]};
   for (int a = 0; a < 3; ++a) {
     std::copy(f.smooth.begin(), f.smooth.begin() + nbk, tmp.begin());
-    for (size_t b = 0; b < nbk; ++b) {
-      const int i = int(b / step[a] % size_t(f.nb[a]));
-      uint8_t m = tmp[b];
-      if (i > 0) m &= tmp[b - step[a]];
-      if (i + 1 < f.nb[a]) m &= tmp[b + step[a]];
-      f.smooth[b] = m;
-    }
+    const size_t sa = step[a], n = size_t(f.nb[a]), outer = nbk / (sa * n);
+    for (size_t o = 0; o < outer; ++o)
+      for (size_t i = 0; i < n; ++i)
+        for (size_t r = 0; r < sa; ++r) {
+          const size_t b = (o * n + i) * sa + r;
+          uint8_t m = tmp[b];
+          if (i > 0) m &= tmp[b - sa];
+          if (i + 1 < n) m &= tmp[b + sa];
+          f.smooth[b] = m;
+        }
   }
   size_t live = 0, with = 0;
   for (size_t b = 0; b < nbk; ++b) live += !f.skip[b], with += (f.smooth[b] & bit) != 0;
@@ -240,7 +254,7 @@ void build_tables(Frame& f, const TransferFunction& tf, double specular_power) {
 }  // namespace
 
 void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const CameraRays& rays,
-                 const BrickGrid& bricks) {
+                 const BrickGrid& bricks, ThreadPool* pool) {
   const auto& d = v.desc;
   const auto& P = req.params;
   const auto& tf = P.tf;
@@ -353,21 +367,21 @@ void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const 
   f.umax.assign(extrema ? nbk : 0, 0.f);
   f.umin.assign(extrema ? nbk : 0, 0.f);
   const double lo = tf.range_lo, inv = 1.0 / (tf.range_hi - tf.range_lo);
-  for (size_t b = 0; b < nbk; ++b) {
+  for_bricks(nbk, pool, [&](size_t b) {
     const double u0 = std::clamp((double(bricks.vmin[b]) - lo) * inv, 0.0, 1.0);
     const double u1 = std::clamp((double(bricks.vmax[b]) - lo) * inv, 0.0, 1.0);
     if (extrema) {
       f.umin[b] = key.no_skip ? -1.f : float(u0), f.umax[b] = key.no_skip ? 2.f : float(u1);
-      continue;
+      return;
     }
     // The LUT interpolates between the entries around u, so look one cell further each way.
     const double amax = max_opacity(tf, std::max(0.0, u0 - 1.0 / kLut), std::min(1.0, u1 + 1.0 / kLut));
     f.skip[b] = !key.no_skip && (P.mode == Mode::FirstOpaque ? amax < P.opaque_threshold : amax <= 0.0);
-    f.any_skip |= f.skip[b] != 0;
-  }
+  });
+  for (size_t b = 0; b < nbk && !f.any_skip; ++b) f.any_skip = f.skip[b] != 0;
   f.smooth.clear();
   f.any_smooth = f.all_smooth = false;
-  if (key.adaptive) build_smooth(f, bricks, lo, inv, step_voxels);
+  if (key.adaptive) build_smooth(f, bricks, lo, inv, step_voxels, pool);
   f.premarch_auto = extrema ? premarch_auto(f.umin, f.umax, P.mode == Mode::Mip) : 1;
   f.premarch = extrema ? premarch_choice(f.premarch_auto) : 1;
   // Coarse bricks: skipped when all their bricks are; extrema over their bricks.

@@ -176,9 +176,10 @@ struct Frame {
   }
 };
 
-// Fills `f` for this volume, request and brick grid.
+// Fills `f` for this volume, request and brick grid (the per-brick tables over the pool's
+// threads when one is given).
 void setup_frame(Frame& f, const VolumeData& v, const RenderRequest& req, const CameraRays& rays,
-                 const BrickGrid& bricks);
+                 const BrickGrid& bricks, ThreadPool* pool = nullptr);
 
 // Renders rows/columns [r0, r1) x [c0, c1) into rgba; returns the number of samples taken.
 // The portable kernel covers every mode and dtype.

@@ -166,7 +166,7 @@ Rendered render_with(fast::TileKernel kernel, const Case& c, ThreadPool& pool, f
   fast::BrickCache cache;
   const fast::BrickGrid& bricks = cache.get(c.vol, pool, counters);
   CameraRays rays(c.req.camera, c.req.width, c.req.height);
-  fast::setup_frame(f, c.vol, c.req, rays, bricks);
+  fast::setup_frame(f, c.vol, c.req, rays, bricks, &pool);
   if (force_sheared) f.sheared = true;
   Rendered out;
   out.img.assign(size_t(kW) * kH * 4, -1.f);
