@@ -45,12 +45,17 @@ CUBE3_SCAN_CLONES void scan_bricks(const VolumeData& v, int bx0, int bx1, int by
       const size_t ym = y > 0 ? py : 0, yp = y + 1 < d.ny ? py : 0;
       const W iy = ym && yp;
       const T* r = p + size_t(z) * pz + size_t(y) * py;
-      const T *rym = r - ym, *ryp = r + yp, *rzm = r - zm, *rzp = r + zp;
+      const T *rym = r - ym, *ryp = r + yp, *rzm = r - zm, *rzp = r + zp, *ryzp = r + yp + zp;
       auto voxel = [&](int x, W ix, int xl, int xr) __attribute__((always_inline)) {
         const W c = W(r[x]), l = W(r[xl]), h = W(r[xr]), ya = W(rym[x]), yb = W(ryp[x]), za = W(rzm[x]), zb = W(rzp[x]);
         const W f = std::max(std::abs(h - c), std::abs(c - l)) + std::max(std::abs(yb - c), std::abs(c - ya)) +
                     std::max(std::abs(zb - c), std::abs(c - za));
-        const W q = ix * std::abs(h + l - c - c) + iy * std::abs(yb + ya - c - c) + iz * std::abs(zb + za - c - c);
+        // Second differences along the axes, and twice the cell's cross differences (a ray's
+        // curvature s^T H s counts each pair of axes twice; 0 at a face, where a neighbour is the
+        // voxel itself).
+        const W cxy = W(ryp[xr]) - yb - h + c, cxz = W(rzp[xr]) - zb - h + c, cyz = W(ryzp[x]) - zb - yb + c;
+        const W q = ix * std::abs(h + l - c - c) + iy * std::abs(yb + ya - c - c) + iz * std::abs(zb + za - c - c) +
+                    2 * (std::abs(cxy) + std::abs(cxz) + std::abs(cyz));
         const size_t i = size_t(x - xs);
         m1[i] = std::max(m1[i], f), m2[i] = std::max(m2[i], q);
         lo[i] = std::min(lo[i], c), hi[i] = std::max(hi[i], c);

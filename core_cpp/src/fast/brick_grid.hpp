@@ -26,9 +26,10 @@ constexpr int kBrick = 1 << kBrickShift;  // cells per brick side
 struct BrickGrid {
   int nb[3] = {0, 0, 0};          // bricks per axis (x, y, z)
   std::vector<float> vmin, vmax;  // raw voxel values per brick, index (bz * nby + by) * nbx + bx
-  // How fast the data varies in the brick (the adaptive step's estimate, fast/frame.cpp): over
-  // its voxels, the largest sum over the axes of |first differences| (d1) and of |second
-  // differences| (d2, the neighbours clamped to the volume), in raw units per voxel.
+  // How fast the data vary in the brick (the double step's estimate, fast/frame.cpp): over its
+  // voxels, the largest sum over the axes of |first differences| (d1), and of |second
+  // differences| along the axes plus twice the |cross differences| of the cell there (d2; terms
+  // reaching out of the volume count 0), in raw units per voxel.
   std::vector<float> d1, d2;
   size_t size() const { return vmin.size(); }
   // Full build from the data.
