@@ -95,7 +95,7 @@ Mesh woven_boxes(bool tetrahedra) {
     const double a = 2 * kPi * k / 3, ux = std::cos(a), uy = std::sin(a), wx = -uy, wy = ux;
     const int64_t base = int64_t(b.sc.size());
     for (const double z : {0.0, 0.2})
-      for (const auto [s, t] : {std::pair{-1.2, -0.15}, {1.2, -0.15}, {1.2, 0.15}, {-1.2, 0.15}})
+      for (const auto& [s, t] : {std::pair{-1.2, -0.15}, {1.2, -0.15}, {1.2, 0.15}, {-1.2, 0.15}})
         b.point(0.5 * wx + s * ux + t * wx, 0.5 * wy + s * uy + t * wy, z + 0.25 * s);  // climbing
     std::vector<int64_t> v(8);
     std::iota(v.begin(), v.end(), base);
@@ -103,7 +103,7 @@ Mesh woven_boxes(bool tetrahedra) {
       b.cell(12, v);
       continue;
     }
-    for (const auto [p, q] : {std::pair{1, 2}, {2, 3}, {3, 7}, {7, 4}, {4, 5}, {5, 1}})
+    for (const auto& [p, q] : {std::pair{1, 2}, {2, 3}, {3, 7}, {7, 4}, {4, 5}, {5, 1}})
       b.cell(10, {v[0], v[size_t(p)], v[size_t(q)], v[6]});  // around the diagonal 0-6
   }
   return b.make();
