@@ -135,7 +135,7 @@ struct LutRanges {
 // its transmittance (1 - a0) (1 - a1) from (1 - a_m)^2 by about ea (the terms of a Taylor
 // expansion in the half-step changes; second order where the pair's data and table are linear).
 // Bit 1 where moreover the brick and its 26 neighbours hold a single value (shading: the
-// gradient is 0 there). all_smooth: every brick not skipped has the mode's bit.
+// gradient is 0 there). all_smooth: every brick has the mode's bit (so none is skipped).
 constexpr double kCrossings = 4;  // a ray crossing a kink's level this often stays within kDoubleStep
 void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv, double step_voxels, ThreadPool* pool) {
   const size_t nbk = bricks.size();
@@ -182,7 +182,7 @@ void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv, doub
       }
   f.all_smooth = true;
   const uint8_t bit = f.shade ? 2 : 1;
-  for (size_t b = 0; b < nbk && f.all_smooth; ++b) f.all_smooth = f.skip[b] || (f.smooth[b] & bit);
+  for (size_t b = 0; b < nbk && f.all_smooth; ++b) f.all_smooth = f.smooth[b] & bit;  // skipped: 0
   // Dilated: a brick keeps a bit when its 26 neighbours have it too (skipped bricks have none), so
   // that a lane may decide on a double step from where it was a pass earlier.
   // Separably: the AND over 3 neighbours along x, then y, then z.
@@ -215,7 +215,7 @@ void build_smooth(Frame& f, const BrickGrid& bricks, double lo, double inv, doub
 // brick: at most 8/3 voxels a step.
 constexpr double kAutoShare = 0.5;
 void choose_double_steps(Frame& f, Adaptive how, bool allowed, double step_voxels) {
-  f.double_all = allowed && f.all_smooth && f.clip.empty() && !f.any_skip;
+  f.double_all = allowed && f.all_smooth && f.clip.empty();  // all_smooth: no brick is skipped
   f.adaptive = allowed && !f.double_all && f.any_smooth && 3 * step_voxels <= kBrick &&
                (how == Adaptive::On || f.smooth_share >= kAutoShare);
 }

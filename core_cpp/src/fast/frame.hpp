@@ -120,9 +120,9 @@ struct Frame {
   // is smooth at the step's scale (kDoubleStep, fast/frame.cpp), so a pair of samples k, k + 1 in it
   // may be taken as one sample at k + 1/2 with the opacity of two steps, 1 - (1 - a)^2; bit 1 =
   // the brick and its 26 neighbours hold one value (the gradient is 0 there: shaded samples too);
-  // both dilated (a bit stays where the 26 neighbours have it too). all_smooth: every brick not
-  // skipped had the mode's bit before the dilation; double_all: moreover no brick is skipped and
-  // no plane clips, so every lane takes double steps with no table read; adaptive: lane by lane
+  // both dilated (a bit stays where the 26 neighbours have it too). all_smooth: every brick had
+  // the mode's bit before the dilation (so none is skipped); double_all: moreover no plane clips,
+  // so every lane takes double steps with no table read; adaptive: lane by lane
   // from the table (on: where any brick has the bit; auto: at least half of them). smooth_share:
   // of the bricks not skipped, those with the mode's dilated bit. Empty when off or not composite.
   bool adaptive = false, any_smooth = false, all_smooth = false, double_all = false;

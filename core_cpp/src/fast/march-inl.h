@@ -205,8 +205,8 @@ struct Packet {
     // The extremum over all the samples is the same (max and min do not depend on the order).
     const int stride = extrema ? f.premarch : 1;
     const int fine0 = stride > 1 ? 0 : -1;  // lanes start in the fine march (all ones) or not
-    // Adaptive step (Frame::smooth; composite whole frames): a lane whose samples k and k + 1 lie
-    // in one smooth brick (shaded: one flat brick), k + 1 on the ray and not clipped, takes one
+    // Adaptive step (Frame::smooth; composite whole frames): a lane that was in a smooth (dilated)
+    // brick a pass earlier (shaded: a flat one), with k + 1 on the ray and not clipped, takes one
     // sample at k + 1/2 with the opacity of two steps, 1 - (1 - a)^2 = a (2 - a), and goes on at
     // k + 2. Frame::double_all (every brick smooth, none skipped, no clip plane): every lane does
     // so wherever k + 1 is on its ray, with no table read.
@@ -343,9 +343,9 @@ struct Packet {
       V gu[3], g[3], fr[3];
       VI ii[3];
       M sk = hn::FirstN(di, 0);
-      // Where no brick test comes before the sample and no plane clips (dense volumes), whether a
-      // lane takes a double step is known before its position: the pair's midpoint is then the
-      // only position it computes.
+      // Where no brick test comes before the sample and no plane clips (dense volumes; always with
+      // Frame::double_all), whether a lane takes a double step is known before its position: the
+      // pair's midpoint is then the only position it computes.
       const bool early = kAdapt && (double_all || adapt) && !check_bricks && !has_clip;
       M twice = hn::FirstN(di, 0);
       if (early) {
@@ -358,17 +358,19 @@ struct Packet {
       // Lanes in a skippable brick leave it (or its coarse brick) this pass. Testing again
       // where they land within the same pass, so that more lanes sample together, measured
       // no faster (dense 512^3 MIP; only 12% of the lane-passes are skips there).
+      // The index of each lane's (coarse) brick, cells shifted by SH, in a grid of nx x ny x ... of them.
+      auto brick_of = [&]<int SH>(VI nx, VI ny) CUBE3_INLINE {
+        return hn::Add(hn::Mul(hn::Add(hn::Mul(hn::ShiftRight<SH>(ii[2]), ny), hn::ShiftRight<SH>(ii[1])), nx),
+                       hn::ShiftRight<SH>(ii[0]));
+      };
       if (check_bricks) {
-        const VI bx = hn::ShiftRight<kBrickShift>(ii[0]), by = hn::ShiftRight<kBrickShift>(ii[1]),
-                 bz = hn::ShiftRight<kBrickShift>(ii[2]);
         HWY_ALIGN int32_t bi[kMaxLanes];
-        put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(bz, nby), by), nbx), bx));
+        put(bi, brick_of.template operator()<kBrickShift>(nbx, nby));
         sk = hn::And(live, ops.skippable(bi, acc, false));
         if (!hn::AllFalse(di, sk)) {
           // Lanes whose coarse brick is skipped too leave the coarse brick.
           constexpr int cs = kBrickShift + kCoarseShift;
-          put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(hn::ShiftRight<cs>(ii[2]), ncby), hn::ShiftRight<cs>(ii[1])), ncbx),
-                          hn::ShiftRight<cs>(ii[0])));
+          put(bi, brick_of.template operator()<cs>(ncbx, ncby));
           const M sk2 = hn::And(sk, ops.skippable(bi, acc, true));
           const VI cmask = hn::IfThenElse(sk2, hn::Set(di, -(1 << cs)), hn::Set(di, -kBrick));
           const V size = hn::IfThenElse(hn::RebindMask(d, sk2), hn::Set(d, float(1 << cs)), hn::Set(d, float(kBrick)));
@@ -495,19 +497,13 @@ struct Packet {
       // next (the pair then lies within 3 steps of this sample).
       auto look_ahead = [&] CUBE3_INLINE {
         HWY_ALIGN int32_t bi[kMaxLanes];
-        put(bi, hn::Add(hn::Mul(hn::Add(hn::Mul(hn::ShiftRight<kBrickShift>(ii[2]), nby),
-                                        hn::ShiftRight<kBrickShift>(ii[1])),
-                                nbx),
-                        hn::ShiftRight<kBrickShift>(ii[0])));
+        put(bi, brick_of.template operator()<kBrickShift>(nbx, nby));
         NXT = hn::VecFromMask(
             di, hn::AndNot(sk, hn::Not(hn::Eq(hn::And(words32<1>(f.smooth.data(), bi), smooth_bit), izero))));
       };
       if (kAdapt && early) {
         k = hn::Add(k, hn::IfThenElseZero(twice, ione));
         if (adapt) look_ahead();
-      } else if (kAdapt && double_all) {
-        twice = hn::And(sample0, hn::Gt(hn::Add(K, ione), k));  // k + 1 <= K (k holds k + 1 now)
-        k = hn::Add(k, hn::IfThenElseZero(twice, ione));
       } else if (kAdapt && adapt) {
         // The pair k, k + 1 (k holds k + 1 now) where the last pass found the lane in a smooth
         // brick, k + 1 on the ray and not clipped.
@@ -521,7 +517,7 @@ struct Packet {
         k = hn::Add(k, hn::IfThenElseZero(twice, ione));
         look_ahead();
       }
-      if (kAdapt && !early && (adapt || double_all) && !hn::AllFalse(di, twice))  // the pair's midpoint
+      if (kAdapt && !early && adapt && !hn::AllFalse(di, twice))  // the pair's midpoint
         position(hn::Add(kf, hn::IfThenElseZero(hn::RebindMask(d, twice), hn::Set(d, 0.5f))), gu, g, ii, fr);
       const M done = hn::AllFalse(di, sample0) ? hn::FirstN(di, 0) : process(sample0, twice);
       const M on = hn::Gt(hn::Add(K, ione), k);  // k <= K
